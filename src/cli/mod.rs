@@ -1,0 +1,468 @@
+//! The command line: `run`, `plan`, `graph`, `status`, `show`, `gc`, `check`.
+//!
+//! Generic over the [`Pipeline`], so that the engine's own tests drive exactly this code with
+//! their test stages.
+
+mod progress;
+
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context as _, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use serde_json::json;
+
+use crate::engine::{self, Dag, Decision, FileHasher, Named, Pipeline, Store};
+use crate::spec::{self, BASE_VARIANT, Override};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "orchestrate",
+    version,
+    about = "Task-specific grasp data, GQCNN fine-tuning and evaluation as a cached DAG"
+)]
+pub struct Cli {
+    /// The cache folder [default: ./cache]
+    #[arg(long, global = true, env = "ORCHESTRATE_CACHE", value_name = "DIR")]
+    cache: Option<PathBuf>,
+    /// Override a key of the experiment: path.to.key=value, the value in YAML syntax
+    #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run every stage of an experiment that is not cached
+    Run {
+        file: PathBuf,
+        /// Stages run at once [default: the number of cores]
+        #[arg(short, long)]
+        jobs: Option<usize>,
+        /// After a failure, still run what does not depend on it
+        #[arg(long)]
+        keep_going: bool,
+        /// Print the result as JSON on stdout
+        #[arg(long)]
+        json: bool,
+    },
+    /// List every stage instance as cached or to run, and why it would run
+    Plan {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the stage graph
+    Graph {
+        file: PathBuf,
+        #[arg(long, value_enum, default_value_t = GraphFormat::Dot)]
+        format: GraphFormat,
+    },
+    /// Summarise the cache, or an experiment's state in it
+    Status { file: Option<PathBuf> },
+    /// Show an artifact's manifest and where its log and outputs are
+    Show {
+        /// The key, or a unique prefix of at least 4 hex digits
+        key: String,
+    },
+    /// Delete every artifact that none of the given experiments reaches
+    Gc {
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Validate an experiment without running anything
+    Check { file: PathBuf },
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum GraphFormat {
+    Dot,
+    Mermaid,
+}
+
+/// Parses `args` and runs the command with `pipeline`'s stages.
+pub fn main_with<P: Pipeline>(pipeline: &P, args: impl IntoIterator<Item = OsString>) -> ExitCode {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    match execute(pipeline, &cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
+    let sets = spec::parse_sets(&cli.sets)?;
+    let cache = cli.cache.clone().unwrap_or_else(|| PathBuf::from("cache"));
+    match &cli.command {
+        Command::Check { file } => {
+            let files = FileHasher::open(cache.join("files.json"));
+            let (variants, dag) = load(pipeline, file, &sets, &files)?;
+            println!(
+                "{}: ok ({} variant{}, {} stage instances, {} distinct)",
+                file.display(),
+                variants,
+                if variants == 1 { "" } else { "s" },
+                dag.graph
+                    .node_weights()
+                    .map(|t| t.labels.len())
+                    .sum::<usize>(),
+                dag.len()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plan { file, json } => {
+            let store = Store::open(&cache)?;
+            let files = FileHasher::open(store.file_memo_path());
+            let (_, dag) = load(pipeline, file, &sets, &files)?;
+            files.save()?;
+            print_plan(&dag, &store, *json)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Run {
+            file,
+            jobs,
+            keep_going,
+            json,
+        } => {
+            let store = Store::open(&cache)?;
+            let files = FileHasher::open(store.file_memo_path());
+            let (_, dag) = load(pipeline, file, &sets, &files)?;
+            files.save()?;
+            let opts = engine::Options {
+                jobs: jobs
+                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+                keep_going: *keep_going,
+            };
+            let reporter = progress::for_terminal(*json);
+            let report = engine::scheduler::run(&dag, &store, &opts, reporter.as_ref());
+            reporter.finish(&dag, &report);
+            if *json {
+                print_json(&run_json(&dag, &report))?;
+            }
+            Ok(if report.ok() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
+        Command::Graph { file, format } => {
+            let files = FileHasher::open(cache.join("files.json"));
+            let (_, dag) = load(pipeline, file, &sets, &files)?;
+            let text = match format {
+                GraphFormat::Dot => to_dot(&dag),
+                GraphFormat::Mermaid => to_mermaid(&dag),
+            };
+            print!("{text}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Status { file } => {
+            let store = Store::open(&cache)?;
+            status(pipeline, &store, file.as_deref(), &sets)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Show { key } => {
+            let store = Store::open(&cache)?;
+            let key = store.resolve_prefix(key)?;
+            let manifest = store.manifest(&key)?;
+            println!("{}", serde_json::to_string_pretty(&manifest)?);
+            println!("artifact: {}", store.artifact_dir(&key).display());
+            println!("outputs:  {}", store.out_dir(&key).display());
+            println!(
+                "log:      {}",
+                store.artifact_dir(&key).join(&manifest.log).display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Gc {
+            files: experiments,
+            dry_run,
+        } => {
+            let store = Store::open(&cache)?;
+            gc(pipeline, &store, experiments, &sets, *dry_run)?;
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+/// Reads an experiment, expands it and builds its DAG. Returns the number of variants too.
+pub fn load<P: Pipeline>(
+    pipeline: &P,
+    file: &Path,
+    sets: &[Override],
+    files: &FileHasher,
+) -> Result<(usize, Dag)> {
+    let variants = spec::load::<P::Experiment>(file, sets)?;
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "experiment".into());
+    let staged: Vec<(String, Vec<Named>)> = variants
+        .iter()
+        .map(|v| {
+            let prefix = if v.name == BASE_VARIANT {
+                stem.clone()
+            } else {
+                format!("{stem}[{}]", v.name)
+            };
+            let stages = pipeline
+                .stages(&v.experiment)
+                .with_context(|| format!("{}: variant `{}`", file.display(), v.name))?;
+            Ok((prefix, stages))
+        })
+        .collect::<Result<_>>()?;
+    let dag = Dag::build(&staged, files).with_context(|| format!("{}", file.display()))?;
+    Ok((variants.len(), dag))
+}
+
+fn print_json(value: &serde_json::Value) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    serde_json::to_writer_pretty(&mut out, value)?;
+    writeln!(out)?;
+    Ok(())
+}
+
+fn print_plan(dag: &Dag, store: &Store, json: bool) -> Result<()> {
+    let plan = engine::plan(dag, store);
+    if json {
+        let tasks: Vec<_> = plan
+            .iter()
+            .map(|(i, d)| {
+                let t = dag.task(*i);
+                let mut entry = json!({
+                    "label": t.label(),
+                    "labels": t.labels,
+                    "stage": t.stage.kind(),
+                    "key": t.key,
+                    "status": if matches!(d, Decision::Cached) { "cached" } else { "run" },
+                });
+                if let Decision::Run(reasons) = d {
+                    entry["reasons"] = serde_json::to_value(reasons)?;
+                }
+                Ok(entry)
+            })
+            .collect::<Result<_>>()?;
+        let to_run = plan
+            .iter()
+            .filter(|(_, d)| matches!(d, Decision::Run(_)))
+            .count();
+        return print_json(
+            &json!({ "tasks": tasks, "to_run": to_run, "cached": plan.len() - to_run }),
+        );
+    }
+    let mut out = std::io::stdout().lock();
+    let mut to_run = 0;
+    for (i, decision) in &plan {
+        let t = dag.task(*i);
+        let shared = if t.labels.len() > 1 {
+            format!(" (+{} shared)", t.labels.len() - 1)
+        } else {
+            String::new()
+        };
+        match decision {
+            Decision::Cached => writeln!(out, "cached  {}{shared}  {}", t.label(), t.key.short())?,
+            Decision::Run(reasons) => {
+                to_run += 1;
+                let why: Vec<String> = reasons.iter().map(ToString::to_string).collect();
+                writeln!(
+                    out,
+                    "run     {}{shared}  {}  because {}",
+                    t.label(),
+                    t.key.short(),
+                    why.join("; ")
+                )?
+            }
+        }
+    }
+    writeln!(out, "{to_run} to run, {} cached", plan.len() - to_run)?;
+    Ok(())
+}
+
+fn run_json(dag: &Dag, report: &engine::Report) -> serde_json::Value {
+    let tasks: Vec<_> = dag
+        .order()
+        .into_iter()
+        .map(|i| {
+            let t = dag.task(i);
+            json!({
+                "label": t.label(),
+                "labels": t.labels,
+                "stage": t.stage.kind(),
+                "key": t.key,
+                "result": report.outcomes[i.index()],
+            })
+        })
+        .collect();
+    json!({
+        "ok": report.ok(),
+        "built": report.built(),
+        "cached": report.cached(),
+        "failed": report.failed(),
+        "skipped": report.skipped(),
+        "tasks": tasks,
+    })
+}
+
+fn node_name(dag: &Dag, i: petgraph::graph::NodeIndex) -> String {
+    let t = dag.task(i);
+    if t.labels.len() > 1 {
+        format!("{} (x{})", t.label(), t.labels.len())
+    } else {
+        t.label().to_string()
+    }
+}
+
+fn to_dot(dag: &Dag) -> String {
+    let mut s = String::from("digraph orchestrate {\n  rankdir=LR;\n  node [shape=box];\n");
+    for i in dag.graph.node_indices() {
+        let t = dag.task(i);
+        s.push_str(&format!(
+            "  \"{}\" [label=\"{}\\n{} {}\"];\n",
+            t.key.short(),
+            node_name(dag, i).replace('"', "'"),
+            t.stage.kind(),
+            t.key.short()
+        ));
+    }
+    for e in dag.graph.edge_indices() {
+        let (a, b) = dag.graph.edge_endpoints(e).expect("edge exists");
+        s.push_str(&format!(
+            "  \"{}\" -> \"{}\";\n",
+            dag.task(a).key.short(),
+            dag.task(b).key.short()
+        ));
+    }
+    s.push_str("}\n");
+    s
+}
+
+fn to_mermaid(dag: &Dag) -> String {
+    let mut s = String::from("flowchart LR\n");
+    for i in dag.graph.node_indices() {
+        let t = dag.task(i);
+        s.push_str(&format!(
+            "  k{}[\"{}<br/>{}\"]\n",
+            t.key.short(),
+            node_name(dag, i).replace('"', "'"),
+            t.stage.kind()
+        ));
+    }
+    for e in dag.graph.edge_indices() {
+        let (a, b) = dag.graph.edge_endpoints(e).expect("edge exists");
+        s.push_str(&format!(
+            "  k{} --> k{}\n",
+            dag.task(a).key.short(),
+            dag.task(b).key.short()
+        ));
+    }
+    s
+}
+
+fn status<P: Pipeline>(
+    pipeline: &P,
+    store: &Store,
+    file: Option<&Path>,
+    sets: &[Override],
+) -> Result<()> {
+    let keys = store.keys()?;
+    let bytes: u64 = keys.iter().map(|k| store.size_of(k)).sum();
+    println!(
+        "cache {}: {} artifacts, {:.1} MB",
+        store.root().display(),
+        keys.len(),
+        bytes as f64 / 1e6
+    );
+    let abandoned = store.abandoned_staging()?;
+    if !abandoned.is_empty() {
+        println!(
+            "{} staging folders left by interrupted runs (gc removes them)",
+            abandoned.len()
+        );
+    }
+    if let Some(file) = file {
+        let files = FileHasher::open(store.file_memo_path());
+        let (_, dag) = load(pipeline, file, sets, &files)?;
+        let mut by_kind: std::collections::BTreeMap<&str, (usize, usize)> = Default::default();
+        for t in dag.graph.node_weights() {
+            let e = by_kind.entry(t.stage.kind()).or_default();
+            e.1 += 1;
+            if store.contains(&t.key) {
+                e.0 += 1;
+            }
+        }
+        println!("{}:", file.display());
+        for (kind, (cached, total)) in by_kind {
+            println!("  {kind:<12} {cached}/{total} cached");
+        }
+    }
+    Ok(())
+}
+
+fn gc<P: Pipeline>(
+    pipeline: &P,
+    store: &Store,
+    experiments: &[PathBuf],
+    sets: &[Override],
+    dry_run: bool,
+) -> Result<()> {
+    let files = FileHasher::open(store.file_memo_path());
+    let mut live = std::collections::HashSet::new();
+    for file in experiments {
+        let (_, dag) = load(pipeline, file, sets, &files)?;
+        live.extend(dag.graph.node_weights().map(|t| t.key));
+    }
+    if live.is_empty() {
+        bail!("the given experiments have no stages; refusing to treat every artifact as garbage");
+    }
+    let mut removed = 0;
+    let mut freed = 0u64;
+    for key in store.keys()? {
+        if live.contains(&key) {
+            continue;
+        }
+        let size = store.size_of(&key);
+        let what = store
+            .manifest(&key)
+            .map(|m| m.labels.join(", "))
+            .unwrap_or_else(|_| "(unreadable manifest)".into());
+        if dry_run {
+            println!("would delete {}  {what}", key.short());
+        } else if !store.remove(&key)? {
+            println!("kept {} (being built by another run)", key.short());
+            continue;
+        } else {
+            println!("deleted {}  {what}", key.short());
+        }
+        removed += 1;
+        freed += size;
+    }
+    let abandoned = store.abandoned_staging()?;
+    for dir in &abandoned {
+        if !dry_run {
+            std::fs::remove_dir_all(dir).ok();
+        }
+    }
+    let verb = if dry_run { "would free" } else { "freed" };
+    println!(
+        "{removed} artifacts and {} staging folders: {verb} {:.1} MB",
+        abandoned.len(),
+        freed as f64 / 1e6
+    );
+    Ok(())
+}

@@ -1,0 +1,220 @@
+//! The task graph: every variant's stage instances, keyed and deduplicated.
+//!
+//! A pipeline names its stages per variant; their inputs refer to other stages of the same
+//! variant by name. Keys are computed in dependency order (a key needs its inputs' keys), and
+//! instances with equal keys in several variants become one task: a sweep over a late stage's
+//! parameter shares all its early stages.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Result, bail};
+use petgraph::algo::{tarjan_scc, toposort};
+use petgraph::graph::{DiGraph, NodeIndex};
+use serde_json::Value as Json;
+
+use super::files::FileHasher;
+use super::key::{Key, KeyInputs, task_key};
+use super::stage::{Named, Source, Stage};
+
+/// One node: a stage instance with its key.
+pub struct Task {
+    pub key: Key,
+    pub stage: Arc<dyn Stage>,
+    pub params: Json,
+    pub inputs: Vec<TaskInput>,
+    /// `variant/name` of every instance this task stands for.
+    pub labels: Vec<String>,
+}
+
+impl Task {
+    /// The name people see: the first label.
+    pub fn label(&self) -> &str {
+        &self.labels[0]
+    }
+}
+
+pub struct TaskInput {
+    pub role: String,
+    pub key: Key,
+    pub from: InputFrom,
+}
+
+pub enum InputFrom {
+    Task(NodeIndex),
+    File(PathBuf),
+}
+
+/// Edges run from an input task to the task that reads it.
+pub struct Dag {
+    pub graph: DiGraph<Task, ()>,
+    by_key: HashMap<Key, NodeIndex>,
+}
+
+impl Dag {
+    pub fn len(&self) -> usize {
+        self.graph.node_count()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.graph.node_count() == 0
+    }
+
+    pub fn task(&self, i: NodeIndex) -> &Task {
+        &self.graph[i]
+    }
+
+    pub fn find(&self, key: &Key) -> Option<NodeIndex> {
+        self.by_key.get(key).copied()
+    }
+
+    /// Tasks in an order where every task comes after its inputs.
+    pub fn order(&self) -> Vec<NodeIndex> {
+        toposort(&self.graph, None).expect("the DAG was checked for cycles when built")
+    }
+
+    /// Builds the graph from each variant's stage instances.
+    pub fn build(variants: &[(String, Vec<Named>)], files: &FileHasher) -> Result<Dag> {
+        let mut dag = Dag {
+            graph: DiGraph::new(),
+            by_key: HashMap::new(),
+        };
+        for (variant, stages) in variants {
+            dag.add_variant(variant, stages, files)?;
+        }
+        Ok(dag)
+    }
+
+    fn add_variant(&mut self, variant: &str, stages: &[Named], files: &FileHasher) -> Result<()> {
+        let label = |name: &str| {
+            if variant.is_empty() {
+                name.to_string()
+            } else {
+                format!("{variant}/{name}")
+            }
+        };
+        let mut local: DiGraph<usize, ()> = DiGraph::new();
+        let mut by_name: HashMap<&str, NodeIndex> = HashMap::new();
+        for (i, s) in stages.iter().enumerate() {
+            if by_name.insert(s.name.as_str(), local.add_node(i)).is_some() {
+                bail!("two stages are named `{}`", label(&s.name));
+            }
+        }
+        let declared: Vec<_> = stages.iter().map(|s| s.stage.inputs()).collect();
+        for (i, inputs) in declared.iter().enumerate() {
+            for input in inputs {
+                if let Source::Task(from) = &input.source {
+                    let Some(&j) = by_name.get(from.as_str()) else {
+                        let mut msg = format!(
+                            "stage `{}` takes its input `{}` from stage `{from}`, which is not defined",
+                            label(&stages[i].name),
+                            input.role
+                        );
+                        let names = stages.iter().map(|s| s.name.as_str());
+                        if let Some(best) = crate::spec::did_you_mean(from, names) {
+                            msg.push_str(&format!(" (did you mean `{best}`?)"));
+                        }
+                        bail!(msg);
+                    };
+                    local.add_edge(j, NodeIndex::new(i), ());
+                }
+            }
+        }
+        let order = match toposort(&local, None) {
+            Ok(order) => order,
+            Err(_) => bail!(
+                "the stages form a cycle: {}",
+                describe_cycle(&local, stages, &label)
+            ),
+        };
+        let mut global: Vec<Option<NodeIndex>> = vec![None; stages.len()];
+        for local_index in order {
+            let i = local[local_index];
+            let stage = &stages[i].stage;
+            let mut inputs = Vec::new();
+            for input in &declared[i] {
+                let (key, from) = match &input.source {
+                    Source::Task(name) => {
+                        let g = global[by_name[name.as_str()].index()]
+                            .expect("inputs come first in topological order");
+                        (self.graph[g].key, InputFrom::Task(g))
+                    }
+                    Source::File(path) => {
+                        let key = files.key(path).map_err(|e| {
+                            anyhow::anyhow!(
+                                "stage `{}`, input `{}`: {e:#}",
+                                label(&stages[i].name),
+                                input.role
+                            )
+                        })?;
+                        (key, InputFrom::File(path.clone()))
+                    }
+                };
+                inputs.push(TaskInput {
+                    role: input.role.clone(),
+                    key,
+                    from,
+                });
+            }
+            let params = stage.params();
+            let input_keys: Vec<(String, Key)> =
+                inputs.iter().map(|t| (t.role.clone(), t.key)).collect();
+            let key = task_key(&KeyInputs {
+                kind: stage.kind(),
+                version: stage.version(),
+                params: &params,
+                inputs: &input_keys,
+            });
+            let node = match self.by_key.get(&key) {
+                Some(&existing) => {
+                    self.graph[existing].labels.push(label(&stages[i].name));
+                    existing
+                }
+                None => {
+                    let sources: Vec<NodeIndex> = inputs
+                        .iter()
+                        .filter_map(|t| match t.from {
+                            InputFrom::Task(g) => Some(g),
+                            InputFrom::File(_) => None,
+                        })
+                        .collect();
+                    let node = self.graph.add_node(Task {
+                        key,
+                        stage: Arc::clone(stage),
+                        params,
+                        inputs,
+                        labels: vec![label(&stages[i].name)],
+                    });
+                    for source in sources {
+                        self.graph.update_edge(source, node, ());
+                    }
+                    self.by_key.insert(key, node);
+                    node
+                }
+            };
+            global[i] = Some(node);
+        }
+        Ok(())
+    }
+}
+
+fn describe_cycle(
+    local: &DiGraph<usize, ()>,
+    stages: &[Named],
+    label: &dyn Fn(&str) -> String,
+) -> String {
+    let cycle = tarjan_scc(local)
+        .into_iter()
+        .find(|scc| scc.len() > 1 || local.contains_edge(scc[0], scc[0]))
+        .unwrap_or_default();
+    let mut names: Vec<String> = cycle
+        .iter()
+        .map(|n| label(&stages[local[*n]].name))
+        .collect();
+    names.reverse();
+    if let Some(first) = names.first().cloned() {
+        names.push(first);
+    }
+    names.join(" -> ")
+}

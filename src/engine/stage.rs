@@ -1,0 +1,149 @@
+//! The stage interface: what a stage declares to the engine, and what the engine hands it when
+//! it runs.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context as _, Result, anyhow};
+use serde_json::Value as Json;
+
+use super::key::Key;
+
+/// A kind of work (sample, render, fine-tune, ...) with its parameters bound: one stage
+/// instance. Implementations are thin adapters that call into a domain module.
+///
+/// The engine keys an instance by `kind`, `version`, `params` and the keys of its `inputs`, so:
+/// - `params` must hold every setting the result depends on, and only those: the parameters
+///   this stage *declares*, not the whole experiment;
+/// - `version` must be bumped whenever the implementation changes what it writes.
+pub trait Stage: Send + Sync {
+    fn kind(&self) -> &'static str;
+    fn version(&self) -> u32;
+    fn params(&self) -> Json;
+    fn inputs(&self) -> Vec<Input>;
+    /// File names, relative to the output folder, that a successful run must have written.
+    fn outputs(&self) -> Vec<String>;
+    fn run(&self, ctx: &mut Context) -> Result<()>;
+}
+
+/// One input of a stage: a role name and what fills it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Input {
+    pub role: String,
+    pub source: Source,
+}
+
+impl Input {
+    pub fn task(role: &str, task: &str) -> Self {
+        Input {
+            role: role.to_string(),
+            source: Source::Task(task.to_string()),
+        }
+    }
+
+    pub fn file(role: &str, path: impl Into<PathBuf>) -> Self {
+        Input {
+            role: role.to_string(),
+            source: Source::File(path.into()),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// The output folder of another stage instance of the same variant, by its name.
+    Task(String),
+    /// A file that enters by content (a mesh, a base model).
+    File(PathBuf),
+}
+
+/// Receives a running stage's own progress.
+pub trait ProgressSink: Sync {
+    fn progress(&self, done: u64, total: u64);
+}
+
+/// What a running stage may touch: its inputs (read only) and its own output folder.
+pub struct Context<'a> {
+    key: Key,
+    inputs: BTreeMap<String, PathBuf>,
+    out_dir: PathBuf,
+    log: File,
+    progress: &'a dyn ProgressSink,
+}
+
+impl<'a> Context<'a> {
+    pub(crate) fn new(
+        key: Key,
+        inputs: BTreeMap<String, PathBuf>,
+        out_dir: PathBuf,
+        log_path: &Path,
+        progress: &'a dyn ProgressSink,
+    ) -> Result<Self> {
+        let log = File::create(log_path)
+            .with_context(|| format!("cannot create the log {}", log_path.display()))?;
+        Ok(Context {
+            key,
+            inputs,
+            out_dir,
+            log,
+            progress,
+        })
+    }
+
+    pub fn key(&self) -> Key {
+        self.key
+    }
+
+    /// The output folder of an input stage, or the path of an input file.
+    pub fn input(&self, role: &str) -> Result<&Path> {
+        self.inputs.get(role).map(PathBuf::as_path).ok_or_else(|| {
+            anyhow!(
+                "this stage has no input `{role}` (it has: {})",
+                self.inputs.keys().cloned().collect::<Vec<_>>().join(", ")
+            )
+        })
+    }
+
+    /// The folder to write outputs into; it becomes visible in the store only if the run
+    /// succeeds.
+    pub fn out_dir(&self) -> &Path {
+        &self.out_dir
+    }
+
+    /// A line in this stage's log file.
+    pub fn log(&mut self, line: impl AsRef<str>) {
+        let stamp = humantime::format_rfc3339_millis(std::time::SystemTime::now());
+        // A full disk surfaces when the outputs are written; the log must not fail the stage.
+        let _ = writeln!(self.log, "{stamp} {}", line.as_ref());
+    }
+
+    pub fn progress(&self, done: u64, total: u64) {
+        self.progress.progress(done, total);
+    }
+}
+
+/// A stage instance as the pipeline names it within one variant.
+#[derive(Clone)]
+pub struct Named {
+    pub name: String,
+    pub stage: Arc<dyn Stage>,
+}
+
+impl Named {
+    pub fn new(name: impl Into<String>, stage: impl Stage + 'static) -> Self {
+        Named {
+            name: name.into(),
+            stage: Arc::new(stage),
+        }
+    }
+}
+
+/// Turns a typed experiment into its stage instances. The binary's pipeline is
+/// [`crate::stages::Paper`]; the engine's tests bring their own.
+pub trait Pipeline: Sync {
+    type Experiment: serde::de::DeserializeOwned;
+    fn stages(&self, experiment: &Self::Experiment) -> Result<Vec<Named>>;
+}

@@ -1,0 +1,313 @@
+//! The store: finished artifacts by key, under one cache folder.
+//!
+//! ```text
+//! cache/
+//!   objects/ab/<key>/     one finished artifact: manifest.json, log.txt, out/
+//!   staging/<key>.<pid>/  an artifact being built; renamed into objects/ when complete
+//!   locks/ab/<key>.lock   flock(2) held while a key is being built
+//!   traces/<label>.json   the last key built for each stage instance (for `plan`'s reasons)
+//!   files.json            the file-hash memo
+//! ```
+//! The rename from `staging/` is atomic, so an artifact is either complete or absent; a run
+//! killed mid-stage leaves only a staging folder, removed by whoever next takes that key's lock.
+//! Locks are flock(2) locks, which the kernel releases when their holder dies: there is nothing
+//! to unlock by hand after a crash.
+
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+
+use super::key::Key;
+use super::trace::{LabelTrace, Manifest};
+
+pub const MANIFEST: &str = "manifest.json";
+pub const LOG: &str = "log.txt";
+pub const OUT: &str = "out";
+
+pub struct Store {
+    root: PathBuf,
+}
+
+/// An exclusive claim on building one key, across threads and processes.
+pub struct KeyLock {
+    _file: File,
+}
+
+/// An artifact under construction.
+pub struct Staging {
+    pub key: Key,
+    pub dir: PathBuf,
+}
+
+impl Staging {
+    pub fn out_dir(&self) -> PathBuf {
+        self.dir.join(OUT)
+    }
+    pub fn log_path(&self) -> PathBuf {
+        self.dir.join(LOG)
+    }
+}
+
+impl Store {
+    pub fn open(root: impl Into<PathBuf>) -> Result<Store> {
+        let root = root.into();
+        for sub in ["objects", "staging", "locks", "traces"] {
+            fs::create_dir_all(root.join(sub)).with_context(|| {
+                format!(
+                    "cannot create the cache folder {}",
+                    root.join(sub).display()
+                )
+            })?;
+        }
+        Ok(Store { root })
+    }
+
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    pub fn artifact_dir(&self, key: &Key) -> PathBuf {
+        let hex = key.hex();
+        self.root.join("objects").join(&hex[..2]).join(hex)
+    }
+
+    pub fn out_dir(&self, key: &Key) -> PathBuf {
+        self.artifact_dir(key).join(OUT)
+    }
+
+    pub fn file_memo_path(&self) -> PathBuf {
+        self.root.join("files.json")
+    }
+
+    /// Whether a finished artifact exists. One `stat`: this is the whole cost of a cache hit.
+    pub fn contains(&self, key: &Key) -> bool {
+        self.artifact_dir(key).join(MANIFEST).is_file()
+    }
+
+    fn lock_path(&self, key: &Key) -> PathBuf {
+        let hex = key.hex();
+        self.root
+            .join("locks")
+            .join(&hex[..2])
+            .join(format!("{hex}.lock"))
+    }
+
+    fn open_lock(&self, key: &Key) -> Result<File> {
+        let path = self.lock_path(key);
+        if let Some(dir) = path.parent() {
+            fs::create_dir_all(dir)?;
+        }
+        // Lock files are never deleted: unlinking one while another process waits on it would
+        // let two processes hold "the" lock on different inodes.
+        File::options()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("cannot open the lock {}", path.display()))
+    }
+
+    /// Waits until this process may build `key`.
+    pub fn lock(&self, key: &Key) -> Result<KeyLock> {
+        let file = self.open_lock(key)?;
+        file.lock()
+            .with_context(|| format!("cannot lock {}", self.lock_path(key).display()))?;
+        Ok(KeyLock { _file: file })
+    }
+
+    /// Claims `key` if nobody else is building it.
+    pub fn try_lock(&self, key: &Key) -> Result<Option<KeyLock>> {
+        let file = self.open_lock(key)?;
+        match file.try_lock() {
+            Ok(()) => Ok(Some(KeyLock { _file: file })),
+            Err(fs::TryLockError::WouldBlock) => Ok(None),
+            Err(fs::TryLockError::Error(e)) => Err(e.into()),
+        }
+    }
+
+    /// A fresh staging folder for `key`. Holding the key's lock proves that any other staging
+    /// folder of this key belongs to a dead run, so those are removed first.
+    pub fn begin(&self, key: &Key, _lock: &KeyLock) -> Result<Staging> {
+        let hex = key.hex();
+        let staging_root = self.root.join("staging");
+        for entry in fs::read_dir(&staging_root)? {
+            let entry = entry?;
+            if entry.file_name().to_string_lossy().starts_with(&hex) {
+                fs::remove_dir_all(entry.path()).ok();
+            }
+        }
+        let dir = staging_root.join(format!("{hex}.{}", std::process::id()));
+        fs::create_dir_all(dir.join(OUT))
+            .with_context(|| format!("cannot create {}", dir.display()))?;
+        Ok(Staging { key: *key, dir })
+    }
+
+    /// Writes the manifest last and renames the folder into place: the artifact appears whole.
+    pub fn commit(&self, staging: Staging, manifest: &Manifest, _lock: &KeyLock) -> Result<()> {
+        let bytes = serde_json::to_vec_pretty(manifest)?;
+        let mut f = File::create(staging.dir.join(MANIFEST))?;
+        f.write_all(&bytes)?;
+        f.sync_all()?;
+        let target = self.artifact_dir(&staging.key);
+        if let Some(parent) = target.parent() {
+            fs::create_dir_all(parent)?;
+        }
+        if target.exists() {
+            // A manifest-less leftover (damaged by hand): the new artifact replaces it.
+            fs::remove_dir_all(&target)?;
+        }
+        fs::rename(&staging.dir, &target).with_context(|| {
+            format!(
+                "cannot move {} to {}",
+                staging.dir.display(),
+                target.display()
+            )
+        })?;
+        for label in &manifest.labels {
+            let trace = LabelTrace {
+                label: label.clone(),
+                key: staging.key,
+            };
+            write_atomically(&self.trace_path(label), &serde_json::to_vec(&trace)?)?;
+        }
+        Ok(())
+    }
+
+    pub fn manifest(&self, key: &Key) -> Result<Manifest> {
+        let path = self.artifact_dir(key).join(MANIFEST);
+        let bytes = fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        serde_json::from_slice(&bytes).with_context(|| {
+            format!(
+                "corrupt cache entry {}: its manifest is not valid (expected the JSON the engine \
+                 writes); delete {} to rebuild it",
+                path.display(),
+                self.artifact_dir(key).display()
+            )
+        })
+    }
+
+    fn trace_path(&self, label: &str) -> PathBuf {
+        let name = blake3::hash(label.as_bytes()).to_hex();
+        self.root
+            .join("traces")
+            .join(format!("{}.json", &name[..32]))
+    }
+
+    /// The key last built for a stage instance label, if any.
+    pub fn last_key(&self, label: &str) -> Option<Key> {
+        let bytes = fs::read(self.trace_path(label)).ok()?;
+        let trace: LabelTrace = serde_json::from_slice(&bytes).ok()?;
+        (trace.label == label).then_some(trace.key)
+    }
+
+    /// Every finished artifact's key.
+    pub fn keys(&self) -> Result<Vec<Key>> {
+        let mut keys = Vec::new();
+        let objects = self.root.join("objects");
+        for shard in fs::read_dir(&objects)? {
+            let shard = shard?;
+            if !shard.file_type()?.is_dir() {
+                continue;
+            }
+            for entry in fs::read_dir(shard.path())? {
+                let entry = entry?;
+                if let Ok(key) = entry.file_name().to_string_lossy().parse::<Key>() {
+                    keys.push(key);
+                }
+            }
+        }
+        keys.sort();
+        Ok(keys)
+    }
+
+    /// Finds the one key starting with `prefix`.
+    pub fn resolve_prefix(&self, prefix: &str) -> Result<Key> {
+        if prefix.len() < 4 {
+            bail!("give at least 4 hex digits of the key, got `{prefix}`");
+        }
+        let matches: Vec<Key> = self
+            .keys()?
+            .into_iter()
+            .filter(|k| k.hex().starts_with(prefix))
+            .collect();
+        match matches.as_slice() {
+            [one] => Ok(*one),
+            [] => bail!(
+                "no artifact in {} has a key starting with `{prefix}`",
+                self.root.display()
+            ),
+            many => bail!(
+                "`{prefix}` is ambiguous: {} artifacts start with it",
+                many.len()
+            ),
+        }
+    }
+
+    /// Deletes an artifact, under its lock so that no reader of a running build is surprised.
+    pub fn remove(&self, key: &Key) -> Result<bool> {
+        let Some(_lock) = self.try_lock(key)? else {
+            return Ok(false);
+        };
+        let dir = self.artifact_dir(key);
+        // Rename first so that the artifact disappears at once, then delete at leisure.
+        let doomed =
+            self.root
+                .join("staging")
+                .join(format!("{}.gc.{}", key.hex(), std::process::id()));
+        fs::rename(&dir, &doomed)?;
+        fs::remove_dir_all(&doomed)?;
+        Ok(true)
+    }
+
+    /// Staging folders whose key nobody holds: what dead runs left behind.
+    pub fn abandoned_staging(&self) -> Result<Vec<PathBuf>> {
+        let mut out = Vec::new();
+        for entry in fs::read_dir(self.root.join("staging"))? {
+            let entry = entry?;
+            let name = entry.file_name().to_string_lossy().to_string();
+            let Some(key) = name.split('.').next().and_then(|h| h.parse::<Key>().ok()) else {
+                continue;
+            };
+            if self.try_lock(&key)?.is_some() {
+                out.push(entry.path());
+            }
+        }
+        Ok(out)
+    }
+
+    /// Bytes used by an artifact folder.
+    pub fn size_of(&self, key: &Key) -> u64 {
+        dir_size(&self.artifact_dir(key))
+    }
+}
+
+fn dir_size(path: &Path) -> u64 {
+    let Ok(entries) = fs::read_dir(path) else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .map(|e| match e.file_type() {
+            Ok(t) if t.is_dir() => dir_size(&e.path()),
+            _ => e.metadata().map(|m| m.len()).unwrap_or(0),
+        })
+        .sum()
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename: readers see the old or the
+/// new contents, never a torn write.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    fs::create_dir_all(dir)?;
+    let tmp = dir.join(format!(
+        ".{}.{}.{:?}.tmp",
+        path.file_name().unwrap_or_default().to_string_lossy(),
+        std::process::id(),
+        std::thread::current().id()
+    ));
+    fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}

@@ -1,0 +1,52 @@
+//! Traces: what the engine records about each build, and what `plan` compares against.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value as Json;
+
+use super::key::Key;
+
+/// Written beside every artifact. Everything needed to know how it was made.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Manifest {
+    pub key: Key,
+    pub stage: String,
+    pub version: u32,
+    pub params: Json,
+    pub inputs: Vec<InputTrace>,
+    /// The stage instances (`variant/name`) this artifact was built for.
+    pub labels: Vec<String>,
+    pub outputs: Vec<String>,
+    pub tool_version: String,
+    pub started: String,
+    pub finished: String,
+    pub seconds: f64,
+    pub host: String,
+    /// The stage's log, relative to the artifact folder.
+    pub log: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct InputTrace {
+    pub role: String,
+    pub key: Key,
+    /// `task <label>` or `file <path>`: where the input came from, for people.
+    pub from: String,
+}
+
+/// The newest key built under a label.
+#[derive(Serialize, Deserialize)]
+pub struct LabelTrace {
+    pub label: String,
+    pub key: Key,
+}
+
+pub fn hostname() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: the buffer is valid for its length and gethostname NUL-terminates within it.
+    let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+    if rc != 0 {
+        return "unknown".into();
+    }
+    let end = buf.iter().position(|b| *b == 0).unwrap_or(buf.len());
+    String::from_utf8_lossy(&buf[..end]).into_owned()
+}

@@ -1,0 +1,8 @@
+//! `orchestrate`: task-specific grasp data, GQCNN fine-tuning and robot-task evaluation, from
+//! one YAML file, as a content-addressed DAG of cached stages. See ARCHITECTURE.md.
+
+pub mod cli;
+pub mod engine;
+pub mod model;
+pub mod spec;
+pub mod stages;

@@ -1,0 +1,5 @@
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    orchestrate::cli::main_with(&orchestrate::stages::Paper, std::env::args_os())
+}

@@ -1,0 +1,72 @@
+//! The grasp-quality network (GQCNN-2.0) in libtorch through tch. This module grows into the
+//! full model and its training; for now it holds the layer PyTorch does not have in
+//! TensorFlow's form.
+
+use tch::{Kind, Tensor};
+
+/// TensorFlow's `local_response_normalization` on an NCHW tensor:
+/// `x / (bias + alpha * sum_{|c'-c| <= radius} x[c']^2) ^ beta`.
+///
+/// Unlike `torch.nn.LocalResponseNorm`, alpha is *not* divided by the window size; GQCNN-2.0's
+/// weights were trained with this definition (radius 2, alpha 2e-5, beta 0.75, bias 1).
+pub fn local_response_norm(x: &Tensor, radius: i64, alpha: f64, beta: f64, bias: f64) -> Tensor {
+    let squared = x.square();
+    // Sum over a window of channels: pad the channel axis and take a running sum with a 3D
+    // average pool of depth 2r+1 over (C, H, W) = (window, 1, 1), times the window size.
+    let window = 2 * radius + 1;
+    let padded = squared
+        .unsqueeze(1)
+        .constant_pad_nd([0, 0, 0, 0, radius, radius]);
+    let sum = padded
+        .avg_pool3d(
+            [window, 1, 1],
+            [1, 1, 1],
+            [0, 0, 0],
+            false,
+            true,
+            None::<i64>,
+        )
+        .squeeze_dim(1)
+        * window as f64;
+    x / (sum * alpha + bias).pow_tensor_scalar(beta)
+}
+
+/// The tensor element type every model uses.
+pub const KIND: Kind = Kind::Float;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lrn_matches_tensorflows_definition_by_hand() {
+        // One pixel, five channels 1..5; radius 1, alpha 0.5, beta 0.5, bias 1.
+        let x = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0, 5.0]).reshape([1, 5, 1, 1]);
+        let y = local_response_norm(&x, 1, 0.5, 0.5, 1.0);
+        let got: Vec<f32> = y.flatten(0, -1).try_into().unwrap();
+        // channel c: x_c / sqrt(1 + 0.5 * (x_{c-1}^2 + x_c^2 + x_{c+1}^2))
+        let sums: [f32; 5] = [
+            1.0 + 4.0,
+            1.0 + 4.0 + 9.0,
+            4.0 + 9.0 + 16.0,
+            9.0 + 16.0 + 25.0,
+            16.0 + 25.0,
+        ];
+        for (c, s) in sums.iter().enumerate() {
+            let want = (c as f32 + 1.0) / (1.0 + 0.5 * s).sqrt();
+            assert!(
+                (got[c] - want).abs() < 1e-6,
+                "channel {c}: {} vs {want}",
+                got[c]
+            );
+        }
+    }
+
+    #[test]
+    fn lrn_keeps_the_shape_and_the_kind() {
+        let x = Tensor::randn([2, 64, 16, 16], (KIND, tch::Device::Cpu));
+        let y = local_response_norm(&x, 2, 2e-5, 0.75, 1.0);
+        assert_eq!(y.size(), vec![2, 64, 16, 16]);
+        assert_eq!(y.kind(), KIND);
+    }
+}

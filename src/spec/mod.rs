@@ -1,0 +1,162 @@
+//! Experiment files: YAML to typed experiments.
+//!
+//! A file is read into a [`tree::Node`] tree that keeps every value's origin, then rewritten in
+//! this order: `include:`s are merged, `--set` overrides applied, the `sweep:` section expanded
+//! into variants; each variant is then deserialized into the caller's typed experiment with
+//! serde. Whatever step finds a fault, the error names the file, line, column and key path.
+
+mod de;
+mod error;
+mod include;
+mod overrides;
+mod sweep;
+mod tree;
+
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Deserializer, Serialize};
+
+pub use error::{SpecError, did_you_mean};
+pub use overrides::{Override, parse_set};
+pub use sweep::BASE_VARIANT;
+pub use tree::{Node, Origin, Value};
+
+/// One variant of an experiment, typed.
+#[derive(Clone, Debug)]
+pub struct Variant<T> {
+    pub name: String,
+    pub experiment: T,
+}
+
+/// Parses every `--set` argument up front, so a malformed one fails before any file is read.
+pub fn parse_sets(sets: &[String]) -> Result<Vec<Override>, SpecError> {
+    sets.iter()
+        .enumerate()
+        .map(|(i, s)| parse_set(s, i + 1))
+        .collect()
+}
+
+/// Reads `file` with its includes and overrides and returns its variants, typed.
+pub fn load<T: DeserializeOwned>(
+    file: &Path,
+    sets: &[Override],
+) -> Result<Vec<Variant<T>>, SpecError> {
+    let mut root = include::load_with_includes(file)?;
+    for o in sets {
+        overrides::set(&mut root, &o.path, o.value.clone())?;
+    }
+    sweep::expand(root)?
+        .into_iter()
+        .map(|v| {
+            let experiment = de::from_node(&v.tree).map_err(|e| {
+                if v.name == BASE_VARIANT {
+                    e
+                } else {
+                    e.with_note(format!("in sweep variant `{}`", v.name))
+                }
+            })?;
+            Ok(Variant {
+                name: v.name,
+                experiment,
+            })
+        })
+        .collect()
+}
+
+/// A path written in an experiment file. Relative paths are taken relative to the folder of the
+/// file that wrote them, so an included file may name its meshes next to itself.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(transparent)]
+pub struct FilePath(pub PathBuf);
+
+impl FilePath {
+    pub fn as_path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl<'de> Deserialize<'de> for FilePath {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct PathVisitor;
+        impl serde::de::Visitor<'_> for PathVisitor {
+            type Value = FilePath;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a file path")
+            }
+            fn visit_str<E>(self, s: &str) -> Result<FilePath, E> {
+                Ok(FilePath(PathBuf::from(s)))
+            }
+        }
+        // Other deserializers (JSON manifests) see a plain newtype around a string.
+        struct NewtypeVisitor;
+        impl<'de> serde::de::Visitor<'de> for NewtypeVisitor {
+            type Value = FilePath;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a file path")
+            }
+            fn visit_str<E>(self, s: &str) -> Result<FilePath, E> {
+                Ok(FilePath(PathBuf::from(s)))
+            }
+            fn visit_string<E>(self, s: String) -> Result<FilePath, E> {
+                Ok(FilePath(PathBuf::from(s)))
+            }
+            fn visit_newtype_struct<D: Deserializer<'de>>(
+                self,
+                d: D,
+            ) -> Result<FilePath, D::Error> {
+                d.deserialize_str(PathVisitor)
+            }
+        }
+        d.deserialize_newtype_struct(de::FILE_PATH_MARKER, NewtypeVisitor)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Deserialize, Debug)]
+    #[serde(deny_unknown_fields)]
+    struct Exp {
+        seed: u64,
+        mesh: FilePath,
+        #[serde(default)]
+        crop: Option<u32>,
+    }
+
+    #[test]
+    fn file_paths_resolve_against_the_file_that_wrote_them() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-spec-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("parts")).unwrap();
+        std::fs::write(dir.join("parts/part.yaml"), "mesh: peg.stl\n").unwrap();
+        std::fs::write(dir.join("exp.yaml"), "include: parts/part.yaml\nseed: 3\n").unwrap();
+        let v: Vec<Variant<Exp>> = load(&dir.join("exp.yaml"), &[]).unwrap();
+        assert_eq!(v[0].experiment.mesh.0, dir.join("parts").join("peg.stl"));
+        assert_eq!(v[0].experiment.seed, 3);
+    }
+
+    #[test]
+    fn sets_apply_before_the_sweep_and_errors_name_the_variant() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-spec2-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("exp.yaml"),
+            "seed: 1\nmesh: m.stl\nsweep: {grid: {crop: [32, 64]}}\n",
+        )
+        .unwrap();
+        let sets = parse_sets(&["seed=9".into()]).unwrap();
+        let v: Vec<Variant<Exp>> = load(&dir.join("exp.yaml"), &sets).unwrap();
+        assert_eq!(v.len(), 2);
+        assert!(v.iter().all(|v| v.experiment.seed == 9));
+        assert_eq!(v[1].experiment.crop, Some(64));
+        let sets = parse_sets(&["sweep.grid.crop=[32, x]".into()]).unwrap();
+        let err = load::<Exp>(&dir.join("exp.yaml"), &sets).unwrap_err();
+        assert_eq!(
+            err.note.as_deref(),
+            Some("in sweep variant `crop=x`"),
+            "{err}"
+        );
+        assert_eq!(&*err.origin.unwrap().source, "--set #1");
+    }
+}
