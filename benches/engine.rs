@@ -1,1 +1,103 @@
-fn main() {}
+//! `cargo bench --bench engine`: the engine's own cost on a generated 1000-stage experiment.
+//!
+//! - no-op `plan` and no-op `run` as whole processes (what a user waits for), median of 15;
+//! - scheduling overhead per stage: a cold run where every stage sleeps `WORK_MS`, compared
+//!   with the time the work alone needs on the same number of workers.
+//!
+//! Like tests/processes.rs, this binary is also the program it measures: with
+//! ORCHESTRATE_TESTBED_CLI set it is the `orchestrate` command line over the test stages.
+
+#[path = "../tests/testbed/mod.rs"]
+mod testbed;
+
+use std::path::Path;
+use std::process::{Command, ExitCode};
+use std::time::{Duration, Instant};
+
+const CHILD_ENV: &str = "ORCHESTRATE_TESTBED_CLI";
+const VARIANTS: usize = 200;
+const WORK_MS: u64 = 5;
+const JOBS: usize = 2;
+
+/// 5 stages per variant (a diamond: s1 -> s2 -> {s3, s4} -> s5) and a 200-value sweep over
+/// the first stage's parameter, so that all 1000 stage instances are distinct.
+fn experiment(work_ms: u64) -> String {
+    let values: Vec<String> = (0..VARIANTS).map(|i| i.to_string()).collect();
+    format!(
+        "stages:
+  s1: {{params: {{i: 0}}, work_ms: {work_ms}}}
+  s2: {{after: [s1], params: {{frames: 20}}, work_ms: {work_ms}}}
+  s3: {{after: [s2], params: {{crop: 128}}, work_ms: {work_ms}}}
+  s4: {{after: [s2], params: {{epochs: 60}}, work_ms: {work_ms}}}
+  s5: {{after: [s3, s4], params: {{frames: 40}}, work_ms: {work_ms}}}
+sweep:
+  grid:
+    stages.s1.params.i: [{}]
+",
+        values.join(", ")
+    )
+}
+
+fn cli(args: &[&str]) -> Duration {
+    let start = Instant::now();
+    let out = Command::new(std::env::current_exe().unwrap())
+        .env(CHILD_ENV, "1")
+        .args(args)
+        .output()
+        .unwrap();
+    let elapsed = start.elapsed();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    elapsed
+}
+
+fn median(mut xs: Vec<Duration>) -> Duration {
+    xs.sort();
+    xs[xs.len() / 2]
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+fn main() -> ExitCode {
+    if std::env::var_os(CHILD_ENV).is_some() {
+        let args = std::iter::once("orchestrate".into()).chain(std::env::args_os().skip(1));
+        return orchestrate::cli::main_with(&testbed::Testbed, args);
+    }
+    // `cargo bench` passes --bench; `cargo test --benches` would pass other flags: run only
+    // for the former.
+    if !std::env::args().any(|a| a == "--bench") {
+        return ExitCode::SUCCESS;
+    }
+    let dir = testbed::scratch("bench-engine");
+    let p = |path: &Path| path.to_str().unwrap().to_string();
+
+    // Scheduling overhead: a cold run where every stage does WORK_MS of work.
+    let work = testbed::write(&dir, "work.yaml", &experiment(WORK_MS));
+    let work_cache = dir.join("cache-work");
+    let cold = cli(&["run", &p(&work), "--cache", &p(&work_cache), "-j", &JOBS.to_string()]);
+    let stages = VARIANTS * 5;
+    let ideal = Duration::from_millis(WORK_MS * stages as u64 / JOBS as u64);
+    let overhead_per_stage = (cold.saturating_sub(ideal)).as_secs_f64() * JOBS as f64 / stages as f64;
+
+    // No-op plan and run on the cached experiment.
+    let noop_plan = median((0..15).map(|_| cli(&["plan", &p(&work), "--cache", &p(&work_cache)])).collect());
+    let noop_run = median((0..15).map(|_| cli(&["run", &p(&work), "--cache", &p(&work_cache)])).collect());
+    let check = median((0..15).map(|_| cli(&["check", &p(&work)])).collect());
+
+    println!("engine benchmark: {stages} stage instances ({VARIANTS} sweep variants x 5), {JOBS} workers");
+    println!("  no-op plan (whole process)   median {:7.1} ms   target <= 100 ms", ms(noop_plan));
+    println!("  no-op run  (whole process)   median {:7.1} ms   target <= 100 ms", ms(noop_run));
+    println!("  check      (whole process)   median {:7.1} ms", ms(check));
+    println!(
+        "  cold run, {WORK_MS} ms work/stage  {:7.1} ms   (work alone on {JOBS} workers: {:.1} ms)",
+        ms(cold),
+        ms(ideal)
+    );
+    println!(
+        "  scheduling overhead          {:7.3} ms per stage   target < 1 ms",
+        overhead_per_stage * 1e3
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    ExitCode::SUCCESS
+}

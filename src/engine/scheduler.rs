@@ -131,6 +131,11 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
                     } else {
                         execute(dag, store, i, reporter)
                     };
+                    // Set here, not when the main thread reads the result: this worker's next
+                    // job must already see it.
+                    if outcome.is_failure() && !opts.keep_going {
+                        stopped.store(true, Ordering::SeqCst);
+                    }
                     if done_tx.send((i, outcome)).is_err() {
                         break;
                     }

@@ -1,0 +1,279 @@
+//! The engine end to end, in process: caching, recomputation, sharing, errors.
+
+mod testbed;
+
+use std::path::Path;
+
+use orchestrate::cli;
+use orchestrate::engine::{self, Dag, Decision, FileHasher, Options, Outcome, Reason, Reporter, Store};
+use orchestrate::spec;
+use testbed::{Testbed, runs, scratch, write};
+
+struct Silent;
+impl Reporter for Silent {}
+
+fn dag(file: &Path, cache: &Path, sets: &[&str]) -> anyhow::Result<Dag> {
+    let sets = spec::parse_sets(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())?;
+    let files = FileHasher::open(cache.join("files.json"));
+    let (_, dag) = cli::load(&Testbed, file, &sets, &files)?;
+    files.save()?;
+    Ok(dag)
+}
+
+fn run(file: &Path, cache: &Path, sets: &[&str]) -> engine::Report {
+    let dag = dag(file, cache, sets).unwrap();
+    let store = Store::open(cache).unwrap();
+    engine::scheduler::run(&dag, &store, &Options { jobs: 2, keep_going: false }, &Silent)
+}
+
+const CHAIN: &str = "runlog: runs.log
+stages:
+  sample: {params: {runs: 3}}
+  label: {after: [sample], params: {threshold_mm: 5}}
+  render: {after: [sample], params: {frames: 2}}
+  build: {after: [label, render], params: {crop: 128}}
+";
+
+#[test]
+fn an_unchanged_second_run_executes_zero_stages() {
+    let dir = scratch("noop");
+    let file = write(&dir, "exp.yaml", CHAIN);
+    let cache = dir.join("cache");
+    let first = run(&file, &cache, &[]);
+    assert_eq!((first.built(), first.cached()), (4, 0));
+    let second = run(&file, &cache, &[]);
+    assert_eq!((second.built(), second.cached()), (0, 4));
+    assert_eq!(runs(&dir.join("runs.log")).len(), 4);
+}
+
+#[test]
+fn changing_one_parameter_reruns_exactly_what_is_downstream() {
+    let dir = scratch("downstream");
+    let file = write(&dir, "exp.yaml", CHAIN);
+    let cache = dir.join("cache");
+    run(&file, &cache, &[]);
+    let before = runs(&dir.join("runs.log")).len();
+    let report = run(&file, &cache, &["stages.label.params.threshold_mm=4"]);
+    assert_eq!((report.built(), report.cached()), (2, 2));
+    let rerun: Vec<String> = runs(&dir.join("runs.log"))[before..]
+        .iter()
+        .map(|l| l.split(' ').next().unwrap().to_string())
+        .collect();
+    assert_eq!(rerun, ["label", "build"]);
+}
+
+#[test]
+fn plan_says_which_parameter_changed() {
+    let dir = scratch("reasons");
+    let file = write(&dir, "exp.yaml", CHAIN);
+    let cache = dir.join("cache");
+    run(&file, &cache, &[]);
+    let dag = dag(&file, &cache, &["stages.render.params.frames=20"]).unwrap();
+    let store = Store::open(&cache).unwrap();
+    let plan = engine::plan(&dag, &store);
+    let why = |label: &str| {
+        plan.iter()
+            .find(|(i, _)| dag.task(*i).label() == label)
+            .map(|(_, d)| d.clone())
+            .unwrap()
+    };
+    assert_eq!(why("exp/sample"), Decision::Cached);
+    assert_eq!(
+        why("exp/render"),
+        Decision::Run(vec![Reason::Param {
+            path: "params.frames".into(),
+            old: 2.into(),
+            new: 20.into()
+        }])
+    );
+    assert_eq!(why("exp/build"), Decision::Run(vec![Reason::Input { role: "render".into() }]));
+}
+
+#[test]
+fn a_sweep_shares_its_upstream_stages() {
+    let dir = scratch("sweep");
+    let file = write(
+        &dir,
+        "exp.yaml",
+        &format!("{CHAIN}sweep:\n  grid:\n    stages.build.params.crop: [32, 64, 128]\n"),
+    );
+    let cache = dir.join("cache");
+    let dag = dag(&file, &cache, &[]).unwrap();
+    // 3 variants x 4 stages, but sample, label and render are the same in all three.
+    assert_eq!(dag.len(), 3 + 3);
+    let shared = dag.graph.node_weights().filter(|t| t.labels.len() == 3).count();
+    assert_eq!(shared, 3);
+    let report = run(&file, &cache, &[]);
+    assert_eq!(report.built(), 6);
+    assert_eq!(runs(&dir.join("runs.log")).len(), 6);
+}
+
+#[test]
+fn an_input_file_enters_by_content() {
+    let dir = scratch("files");
+    write(&dir, "part.stl", "solid peg");
+    let file = write(
+        &dir,
+        "exp.yaml",
+        "stages:\n  scene: {files: {mesh: part.stl}}\n  sample: {after: [scene]}\n",
+    );
+    let cache = dir.join("cache");
+    assert_eq!(run(&file, &cache, &[]).built(), 2);
+    // Touching the file (new modification time, same bytes) reruns nothing.
+    std::fs::File::options()
+        .write(true)
+        .open(dir.join("part.stl"))
+        .unwrap()
+        .set_modified(std::time::SystemTime::now() + std::time::Duration::from_secs(5))
+        .unwrap();
+    assert_eq!(run(&file, &cache, &[]).built(), 0);
+    write(&dir, "part.stl", "solid peg, edited");
+    assert_eq!(run(&file, &cache, &[]).built(), 2);
+}
+
+#[test]
+fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
+    let dir = scratch("failure");
+    let text = "stages:\n  bad: {fail: true}\n  after_bad: {after: [bad]}\n  other: {work_ms: 50}\n  after_other: {after: [other]}\n";
+    let file = write(&dir, "exp.yaml", text);
+    let cache = dir.join("cache");
+    let graph = dag(&file, &cache, &[]).unwrap();
+    let store = Store::open(&cache).unwrap();
+    let opts = Options { jobs: 1, keep_going: true };
+    let report = engine::scheduler::run(&graph, &store, &opts, &Silent);
+    let outcome = |label: &str| {
+        let i = graph.graph.node_indices().find(|i| graph.task(*i).label() == label).unwrap();
+        report.outcomes[i.index()].clone()
+    };
+    assert!(matches!(outcome("exp/bad"), Outcome::Failed { log: Some(_), .. }));
+    assert!(matches!(outcome("exp/after_bad"), Outcome::Skipped { .. }));
+    assert!(matches!(outcome("exp/after_other"), Outcome::Built { .. }));
+    assert!(!report.ok());
+    // The failed stage left no artifact.
+    let bad = graph.graph.node_indices().find(|i| graph.task(*i).label() == "exp/bad").unwrap();
+    assert!(!store.contains(&graph.task(bad).key));
+
+    let dir = scratch("failfast");
+    let file = write(&dir, "exp.yaml", &format!("runlog: runs.log\n{text}"));
+    let cache = dir.join("cache");
+    let graph = dag(&file, &cache, &[]).unwrap();
+    let store = Store::open(&cache).unwrap();
+    let report = engine::scheduler::run(&graph, &store, &Options { jobs: 1, keep_going: false }, &Silent);
+    assert_eq!(report.failed(), 1);
+    // With one worker, nothing starts after the failure: `bad` is the last execution.
+    let log = runs(&dir.join("runs.log"));
+    assert!(log.last().unwrap().starts_with("bad "), "{log:?}");
+    assert!(report.skipped() >= 2, "{:?}", report.outcomes);
+}
+
+#[test]
+fn a_stage_that_does_not_write_its_outputs_fails() {
+    let dir = scratch("outputs");
+    let file = write(&dir, "exp.yaml", "stages:\n  a: {}\n");
+    let cache = dir.join("cache");
+    assert_eq!(run(&file, &cache, &[]).built(), 1);
+    let store = Store::open(&cache).unwrap();
+    let key = store.keys().unwrap()[0];
+    let manifest = store.manifest(&key).unwrap();
+    assert_eq!(manifest.stage, "step");
+    assert_eq!(manifest.labels, ["exp/a"]);
+    assert_eq!(manifest.outputs, ["value.txt"]);
+    assert!(store.artifact_dir(&key).join(&manifest.log).is_file());
+}
+
+#[test]
+fn a_corrupt_manifest_gets_an_error_naming_the_file() {
+    let dir = scratch("corrupt");
+    let file = write(&dir, "exp.yaml", "stages:\n  a: {}\n");
+    let cache = dir.join("cache");
+    run(&file, &cache, &[]);
+    let store = Store::open(&cache).unwrap();
+    let key = store.keys().unwrap()[0];
+    std::fs::write(store.artifact_dir(&key).join("manifest.json"), b"{ torn").unwrap();
+    let err = format!("{:#}", store.manifest(&key).unwrap_err());
+    assert!(err.contains("corrupt cache entry") && err.contains("manifest.json"), "{err}");
+    // `plan` for a changed stage reports the unreadable trace instead of trusting it.
+    let dag = dag(&file, &cache, &["stages.a.params=2"]).unwrap();
+    let plan = engine::plan(&dag, &store);
+    assert!(matches!(&plan[0].1, Decision::Run(r) if matches!(r[0], Reason::Unknown { .. })), "{:?}", plan[0].1);
+}
+
+mod bad_input {
+    use super::*;
+
+    fn error(text: &str, sets: &[&str]) -> String {
+        let dir = scratch(&format!("bad-{:x}", blake3::hash(text.as_bytes()).as_bytes()[0]));
+        let file = write(&dir, "exp.yaml", text);
+        write(&dir, "loop_a.yaml", "include: loop_b.yaml\n");
+        write(&dir, "loop_b.yaml", "include: loop_a.yaml\n");
+        let err = dag(&file, &dir.join("cache"), sets).err().expect("an error");
+        format!("{err:#}")
+    }
+
+    #[test]
+    fn wrong_type() {
+        let e = error("stages:\n  a: {work_ms: soon}\n", &[]);
+        assert!(e.contains("exp.yaml:2:16: stages.a.work_ms: invalid type: string \"soon\", expected u64"), "{e}");
+    }
+
+    #[test]
+    fn unknown_key() {
+        let e = error("stages: {}\ncolour: red\n", &[]);
+        assert!(e.contains("exp.yaml:2:1: colour: unknown key `colour`, expected one of `runlog`, `stages`"), "{e}");
+    }
+
+    #[test]
+    fn misspelled_key_gets_a_suggestion() {
+        let e = error("stages:\n  a: {aftr: [b]}\n  b: {}\n", &[]);
+        assert!(e.contains("exp.yaml:2:7: stages.a.aftr: unknown key `aftr`"), "{e}");
+        assert!(e.contains("did you mean `after`?"), "{e}");
+    }
+
+    #[test]
+    fn missing_include() {
+        let e = error("include: shared/cameras.yaml\nstages: {}\n", &[]);
+        assert!(e.contains("exp.yaml:1:10: include: cannot read") && e.contains("shared/cameras.yaml"), "{e}");
+    }
+
+    #[test]
+    fn include_cycle() {
+        let e = error("include: loop_a.yaml\nstages: {}\n", &[]);
+        assert!(e.contains("include cycle:") && e.contains("loop_a.yaml -> ") && e.contains("loop_b.yaml"), "{e}");
+        assert!(e.contains("loop_b.yaml:1:10"), "{e}");
+    }
+
+    #[test]
+    fn dag_cycle_names_the_stages() {
+        let e = error("stages:\n  a: {after: [c]}\n  b: {after: [a]}\n  c: {after: [b]}\n", &[]);
+        assert!(e.contains("the stages form a cycle: exp/"), "{e}");
+        for s in ["exp/a", "exp/b", "exp/c"] {
+            assert!(e.contains(s), "{e}");
+        }
+    }
+
+    #[test]
+    fn missing_input_stage_names_both_stages() {
+        let e = error("stages:\n  a: {after: [sampel]}\n  sample: {}\n", &[]);
+        assert!(e.contains("stage `exp/a` takes its input `sampel` from stage `sampel`, which is not defined (did you mean `sample`?)"), "{e}");
+    }
+
+    #[test]
+    fn malformed_set() {
+        let e = error("stages: {}\n", &["stages.a"]);
+        assert!(e.contains("--set #1:1:1: `stages.a` is not of the form path.to.key=value"), "{e}");
+        let e = error("stages: {}\n", &["stages..a=1"]);
+        assert!(e.contains("--set #1:1:8:"), "{e}");
+    }
+
+    #[test]
+    fn set_value_of_the_wrong_type_points_at_the_argument() {
+        let e = error("stages:\n  a: {}\n", &["stages.a.work_ms=[1]"]);
+        assert!(e.contains("--set #1:1:18: stages.a.work_ms: invalid type: sequence"), "{e}");
+    }
+
+    #[test]
+    fn missing_input_file() {
+        let e = error("stages:\n  a: {files: {mesh: nothere.stl}}\n", &[]);
+        assert!(e.contains("stage `exp/a`, input `mesh`: cannot read") && e.contains("nothere.stl"), "{e}");
+    }
+}

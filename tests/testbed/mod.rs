@@ -1,0 +1,149 @@
+//! Test-only stages for the engine's tests: a pipeline whose experiment file spells out the DAG.
+//!
+//! ```yaml
+//! runlog: runs.log          # every execution appends "label key" here (not part of any key)
+//! stages:
+//!   a: {params: {n: 1}}
+//!   b: {after: [a], params: {crop: 64}, work_ms: 20}
+//!   m: {files: {mesh: part.stl}}
+//! ```
+//! Each stage writes `value.txt`, a digest of its name, parameters and its inputs' values, so a
+//! test can tell what a stage saw; `work_ms` sleeps in slices, writing partial output first so
+//! that a killed run leaves something half-written behind in staging.
+#![allow(dead_code)]
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Result, bail};
+use orchestrate::engine::{Context, Input, Named, Pipeline, Stage};
+use orchestrate::spec::FilePath;
+use serde::Deserialize;
+use serde_json::{Value as Json, json};
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct TestExperiment {
+    #[serde(default)]
+    pub runlog: Option<FilePath>,
+    pub stages: BTreeMap<String, TestStage>,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct TestStage {
+    #[serde(default)]
+    pub after: Vec<String>,
+    #[serde(default)]
+    pub params: Json,
+    #[serde(default)]
+    pub files: BTreeMap<String, FilePath>,
+    #[serde(default)]
+    pub work_ms: u64,
+    #[serde(default)]
+    pub fail: bool,
+}
+
+pub struct Testbed;
+
+impl Pipeline for Testbed {
+    type Experiment = TestExperiment;
+
+    fn stages(&self, exp: &TestExperiment) -> Result<Vec<Named>> {
+        Ok(exp
+            .stages
+            .iter()
+            .map(|(name, s)| {
+                Named::new(
+                    name.clone(),
+                    Step {
+                        name: name.clone(),
+                        spec: s.clone(),
+                        runlog: exp.runlog.as_ref().map(|p| p.0.clone()),
+                    },
+                )
+            })
+            .collect())
+    }
+}
+
+pub struct Step {
+    name: String,
+    spec: TestStage,
+    runlog: Option<PathBuf>,
+}
+
+pub const VALUE: &str = "value.txt";
+
+impl Stage for Step {
+    fn kind(&self) -> &'static str {
+        "step"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        json!({"name": self.name, "params": self.spec.params, "work_ms": self.spec.work_ms, "fail": self.spec.fail})
+    }
+    fn inputs(&self) -> Vec<Input> {
+        let mut inputs: Vec<Input> = self.spec.after.iter().map(|a| Input::task(a, a)).collect();
+        inputs.extend(self.spec.files.iter().map(|(role, path)| Input::file(role, path.0.clone())));
+        inputs
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![VALUE.to_string()]
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        if let Some(log) = &self.runlog {
+            let mut f = std::fs::File::options().create(true).append(true).open(log)?;
+            writeln!(f, "{} {}", self.name, ctx.key())?;
+        }
+        let mut digest = blake3::Hasher::new();
+        digest.update(self.params().to_string().as_bytes());
+        for input in self.inputs() {
+            let path = ctx.input(&input.role)?.to_path_buf();
+            let bytes = if path.is_dir() { std::fs::read(path.join(VALUE))? } else { std::fs::read(&path)? };
+            digest.update(&bytes);
+        }
+        let value = digest.finalize().to_hex().to_string();
+        let out = ctx.out_dir().join(VALUE);
+        // Half the output first, so that a kill in the middle leaves a torn file in staging.
+        std::fs::write(&out, &value[..32])?;
+        let slices = self.spec.work_ms.div_ceil(10).max(1);
+        for i in 0..slices {
+            std::thread::sleep(Duration::from_millis(self.spec.work_ms.min(10)));
+            ctx.progress(i + 1, slices);
+        }
+        if self.spec.fail {
+            bail!("stage {} was told to fail", self.name);
+        }
+        std::fs::write(&out, &value)?;
+        ctx.log(format!("wrote {value}"));
+        Ok(())
+    }
+}
+
+/// A fresh folder under the system's temp dir.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("orchestrate-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Lines of the run log: one per stage execution.
+pub fn runs(log: &Path) -> Vec<String> {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .map(str::to_string)
+        .collect()
+}
