@@ -1,8 +1,9 @@
 //! `cargo bench --bench engine`: the engine's own cost on a generated 1000-stage experiment.
 //!
 //! - no-op `plan` and no-op `run` as whole processes (what a user waits for), median of 15;
-//! - scheduling overhead per stage: a cold run where every stage sleeps `WORK_MS`, compared
-//!   with the time the work alone needs on the same number of workers.
+//! - scheduling overhead per stage: cold runs where every stage sleeps `WORK_MS`, compared
+//!   with the time the work alone needs on the same number of workers; on the disk and on
+//!   tmpfs, since creating files on this machine's ext4 costs far more than the engine.
 //!
 //! Like tests/processes.rs, this binary is also the program it measures: with
 //! ORCHESTRATE_TESTBED_CLI set it is the `orchestrate` command line over the test stages.
@@ -18,6 +19,7 @@ const CHILD_ENV: &str = "ORCHESTRATE_TESTBED_CLI";
 const VARIANTS: usize = 200;
 const WORK_MS: u64 = 5;
 const JOBS: usize = 2;
+const COLD_RUNS: usize = 5;
 
 /// 5 stages per variant (a diamond: s1 -> s2 -> {s3, s4} -> s5) and a 200-value sweep over
 /// the first stage's parameter, so that all 1000 stage instances are distinct.
@@ -46,7 +48,11 @@ fn cli(args: &[&str]) -> Duration {
         .output()
         .unwrap();
     let elapsed = start.elapsed();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     elapsed
 }
 
@@ -72,32 +78,77 @@ fn main() -> ExitCode {
     let dir = testbed::scratch("bench-engine");
     let p = |path: &Path| path.to_str().unwrap().to_string();
 
-    // Scheduling overhead: a cold run where every stage does WORK_MS of work.
+    // Scheduling overhead: cold runs where every stage does WORK_MS of work, each into a new
+    // cache (deleting one between runs makes this ext4's discards slow down the next run).
     let work = testbed::write(&dir, "work.yaml", &experiment(WORK_MS));
-    let work_cache = dir.join("cache-work");
-    let cold = cli(&["run", &p(&work), "--cache", &p(&work_cache), "-j", &JOBS.to_string()]);
     let stages = VARIANTS * 5;
     let ideal = Duration::from_millis(WORK_MS * stages as u64 / JOBS as u64);
-    let overhead_per_stage = (cold.saturating_sub(ideal)).as_secs_f64() * JOBS as f64 / stages as f64;
+    let cold_median = |root: &Path| {
+        median(
+            (0..COLD_RUNS)
+                .map(|i| {
+                    cli(&[
+                        "run",
+                        &p(&work),
+                        "--cache",
+                        &p(&root.join(format!("cold-{i}"))),
+                        "-j",
+                        &JOBS.to_string(),
+                    ])
+                })
+                .collect(),
+        )
+    };
+    let overhead =
+        |cold: Duration| cold.saturating_sub(ideal).as_secs_f64() * JOBS as f64 / stages as f64;
+    let cold_disk = cold_median(&dir);
+    // The same on tmpfs: the engine's own cost, without the disk's file-creation latency.
+    let shm = Path::new("/dev/shm")
+        .is_dir()
+        .then(|| testbed::scratch_in(Path::new("/dev/shm"), "bench-engine"));
+    let cold_shm = shm.as_deref().map(cold_median);
 
-    // No-op plan and run on the cached experiment.
-    let noop_plan = median((0..15).map(|_| cli(&["plan", &p(&work), "--cache", &p(&work_cache)])).collect());
-    let noop_run = median((0..15).map(|_| cli(&["run", &p(&work), "--cache", &p(&work_cache)])).collect());
+    // No-op plan and run on a cached experiment.
+    let work_cache = dir.join("cold-0");
+    let noop_plan = median(
+        (0..15)
+            .map(|_| cli(&["plan", &p(&work), "--cache", &p(&work_cache)]))
+            .collect(),
+    );
+    let noop_run = median(
+        (0..15)
+            .map(|_| cli(&["run", &p(&work), "--cache", &p(&work_cache)]))
+            .collect(),
+    );
     let check = median((0..15).map(|_| cli(&["check", &p(&work)])).collect());
 
-    println!("engine benchmark: {stages} stage instances ({VARIANTS} sweep variants x 5), {JOBS} workers");
-    println!("  no-op plan (whole process)   median {:7.1} ms   target <= 100 ms", ms(noop_plan));
-    println!("  no-op run  (whole process)   median {:7.1} ms   target <= 100 ms", ms(noop_run));
+    println!(
+        "engine benchmark: {stages} stage instances ({VARIANTS} sweep variants x 5), {JOBS} workers"
+    );
+    println!(
+        "  no-op plan (whole process)   median {:7.1} ms   target <= 100 ms",
+        ms(noop_plan)
+    );
+    println!(
+        "  no-op run  (whole process)   median {:7.1} ms   target <= 100 ms",
+        ms(noop_run)
+    );
     println!("  check      (whole process)   median {:7.1} ms", ms(check));
-    println!(
-        "  cold run, {WORK_MS} ms work/stage  {:7.1} ms   (work alone on {JOBS} workers: {:.1} ms)",
-        ms(cold),
-        ms(ideal)
-    );
-    println!(
-        "  scheduling overhead          {:7.3} ms per stage   target < 1 ms",
-        overhead_per_stage * 1e3
-    );
+    for (place, cold) in [("disk (ext4)", Some(cold_disk)), ("tmpfs", cold_shm)] {
+        let Some(cold) = cold else { continue };
+        println!(
+            "  cold run on {place:<11}     median {:7.1} ms   (the work alone on {JOBS} workers: {:.1} ms)",
+            ms(cold),
+            ms(ideal)
+        );
+        println!(
+            "    scheduling overhead        {:7.3} ms per stage   target < 1 ms",
+            overhead(cold) * 1e3
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
+    if let Some(shm) = shm {
+        let _ = std::fs::remove_dir_all(shm);
+    }
     ExitCode::SUCCESS
 }

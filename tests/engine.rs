@@ -5,7 +5,9 @@ mod testbed;
 use std::path::Path;
 
 use orchestrate::cli;
-use orchestrate::engine::{self, Dag, Decision, FileHasher, Options, Outcome, Reason, Reporter, Store};
+use orchestrate::engine::{
+    self, Dag, Decision, FileHasher, Options, Outcome, Reason, Reporter, Store,
+};
 use orchestrate::spec;
 use testbed::{Testbed, runs, scratch, write};
 
@@ -23,7 +25,15 @@ fn dag(file: &Path, cache: &Path, sets: &[&str]) -> anyhow::Result<Dag> {
 fn run(file: &Path, cache: &Path, sets: &[&str]) -> engine::Report {
     let dag = dag(file, cache, sets).unwrap();
     let store = Store::open(cache).unwrap();
-    engine::scheduler::run(&dag, &store, &Options { jobs: 2, keep_going: false }, &Silent)
+    engine::scheduler::run(
+        &dag,
+        &store,
+        &Options {
+            jobs: 2,
+            keep_going: false,
+        },
+        &Silent,
+    )
 }
 
 const CHAIN: &str = "runlog: runs.log
@@ -86,7 +96,12 @@ fn plan_says_which_parameter_changed() {
             new: 20.into()
         }])
     );
-    assert_eq!(why("exp/build"), Decision::Run(vec![Reason::Input { role: "render".into() }]));
+    assert_eq!(
+        why("exp/build"),
+        Decision::Run(vec![Reason::Input {
+            role: "render".into()
+        }])
+    );
 }
 
 #[test]
@@ -101,7 +116,11 @@ fn a_sweep_shares_its_upstream_stages() {
     let dag = dag(&file, &cache, &[]).unwrap();
     // 3 variants x 4 stages, but sample, label and render are the same in all three.
     assert_eq!(dag.len(), 3 + 3);
-    let shared = dag.graph.node_weights().filter(|t| t.labels.len() == 3).count();
+    let shared = dag
+        .graph
+        .node_weights()
+        .filter(|t| t.labels.len() == 3)
+        .count();
     assert_eq!(shared, 3);
     let report = run(&file, &cache, &[]);
     assert_eq!(report.built(), 6);
@@ -139,18 +158,32 @@ fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
     let cache = dir.join("cache");
     let graph = dag(&file, &cache, &[]).unwrap();
     let store = Store::open(&cache).unwrap();
-    let opts = Options { jobs: 1, keep_going: true };
+    let opts = Options {
+        jobs: 1,
+        keep_going: true,
+    };
     let report = engine::scheduler::run(&graph, &store, &opts, &Silent);
     let outcome = |label: &str| {
-        let i = graph.graph.node_indices().find(|i| graph.task(*i).label() == label).unwrap();
+        let i = graph
+            .graph
+            .node_indices()
+            .find(|i| graph.task(*i).label() == label)
+            .unwrap();
         report.outcomes[i.index()].clone()
     };
-    assert!(matches!(outcome("exp/bad"), Outcome::Failed { log: Some(_), .. }));
+    assert!(matches!(
+        outcome("exp/bad"),
+        Outcome::Failed { log: Some(_), .. }
+    ));
     assert!(matches!(outcome("exp/after_bad"), Outcome::Skipped { .. }));
     assert!(matches!(outcome("exp/after_other"), Outcome::Built { .. }));
     assert!(!report.ok());
     // The failed stage left no artifact.
-    let bad = graph.graph.node_indices().find(|i| graph.task(*i).label() == "exp/bad").unwrap();
+    let bad = graph
+        .graph
+        .node_indices()
+        .find(|i| graph.task(*i).label() == "exp/bad")
+        .unwrap();
     assert!(!store.contains(&graph.task(bad).key));
 
     let dir = scratch("failfast");
@@ -158,7 +191,15 @@ fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
     let cache = dir.join("cache");
     let graph = dag(&file, &cache, &[]).unwrap();
     let store = Store::open(&cache).unwrap();
-    let report = engine::scheduler::run(&graph, &store, &Options { jobs: 1, keep_going: false }, &Silent);
+    let report = engine::scheduler::run(
+        &graph,
+        &store,
+        &Options {
+            jobs: 1,
+            keep_going: false,
+        },
+        &Silent,
+    );
     assert_eq!(report.failed(), 1);
     // With one worker, nothing starts after the failure: `bad` is the last execution.
     let log = runs(&dir.join("runs.log"));
@@ -191,60 +232,96 @@ fn a_corrupt_manifest_gets_an_error_naming_the_file() {
     let key = store.keys().unwrap()[0];
     std::fs::write(store.artifact_dir(&key).join("manifest.json"), b"{ torn").unwrap();
     let err = format!("{:#}", store.manifest(&key).unwrap_err());
-    assert!(err.contains("corrupt cache entry") && err.contains("manifest.json"), "{err}");
+    assert!(
+        err.contains("corrupt cache entry") && err.contains("manifest.json"),
+        "{err}"
+    );
     // `plan` for a changed stage reports the unreadable trace instead of trusting it.
     let dag = dag(&file, &cache, &["stages.a.params=2"]).unwrap();
     let plan = engine::plan(&dag, &store);
-    assert!(matches!(&plan[0].1, Decision::Run(r) if matches!(r[0], Reason::Unknown { .. })), "{:?}", plan[0].1);
+    assert!(
+        matches!(&plan[0].1, Decision::Run(r) if matches!(r[0], Reason::Unknown { .. })),
+        "{:?}",
+        plan[0].1
+    );
 }
 
 mod bad_input {
     use super::*;
 
     fn error(text: &str, sets: &[&str]) -> String {
-        let dir = scratch(&format!("bad-{:x}", blake3::hash(text.as_bytes()).as_bytes()[0]));
+        let dir = scratch(&format!(
+            "bad-{:x}",
+            blake3::hash(text.as_bytes()).as_bytes()[0]
+        ));
         let file = write(&dir, "exp.yaml", text);
         write(&dir, "loop_a.yaml", "include: loop_b.yaml\n");
         write(&dir, "loop_b.yaml", "include: loop_a.yaml\n");
-        let err = dag(&file, &dir.join("cache"), sets).err().expect("an error");
+        let err = dag(&file, &dir.join("cache"), sets)
+            .err()
+            .expect("an error");
         format!("{err:#}")
     }
 
     #[test]
     fn wrong_type() {
         let e = error("stages:\n  a: {work_ms: soon}\n", &[]);
-        assert!(e.contains("exp.yaml:2:16: stages.a.work_ms: invalid type: string \"soon\", expected u64"), "{e}");
+        assert!(
+            e.contains(
+                "exp.yaml:2:16: stages.a.work_ms: invalid type: string \"soon\", expected u64"
+            ),
+            "{e}"
+        );
     }
 
     #[test]
     fn unknown_key() {
         let e = error("stages: {}\ncolour: red\n", &[]);
-        assert!(e.contains("exp.yaml:2:1: colour: unknown key `colour`, expected one of `runlog`, `stages`"), "{e}");
+        assert!(
+            e.contains(
+                "exp.yaml:2:1: colour: unknown key `colour`, expected one of `runlog`, `stages`"
+            ),
+            "{e}"
+        );
     }
 
     #[test]
     fn misspelled_key_gets_a_suggestion() {
         let e = error("stages:\n  a: {aftr: [b]}\n  b: {}\n", &[]);
-        assert!(e.contains("exp.yaml:2:7: stages.a.aftr: unknown key `aftr`"), "{e}");
+        assert!(
+            e.contains("exp.yaml:2:7: stages.a.aftr: unknown key `aftr`"),
+            "{e}"
+        );
         assert!(e.contains("did you mean `after`?"), "{e}");
     }
 
     #[test]
     fn missing_include() {
         let e = error("include: shared/cameras.yaml\nstages: {}\n", &[]);
-        assert!(e.contains("exp.yaml:1:10: include: cannot read") && e.contains("shared/cameras.yaml"), "{e}");
+        assert!(
+            e.contains("exp.yaml:1:10: include: cannot read") && e.contains("shared/cameras.yaml"),
+            "{e}"
+        );
     }
 
     #[test]
     fn include_cycle() {
         let e = error("include: loop_a.yaml\nstages: {}\n", &[]);
-        assert!(e.contains("include cycle:") && e.contains("loop_a.yaml -> ") && e.contains("loop_b.yaml"), "{e}");
+        assert!(
+            e.contains("include cycle:")
+                && e.contains("loop_a.yaml -> ")
+                && e.contains("loop_b.yaml"),
+            "{e}"
+        );
         assert!(e.contains("loop_b.yaml:1:10"), "{e}");
     }
 
     #[test]
     fn dag_cycle_names_the_stages() {
-        let e = error("stages:\n  a: {after: [c]}\n  b: {after: [a]}\n  c: {after: [b]}\n", &[]);
+        let e = error(
+            "stages:\n  a: {after: [c]}\n  b: {after: [a]}\n  c: {after: [b]}\n",
+            &[],
+        );
         assert!(e.contains("the stages form a cycle: exp/"), "{e}");
         for s in ["exp/a", "exp/b", "exp/c"] {
             assert!(e.contains(s), "{e}");
@@ -260,7 +337,10 @@ mod bad_input {
     #[test]
     fn malformed_set() {
         let e = error("stages: {}\n", &["stages.a"]);
-        assert!(e.contains("--set #1:1:1: `stages.a` is not of the form path.to.key=value"), "{e}");
+        assert!(
+            e.contains("--set #1:1:1: `stages.a` is not of the form path.to.key=value"),
+            "{e}"
+        );
         let e = error("stages: {}\n", &["stages..a=1"]);
         assert!(e.contains("--set #1:1:8:"), "{e}");
     }
@@ -268,12 +348,18 @@ mod bad_input {
     #[test]
     fn set_value_of_the_wrong_type_points_at_the_argument() {
         let e = error("stages:\n  a: {}\n", &["stages.a.work_ms=[1]"]);
-        assert!(e.contains("--set #1:1:18: stages.a.work_ms: invalid type: sequence"), "{e}");
+        assert!(
+            e.contains("--set #1:1:18: stages.a.work_ms: invalid type: sequence"),
+            "{e}"
+        );
     }
 
     #[test]
     fn missing_input_file() {
         let e = error("stages:\n  a: {files: {mesh: nothere.stl}}\n", &[]);
-        assert!(e.contains("stage `exp/a`, input `mesh`: cannot read") && e.contains("nothere.stl"), "{e}");
+        assert!(
+            e.contains("stage `exp/a`, input `mesh`: cannot read") && e.contains("nothere.stl"),
+            "{e}"
+        );
     }
 }

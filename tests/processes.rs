@@ -55,23 +55,45 @@ fn staging_entries(cache: &Path) -> Vec<PathBuf> {
 
 fn sigkill_in_the_middle_of_a_stage_leaves_no_artifact() {
     let dir = scratch("sigkill");
-    let file = write(&dir, "exp.yaml", "stages:\n  slow: {work_ms: 4000}\n  next: {after: [slow]}\n");
+    let file = write(
+        &dir,
+        "exp.yaml",
+        "stages:\n  slow: {work_ms: 4000}\n  next: {after: [slow]}\n",
+    );
     let cache = dir.join("cache");
     let mut child = spawn(&["run", path(&file), "--cache", path(&cache)]);
     // The stage writes half its output, then works: kill it then.
-    wait_for("the stage to start writing", Duration::from_secs(20), || {
-        staging_entries(&cache).iter().any(|s| s.join("out").join(VALUE).is_file())
-    });
+    wait_for(
+        "the stage to start writing",
+        Duration::from_secs(20),
+        || {
+            staging_entries(&cache)
+                .iter()
+                .any(|s| s.join("out").join(VALUE).is_file())
+        },
+    );
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
 
     let store = Store::open(&cache).unwrap();
-    assert_eq!(store.keys().unwrap(), [], "a killed stage must not leave an artifact");
-    assert_eq!(staging_entries(&cache).len(), 1, "the torn output stays in staging only");
+    assert_eq!(
+        store.keys().unwrap(),
+        [],
+        "a killed stage must not leave an artifact"
+    );
+    assert_eq!(
+        staging_entries(&cache).len(),
+        1,
+        "the torn output stays in staging only"
+    );
 
     // The dead run's lock is gone with it: the next run takes the key and completes.
     let out = output(&["run", path(&file), "--cache", path(&cache), "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let report: Json = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["built"], 2);
     assert_eq!(staging_entries(&cache), Vec::<PathBuf>::new());
@@ -89,13 +111,25 @@ fn two_concurrent_runs_compute_every_key_once() {
         "runlog: runs.log\nstages:\n  a: {work_ms: 300}\n  b: {after: [a], work_ms: 200}\n  c: {after: [a], work_ms: 200}\n  d: {work_ms: 300}\n  e: {after: [b, c, d], work_ms: 100}\n",
     );
     let cache = dir.join("cache");
-    let args = ["run", path(&file), "--cache", path(&cache), "--json", "-j", "2"];
+    let args = [
+        "run",
+        path(&file),
+        "--cache",
+        path(&cache),
+        "--json",
+        "-j",
+        "2",
+    ];
     let children = [spawn(&args), spawn(&args)];
     let reports: Vec<Json> = children
         .into_iter()
         .map(|c| {
             let out = c.wait_with_output().unwrap();
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             serde_json::from_slice(&out.stdout).unwrap()
         })
         .collect();
@@ -103,7 +137,11 @@ fn two_concurrent_runs_compute_every_key_once() {
     let mut keys: Vec<&str> = log.iter().map(|l| l.split(' ').nth(1).unwrap()).collect();
     keys.sort();
     keys.dedup();
-    assert_eq!(log.len(), 5, "each of the 5 keys computed exactly once: {log:?}");
+    assert_eq!(
+        log.len(),
+        5,
+        "each of the 5 keys computed exactly once: {log:?}"
+    );
     assert_eq!(keys.len(), 5);
     let built: u64 = reports.iter().map(|r| r["built"].as_u64().unwrap()).sum();
     assert_eq!(built, 5);
@@ -112,44 +150,102 @@ fn two_concurrent_runs_compute_every_key_once() {
 
 fn plan_show_gc_and_status_speak_json_and_text() {
     let dir = scratch("cli");
-    let file = write(&dir, "exp.yaml", "stages:\n  a: {params: {n: 1}}\n  b: {after: [a]}\n");
+    let file = write(
+        &dir,
+        "exp.yaml",
+        "stages:\n  a: {params: {n: 1}}\n  b: {after: [a]}\n",
+    );
     let cache = dir.join("cache");
     let c = path(&cache);
 
-    let plan: Json = serde_json::from_slice(&output(&["plan", path(&file), "--cache", c, "--json"]).stdout).unwrap();
+    let plan: Json =
+        serde_json::from_slice(&output(&["plan", path(&file), "--cache", c, "--json"]).stdout)
+            .unwrap();
     assert_eq!(plan["to_run"], 2);
     assert_eq!(plan["tasks"][0]["reasons"][0]["why"], "new");
 
     assert!(output(&["run", path(&file), "--cache", c]).status.success());
-    let plan: Json = serde_json::from_slice(&output(&["plan", path(&file), "--cache", c, "--json"]).stdout).unwrap();
+    let plan: Json =
+        serde_json::from_slice(&output(&["plan", path(&file), "--cache", c, "--json"]).stdout)
+            .unwrap();
     assert_eq!(plan["to_run"], 0);
 
-    let changed = output(&["plan", path(&file), "--cache", c, "--set", "stages.a.params.n=2"]);
+    let changed = output(&[
+        "plan",
+        path(&file),
+        "--cache",
+        c,
+        "--set",
+        "stages.a.params.n=2",
+    ]);
     let text = String::from_utf8(changed.stdout).unwrap();
-    assert!(text.contains("run     exp/a") && text.contains("because param params.n: 1 -> 2"), "{text}");
+    assert!(
+        text.contains("run     exp/a") && text.contains("because param params.n: 1 -> 2"),
+        "{text}"
+    );
     assert!(text.contains("because input a changed"), "{text}");
 
     let key = plan["tasks"][0]["key"].as_str().unwrap().to_string();
     let show = output(&["show", &key[..8], "--cache", c]);
     let text = String::from_utf8(show.stdout).unwrap();
-    assert!(text.contains("\"stage\": \"step\"") && text.contains("log:"), "{text}");
+    assert!(
+        text.contains("\"stage\": \"step\"") && text.contains("log:"),
+        "{text}"
+    );
 
-    let graph = String::from_utf8(output(&["graph", path(&file), "--format", "mermaid"]).stdout).unwrap();
-    assert!(graph.starts_with("flowchart LR") && graph.contains("-->"), "{graph}");
+    let graph =
+        String::from_utf8(output(&["graph", path(&file), "--format", "mermaid"]).stdout).unwrap();
+    assert!(
+        graph.starts_with("flowchart LR") && graph.contains("-->"),
+        "{graph}"
+    );
 
     // gc against the changed experiment keeps nothing of the old one.
-    let dry = output(&["gc", path(&file), "--cache", c, "--dry-run", "--set", "stages.a.params.n=2"]);
-    assert!(String::from_utf8(dry.stdout).unwrap().contains("would delete"));
+    let dry = output(&[
+        "gc",
+        path(&file),
+        "--cache",
+        c,
+        "--dry-run",
+        "--set",
+        "stages.a.params.n=2",
+    ]);
+    assert!(
+        String::from_utf8(dry.stdout)
+            .unwrap()
+            .contains("would delete")
+    );
     assert_eq!(Store::open(&cache).unwrap().keys().unwrap().len(), 2);
-    assert!(output(&["gc", path(&file), "--cache", c, "--set", "stages.a.params.n=2"]).status.success());
+    assert!(
+        output(&[
+            "gc",
+            path(&file),
+            "--cache",
+            c,
+            "--set",
+            "stages.a.params.n=2"
+        ])
+        .status
+        .success()
+    );
     assert_eq!(Store::open(&cache).unwrap().keys().unwrap().len(), 0);
 
     let status = String::from_utf8(output(&["status", path(&file), "--cache", c]).stdout).unwrap();
-    assert!(status.contains("0 artifacts") && status.contains("0/2 cached"), "{status}");
+    assert!(
+        status.contains("0 artifacts") && status.contains("0/2 cached"),
+        "{status}"
+    );
 
-    let bad = output(&["check", path(&write(&dir, "bad.yaml", "stages: {a: {work_ms: x}}\n"))]);
+    let bad = output(&[
+        "check",
+        path(&write(&dir, "bad.yaml", "stages: {a: {work_ms: x}}\n")),
+    ]);
     assert_eq!(bad.status.code(), Some(2));
-    assert!(String::from_utf8(bad.stderr).unwrap().contains("bad.yaml:1:23: stages.a.work_ms"));
+    assert!(
+        String::from_utf8(bad.stderr)
+            .unwrap()
+            .contains("bad.yaml:1:23: stages.a.work_ms")
+    );
 }
 
 fn main() -> ExitCode {
@@ -158,21 +254,47 @@ fn main() -> ExitCode {
         return orchestrate::cli::main_with(&Testbed, args);
     }
     let tests: [(&str, fn()); 3] = [
-        ("sigkill_in_the_middle_of_a_stage_leaves_no_artifact", sigkill_in_the_middle_of_a_stage_leaves_no_artifact),
-        ("two_concurrent_runs_compute_every_key_once", two_concurrent_runs_compute_every_key_once),
-        ("plan_show_gc_and_status_speak_json_and_text", plan_show_gc_and_status_speak_json_and_text),
+        (
+            "sigkill_in_the_middle_of_a_stage_leaves_no_artifact",
+            sigkill_in_the_middle_of_a_stage_leaves_no_artifact,
+        ),
+        (
+            "two_concurrent_runs_compute_every_key_once",
+            two_concurrent_runs_compute_every_key_once,
+        ),
+        (
+            "plan_show_gc_and_status_speak_json_and_text",
+            plan_show_gc_and_status_speak_json_and_text,
+        ),
     ];
     // cargo passes filters and libtest flags; honour the filters, ignore the flags.
-    let filters: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
+    let filters: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
     let (mut passed, mut failed) = (0, 0);
     for (name, test) in tests {
         if !filters.is_empty() && !filters.iter().any(|f| name.contains(f.as_str())) {
             continue;
         }
         let result = std::panic::catch_unwind(test);
-        println!("test {name} ... {}", if result.is_ok() { "ok" } else { "FAILED" });
-        if result.is_ok() { passed += 1 } else { failed += 1 }
+        println!(
+            "test {name} ... {}",
+            if result.is_ok() { "ok" } else { "FAILED" }
+        );
+        if result.is_ok() {
+            passed += 1
+        } else {
+            failed += 1
+        }
     }
-    println!("\ntest result: {}. {passed} passed; {failed} failed", if failed == 0 { "ok" } else { "FAILED" });
-    if failed == 0 { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+    println!(
+        "\ntest result: {}. {passed} passed; {failed} failed",
+        if failed == 0 { "ok" } else { "FAILED" }
+    );
+    if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }

@@ -193,6 +193,18 @@ mod tests {
     }
 
     #[test]
+    fn keys_are_stable_across_builds_and_machines() {
+        // A cache must stay valid across recompiles; if this changes, bump ENCODING.
+        let k = key(
+            json!({"crop": 128, "cam": {"fx": 525.0}}),
+            &[("mesh".into(), content_key(b"solid"))],
+        );
+        assert_eq!(k.to_string(), GOLDEN);
+    }
+
+    const GOLDEN: &str = "76cc7485c87f0dc54888f5a6e62b73ebe56699dbd483bdd120986a6fdcebc662";
+
+    #[test]
     fn key_round_trips_through_text() {
         let k = content_key(b"hello");
         assert_eq!(k.to_string().parse::<Key>().unwrap(), k);

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::Write;
+use std::io::{LineWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -70,7 +70,8 @@ pub struct Context<'a> {
     key: Key,
     inputs: BTreeMap<String, PathBuf>,
     out_dir: PathBuf,
-    log: File,
+    // One write per line: whole lines for a reader tailing the log, few syscalls.
+    log: LineWriter<File>,
     progress: &'a dyn ProgressSink,
 }
 
@@ -88,7 +89,7 @@ impl<'a> Context<'a> {
             key,
             inputs,
             out_dir,
-            log,
+            log: LineWriter::new(log),
             progress,
         })
     }

@@ -3,8 +3,8 @@
 //! ```text
 //! cache/
 //!   objects/ab/<key>/     one finished artifact: manifest.json, log.txt, out/
-//!   staging/<key>.<pid>/  an artifact being built; renamed into objects/ when complete
-//!   locks/ab/<key>.lock   flock(2) held while a key is being built
+//!   staging/<key>/        an artifact being built; renamed into objects/ when complete
+//!   locks/<key>.lock      flock(2) held while a key is being built
 //!   traces/<label>.json   the last key built for each stage instance (for `plan`'s reasons)
 //!   files.json            the file-hash memo
 //! ```
@@ -14,7 +14,6 @@
 //! to unlock by hand after a crash.
 
 use std::fs::{self, File};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -127,32 +126,35 @@ impl Store {
         }
     }
 
-    /// A fresh staging folder for `key`. Holding the key's lock proves that any other staging
-    /// folder of this key belongs to a dead run, so those are removed first.
+    /// A fresh staging folder for `key`. Holding the key's lock proves that a staging folder
+    /// already there belongs to a dead run, so it is removed first.
     pub fn begin(&self, key: &Key, _lock: &KeyLock) -> Result<Staging> {
-        let hex = key.hex();
-        let staging_root = self.root.join("staging");
-        for entry in fs::read_dir(&staging_root)? {
-            let entry = entry?;
-            if entry.file_name().to_string_lossy().starts_with(&hex) {
-                fs::remove_dir_all(entry.path()).ok();
-            }
+        let dir = self.root.join("staging").join(key.hex());
+        if dir.exists() {
+            fs::remove_dir_all(&dir)
+                .with_context(|| format!("cannot remove the leftover {}", dir.display()))?;
         }
-        let dir = staging_root.join(format!("{hex}.{}", std::process::id()));
-        fs::create_dir_all(dir.join(OUT))
+        fs::create_dir(&dir)
+            .and_then(|()| fs::create_dir(dir.join(OUT)))
             .with_context(|| format!("cannot create {}", dir.display()))?;
         Ok(Staging { key: *key, dir })
     }
 
     /// Writes the manifest last and renames the folder into place: the artifact appears whole.
+    ///
+    /// Whole against the death of a process, which is what interrupted runs are. Nothing is
+    /// fsync'ed: surviving a power cut would mean syncing every output file, and a lost
+    /// artifact after an OS crash costs only its rebuild if the manifest is lost with it.
     pub fn commit(&self, staging: Staging, manifest: &Manifest, _lock: &KeyLock) -> Result<()> {
-        let bytes = serde_json::to_vec_pretty(manifest)?;
-        let mut f = File::create(staging.dir.join(MANIFEST))?;
-        f.write_all(&bytes)?;
-        f.sync_all()?;
+        fs::write(
+            staging.dir.join(MANIFEST),
+            serde_json::to_vec_pretty(manifest)?,
+        )?;
         let target = self.artifact_dir(&staging.key);
         if let Some(parent) = target.parent() {
-            fs::create_dir_all(parent)?;
+            if !parent.is_dir() {
+                fs::create_dir_all(parent)?;
+            }
         }
         if target.exists() {
             // A manifest-less leftover (damaged by hand): the new artifact replaces it.

@@ -40,7 +40,13 @@ pub struct LabelTrace {
     pub key: Key,
 }
 
+/// This machine's name, asked once per process.
 pub fn hostname() -> String {
+    static NAME: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    NAME.get_or_init(ask_hostname).clone()
+}
+
+fn ask_hostname() -> String {
     let mut buf = [0u8; 256];
     // SAFETY: the buffer is valid for its length and gethostname NUL-terminates within it.
     let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };

@@ -89,7 +89,12 @@ impl Stage for Step {
     }
     fn inputs(&self) -> Vec<Input> {
         let mut inputs: Vec<Input> = self.spec.after.iter().map(|a| Input::task(a, a)).collect();
-        inputs.extend(self.spec.files.iter().map(|(role, path)| Input::file(role, path.0.clone())));
+        inputs.extend(
+            self.spec
+                .files
+                .iter()
+                .map(|(role, path)| Input::file(role, path.0.clone())),
+        );
         inputs
     }
     fn outputs(&self) -> Vec<String> {
@@ -97,14 +102,21 @@ impl Stage for Step {
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         if let Some(log) = &self.runlog {
-            let mut f = std::fs::File::options().create(true).append(true).open(log)?;
+            let mut f = std::fs::File::options()
+                .create(true)
+                .append(true)
+                .open(log)?;
             writeln!(f, "{} {}", self.name, ctx.key())?;
         }
         let mut digest = blake3::Hasher::new();
         digest.update(self.params().to_string().as_bytes());
         for input in self.inputs() {
             let path = ctx.input(&input.role)?.to_path_buf();
-            let bytes = if path.is_dir() { std::fs::read(path.join(VALUE))? } else { std::fs::read(&path)? };
+            let bytes = if path.is_dir() {
+                std::fs::read(path.join(VALUE))?
+            } else {
+                std::fs::read(&path)?
+            };
             digest.update(&bytes);
         }
         let value = digest.finalize().to_hex().to_string();
@@ -127,7 +139,11 @@ impl Stage for Step {
 
 /// A fresh folder under the system's temp dir.
 pub fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("orchestrate-test-{name}-{}", std::process::id()));
+    scratch_in(&std::env::temp_dir(), name)
+}
+
+pub fn scratch_in(root: &Path, name: &str) -> PathBuf {
+    let dir = root.join(format!("orchestrate-test-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
