@@ -5,6 +5,9 @@
 //!   with the time the work alone needs on the same number of workers; on the disk and on
 //!   tmpfs, since creating files on this machine's ext4 costs far more than the engine.
 //!
+//! - side by side, when `snakemake` is on PATH (or named by $SNAKEMAKE): the same 1000-job
+//!   workflow's no-op dry run and no-op run in Snakemake, the tool this one replaces in spirit.
+//!
 //! Like tests/processes.rs, this binary is also the program it measures: with
 //! ORCHESTRATE_TESTBED_CLI set it is the `orchestrate` command line over the test stages.
 
@@ -144,6 +147,39 @@ fn main() -> ExitCode {
         println!(
             "    scheduling overhead        {:7.3} ms per stage   target < 1 ms",
             overhead(cold) * 1e3
+        );
+    }
+
+    if let Some(exe) = snakemake() {
+        let wf = dir.join("snakemake");
+        std::fs::create_dir_all(&wf).unwrap();
+        testbed::write(&wf, "Snakefile", &snakefile());
+        let sm = |extra: &[&str]| {
+            let mut cmd = Command::new(&exe);
+            cmd.current_dir(&wf)
+                .args(["--cores", &JOBS.to_string(), "--quiet"])
+                .args(extra);
+            cmd
+        };
+        timed(sm(&[]));
+        let sm_plan = median((0..5).map(|_| timed(sm(&["--dry-run"]))).collect());
+        let sm_run = median((0..5).map(|_| timed(sm(&[]))).collect());
+        println!("  side by side with Snakemake, same 1000-job workflow, no-op (median of 5):");
+        println!(
+            "    dry run / plan   snakemake {:7.1} ms   orchestrate {:6.1} ms   {:5.0}x faster",
+            ms(sm_plan),
+            ms(noop_plan),
+            sm_plan.as_secs_f64() / noop_plan.as_secs_f64()
+        );
+        println!(
+            "    run              snakemake {:7.1} ms   orchestrate {:6.1} ms   {:5.0}x faster",
+            ms(sm_run),
+            ms(noop_run),
+            sm_run.as_secs_f64() / noop_run.as_secs_f64()
+        );
+    } else {
+        println!(
+            "  (snakemake not found: put it on PATH or set $SNAKEMAKE for a side-by-side reference)"
         );
     }
     let _ = std::fs::remove_dir_all(&dir);

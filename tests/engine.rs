@@ -9,7 +9,7 @@ use orchestrate::engine::{
     self, Dag, Decision, FileHasher, Options, Outcome, Reason, Reporter, Store,
 };
 use orchestrate::spec;
-use testbed::{Testbed, runs, scratch, write};
+use testbed::{Fixture, Testbed, fixture, runs, scratch, write};
 
 struct Silent;
 impl Reporter for Silent {}
@@ -46,9 +46,7 @@ stages:
 
 #[test]
 fn an_unchanged_second_run_executes_zero_stages() {
-    let dir = scratch("noop");
-    let file = write(&dir, "exp.yaml", CHAIN);
-    let cache = dir.join("cache");
+    let Fixture { dir, file, cache } = fixture("noop", CHAIN);
     let first = run(&file, &cache, &[]);
     assert_eq!((first.built(), first.cached()), (4, 0));
     let second = run(&file, &cache, &[]);
@@ -58,9 +56,7 @@ fn an_unchanged_second_run_executes_zero_stages() {
 
 #[test]
 fn changing_one_parameter_reruns_exactly_what_is_downstream() {
-    let dir = scratch("downstream");
-    let file = write(&dir, "exp.yaml", CHAIN);
-    let cache = dir.join("cache");
+    let Fixture { dir, file, cache } = fixture("downstream", CHAIN);
     run(&file, &cache, &[]);
     let before = runs(&dir.join("runs.log")).len();
     let report = run(&file, &cache, &["stages.label.params.threshold_mm=4"]);
@@ -74,9 +70,7 @@ fn changing_one_parameter_reruns_exactly_what_is_downstream() {
 
 #[test]
 fn plan_says_which_parameter_changed() {
-    let dir = scratch("reasons");
-    let file = write(&dir, "exp.yaml", CHAIN);
-    let cache = dir.join("cache");
+    let Fixture { file, cache, .. } = fixture("reasons", CHAIN);
     run(&file, &cache, &[]);
     let dag = dag(&file, &cache, &["stages.render.params.frames=20"]).unwrap();
     let store = Store::open(&cache).unwrap();
@@ -106,13 +100,10 @@ fn plan_says_which_parameter_changed() {
 
 #[test]
 fn a_sweep_shares_its_upstream_stages() {
-    let dir = scratch("sweep");
-    let file = write(
-        &dir,
-        "exp.yaml",
+    let Fixture { dir, file, cache } = fixture(
+        "sweep",
         &format!("{CHAIN}sweep:\n  grid:\n    stages.build.params.crop: [32, 64, 128]\n"),
     );
-    let cache = dir.join("cache");
     let dag = dag(&file, &cache, &[]).unwrap();
     // 3 variants x 4 stages, but sample, label and render are the same in all three.
     assert_eq!(dag.len(), 3 + 3);
@@ -186,9 +177,7 @@ fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
         .unwrap();
     assert!(!store.contains(&graph.task(bad).key));
 
-    let dir = scratch("failfast");
-    let file = write(&dir, "exp.yaml", &format!("runlog: runs.log\n{text}"));
-    let cache = dir.join("cache");
+    let Fixture { dir, file, cache } = fixture("failfast", &format!("runlog: runs.log\n{text}"));
     let graph = dag(&file, &cache, &[]).unwrap();
     let store = Store::open(&cache).unwrap();
     let report = engine::scheduler::run(
@@ -209,9 +198,7 @@ fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
 
 #[test]
 fn a_stage_that_does_not_write_its_outputs_fails() {
-    let dir = scratch("outputs");
-    let file = write(&dir, "exp.yaml", "stages:\n  a: {}\n");
-    let cache = dir.join("cache");
+    let Fixture { file, cache, .. } = fixture("outputs", "stages:\n  a: {}\n");
     assert_eq!(run(&file, &cache, &[]).built(), 1);
     let store = Store::open(&cache).unwrap();
     let key = store.keys().unwrap()[0];
@@ -224,9 +211,7 @@ fn a_stage_that_does_not_write_its_outputs_fails() {
 
 #[test]
 fn a_corrupt_manifest_gets_an_error_naming_the_file() {
-    let dir = scratch("corrupt");
-    let file = write(&dir, "exp.yaml", "stages:\n  a: {}\n");
-    let cache = dir.join("cache");
+    let Fixture { file, cache, .. } = fixture("corrupt", "stages:\n  a: {}\n");
     run(&file, &cache, &[]);
     let store = Store::open(&cache).unwrap();
     let key = store.keys().unwrap()[0];

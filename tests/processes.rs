@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use orchestrate::engine::Store;
 use serde_json::Value as Json;
-use testbed::{Testbed, VALUE, runs, scratch, write};
+use testbed::{Fixture, Testbed, VALUE, fixture, runs, write};
 
 const CHILD_ENV: &str = "ORCHESTRATE_TESTBED_CLI";
 
@@ -54,13 +54,10 @@ fn staging_entries(cache: &Path) -> Vec<PathBuf> {
 }
 
 fn sigkill_in_the_middle_of_a_stage_leaves_no_artifact() {
-    let dir = scratch("sigkill");
-    let file = write(
-        &dir,
-        "exp.yaml",
+    let Fixture { file, cache, .. } = fixture(
+        "sigkill",
         "stages:\n  slow: {work_ms: 4000}\n  next: {after: [slow]}\n",
     );
-    let cache = dir.join("cache");
     let mut child = spawn(&["run", path(&file), "--cache", path(&cache)]);
     // The stage writes half its output, then works: kill it then.
     wait_for(
@@ -104,13 +101,10 @@ fn sigkill_in_the_middle_of_a_stage_leaves_no_artifact() {
 }
 
 fn two_concurrent_runs_compute_every_key_once() {
-    let dir = scratch("concurrent");
-    let file = write(
-        &dir,
-        "exp.yaml",
+    let Fixture { dir, file, cache } = fixture(
+        "concurrent",
         "runlog: runs.log\nstages:\n  a: {work_ms: 300}\n  b: {after: [a], work_ms: 200}\n  c: {after: [a], work_ms: 200}\n  d: {work_ms: 300}\n  e: {after: [b, c, d], work_ms: 100}\n",
     );
-    let cache = dir.join("cache");
     let args = [
         "run",
         path(&file),
@@ -149,13 +143,8 @@ fn two_concurrent_runs_compute_every_key_once() {
 }
 
 fn plan_show_gc_and_status_speak_json_and_text() {
-    let dir = scratch("cli");
-    let file = write(
-        &dir,
-        "exp.yaml",
-        "stages:\n  a: {params: {n: 1}}\n  b: {after: [a]}\n",
-    );
-    let cache = dir.join("cache");
+    let Fixture { dir, file, cache } =
+        fixture("cli", "stages:\n  a: {params: {n: 1}}\n  b: {after: [a]}\n");
     let c = path(&cache);
 
     let plan: Json =

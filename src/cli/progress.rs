@@ -101,7 +101,7 @@ impl Reporter for Bars {
     fn started(&self, task: &Task) {
         let bar = self.multi.add(ProgressBar::new_spinner());
         bar.set_style(
-            ProgressStyle::with_template("  {spinner} {prefix} {wide_msg} {pos}/{len}")
+            ProgressStyle::with_template("  {spinner} {prefix:<32} {elapsed:>4} {msg}")
                 .expect("valid template"),
         );
         bar.set_prefix(task.label().to_string());
@@ -110,8 +110,8 @@ impl Reporter for Bars {
     }
     fn progress(&self, task: &Task, done: u64, total: u64) {
         if let Some(bar) = self.running.lock().unwrap().get(&task.key) {
-            bar.set_length(total);
-            bar.set_position(done);
+            let percent = if total == 0 { 100 } else { done * 100 / total };
+            bar.set_message(format!("{percent:>3}% ({done}/{total})"));
         }
     }
     fn finished(&self, task: &Task, outcome: &Outcome) {

@@ -149,6 +149,20 @@ pub fn scratch_in(root: &Path, name: &str) -> PathBuf {
     dir
 }
 
+/// A scratch folder with `exp.yaml` holding `text`, and where its cache goes.
+pub struct Fixture {
+    pub dir: PathBuf,
+    pub file: PathBuf,
+    pub cache: PathBuf,
+}
+
+pub fn fixture(name: &str, text: &str) -> Fixture {
+    let dir = scratch(name);
+    let file = write(&dir, "exp.yaml", text);
+    let cache = dir.join("cache");
+    Fixture { dir, file, cache }
+}
+
 pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
