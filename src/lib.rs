@@ -4,5 +4,6 @@
 pub mod cli;
 pub mod engine;
 pub mod model;
+pub mod scene;
 pub mod spec;
 pub mod stages;

@@ -1,0 +1,11 @@
+//! Scene and geometry: the parts, their mass properties and their resting poses.
+//!
+//! Frames are named as in the field: `T_a_b` maps coordinates in frame b to frame a, so
+//! `t_table_object * p_object = p_table`.
+
+pub mod polyhedron;
+pub mod solid;
+pub mod stable;
+
+pub use solid::{MassProperties, Part, PoseSpec, Primitive, Solid};
+pub use stable::{StablePose, stable_poses};

@@ -1,0 +1,379 @@
+//! A rigid part as a union of posed primitives, in its object frame.
+//!
+//! Primitives may overlap (the paper's peg is a thin box partly inside a thick one), so mass
+//! properties are integrated over the union, never summed per primitive: exactly for polyhedral
+//! parts, and for curved ones on polyhedra with `HULL_SEGMENTS` sides.
+
+use anyhow::{Result, bail};
+use parry3d_f64::math::{Pose3, Rot3, Vector};
+use serde::{Deserialize, Serialize};
+
+use super::polyhedron::{Polyhedron, union_volume_and_centroid};
+
+/// A primitive centred at its own origin; cylinders and capsules have their axis along z.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Primitive {
+    /// Edge lengths along x, y, z (m).
+    Box {
+        size: [f64; 3],
+    },
+    Cylinder {
+        radius: f64,
+        height: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
+    /// `height` is the length of the axis segment between the two hemisphere centres.
+    Capsule {
+        radius: f64,
+        height: f64,
+    },
+}
+
+/// A pose as written in experiment files: position (m) and roll, pitch, yaw (degrees, applied
+/// about fixed x, then y, then z).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    #[serde(default)]
+    pub position: [f64; 3],
+    #[serde(default)]
+    pub rpy_deg: [f64; 3],
+}
+
+impl PoseSpec {
+    pub fn to_pose(&self) -> Pose3 {
+        let [r, p, y] = self.rpy_deg.map(f64::to_radians);
+        let rotation =
+            Rot3::from_rotation_z(y) * Rot3::from_rotation_y(p) * Rot3::from_rotation_x(r);
+        Pose3::from_parts(Vector::from(self.position), rotation)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Part {
+    pub shape: Primitive,
+    /// T_object_part.
+    #[serde(default)]
+    pub pose: PoseSpec,
+}
+
+impl Primitive {
+    /// Rejects sizes that are not positive and finite, naming the offending value.
+    pub fn validate(&self) -> Result<()> {
+        let dims: Vec<(&str, f64)> = match self {
+            Primitive::Box { size } => vec![
+                ("size x", size[0]),
+                ("size y", size[1]),
+                ("size z", size[2]),
+            ],
+            Primitive::Cylinder { radius, height } | Primitive::Capsule { radius, height } => {
+                vec![("radius", *radius), ("height", *height)]
+            }
+            Primitive::Sphere { radius } => vec![("radius", *radius)],
+        };
+        for (name, value) in dims {
+            if !(value.is_finite() && value > 0.0) {
+                bail!(
+                    "degenerate {}: {name} is {value}, expected a positive length in metres",
+                    self.name()
+                );
+            }
+        }
+        Ok(())
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Primitive::Box { .. } => "box",
+            Primitive::Cylinder { .. } => "cylinder",
+            Primitive::Sphere { .. } => "sphere",
+            Primitive::Capsule { .. } => "capsule",
+        }
+    }
+
+    /// Whether `p` (in the primitive's frame) is inside or on the surface.
+    pub fn contains(&self, p: Vector) -> bool {
+        match *self {
+            Primitive::Box { size } => {
+                p.x.abs() <= size[0] / 2.0
+                    && p.y.abs() <= size[1] / 2.0
+                    && p.z.abs() <= size[2] / 2.0
+            }
+            Primitive::Cylinder { radius, height } => {
+                p.x * p.x + p.y * p.y <= radius * radius && p.z.abs() <= height / 2.0
+            }
+            Primitive::Sphere { radius } => p.length_squared() <= radius * radius,
+            Primitive::Capsule { radius, height } => {
+                let z = p.z.clamp(-height / 2.0, height / 2.0);
+                (p - Vector::new(0.0, 0.0, z)).length_squared() <= radius * radius
+            }
+        }
+    }
+
+    /// Half extents of the axis-aligned box around the primitive in its own frame.
+    fn half_extents(&self) -> Vector {
+        match *self {
+            Primitive::Box { size } => Vector::from(size) / 2.0,
+            Primitive::Cylinder { radius, height } => Vector::new(radius, radius, height / 2.0),
+            Primitive::Sphere { radius } => Vector::splat(radius),
+            Primitive::Capsule { radius, height } => {
+                Vector::new(radius, radius, height / 2.0 + radius)
+            }
+        }
+    }
+
+    /// Points on the surface whose convex hull is the primitive's (exactly for boxes, as a
+    /// polyhedron with `segments` sides around curved surfaces otherwise).
+    fn hull_points(&self, segments: usize) -> Vec<Vector> {
+        let ring = |radius: f64, z: f64| {
+            (0..segments).map(move |k| {
+                let t = std::f64::consts::TAU * k as f64 / segments as f64;
+                Vector::new(radius * t.cos(), radius * t.sin(), z)
+            })
+        };
+        // Latitude rings of a sphere of `radius` centred at z = `centre`, from `from` to `to`
+        // (polar angles), poles included.
+        let cap = |radius: f64, centre: f64, from: usize, to: usize| {
+            let rings = segments / 2;
+            (from..=to).flat_map(move |i| {
+                let phi = std::f64::consts::PI * i as f64 / rings as f64;
+                let (s, c) = phi.sin_cos();
+                let points: Vec<Vector> = if s.abs() < 1e-12 {
+                    vec![Vector::new(0.0, 0.0, centre + radius * c)]
+                } else {
+                    ring(radius * s, centre + radius * c).collect()
+                };
+                points
+            })
+        };
+        match *self {
+            Primitive::Box { size } => {
+                let h = Vector::from(size) / 2.0;
+                (0..8)
+                    .map(|i| {
+                        Vector::new(
+                            if i & 1 == 0 { -h.x } else { h.x },
+                            if i & 2 == 0 { -h.y } else { h.y },
+                            if i & 4 == 0 { -h.z } else { h.z },
+                        )
+                    })
+                    .collect()
+            }
+            Primitive::Cylinder { radius, height } => ring(radius, -height / 2.0)
+                .chain(ring(radius, height / 2.0))
+                .collect(),
+            Primitive::Sphere { radius } => cap(radius, 0.0, 0, segments / 2).collect(),
+            Primitive::Capsule { radius, height } => {
+                let rings = segments / 2;
+                cap(radius, height / 2.0, 0, rings / 2)
+                    .chain(cap(radius, -height / 2.0, rings / 2, rings))
+                    .collect()
+            }
+        }
+    }
+}
+
+/// Volume and centre of mass at uniform density.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MassProperties {
+    pub volume: f64,
+    /// In the object frame.
+    pub com: Vector,
+}
+
+/// The union of posed primitives.
+#[derive(Clone, Debug)]
+pub struct Solid {
+    parts: Vec<(Pose3, Primitive)>,
+    /// Each part as a convex polyhedron in the object frame.
+    polyhedra: Vec<Polyhedron>,
+}
+
+/// Sides of the polyhedra that stand in for curved surfaces in convex hulls.
+const HULL_SEGMENTS: usize = 32;
+
+impl Solid {
+    pub fn new(parts: &[Part]) -> Result<Solid> {
+        if parts.is_empty() {
+            bail!("an object needs at least one part");
+        }
+        for (i, part) in parts.iter().enumerate() {
+            part.shape
+                .validate()
+                .map_err(|e| anyhow::anyhow!("part {i}: {e}"))?;
+        }
+        let parts: Vec<(Pose3, Primitive)> = parts
+            .iter()
+            .map(|p| (p.pose.to_pose(), p.shape.clone()))
+            .collect();
+        let polyhedra = parts
+            .iter()
+            .map(|(pose, shape)| {
+                let points: Vec<Vector> = shape
+                    .hull_points(HULL_SEGMENTS)
+                    .into_iter()
+                    .map(|p| pose.transform_point(p))
+                    .collect();
+                Polyhedron::hull(&points).expect("a validated primitive spans a volume")
+            })
+            .collect();
+        Ok(Solid { parts, polyhedra })
+    }
+
+    /// Whether `p` (object frame) is inside the union.
+    pub fn contains(&self, p: Vector) -> bool {
+        self.parts
+            .iter()
+            .any(|(pose, shape)| shape.contains(pose.inverse_transform_point(p)))
+    }
+
+    /// The axis-aligned bounding box in the object frame, as (min, max).
+    pub fn aabb(&self) -> (Vector, Vector) {
+        let mut lo = Vector::splat(f64::INFINITY);
+        let mut hi = Vector::splat(f64::NEG_INFINITY);
+        for (pose, shape) in &self.parts {
+            let h = shape.half_extents();
+            for i in 0..8 {
+                let corner = Vector::new(
+                    if i & 1 == 0 { -h.x } else { h.x },
+                    if i & 2 == 0 { -h.y } else { h.y },
+                    if i & 4 == 0 { -h.z } else { h.z },
+                );
+                let p = pose.transform_point(corner);
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Volume and centre of mass of the union.
+    pub fn mass_properties(&self) -> MassProperties {
+        let (volume, com) = union_volume_and_centroid(&self.polyhedra);
+        MassProperties { volume, com }
+    }
+
+    /// Points (object frame) whose convex hull is the solid's convex hull.
+    pub fn hull_points(&self) -> Vec<Vector> {
+        self.parts
+            .iter()
+            .flat_map(|(pose, shape)| {
+                shape
+                    .hull_points(HULL_SEGMENTS)
+                    .into_iter()
+                    .map(move |p| pose.transform_point(p))
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn part(shape: Primitive, position: [f64; 3]) -> Part {
+        Part {
+            shape,
+            pose: PoseSpec {
+                position,
+                rpy_deg: [0.0; 3],
+            },
+        }
+    }
+
+    /// The paper's peg: a thin box with a thick box around one end.
+    pub fn peg() -> Solid {
+        Solid::new(&[
+            part(
+                Primitive::Box {
+                    size: [0.10, 0.01, 0.01],
+                },
+                [0.0; 3],
+            ),
+            part(
+                Primitive::Box {
+                    size: [0.03, 0.02, 0.02],
+                },
+                [0.035, 0.0, 0.0],
+            ),
+        ])
+        .unwrap()
+    }
+
+    #[test]
+    fn overlapping_parts_count_once() {
+        // Union volume 1e-5 + 1.2e-5 - 3e-6 (the overlap) = 1.9e-5 m^3; centre of mass from
+        // the thin part outside the overlap (7e-6 at x = -0.015) and the thick part (1.2e-5 at
+        // x = 0.035): x = 3.15e-7 / 1.9e-5.
+        let m = peg().mass_properties();
+        assert!((m.volume - 1.9e-5).abs() < 1e-15, "{}", m.volume);
+        assert!((m.com.x - 3.15e-7 / 1.9e-5).abs() < 1e-12, "{}", m.com.x);
+        assert!(m.com.y.abs() < 1e-12 && m.com.z.abs() < 1e-12);
+    }
+
+    #[test]
+    fn curved_parts_are_close_to_their_volume() {
+        let s = Solid::new(&[part(Primitive::Sphere { radius: 0.02 }, [0.01, 0.0, 0.0])]).unwrap();
+        let m = s.mass_properties();
+        let exact = 4.0 / 3.0 * std::f64::consts::PI * 0.02f64.powi(3);
+        assert!(
+            (m.volume - exact).abs() / exact < 0.02,
+            "{} vs {exact}",
+            m.volume
+        );
+        let c = Solid::new(&[part(
+            Primitive::Cylinder {
+                radius: 0.01,
+                height: 0.05,
+            },
+            [0.0; 3],
+        )])
+        .unwrap();
+        let exact = std::f64::consts::PI * 0.01f64.powi(2) * 0.05;
+        assert!((c.mass_properties().volume - exact).abs() / exact < 0.01);
+        assert!((m.com - Vector::new(0.01, 0.0, 0.0)).length() < 1e-6);
+    }
+
+    #[test]
+    fn rotated_parts_are_placed_by_their_pose() {
+        let p = Part {
+            shape: Primitive::Cylinder {
+                radius: 0.01,
+                height: 0.1,
+            },
+            pose: PoseSpec {
+                position: [0.0; 3],
+                rpy_deg: [0.0, 90.0, 0.0],
+            },
+        };
+        let s = Solid::new(&[p]).unwrap();
+        // The axis now lies along x.
+        assert!(s.contains(Vector::new(0.049, 0.0, 0.0)));
+        assert!(!s.contains(Vector::new(0.0, 0.0, 0.049)));
+        let (lo, hi) = s.aabb();
+        assert!((hi.x - 0.05).abs() < 1e-12 && (lo.z + 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn degenerate_primitives_are_rejected_by_name() {
+        let err = Solid::new(&[part(
+            Primitive::Box {
+                size: [0.1, 0.0, 0.1],
+            },
+            [0.0; 3],
+        )])
+        .unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "part 0: degenerate box: size y is 0, expected a positive length in metres"
+        );
+        let err =
+            Solid::new(&[part(Primitive::Sphere { radius: f64::NAN }, [0.0; 3])]).unwrap_err();
+        assert!(err.to_string().contains("radius is NaN"), "{err}");
+        assert!(Solid::new(&[]).is_err());
+    }
+}
