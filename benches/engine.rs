@@ -44,19 +44,57 @@ sweep:
 }
 
 fn cli(args: &[&str]) -> Duration {
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.env(CHILD_ENV, "1").args(args);
+    timed(cmd)
+}
+
+fn timed(mut cmd: Command) -> Duration {
     let start = Instant::now();
-    let out = Command::new(std::env::current_exe().unwrap())
-        .env(CHILD_ENV, "1")
-        .args(args)
-        .output()
-        .unwrap();
+    let out = cmd.output().unwrap();
     let elapsed = start.elapsed();
     assert!(
         out.status.success(),
-        "{}",
+        "{:?}: {}",
+        cmd,
         String::from_utf8_lossy(&out.stderr)
     );
     elapsed
+}
+
+/// The same diamond, 200 times over, as a Snakefile; jobs write a file in Python (no shell).
+fn snakefile() -> String {
+    let mut s =
+        format!("V = range({VARIANTS})\nrule all:\n    input: expand('out/{{i}}/s5.txt', i=V)\n");
+    for (rule, inputs) in [
+        ("s1", ""),
+        ("s2", "s1"),
+        ("s3", "s2"),
+        ("s4", "s2"),
+        ("s5", "s3 s4"),
+    ] {
+        let inputs: Vec<String> = inputs
+            .split_whitespace()
+            .map(|i| format!("'out/{{i}}/{i}.txt'"))
+            .collect();
+        s.push_str(&format!("rule {rule}:\n"));
+        if !inputs.is_empty() {
+            s.push_str(&format!("    input: {}\n", inputs.join(", ")));
+        }
+        s.push_str(&format!("    output: 'out/{{i}}/{rule}.txt'\n    run:\n        open(output[0], 'w').write('{rule}')\n"));
+    }
+    s
+}
+
+fn snakemake() -> Option<String> {
+    let exe = std::env::var("SNAKEMAKE").unwrap_or_else(|_| "snakemake".into());
+    Command::new(&exe)
+        .arg("--version")
+        .output()
+        .ok()?
+        .status
+        .success()
+        .then_some(exe)
 }
 
 fn median(mut xs: Vec<Duration>) -> Duration {
@@ -157,11 +195,19 @@ fn main() -> ExitCode {
         let sm = |extra: &[&str]| {
             let mut cmd = Command::new(&exe);
             cmd.current_dir(&wf)
-                .args(["--cores", &JOBS.to_string(), "--quiet"])
+                .args(["--cores", &JOBS.to_string(), "--quiet", "--rerun-triggers", "mtime"])
                 .args(extra);
             cmd
         };
-        timed(sm(&[]));
+        // Snakemake runs about five such jobs a second here; make its outputs directly, in
+        // dependency order, so that it too starts from a complete, up-to-date workflow.
+        for i in 0..VARIANTS {
+            let out = wf.join("out").join(i.to_string());
+            std::fs::create_dir_all(&out).unwrap();
+            for rule in ["s1", "s2", "s3", "s4", "s5"] {
+                std::fs::write(out.join(format!("{rule}.txt")), rule).unwrap();
+            }
+        }
         let sm_plan = median((0..5).map(|_| timed(sm(&["--dry-run"]))).collect());
         let sm_run = median((0..5).map(|_| timed(sm(&[]))).collect());
         println!("  side by side with Snakemake, same 1000-job workflow, no-op (median of 5):");

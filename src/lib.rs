@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod engine;
+pub mod grasp;
 pub mod model;
 pub mod scene;
 pub mod spec;
