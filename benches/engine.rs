@@ -195,7 +195,13 @@ fn main() -> ExitCode {
         let sm = |extra: &[&str]| {
             let mut cmd = Command::new(&exe);
             cmd.current_dir(&wf)
-                .args(["--cores", &JOBS.to_string(), "--quiet", "--rerun-triggers", "mtime"])
+                .args([
+                    "--cores",
+                    &JOBS.to_string(),
+                    "--quiet",
+                    "--rerun-triggers",
+                    "mtime",
+                ])
                 .args(extra);
             cmd
         };

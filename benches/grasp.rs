@@ -24,8 +24,14 @@ fn main() {
         .map(|i| {
             let t = i as f64 * 0.001;
             [
-                Contact { point: Vector::new(-0.02, t, -t), normal_in: Vector::new(1.0, t, 0.0).normalize() },
-                Contact { point: Vector::new(0.02, -t, t), normal_in: Vector::new(-1.0, 0.0, t).normalize() },
+                Contact {
+                    point: Vector::new(-0.02, t, -t),
+                    normal_in: Vector::new(1.0, t, 0.0).normalize(),
+                },
+                Contact {
+                    point: Vector::new(0.02, -t, t),
+                    normal_in: Vector::new(-1.0, 0.0, t).normalize(),
+                },
             ]
         })
         .collect();
@@ -41,6 +47,13 @@ fn main() {
         .collect();
     let per_eval = median(rounds).as_secs_f64() / per_round as f64;
     println!("grasp quality benchmark (one core)");
-    println!("  Ferrari-Canny L1, 2 soft contacts   median {:8.1} us   {:8.0} per second", per_eval * 1e6, 1.0 / per_eval);
-    println!("  robust quality (25 samples)         {:8.0} grasps per second per core", 1.0 / (25.0 * per_eval));
+    println!(
+        "  Ferrari-Canny L1, 2 soft contacts   median {:8.1} us   {:8.0} per second",
+        per_eval * 1e6,
+        1.0 / per_eval
+    );
+    println!(
+        "  robust quality (25 samples)         {:8.0} grasps per second per core",
+        1.0 / (25.0 * per_eval)
+    );
 }

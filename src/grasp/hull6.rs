@@ -1,42 +1,26 @@
 //! The convex hull of a few dozen points in 6D, for wrench spaces.
 //!
-//! Beneath-beyond: start from a simplex, add points one at a time, replace the facets a point
-//! sees by cones from the point to their horizon. Points are jittered first by a seeded,
+//! Beneath-beyond: start from a simplex, add points one at a time (farthest first), replace
+//! the facets a point sees by cones from the point to their horizon, keeping each facet's
+//! neighbours so that the visible region is walked rather than searched. Points are jittered first by a seeded,
 //! negligible amount (a millionth of a micro-unit of the largest coordinate) so that every
 //! facet is a simplex: a contact's friction-cone wrenches are coplanar by construction, and
 //! exact degeneracy is what makes hull codes fragile.
 
 use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 
 pub type W6 = [f64; 6];
 
-/// Ridges are looked up thousands of times per hull: a multiplicative hash of the five small
-/// vertex indices is plenty, where SipHash's resistance to hostile keys buys nothing.
-#[derive(Default)]
-struct RidgeHasher(u64);
-
-impl Hasher for RidgeHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0.rotate_left(5) ^ b as u64).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-        }
-    }
-    fn write_usize(&mut self, x: usize) {
-        self.0 = (self.0.rotate_left(5) ^ x as u64).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-}
-
-type RidgeMap = HashMap<[usize; 5], Vec<usize>, BuildHasherDefault<RidgeHasher>>;
-
+/// A facet: six vertices, the unit outward normal and offset of its hyperplane, and for each
+/// vertex the facet across the ridge opposite it.
 struct Facet {
     vertices: [usize; 6],
     normal: W6,
     offset: f64,
+    neighbours: [usize; 6],
     alive: bool,
+    /// The point for which this facet was last found visible (`usize::MAX`: none).
+    seen_by: usize,
 }
 
 /// The distance from the origin to the boundary of the hull of `points` when the origin lies
@@ -51,57 +35,16 @@ pub fn origin_depth(points: &[W6]) -> f64 {
     }
     let pts = jitter(&dedup(points), scale * 1e-12);
     let eps = scale * 1e-10;
-    let Some(mut facets) = initial_simplex(&pts, eps) else {
+    let Some((simplex, mut facets)) = initial_simplex(&pts, eps) else {
         return 0.0;
     };
-    let inside = centroid(&pts, &facets);
-    let mut ridges = RidgeMap::default();
-    for (f, facet) in facets.iter().enumerate() {
-        for r in ridges_of(&facet.vertices) {
-            ridges.entry(r).or_default().push(f);
-        }
-    }
-    let in_simplex: Vec<usize> = facets.iter().flat_map(|f| f.vertices).collect();
-    for (p, point) in pts.iter().enumerate() {
-        if in_simplex.contains(&p) {
-            continue;
-        }
-        let visible: Vec<usize> = (0..facets.len())
-            .filter(|&f| facets[f].alive && dot(&facets[f].normal, point) - facets[f].offset > eps)
-            .collect();
-        if visible.is_empty() {
-            continue;
-        }
-        let mut horizon: Vec<[usize; 5]> = Vec::new();
-        for &f in &visible {
-            for r in ridges_of(&facets[f].vertices) {
-                let across = ridges[&r].iter().copied().find(|&g| g != f && facets[g].alive);
-                if across.is_some_and(|g| !visible.contains(&g)) {
-                    horizon.push(r);
-                }
-            }
-        }
-        for &f in &visible {
-            facets[f].alive = false;
-            for r in ridges_of(&facets[f].vertices) {
-                if let Some(list) = ridges.get_mut(&r) {
-                    list.retain(|&g| g != f);
-                }
-            }
-        }
-        for r in horizon {
-            let mut vertices = [0usize; 6];
-            vertices[..5].copy_from_slice(&r);
-            vertices[5] = p;
-            vertices.sort_unstable();
-            let Some(facet) = facet_through(&pts, vertices, &inside) else {
-                continue;
-            };
-            let id = facets.len();
-            for r in ridges_of(&facet.vertices) {
-                ridges.entry(r).or_default().push(id);
-            }
-            facets.push(facet);
+    let inside: W6 = std::array::from_fn(|k| simplex.iter().map(|&i| pts[i][k]).sum::<f64>() / 7.0);
+    // Farthest first: outer points become vertices early, inner ones are then seen by none.
+    let mut order: Vec<usize> = (0..pts.len()).filter(|i| !simplex.contains(i)).collect();
+    order.sort_by(|&a, &b| dist2(&pts[b], &inside).total_cmp(&dist2(&pts[a], &inside)));
+    for p in order {
+        if !add_point(&pts, p, &inside, eps, &mut facets) {
+            return 0.0;
         }
     }
     let depth = facets
@@ -109,13 +52,111 @@ pub fn origin_depth(points: &[W6]) -> f64 {
         .filter(|f| f.alive)
         .map(|f| f.offset)
         .fold(f64::INFINITY, f64::min);
-    if depth.is_finite() && depth > eps { depth } else { 0.0 }
+    if depth.is_finite() && depth > eps {
+        depth
+    } else {
+        0.0
+    }
+}
+
+/// Adds point `p`: the facets it sees are replaced by facets from `p` to their horizon.
+/// Returns false if a new facet came out degenerate (the jitter makes this practically
+/// impossible; the caller then reports no depth rather than a wrong one).
+fn add_point(pts: &[W6], p: usize, inside: &W6, eps: f64, facets: &mut Vec<Facet>) -> bool {
+    let point = &pts[p];
+    let above = |f: &Facet| dot(&f.normal, point) - f.offset > eps;
+    let Some(first) = (0..facets.len()).find(|&f| facets[f].alive && above(&facets[f])) else {
+        return true;
+    };
+    // The visible facets form a connected region: walk it from the first one.
+    let mut visible = vec![first];
+    facets[first].seen_by = p;
+    let mut horizon: Vec<(usize, usize)> = Vec::new(); // (visible facet, slot of the ridge)
+    let mut k = 0;
+    while k < visible.len() {
+        let f = visible[k];
+        k += 1;
+        for slot in 0..6 {
+            let g = facets[f].neighbours[slot];
+            if facets[g].seen_by == p {
+                continue;
+            }
+            if above(&facets[g]) {
+                facets[g].seen_by = p;
+                visible.push(g);
+            } else {
+                horizon.push((f, slot));
+            }
+        }
+    }
+    // New facets: horizon ridge + p. A new facet's ridge through p is shared with the new
+    // facet built on the neighbouring horizon ridge; they meet at the same four vertices.
+    let mut open: HashMap<[usize; 4], (usize, usize)> = HashMap::with_capacity(horizon.len() * 5);
+    for (f, slot) in horizon {
+        let outside = facets[f].neighbours[slot];
+        let mut vertices = [p; 6];
+        let mut n = 0;
+        for (i, &v) in facets[f].vertices.iter().enumerate() {
+            if i != slot {
+                vertices[n] = v;
+                n += 1;
+            }
+        }
+        let Some((normal, offset)) = hyperplane(pts, &vertices, inside) else {
+            return false;
+        };
+        let id = facets.len();
+        let mut neighbours = [usize::MAX; 6];
+        neighbours[5] = outside;
+        if let Some(back) = facets[outside].neighbours.iter_mut().find(|g| **g == f) {
+            *back = id;
+        }
+        for i in 0..5 {
+            let mut key = [0usize; 4];
+            let mut m = 0;
+            for (j, &v) in vertices[..5].iter().enumerate() {
+                if j != i {
+                    key[m] = v;
+                    m += 1;
+                }
+            }
+            key.sort_unstable();
+            match open.remove(&key) {
+                Some((other, other_slot)) => {
+                    neighbours[i] = other;
+                    facets[other].neighbours[other_slot] = id;
+                }
+                None => {
+                    open.insert(key, (id, i));
+                }
+            }
+        }
+        facets.push(Facet {
+            vertices,
+            normal,
+            offset,
+            neighbours,
+            alive: true,
+            seen_by: usize::MAX,
+        });
+    }
+    for f in visible {
+        facets[f].alive = false;
+    }
+    open.is_empty()
+}
+
+fn dist2(a: &W6, b: &W6) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
 fn dedup(points: &[W6]) -> Vec<W6> {
     let mut out: Vec<W6> = Vec::with_capacity(points.len());
     for p in points {
-        if !out.iter().any(|q| q.iter().zip(p).all(|(a, b)| (a - b).abs() < 1e-15)) {
+        if !out
+            .iter()
+            .any(|q| q.iter().zip(p).all(|(a, b)| (a - b).abs() < 1e-15))
+        {
             out.push(*p);
         }
     }
@@ -151,22 +192,8 @@ fn sub(a: &W6, b: &W6) -> W6 {
     std::array::from_fn(|i| a[i] - b[i])
 }
 
-fn ridges_of(v: &[usize; 6]) -> impl Iterator<Item = [usize; 5]> + '_ {
-    (0..6).map(move |skip| {
-        let mut r = [0usize; 5];
-        let mut k = 0;
-        for (i, &x) in v.iter().enumerate() {
-            if i != skip {
-                r[k] = x;
-                k += 1;
-            }
-        }
-        r
-    })
-}
-
-/// Seven affinely independent points, greedily far apart, as the first seven facets.
-fn initial_simplex(pts: &[W6], eps: f64) -> Option<Vec<Facet>> {
+/// Seven affinely independent points, greedily far apart, and the simplex's seven facets.
+fn initial_simplex(pts: &[W6], eps: f64) -> Option<([usize; 7], Vec<Facet>)> {
     if pts.len() < 7 {
         return None;
     }
@@ -194,49 +221,66 @@ fn initial_simplex(pts: &[W6], eps: f64) -> Option<Vec<Facet>> {
         basis.push(residual.map(|x| x / norm));
         chosen.push(best);
     }
-    let inside: W6 = std::array::from_fn(|k| chosen.iter().map(|&i| pts[i][k]).sum::<f64>() / 7.0);
-    (0..7)
-        .map(|skip| {
-            let mut vertices = [0usize; 6];
-            let mut j = 0;
-            for (i, &c) in chosen.iter().enumerate() {
-                if i != skip {
-                    vertices[j] = c;
-                    j += 1;
-                }
-            }
-            vertices.sort_unstable();
-            facet_through(pts, vertices, &inside)
+    let simplex: [usize; 7] = chosen.try_into().ok()?;
+    let inside: W6 = std::array::from_fn(|k| simplex.iter().map(|&i| pts[i][k]).sum::<f64>() / 7.0);
+    // Facet a omits simplex[a]; the ridge opposite its vertex simplex[b] is shared with the
+    // facet that omits simplex[b], facet b.
+    let facets = (0..7)
+        .map(|a| {
+            let others: Vec<usize> = (0..7).filter(|&b| b != a).collect();
+            let vertices: [usize; 6] = std::array::from_fn(|i| simplex[others[i]]);
+            let neighbours: [usize; 6] = std::array::from_fn(|i| others[i]);
+            let (normal, offset) = hyperplane(pts, &vertices, &inside)?;
+            Some(Facet {
+                vertices,
+                normal,
+                offset,
+                neighbours,
+                alive: true,
+                seen_by: usize::MAX,
+            })
         })
-        .collect()
+        .collect::<Option<Vec<Facet>>>()?;
+    Some((simplex, facets))
 }
 
-fn centroid(pts: &[W6], facets: &[Facet]) -> W6 {
-    let mut ids: Vec<usize> = facets.iter().flat_map(|f| f.vertices).collect();
-    ids.sort_unstable();
-    ids.dedup();
-    std::array::from_fn(|k| ids.iter().map(|&i| pts[i][k]).sum::<f64>() / ids.len() as f64)
-}
-
-/// The hyperplane through six points, its unit normal pointing away from `inside`.
-fn facet_through(pts: &[W6], vertices: [usize; 6], inside: &W6) -> Option<Facet> {
+/// The hyperplane through six points: its unit normal, pointing away from `inside`, and offset.
+fn hyperplane(pts: &[W6], vertices: &[usize; 6], inside: &W6) -> Option<(W6, f64)> {
     let v0 = pts[vertices[0]];
-    let rows: Vec<W6> = vertices[1..].iter().map(|&i| sub(&pts[i], &v0)).collect();
-    // Generalised cross product: n_i = (-1)^i det(rows without column i).
-    let mut normal = [0.0; 6];
-    for (i, n) in normal.iter_mut().enumerate() {
-        let mut m = [[0.0; 5]; 5];
-        for (r, row) in rows.iter().enumerate() {
-            let mut c = 0;
-            for (k, &x) in row.iter().enumerate() {
-                if k != i {
-                    m[r][c] = x;
-                    c += 1;
+    let mut m: [W6; 5] = std::array::from_fn(|k| sub(&pts[vertices[k + 1]], &v0));
+    // The normal spans the null space of the five edge vectors: eliminate with full pivoting,
+    // then back-substitute with the one free column set to 1.
+    let mut cols = [0usize, 1, 2, 3, 4, 5];
+    for i in 0..5 {
+        let (mut pr, mut pc, mut best) = (i, i, 0.0);
+        for r in i..5 {
+            for c in i..6 {
+                let x = m[r][cols[c]].abs();
+                if x > best {
+                    (pr, pc, best) = (r, c, x);
                 }
             }
         }
-        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-        *n = sign * det5(m);
+        if best == 0.0 {
+            return None;
+        }
+        m.swap(i, pr);
+        cols.swap(i, pc);
+        let pivot = m[i][cols[i]];
+        for r in i + 1..5 {
+            let factor = m[r][cols[i]] / pivot;
+            if factor != 0.0 {
+                for c in i..6 {
+                    m[r][cols[c]] -= factor * m[i][cols[c]];
+                }
+            }
+        }
+    }
+    let mut normal = [0.0; 6];
+    normal[cols[5]] = 1.0;
+    for i in (0..5).rev() {
+        let sum: f64 = (i + 1..6).map(|j| m[i][cols[j]] * normal[cols[j]]).sum();
+        normal[cols[i]] = -sum / m[i][cols[i]];
     }
     let len = dot(&normal, &normal).sqrt();
     if !(len > 0.0 && len.is_finite()) {
@@ -248,34 +292,7 @@ fn facet_through(pts: &[W6], vertices: [usize; 6], inside: &W6) -> Option<Facet>
         normal = normal.map(|x| -x);
         offset = -offset;
     }
-    Some(Facet {
-        vertices,
-        normal,
-        offset,
-        alive: true,
-    })
-}
-
-fn det5(mut m: [[f64; 5]; 5]) -> f64 {
-    let mut det = 1.0;
-    for col in 0..5 {
-        let pivot = (col..5).max_by(|&a, &b| m[a][col].abs().total_cmp(&m[b][col].abs())).unwrap();
-        if m[pivot][col] == 0.0 {
-            return 0.0;
-        }
-        if pivot != col {
-            m.swap(pivot, col);
-            det = -det;
-        }
-        det *= m[col][col];
-        for r in col + 1..5 {
-            let f = m[r][col] / m[col][col];
-            for c in col..5 {
-                m[r][c] -= f * m[col][c];
-            }
-        }
-    }
-    det
+    Some((normal, offset))
 }
 
 #[cfg(test)]
@@ -309,15 +326,67 @@ mod tests {
         let d = origin_depth(&corners);
         assert!((d - 0.5).abs() < 1e-9, "{d}");
         // Shifted so the origin is on a face, then outside: no depth.
-        let shifted: Vec<W6> = corners.iter().map(|c| { let mut c = *c; c[0] += 0.5; c }).collect();
+        let shifted: Vec<W6> = corners
+            .iter()
+            .map(|c| {
+                let mut c = *c;
+                c[0] += 0.5;
+                c
+            })
+            .collect();
         assert_eq!(origin_depth(&shifted), 0.0);
-        let outside: Vec<W6> = corners.iter().map(|c| { let mut c = *c; c[0] += 2.0; c }).collect();
+        let outside: Vec<W6> = corners
+            .iter()
+            .map(|c| {
+                let mut c = *c;
+                c[0] += 2.0;
+                c
+            })
+            .collect();
         assert_eq!(origin_depth(&outside), 0.0);
     }
 
     #[test]
+    fn depth_never_exceeds_the_support_in_any_direction() {
+        // A ball of radius `depth` inside the hull means max_i u . p_i >= depth for every unit
+        // u: a hull that missed a facet would overestimate the depth and break this.
+        let mut seed = 12345u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut deepest: f64 = 0.0;
+        for _ in 0..20 {
+            let pts: Vec<W6> = (0..24).map(|_| std::array::from_fn(|_| rnd())).collect();
+            let depth = origin_depth(&pts);
+            deepest = deepest.max(depth);
+            for _ in 0..2000 {
+                let u: W6 = std::array::from_fn(|_| rnd());
+                let len = dot(&u, &u).sqrt();
+                let support = pts
+                    .iter()
+                    .map(|p| dot(p, &u) / len)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                assert!(support >= depth - 1e-9, "support {support} < depth {depth}");
+            }
+        }
+        assert!(
+            deepest > 0.05,
+            "the sets should mostly contain the origin: {deepest}"
+        );
+    }
+
+    #[test]
     fn flat_point_sets_have_no_depth() {
-        let flat: Vec<W6> = cube_cross_polytope(1.0).into_iter().map(|mut p| { p[5] = 0.0; p }).collect();
+        let flat: Vec<W6> = cube_cross_polytope(1.0)
+            .into_iter()
+            .map(|mut p| {
+                p[5] = 0.0;
+                p
+            })
+            .collect();
         assert_eq!(origin_depth(&flat), 0.0);
     }
 }

@@ -64,7 +64,10 @@ pub fn wrenches(contacts: &[Contact], com: Vector, model: &ContactModel) -> Vec<
             out.push([f.x, f.y, f.z, tau.x, tau.y, tau.z]);
         }
         if model.patch_radius > 0.0 {
-            let torsion = std::f64::consts::PI * model.patch_radius.powi(2) * model.friction * model.torque_scale;
+            let torsion = std::f64::consts::PI
+                * model.patch_radius.powi(2)
+                * model.friction
+                * model.torque_scale;
             for s in [1.0, -1.0] {
                 let tau = n * (s * torsion);
                 out.push([0.0, 0.0, 0.0, tau.x, tau.y, tau.z]);
@@ -86,8 +89,14 @@ mod tests {
 
     fn antipodal_on_cube(half: f64) -> [Contact; 2] {
         [
-            Contact { point: Vector::new(-half, 0.0, 0.0), normal_in: Vector::X },
-            Contact { point: Vector::new(half, 0.0, 0.0), normal_in: Vector::NEG_X },
+            Contact {
+                point: Vector::new(-half, 0.0, 0.0),
+                normal_in: Vector::X,
+            },
+            Contact {
+                point: Vector::new(half, 0.0, 0.0),
+                normal_in: Vector::NEG_X,
+            },
         ]
     }
 
@@ -101,10 +110,19 @@ mod tests {
     fn tangential_contacts_are_not_force_closure() {
         // Both contacts on the same face, pushing along its normal: the line joining them is
         // perpendicular to the normals.
-        let a = Contact { point: Vector::new(0.02, -0.01, 0.0), normal_in: Vector::NEG_X };
-        let b = Contact { point: Vector::new(0.02, 0.01, 0.0), normal_in: Vector::NEG_X };
+        let a = Contact {
+            point: Vector::new(0.02, -0.01, 0.0),
+            normal_in: Vector::NEG_X,
+        };
+        let b = Contact {
+            point: Vector::new(0.02, 0.01, 0.0),
+            normal_in: Vector::NEG_X,
+        };
         assert!(!force_closure(&a, &b, 0.5));
-        assert_eq!(ferrari_canny_l1(&[a, b], Vector::ZERO, &ContactModel::default()), 0.0);
+        assert_eq!(
+            ferrari_canny_l1(&[a, b], Vector::ZERO, &ContactModel::default()),
+            0.0
+        );
     }
 
     #[test]
@@ -113,7 +131,10 @@ mod tests {
         let contacts = antipodal_on_cube(0.02);
         // Torque scale 50: about 0.0019 in the reference. Torque about the grasp axis can only
         // come from torsional friction, so the metric is bounded by pi r^2 mu s = 0.00196.
-        let model = ContactModel { torque_scale: 50.0, ..ContactModel::default() };
+        let model = ContactModel {
+            torque_scale: 50.0,
+            ..ContactModel::default()
+        };
         let q50 = ferrari_canny_l1(&contacts, Vector::ZERO, &model);
         assert!((q50 - 0.0019).abs() < 0.0001, "torque scale 50: {q50}");
         // Torque scale 1000: the same bound is 0.0393; Qhull (scipy's ConvexHull, option QJ)
@@ -121,13 +142,25 @@ mod tests {
         // (The reference's "about 0.0076" at scale 1000 does not follow from this definition;
         // it is what pi r^2 mu s gives for r = 1 cm at s = 50.)
         let q1000 = ferrari_canny_l1(&contacts, Vector::ZERO, &ContactModel::default());
-        assert!((q1000 - 0.0390985036).abs() < 1e-9, "torque scale 1000: {q1000}");
+        assert!(
+            (q1000 - 0.0390985036).abs() < 1e-9,
+            "torque scale 1000: {q1000}"
+        );
     }
 
     #[test]
     fn more_friction_gives_a_better_grasp() {
         let contacts = antipodal_on_cube(0.02);
-        let q = |friction| ferrari_canny_l1(&contacts, Vector::ZERO, &ContactModel { friction, ..ContactModel::default() });
+        let q = |friction| {
+            ferrari_canny_l1(
+                &contacts,
+                Vector::ZERO,
+                &ContactModel {
+                    friction,
+                    ..ContactModel::default()
+                },
+            )
+        };
         assert!(q(0.8) > q(0.5) && q(0.5) > q(0.2) && q(0.2) > 0.0);
     }
 }
