@@ -1,7 +1,10 @@
 //! Grasps on a part: analytic quality (force closure, Ferrari-Canny) for now; the antipodal
 //! sampler and the pick/place correspondence follow.
 
+pub mod correspond;
+pub mod gripper;
 pub mod hull6;
 pub mod quality;
+pub mod sampler;
 
 pub use quality::{Contact, ContactModel, ferrari_canny_l1, force_closure};

@@ -6,6 +6,8 @@
 pub mod polyhedron;
 pub mod solid;
 pub mod stable;
+pub mod world;
 
 pub use solid::{MassProperties, Part, PoseSpec, Primitive, Solid};
 pub use stable::{StablePose, stable_poses};
+pub use world::{BoxSpec, Obstacle, Scene};

@@ -6,6 +6,8 @@
 
 use anyhow::{Result, bail};
 use parry3d_f64::math::{Pose3, Rot3, Vector};
+use parry3d_f64::query::Ray;
+use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, SharedShape};
 use serde::{Deserialize, Serialize};
 
 use super::polyhedron::{Polyhedron, union_volume_and_centroid};
@@ -114,6 +116,28 @@ impl Primitive {
         }
     }
 
+    /// The primitive as a parry shape, with the pose of that shape in the primitive's frame
+    /// (parry's cylinders and capsules stand along y, ours along z).
+    fn parry_shape(&self) -> (SharedShape, Pose3) {
+        let z_up = Pose3::from_parts(
+            Vector::ZERO,
+            Rot3::from_rotation_x(std::f64::consts::FRAC_PI_2),
+        );
+        match *self {
+            Primitive::Box { size } => (
+                SharedShape::new(Cuboid::new(Vector::from(size) / 2.0)),
+                Pose3::IDENTITY,
+            ),
+            Primitive::Sphere { radius } => (SharedShape::new(Ball::new(radius)), Pose3::IDENTITY),
+            Primitive::Cylinder { radius, height } => {
+                (SharedShape::new(Cylinder::new(height / 2.0, radius)), z_up)
+            }
+            Primitive::Capsule { radius, height } => {
+                (SharedShape::new(Capsule::new_y(height / 2.0, radius)), z_up)
+            }
+        }
+    }
+
     /// Half extents of the axis-aligned box around the primitive in its own frame.
     fn half_extents(&self) -> Vector {
         match *self {
@@ -191,6 +215,8 @@ pub struct Solid {
     parts: Vec<(Pose3, Primitive)>,
     /// Each part as a convex polyhedron in the object frame.
     polyhedra: Vec<Polyhedron>,
+    /// Each part as a parry shape with T_object_shape, for ray casts and collision tests.
+    shapes: Vec<(Pose3, SharedShape)>,
 }
 
 /// Sides of the polyhedra that stand in for curved surfaces in convex hulls.
@@ -221,7 +247,18 @@ impl Solid {
                 Polyhedron::hull(&points).expect("a validated primitive spans a volume")
             })
             .collect();
-        Ok(Solid { parts, polyhedra })
+        let shapes = parts
+            .iter()
+            .map(|(pose, shape)| {
+                let (parry, t_part_shape) = shape.parry_shape();
+                (*pose * t_part_shape, parry)
+            })
+            .collect();
+        Ok(Solid {
+            parts,
+            polyhedra,
+            shapes,
+        })
     }
 
     /// Whether `p` (object frame) is inside the union.
@@ -255,6 +292,30 @@ impl Solid {
     pub fn mass_properties(&self) -> MassProperties {
         let (volume, com) = union_volume_and_centroid(&self.polyhedra);
         MassProperties { volume, com }
+    }
+
+    /// The parts as parry shapes, each with T_object_shape.
+    pub fn shapes(&self) -> &[(Pose3, SharedShape)] {
+        &self.shapes
+    }
+
+    /// The first point where a ray from outside meets the surface: its distance along the unit
+    /// `dir` and the outward normal there. From outside, the first hit on any part is on the
+    /// union's surface: a point inside another part would have been reached through that part.
+    pub fn cast_ray(
+        &self,
+        origin: Vector,
+        dir: Vector,
+        max_distance: f64,
+    ) -> Option<(f64, Vector)> {
+        let ray = Ray::new(origin, dir);
+        self.shapes
+            .iter()
+            .filter_map(|(pose, shape)| {
+                shape.cast_ray_and_get_normal(pose, &ray, max_distance, false)
+            })
+            .min_by(|a, b| a.time_of_impact.total_cmp(&b.time_of_impact))
+            .map(|hit| (hit.time_of_impact, hit.normal))
     }
 
     /// Points (object frame) whose convex hull is the solid's convex hull.
@@ -356,6 +417,42 @@ mod tests {
         assert!(!s.contains(Vector::new(0.0, 0.0, 0.049)));
         let (lo, hi) = s.aabb();
         assert!((hi.x - 0.05).abs() < 1e-12 && (lo.z + 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rays_meet_the_union_surface_with_outward_normals() {
+        let peg = peg();
+        // Along the axis from beyond the thin end: the thin end face at x = -0.05.
+        let (t, n) = peg
+            .cast_ray(Vector::new(-0.2, 0.0, 0.0), Vector::X, 1.0)
+            .unwrap();
+        assert!((t - 0.15).abs() < 1e-12 && (n - Vector::NEG_X).length() < 1e-12);
+        // Down onto the thick part's top, and onto the thin part's top beside it.
+        let (t, n) = peg
+            .cast_ray(Vector::new(0.03, 0.0, 0.1), Vector::NEG_Z, 1.0)
+            .unwrap();
+        assert!((t - 0.09).abs() < 1e-12 && (n - Vector::Z).length() < 1e-12);
+        let (t, _) = peg
+            .cast_ray(Vector::new(0.0, 0.0, 0.1), Vector::NEG_Z, 1.0)
+            .unwrap();
+        assert!((t - 0.095).abs() < 1e-12);
+        assert!(
+            peg.cast_ray(Vector::new(0.0, 0.05, 0.1), Vector::NEG_Z, 1.0)
+                .is_none()
+        );
+        // Cylinders stand along z.
+        let c = Solid::new(&[part(
+            Primitive::Cylinder {
+                radius: 0.01,
+                height: 0.1,
+            },
+            [0.0; 3],
+        )])
+        .unwrap();
+        let (t, _) = c
+            .cast_ray(Vector::new(0.0, 0.0, 1.0), Vector::NEG_Z, 2.0)
+            .unwrap();
+        assert!((t - 0.95).abs() < 1e-12);
     }
 
     #[test]

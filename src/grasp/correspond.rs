@@ -1,0 +1,111 @@
+//! Which pick grasps also work for the place: grasps compared in the object frame.
+//!
+//! Two grasps correspond when their centres are within a distance and their orientations
+//! within an angle. A parallel jaw turned half a turn about its approach axis is the same
+//! grasp (the fingers swap), so that turn is free.
+
+use std::f64::consts::PI;
+
+use parry3d_f64::math::{Pose3, Rot3};
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Tolerance {
+    pub position_m: f64,
+    pub angle_deg: f64,
+}
+
+impl Default for Tolerance {
+    /// The paper's thresholds.
+    fn default() -> Self {
+        Tolerance {
+            position_m: 0.005,
+            angle_deg: 10.0,
+        }
+    }
+}
+
+/// The rotation angle (rad) between two grasp orientations, modulo the jaw's symmetry.
+pub fn grasp_angle(a: Rot3, b: Rot3) -> f64 {
+    let flipped = b * Rot3::from_rotation_z(PI);
+    a.angle_between(b).min(a.angle_between(flipped))
+}
+
+pub fn same_grasp(a: &Pose3, b: &Pose3, tol: &Tolerance) -> bool {
+    (a.translation - b.translation).length() <= tol.position_m
+        && grasp_angle(a.rotation, b.rotation) <= tol.angle_deg.to_radians()
+}
+
+/// Indices of the grasps to keep, best first in, best first out: each grasp is dropped when
+/// it corresponds to one already kept.
+pub fn dedupe(t_object_grasps: &[Pose3], tol: &Tolerance) -> Vec<usize> {
+    let mut kept: Vec<usize> = Vec::new();
+    for (i, g) in t_object_grasps.iter().enumerate() {
+        if !kept
+            .iter()
+            .any(|&k| same_grasp(&t_object_grasps[k], g, tol))
+        {
+            kept.push(i);
+        }
+    }
+    kept
+}
+
+/// For each pick grasp: whether some place grasp corresponds to it.
+pub fn label(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) -> Vec<bool> {
+    picks
+        .iter()
+        .map(|p| places.iter().any(|q| same_grasp(p, q, tol)))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use parry3d_f64::math::Vector;
+
+    use super::*;
+
+    fn pose(x: f64, yaw_deg: f64) -> Pose3 {
+        Pose3::from_parts(
+            Vector::new(x, 0.0, 0.0),
+            Rot3::from_rotation_x(0.3) * Rot3::from_rotation_z(yaw_deg.to_radians()),
+        )
+    }
+
+    #[test]
+    fn correspondence_honours_both_thresholds() {
+        let tol = Tolerance::default();
+        assert!(same_grasp(&pose(0.0, 0.0), &pose(0.004, 9.0), &tol));
+        assert!(!same_grasp(&pose(0.0, 0.0), &pose(0.006, 0.0), &tol));
+        assert!(!same_grasp(&pose(0.0, 0.0), &pose(0.0, 11.0), &tol));
+    }
+
+    #[test]
+    fn correspondence_is_symmetric_under_the_half_turn_about_the_approach_axis() {
+        let tol = Tolerance::default();
+        let a = pose(0.0, 0.0);
+        let flipped = pose(0.001, 180.0 + 5.0);
+        assert!(same_grasp(&a, &flipped, &tol));
+        assert!(same_grasp(&flipped, &a, &tol));
+        // A quarter turn is a different grasp.
+        assert!(!same_grasp(&a, &pose(0.0, 90.0), &tol));
+        // A half turn about another axis is too.
+        let other = Pose3::from_parts(a.translation, a.rotation * Rot3::from_rotation_x(PI));
+        assert!(!same_grasp(&a, &other, &tol));
+    }
+
+    #[test]
+    fn dedupe_keeps_the_first_of_each_cluster_and_label_finds_matches() {
+        let tol = Tolerance::default();
+        let picks = [
+            pose(0.0, 0.0),
+            pose(0.001, 2.0),
+            pose(0.02, 0.0),
+            pose(0.0201, 180.0),
+        ];
+        assert_eq!(dedupe(&picks, &tol), [0, 2]);
+        let places = [pose(0.0205, 3.0)];
+        assert_eq!(label(&[picks[0], picks[2]], &places, &tol), [false, true]);
+    }
+}

@@ -1,0 +1,128 @@
+//! The Franka hand as collision boxes, in the grasp frame.
+//!
+//! The grasp frame is the TCP: origin midway between the finger pads, z the approach axis
+//! (pointing from the hand towards the part), y the closing axis (the fingers slide along it),
+//! x = y cross z. Numbers from the hand's published geometry, in its hand frame, whose origin
+//! is 0.1034 m behind the TCP along z.
+
+use anyhow::{Result, bail};
+use parry3d_f64::math::{Pose3, Vector};
+use parry3d_f64::shape::Cuboid;
+use serde::{Deserialize, Serialize};
+
+/// Hand frame to TCP along z (m).
+pub const TCP_OFFSET: f64 = 0.1034;
+/// The fingers' full stroke: each slides 0 to 0.04 m.
+pub const MAX_OPENING: f64 = 0.08;
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gripper {
+    /// How far the fingers are opened for the approach (m), at most 0.08.
+    #[serde(default = "default_opening")]
+    pub opening: f64,
+}
+
+fn default_opening() -> f64 {
+    MAX_OPENING
+}
+
+impl Default for Gripper {
+    fn default() -> Self {
+        Gripper {
+            opening: MAX_OPENING,
+        }
+    }
+}
+
+/// A box of the hand: its pose in the grasp frame and its half extents.
+#[derive(Clone, Debug)]
+pub struct HandBox {
+    pub name: &'static str,
+    pub t_grasp_box: Pose3,
+    pub shape: Cuboid,
+}
+
+impl Gripper {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.opening > 0.0 && self.opening <= MAX_OPENING) {
+            bail!(
+                "impossible gripper opening {} m: the Franka hand opens from 0 to {MAX_OPENING} m",
+                self.opening
+            );
+        }
+        Ok(())
+    }
+
+    /// The hand's collision boxes with the fingers `opening` apart.
+    pub fn boxes(&self, opening: f64) -> Vec<HandBox> {
+        // Extents in the hand frame: (min, max) per axis.
+        let in_hand = |name, lo: [f64; 3], hi: [f64; 3]| {
+            let lo = Vector::from(lo);
+            let hi = Vector::from(hi);
+            let centre = (lo + hi) / 2.0 - Vector::new(0.0, 0.0, TCP_OFFSET);
+            HandBox {
+                name,
+                t_grasp_box: Pose3::from_translation(centre),
+                shape: Cuboid::new((hi - lo) / 2.0),
+            }
+        };
+        let w = opening / 2.0;
+        vec![
+            in_hand(
+                "hand",
+                [-0.0316, -0.1040, -0.0259],
+                [0.0316, 0.1004, 0.0660],
+            ),
+            // Fingers from their joint (z = 0.0584) to the tip (0.1122), 17.5 mm wide along x,
+            // 15.2 mm thick behind the pad surface.
+            in_hand(
+                "left finger",
+                [-0.00875, w, 0.0584],
+                [0.00875, w + 0.0152, 0.1122],
+            ),
+            in_hand(
+                "right finger",
+                [-0.00875, -w - 0.0152, 0.0584],
+                [0.00875, -w, 0.1122],
+            ),
+        ]
+    }
+
+    /// Half the height of the pads along the approach axis about the TCP, and half their width:
+    /// a contact outside this patch is not under the pad.
+    pub fn pad_half_extents() -> (f64, f64) {
+        ((0.1129 - 0.0944) / 2.0, 0.00875)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fingertips_reach_just_past_the_tcp() {
+        let boxes = Gripper::default().boxes(0.08);
+        let finger = &boxes[1];
+        let tip = finger.t_grasp_box.translation.z + finger.shape.half_extents.z;
+        assert!((tip - (0.1122 - TCP_OFFSET)).abs() < 1e-12);
+        let inner = finger.t_grasp_box.translation.y - finger.shape.half_extents.y;
+        assert!((inner - 0.04).abs() < 1e-12);
+        // The hand body is entirely behind the TCP.
+        let hand = &boxes[0];
+        assert!(hand.t_grasp_box.translation.z + hand.shape.half_extents.z < -0.03);
+    }
+
+    #[test]
+    fn an_impossible_opening_is_rejected() {
+        assert!(
+            Gripper { opening: 0.1 }
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("0 to 0.08 m")
+        );
+        assert!(Gripper { opening: 0.0 }.validate().is_err());
+        assert!(Gripper::default().validate().is_ok());
+    }
+}

@@ -1,0 +1,371 @@
+//! Antipodal grasp sampling on a part in a scene: the GraspIt! replacement.
+//!
+//! Dex-Net's recipe: a surface point, a grasp axis inside its friction cone, the opposite
+//! contact where that axis leaves the part, Nguyen's force-closure test, approach directions
+//! around the axis, and the open hand swept along each approach checked against the part and
+//! the scene. Kept grasps get Ferrari-Canny L1 quality and its robust mean under Dex-Net's
+//! perturbations.
+
+use parry3d_f64::math::{Mat3, Pose3, Rot3, Vector};
+use parry3d_f64::query::contact;
+use parry3d_f64::shape::Cuboid;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::gripper::{Gripper, HandBox};
+use super::quality::{Contact, ContactModel, ferrari_canny_l1, force_closure};
+use crate::scene::{Scene, Solid};
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SamplerConfig {
+    /// Coulomb friction for sampling, force closure and quality.
+    pub friction: f64,
+    /// Contacts closer than this (m) are one contact.
+    pub min_contact_distance: f64,
+    /// Approach directions tried around each grasp axis.
+    pub approach_directions: usize,
+    /// How far (m) the open hand travels along the approach before closing.
+    pub approach_distance: f64,
+    /// Keep only approaches within this angle of straight down (degrees); none: any.
+    pub max_approach_angle_deg: Option<f64>,
+    /// Perturbed samples in the robust quality.
+    pub robust_samples: usize,
+    /// Candidates drawn per run before giving up on reaching the target.
+    pub max_candidates: usize,
+}
+
+impl Default for SamplerConfig {
+    fn default() -> Self {
+        SamplerConfig {
+            friction: 0.5,
+            min_contact_distance: 0.0025,
+            approach_directions: 8,
+            approach_distance: 0.1,
+            max_approach_angle_deg: None,
+            robust_samples: 25,
+            max_candidates: 20_000,
+        }
+    }
+}
+
+/// A grasp on the part: the grasp (TCP) frame in the object frame and its qualities.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grasp {
+    pub t_object_grasp: Pose3,
+    /// Distance between the two contacts (m).
+    pub width: f64,
+    pub force_closure: bool,
+    /// Ferrari-Canny L1 of the nominal grasp.
+    pub quality: f64,
+    /// Mean Ferrari-Canny L1 under pose and friction perturbations.
+    pub robust_quality: f64,
+}
+
+/// What happened to the candidates of one run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SampleStats {
+    pub candidates: usize,
+    pub antipodal: usize,
+    pub collision_free: usize,
+    pub kept: usize,
+}
+
+pub struct Sampler<'a> {
+    solid: &'a Solid,
+    com: Vector,
+    scene: &'a Scene,
+    config: &'a SamplerConfig,
+    opening: f64,
+    /// The open hand's boxes swept over the approach, in the grasp frame.
+    swept: Vec<HandBox>,
+    /// Centre and radius of a sphere around the part (object frame).
+    bounds: (Vector, f64),
+}
+
+impl<'a> Sampler<'a> {
+    pub fn new(
+        solid: &'a Solid,
+        com: Vector,
+        scene: &'a Scene,
+        gripper: &Gripper,
+        config: &'a SamplerConfig,
+    ) -> Self {
+        let (lo, hi) = solid.aabb();
+        Sampler {
+            solid,
+            com,
+            scene,
+            config,
+            opening: gripper.opening,
+            swept: sweep(gripper.boxes(gripper.opening), config.approach_distance),
+            bounds: ((lo + hi) / 2.0, (hi - lo).length() / 2.0 + 0.01),
+        }
+    }
+
+    /// Samples until `target` grasps are kept or the candidate budget is spent.
+    pub fn run(&self, seed: u64, target: usize) -> (Vec<Grasp>, SampleStats) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut stats = SampleStats::default();
+        let mut grasps = Vec::new();
+        while grasps.len() < target && stats.candidates < self.config.max_candidates {
+            stats.candidates += 1;
+            let Some((a, b)) = self.antipodal_pair(&mut rng) else {
+                continue;
+            };
+            stats.antipodal += 1;
+            let Some(t_object_grasp) = self.free_approach(&a, &b, &mut rng) else {
+                continue;
+            };
+            stats.collision_free += 1;
+            let model = ContactModel {
+                friction: self.config.friction,
+                ..ContactModel::default()
+            };
+            let quality = ferrari_canny_l1(&[a, b], self.com, &model);
+            let robust_quality = self.robust_quality(&t_object_grasp, &mut rng);
+            grasps.push(Grasp {
+                t_object_grasp,
+                width: (b.point - a.point).length(),
+                force_closure: true,
+                quality,
+                robust_quality,
+            });
+        }
+        stats.kept = grasps.len();
+        (grasps, stats)
+    }
+
+    /// A point on the surface with its outward normal: a ray from a random direction and
+    /// offset at the part.
+    fn surface_point(&self, rng: &mut ChaCha8Rng) -> Option<(Vector, Vector)> {
+        let (centre, radius) = self.bounds;
+        let d = unit_vector(rng);
+        let u = d.any_orthonormal_vector();
+        let v = d.cross(u);
+        let r = radius * rng.random::<f64>().sqrt();
+        let t = std::f64::consts::TAU * rng.random::<f64>();
+        let origin = centre - d * radius + r * (t.cos() * u + t.sin() * v);
+        let (toi, normal) = self.solid.cast_ray(origin, d, 2.0 * radius)?;
+        Some((origin + d * toi, normal))
+    }
+
+    /// Where a jaw closing along `dir` from `from` first touches the part.
+    fn jaw_contact(&self, from: Vector, dir: Vector, reach: f64) -> Option<Contact> {
+        let (toi, normal_out) = self.solid.cast_ray(from, dir, reach)?;
+        Some(Contact {
+            point: from + dir * toi,
+            normal_in: -normal_out,
+        })
+    }
+
+    /// Two contacts a closing jaw would make, in force closure, or none.
+    fn antipodal_pair(&self, rng: &mut ChaCha8Rng) -> Option<(Contact, Contact)> {
+        let (p, n_out) = self.surface_point(rng)?;
+        let n_in = -n_out;
+        let t1 = n_in.any_orthonormal_vector();
+        let t2 = n_in.cross(t1);
+        let r = self.config.friction * rng.random::<f64>();
+        let theta = std::f64::consts::TAU * rng.random::<f64>();
+        let axis = (n_in + r * (theta.cos() * t1 + theta.sin() * t2)).normalize();
+        // The jaws close along the axis from beyond the part on both sides; their first
+        // touches are the contacts (the sampled point itself may lie behind another part).
+        let reach = self.opening + 0.02;
+        let a = self.jaw_contact(p - axis * (reach / 2.0), axis, reach)?;
+        let b = self.jaw_contact(p + axis * (reach / 2.0), -axis, reach)?;
+        let width = (b.point - a.point).length();
+        if width < self.config.min_contact_distance || width >= self.opening {
+            return None;
+        }
+        force_closure(&a, &b, self.config.friction).then_some((a, b))
+    }
+
+    /// The grasp frame for the contacts with the first collision-free approach direction
+    /// (tried in a random rotation of evenly spaced directions about the axis).
+    fn free_approach(&self, a: &Contact, b: &Contact, rng: &mut ChaCha8Rng) -> Option<Pose3> {
+        let centre = (a.point + b.point) / 2.0;
+        let y = (b.point - a.point).normalize();
+        let e1 = y.any_orthonormal_vector();
+        let e2 = y.cross(e1);
+        let n = self.config.approach_directions.max(1);
+        let offset = rng.random::<f64>();
+        (0..n).find_map(|k| {
+            let phi = std::f64::consts::TAU * (k as f64 + offset) / n as f64;
+            let z = phi.cos() * e1 + phi.sin() * e2;
+            let x = y.cross(z);
+            let t_object_grasp =
+                Pose3::from_parts(centre, Rot3::from_mat3(&Mat3::from_cols(x, y, z)));
+            (self.approach_allowed(&t_object_grasp) && !self.hand_collides(&t_object_grasp))
+                .then_some(t_object_grasp)
+        })
+    }
+
+    fn approach_allowed(&self, t_object_grasp: &Pose3) -> bool {
+        let Some(max) = self.config.max_approach_angle_deg else {
+            return true;
+        };
+        let z_world = (self.scene.t_world_object * *t_object_grasp).rotation * Vector::Z;
+        (-z_world.z).clamp(-1.0, 1.0).acos().to_degrees() <= max
+    }
+
+    /// Whether the open hand, anywhere along its approach, overlaps the part or the scene.
+    fn hand_collides(&self, t_object_grasp: &Pose3) -> bool {
+        let t_world_grasp = self.scene.t_world_object * *t_object_grasp;
+        self.swept.iter().any(|b| {
+            let t_world_box = t_world_grasp * b.t_grasp_box;
+            if self.scene.collision(&t_world_box, &b.shape).is_some() {
+                return true;
+            }
+            let t_object_box = *t_object_grasp * b.t_grasp_box;
+            self.solid.shapes().iter().any(|(t_object_shape, shape)| {
+                matches!(contact(&t_object_box, &b.shape, t_object_shape, shape.as_ref(), 0.0), Ok(Some(c)) if c.dist < -1e-4)
+            })
+        })
+    }
+
+    /// Dex-Net's robust Ferrari-Canny: the mean quality of the grasp re-closed on the part
+    /// after perturbing the part's pose (0.01 m, 0.01 rad), the grasp centre (0.005 m), its
+    /// axis (0.001 rad) and the friction (mean 0.5, variance 0.1, clipped at 0).
+    fn robust_quality(&self, t_object_grasp: &Pose3, rng: &mut ChaCha8Rng) -> f64 {
+        let samples = self.config.robust_samples.max(1);
+        let total: f64 = (0..samples)
+            .map(|_| {
+                let object_noise =
+                    Pose3::from_parts(gaussian3(rng, 0.01), small_rotation(rng, 0.01));
+                let mut grasp = object_noise.inverse() * *t_object_grasp;
+                grasp.translation += gaussian3(rng, 0.005);
+                grasp.rotation = small_rotation(rng, 0.001) * grasp.rotation;
+                let friction = (0.5 + 0.1f64.sqrt() * gaussian(rng)).max(0.0);
+                let y = grasp.rotation * Vector::Y;
+                let reach = self.opening / 2.0;
+                let (Some(a), Some(b)) = (
+                    self.jaw_contact(grasp.translation - y * reach, y, self.opening),
+                    self.jaw_contact(grasp.translation + y * reach, -y, self.opening),
+                ) else {
+                    return 0.0;
+                };
+                let model = ContactModel {
+                    friction,
+                    ..ContactModel::default()
+                };
+                ferrari_canny_l1(&[a, b], self.com, &model)
+            })
+            .sum();
+        total / samples as f64
+    }
+}
+
+/// A box swept along -z of its frame by `distance` is a box again, longer by that much.
+fn sweep(boxes: Vec<HandBox>, distance: f64) -> Vec<HandBox> {
+    boxes
+        .into_iter()
+        .map(|mut b| {
+            b.t_grasp_box.translation.z -= distance / 2.0;
+            b.shape = Cuboid::new(b.shape.half_extents + Vector::new(0.0, 0.0, distance / 2.0));
+            b
+        })
+        .collect()
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    // Box-Muller; 1 - u keeps the logarithm finite.
+    let u: f64 = 1.0 - rng.random::<f64>();
+    let v: f64 = rng.random();
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+}
+
+fn gaussian3(rng: &mut ChaCha8Rng, sigma: f64) -> Vector {
+    Vector::new(gaussian(rng), gaussian(rng), gaussian(rng)) * sigma
+}
+
+fn small_rotation(rng: &mut ChaCha8Rng, sigma: f64) -> Rot3 {
+    Rot3::from_scaled_axis(gaussian3(rng, sigma))
+}
+
+fn unit_vector(rng: &mut ChaCha8Rng) -> Vector {
+    loop {
+        let v = gaussian3(rng, 1.0);
+        let len = v.length();
+        if len > 1e-9 {
+            return v / len;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Part, PoseSpec, Primitive};
+
+    fn cube_on_table() -> (Solid, Scene) {
+        let solid = Solid::new(&[Part {
+            shape: Primitive::Box { size: [0.04; 3] },
+            pose: PoseSpec::default(),
+        }])
+        .unwrap();
+        let scene = Scene::new(
+            "pick",
+            Pose3::from_translation(Vector::new(0.5, 0.0, 0.02)),
+            &[],
+        )
+        .unwrap();
+        (solid, scene)
+    }
+
+    #[test]
+    fn grasps_on_a_cube_are_antipodal_and_clear_of_the_table() {
+        let (solid, scene) = cube_on_table();
+        let config = SamplerConfig {
+            max_approach_angle_deg: Some(30.0),
+            ..SamplerConfig::default()
+        };
+        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &Gripper::default(), &config);
+        let (grasps, stats) = sampler.run(7, 20);
+        assert_eq!(grasps.len(), 20, "{stats:?}");
+        for g in &grasps {
+            assert!(g.force_closure && g.quality > 0.0);
+            // Opposite faces, along a line inside the friction cone: 0.04 to 0.04 / cos(atan 0.5).
+            assert!(
+                g.width >= 0.04 - 1e-9 && g.width <= 0.04 * 1.25f64.sqrt() + 1e-9,
+                "{}",
+                g.width
+            );
+            let t_world_grasp = scene.t_world_object * g.t_object_grasp;
+            let approach = t_world_grasp.rotation * Vector::Z;
+            assert!((-approach.z).acos().to_degrees() <= 30.0 + 1e-9);
+            // Fingertips 8.8 mm past the TCP: a grasp this low would touch the table.
+            assert!(
+                t_world_grasp.translation.z > 0.008,
+                "{}",
+                t_world_grasp.translation.z
+            );
+        }
+    }
+
+    #[test]
+    fn a_grasp_placed_too_low_collides_with_the_table() {
+        let (solid, scene) = cube_on_table();
+        let config = SamplerConfig::default();
+        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &Gripper::default(), &config);
+        // Top-down, closing along x, at the cube's centre: fingertips 8.8 mm below the centre,
+        // 11 mm above the table.
+        let down = Rot3::from_mat3(&Mat3::from_cols(Vector::Y, Vector::X, Vector::NEG_Z));
+        let at = |z: f64| Pose3::from_parts(Vector::new(0.0, 0.0, z), down);
+        assert!(!sampler.hand_collides(&at(0.0)));
+        // 15 mm lower: the centre 5 mm above the table, the fingertips below it.
+        assert!(sampler.hand_collides(&at(-0.015)));
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_grasps() {
+        let (solid, scene) = cube_on_table();
+        let config = SamplerConfig {
+            robust_samples: 3,
+            ..SamplerConfig::default()
+        };
+        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &Gripper::default(), &config);
+        assert_eq!(sampler.run(3, 5).0, sampler.run(3, 5).0);
+        assert_ne!(sampler.run(3, 5).0, sampler.run(4, 5).0);
+    }
+}

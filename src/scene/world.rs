@@ -1,0 +1,151 @@
+//! A scene: the part placed in the world among static obstacles (table, platform, fixtures).
+
+use anyhow::{Result, bail};
+use parry3d_f64::math::{Pose3, Vector};
+use parry3d_f64::query::contact;
+use parry3d_f64::shape::{Cuboid, Shape};
+use serde::{Deserialize, Serialize};
+
+use super::solid::{PoseSpec, Solid};
+
+/// A box-shaped obstacle as written in experiment files; fixtures are several of these.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    pub name: String,
+    /// Edge lengths (m).
+    pub size: [f64; 3],
+    /// T_world_box (or T_fixture_box inside a fixture).
+    #[serde(default)]
+    pub pose: PoseSpec,
+}
+
+/// The table: a slab whose top is the plane z = 0 of the world.
+pub const TABLE: &str = "table";
+
+#[derive(Clone, Debug)]
+pub struct Obstacle {
+    pub name: String,
+    pub t_world_obstacle: Pose3,
+    pub shape: Cuboid,
+}
+
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub name: String,
+    pub t_world_object: Pose3,
+    pub obstacles: Vec<Obstacle>,
+}
+
+/// Penetration (m) beyond which two bodies count as overlapping rather than touching.
+const TOUCH: f64 = 1e-4;
+
+impl Scene {
+    /// The table (1.5 m square, 5 cm thick, top at z = 0) and the given boxes.
+    pub fn new(name: &str, t_world_object: Pose3, boxes: &[BoxSpec]) -> Result<Scene> {
+        let mut obstacles = vec![Obstacle {
+            name: TABLE.to_string(),
+            t_world_obstacle: Pose3::from_translation(Vector::new(0.0, 0.0, -0.025)),
+            shape: Cuboid::new(Vector::new(0.75, 0.75, 0.025)),
+        }];
+        for b in boxes {
+            if b.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+                bail!(
+                    "obstacle `{}`: size {:?} must be positive lengths in metres",
+                    b.name,
+                    b.size
+                );
+            }
+            obstacles.push(Obstacle {
+                name: b.name.clone(),
+                t_world_obstacle: b.pose.to_pose(),
+                shape: Cuboid::new(Vector::from(b.size) / 2.0),
+            });
+        }
+        Ok(Scene {
+            name: name.to_string(),
+            t_world_object,
+            obstacles,
+        })
+    }
+
+    /// The first obstacle that `shape` at `t_world_shape` overlaps by more than a touch.
+    pub fn collision(&self, t_world_shape: &Pose3, shape: &dyn Shape) -> Option<&str> {
+        self.obstacles
+            .iter()
+            .find(|o| penetrates(t_world_shape, shape, &o.t_world_obstacle, &o.shape))
+            .map(|o| o.name.as_str())
+    }
+
+    /// Rejects a scene whose part overlaps an obstacle: a place pose inside a fixture, or a
+    /// part sunk into the table.
+    pub fn check_part_is_free(&self, solid: &Solid) -> Result<()> {
+        for (t_object_shape, shape) in solid.shapes() {
+            let pose = self.t_world_object * *t_object_shape;
+            if let Some(hit) = self.collision(&pose, shape.as_ref()) {
+                bail!(
+                    "scene `{}`: the part overlaps `{hit}` in its pose here; move the part or the obstacle",
+                    self.name
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+fn penetrates(p1: &Pose3, s1: &dyn Shape, p2: &Pose3, s2: &dyn Shape) -> bool {
+    matches!(contact(p1, s1, p2, s2, 0.0), Ok(Some(c)) if c.dist < -TOUCH)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::solid::{Part, Primitive};
+
+    fn cube() -> Solid {
+        Solid::new(&[Part {
+            shape: Primitive::Box { size: [0.04; 3] },
+            pose: PoseSpec::default(),
+        }])
+        .unwrap()
+    }
+
+    #[test]
+    fn a_part_resting_on_the_table_is_free_and_one_sunk_into_it_is_not() {
+        let resting = Scene::new(
+            "pick",
+            Pose3::from_translation(Vector::new(0.0, 0.0, 0.02)),
+            &[],
+        )
+        .unwrap();
+        resting.check_part_is_free(&cube()).unwrap();
+        let sunk = Scene::new(
+            "pick",
+            Pose3::from_translation(Vector::new(0.0, 0.0, 0.01)),
+            &[],
+        )
+        .unwrap();
+        let err = sunk.check_part_is_free(&cube()).unwrap_err();
+        assert!(err.to_string().contains("overlaps `table`"), "{err}");
+    }
+
+    #[test]
+    fn a_place_pose_inside_a_fixture_is_an_error() {
+        let block = BoxSpec {
+            name: "fixture".into(),
+            size: [0.1, 0.1, 0.1],
+            pose: PoseSpec {
+                position: [0.3, 0.0, 0.05],
+                rpy_deg: [0.0; 3],
+            },
+        };
+        let scene = Scene::new(
+            "place",
+            Pose3::from_translation(Vector::new(0.3, 0.0, 0.05)),
+            &[block],
+        )
+        .unwrap();
+        let err = scene.check_part_is_free(&cube()).unwrap_err();
+        assert!(err.to_string().contains("overlaps `fixture`"), "{err}");
+    }
+}
