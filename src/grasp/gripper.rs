@@ -89,12 +89,36 @@ impl Gripper {
         ]
     }
 
-    /// Half the height of the pads along the approach axis about the TCP, and half their width:
-    /// a contact outside this patch is not under the pad.
-    pub fn pad_half_extents() -> (f64, f64) {
-        ((0.1129 - 0.0944) / 2.0, 0.00875)
+    /// The space the fingers sweep while closing from the opening onto a part `width` wide.
+    pub fn closing_sweep(&self, width: f64) -> Vec<HandBox> {
+        let (inner, outer) = (width / 2.0, self.opening / 2.0 + FINGER_THICKNESS);
+        [("left finger closing", 1.0), ("right finger closing", -1.0)]
+            .into_iter()
+            .map(|(name, side)| {
+                let y = side * (inner + outer) / 2.0;
+                HandBox {
+                    name,
+                    t_grasp_box: Pose3::from_translation(Vector::new(
+                        0.0,
+                        y,
+                        (FINGER_Z.0 + FINGER_Z.1) / 2.0 - TCP_OFFSET,
+                    )),
+                    shape: Cuboid::new(Vector::new(
+                        FINGER_HALF_WIDTH,
+                        (outer - inner) / 2.0,
+                        (FINGER_Z.1 - FINGER_Z.0) / 2.0,
+                    )),
+                }
+            })
+            .collect()
     }
 }
+
+/// Finger extents in the hand frame: from the finger joint to the tip along z, 17.5 mm wide
+/// along x, 15.2 mm thick behind the pad surface.
+const FINGER_Z: (f64, f64) = (0.0584, 0.1122);
+const FINGER_HALF_WIDTH: f64 = 0.00875;
+const FINGER_THICKNESS: f64 = 0.0152;
 
 #[cfg(test)]
 mod tests {
@@ -111,6 +135,16 @@ mod tests {
         // The hand body is entirely behind the TCP.
         let hand = &boxes[0];
         assert!(hand.t_grasp_box.translation.z + hand.shape.half_extents.z < -0.03);
+    }
+
+    #[test]
+    fn the_closing_sweep_spans_from_the_part_to_the_open_fingers() {
+        let sweep = Gripper::default().closing_sweep(0.02);
+        let left = &sweep[0];
+        let inner = left.t_grasp_box.translation.y - left.shape.half_extents.y;
+        let outer = left.t_grasp_box.translation.y + left.shape.half_extents.y;
+        assert!((inner - 0.01).abs() < 1e-12 && (outer - 0.0552).abs() < 1e-12);
+        assert!(sweep[1].t_grasp_box.translation.y < 0.0);
     }
 
     #[test]

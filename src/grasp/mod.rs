@@ -5,6 +5,7 @@ pub mod correspond;
 pub mod gripper;
 pub mod hull6;
 pub mod quality;
+pub mod record;
 pub mod sampler;
 
 pub use quality::{Contact, ContactModel, ferrari_canny_l1, force_closure};

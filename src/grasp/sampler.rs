@@ -28,7 +28,9 @@ pub struct SamplerConfig {
     pub approach_directions: usize,
     /// How far (m) the open hand travels along the approach before closing.
     pub approach_distance: f64,
-    /// Keep only approaches within this angle of straight down (degrees); none: any.
+    /// Keep only approaches within this angle of straight down (degrees); none: any. Set per
+    /// scene (pick grasps come from a camera above), not in the shared sampler settings.
+    #[serde(skip)]
     pub max_approach_angle_deg: Option<f64>,
     /// Perturbed samples in the robust quality.
     pub robust_samples: usize,
@@ -72,10 +74,18 @@ pub struct SampleStats {
     pub kept: usize,
 }
 
+struct Candidate {
+    a: Contact,
+    b: Contact,
+    width: f64,
+    t_object_grasp: Pose3,
+}
+
 pub struct Sampler<'a> {
     solid: &'a Solid,
     com: Vector,
     scene: &'a Scene,
+    gripper: &'a Gripper,
     config: &'a SamplerConfig,
     opening: f64,
     /// The open hand's boxes swept over the approach, in the grasp frame.
@@ -89,7 +99,7 @@ impl<'a> Sampler<'a> {
         solid: &'a Solid,
         com: Vector,
         scene: &'a Scene,
-        gripper: &Gripper,
+        gripper: &'a Gripper,
         config: &'a SamplerConfig,
     ) -> Self {
         let (lo, hi) = solid.aabb();
@@ -97,6 +107,7 @@ impl<'a> Sampler<'a> {
             solid,
             com,
             scene,
+            gripper,
             config,
             opening: gripper.opening,
             swept: sweep(gripper.boxes(gripper.opening), config.approach_distance),
@@ -110,24 +121,18 @@ impl<'a> Sampler<'a> {
         let mut stats = SampleStats::default();
         let mut grasps = Vec::new();
         while grasps.len() < target && stats.candidates < self.config.max_candidates {
-            stats.candidates += 1;
-            let Some((a, b)) = self.antipodal_pair(&mut rng) else {
+            let Some(candidate) = self.candidate(&mut rng, &mut stats) else {
                 continue;
             };
-            stats.antipodal += 1;
-            let Some(t_object_grasp) = self.free_approach(&a, &b, &mut rng) else {
-                continue;
-            };
-            stats.collision_free += 1;
             let model = ContactModel {
                 friction: self.config.friction,
                 ..ContactModel::default()
             };
-            let quality = ferrari_canny_l1(&[a, b], self.com, &model);
-            let robust_quality = self.robust_quality(&t_object_grasp, &mut rng);
+            let quality = ferrari_canny_l1(&[candidate.a, candidate.b], self.com, &model);
+            let robust_quality = self.robust_quality(&candidate.t_object_grasp, &mut rng);
             grasps.push(Grasp {
-                t_object_grasp,
-                width: (b.point - a.point).length(),
+                t_object_grasp: candidate.t_object_grasp,
+                width: candidate.width,
                 force_closure: true,
                 quality,
                 robust_quality,
@@ -135,6 +140,33 @@ impl<'a> Sampler<'a> {
         }
         stats.kept = grasps.len();
         (grasps, stats)
+    }
+
+    /// Screens `n` candidates (contacts, force closure, approach and closing collisions)
+    /// without computing qualities: the sampler's inner loop, for benchmarks.
+    pub fn screen(&self, seed: u64, n: usize) -> SampleStats {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut stats = SampleStats::default();
+        for _ in 0..n {
+            self.candidate(&mut rng, &mut stats);
+        }
+        stats
+    }
+
+    /// One candidate: a collision-free antipodal grasp, or none.
+    fn candidate(&self, rng: &mut ChaCha8Rng, stats: &mut SampleStats) -> Option<Candidate> {
+        stats.candidates += 1;
+        let (a, b) = self.antipodal_pair(rng)?;
+        stats.antipodal += 1;
+        let width = (b.point - a.point).length();
+        let t_object_grasp = self.free_approach(&a, &b, width, rng)?;
+        stats.collision_free += 1;
+        Some(Candidate {
+            a,
+            b,
+            width,
+            t_object_grasp,
+        })
     }
 
     /// A point on the surface with its outward normal: a ray from a random direction and
@@ -183,7 +215,14 @@ impl<'a> Sampler<'a> {
 
     /// The grasp frame for the contacts with the first collision-free approach direction
     /// (tried in a random rotation of evenly spaced directions about the axis).
-    fn free_approach(&self, a: &Contact, b: &Contact, rng: &mut ChaCha8Rng) -> Option<Pose3> {
+    fn free_approach(
+        &self,
+        a: &Contact,
+        b: &Contact,
+        width: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<Pose3> {
+        let closing = self.gripper.closing_sweep(width);
         let centre = (a.point + b.point) / 2.0;
         let y = (b.point - a.point).normalize();
         let e1 = y.any_orthonormal_vector();
@@ -196,8 +235,10 @@ impl<'a> Sampler<'a> {
             let x = y.cross(z);
             let t_object_grasp =
                 Pose3::from_parts(centre, Rot3::from_mat3(&Mat3::from_cols(x, y, z)));
-            (self.approach_allowed(&t_object_grasp) && !self.hand_collides(&t_object_grasp))
-                .then_some(t_object_grasp)
+            let free = self.approach_allowed(&t_object_grasp)
+                && !self.hand_collides(&t_object_grasp)
+                && !self.closing_hits_scene(&t_object_grasp, &closing);
+            free.then_some(t_object_grasp)
         })
     }
 
@@ -224,10 +265,21 @@ impl<'a> Sampler<'a> {
         })
     }
 
+    /// Whether the fingers, closing onto the part, pass through the table or a fixture. (Against
+    /// the part itself the closing stops at the contacts, which the jaw rays found.)
+    fn closing_hits_scene(&self, t_object_grasp: &Pose3, closing: &[HandBox]) -> bool {
+        let t_world_grasp = self.scene.t_world_object * *t_object_grasp;
+        closing.iter().any(|b| {
+            self.scene
+                .collision(&(t_world_grasp * b.t_grasp_box), &b.shape)
+                .is_some()
+        })
+    }
+
     /// Dex-Net's robust Ferrari-Canny: the mean quality of the grasp re-closed on the part
     /// after perturbing the part's pose (0.01 m, 0.01 rad), the grasp centre (0.005 m), its
     /// axis (0.001 rad) and the friction (mean 0.5, variance 0.1, clipped at 0).
-    fn robust_quality(&self, t_object_grasp: &Pose3, rng: &mut ChaCha8Rng) -> f64 {
+    pub fn robust_quality(&self, t_object_grasp: &Pose3, rng: &mut ChaCha8Rng) -> f64 {
         let samples = self.config.robust_samples.max(1);
         let total: f64 = (0..samples)
             .map(|_| {
@@ -254,6 +306,45 @@ impl<'a> Sampler<'a> {
             .sum();
         total / samples as f64
     }
+}
+
+/// A grasp found in one of several sampling runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunGrasp {
+    pub run: usize,
+    pub grasp: Grasp,
+}
+
+/// One sampling run per seed, in parallel; all grasps best first (highest robust quality,
+/// ties by run), with each run's statistics.
+pub fn sample_runs(
+    sampler: &Sampler,
+    seeds: &[u64],
+    per_run: usize,
+) -> (Vec<RunGrasp>, Vec<SampleStats>) {
+    let results: Vec<(Vec<Grasp>, SampleStats)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = seeds
+            .iter()
+            .map(|&seed| scope.spawn(move || sampler.run(seed, per_run)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a sampling run panicked"))
+            .collect()
+    });
+    let mut grasps: Vec<RunGrasp> = Vec::new();
+    let mut stats = Vec::new();
+    for (run, (found, s)) in results.into_iter().enumerate() {
+        grasps.extend(found.into_iter().map(|grasp| RunGrasp { run, grasp }));
+        stats.push(s);
+    }
+    grasps.sort_by(|a, b| {
+        b.grasp
+            .robust_quality
+            .total_cmp(&a.grasp.robust_quality)
+            .then(a.run.cmp(&b.run))
+    });
+    (grasps, stats)
 }
 
 /// A box swept along -z of its frame by `distance` is a box again, longer by that much.

@@ -9,5 +9,5 @@ pub mod stable;
 pub mod world;
 
 pub use solid::{MassProperties, Part, PoseSpec, Primitive, Solid};
-pub use stable::{StablePose, stable_poses};
-pub use world::{BoxSpec, Obstacle, Scene};
+pub use stable::{Resting, StablePose, rest_on_table, stable_poses};
+pub use world::{BoxSpec, Obstacle, Scene, SceneSpec};

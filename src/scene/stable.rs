@@ -10,6 +10,9 @@ use std::collections::HashMap;
 use anyhow::{Result, bail};
 use parry3d_f64::math::{Pose3, Rot3, Vector};
 use parry3d_f64::transformation::try_convex_hull;
+use serde::{Deserialize, Serialize};
+
+use super::solid::{PoseSpec, Solid};
 
 /// A resting pose: which hull face is down, how likely, and where that puts the part.
 #[derive(Clone, Debug)]
@@ -19,6 +22,58 @@ pub struct StablePose {
     pub normal_object: Vector,
     /// T_table_object: the resting face on z = 0, the centre of mass above the table origin.
     pub t_table_object: Pose3,
+}
+
+/// How the part lies on the table for picking.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Resting {
+    /// The most probable stable pose.
+    MostProbable,
+    /// The stable pose of this index, most probable first (0 is the most probable).
+    Stable(usize),
+    /// Rotated by roll, pitch, yaw (degrees) and lowered onto the table.
+    Orientation { rpy_deg: [f64; 3] },
+}
+
+/// T_world_object for the part resting on the table (top at z = 0) as `resting` says, its
+/// centre of mass above (x, y).
+pub fn rest_on_table(solid: &Solid, resting: &Resting, xy: [f64; 2]) -> Result<Pose3> {
+    let com = solid.mass_properties().com;
+    let points = solid.hull_points();
+    let t_table_object = match resting {
+        Resting::MostProbable | Resting::Stable(_) => {
+            let index = if let Resting::Stable(i) = resting {
+                *i
+            } else {
+                0
+            };
+            let poses = stable_poses(&points, com)?;
+            match poses.get(index) {
+                Some(p) => p.t_table_object,
+                None => bail!(
+                    "stable pose {index} does not exist: the part has {} stable poses (0 to {})",
+                    poses.len(),
+                    poses.len() - 1
+                ),
+            }
+        }
+        Resting::Orientation { rpy_deg } => {
+            let rotation = PoseSpec {
+                position: [0.0; 3],
+                rpy_deg: *rpy_deg,
+            }
+            .to_pose()
+            .rotation;
+            let lowest = points
+                .iter()
+                .map(|p| (rotation * *p).z)
+                .fold(f64::INFINITY, f64::min);
+            let c = rotation * com;
+            Pose3::from_parts(Vector::new(-c.x, -c.y, -lowest), rotation)
+        }
+    };
+    Ok(Pose3::from_translation(Vector::new(xy[0], xy[1], 0.0)) * t_table_object)
 }
 
 /// Tolerance (m, and cosine) for merging coplanar hull triangles into one face.
@@ -217,7 +272,7 @@ mod tests {
     use std::f64::consts::PI;
 
     use super::*;
-    use crate::scene::solid::{Part, PoseSpec, Primitive, Solid};
+    use crate::scene::solid::{Part, Primitive};
 
     fn solid(parts: &[(Primitive, [f64; 3])]) -> Solid {
         let parts: Vec<Part> = parts
@@ -278,6 +333,30 @@ mod tests {
         // Most probable: on the largest face (b x c), whose normal is x.
         assert!(poses[0].normal_object.x.abs() > 0.999);
         assert!((poses.iter().map(|p| p.probability).sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn resting_choices_put_the_part_on_the_table() {
+        let brick = solid(&[(
+            Primitive::Box {
+                size: [0.02, 0.04, 0.08],
+            },
+            [0.0; 3],
+        )]);
+        let lying = rest_on_table(&brick, &Resting::MostProbable, [0.5, 0.1]).unwrap();
+        assert!((lying.translation - Vector::new(0.5, 0.1, 0.01)).length() < 1e-12);
+        let standing = rest_on_table(
+            &brick,
+            &Resting::Orientation { rpy_deg: [0.0; 3] },
+            [0.0, 0.0],
+        )
+        .unwrap();
+        assert!((standing.translation.z - 0.04).abs() < 1e-12);
+        let err = rest_on_table(&brick, &Resting::Stable(6), [0.0, 0.0]).unwrap_err();
+        assert!(
+            err.to_string().contains("has 6 stable poses (0 to 5)"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -7,6 +7,65 @@ use parry3d_f64::shape::{Cuboid, Shape};
 use serde::{Deserialize, Serialize};
 
 use super::solid::{PoseSpec, Solid};
+use super::stable::{Resting, rest_on_table};
+
+/// Which scene, as an experiment describes it.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum SceneSpec {
+    /// The part resting on the empty table.
+    Pick {
+        resting: Resting,
+        position: [f64; 2],
+    },
+    /// The part in its assembled pose among obstacles.
+    Place {
+        part_pose: PoseSpec,
+        relative_to: Option<String>,
+        obstacles: Vec<BoxSpec>,
+    },
+}
+
+impl SceneSpec {
+    pub fn name(&self) -> &'static str {
+        match self {
+            SceneSpec::Pick { .. } => "pick",
+            SceneSpec::Place { .. } => "place",
+        }
+    }
+
+    /// The scene with the part placed, checked to overlap nothing.
+    pub fn build(&self, solid: &Solid) -> Result<Scene> {
+        let scene = match self {
+            SceneSpec::Pick { resting, position } => {
+                Scene::new("pick", rest_on_table(solid, resting, *position)?, &[])?
+            }
+            SceneSpec::Place {
+                part_pose,
+                relative_to,
+                obstacles,
+            } => {
+                let t_world_object = match relative_to {
+                    None => part_pose.to_pose(),
+                    Some(name) => {
+                        let Some(fixture) = obstacles.iter().find(|o| o.name == *name) else {
+                            let names: Vec<&str> =
+                                obstacles.iter().map(|o| o.name.as_str()).collect();
+                            bail!(
+                                "the place pose is relative to `{name}`, which is not an obstacle (there are: {})",
+                                names.join(", ")
+                            );
+                        };
+                        fixture.pose.to_pose() * part_pose.to_pose()
+                    }
+                };
+                Scene::new("place", t_world_object, obstacles)?
+            }
+        };
+        scene.check_part_is_free(solid)?;
+        Ok(scene)
+    }
+}
 
 /// A box-shaped obstacle as written in experiment files; fixtures are several of these.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]

@@ -1,13 +1,23 @@
 //! The paper's pipeline: the typed experiment and the stage adapters that turn it into tasks.
 //!
-//! Each stage (sample, label, render, build, finetune, evaluate) is a thin adapter between
-//! the engine and one domain module; they arrive one issue at a time. Until the first lands,
-//! an experiment validates (`orchestrate check`) and plans to an empty graph.
+//! Each stage is a thin adapter between the engine and one domain module: `sample` (twice,
+//! for the pick and the place scene) and `label` so far; render, build, fine-tune and
+//! evaluate follow.
+
+mod label;
+mod sample;
 
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use crate::engine::{Named, Pipeline};
+use crate::grasp::correspond::Tolerance;
+use crate::grasp::gripper::Gripper;
+use crate::grasp::sampler::SamplerConfig;
+use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec};
+
+pub use label::{LABEL_OUTPUT, LabelStage};
+pub use sample::{SAMPLE_OUTPUT, SampleStage};
 
 /// An experiment file as the paper's pipeline reads it.
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -18,6 +28,76 @@ pub struct Experiment {
     pub description: Option<String>,
     /// Every random choice of every stage is derived from this seed.
     pub seed: u64,
+    /// The part to grasp: a union of primitives in its object frame.
+    pub part: PartSpec,
+    #[serde(default)]
+    pub gripper: Gripper,
+    /// Sampler settings shared by both scenes.
+    #[serde(default)]
+    pub sampler: SamplerConfig,
+    pub pick: PickSpec,
+    pub place: PlaceSpec,
+    #[serde(default)]
+    pub label: LabelSpec,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartSpec {
+    pub parts: Vec<Part>,
+}
+
+/// How many grasps to look for in a scene.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sampling {
+    pub runs: usize,
+    pub grasps_per_run: usize,
+    /// Keep only approaches within this angle of straight down (degrees).
+    #[serde(default)]
+    pub max_approach_angle_deg: Option<f64>,
+}
+
+/// The pick scene: the part resting on the table.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PickSpec {
+    #[serde(default = "most_probable")]
+    pub resting: Resting,
+    /// Where on the table (x, y in m) the part's centre of mass is.
+    #[serde(default = "table_centre")]
+    pub position: [f64; 2],
+    pub sampling: Sampling,
+}
+
+fn most_probable() -> Resting {
+    Resting::MostProbable
+}
+
+fn table_centre() -> [f64; 2] {
+    [0.5, 0.0]
+}
+
+/// The place scene: the part in its assembled pose among the fixtures.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaceSpec {
+    /// T_world_object, or T_obstacle_object with `relative_to`.
+    pub part_pose: PoseSpec,
+    /// The obstacle `part_pose` is given relative to.
+    #[serde(default)]
+    pub relative_to: Option<String>,
+    /// Platform and fixtures, as boxes in the world.
+    #[serde(default)]
+    pub obstacles: Vec<BoxSpec>,
+    pub sampling: Sampling,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabelSpec {
+    #[serde(default)]
+    pub tolerance: Tolerance,
 }
 
 pub struct Paper;
@@ -25,7 +105,43 @@ pub struct Paper;
 impl Pipeline for Paper {
     type Experiment = Experiment;
 
-    fn stages(&self, _experiment: &Experiment) -> Result<Vec<Named>> {
-        Ok(Vec::new())
+    fn stages(&self, e: &Experiment) -> Result<Vec<Named>> {
+        let sample = |scene: SceneSpec, sampling: &Sampling| SampleStage {
+            seed: e.seed,
+            part: e.part.clone(),
+            gripper: e.gripper.clone(),
+            sampler: e.sampler.clone(),
+            sampling: sampling.clone(),
+            scene,
+        };
+        Ok(vec![
+            Named::new(
+                "sample.pick",
+                sample(
+                    SceneSpec::Pick {
+                        resting: e.pick.resting.clone(),
+                        position: e.pick.position,
+                    },
+                    &e.pick.sampling,
+                ),
+            ),
+            Named::new(
+                "sample.place",
+                sample(
+                    SceneSpec::Place {
+                        part_pose: e.place.part_pose.clone(),
+                        relative_to: e.place.relative_to.clone(),
+                        obstacles: e.place.obstacles.clone(),
+                    },
+                    &e.place.sampling,
+                ),
+            ),
+            Named::new(
+                "label",
+                LabelStage {
+                    tolerance: e.label.tolerance,
+                },
+            ),
+        ])
     }
 }

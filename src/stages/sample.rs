@@ -1,0 +1,86 @@
+//! `sample`: antipodal grasps on the part in one scene (pick or place).
+
+use anyhow::{Context as _, Result};
+use serde::Serialize;
+use serde_json::Value as Json;
+
+use super::{PartSpec, Sampling};
+use crate::engine::{Context, Input, Stage};
+use crate::grasp::gripper::Gripper;
+use crate::grasp::record::SceneGrasps;
+use crate::grasp::sampler::{Sampler, SamplerConfig, sample_runs};
+use crate::scene::SceneSpec;
+use crate::scene::Solid;
+
+pub const SAMPLE_OUTPUT: &str = "grasps.json";
+
+#[derive(Clone, Debug, Serialize)]
+pub struct SampleStage {
+    pub seed: u64,
+    pub part: PartSpec,
+    pub gripper: Gripper,
+    pub sampler: SamplerConfig,
+    pub sampling: Sampling,
+    pub scene: SceneSpec,
+}
+
+impl SampleStage {
+    /// Each run's seed, from the experiment's seed, the scene and the run index.
+    fn run_seeds(&self) -> Vec<u64> {
+        (0..self.sampling.runs)
+            .map(|run| {
+                let h = blake3::hash(
+                    format!("sample/{}/{run}/{}", self.scene.name(), self.seed).as_bytes(),
+                );
+                u64::from_le_bytes(h.as_bytes()[..8].try_into().expect("8 bytes"))
+            })
+            .collect()
+    }
+}
+
+impl Stage for SampleStage {
+    fn kind(&self) -> &'static str {
+        "sample"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        serde_json::to_value(self).expect("plain data serializes")
+    }
+    fn inputs(&self) -> Vec<Input> {
+        Vec::new()
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![SAMPLE_OUTPUT.to_string()]
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        self.gripper.validate()?;
+        let solid = Solid::new(&self.part.parts).context("part")?;
+        let com = solid.mass_properties().com;
+        let scene = self.scene.build(&solid)?;
+        let config = SamplerConfig {
+            max_approach_angle_deg: self.sampling.max_approach_angle_deg,
+            ..self.sampler.clone()
+        };
+        let sampler = Sampler::new(&solid, com, &scene, &self.gripper, &config);
+        ctx.log(format!(
+            "{} scene: {} runs of {} grasps",
+            scene.name, self.sampling.runs, self.sampling.grasps_per_run
+        ));
+        let (grasps, stats) =
+            sample_runs(&sampler, &self.run_seeds(), self.sampling.grasps_per_run);
+        for (run, s) in stats.iter().enumerate() {
+            ctx.log(format!(
+                "run {run}: {} candidates, {} antipodal, {} collision-free, {} kept",
+                s.candidates, s.antipodal, s.collision_free, s.kept
+            ));
+        }
+        let record = SceneGrasps::new(&scene.name, &scene.t_world_object, &grasps, stats);
+        std::fs::write(
+            ctx.out_dir().join(SAMPLE_OUTPUT),
+            serde_json::to_vec_pretty(&record)?,
+        )?;
+        Ok(())
+    }
+}

@@ -1,0 +1,93 @@
+//! The paper's peg task end to end: sample both scenes, label the pick grasps.
+
+use std::path::Path;
+
+use orchestrate::cli;
+use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
+use orchestrate::grasp::record::{Labels, SceneGrasps};
+use orchestrate::stages::{LABEL_OUTPUT, Paper, SAMPLE_OUTPUT};
+
+struct Silent;
+impl Reporter for Silent {}
+
+fn run(cache: &Path) -> (engine::Dag, engine::Report) {
+    let files = FileHasher::open(cache.join("files.json"));
+    let (_, dag) = cli::load(&Paper, Path::new("experiments/peg.yaml"), &[], &files).unwrap();
+    let store = Store::open(cache).unwrap();
+    let report = engine::scheduler::run(
+        &dag,
+        &store,
+        &Options {
+            jobs: 2,
+            keep_going: false,
+        },
+        &Silent,
+    );
+    (dag, report)
+}
+
+fn output<T: serde::de::DeserializeOwned>(
+    cache: &Path,
+    dag: &engine::Dag,
+    label: &str,
+    file: &str,
+) -> T {
+    let task = dag
+        .graph
+        .node_weights()
+        .find(|t| t.label() == label)
+        .unwrap();
+    let path = Store::open(cache).unwrap().out_dir(&task.key).join(file);
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+#[test]
+fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
+    let cache = std::env::temp_dir().join(format!("orchestrate-peg-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&cache);
+    let (dag, report) = run(&cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    assert_eq!(report.built(), 3);
+
+    let pick: SceneGrasps = output(&cache, &dag, "peg/sample.pick", SAMPLE_OUTPUT);
+    let place: SceneGrasps = output(&cache, &dag, "peg/sample.place", SAMPLE_OUTPUT);
+    assert_eq!((pick.grasps.len(), place.grasps.len()), (30, 200));
+    assert!(
+        pick.grasps
+            .windows(2)
+            .all(|w| w[0].robust_quality >= w[1].robust_quality)
+    );
+    assert_eq!(pick.grasps[0].rank, 1);
+
+    // The thick part spans x = 0.02 to 0.05 in the object frame.
+    let on_thick_part = |x: f64| (0.02 - 1e-6..=0.05 + 1e-6).contains(&x);
+    assert!(
+        place
+            .in_object_frame()
+            .iter()
+            .all(|g| on_thick_part(g.pose.position[0]))
+    );
+    let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
+    assert!(
+        !labels.valid.is_empty() && !labels.invalid.is_empty(),
+        "{:?}",
+        labels.counts
+    );
+    for g in &labels.valid {
+        assert!(
+            on_thick_part(g.pose.position[0]),
+            "valid grasp off the thick part: {g:?}"
+        );
+    }
+    // Some pick grasps are on the thin part, and those are never valid.
+    assert!(labels.invalid.iter().any(|g| g.pose.position[0] < 0.02));
+    assert_eq!(
+        labels.counts.valid + labels.counts.invalid + labels.counts.pick_duplicates_dropped,
+        30
+    );
+
+    // Nothing changed: nothing runs.
+    let (_, again) = run(&cache);
+    assert_eq!(again.built(), 0);
+    let _ = std::fs::remove_dir_all(&cache);
+}
