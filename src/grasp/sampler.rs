@@ -411,7 +411,8 @@ mod tests {
             max_approach_angle_deg: Some(30.0),
             ..SamplerConfig::default()
         };
-        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &Gripper::default(), &config);
+        let gripper = Gripper::default();
+        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &gripper, &config);
         let (grasps, stats) = sampler.run(7, 20);
         assert_eq!(grasps.len(), 20, "{stats:?}");
         for g in &grasps {
@@ -438,7 +439,8 @@ mod tests {
     fn a_grasp_placed_too_low_collides_with_the_table() {
         let (solid, scene) = cube_on_table();
         let config = SamplerConfig::default();
-        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &Gripper::default(), &config);
+        let gripper = Gripper::default();
+        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &gripper, &config);
         // Top-down, closing along x, at the cube's centre: fingertips 8.8 mm below the centre,
         // 11 mm above the table.
         let down = Rot3::from_mat3(&Mat3::from_cols(Vector::Y, Vector::X, Vector::NEG_Z));
@@ -455,7 +457,8 @@ mod tests {
             robust_samples: 3,
             ..SamplerConfig::default()
         };
-        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &Gripper::default(), &config);
+        let gripper = Gripper::default();
+        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &gripper, &config);
         assert_eq!(sampler.run(3, 5).0, sampler.run(3, 5).0);
         assert_ne!(sampler.run(3, 5).0, sampler.run(4, 5).0);
     }
