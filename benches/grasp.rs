@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use orchestrate::grasp::sampler::Sampler;
 use orchestrate::grasp::{Contact, ContactModel, ferrari_canny_l1};
-use orchestrate::scene::{SceneSpec, Solid};
+use orchestrate::scene::SceneSpec;
 use orchestrate::spec;
 use orchestrate::stages::Experiment;
 use parry3d_f64::math::Vector;
@@ -75,7 +75,7 @@ fn main() {
     }
     let exp =
         &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
-    let solid = Solid::new(&exp.part.parts).unwrap();
+    let solid = exp.part.solid().unwrap();
     let com = solid.mass_properties().com;
     let pick = SceneSpec::Pick {
         resting: exp.pick.resting.clone(),

@@ -6,6 +6,7 @@ seed: 2023
 
 # A thin box 0.10 x 0.01 x 0.01 m at the origin and a thick box 0.03 x 0.02 x 0.02 m around
 # its end at x = 0.035 (they overlap; mass properties count the union once).
+# (`part: {mesh: {file: peg.stl, unit: mm}}` reads an STL or OBJ file instead.)
 part:
   parts:
     - shape: {box: {size: [0.10, 0.01, 0.01]}}

@@ -91,3 +91,76 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     assert_eq!(again.built(), 0);
     let _ = std::fs::remove_dir_all(&cache);
 }
+
+const CUBE_MM: &str = "v 0 0 0\nv 40 0 0\nv 40 40 0\nv 0 40 0\nv 0 0 40\nv 40 0 40\nv 40 40 40\nv 0 40 40\n\
+    f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+
+const MESH_EXPERIMENT: &str = "seed: 1
+part: {mesh: {file: cube.obj, unit: mm}}
+sampler: {robust_samples: 3}
+pick: {sampling: {runs: 1, grasps_per_run: 4, max_approach_angle_deg: 30}}
+place:
+  part_pose: {position: [0.5, 0.3, 0.1]}
+  obstacles: [{name: platform, size: [0.2, 0.2, 0.1], pose: {position: [0.5, 0.3, 0.05]}}]
+  sampling: {runs: 1, grasps_per_run: 4}
+";
+
+fn run_file(file: &Path, cache: &Path) -> engine::Report {
+    let files = FileHasher::open(cache.join("files.json"));
+    let (_, dag) = cli::load(&Paper, file, &[], &files).unwrap();
+    files.save().unwrap();
+    let store = Store::open(cache).unwrap();
+    engine::scheduler::run(
+        &dag,
+        &store,
+        &Options {
+            jobs: 2,
+            keep_going: false,
+        },
+        &Silent,
+    )
+}
+
+#[test]
+fn a_mesh_part_enters_by_content_and_a_broken_one_is_reported() {
+    let dir = std::env::temp_dir().join(format!("orchestrate-mesh-part-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("cube.obj"), CUBE_MM).unwrap();
+    let file = dir.join("exp.yaml");
+    std::fs::write(&file, MESH_EXPERIMENT).unwrap();
+    let cache = dir.join("cache");
+    let first = run_file(&file, &cache);
+    assert!(first.ok(), "{:?}", first.outcomes);
+    assert_eq!(first.built(), 3);
+    // Any change to the file's bytes reruns the stages that read it.
+    std::fs::write(
+        dir.join("cube.obj"),
+        CUBE_MM.replace("v 0 0 0\n", "v 0 0 0 \n"),
+    )
+    .unwrap();
+    assert_eq!(
+        run_file(&file, &cache).built(),
+        3,
+        "an edited mesh reruns its stages"
+    );
+
+    std::fs::write(dir.join("cube.obj"), CUBE_MM.replace("f 5 6 7 8\n", "")).unwrap();
+    let broken = run_file(&file, &cache);
+    let errors: Vec<String> = broken
+        .outcomes
+        .iter()
+        .filter_map(|o| match o {
+            engine::Outcome::Failed { error, .. } => Some(error.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        !errors.is_empty()
+            && errors
+                .iter()
+                .all(|e| e.contains("cube.obj") && e.contains("not closed")),
+        "{errors:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -10,6 +10,7 @@ use parry3d_f64::query::Ray;
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, SharedShape};
 use serde::{Deserialize, Serialize};
 
+use super::mesh::{TriangleMesh, volume_and_centroid};
 use super::polyhedron::{Polyhedron, union_volume_and_centroid};
 
 /// A primitive centred at its own origin; cylinders and capsules have their axis along z.
@@ -97,25 +98,6 @@ impl Primitive {
         }
     }
 
-    /// Whether `p` (in the primitive's frame) is inside or on the surface.
-    pub fn contains(&self, p: Vector) -> bool {
-        match *self {
-            Primitive::Box { size } => {
-                p.x.abs() <= size[0] / 2.0
-                    && p.y.abs() <= size[1] / 2.0
-                    && p.z.abs() <= size[2] / 2.0
-            }
-            Primitive::Cylinder { radius, height } => {
-                p.x * p.x + p.y * p.y <= radius * radius && p.z.abs() <= height / 2.0
-            }
-            Primitive::Sphere { radius } => p.length_squared() <= radius * radius,
-            Primitive::Capsule { radius, height } => {
-                let z = p.z.clamp(-height / 2.0, height / 2.0);
-                (p - Vector::new(0.0, 0.0, z)).length_squared() <= radius * radius
-            }
-        }
-    }
-
     /// The primitive as a parry shape, with the pose of that shape in the primitive's frame
     /// (parry's cylinders and capsules stand along y, ours along z).
     fn parry_shape(&self) -> (SharedShape, Pose3) {
@@ -134,18 +116,6 @@ impl Primitive {
             }
             Primitive::Capsule { radius, height } => {
                 (SharedShape::new(Capsule::new_y(height / 2.0, radius)), z_up)
-            }
-        }
-    }
-
-    /// Half extents of the axis-aligned box around the primitive in its own frame.
-    fn half_extents(&self) -> Vector {
-        match *self {
-            Primitive::Box { size } => Vector::from(size) / 2.0,
-            Primitive::Cylinder { radius, height } => Vector::new(radius, radius, height / 2.0),
-            Primitive::Sphere { radius } => Vector::splat(radius),
-            Primitive::Capsule { radius, height } => {
-                Vector::new(radius, radius, height / 2.0 + radius)
             }
         }
     }
@@ -209,14 +179,15 @@ pub struct MassProperties {
     pub com: Vector,
 }
 
-/// The union of posed primitives.
+/// A rigid part in its object frame: a union of posed primitives, or a closed triangle mesh.
 #[derive(Clone, Debug)]
 pub struct Solid {
-    parts: Vec<(Pose3, Primitive)>,
-    /// Each part as a convex polyhedron in the object frame.
-    polyhedra: Vec<Polyhedron>,
     /// Each part as a parry shape with T_object_shape, for ray casts and collision tests.
     shapes: Vec<(Pose3, SharedShape)>,
+    mass: MassProperties,
+    /// Points whose convex hull is the part's.
+    hull_points: Vec<Vector>,
+    aabb: (Vector, Vector),
 }
 
 /// Sides of the polyhedra that stand in for curved surfaces in convex hulls.
@@ -225,73 +196,68 @@ const HULL_SEGMENTS: usize = 32;
 impl Solid {
     pub fn new(parts: &[Part]) -> Result<Solid> {
         if parts.is_empty() {
-            bail!("an object needs at least one part");
+            bail!("a part needs at least one primitive");
         }
         for (i, part) in parts.iter().enumerate() {
             part.shape
                 .validate()
                 .map_err(|e| anyhow::anyhow!("part {i}: {e}"))?;
         }
-        let parts: Vec<(Pose3, Primitive)> = parts
+        let per_part: Vec<Vec<Vector>> = parts
             .iter()
-            .map(|p| (p.pose.to_pose(), p.shape.clone()))
-            .collect();
-        let polyhedra = parts
-            .iter()
-            .map(|(pose, shape)| {
-                let points: Vec<Vector> = shape
+            .map(|p| {
+                let pose = p.pose.to_pose();
+                p.shape
                     .hull_points(HULL_SEGMENTS)
                     .into_iter()
-                    .map(|p| pose.transform_point(p))
-                    .collect();
-                Polyhedron::hull(&points).expect("a validated primitive spans a volume")
+                    .map(|q| pose.transform_point(q))
+                    .collect()
             })
             .collect();
+        let polyhedra: Vec<Polyhedron> = per_part
+            .iter()
+            .map(|points| Polyhedron::hull(points).expect("a validated primitive spans a volume"))
+            .collect();
+        let (volume, com) = union_volume_and_centroid(&polyhedra);
         let shapes = parts
             .iter()
-            .map(|(pose, shape)| {
-                let (parry, t_part_shape) = shape.parry_shape();
-                (*pose * t_part_shape, parry)
+            .map(|p| {
+                let (parry, t_part_shape) = p.shape.parry_shape();
+                (p.pose.to_pose() * t_part_shape, parry)
             })
             .collect();
+        let hull_points: Vec<Vector> = per_part.into_iter().flatten().collect();
         Ok(Solid {
-            parts,
-            polyhedra,
             shapes,
+            mass: MassProperties { volume, com },
+            aabb: bounds(&hull_points),
+            hull_points,
         })
     }
 
-    /// Whether `p` (object frame) is inside the union.
-    pub fn contains(&self, p: Vector) -> bool {
-        self.parts
-            .iter()
-            .any(|(pose, shape)| shape.contains(pose.inverse_transform_point(p)))
+    /// A part from a closed mesh (see [`super::mesh::load`]), wound outward.
+    pub fn from_mesh(mesh: TriangleMesh) -> Result<Solid> {
+        let (volume, com) = volume_and_centroid(&mesh);
+        let aabb = bounds(&mesh.vertices);
+        let hull_points = mesh.vertices.clone();
+        let shape = SharedShape::trimesh(mesh.vertices, mesh.triangles)
+            .map_err(|e| anyhow::anyhow!("cannot build a collision mesh: {e:?}"))?;
+        Ok(Solid {
+            shapes: vec![(Pose3::IDENTITY, shape)],
+            mass: MassProperties { volume, com },
+            hull_points,
+            aabb,
+        })
     }
 
     /// The axis-aligned bounding box in the object frame, as (min, max).
     pub fn aabb(&self) -> (Vector, Vector) {
-        let mut lo = Vector::splat(f64::INFINITY);
-        let mut hi = Vector::splat(f64::NEG_INFINITY);
-        for (pose, shape) in &self.parts {
-            let h = shape.half_extents();
-            for i in 0..8 {
-                let corner = Vector::new(
-                    if i & 1 == 0 { -h.x } else { h.x },
-                    if i & 2 == 0 { -h.y } else { h.y },
-                    if i & 4 == 0 { -h.z } else { h.z },
-                );
-                let p = pose.transform_point(corner);
-                lo = lo.min(p);
-                hi = hi.max(p);
-            }
-        }
-        (lo, hi)
+        self.aabb
     }
 
-    /// Volume and centre of mass of the union.
+    /// Volume and centre of mass at uniform density (a union counts overlaps once).
     pub fn mass_properties(&self) -> MassProperties {
-        let (volume, com) = union_volume_and_centroid(&self.polyhedra);
-        MassProperties { volume, com }
+        self.mass
     }
 
     /// The parts as parry shapes, each with T_object_shape.
@@ -315,21 +281,33 @@ impl Solid {
                 shape.cast_ray_and_get_normal(pose, &ray, max_distance, false)
             })
             .min_by(|a, b| a.time_of_impact.total_cmp(&b.time_of_impact))
-            .map(|hit| (hit.time_of_impact, hit.normal))
+            // A mesh triangle's normal may face either way; seen from outside it faces the ray.
+            .map(|hit| {
+                (
+                    hit.time_of_impact,
+                    if hit.normal.dot(dir) > 0.0 {
+                        -hit.normal
+                    } else {
+                        hit.normal
+                    },
+                )
+            })
     }
 
     /// Points (object frame) whose convex hull is the solid's convex hull.
     pub fn hull_points(&self) -> Vec<Vector> {
-        self.parts
-            .iter()
-            .flat_map(|(pose, shape)| {
-                shape
-                    .hull_points(HULL_SEGMENTS)
-                    .into_iter()
-                    .map(move |p| pose.transform_point(p))
-            })
-            .collect()
+        self.hull_points.clone()
     }
+}
+
+fn bounds(points: &[Vector]) -> (Vector, Vector) {
+    points.iter().fold(
+        (
+            Vector::splat(f64::INFINITY),
+            Vector::splat(f64::NEG_INFINITY),
+        ),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    )
 }
 
 #[cfg(test)]
@@ -413,8 +391,10 @@ mod tests {
         };
         let s = Solid::new(&[p]).unwrap();
         // The axis now lies along x.
-        assert!(s.contains(Vector::new(0.049, 0.0, 0.0)));
-        assert!(!s.contains(Vector::new(0.0, 0.0, 0.049)));
+        let (t, n) = s
+            .cast_ray(Vector::new(1.0, 0.0, 0.0), Vector::NEG_X, 2.0)
+            .unwrap();
+        assert!((t - 0.95).abs() < 1e-12 && (n - Vector::X).length() < 1e-12);
         let (lo, hi) = s.aabb();
         assert!((hi.x - 0.05).abs() < 1e-12 && (lo.z + 0.01).abs() < 1e-12);
     }

@@ -14,7 +14,8 @@ use crate::engine::{Named, Pipeline};
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
-use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec};
+use crate::scene::mesh::{self, MeshSpec};
+use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
 pub use label::{LABEL_OUTPUT, LabelStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
@@ -28,7 +29,7 @@ pub struct Experiment {
     pub description: Option<String>,
     /// Every random choice of every stage is derived from this seed.
     pub seed: u64,
-    /// The part to grasp: a union of primitives in its object frame.
+    /// The part to grasp, in its object frame.
     pub part: PartSpec,
     #[serde(default)]
     pub gripper: Gripper,
@@ -41,10 +42,29 @@ pub struct Experiment {
     pub label: LabelSpec,
 }
 
+/// The part: `{parts: [...]}`, a union of posed primitives, or `{mesh: {file, unit}}`.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct PartSpec {
-    pub parts: Vec<Part>,
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum PartSpec {
+    Parts(Vec<Part>),
+    Mesh(MeshSpec),
+}
+
+impl PartSpec {
+    pub fn solid(&self) -> Result<Solid> {
+        match self {
+            PartSpec::Parts(parts) => Solid::new(parts),
+            PartSpec::Mesh(m) => Solid::from_mesh(mesh::load(m.file.as_path(), m.unit)?),
+        }
+    }
+
+    /// The mesh file, which enters the stages that read it by content.
+    pub fn mesh_file(&self) -> Option<&std::path::Path> {
+        match self {
+            PartSpec::Parts(_) => None,
+            PartSpec::Mesh(m) => Some(m.file.as_path()),
+        }
+    }
 }
 
 /// How many grasps to look for in a scene.

@@ -10,7 +10,6 @@ use crate::grasp::gripper::Gripper;
 use crate::grasp::record::SceneGrasps;
 use crate::grasp::sampler::{Sampler, SamplerConfig, sample_runs};
 use crate::scene::SceneSpec;
-use crate::scene::Solid;
 
 pub const SAMPLE_OUTPUT: &str = "grasps.json";
 
@@ -46,17 +45,29 @@ impl Stage for SampleStage {
         1
     }
     fn params(&self) -> Json {
-        serde_json::to_value(self).expect("plain data serializes")
+        let mut params = serde_json::to_value(self).expect("plain data serializes");
+        // A mesh enters by content (an input), not by where it lies.
+        if let Some(mesh) = params
+            .pointer_mut("/part/mesh")
+            .and_then(Json::as_object_mut)
+        {
+            mesh.remove("file");
+        }
+        params
     }
     fn inputs(&self) -> Vec<Input> {
-        Vec::new()
+        self.part
+            .mesh_file()
+            .map(|f| Input::file("mesh", f))
+            .into_iter()
+            .collect()
     }
     fn outputs(&self) -> Vec<String> {
         vec![SAMPLE_OUTPUT.to_string()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         self.gripper.validate()?;
-        let solid = Solid::new(&self.part.parts).context("part")?;
+        let solid = self.part.solid().context("part")?;
         let com = solid.mass_properties().com;
         let scene = self.scene.build(&solid)?;
         let config = SamplerConfig {

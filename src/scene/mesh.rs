@@ -1,0 +1,336 @@
+//! Triangle meshes from STL (binary or ASCII) and OBJ files, checked to be closed.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use parry3d_f64::math::Vector;
+use serde::{Deserialize, Serialize};
+
+use crate::spec::FilePath;
+
+/// A mesh file as written in experiment files.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSpec {
+    pub file: FilePath,
+    /// The unit the file's coordinates are in.
+    #[serde(default)]
+    pub unit: Unit,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Unit {
+    #[default]
+    M,
+    Cm,
+    Mm,
+    Inch,
+}
+
+impl Unit {
+    fn metres(self) -> f64 {
+        match self {
+            Unit::M => 1.0,
+            Unit::Cm => 0.01,
+            Unit::Mm => 0.001,
+            Unit::Inch => 0.0254,
+        }
+    }
+}
+
+/// Welded vertices (m) and triangles wound counter-clockwise seen from outside.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TriangleMesh {
+    pub vertices: Vec<Vector>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Reads `path` (by its extension: .stl or .obj), scales it to metres and checks that it
+/// encloses a volume.
+pub fn load(path: &Path, unit: Unit) -> Result<TriangleMesh> {
+    let bytes =
+        std::fs::read(path).with_context(|| format!("cannot read the mesh {}", path.display()))?;
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let soup = match ext.as_str() {
+        "stl" => parse_stl(&bytes),
+        "obj" => parse_obj(&String::from_utf8_lossy(&bytes)),
+        _ => bail!("{}: expected an .stl or .obj mesh file", path.display()),
+    }
+    .with_context(|| format!("mesh {}", path.display()))?;
+    let scale = unit.metres();
+    let mut mesh = weld(&soup, scale);
+    check_closed(&mesh).with_context(|| format!("mesh {}", path.display()))?;
+    let (volume, _) = volume_and_centroid(&mesh);
+    if volume.abs() < 1e-15 {
+        bail!(
+            "mesh {} encloses no volume (is it flat, or in the wrong unit?)",
+            path.display()
+        );
+    }
+    if volume < 0.0 {
+        for t in &mut mesh.triangles {
+            t.swap(1, 2);
+        }
+    }
+    Ok(mesh)
+}
+
+type Soup = Vec<[[f64; 3]; 3]>;
+
+fn parse_stl(bytes: &[u8]) -> Result<Soup> {
+    if bytes.len() >= 84 {
+        let n = u32::from_le_bytes(bytes[80..84].try_into().expect("4 bytes")) as usize;
+        if bytes.len() == 84 + 50 * n {
+            return Ok((0..n)
+                .map(|i| {
+                    let rec = &bytes[84 + 50 * i..84 + 50 * (i + 1)];
+                    let f = |k: usize| {
+                        f32::from_le_bytes(rec[k..k + 4].try_into().expect("4 bytes")) as f64
+                    };
+                    // 12 bytes of normal first, then three vertices.
+                    std::array::from_fn(|v| std::array::from_fn(|c| f(12 + 12 * v + 4 * c)))
+                })
+                .collect());
+        }
+    }
+    let text = String::from_utf8_lossy(bytes);
+    let mut vertices = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if words.next() == Some("vertex") {
+            let xyz: Vec<f64> = words
+                .map(|w| w.parse::<f64>())
+                .collect::<Result<_, _>>()
+                .with_context(|| format!("line {}: expected `vertex x y z`", i + 1))?;
+            if xyz.len() != 3 {
+                bail!("line {}: expected `vertex x y z`", i + 1);
+            }
+            vertices.push([xyz[0], xyz[1], xyz[2]]);
+        }
+    }
+    if vertices.is_empty() || vertices.len() % 3 != 0 {
+        bail!("not an STL file: expected binary STL or ASCII `facet ... vertex x y z` records");
+    }
+    Ok(vertices.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
+}
+
+fn parse_obj(text: &str) -> Result<Soup> {
+    let mut vertices: Vec<[f64; 3]> = Vec::new();
+    let mut soup = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("v") => {
+                let xyz: Vec<f64> = words
+                    .take(3)
+                    .map(|w| w.parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .with_context(|| format!("line {}: expected `v x y z`", i + 1))?;
+                if xyz.len() != 3 {
+                    bail!("line {}: expected `v x y z`", i + 1);
+                }
+                vertices.push([xyz[0], xyz[1], xyz[2]]);
+            }
+            Some("f") => {
+                let index = |w: &str| -> Result<[f64; 3]> {
+                    let first = w.split('/').next().unwrap_or("");
+                    let k: i64 = first
+                        .parse()
+                        .with_context(|| format!("line {}: bad face index `{w}`", i + 1))?;
+                    // OBJ indices are 1-based; negative ones count back from the last vertex.
+                    let k = if k < 0 {
+                        vertices.len() as i64 + k
+                    } else {
+                        k - 1
+                    };
+                    vertices
+                        .get(usize::try_from(k).unwrap_or(usize::MAX))
+                        .copied()
+                        .with_context(|| {
+                            format!("line {}: face index `{w}` names no vertex", i + 1)
+                        })
+                };
+                let corners: Vec<[f64; 3]> = words.map(index).collect::<Result<_>>()?;
+                if corners.len() < 3 {
+                    bail!("line {}: a face needs at least 3 vertices", i + 1);
+                }
+                for k in 1..corners.len() - 1 {
+                    soup.push([corners[0], corners[k], corners[k + 1]]);
+                }
+            }
+            _ => {}
+        }
+    }
+    if soup.is_empty() {
+        bail!("no faces (`f` lines) found");
+    }
+    Ok(soup)
+}
+
+/// Merges bitwise-equal vertices (as STL repeats them per triangle) and drops triangles with a
+/// repeated corner.
+fn weld(soup: &Soup, scale: f64) -> TriangleMesh {
+    let mut index: HashMap<[u64; 3], u32> = HashMap::new();
+    let mut vertices = Vec::new();
+    let mut triangles = Vec::with_capacity(soup.len());
+    for tri in soup {
+        let ids: [u32; 3] = tri.map(|v| {
+            *index.entry(v.map(f64::to_bits)).or_insert_with(|| {
+                vertices.push(Vector::from(v) * scale);
+                (vertices.len() - 1) as u32
+            })
+        });
+        if ids[0] != ids[1] && ids[1] != ids[2] && ids[0] != ids[2] {
+            triangles.push(ids);
+        }
+    }
+    TriangleMesh {
+        vertices,
+        triangles,
+    }
+}
+
+/// A closed, consistently wound surface uses each directed edge exactly once and its reverse
+/// exactly once.
+pub fn check_closed(mesh: &TriangleMesh) -> Result<()> {
+    let mut directed: HashMap<(u32, u32), usize> = HashMap::new();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            *directed.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+        }
+    }
+    let open: Vec<&(u32, u32)> = directed
+        .keys()
+        .filter(|(a, b)| !directed.contains_key(&(*b, *a)))
+        .collect();
+    if let Some((a, _)) = open.first() {
+        let v = mesh.vertices[*a as usize];
+        bail!(
+            "not closed: {} edges belong to one triangle only (one at vertex ({:.4}, {:.4}, {:.4})); \
+             grasping needs a watertight surface",
+            open.len(),
+            v.x,
+            v.y,
+            v.z
+        );
+    }
+    if let Some(((a, _), _)) = directed.iter().find(|(_, n)| **n > 1) {
+        let v = mesh.vertices[*a as usize];
+        bail!(
+            "not a consistently oriented surface: an edge at vertex ({:.4}, {:.4}, {:.4}) is used twice in one direction",
+            v.x,
+            v.y,
+            v.z
+        );
+    }
+    Ok(())
+}
+
+/// Signed volume and centroid by the divergence theorem (negative for inward winding).
+pub fn volume_and_centroid(mesh: &TriangleMesh) -> (f64, Vector) {
+    let mut volume = 0.0;
+    let mut moment = Vector::ZERO;
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| mesh.vertices[i as usize]);
+        let v = a.dot(b.cross(c)) / 6.0;
+        volume += v;
+        moment += v * (a + b + c) / 4.0;
+    }
+    (
+        volume,
+        if volume != 0.0 {
+            moment / volume
+        } else {
+            Vector::ZERO
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CUBE_OBJ: &str = "v 0 0 0\nv 10 0 0\nv 10 10 0\nv 0 10 0\nv 0 0 10\nv 10 0 10\nv 10 10 10\nv 0 10 10\n\
+        f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+
+    fn write(name: &str, bytes: &[u8]) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("orchestrate-mesh-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, bytes).unwrap();
+        path
+    }
+
+    fn binary_stl(mesh: &TriangleMesh) -> Vec<u8> {
+        let mut out = vec![0u8; 80];
+        out.extend((mesh.triangles.len() as u32).to_le_bytes());
+        for t in &mesh.triangles {
+            out.extend([0u8; 12]);
+            for &i in t {
+                for c in mesh.vertices[i as usize].to_array() {
+                    out.extend((c as f32).to_le_bytes());
+                }
+            }
+            out.extend([0u8; 2]);
+        }
+        out
+    }
+
+    #[test]
+    fn an_obj_cube_in_millimetres_has_its_volume_and_centre() {
+        let mesh = load(&write("cube.obj", CUBE_OBJ.as_bytes()), Unit::Mm).unwrap();
+        assert_eq!((mesh.vertices.len(), mesh.triangles.len()), (8, 12));
+        let (v, c) = volume_and_centroid(&mesh);
+        assert!((v - 1e-6).abs() < 1e-15, "{v}");
+        assert!((c - Vector::splat(0.005)).length() < 1e-12);
+    }
+
+    #[test]
+    fn binary_stl_round_trips_and_inward_winding_is_turned_outward() {
+        let obj = load(&write("cube2.obj", CUBE_OBJ.as_bytes()), Unit::M).unwrap();
+        let mut inward = obj.clone();
+        for t in &mut inward.triangles {
+            t.swap(1, 2);
+        }
+        let stl = load(&write("cube.stl", &binary_stl(&inward)), Unit::M).unwrap();
+        let (v, _) = volume_and_centroid(&stl);
+        assert!((v - 1000.0).abs() < 1e-9, "{v}");
+    }
+
+    #[test]
+    fn ascii_stl_is_read() {
+        let text = "solid t\n facet normal 0 0 1\n  outer loop\n   vertex 0 0 0\n   vertex 1 0 0\n   vertex 0 1 0\n  endloop\n endfacet\nendsolid t\n";
+        let err = load(&write("open.stl", text.as_bytes()), Unit::M).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("not closed: 3 edges"),
+            "{err:#}"
+        );
+    }
+
+    #[test]
+    fn bad_meshes_get_clear_errors() {
+        let missing = load(Path::new("/nonexistent/part.stl"), Unit::M).unwrap_err();
+        assert!(
+            format!("{missing:#}").contains("cannot read the mesh /nonexistent/part.stl"),
+            "{missing:#}"
+        );
+        let open = CUBE_OBJ.replace("f 5 6 7 8\n", "");
+        let err = load(&write("open.obj", open.as_bytes()), Unit::M).unwrap_err();
+        assert!(format!("{err:#}").contains("not closed"), "{err:#}");
+        let err = load(&write("bad.obj", b"v 0 0 0\nf 1 2 3\n"), Unit::M).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("line 2: face index `2` names no vertex"),
+            "{err:#}"
+        );
+        let err = load(&write("part.ply", b"ply"), Unit::M).unwrap_err();
+        assert!(
+            err.to_string().contains("expected an .stl or .obj"),
+            "{err}"
+        );
+    }
+}
