@@ -164,3 +164,41 @@ fn a_mesh_part_enters_by_content_and_a_broken_one_is_reported() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_binary_checks_the_peg_experiment_and_reports_bad_values_where_they_are() {
+    let check = |sets: &[&str]| {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_orchestrate"));
+        cmd.args(["check", "experiments/peg.yaml"]);
+        for s in sets {
+            cmd.args(["--set", s]);
+        }
+        cmd.output().unwrap()
+    };
+    let ok = check(&[]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("3 stage instances"));
+
+    let opening = check(&["gripper.opening=0.1"]);
+    assert_eq!(opening.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&opening.stderr);
+    assert!(
+        err.contains("--set #1:1:17: gripper.opening: impossible gripper opening 0.1 m"),
+        "{err}"
+    );
+
+    let degenerate = check(&["part.parts.0.shape.box.size=[0.1, 0, 0.01]"]);
+    let err = String::from_utf8_lossy(&degenerate.stderr);
+    assert!(
+        err.contains("part.parts[0].shape: degenerate box: size y is 0"),
+        "{err}"
+    );
+
+    let typo = check(&["pick.resting=most_probabel"]);
+    let err = String::from_utf8_lossy(&typo.stderr);
+    assert!(err.contains("did you mean `most_probable`?"), "{err}");
+}

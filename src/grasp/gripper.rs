@@ -19,12 +19,20 @@ pub const MAX_OPENING: f64 = 0.08;
 #[serde(deny_unknown_fields)]
 pub struct Gripper {
     /// How far the fingers are opened for the approach (m), at most 0.08.
-    #[serde(default = "default_opening")]
+    #[serde(default = "default_opening", deserialize_with = "opening")]
     pub opening: f64,
 }
 
 fn default_opening() -> f64 {
     MAX_OPENING
+}
+
+/// Read and checked in one step, so an impossible opening is reported at its line.
+fn opening<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    let value = f64::deserialize(d)?;
+    let gripper = Gripper { opening: value };
+    gripper.validate().map_err(serde::de::Error::custom)?;
+    Ok(value)
 }
 
 impl Default for Gripper {

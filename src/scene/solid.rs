@@ -14,8 +14,13 @@ use super::mesh::{TriangleMesh, volume_and_centroid};
 use super::polyhedron::{Polyhedron, union_volume_and_centroid};
 
 /// A primitive centred at its own origin; cylinders and capsules have their axis along z.
+/// Checked when read, so a degenerate size is reported at its line in the experiment file.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[serde(
+    rename_all = "snake_case",
+    deny_unknown_fields,
+    try_from = "UncheckedPrimitive"
+)]
 pub enum Primitive {
     /// Edge lengths along x, y, z (m).
     Box {
@@ -33,6 +38,32 @@ pub enum Primitive {
         radius: f64,
         height: f64,
     },
+}
+
+/// A primitive as written, before its sizes are checked.
+#[derive(Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+enum UncheckedPrimitive {
+    Box { size: [f64; 3] },
+    Cylinder { radius: f64, height: f64 },
+    Sphere { radius: f64 },
+    Capsule { radius: f64, height: f64 },
+}
+
+impl TryFrom<UncheckedPrimitive> for Primitive {
+    type Error = anyhow::Error;
+    fn try_from(u: UncheckedPrimitive) -> Result<Primitive> {
+        let p = match u {
+            UncheckedPrimitive::Box { size } => Primitive::Box { size },
+            UncheckedPrimitive::Cylinder { radius, height } => {
+                Primitive::Cylinder { radius, height }
+            }
+            UncheckedPrimitive::Sphere { radius } => Primitive::Sphere { radius },
+            UncheckedPrimitive::Capsule { radius, height } => Primitive::Capsule { radius, height },
+        };
+        p.validate()?;
+        Ok(p)
+    }
 }
 
 /// A pose as written in experiment files: position (m) and roll, pitch, yaw (degrees, applied
@@ -433,6 +464,23 @@ mod tests {
             .cast_ray(Vector::new(0.0, 0.0, 1.0), Vector::NEG_Z, 2.0)
             .unwrap();
         assert!((t - 0.95).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_degenerate_primitive_is_reported_where_it_was_written() {
+        #[derive(Deserialize, Debug)]
+        #[allow(dead_code)]
+        struct Doc {
+            shape: Primitive,
+        }
+        let tree = crate::spec::parse_text("shape:\n  box: {size: [0.1, -1, 0.1]}\n", "part.yaml")
+            .unwrap();
+        let err = crate::spec::from_tree::<Doc>(&tree).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("part.yaml:2:3: shape: degenerate box: size y is -1"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -191,7 +191,13 @@ impl<'de> SeqAccess<'de> for SeqDe<'_, '_> {
         };
         let path = format!("{}[{}]", self.path, self.index);
         self.index += 1;
-        seed.deserialize(NodeDe { node, path }).map(Some)
+        // Errors raised after the value was read (try_from, deserialize_with) still belong here.
+        seed.deserialize(NodeDe {
+            node,
+            path: path.clone(),
+        })
+        .map(Some)
+        .map_err(|e| e.at(node.origin.clone()).in_path(&path))
     }
 
     fn size_hint(&self) -> Option<usize> {
@@ -238,10 +244,13 @@ impl<'de> MapAccess<'de> for MapDe<'_, '_> {
             .current
             .take()
             .ok_or_else(|| SpecError::new("value requested before its key"))?;
+        let path = self.entry_path(entry);
+        // Errors raised after the value was read (try_from, deserialize_with) still belong here.
         seed.deserialize(NodeDe {
             node: &entry.value,
-            path: self.entry_path(entry),
+            path: path.clone(),
         })
+        .map_err(|e| e.at(entry.value.origin.clone()).in_path(&path))
     }
 
     fn size_hint(&self) -> Option<usize> {

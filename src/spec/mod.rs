@@ -64,6 +64,17 @@ pub fn load<T: DeserializeOwned>(
         .collect()
 }
 
+/// Parses YAML text as if read from a file called `source`, for tests and tools that hold
+/// experiment snippets in memory.
+pub fn parse_text(text: &str, source: &str) -> Result<Node, SpecError> {
+    tree::parse(text, &std::sync::Arc::from(source), 0)
+}
+
+/// Deserializes a tree into a typed value with located errors.
+pub fn from_tree<T: DeserializeOwned>(node: &Node) -> Result<T, SpecError> {
+    de::from_node(node)
+}
+
 /// A path written in an experiment file. Relative paths are taken relative to the folder of the
 /// file that wrote them, so an included file may name its meshes next to itself.
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
