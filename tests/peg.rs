@@ -11,18 +11,19 @@ struct Silent;
 impl Reporter for Silent {}
 
 fn run(cache: &Path) -> (engine::Dag, engine::Report) {
+    run_file(Path::new("experiments/peg.yaml"), cache)
+}
+
+fn run_file(file: &Path, cache: &Path) -> (engine::Dag, engine::Report) {
     let files = FileHasher::open(cache.join("files.json"));
-    let (_, dag) = cli::load(&Paper, Path::new("experiments/peg.yaml"), &[], &files).unwrap();
+    let (_, dag) = cli::load(&Paper, file, &[], &files).unwrap();
+    files.save().unwrap();
     let store = Store::open(cache).unwrap();
-    let report = engine::scheduler::run(
-        &dag,
-        &store,
-        &Options {
-            jobs: 2,
-            keep_going: false,
-        },
-        &Silent,
-    );
+    let opts = Options {
+        jobs: 2,
+        keep_going: false,
+    };
+    let report = engine::scheduler::run(&dag, &store, &opts, &Silent);
     (dag, report)
 }
 
@@ -105,22 +106,6 @@ place:
   sampling: {runs: 1, grasps_per_run: 4}
 ";
 
-fn run_file(file: &Path, cache: &Path) -> engine::Report {
-    let files = FileHasher::open(cache.join("files.json"));
-    let (_, dag) = cli::load(&Paper, file, &[], &files).unwrap();
-    files.save().unwrap();
-    let store = Store::open(cache).unwrap();
-    engine::scheduler::run(
-        &dag,
-        &store,
-        &Options {
-            jobs: 2,
-            keep_going: false,
-        },
-        &Silent,
-    )
-}
-
 #[test]
 fn a_mesh_part_enters_by_content_and_a_broken_one_is_reported() {
     let dir = std::env::temp_dir().join(format!("orchestrate-mesh-part-{}", std::process::id()));
@@ -130,7 +115,7 @@ fn a_mesh_part_enters_by_content_and_a_broken_one_is_reported() {
     let file = dir.join("exp.yaml");
     std::fs::write(&file, MESH_EXPERIMENT).unwrap();
     let cache = dir.join("cache");
-    let first = run_file(&file, &cache);
+    let (_, first) = run_file(&file, &cache);
     assert!(first.ok(), "{:?}", first.outcomes);
     assert_eq!(first.built(), 3);
     // Any change to the file's bytes reruns the stages that read it.
@@ -140,13 +125,13 @@ fn a_mesh_part_enters_by_content_and_a_broken_one_is_reported() {
     )
     .unwrap();
     assert_eq!(
-        run_file(&file, &cache).built(),
+        run_file(&file, &cache).1.built(),
         3,
         "an edited mesh reruns its stages"
     );
 
     std::fs::write(dir.join("cube.obj"), CUBE_MM.replace("f 5 6 7 8\n", "")).unwrap();
-    let broken = run_file(&file, &cache);
+    let (_, broken) = run_file(&file, &cache);
     let errors: Vec<String> = broken
         .outcomes
         .iter()

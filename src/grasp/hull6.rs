@@ -326,23 +326,14 @@ mod tests {
         let d = origin_depth(&corners);
         assert!((d - 0.5).abs() < 1e-9, "{d}");
         // Shifted so the origin is on a face, then outside: no depth.
-        let shifted: Vec<W6> = corners
-            .iter()
-            .map(|c| {
-                let mut c = *c;
-                c[0] += 0.5;
-                c
-            })
-            .collect();
-        assert_eq!(origin_depth(&shifted), 0.0);
-        let outside: Vec<W6> = corners
-            .iter()
-            .map(|c| {
-                let mut c = *c;
-                c[0] += 2.0;
-                c
-            })
-            .collect();
+        let shift = |dx: f64| -> Vec<W6> {
+            corners
+                .iter()
+                .map(|c| std::array::from_fn(|i| if i == 0 { c[0] + dx } else { c[i] }))
+                .collect()
+        };
+        assert_eq!(origin_depth(&shift(0.5)), 0.0);
+        let outside = shift(2.0);
         assert_eq!(origin_depth(&outside), 0.0);
     }
 
