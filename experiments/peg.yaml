@@ -4,14 +4,10 @@ description: >-
   Planning for Robotic Assembly by Fine-Tuning GQCNNs on Automatically Generated Synthetic Data).
 seed: 2023
 
-# A thin box 0.10 x 0.01 x 0.01 m at the origin and a thick box 0.03 x 0.02 x 0.02 m around
-# its end at x = 0.035 (they overlap; mass properties count the union once).
-# (`part: {mesh: {file: peg.stl, unit: mm}}` reads an STL or OBJ file instead.)
+# The part comes from its own file; `part: {mesh: {file: peg.stl, unit: mm}}` would read an
+# STL or OBJ mesh instead.
 part:
-  parts:
-    - shape: {box: {size: [0.10, 0.01, 0.01]}}
-    - shape: {box: {size: [0.03, 0.02, 0.02]}}
-      pose: {position: [0.035, 0, 0]}
+  include: parts/peg.yaml
 
 gripper: {opening: 0.08}
 
