@@ -5,6 +5,7 @@ pub mod cli;
 pub mod engine;
 pub mod grasp;
 pub mod model;
+pub mod render;
 pub mod scene;
 pub mod spec;
 pub mod stages;

@@ -151,6 +151,25 @@ impl Primitive {
         }
     }
 
+    /// The surface as triangles in the primitive's frame (curved ones with `segments` sides).
+    fn surface(&self, segments: u32) -> Vec<[Vector; 3]> {
+        let (_, t_part_shape) = self.parry_shape();
+        let (vertices, triangles) = match *self {
+            Primitive::Box { size } => Cuboid::new(Vector::from(size) / 2.0).to_trimesh(),
+            Primitive::Sphere { radius } => Ball::new(radius).to_trimesh(segments, segments / 2),
+            Primitive::Cylinder { radius, height } => {
+                Cylinder::new(height / 2.0, radius).to_trimesh(segments)
+            }
+            Primitive::Capsule { radius, height } => {
+                Capsule::new_y(height / 2.0, radius).to_trimesh(segments, segments / 2)
+            }
+        };
+        triangles
+            .iter()
+            .map(|t| t.map(|i| t_part_shape.transform_point(vertices[i as usize])))
+            .collect()
+    }
+
     /// Points on the surface whose convex hull is the primitive's (exactly for boxes, as a
     /// polyhedron with `segments` sides around curved surfaces otherwise).
     fn hull_points(&self, segments: usize) -> Vec<Vector> {
@@ -219,6 +238,8 @@ pub struct Solid {
     /// Points whose convex hull is the part's.
     hull_points: Vec<Vector>,
     aabb: (Vector, Vector),
+    /// The surface as triangles (each primitive's whole surface, for a union), for rendering.
+    surface: Vec<[Vector; 3]>,
 }
 
 /// Sides of the polyhedra that stand in for curved surfaces in convex hulls.
@@ -258,11 +279,22 @@ impl Solid {
             })
             .collect();
         let hull_points: Vec<Vector> = per_part.into_iter().flatten().collect();
+        let surface = parts
+            .iter()
+            .flat_map(|p| {
+                let pose = p.pose.to_pose();
+                p.shape
+                    .surface(HULL_SEGMENTS as u32)
+                    .into_iter()
+                    .map(move |t| t.map(|q| pose.transform_point(q)))
+            })
+            .collect();
         Ok(Solid {
             shapes,
             mass: MassProperties { volume, com },
             aabb: bounds(&hull_points),
             hull_points,
+            surface,
         })
     }
 
@@ -271,6 +303,11 @@ impl Solid {
         let (volume, com) = volume_and_centroid(&mesh);
         let aabb = bounds(&mesh.vertices);
         let hull_points = mesh.vertices.clone();
+        let surface = mesh
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| mesh.vertices[i as usize]))
+            .collect();
         let shape = SharedShape::trimesh(mesh.vertices, mesh.triangles)
             .map_err(|e| anyhow::anyhow!("cannot build a collision mesh: {e:?}"))?;
         Ok(Solid {
@@ -278,6 +315,7 @@ impl Solid {
             mass: MassProperties { volume, com },
             hull_points,
             aabb,
+            surface,
         })
     }
 
@@ -323,6 +361,11 @@ impl Solid {
                     },
                 )
             })
+    }
+
+    /// The surface triangles in the object frame.
+    pub fn surface_triangles(&self) -> Vec<[Vector; 3]> {
+        self.surface.clone()
     }
 
     /// Points (object frame) whose convex hull is the solid's convex hull.

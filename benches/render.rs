@@ -1,0 +1,66 @@
+//! `cargo bench --bench render`: 640 x 480 depth frames of the peg on the table per second,
+//! rasterised on 2 threads (one frame per thread at a time), the part at a new (x, y, yaw) in
+//! every frame.
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use orchestrate::render::camera::{IntrinsicsSpec, look_at};
+use orchestrate::render::depth::{Drawable, render};
+use orchestrate::scene::{Resting, rest_on_table};
+use orchestrate::spec;
+use orchestrate::stages::Experiment;
+use parry3d_f64::math::{Pose3, Rot3, Vector};
+
+const THREADS: usize = 2;
+const FRAMES: usize = 200;
+
+fn main() {
+    if !std::env::args().any(|a| a == "--bench") {
+        return;
+    }
+    let exp =
+        &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
+    let solid = exp.part.solid().unwrap();
+    let t_table_object = rest_on_table(&solid, &Resting::MostProbable, [0.0, 0.0]).unwrap();
+    let surface = solid.surface_triangles();
+    let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+    let camera = look_at(Vector::new(0.5, 0.0, 0.7), Vector::new(0.5, 0.0, 0.0)).unwrap();
+    let frame = |i: usize| {
+        let t = i as f64;
+        let place = Pose3::from_parts(
+            Vector::new(0.45 + 0.001 * (t % 100.0), -0.05 + 0.0007 * t % 0.1, 0.0),
+            Rot3::from_rotation_z(t),
+        );
+        let triangles: Vec<[Vector; 3]> = surface
+            .iter()
+            .map(|tri| tri.map(|p| (place * t_table_object).transform_point(p)))
+            .collect();
+        black_box(render(
+            &k,
+            &camera,
+            &[Drawable {
+                id: 1,
+                triangles: &triangles,
+            }],
+        ));
+    };
+    let rounds: Vec<Duration> = (0..5)
+        .map(|_| {
+            let start = Instant::now();
+            std::thread::scope(|s| {
+                for th in 0..THREADS {
+                    let frame = &frame;
+                    s.spawn(move || (th..FRAMES).step_by(THREADS).for_each(frame));
+                }
+            });
+            start.elapsed()
+        })
+        .collect();
+    let mut rounds = rounds;
+    rounds.sort();
+    let fps = FRAMES as f64 / rounds[rounds.len() / 2].as_secs_f64();
+    println!("render benchmark: peg on the table, 640 x 480, {THREADS} threads");
+    println!("  depth + mask + shade frames   {fps:8.0} per second (median of 5)   target >= 300");
+}
