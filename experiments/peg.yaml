@@ -41,3 +41,19 @@ place:
 # A pick grasp is valid when a place grasp lies within 5 mm and 10 degrees of it (object frame).
 label:
   tolerance: {position_m: 0.005, angle_deg: 10}
+
+# Camera setups: gqcnn's PrimeSense intrinsics; the training camera above the table, and a
+# different one (for the different-extrinsics evaluation) off to the side.
+cameras:
+  train:
+    intrinsics: primesense
+    extrinsics: {look_at: {position: [0.5, 0.0, 0.7], target: [0.5, 0.0, 0.0]}}
+  side:
+    intrinsics: primesense
+    extrinsics: {look_at: {position: [0.75, 0.25, 0.6], target: [0.5, 0.0, 0.0]}}
+
+# The paper's 20 training frames: the peg in its resting pose at a random place and yaw.
+render:
+  camera: train
+  frames: 20
+  placement: {x_range: [0.42, 0.58], y_range: [-0.08, 0.08]}

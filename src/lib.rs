@@ -2,6 +2,7 @@
 //! one YAML file, as a content-addressed DAG of cached stages. See ARCHITECTURE.md.
 
 pub mod cli;
+pub mod dataset;
 pub mod engine;
 pub mod grasp;
 pub mod model;

@@ -5,7 +5,7 @@ use std::path::Path;
 use orchestrate::cli;
 use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
 use orchestrate::grasp::record::{Labels, SceneGrasps};
-use orchestrate::stages::{LABEL_OUTPUT, Paper, SAMPLE_OUTPUT};
+use orchestrate::stages::{FramesRecord, LABEL_OUTPUT, Paper, RENDER_OUTPUT, SAMPLE_OUTPUT};
 
 struct Silent;
 impl Reporter for Silent {}
@@ -48,7 +48,7 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     let _ = std::fs::remove_dir_all(&cache);
     let (dag, report) = run(&cache);
     assert!(report.ok(), "{:?}", report.outcomes);
-    assert_eq!(report.built(), 3);
+    assert_eq!(report.built(), 4);
 
     let pick: SceneGrasps = output(&cache, &dag, "peg/sample.pick", SAMPLE_OUTPUT);
     let place: SceneGrasps = output(&cache, &dag, "peg/sample.place", SAMPLE_OUTPUT);
@@ -86,6 +86,23 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
         labels.counts.valid + labels.counts.invalid + labels.counts.pick_duplicates_dropped,
         30
     );
+
+    // 20 frames, each with every labelled grasp that lands on the part in view.
+    let frames: FramesRecord = output(&cache, &dag, "peg/render", RENDER_OUTPUT);
+    assert_eq!(frames.frames.len() + frames.invisible_frames.len(), 20);
+    let kept = labels.valid.len() + labels.invalid.len();
+    assert_eq!(
+        frames.grasps.projected + frames.grasps.out_of_view + frames.grasps.hidden,
+        kept * frames.frames.len()
+    );
+    assert!(frames.grasps.projected > 0);
+    for f in &frames.frames {
+        assert!(
+            f.grasps.iter().all(|g| (0.0..640.0).contains(&g.u)
+                && (0.0..480.0).contains(&g.v)
+                && g.depth > 0.6)
+        );
+    }
 
     // Nothing changed: nothing runs.
     let (_, again) = run(&cache);
@@ -166,7 +183,14 @@ fn the_binary_checks_the_peg_experiment_and_reports_bad_values_where_they_are() 
         "{}",
         String::from_utf8_lossy(&ok.stderr)
     );
-    assert!(String::from_utf8_lossy(&ok.stdout).contains("3 stage instances"));
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("4 stage instances"));
+
+    let camera = check(&["render.camera=trian"]);
+    let err = String::from_utf8_lossy(&camera.stderr);
+    assert!(
+        err.contains("`trian` is not a camera setup") && err.contains("did you mean `train`?"),
+        "{err}"
+    );
 
     let opening = check(&["gripper.opening=0.1"]);
     assert_eq!(opening.status.code(), Some(2));

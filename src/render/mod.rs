@@ -3,3 +3,4 @@
 
 pub mod camera;
 pub mod depth;
+pub mod frames;

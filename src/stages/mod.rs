@@ -5,19 +5,25 @@
 //! evaluate follow.
 
 mod label;
+mod render;
 mod sample;
 
-use anyhow::Result;
+use std::collections::BTreeMap;
+
+use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::{Named, Pipeline};
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
+use crate::render::camera::{ExtrinsicsSpec, IntrinsicsSpec};
+use crate::render::frames::Placement;
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
 pub use label::{LABEL_OUTPUT, LabelStage};
+pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
 
 /// An experiment file as the paper's pipeline reads it.
@@ -40,6 +46,31 @@ pub struct Experiment {
     pub place: PlaceSpec,
     #[serde(default)]
     pub label: LabelSpec,
+    /// Named camera setups.
+    #[serde(default)]
+    pub cameras: BTreeMap<String, CameraSpec>,
+    /// Depth frames of the part on the table, with the labelled grasps in them.
+    #[serde(default)]
+    pub render: Option<RenderSpec>,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    pub intrinsics: IntrinsicsSpec,
+    pub extrinsics: ExtrinsicsSpec,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderSpec {
+    /// The name of a camera setup in `cameras`.
+    pub camera: String,
+    pub frames: u64,
+    /// The first frame's index; frames are seeded by index, so disjoint ranges are disjoint sets.
+    #[serde(default)]
+    pub first_frame: u64,
+    pub placement: Placement,
 }
 
 /// The part: `{parts: [...]}`, a union of posed primitives, or `{mesh: {file, unit}}`.
@@ -134,7 +165,7 @@ impl Pipeline for Paper {
             sampling: sampling.clone(),
             scene,
         };
-        Ok(vec![
+        let mut stages = vec![
             Named::new(
                 "sample.pick",
                 sample(
@@ -162,6 +193,31 @@ impl Pipeline for Paper {
                     tolerance: e.label.tolerance,
                 },
             ),
-        ])
+        ];
+        if let Some(r) = &e.render {
+            let Some(camera) = e.cameras.get(&r.camera) else {
+                let names: Vec<&str> = e.cameras.keys().map(String::as_str).collect();
+                let hint = crate::spec::did_you_mean(&r.camera, names.iter().copied())
+                    .map(|n| format!(" (did you mean `{n}`?)"))
+                    .unwrap_or_default();
+                bail!(
+                    "render.camera: `{}` is not a camera setup; `cameras` has: {}{hint}",
+                    r.camera,
+                    names.join(", ")
+                );
+            };
+            stages.push(Named::new(
+                "render",
+                RenderStage {
+                    part: e.part.clone(),
+                    resting: e.pick.resting.clone(),
+                    camera: camera.clone(),
+                    first_frame: r.first_frame,
+                    frames: r.frames,
+                    placement: r.placement.clone(),
+                },
+            ));
+        }
+        Ok(stages)
     }
 }

@@ -1,0 +1,3 @@
+//! The Dex-Net 2.0 dataset layer: NumPy files for now; the build stage's crops and layout follow.
+
+pub mod npz;

@@ -1,0 +1,230 @@
+//! Frames of the part on the table: its pose per frame, the labelled grasps carried into the
+//! image as planar 2D grasps, and the images written as files.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use parry3d_f64::math::{Pose3, Rot3, Vector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::camera::Intrinsics;
+use super::depth::Frame;
+
+/// Where the part may lie in the frames: its resting pose moved to a random (x, y) and yaw.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Placement {
+    pub x_range: [f64; 2],
+    pub y_range: [f64; 2],
+}
+
+/// T_world_object of frame `k`: seeded by the frame index alone, so frame k is the same in
+/// every run and every experiment with the same placement.
+pub fn frame_pose(t_table_object: &Pose3, placement: &Placement, k: u64) -> Pose3 {
+    let mut rng = ChaCha8Rng::seed_from_u64(u64::from_le_bytes(
+        blake3::hash(format!("frame/{k}").as_bytes()).as_bytes()[..8]
+            .try_into()
+            .expect("8 bytes"),
+    ));
+    let mut within = |[lo, hi]: [f64; 2]| lo + (hi - lo) * rng.random::<f64>();
+    let x = within(placement.x_range);
+    let y = within(placement.y_range);
+    let yaw = within([0.0, std::f64::consts::TAU]);
+    // Yaw about the vertical through the centre of mass, which the resting pose puts at x = y = 0.
+    Pose3::from_parts(Vector::new(x, y, 0.0), Rot3::from_rotation_z(yaw)) * *t_table_object
+}
+
+/// A grasp as the image sees it (Dex-Net's planar grasp).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Grasp2d {
+    /// Centre pixel (u along image x, v along image y).
+    pub u: f64,
+    pub v: f64,
+    /// Image angle of the grasp axis (rad, from +u towards +v).
+    pub angle: f64,
+    /// Depth of the grasp centre along the optical axis (m).
+    pub depth: f64,
+    /// Jaw opening at the contacts, in pixels at that depth.
+    pub width_px: f64,
+    pub valid: bool,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProjectionCounts {
+    pub projected: usize,
+    pub out_of_view: usize,
+    pub hidden: usize,
+}
+
+/// A labelled grasp in the object frame.
+pub struct LabelledGrasp {
+    pub t_object_grasp: Pose3,
+    pub width: f64,
+    pub valid: bool,
+}
+
+/// Carries grasps object -> world -> camera and into the image; a grasp whose centre falls
+/// outside the image, or on a pixel that does not see the part `part_id`, is dropped and counted.
+pub fn project_grasps(
+    k: &Intrinsics,
+    t_camera_object: &Pose3,
+    grasps: &[LabelledGrasp],
+    frame: &Frame,
+    part_id: u8,
+) -> (Vec<Grasp2d>, ProjectionCounts) {
+    let mut counts = ProjectionCounts::default();
+    let mut out = Vec::new();
+    for g in grasps {
+        let t_camera_grasp = *t_camera_object * g.t_object_grasp;
+        let centre = t_camera_grasp.translation;
+        let (u, v, depth) = k.project(centre);
+        let (iu, iv) = (u.round(), v.round());
+        if depth <= 0.0
+            || iu < 0.0
+            || iv < 0.0
+            || iu >= frame.width as f64
+            || iv >= frame.height as f64
+        {
+            counts.out_of_view += 1;
+            continue;
+        }
+        if frame.mask[iv as usize * frame.width + iu as usize] != part_id {
+            counts.hidden += 1;
+            continue;
+        }
+        let axis = t_camera_grasp.rotation * Vector::Y;
+        let (u2, v2, _) = k.project(centre + axis * 0.01);
+        out.push(Grasp2d {
+            u,
+            v,
+            angle: (v2 - v).atan2(u2 - u),
+            depth,
+            width_px: g.width * k.fx / depth,
+            valid: g.valid,
+        });
+        counts.projected += 1;
+    }
+    (out, counts)
+}
+
+/// A grey PNG.
+pub fn write_gray_png(path: &Path, width: usize, height: usize, data: &[u8]) -> Result<()> {
+    write_png(path, width, height, png::ColorType::Grayscale, data)
+}
+
+/// The shaded frame with each grasp drawn along its axis: green if valid, red if not.
+pub fn write_preview(path: &Path, frame: &Frame, grasps: &[Grasp2d]) -> Result<()> {
+    let mut rgb: Vec<u8> = frame.shade.iter().flat_map(|&s| [s, s, s]).collect();
+    for g in grasps {
+        let colour = if g.valid {
+            [40, 220, 40]
+        } else {
+            [230, 40, 40]
+        };
+        let half = (g.width_px / 2.0).max(4.0);
+        let steps = (2.0 * half) as i64;
+        for s in -steps / 2..=steps / 2 {
+            let (x, y) = (
+                g.u + s as f64 * g.angle.cos(),
+                g.v + s as f64 * g.angle.sin(),
+            );
+            if x >= 0.0 && y >= 0.0 && (x as usize) < frame.width && (y as usize) < frame.height {
+                let i = 3 * (y as usize * frame.width + x as usize);
+                rgb[i..i + 3].copy_from_slice(&colour);
+            }
+        }
+    }
+    write_png(path, frame.width, frame.height, png::ColorType::Rgb, &rgb)
+}
+
+fn write_png(
+    path: &Path,
+    width: usize,
+    height: usize,
+    colour: png::ColorType,
+    data: &[u8],
+) -> Result<()> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width as u32, height as u32);
+    encoder.set_color(colour);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.write_header()?.write_image_data(data)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::camera::{IntrinsicsSpec, look_at};
+    use crate::render::depth::{Drawable, render};
+    use crate::scene::{Part, PoseSpec, Primitive, Solid};
+
+    #[test]
+    fn frames_are_the_same_for_the_same_index_and_inside_the_ranges() {
+        let placement = Placement {
+            x_range: [0.4, 0.6],
+            y_range: [-0.1, 0.1],
+        };
+        let a = frame_pose(&Pose3::IDENTITY, &placement, 7);
+        assert_eq!(a, frame_pose(&Pose3::IDENTITY, &placement, 7));
+        assert_ne!(a, frame_pose(&Pose3::IDENTITY, &placement, 8));
+        for k in 0..50 {
+            let t = frame_pose(&Pose3::IDENTITY, &placement, k).translation;
+            assert!((0.4..=0.6).contains(&t.x) && (-0.1..=0.1).contains(&t.y));
+        }
+    }
+
+    #[test]
+    fn a_top_down_grasp_projects_to_the_part_with_its_image_angle() {
+        let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+        let t_world_camera = look_at(Vector::new(0.0, 0.0, 0.7), Vector::ZERO).unwrap();
+        let solid = Solid::new(&[Part {
+            shape: Primitive::Box { size: [0.04; 3] },
+            pose: PoseSpec::default(),
+        }])
+        .unwrap();
+        let t_world_object = Pose3::from_translation(Vector::new(0.0, 0.0, 0.02));
+        let tris: Vec<[Vector; 3]> = solid
+            .surface_triangles()
+            .into_iter()
+            .map(|t| t.map(|p| t_world_object.transform_point(p)))
+            .collect();
+        let frame = render(
+            &k,
+            &t_world_camera,
+            &[Drawable {
+                id: 1,
+                triangles: &tris,
+            }],
+        );
+        // Closing along world x, approaching down. Looking straight down, the camera's image x is
+        // world +y (look_at's convention), so the axis is vertical in the image.
+        let down = Rot3::from_mat3(&parry3d_f64::math::Mat3::from_cols(
+            Vector::Y,
+            Vector::X,
+            Vector::NEG_Z,
+        ));
+        let grasp = |x: f64| LabelledGrasp {
+            t_object_grasp: Pose3::from_parts(Vector::new(x, 0.0, 0.0), down),
+            width: 0.04,
+            valid: true,
+        };
+        let t_camera_object = t_world_camera.inverse() * t_world_object;
+        let (g, counts) =
+            project_grasps(&k, &t_camera_object, &[grasp(0.0), grasp(0.5)], &frame, 1);
+        assert_eq!(
+            (counts.projected, counts.out_of_view, counts.hidden),
+            (1, 1, 0)
+        );
+        assert!((g[0].u - 319.5).abs() < 1e-9 && (g[0].v - 239.5).abs() < 1e-9);
+        assert!((g[0].depth - 0.68).abs() < 1e-12);
+        assert!(g[0].angle.cos().abs() < 1e-9, "{}", g[0].angle);
+        assert!((g[0].width_px - 0.04 * 525.0 / 0.68).abs() < 1e-9);
+        // Beside the part: the centre pixel sees the table, so the grasp is hidden.
+        let (_, counts) = project_grasps(&k, &t_camera_object, &[grasp(0.1)], &frame, 1);
+        assert_eq!(counts.hidden, 1);
+    }
+}

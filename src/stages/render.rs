@@ -1,0 +1,214 @@
+//! `render`: depth images of the part at random table poses, with the labelled pick grasps
+//! carried into each image.
+
+use anyhow::{Context as _, Result};
+use parry3d_f64::math::{Pose3, Vector};
+use serde::{Deserialize, Serialize};
+use serde_json::Value as Json;
+
+use super::label::LABEL_OUTPUT;
+use super::{CameraSpec, PartSpec};
+use crate::dataset::npz::write_npz;
+use crate::engine::{Context, Input, Stage};
+use crate::grasp::record::{Labels, PoseRecord};
+use crate::render::depth::{Drawable, render};
+use crate::render::frames::{
+    Grasp2d, LabelledGrasp, Placement, ProjectionCounts, frame_pose, project_grasps,
+    write_gray_png, write_preview,
+};
+use crate::scene::{Resting, rest_on_table};
+
+pub const RENDER_OUTPUT: &str = "frames.json";
+const PART_ID: u8 = 1;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct RenderStage {
+    pub part: PartSpec,
+    pub resting: Resting,
+    pub camera: CameraSpec,
+    pub first_frame: u64,
+    pub frames: u64,
+    pub placement: Placement,
+}
+
+/// `frames.json`: the camera, each frame's part pose and grasp count, and what was dropped.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FramesRecord {
+    pub t_world_camera: PoseRecord,
+    pub frames: Vec<FrameRecord>,
+    /// Frames in which the part is not visible: reported, and no files written for them.
+    pub invisible_frames: Vec<u64>,
+    pub grasps: ProjectionCounts,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FrameRecord {
+    pub index: u64,
+    pub object_pose: PoseRecord,
+    pub grasps: Vec<Grasp2d>,
+}
+
+impl Stage for RenderStage {
+    fn kind(&self) -> &'static str {
+        "render"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        let mut params = serde_json::to_value(self).expect("plain data serializes");
+        if let Some(mesh) = params
+            .pointer_mut("/part/mesh")
+            .and_then(Json::as_object_mut)
+        {
+            mesh.remove("file");
+        }
+        params
+    }
+    fn inputs(&self) -> Vec<Input> {
+        let mut inputs = vec![Input::task("labels", "label")];
+        inputs.extend(self.part.mesh_file().map(|f| Input::file("mesh", f)));
+        inputs
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![RENDER_OUTPUT.to_string()]
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let k = self
+            .camera
+            .intrinsics
+            .resolve()
+            .context("camera intrinsics")?;
+        let t_world_camera = self
+            .camera
+            .extrinsics
+            .resolve()
+            .context("camera extrinsics")?;
+        let solid = self.part.solid().context("part")?;
+        let t_table_object = rest_on_table(&solid, &self.resting, [0.0, 0.0])?;
+        let path = ctx.input("labels")?.join(LABEL_OUTPUT);
+        let labels: Labels = serde_json::from_slice(
+            &std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?,
+        )
+        .with_context(|| format!("{} is not a labels file", path.display()))?;
+        let grasps: Vec<LabelledGrasp> = labels
+            .valid
+            .iter()
+            .map(|g| (g, true))
+            .chain(labels.invalid.iter().map(|g| (g, false)))
+            .map(|(g, valid)| LabelledGrasp {
+                t_object_grasp: Pose3::from(&g.pose),
+                width: g.width,
+                valid,
+            })
+            .collect();
+        let surface = solid.surface_triangles();
+        let out = ctx.out_dir().to_path_buf();
+        let t_camera_world = t_world_camera.inverse();
+        let indices: Vec<u64> = (self.first_frame..self.first_frame + self.frames).collect();
+        let one = |index: u64| -> Result<Option<(FrameRecord, ProjectionCounts)>> {
+            let t_world_object = frame_pose(&t_table_object, &self.placement, index);
+            let triangles: Vec<[Vector; 3]> = surface
+                .iter()
+                .map(|t| t.map(|p| t_world_object.transform_point(p)))
+                .collect();
+            let frame = render(
+                &k,
+                &t_world_camera,
+                &[Drawable {
+                    id: PART_ID,
+                    triangles: &triangles,
+                }],
+            );
+            if !frame.mask.contains(&PART_ID) {
+                return Ok(None);
+            }
+            let (grasps_2d, counts) = project_grasps(
+                &k,
+                &(t_camera_world * t_world_object),
+                &grasps,
+                &frame,
+                PART_ID,
+            );
+            write_npz(
+                &out.join(format!("depth_{index:05}.npz")),
+                &frame.depth,
+                &[frame.height, frame.width],
+            )?;
+            write_gray_png(
+                &out.join(format!("mask_{index:05}.png")),
+                frame.width,
+                frame.height,
+                &frame.mask,
+            )?;
+            write_preview(
+                &out.join(format!("preview_{index:05}.png")),
+                &frame,
+                &grasps_2d,
+            )?;
+            Ok(Some((
+                FrameRecord {
+                    index,
+                    object_pose: (&t_world_object).into(),
+                    grasps: grasps_2d,
+                },
+                counts,
+            )))
+        };
+        // Frames are independent: two workers, interleaved; the record keeps frame order.
+        let results: Vec<(u64, Result<Option<(FrameRecord, ProjectionCounts)>>)> =
+            std::thread::scope(|s| {
+                let workers: Vec<_> = (0..2)
+                    .map(|w| {
+                        let indices = &indices;
+                        let one = &one;
+                        s.spawn(move || {
+                            indices
+                                .iter()
+                                .skip(w)
+                                .step_by(2)
+                                .map(|&i| (i, one(i)))
+                                .collect::<Vec<_>>()
+                        })
+                    })
+                    .collect();
+                let mut all: Vec<_> = workers
+                    .into_iter()
+                    .flat_map(|h| h.join().expect("a render worker panicked"))
+                    .collect();
+                all.sort_by_key(|(i, _)| *i);
+                all
+            });
+        let mut record = FramesRecord {
+            t_world_camera: (&t_world_camera).into(),
+            frames: Vec::new(),
+            invisible_frames: Vec::new(),
+            grasps: ProjectionCounts::default(),
+        };
+        for (done, (index, result)) in results.into_iter().enumerate() {
+            match result? {
+                Some((frame, counts)) => {
+                    record.grasps.projected += counts.projected;
+                    record.grasps.out_of_view += counts.out_of_view;
+                    record.grasps.hidden += counts.hidden;
+                    record.frames.push(frame);
+                }
+                None => {
+                    ctx.log(format!(
+                        "frame {index}: the part is not in view; no files written"
+                    ));
+                    record.invisible_frames.push(index);
+                }
+            }
+            ctx.progress(done as u64 + 1, self.frames);
+        }
+        ctx.log(format!(
+            "{} frames, {} invisible; grasps {:?}",
+            record.frames.len(),
+            record.invisible_frames.len(),
+            record.grasps
+        ));
+        std::fs::write(out.join(RENDER_OUTPUT), serde_json::to_vec_pretty(&record)?)?;
+        Ok(())
+    }
+}
