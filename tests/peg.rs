@@ -5,7 +5,10 @@ use std::path::Path;
 use orchestrate::cli;
 use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
 use orchestrate::grasp::record::{Labels, SceneGrasps};
-use orchestrate::stages::{FramesRecord, LABEL_OUTPUT, Paper, RENDER_OUTPUT, SAMPLE_OUTPUT};
+use orchestrate::stages::{
+    BUILD_OUTPUT, BuildRecord, DATASET_DIR, FramesRecord, LABEL_OUTPUT, Paper, RENDER_OUTPUT,
+    SAMPLE_OUTPUT,
+};
 
 struct Silent;
 impl Reporter for Silent {}
@@ -48,7 +51,7 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     let _ = std::fs::remove_dir_all(&cache);
     let (dag, report) = run(&cache);
     assert!(report.ok(), "{:?}", report.outcomes);
-    assert_eq!(report.built(), 4);
+    assert_eq!(report.built(), 5);
 
     let pick: SceneGrasps = output(&cache, &dag, "peg/sample.pick", SAMPLE_OUTPUT);
     let place: SceneGrasps = output(&cache, &dag, "peg/sample.place", SAMPLE_OUTPUT);
@@ -103,6 +106,61 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
                 && g.depth > 0.6)
         );
     }
+
+    // The dataset: one crop per projected grasp and 12 turned negatives, in gqcnn's layout.
+    let build: BuildRecord = output(&cache, &dag, "peg/build", BUILD_OUTPUT);
+    assert_eq!(build.grasps, frames.grasps.projected);
+    assert_eq!(build.dataset.datapoints, 13 * build.grasps);
+    let valid_in_frames: usize = frames
+        .frames
+        .iter()
+        .map(|f| f.grasps.iter().filter(|g| g.valid).count())
+        .sum();
+    assert_eq!(build.dataset.positives, valid_in_frames);
+    assert_eq!(
+        build.dataset.train + build.dataset.val,
+        build.dataset.datapoints
+    );
+    let build_task = dag
+        .graph
+        .node_weights()
+        .find(|t| t.label() == "peg/build")
+        .unwrap();
+    let dataset = Store::open(&cache)
+        .unwrap()
+        .out_dir(&build_task.key)
+        .join(DATASET_DIR);
+    let script = r#"
+import sys, json, glob, numpy as np
+d = sys.argv[1]
+config = json.load(open(d + '/config.json'))
+n = config['num_datapoints']
+def field(name):
+    files = sorted(glob.glob(d + '/tensors/' + name + '_*.npz'))
+    assert files and files[0].endswith('_00000.npz'), (name, files)
+    arrays = [np.load(f)['arr_0'] for f in files]
+    assert all(len(a) == 1000 for a in arrays[:-1]), name
+    return np.concatenate(arrays)
+ims = field('depth_ims_tf_table'); poses = field('hand_poses'); labels = field('grasp_labels')
+assert ims.shape == (n, 32, 32, 1) and ims.dtype == np.float32, (ims.shape, ims.dtype)
+assert poses.shape == (n, 7) and poses.dtype == np.float32
+assert labels.shape == (n,) and set(np.unique(labels)) <= {0.0, 1.0}
+assert 0.5 < ims.min() and ims.max() < 1.0 and np.all(poses[:, 2] > 0.5)
+train = np.load(d + '/splits/image_wise/train_indices.npz')['arr_0']
+val = np.load(d + '/splits/image_wise/val_indices.npz')['arr_0']
+assert len(np.intersect1d(train, val)) == 0 and len(train) + len(val) == n
+print(n)
+"#;
+    let python = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/python");
+    let out = std::process::Command::new(python)
+        .args(["-c", script, dataset.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 
     // Nothing changed: nothing runs.
     let (_, again) = run(&cache);
@@ -183,7 +241,7 @@ fn the_binary_checks_the_peg_experiment_and_reports_bad_values_where_they_are() 
         "{}",
         String::from_utf8_lossy(&ok.stderr)
     );
-    assert!(String::from_utf8_lossy(&ok.stdout).contains("4 stage instances"));
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("5 stage instances"));
 
     let camera = check(&["render.camera=trian"]);
     let err = String::from_utf8_lossy(&camera.stderr);

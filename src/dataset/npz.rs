@@ -76,9 +76,68 @@ pub fn write_npz<T: Element>(path: &Path, data: &[T], shape: &[usize]) -> Result
     Ok(())
 }
 
+/// Reads a float32 array written by [`write_npz`] (or `np.savez`): its data and shape.
+pub fn read_npz_f32(path: &Path) -> Result<(Vec<f32>, Vec<usize>)> {
+    let what = || format!("{} (expected an .npz with a float32 arr_0)", path.display());
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut zip = zip::ZipArchive::new(file).with_context(what)?;
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(
+        &mut zip.by_name("arr_0.npy").with_context(what)?,
+        &mut bytes,
+    )?;
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" || bytes[6] != 1 {
+        bail!("{}: not a version-1 .npy array", what());
+    }
+    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + len]).with_context(what)?;
+    if !header.contains("'descr': '<f4'") || header.contains("'fortran_order': True") {
+        bail!("{}: found header {header}", what());
+    }
+    let shape_text = header
+        .split("'shape': (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .with_context(what)?;
+    let shape: Vec<usize> = shape_text
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .map(|d| d.parse::<usize>())
+        .collect::<Result<_, _>>()
+        .with_context(what)?;
+    let data: Vec<f32> = bytes[10 + len..]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+        .collect();
+    if data.len() != shape.iter().product::<usize>() {
+        bail!("{}: shape {shape:?} but {} values", what(), data.len());
+    }
+    Ok((data, shape))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn float_arrays_round_trip_through_npz() {
+        let path = std::env::temp_dir().join(format!("orchestrate-npz-{}.npz", std::process::id()));
+        write_npz(&path, &[1.5f32, -2.0, 3.25, 0.0, 5.0, 6.0], &[3, 2]).unwrap();
+        let (data, shape) = read_npz_f32(&path).unwrap();
+        assert_eq!(
+            (data, shape),
+            (vec![1.5, -2.0, 3.25, 0.0, 5.0, 6.0], vec![3, 2])
+        );
+        std::fs::write(&path, b"not a zip").unwrap();
+        assert!(
+            read_npz_f32(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("expected an .npz")
+        );
+    }
 
     #[test]
     fn headers_are_padded_to_64_bytes_and_name_the_shape() {

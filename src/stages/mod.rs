@@ -4,6 +4,7 @@
 //! for the pick and the place scene) and `label` so far; render, build, fine-tune and
 //! evaluate follow.
 
+mod build;
 mod label;
 mod render;
 mod sample;
@@ -22,6 +23,7 @@ use crate::render::frames::Placement;
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
+pub use build::{BUILD_OUTPUT, BuildRecord, BuildSpec, BuildStage, DATASET_DIR};
 pub use label::{LABEL_OUTPUT, LabelStage};
 pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
@@ -52,6 +54,9 @@ pub struct Experiment {
     /// Depth frames of the part on the table, with the labelled grasps in them.
     #[serde(default)]
     pub render: Option<RenderSpec>,
+    /// The Dex-Net dataset built from the frames (with `render`).
+    #[serde(default)]
+    pub build: BuildSpec,
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -215,6 +220,13 @@ impl Pipeline for Paper {
                     first_frame: r.first_frame,
                     frames: r.frames,
                     placement: r.placement.clone(),
+                },
+            ));
+            stages.push(Named::new(
+                "build",
+                BuildStage {
+                    seed: e.seed,
+                    spec: e.build.clone(),
                 },
             ));
         }

@@ -11,6 +11,7 @@ use super::{CameraSpec, PartSpec};
 use crate::dataset::npz::write_npz;
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::record::{Labels, PoseRecord};
+use crate::render::camera::Intrinsics;
 use crate::render::depth::{Drawable, render};
 use crate::render::frames::{
     Grasp2d, LabelledGrasp, Placement, ProjectionCounts, frame_pose, project_grasps,
@@ -34,6 +35,7 @@ pub struct RenderStage {
 /// `frames.json`: the camera, each frame's part pose and grasp count, and what was dropped.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct FramesRecord {
+    pub intrinsics: Intrinsics,
     pub t_world_camera: PoseRecord,
     pub frames: Vec<FrameRecord>,
     /// Frames in which the part is not visible: reported, and no files written for them.
@@ -53,7 +55,7 @@ impl Stage for RenderStage {
         "render"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn params(&self) -> Json {
         let mut params = serde_json::to_value(self).expect("plain data serializes");
@@ -180,6 +182,7 @@ impl Stage for RenderStage {
                 all
             });
         let mut record = FramesRecord {
+            intrinsics: k,
             t_world_camera: (&t_world_camera).into(),
             frames: Vec::new(),
             invisible_frames: Vec::new(),

@@ -1,0 +1,145 @@
+//! `build`: the Dex-Net 2.0 dataset from the rendered frames: a grasp-aligned crop per grasp
+//! plus 12 turned negatives.
+
+use anyhow::{Context as _, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value as Json, json};
+
+use super::render::{FramesRecord, RENDER_OUTPUT};
+use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
+use crate::dataset::dexnet::{Datapoint, DatasetStats, write_dataset};
+use crate::dataset::npz::read_npz_f32;
+use crate::engine::{Context, Input, Stage};
+
+pub const BUILD_OUTPUT: &str = "build.json";
+pub const DATASET_DIR: &str = "dataset";
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BuildSpec {
+    /// Side of the square cropped around each grasp before resizing to 32 x 32 (px).
+    #[serde(default = "default_crop")]
+    pub crop_size: usize,
+    #[serde(default = "default_val")]
+    pub val_fraction: f64,
+}
+
+fn default_crop() -> usize {
+    128
+}
+
+fn default_val() -> f64 {
+    0.1
+}
+
+impl Default for BuildSpec {
+    fn default() -> Self {
+        BuildSpec {
+            crop_size: default_crop(),
+            val_fraction: default_val(),
+        }
+    }
+}
+
+pub struct BuildStage {
+    pub seed: u64,
+    pub spec: BuildSpec,
+}
+
+/// `build.json`: what went into the dataset.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BuildRecord {
+    pub frames: usize,
+    pub grasps: usize,
+    pub dataset: DatasetStats,
+}
+
+impl Stage for BuildStage {
+    fn kind(&self) -> &'static str {
+        "build"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        json!({ "seed": self.seed, "spec": self.spec })
+    }
+    fn inputs(&self) -> Vec<Input> {
+        vec![Input::task("frames", "render")]
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![
+            BUILD_OUTPUT.to_string(),
+            format!("{DATASET_DIR}/config.json"),
+        ]
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let frames_dir = ctx.input("frames")?.to_path_buf();
+        let path = frames_dir.join(RENDER_OUTPUT);
+        let record: FramesRecord = serde_json::from_slice(
+            &std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?,
+        )
+        .with_context(|| format!("{} is not a frames file", path.display()))?;
+        let k = record.intrinsics;
+        check_crop(self.spec.crop_size, k.width as usize, k.height as usize)
+            .context("build.crop_size")?;
+        let mut points = Vec::new();
+        let mut grasps = 0;
+        for (done, frame) in record.frames.iter().enumerate() {
+            let (depth, shape) =
+                read_npz_f32(&frames_dir.join(format!("depth_{:05}.npz", frame.index)))?;
+            let image = DepthImage {
+                width: shape[1],
+                height: shape[0],
+                depth: &depth,
+            };
+            for g in &frame.grasps {
+                grasps += 1;
+                let pose = |angle: f64| {
+                    [
+                        g.v as f32,
+                        g.u as f32,
+                        g.depth as f32,
+                        angle as f32,
+                        (g.v - k.cy) as f32,
+                        (g.u - k.cx) as f32,
+                        g.width_px as f32,
+                    ]
+                };
+                points.push(Datapoint {
+                    image: grasp_crop(&image, g.u, g.v, g.angle, self.spec.crop_size),
+                    hand_pose: pose(g.angle),
+                    label: if g.valid { 1.0 } else { 0.0 },
+                    frame: frame.index,
+                });
+                for offset in negative_offsets_deg() {
+                    let angle = g.angle + offset.to_radians();
+                    points.push(Datapoint {
+                        image: grasp_crop(&image, g.u, g.v, angle, self.spec.crop_size),
+                        hand_pose: pose(angle),
+                        label: 0.0,
+                        frame: frame.index,
+                    });
+                }
+            }
+            ctx.progress(done as u64 + 1, record.frames.len() as u64);
+        }
+        let dataset = write_dataset(
+            &ctx.out_dir().join(DATASET_DIR),
+            &points,
+            self.seed,
+            self.spec.val_fraction,
+        )?;
+        let summary = BuildRecord {
+            frames: record.frames.len(),
+            grasps,
+            dataset,
+        };
+        ctx.log(format!("{summary:?}"));
+        std::fs::write(
+            ctx.out_dir().join(BUILD_OUTPUT),
+            serde_json::to_vec_pretty(&summary)?,
+        )?;
+        Ok(())
+    }
+}
