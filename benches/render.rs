@@ -1,11 +1,12 @@
 //! `cargo bench --bench render`: 640 x 480 depth frames of the peg on the table per second,
 //! rasterised on 2 threads (one frame per thread at a time), the part at a new (x, y, yaw) in
-//! every frame.
+//! every frame; and grasp crops per second.
 
 use std::hint::black_box;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use orchestrate::dataset::crop::{DepthImage, grasp_crop};
 use orchestrate::render::camera::{IntrinsicsSpec, look_at};
 use orchestrate::render::depth::{Drawable, render};
 use orchestrate::scene::{Resting, rest_on_table};
@@ -61,6 +62,51 @@ fn main() {
     let mut rounds = rounds;
     rounds.sort();
     let fps = FRAMES as f64 / rounds[rounds.len() / 2].as_secs_f64();
+
+    // Grasp crops: 128 px squares turned and resampled to 32 x 32 from one rendered frame.
+    let depth = render(
+        &k,
+        &camera,
+        &[Drawable {
+            id: 1,
+            triangles: &surface,
+        }],
+    )
+    .depth;
+    let image = DepthImage {
+        width: 640,
+        height: 480,
+        depth: &depth,
+    };
+    const CROPS: usize = 20_000;
+    let mut crop_rounds: Vec<Duration> = (0..5)
+        .map(|_| {
+            let start = Instant::now();
+            std::thread::scope(|s| {
+                for th in 0..THREADS {
+                    let image = &image;
+                    s.spawn(move || {
+                        for i in (th..CROPS).step_by(THREADS) {
+                            let t = i as f64;
+                            black_box(grasp_crop(
+                                image,
+                                300.0 + t % 40.0,
+                                220.0 + t % 30.0,
+                                t * 0.01,
+                                128,
+                            ));
+                        }
+                    });
+                }
+            });
+            start.elapsed()
+        })
+        .collect();
+    crop_rounds.sort();
+    let crops = CROPS as f64 / crop_rounds[2].as_secs_f64();
     println!("render benchmark: peg on the table, 640 x 480, {THREADS} threads");
     println!("  depth + mask + shade frames   {fps:8.0} per second (median of 5)   target >= 300");
+    println!(
+        "  grasp crops 128 -> 32 x 32    {crops:8.0} per second (median of 5)   target >= 20000"
+    );
 }

@@ -89,6 +89,27 @@ impl ExtrinsicsSpec {
     }
 }
 
+impl ExtrinsicsSpec {
+    /// The same setup moved by up to `position` (and its look-at point by up to `target`) per
+    /// axis, uniformly.
+    pub fn jittered(&self, position: f64, target: f64, rng: &mut impl rand::Rng) -> ExtrinsicsSpec {
+        let mut shake = |p: [f64; 3], r: f64| p.map(|x| x + r * (2.0 * rng.random::<f64>() - 1.0));
+        match self {
+            ExtrinsicsSpec::Pose(p) => ExtrinsicsSpec::Pose(PoseSpec {
+                position: shake(p.position, position),
+                ..p.clone()
+            }),
+            ExtrinsicsSpec::LookAt {
+                position: eye,
+                target: at,
+            } => ExtrinsicsSpec::LookAt {
+                position: shake(*eye, position),
+                target: shake(*at, target),
+            },
+        }
+    }
+}
+
 /// A camera at `eye` whose optical axis passes through `target`, image "up" towards world +z
 /// (or +x when looking straight down).
 pub fn look_at(eye: Vector, target: Vector) -> Result<Pose3> {

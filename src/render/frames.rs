@@ -36,6 +36,25 @@ pub fn frame_pose(t_table_object: &Pose3, placement: &Placement, k: u64) -> Pose
     Pose3::from_parts(Vector::new(x, y, 0.0), Rot3::from_rotation_z(yaw)) * *t_table_object
 }
 
+/// The random stream of frame `k` for one purpose (part pose, camera jitter, noise): each
+/// purpose has its own, so turning noise on moves no part.
+pub fn frame_rng(purpose: &str, k: u64) -> ChaCha8Rng {
+    let h = blake3::hash(format!("{purpose}/{k}").as_bytes());
+    ChaCha8Rng::seed_from_u64(u64::from_le_bytes(
+        h.as_bytes()[..8].try_into().expect("8 bytes"),
+    ))
+}
+
+/// Per-frame randomisation of the camera pose (m, uniform in +-): off unless asked for; the
+/// paper names it as the remedy for its different-extrinsics weakness.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraJitter {
+    pub position_m: f64,
+    #[serde(default)]
+    pub target_m: f64,
+}
+
 /// A grasp as the image sees it (Dex-Net's planar grasp).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Grasp2d {

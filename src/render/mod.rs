@@ -4,3 +4,4 @@
 pub mod camera;
 pub mod depth;
 pub mod frames;
+pub mod noise;

@@ -19,7 +19,8 @@ use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::render::camera::{ExtrinsicsSpec, IntrinsicsSpec};
-use crate::render::frames::Placement;
+use crate::render::frames::{CameraJitter, Placement};
+use crate::render::noise::NoiseSpec;
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
@@ -76,6 +77,10 @@ pub struct RenderSpec {
     #[serde(default)]
     pub first_frame: u64,
     pub placement: Placement,
+    #[serde(default)]
+    pub camera_jitter: Option<CameraJitter>,
+    #[serde(default)]
+    pub noise: NoiseSpec,
 }
 
 /// The part: `{parts: [...]}`, a union of posed primitives, or `{mesh: {file, unit}}`.
@@ -220,6 +225,8 @@ impl Pipeline for Paper {
                     first_frame: r.first_frame,
                     frames: r.frames,
                     placement: r.placement.clone(),
+                    camera_jitter: r.camera_jitter.clone(),
+                    noise: r.noise.clone(),
                 },
             ));
             stages.push(Named::new(

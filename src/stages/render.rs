@@ -14,9 +14,10 @@ use crate::grasp::record::{Labels, PoseRecord};
 use crate::render::camera::Intrinsics;
 use crate::render::depth::{Drawable, render};
 use crate::render::frames::{
-    Grasp2d, LabelledGrasp, Placement, ProjectionCounts, frame_pose, project_grasps,
-    write_gray_png, write_preview,
+    CameraJitter, Grasp2d, LabelledGrasp, Placement, ProjectionCounts, frame_pose, frame_rng,
+    project_grasps, write_gray_png, write_preview,
 };
+use crate::render::noise::{self, NoiseSpec};
 use crate::scene::{Resting, rest_on_table};
 
 pub const RENDER_OUTPUT: &str = "frames.json";
@@ -30,6 +31,8 @@ pub struct RenderStage {
     pub first_frame: u64,
     pub frames: u64,
     pub placement: Placement,
+    pub camera_jitter: Option<CameraJitter>,
+    pub noise: NoiseSpec,
 }
 
 /// `frames.json`: the camera, each frame's part pose and grasp count, and what was dropped.
@@ -47,6 +50,7 @@ pub struct FramesRecord {
 pub struct FrameRecord {
     pub index: u64,
     pub object_pose: PoseRecord,
+    pub camera_pose: PoseRecord,
     pub grasps: Vec<Grasp2d>,
 }
 
@@ -55,7 +59,7 @@ impl Stage for RenderStage {
         "render"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn params(&self) -> Json {
         let mut params = serde_json::to_value(self).expect("plain data serializes");
@@ -106,15 +110,23 @@ impl Stage for RenderStage {
             .collect();
         let surface = solid.surface_triangles();
         let out = ctx.out_dir().to_path_buf();
-        let t_camera_world = t_world_camera.inverse();
         let indices: Vec<u64> = (self.first_frame..self.first_frame + self.frames).collect();
         let one = |index: u64| -> Result<Option<(FrameRecord, ProjectionCounts)>> {
             let t_world_object = frame_pose(&t_table_object, &self.placement, index);
+            let t_world_camera = match &self.camera_jitter {
+                None => t_world_camera,
+                Some(j) => self
+                    .camera
+                    .extrinsics
+                    .jittered(j.position_m, j.target_m, &mut frame_rng("camera", index))
+                    .resolve()
+                    .with_context(|| format!("frame {index}: the jittered camera"))?,
+            };
             let triangles: Vec<[Vector; 3]> = surface
                 .iter()
                 .map(|t| t.map(|p| t_world_object.transform_point(p)))
                 .collect();
-            let frame = render(
+            let mut frame = render(
                 &k,
                 &t_world_camera,
                 &[Drawable {
@@ -127,10 +139,17 @@ impl Stage for RenderStage {
             }
             let (grasps_2d, counts) = project_grasps(
                 &k,
-                &(t_camera_world * t_world_object),
+                &(t_world_camera.inverse() * t_world_object),
                 &grasps,
                 &frame,
                 PART_ID,
+            );
+            noise::apply(
+                &mut frame.depth,
+                frame.width,
+                frame.height,
+                &self.noise,
+                &mut frame_rng("noise", index),
             );
             write_npz(
                 &out.join(format!("depth_{index:05}.npz")),
@@ -148,14 +167,18 @@ impl Stage for RenderStage {
                 &frame,
                 &grasps_2d,
             )?;
-            Ok(Some((
-                FrameRecord {
-                    index,
-                    object_pose: (&t_world_object).into(),
-                    grasps: grasps_2d,
-                },
-                counts,
-            )))
+            let record = FrameRecord {
+                index,
+                object_pose: (&t_world_object).into(),
+                camera_pose: (&t_world_camera).into(),
+                grasps: grasps_2d,
+            };
+            // One JSON per frame as in the paper, besides the collected frames.json.
+            std::fs::write(
+                out.join(format!("grasps_{index:05}.json")),
+                serde_json::to_vec_pretty(&record)?,
+            )?;
+            Ok(Some((record, counts)))
         };
         // Frames are independent: two workers, interleaved; the record keeps frame order.
         let results: Vec<(u64, Result<Option<(FrameRecord, ProjectionCounts)>>)> =

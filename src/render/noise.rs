@@ -1,0 +1,175 @@
+//! Depth sensor noise: Dex-Net's training noise and a structured-light sensor's axial noise.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Which noise to add; all off by default.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    /// Dex-Net: the whole image times one Gamma(shape, 1 / shape) sample (mean 1; 1000 there).
+    #[serde(default)]
+    pub gamma_shape: Option<f64>,
+    /// Dex-Net: with probability `rate`, Gaussian noise of `sigma` (m) drawn on a grid
+    /// `grid_factor` times coarser than the image and interpolated up.
+    #[serde(default)]
+    pub correlated: Option<Correlated>,
+    /// Structured-light axial noise, sigma = a + b (z - c)^2 per pixel (Kinect v1: 0.0012,
+    /// 0.0019, 0.4).
+    #[serde(default)]
+    pub axial: Option<Axial>,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Correlated {
+    pub sigma: f64,
+    pub rate: f64,
+    pub grid_factor: usize,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axial {
+    pub a: f64,
+    pub b: f64,
+    pub c: f64,
+}
+
+/// Adds the noise to a `width` x `height` depth image in place; pixels without depth stay 0.
+pub fn apply(
+    depth: &mut [f32],
+    width: usize,
+    height: usize,
+    spec: &NoiseSpec,
+    rng: &mut ChaCha8Rng,
+) {
+    if let Some(shape) = spec.gamma_shape {
+        let factor = gamma(rng, shape) / shape;
+        depth.iter_mut().for_each(|d| *d *= factor as f32);
+    }
+    if let Some(c) = &spec.correlated {
+        if rng.random::<f64>() < c.rate {
+            let f = c.grid_factor.max(1);
+            let (gw, gh) = (width / f + 2, height / f + 2);
+            let grid: Vec<f64> = (0..gw * gh).map(|_| c.sigma * gaussian(rng)).collect();
+            for v in 0..height {
+                for u in 0..width {
+                    let (x, y) = (u as f64 / f as f64, v as f64 / f as f64);
+                    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+                    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+                    let g = |i: usize, j: usize| grid[j * gw + i];
+                    let n = (g(x0, y0) * (1.0 - fx) + g(x0 + 1, y0) * fx) * (1.0 - fy)
+                        + (g(x0, y0 + 1) * (1.0 - fx) + g(x0 + 1, y0 + 1) * fx) * fy;
+                    let d = &mut depth[v * width + u];
+                    if *d > 0.0 {
+                        *d += n as f32;
+                    }
+                }
+            }
+        }
+    }
+    if let Some(a) = &spec.axial {
+        for d in depth.iter_mut().filter(|d| **d > 0.0) {
+            let z = *d as f64;
+            *d += ((a.a + a.b * (z - a.c).powi(2)) * gaussian(rng)) as f32;
+        }
+    }
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u: f64 = 1.0 - rng.random::<f64>();
+    let v: f64 = rng.random();
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+}
+
+/// Gamma(shape, 1) by Marsaglia and Tsang (shape >= 1; smaller shapes use the boost
+/// Gamma(k) = Gamma(k + 1) U^(1/k)).
+fn gamma(rng: &mut ChaCha8Rng, shape: f64) -> f64 {
+    if shape < 1.0 {
+        return gamma(rng, shape + 1.0) * rng.random::<f64>().powf(1.0 / shape);
+    }
+    let d = shape - 1.0 / 3.0;
+    let c = 1.0 / (9.0 * d).sqrt();
+    loop {
+        let x = gaussian(rng);
+        let v = (1.0 + c * x).powi(3);
+        if v <= 0.0 {
+            continue;
+        }
+        let u: f64 = 1.0 - rng.random::<f64>();
+        if u.ln() < 0.5 * x * x + d - d * v + d * v.ln() {
+            return d * v;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    #[test]
+    fn gamma_samples_have_the_right_mean_and_spread() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let xs: Vec<f64> = (0..20_000)
+            .map(|_| gamma(&mut rng, 1000.0) / 1000.0)
+            .collect();
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
+        assert!((mean - 1.0).abs() < 1e-3, "{mean}");
+        assert!(
+            (var.sqrt() - 1000f64.sqrt() / 1000.0).abs() < 2e-3,
+            "{}",
+            var.sqrt()
+        );
+    }
+
+    #[test]
+    fn axial_noise_grows_with_depth_and_empty_pixels_stay_empty() {
+        let spec = NoiseSpec {
+            axial: Some(Axial {
+                a: 0.0012,
+                b: 0.0019,
+                c: 0.4,
+            }),
+            ..NoiseSpec::default()
+        };
+        let spread = |z: f32| {
+            let mut d = vec![z; 20_000];
+            apply(&mut d, 200, 100, &spec, &mut ChaCha8Rng::seed_from_u64(2));
+            let m = d.iter().map(|x| *x as f64).sum::<f64>() / d.len() as f64;
+            (d.iter().map(|x| (*x as f64 - m).powi(2)).sum::<f64>() / d.len() as f64).sqrt()
+        };
+        assert!((spread(0.4) - 0.0012).abs() < 1e-4, "{}", spread(0.4));
+        assert!((spread(1.4) - 0.0031).abs() < 2e-4, "{}", spread(1.4));
+        let mut empty = vec![0.0f32; 100];
+        apply(&mut empty, 10, 10, &spec, &mut ChaCha8Rng::seed_from_u64(3));
+        assert!(empty.iter().all(|d| *d == 0.0));
+    }
+
+    #[test]
+    fn correlated_noise_is_smooth() {
+        let spec = NoiseSpec {
+            correlated: Some(Correlated {
+                sigma: 0.005,
+                rate: 1.0,
+                grid_factor: 4,
+            }),
+            ..NoiseSpec::default()
+        };
+        let mut d = vec![0.7f32; 640 * 480];
+        apply(&mut d, 640, 480, &spec, &mut ChaCha8Rng::seed_from_u64(4));
+        // Neighbouring pixels differ far less than the noise itself (white noise: about 1.1x).
+        let step = d
+            .windows(2)
+            .map(|w| (w[1] - w[0]).abs() as f64)
+            .sum::<f64>()
+            / d.len() as f64;
+        let spread =
+            (d.iter().map(|x| (*x as f64 - 0.7).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
+        assert!(spread > 0.002 && step < spread / 2.0, "{spread} {step}");
+    }
+}
