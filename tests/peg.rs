@@ -269,3 +269,27 @@ fn the_binary_checks_the_peg_experiment_and_reports_bad_values_where_they_are() 
     let err = String::from_utf8_lossy(&typo.stderr);
     assert!(err.contains("did you mean `most_probable`?"), "{err}");
 }
+
+#[test]
+fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
+    let dir = std::env::temp_dir().join(format!("orchestrate-invisible-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("cube.obj"), CUBE_MM).unwrap();
+    let text = format!(
+        "{MESH_EXPERIMENT}cameras:\n  top: {{intrinsics: primesense, extrinsics: {{look_at: {{position: [0.5, 0, 0.7], target: [0.5, 0, 0]}}}}}}\n\
+         render: {{camera: top, frames: 3, placement: {{x_range: [2.0, 2.1], y_range: [0, 0.1]}}}}\n"
+    );
+    let file = dir.join("exp.yaml");
+    std::fs::write(&file, text).unwrap();
+    let (dag, report) = run_file(&file, &dir.join("cache"));
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let frames: FramesRecord = output(&dir.join("cache"), &dag, "exp/render", RENDER_OUTPUT);
+    assert_eq!(
+        (frames.frames.len(), frames.invisible_frames.clone()),
+        (0, vec![0, 1, 2])
+    );
+    let build: BuildRecord = output(&dir.join("cache"), &dag, "exp/build", BUILD_OUTPUT);
+    assert_eq!(build.dataset.datapoints, 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
