@@ -25,7 +25,6 @@ fn main() {
         &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
     let solid = exp.part.solid().unwrap();
     let t_table_object = rest_on_table(&solid, &Resting::MostProbable, [0.0, 0.0]).unwrap();
-    let surface = solid.surface_triangles();
     let k = IntrinsicsSpec::Primesense.resolve().unwrap();
     let camera = look_at(Vector::new(0.5, 0.0, 0.7), Vector::new(0.5, 0.0, 0.0)).unwrap();
     let frame = |i: usize| {
@@ -34,10 +33,7 @@ fn main() {
             Vector::new(0.45 + 0.001 * (t % 100.0), -0.05 + 0.0007 * t % 0.1, 0.0),
             Rot3::from_rotation_z(t),
         );
-        let triangles: Vec<[Vector; 3]> = surface
-            .iter()
-            .map(|tri| tri.map(|p| (place * t_table_object).transform_point(p)))
-            .collect();
+        let triangles = solid.surface_triangles(&(place * t_table_object));
         black_box(render(
             &k,
             &camera,
@@ -63,13 +59,15 @@ fn main() {
     rounds.sort();
     let fps = FRAMES as f64 / rounds[rounds.len() / 2].as_secs_f64();
 
-    // Grasp crops: 128 px squares turned and resampled to 32 x 32 from one rendered frame.
+    // Grasp crops: 128 px squares turned and resampled to 32 x 32 from a frame of the peg.
+    let t_world_object = Pose3::from_translation(Vector::new(0.5, 0.0, 0.0)) * t_table_object;
+    let triangles = solid.surface_triangles(&t_world_object);
     let depth = render(
         &k,
         &camera,
         &[Drawable {
             id: 1,
-            triangles: &surface,
+            triangles: &triangles,
         }],
     )
     .depth;

@@ -86,11 +86,8 @@ pub fn reasons(store: &Store, task: &Task) -> Vec<Reason> {
     }
     let manifest = match store.manifest(&last) {
         Ok(m) => m,
-        Err(e) if !store.artifact_dir(&last).exists() => {
-            // The last build was deleted; nothing to compare with.
-            let _ = e;
-            return vec![Reason::New];
-        }
+        // The last build was deleted (gc); nothing to compare with.
+        Err(_) if !store.artifact_dir(&last).exists() => return vec![Reason::New],
         Err(e) => {
             return vec![Reason::Unknown {
                 detail: format!("{e:#}"),

@@ -185,11 +185,7 @@ mod tests {
         }])
         .unwrap();
         let t_world_object = Pose3::from_translation(Vector::new(0.0, 0.0, 0.05));
-        let triangles: Vec<[Vector; 3]> = solid
-            .surface_triangles()
-            .into_iter()
-            .map(|t| t.map(|p| t_world_object.transform_point(p)))
-            .collect();
+        let triangles: Vec<[Vector; 3]> = solid.surface_triangles(&t_world_object);
         let frame = render(
             &k,
             &camera,

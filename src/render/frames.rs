@@ -206,11 +206,7 @@ mod tests {
         }])
         .unwrap();
         let t_world_object = Pose3::from_translation(Vector::new(0.0, 0.0, 0.02));
-        let tris: Vec<[Vector; 3]> = solid
-            .surface_triangles()
-            .into_iter()
-            .map(|t| t.map(|p| t_world_object.transform_point(p)))
-            .collect();
+        let tris: Vec<[Vector; 3]> = solid.surface_triangles(&t_world_object);
         let frame = render(
             &k,
             &t_world_camera,

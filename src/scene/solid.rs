@@ -363,9 +363,12 @@ impl Solid {
             })
     }
 
-    /// The surface triangles in the object frame.
-    pub fn surface_triangles(&self) -> Vec<[Vector; 3]> {
-        self.surface.clone()
+    /// The surface triangles carried by `pose` (T_world_object for world coordinates).
+    pub fn surface_triangles(&self, pose: &Pose3) -> Vec<[Vector; 3]> {
+        self.surface
+            .iter()
+            .map(|t| t.map(|p| pose.transform_point(p)))
+            .collect()
     }
 
     /// Points (object frame) whose convex hull is the solid's convex hull.

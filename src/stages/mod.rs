@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{Named, Pipeline};
+use crate::engine::{Input, Named, Pipeline};
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
@@ -99,13 +99,26 @@ impl PartSpec {
         }
     }
 
-    /// The mesh file, which enters the stages that read it by content.
-    pub fn mesh_file(&self) -> Option<&std::path::Path> {
+    /// The mesh file as an input: it enters the stages that read it by content.
+    pub fn mesh_input(&self) -> Option<Input> {
         match self {
             PartSpec::Parts(_) => None,
-            PartSpec::Mesh(m) => Some(m.file.as_path()),
+            PartSpec::Mesh(m) => Some(Input::file("mesh", m.file.as_path())),
         }
     }
+}
+
+/// A stage's parameters as its serialized self, less where a mesh lies: the mesh enters by
+/// content, as an input, so moving the file reruns nothing.
+fn params_of(stage: &impl Serialize) -> serde_json::Value {
+    let mut params = serde_json::to_value(stage).expect("plain data serializes");
+    if let Some(mesh) = params
+        .pointer_mut("/part/mesh")
+        .and_then(serde_json::Value::as_object_mut)
+    {
+        mesh.remove("file");
+    }
+    params
 }
 
 /// How many grasps to look for in a scene.

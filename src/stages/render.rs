@@ -2,12 +2,12 @@
 //! carried into each image.
 
 use anyhow::{Context as _, Result};
-use parry3d_f64::math::{Pose3, Vector};
+use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::label::LABEL_OUTPUT;
-use super::{CameraSpec, PartSpec};
+use super::{CameraSpec, PartSpec, params_of};
 use crate::dataset::npz::write_npz;
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::record::{Labels, PoseRecord};
@@ -62,18 +62,11 @@ impl Stage for RenderStage {
         3
     }
     fn params(&self) -> Json {
-        let mut params = serde_json::to_value(self).expect("plain data serializes");
-        if let Some(mesh) = params
-            .pointer_mut("/part/mesh")
-            .and_then(Json::as_object_mut)
-        {
-            mesh.remove("file");
-        }
-        params
+        params_of(self)
     }
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = vec![Input::task("labels", "label")];
-        inputs.extend(self.part.mesh_file().map(|f| Input::file("mesh", f)));
+        inputs.extend(self.part.mesh_input());
         inputs
     }
     fn outputs(&self) -> Vec<String> {
@@ -108,7 +101,6 @@ impl Stage for RenderStage {
                 valid,
             })
             .collect();
-        let surface = solid.surface_triangles();
         let out = ctx.out_dir().to_path_buf();
         let indices: Vec<u64> = (self.first_frame..self.first_frame + self.frames).collect();
         let one = |index: u64| -> Result<Option<(FrameRecord, ProjectionCounts)>> {
@@ -122,10 +114,7 @@ impl Stage for RenderStage {
                     .resolve()
                     .with_context(|| format!("frame {index}: the jittered camera"))?,
             };
-            let triangles: Vec<[Vector; 3]> = surface
-                .iter()
-                .map(|t| t.map(|p| t_world_object.transform_point(p)))
-                .collect();
+            let triangles = solid.surface_triangles(&t_world_object);
             let mut frame = render(
                 &k,
                 &t_world_camera,

@@ -4,7 +4,7 @@ use anyhow::{Context as _, Result};
 use serde::Serialize;
 use serde_json::Value as Json;
 
-use super::{PartSpec, Sampling};
+use super::{PartSpec, Sampling, params_of};
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::SceneGrasps;
@@ -45,22 +45,10 @@ impl Stage for SampleStage {
         1
     }
     fn params(&self) -> Json {
-        let mut params = serde_json::to_value(self).expect("plain data serializes");
-        // A mesh enters by content (an input), not by where it lies.
-        if let Some(mesh) = params
-            .pointer_mut("/part/mesh")
-            .and_then(Json::as_object_mut)
-        {
-            mesh.remove("file");
-        }
-        params
+        params_of(self)
     }
     fn inputs(&self) -> Vec<Input> {
-        self.part
-            .mesh_file()
-            .map(|f| Input::file("mesh", f))
-            .into_iter()
-            .collect()
+        self.part.mesh_input().into_iter().collect()
     }
     fn outputs(&self) -> Vec<String> {
         vec![SAMPLE_OUTPUT.to_string()]
