@@ -96,6 +96,7 @@ impl Reporter for Bars {
                 .progress_chars("=> "),
         );
         bar.set_message(format!("({cached} cached)"));
+        bar.enable_steady_tick(Duration::from_millis(250));
         *self.overall.lock().unwrap() = Some(bar);
     }
     fn started(&self, task: &Task) {

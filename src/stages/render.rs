@@ -103,6 +103,8 @@ impl Stage for RenderStage {
             .collect();
         let out = ctx.out_dir().to_path_buf();
         let indices: Vec<u64> = (self.first_frame..self.first_frame + self.frames).collect();
+        let finished = std::sync::atomic::AtomicU64::new(0);
+        let progress = &*ctx;
         let one = |index: u64| -> Result<Option<(FrameRecord, ProjectionCounts)>> {
             let t_world_object = frame_pose(&t_table_object, &self.placement, index);
             let t_world_camera = match &self.camera_jitter {
@@ -176,12 +178,20 @@ impl Stage for RenderStage {
                     .map(|w| {
                         let indices = &indices;
                         let one = &one;
+                        let finished = &finished;
                         s.spawn(move || {
                             indices
                                 .iter()
                                 .skip(w)
                                 .step_by(2)
-                                .map(|&i| (i, one(i)))
+                                .map(|&i| {
+                                    let result = one(i);
+                                    let done = finished
+                                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+                                        + 1;
+                                    progress.progress(done, self.frames);
+                                    (i, result)
+                                })
                                 .collect::<Vec<_>>()
                         })
                     })
@@ -200,7 +210,7 @@ impl Stage for RenderStage {
             invisible_frames: Vec::new(),
             grasps: ProjectionCounts::default(),
         };
-        for (done, (index, result)) in results.into_iter().enumerate() {
+        for (index, result) in results {
             match result? {
                 Some((frame, counts)) => {
                     record.grasps.projected += counts.projected;
@@ -215,7 +225,6 @@ impl Stage for RenderStage {
                     record.invisible_frames.push(index);
                 }
             }
-            ctx.progress(done as u64 + 1, self.frames);
         }
         ctx.log(format!(
             "{} frames, {} invisible; grasps {:?}",
