@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::gripper::{Gripper, HandBox};
 use super::quality::{Contact, ContactModel, ferrari_canny_l1, force_closure};
+use crate::random::gaussian;
 use crate::scene::{Scene, Solid};
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -357,13 +358,6 @@ fn sweep(boxes: Vec<HandBox>, distance: f64) -> Vec<HandBox> {
             b
         })
         .collect()
-}
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    // Box-Muller; 1 - u keeps the logarithm finite.
-    let u: f64 = 1.0 - rng.random::<f64>();
-    let v: f64 = rng.random();
-    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }
 
 fn gaussian3(rng: &mut ChaCha8Rng, sigma: f64) -> Vector {

@@ -4,6 +4,8 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::random::gaussian;
+
 /// Which noise to add; all off by default.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -76,12 +78,6 @@ pub fn apply(
             *d += ((a.a + a.b * (z - a.c).powi(2)) * gaussian(rng)) as f32;
         }
     }
-}
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u: f64 = 1.0 - rng.random::<f64>();
-    let v: f64 = rng.random();
-    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }
 
 /// Gamma(shape, 1) by Marsaglia and Tsang (shape >= 1; smaller shapes use the boost
