@@ -37,8 +37,8 @@ const RACY_WINDOW_NS: i128 = 2_000_000_000;
 pub struct FileHasher {
     memo_path: PathBuf,
     memo: Mutex<BTreeMap<PathBuf, Memo>>,
-    dirty: Mutex<bool>,
-    hashed: Mutex<u64>,
+    /// Files read since opening; the memo needs saving exactly when this is not zero.
+    hashed: std::sync::atomic::AtomicU64,
 }
 
 impl FileHasher {
@@ -51,8 +51,7 @@ impl FileHasher {
         FileHasher {
             memo_path,
             memo: Mutex::new(memo),
-            dirty: Mutex::new(false),
-            hashed: Mutex::new(0),
+            hashed: std::sync::atomic::AtomicU64::new(0),
         }
     }
 
@@ -76,7 +75,8 @@ impl FileHasher {
         }
         let hashed_at_ns = now_ns();
         let key = hash_file(&abs)?;
-        *self.hashed.lock().unwrap() += 1;
+        self.hashed
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.memo.lock().unwrap().insert(
             abs,
             Memo {
@@ -85,18 +85,17 @@ impl FileHasher {
                 hashed_at_ns,
             },
         );
-        *self.dirty.lock().unwrap() = true;
         Ok(key)
     }
 
     /// How many files were actually read since opening.
     pub fn files_hashed(&self) -> u64 {
-        *self.hashed.lock().unwrap()
+        self.hashed.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// Writes the memo back if it changed.
     pub fn save(&self) -> Result<()> {
-        if !*self.dirty.lock().unwrap() {
+        if self.files_hashed() == 0 {
             return Ok(());
         }
         let bytes = serde_json::to_vec(&*self.memo.lock().unwrap())?;

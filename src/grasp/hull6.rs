@@ -23,6 +23,19 @@ struct Facet {
     seen_by: usize,
 }
 
+impl Facet {
+    fn new(vertices: [usize; 6], normal: W6, offset: f64, neighbours: [usize; 6]) -> Facet {
+        Facet {
+            vertices,
+            normal,
+            offset,
+            neighbours,
+            alive: true,
+            seen_by: usize::MAX,
+        }
+    }
+}
+
 /// The distance from the origin to the boundary of the hull of `points` when the origin lies
 /// inside it, zero when it does not or when the points span less than 6 dimensions.
 pub fn origin_depth(points: &[W6]) -> f64 {
@@ -131,14 +144,7 @@ fn add_point(pts: &[W6], p: usize, inside: &W6, eps: f64, facets: &mut Vec<Facet
                 }
             }
         }
-        facets.push(Facet {
-            vertices,
-            normal,
-            offset,
-            neighbours,
-            alive: true,
-            seen_by: usize::MAX,
-        });
+        facets.push(Facet::new(vertices, normal, offset, neighbours));
     }
     for f in visible {
         facets[f].alive = false;
@@ -231,14 +237,7 @@ fn initial_simplex(pts: &[W6], eps: f64) -> Option<([usize; 7], Vec<Facet>)> {
             let vertices: [usize; 6] = std::array::from_fn(|i| simplex[others[i]]);
             let neighbours: [usize; 6] = std::array::from_fn(|i| others[i]);
             let (normal, offset) = hyperplane(pts, &vertices, &inside)?;
-            Some(Facet {
-                vertices,
-                normal,
-                offset,
-                neighbours,
-                alive: true,
-                seen_by: usize::MAX,
-            })
+            Some(Facet::new(vertices, normal, offset, neighbours))
         })
         .collect::<Option<Vec<Facet>>>()?;
     Some((simplex, facets))

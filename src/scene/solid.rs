@@ -372,8 +372,8 @@ impl Solid {
     }
 
     /// Points (object frame) whose convex hull is the solid's convex hull.
-    pub fn hull_points(&self) -> Vec<Vector> {
-        self.hull_points.clone()
+    pub fn hull_points(&self) -> &[Vector] {
+        &self.hull_points
     }
 }
 

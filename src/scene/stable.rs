@@ -48,7 +48,7 @@ pub fn rest_on_table(solid: &Solid, resting: &Resting, xy: [f64; 2]) -> Result<P
             } else {
                 0
             };
-            let poses = stable_poses(&points, com)?;
+            let poses = stable_poses(points, com)?;
             match poses.get(index) {
                 Some(p) => p.t_table_object,
                 None => bail!(
@@ -289,7 +289,7 @@ mod tests {
     }
 
     fn poses_of(s: &Solid) -> Vec<StablePose> {
-        stable_poses(&s.hull_points(), s.mass_properties().com).unwrap()
+        stable_poses(s.hull_points(), s.mass_properties().com).unwrap()
     }
 
     #[test]
