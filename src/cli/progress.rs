@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::sync::Mutex;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -19,7 +19,7 @@ pub fn for_terminal(json: bool) -> Box<dyn RunReporter> {
     if std::io::stderr().is_terminal() && !json {
         Box::new(Bars::new())
     } else {
-        Box::new(Lines)
+        Box::new(Lines::default())
     }
 }
 
@@ -49,9 +49,26 @@ fn summary(report: &Report) -> String {
     )
 }
 
-struct Lines;
+/// Plain lines; a stage's status at most every [`STATUS_EVERY`], so a log stays readable.
+#[derive(Default)]
+struct Lines {
+    last_status: Mutex<HashMap<Key, Instant>>,
+}
+
+const STATUS_EVERY: Duration = Duration::from_secs(10);
 
 impl Reporter for Lines {
+    fn status(&self, task: &Task, text: &str) {
+        let mut last = self.last_status.lock().unwrap();
+        let now = Instant::now();
+        if last
+            .get(&task.key)
+            .is_none_or(|t| now.duration_since(*t) >= STATUS_EVERY)
+        {
+            last.insert(task.key, now);
+            eprintln!("        {}: {text}", task.label());
+        }
+    }
     fn begin(&self, to_run: usize, cached: usize) {
         eprintln!("{to_run} stages to run, {cached} cached");
     }
@@ -74,7 +91,20 @@ impl RunReporter for Lines {
 struct Bars {
     multi: MultiProgress,
     overall: Mutex<Option<ProgressBar>>,
-    running: Mutex<HashMap<Key, ProgressBar>>,
+    running: Mutex<HashMap<Key, Running>>,
+}
+
+struct Running {
+    bar: ProgressBar,
+    percent: String,
+    status: String,
+}
+
+impl Running {
+    fn show(&self) {
+        self.bar
+            .set_message(format!("{} {}", self.percent, self.status).trim().to_string());
+    }
 }
 
 impl Bars {
@@ -107,18 +137,30 @@ impl Reporter for Bars {
         );
         bar.set_prefix(task.label().to_string());
         bar.enable_steady_tick(Duration::from_millis(120));
-        self.running.lock().unwrap().insert(task.key, bar);
+        let running = Running {
+            bar,
+            percent: String::new(),
+            status: String::new(),
+        };
+        self.running.lock().unwrap().insert(task.key, running);
     }
     fn progress(&self, task: &Task, done: u64, total: u64) {
-        if let Some(bar) = self.running.lock().unwrap().get(&task.key) {
+        if let Some(r) = self.running.lock().unwrap().get_mut(&task.key) {
             let percent = if total == 0 { 100 } else { done * 100 / total };
-            bar.set_message(format!("{percent:>3}% ({done}/{total})"));
+            r.percent = format!("{percent:>3}% ({done}/{total})");
+            r.show();
+        }
+    }
+    fn status(&self, task: &Task, text: &str) {
+        if let Some(r) = self.running.lock().unwrap().get_mut(&task.key) {
+            r.status = text.to_string();
+            r.show();
         }
     }
     fn finished(&self, task: &Task, outcome: &Outcome) {
-        if let Some(bar) = self.running.lock().unwrap().remove(&task.key) {
-            bar.finish_and_clear();
-            self.multi.remove(&bar);
+        if let Some(r) = self.running.lock().unwrap().remove(&task.key) {
+            r.bar.finish_and_clear();
+            self.multi.remove(&r.bar);
         }
         if let Some(line) = outcome_line(task, outcome) {
             let _ = self.multi.println(line);

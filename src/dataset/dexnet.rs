@@ -3,9 +3,9 @@
 //! `config.json`, `tensors/<field>_NNNNN.npz` (1000 datapoints per file, array `arr_0`) and
 //! `splits/image_wise/{train,val}_indices.npz`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context, Result, bail};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -13,9 +13,11 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use super::crop::CROP_OUT;
-use super::npz::write_npz;
+use super::npz::{Element, read_npz, write_npz};
 
 pub const DATAPOINTS_PER_FILE: usize = 1000;
+pub const IMAGE_FIELD: &str = "depth_ims_tf_table";
+pub const POSE_FIELD: &str = "hand_poses";
 /// The label field: 1 for a grasp that serves the task, 0 otherwise (gqcnn: a metric, threshold 0.5).
 pub const LABEL_FIELD: &str = "grasp_labels";
 
@@ -55,11 +57,11 @@ pub fn write_dataset(
         let frames: Vec<u32> = chunk.iter().map(|p| p.frame as u32).collect();
         let t = |field: &str| dir.join("tensors").join(format!("{field}_{file:05}.npz"));
         write_npz(
-            &t("depth_ims_tf_table"),
+            &t(IMAGE_FIELD),
             &images,
             &[n, CROP_OUT, CROP_OUT, 1],
         )?;
-        write_npz(&t("hand_poses"), &poses, &[n, 7])?;
+        write_npz(&t(POSE_FIELD), &poses, &[n, 7])?;
         write_npz(&t(LABEL_FIELD), &labels, &[n])?;
         write_npz(&t("image_labels"), &frames, &[n])?;
     }
@@ -91,8 +93,8 @@ pub fn write_dataset(
         "target_metric_name": LABEL_FIELD,
         "metric_thresh": 0.5,
         "fields": {
-            "depth_ims_tf_table": {"dtype": "float32", "height": CROP_OUT, "width": CROP_OUT, "channels": 1},
-            "hand_poses": {"dtype": "float32", "height": 7},
+            IMAGE_FIELD: {"dtype": "float32", "height": CROP_OUT, "width": CROP_OUT, "channels": 1},
+            POSE_FIELD: {"dtype": "float32", "height": 7},
             LABEL_FIELD: {"dtype": "float32"},
             "image_labels": {"dtype": "uint32"},
         },
@@ -110,4 +112,192 @@ pub fn write_dataset(
         train: train.len(),
         val: val.len(),
     })
+}
+
+/// A Dex-Net dataset in memory, as a trainer reads it: the crops, the grasp depths (the one
+/// column of `hand_poses` a parallel-jaw GQCNN reads), the labels and one split.
+#[derive(Clone, Debug)]
+pub struct GraspDataset {
+    pub dir: PathBuf,
+    pub image_size: usize,
+    /// `len() * image_size^2` depths (m), row-major per crop.
+    pub images: Vec<f32>,
+    pub depths: Vec<f32>,
+    pub labels: Vec<bool>,
+    pub train: Vec<usize>,
+    pub val: Vec<usize>,
+}
+
+impl GraspDataset {
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    /// The crop of datapoint `i`.
+    pub fn image(&self, i: usize) -> &[f32] {
+        let n = self.image_size * self.image_size;
+        &self.images[i * n..(i + 1) * n]
+    }
+}
+
+/// Reads the dataset folder `dir` (this crate's or gqcnn's): the label is `target_metric_name`
+/// from config.json above `metric_thresh`; `split` names a folder in `splits/` (the only one
+/// when `None`).
+pub fn read_dataset(dir: &Path, split: Option<&str>) -> Result<GraspDataset> {
+    let config_path = dir.join("config.json");
+    let config: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(&config_path).with_context(|| {
+            format!(
+                "{} is not a Dex-Net dataset folder (cannot read config.json)",
+                dir.display()
+            )
+        })?,
+    )
+    .with_context(|| format!("{}: not JSON", config_path.display()))?;
+    let label_field = config["target_metric_name"].as_str().unwrap_or(LABEL_FIELD);
+    let threshold = config["metric_thresh"].as_f64().unwrap_or(0.5) as f32;
+
+    let (images, image_shape) = read_field::<f32>(dir, IMAGE_FIELD)?;
+    let (poses, pose_shape) = read_field::<f32>(dir, POSE_FIELD)?;
+    let (metric, _) = read_field::<f32>(dir, label_field)?;
+    let n = metric.len();
+    let field_error = |field: &str, shape: &[usize], want: &str| {
+        anyhow::anyhow!(
+            "{}: field `{field}` has shape {shape:?}, expected {want} ({n} datapoints as in `{label_field}`)",
+            dir.display()
+        )
+    };
+    if image_shape.len() != 4 || image_shape[0] != n || image_shape[1] != image_shape[2] || image_shape[3] != 1 {
+        return Err(field_error(IMAGE_FIELD, &image_shape, "(N, side, side, 1)"));
+    }
+    if pose_shape.len() != 2 || pose_shape[0] != n || pose_shape[1] < 3 {
+        return Err(field_error(POSE_FIELD, &pose_shape, "(N, 7) with the grasp depth in column 2"));
+    }
+    let width = pose_shape[1];
+    let depths = (0..n).map(|i| poses[i * width + 2]).collect();
+    let labels = metric.iter().map(|&m| m > threshold).collect();
+
+    let split_dir = choose_split(dir, split)?;
+    let indices = |name: &str| -> Result<Vec<usize>> {
+        let path = split_dir.join(name);
+        let (idx, _) = read_npz::<i64>(&path)?;
+        idx.iter()
+            .map(|&i| {
+                usize::try_from(i)
+                    .ok()
+                    .filter(|&i| i < n)
+                    .with_context(|| format!("{}: index {i} outside 0..{n}", path.display()))
+            })
+            .collect()
+    };
+    Ok(GraspDataset {
+        dir: dir.to_path_buf(),
+        image_size: image_shape[1],
+        images,
+        depths,
+        labels,
+        train: indices("train_indices.npz")?,
+        val: indices("val_indices.npz")?,
+    })
+}
+
+/// Concatenates `tensors/<field>_00000.npz`, `_00001.npz`, ... in order.
+fn read_field<T: Element>(dir: &Path, field: &str) -> Result<(Vec<T>, Vec<usize>)> {
+    let tensors = dir.join("tensors");
+    let mut data = Vec::new();
+    let mut shape: Option<Vec<usize>> = None;
+    for file in 0.. {
+        let path = tensors.join(format!("{field}_{file:05}.npz"));
+        if !path.exists() {
+            break;
+        }
+        let (part, part_shape) = read_npz::<T>(&path)?;
+        match &mut shape {
+            None => shape = Some(part_shape),
+            Some(s) if s[1..] == part_shape[1..] => s[0] += part_shape[0],
+            Some(s) => bail!(
+                "{}: shape {part_shape:?} does not continue the earlier files' {s:?}",
+                path.display()
+            ),
+        }
+        data.extend(part);
+    }
+    let shape = shape.with_context(|| {
+        format!(
+            "{}: the dataset has no field `{field}` (no {}/{field}_00000.npz)",
+            dir.display(),
+            tensors.display()
+        )
+    })?;
+    Ok((data, shape))
+}
+
+fn choose_split(dir: &Path, split: Option<&str>) -> Result<PathBuf> {
+    let splits = dir.join("splits");
+    let mut names: Vec<String> = std::fs::read_dir(&splits)
+        .with_context(|| format!("{}: the dataset has no splits/ folder", dir.display()))?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().is_dir())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    match (split, names.as_slice()) {
+        (Some(s), _) if names.iter().any(|n| n == s) => Ok(splits.join(s)),
+        (None, [only]) => Ok(splits.join(only)),
+        (Some(s), _) => bail!(
+            "{}: no split `{s}`; it has: {}",
+            splits.display(),
+            names.join(", ")
+        ),
+        (None, []) => bail!("{}: no split folders", splits.display()),
+        (None, _) => bail!(
+            "{}: several splits ({}); name one with `split`",
+            splits.display(),
+            names.join(", ")
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn points(n: usize) -> Vec<Datapoint> {
+        (0..n)
+            .map(|i| Datapoint {
+                image: vec![i as f32; CROP_OUT * CROP_OUT],
+                hand_pose: [0.0, 0.0, 0.5 + i as f32, 0.0, 0.0, 0.0, 10.0],
+                label: (i % 3 == 0) as u8 as f32,
+                frame: (i / 4) as u64,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_written_dataset_reads_back_with_its_split() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-dexnet-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        write_dataset(&dir, &points(2500), 1, 0.2).unwrap();
+        let d = read_dataset(&dir, None).unwrap();
+        assert_eq!((d.len(), d.image_size), (2500, CROP_OUT));
+        assert_eq!(d.image(1234)[17], 1234.0);
+        assert_eq!(d.depths[7], 7.5);
+        assert_eq!(d.labels[3], true);
+        assert_eq!(d.labels[4], false);
+        assert_eq!(d.train.len() + d.val.len(), 2500);
+        let err = read_dataset(&dir, Some("object_wise")).unwrap_err().to_string();
+        assert!(err.contains("no split `object_wise`; it has: image_wise"), "{err}");
+        std::fs::remove_file(dir.join("tensors/hand_poses_00001.npz")).unwrap();
+        std::fs::remove_file(dir.join("tensors/hand_poses_00002.npz")).unwrap();
+        let err = read_dataset(&dir, None).unwrap_err().to_string();
+        assert!(err.contains("field `hand_poses` has shape [1000, 7]"), "{err}");
+        std::fs::remove_file(dir.join("tensors/hand_poses_00000.npz")).unwrap();
+        let err = read_dataset(&dir, None).unwrap_err().to_string();
+        assert!(err.contains("no field `hand_poses`"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -9,15 +9,21 @@ use anyhow::{Context, Result, bail};
 /// An element type with its NumPy `descr`.
 pub trait Element: Copy {
     const DESCR: &'static str;
+    const SIZE: usize;
     fn write_le(self, out: &mut Vec<u8>);
+    fn read_le(bytes: &[u8]) -> Self;
 }
 
 macro_rules! element {
     ($t:ty, $descr:literal) => {
         impl Element for $t {
             const DESCR: &'static str = $descr;
+            const SIZE: usize = std::mem::size_of::<$t>();
             fn write_le(self, out: &mut Vec<u8>) {
                 out.extend_from_slice(&self.to_le_bytes());
+            }
+            fn read_le(bytes: &[u8]) -> Self {
+                <$t>::from_le_bytes(bytes.try_into().expect("SIZE bytes"))
             }
         }
     };
@@ -76,9 +82,15 @@ pub fn write_npz<T: Element>(path: &Path, data: &[T], shape: &[usize]) -> Result
     Ok(())
 }
 
-/// Reads a float32 array written by [`write_npz`] (or `np.savez`): its data and shape.
-pub fn read_npz_f32(path: &Path) -> Result<(Vec<f32>, Vec<usize>)> {
-    let what = || format!("{} (expected an .npz with a float32 arr_0)", path.display());
+/// Reads an array of `T` written by [`write_npz`] (or `np.savez`): its data and shape.
+pub fn read_npz<T: Element>(path: &Path) -> Result<(Vec<T>, Vec<usize>)> {
+    let what = || {
+        format!(
+            "{} (expected an .npz whose arr_0 has dtype {})",
+            path.display(),
+            T::DESCR
+        )
+    };
     let file =
         std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut zip = zip::ZipArchive::new(file).with_context(what)?;
@@ -92,7 +104,7 @@ pub fn read_npz_f32(path: &Path) -> Result<(Vec<f32>, Vec<usize>)> {
     }
     let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     let header = std::str::from_utf8(&bytes[10..10 + len]).with_context(what)?;
-    if !header.contains("'descr': '<f4'") || header.contains("'fortran_order': True") {
+    if !header.contains(&format!("'descr': '{}'", T::DESCR)) || header.contains("'fortran_order': True") {
         bail!("{}: found header {header}", what());
     }
     let shape_text = header
@@ -107,9 +119,9 @@ pub fn read_npz_f32(path: &Path) -> Result<(Vec<f32>, Vec<usize>)> {
         .map(|d| d.parse::<usize>())
         .collect::<Result<_, _>>()
         .with_context(what)?;
-    let data: Vec<f32> = bytes[10 + len..]
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+    let data: Vec<T> = bytes[10 + len..]
+        .chunks_exact(T::SIZE)
+        .map(T::read_le)
         .collect();
     if data.len() != shape.iter().product::<usize>() {
         bail!("{}: shape {shape:?} but {} values", what(), data.len());
@@ -125,14 +137,18 @@ mod tests {
     fn float_arrays_round_trip_through_npz() {
         let path = std::env::temp_dir().join(format!("orchestrate-npz-{}.npz", std::process::id()));
         write_npz(&path, &[1.5f32, -2.0, 3.25, 0.0, 5.0, 6.0], &[3, 2]).unwrap();
-        let (data, shape) = read_npz_f32(&path).unwrap();
+        let (data, shape) = read_npz::<f32>(&path).unwrap();
         assert_eq!(
             (data, shape),
             (vec![1.5, -2.0, 3.25, 0.0, 5.0, 6.0], vec![3, 2])
         );
+        let err = read_npz::<i64>(&path).unwrap_err().to_string();
+        assert!(err.contains("dtype <i8"), "{err}");
+        write_npz(&path, &[3i64, -4], &[2]).unwrap();
+        assert_eq!(read_npz::<i64>(&path).unwrap(), (vec![3, -4], vec![2]));
         std::fs::write(&path, b"not a zip").unwrap();
         assert!(
-            read_npz_f32(&path)
+            read_npz::<f32>(&path)
                 .unwrap_err()
                 .to_string()
                 .contains("expected an .npz")

@@ -58,6 +58,7 @@ pub trait Reporter: Sync {
     fn begin(&self, _to_run: usize, _cached: usize) {}
     fn started(&self, _task: &Task) {}
     fn progress(&self, _task: &Task, _done: u64, _total: u64) {}
+    fn status(&self, _task: &Task, _text: &str) {}
     fn finished(&self, _task: &Task, _outcome: &Outcome) {}
 }
 
@@ -220,6 +221,9 @@ impl ProgressSink for TaskProgress<'_> {
     fn progress(&self, done: u64, total: u64) {
         self.reporter.progress(self.task, done, total);
     }
+    fn status(&self, text: &str) {
+        self.reporter.status(self.task, text);
+    }
 }
 
 fn execute(dag: &Dag, store: &Store, i: NodeIndex, reporter: &dyn Reporter) -> Outcome {
@@ -253,7 +257,7 @@ fn build(dag: &Dag, store: &Store, task: &Task, reporter: &dyn Reporter) -> Resu
             }
             InputFrom::File(p) => (p.clone(), format!("file {}", p.display())),
         };
-        inputs.insert(input.role.clone(), path);
+        inputs.insert(input.role.clone(), (path, input.key));
         input_traces.push(InputTrace {
             role: input.role.clone(),
             key: input.key,

@@ -63,12 +63,14 @@ pub enum Source {
 /// Receives a running stage's own progress.
 pub trait ProgressSink: Sync {
     fn progress(&self, done: u64, total: u64);
+    /// A short line on where the work stands ("epoch 3/60, loss 0.12").
+    fn status(&self, text: &str);
 }
 
 /// What a running stage may touch: its inputs (read only) and its own output folder.
 pub struct Context<'a> {
     key: Key,
-    inputs: BTreeMap<String, PathBuf>,
+    inputs: BTreeMap<String, (PathBuf, Key)>,
     out_dir: PathBuf,
     // One write per line: whole lines for a reader tailing the log, few syscalls.
     log: LineWriter<File>,
@@ -78,7 +80,7 @@ pub struct Context<'a> {
 impl<'a> Context<'a> {
     pub(crate) fn new(
         key: Key,
-        inputs: BTreeMap<String, PathBuf>,
+        inputs: BTreeMap<String, (PathBuf, Key)>,
         out_dir: PathBuf,
         log_path: &Path,
         progress: &'a dyn ProgressSink,
@@ -100,7 +102,16 @@ impl<'a> Context<'a> {
 
     /// The output folder of an input stage, or the path of an input file.
     pub fn input(&self, role: &str) -> Result<&Path> {
-        self.inputs.get(role).map(PathBuf::as_path).ok_or_else(|| {
+        self.input_entry(role).map(|(path, _)| path.as_path())
+    }
+
+    /// The key of an input: the stage instance's, or the file's content key.
+    pub fn input_key(&self, role: &str) -> Result<Key> {
+        self.input_entry(role).map(|(_, key)| *key)
+    }
+
+    fn input_entry(&self, role: &str) -> Result<&(PathBuf, Key)> {
+        self.inputs.get(role).ok_or_else(|| {
             anyhow!(
                 "this stage has no input `{role}` (it has: {})",
                 self.inputs.keys().cloned().collect::<Vec<_>>().join(", ")
@@ -123,6 +134,11 @@ impl<'a> Context<'a> {
 
     pub fn progress(&self, done: u64, total: u64) {
         self.progress.progress(done, total);
+    }
+
+    /// Shown next to the stage's progress; keep it short and call it as often as `progress`.
+    pub fn status(&self, text: &str) {
+        self.progress.status(text);
     }
 }
 

@@ -1,6 +1,18 @@
-//! The grasp-quality network (GQCNN-2.0) in libtorch through tch. This module grows into the
-//! full model and its training; for now it holds the layer PyTorch does not have in
-//! TensorFlow's form.
+//! The grasp-quality network (GQCNN-2.0) in libtorch through tch: the architecture as data,
+//! the network and its file format, training and fine-tuning, and the metrics they report.
+//!
+//! Only worker processes call into this module (see `src/bin/orchestrate-torch.rs`): loading
+//! libtorch costs a process about 0.3 s, which the orchestrator's no-op runs cannot afford.
+
+pub mod arch;
+pub mod job;
+pub mod metrics;
+pub mod net;
+pub mod train;
+
+pub use arch::Architecture;
+pub use net::{Gqcnn, ModelMeta, Normalisation};
+pub use train::{Curves, TrainConfig};
 
 use tch::{Kind, Tensor};
 

@@ -8,7 +8,7 @@ use serde_json::{Value as Json, json};
 use super::render::{FramesRecord, RENDER_OUTPUT};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
 use crate::dataset::dexnet::{Datapoint, DatasetStats, write_dataset};
-use crate::dataset::npz::read_npz_f32;
+use crate::dataset::npz::read_npz;
 use crate::engine::{Context, Input, Stage};
 
 pub const BUILD_OUTPUT: &str = "build.json";
@@ -87,7 +87,7 @@ impl Stage for BuildStage {
         let mut grasps = 0;
         for (done, frame) in record.frames.iter().enumerate() {
             let (depth, shape) =
-                read_npz_f32(&frames_dir.join(format!("depth_{:05}.npz", frame.index)))?;
+                read_npz::<f32>(&frames_dir.join(format!("depth_{:05}.npz", frame.index)))?;
             let image = DepthImage {
                 width: shape[1],
                 height: shape[0],

@@ -1,13 +1,15 @@
 //! The paper's pipeline: the typed experiment and the stage adapters that turn it into tasks.
 //!
 //! Each stage is a thin adapter between the engine and one domain module: `sample` (twice,
-//! for the pick and the place scene) and `label` so far; render, build, fine-tune and
-//! evaluate follow.
+//! for the pick and the place scene), `label`, `render`, `build` and `finetune` (which runs
+//! in the libtorch worker process); evaluate follows.
 
 mod build;
+mod finetune;
 mod label;
 mod render;
 mod sample;
+mod worker;
 
 use std::collections::BTreeMap;
 
@@ -25,6 +27,8 @@ use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
 pub use build::{BUILD_OUTPUT, BuildRecord, BuildSpec, BuildStage, DATASET_DIR};
+pub use finetune::{FinetuneSpec, FinetuneStage};
+pub use worker::{WORKER, WORKER_ENV};
 pub use label::{LABEL_OUTPUT, LabelStage};
 pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
@@ -58,6 +62,9 @@ pub struct Experiment {
     /// The Dex-Net dataset built from the frames (with `render`).
     #[serde(default)]
     pub build: BuildSpec,
+    /// A base GQCNN fine-tuned on that dataset (with `render`).
+    #[serde(default)]
+    pub finetune: Option<FinetuneSpec>,
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -249,6 +256,17 @@ impl Pipeline for Paper {
                     spec: e.build.clone(),
                 },
             ));
+            if let Some(f) = &e.finetune {
+                stages.push(Named::new(
+                    "finetune",
+                    FinetuneStage {
+                        seed: e.seed,
+                        spec: f.clone(),
+                    },
+                ));
+            }
+        } else if e.finetune.is_some() {
+            bail!("finetune: needs `render` (and `build`) to make its dataset");
         }
         Ok(stages)
     }

@@ -1,0 +1,76 @@
+//! The libtorch worker: runs one job that the orchestrator hands it as a JSON file.
+//!
+//! It is a separate binary so that the orchestrator never loads libtorch (about 0.3 s per
+//! process). Protocol: events on stdout, one JSON object per line (`{"progress": [done, total],
+//! "status": "..."}`); log lines on stderr; exit status 0 on success, 1 with the error on stderr.
+
+use std::io::Write;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use orchestrate::model::job::FinetuneJob;
+use orchestrate::model::train::Progress;
+
+const USAGE: &str = "usage: orchestrate-torch finetune JOB.json";
+
+fn main() -> ExitCode {
+    match run(std::env::args().skip(1).collect()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Vec<String>) -> Result<()> {
+    let [command, job_path] = args.as_slice() else {
+        bail!("{USAGE}");
+    };
+    let text = std::fs::read(job_path).with_context(|| format!("cannot read {job_path}"))?;
+    match command.as_str() {
+        "finetune" => {
+            let job: FinetuneJob = serde_json::from_slice(&text)
+                .with_context(|| format!("{job_path}: not a fine-tune job"))?;
+            let mut events = Events::default();
+            let curves = job.run(&mut |p| events.training(p))?;
+            for e in &curves.epochs {
+                eprintln!("{}", serde_json::to_string(e)?);
+            }
+            Ok(())
+        }
+        other => bail!("unknown job `{other}`; {USAGE}"),
+    }
+}
+
+/// Writes progress events, at most a few per second, and a log line per epoch.
+#[derive(Default)]
+struct Events {
+    last: Option<Instant>,
+}
+
+impl Events {
+    fn training(&mut self, p: &Progress) {
+        let now = Instant::now();
+        let epoch_done = p.step == p.steps;
+        if !epoch_done && self.last.is_some_and(|t| now - t < Duration::from_millis(200)) {
+            return;
+        }
+        self.last = Some(now);
+        let done = ((p.epoch - 1) * p.steps + p.step) as u64;
+        let total = (p.epochs * p.steps) as u64;
+        let status = format!(
+            "epoch {}/{} loss {:.4} {:.0} samples/s",
+            p.epoch, p.epochs, p.loss, p.samples_per_s
+        );
+        let line = serde_json::json!({"progress": [done, total], "status": status});
+        let mut out = std::io::stdout().lock();
+        // A closed pipe means the orchestrator is gone; the job itself decides success.
+        let _ = writeln!(out, "{line}");
+        let _ = out.flush();
+        if epoch_done {
+            eprintln!("{status}");
+        }
+    }
+}

@@ -1,0 +1,531 @@
+//! Training and fine-tuning as gqcnn does them: softmax cross-entropy, SGD with momentum and
+//! L2 weight decay, a staircase exponential learning-rate decay, gqcnn's augmentation, and
+//! validation metrics after every epoch.
+//!
+//! Fine-tuning with frozen base layers computes those layers' outputs once (one copy per
+//! symmetry of the crops) and trains the rest on them: on this CPU the convolutions cost far
+//! more than the fully connected layers, so recomputing them each epoch would dominate.
+
+use std::time::Instant;
+
+use anyhow::{Result, bail, ensure};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::nn::OptimizerConfig;
+use tch::{Kind, Reduction, Tensor, nn};
+
+use super::arch::{LAYERS, layer_index};
+use super::metrics::{Metrics, classification};
+use super::net::{Activations, Gqcnn, Normalisation};
+use crate::dataset::dexnet::GraspDataset;
+use crate::render::noise::{self, Correlated, NoiseSpec};
+
+/// gqcnn's learning rate: `base_lr * rate ^ floor(samples seen / (every_epochs * train size))`.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Decay {
+    pub rate: f64,
+    pub every_epochs: f64,
+}
+
+impl Default for Decay {
+    fn default() -> Self {
+        Decay {
+            rate: 0.95,
+            every_epochs: 0.66,
+        }
+    }
+}
+
+/// gqcnn's distortions of the training crops; each can be switched off.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Augmentation {
+    /// With probability 1/2 each: a half-turn, a left-right flip, an up-down flip.
+    #[serde(default = "yes")]
+    pub symmetrize: bool,
+    /// Multiplicative Gamma(shape, 1/shape) noise (gqcnn: 1000).
+    #[serde(default)]
+    pub gamma_shape: Option<f64>,
+    /// Correlated Gaussian-process noise (gqcnn: sigma 0.005, rate 0.5, grid factor 4).
+    #[serde(default)]
+    pub correlated: Option<Correlated>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for Augmentation {
+    fn default() -> Self {
+        Augmentation {
+            symmetrize: true,
+            gamma_shape: None,
+            correlated: None,
+        }
+    }
+}
+
+impl Augmentation {
+    fn noise(&self) -> Option<NoiseSpec> {
+        (self.gamma_shape.is_some() || self.correlated.is_some()).then(|| NoiseSpec {
+            gamma_shape: self.gamma_shape,
+            correlated: self.correlated.clone(),
+            axial: None,
+        })
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub epochs: usize,
+    #[serde(default = "default_batch")]
+    pub batch_size: usize,
+    #[serde(default = "default_lr")]
+    pub base_lr: f64,
+    #[serde(default = "default_momentum")]
+    pub momentum: f64,
+    #[serde(default)]
+    pub decay: Decay,
+    /// L2 regularisation of every weight and bias.
+    #[serde(default = "default_l2")]
+    pub weight_decay: f64,
+    /// Weight of the positive class in the loss (1: unweighted).
+    #[serde(default = "default_positive_weight")]
+    pub positive_weight: f64,
+    #[serde(default)]
+    pub augment: Augmentation,
+    /// The split folder of the dataset (the only one when absent).
+    #[serde(default)]
+    pub split: Option<String>,
+}
+
+fn default_batch() -> usize {
+    64
+}
+fn default_lr() -> f64 {
+    0.01
+}
+fn default_momentum() -> f64 {
+    0.9
+}
+fn default_l2() -> f64 {
+    0.0005
+}
+fn default_positive_weight() -> f64 {
+    1.0
+}
+
+impl TrainConfig {
+    pub fn new(epochs: usize) -> Self {
+        TrainConfig {
+            epochs,
+            batch_size: default_batch(),
+            base_lr: default_lr(),
+            momentum: default_momentum(),
+            decay: Decay::default(),
+            weight_decay: default_l2(),
+            positive_weight: default_positive_weight(),
+            augment: Augmentation::default(),
+            split: None,
+        }
+    }
+
+    /// The learning rate after `samples` training samples.
+    pub fn learning_rate(&self, samples: usize, train_size: usize) -> f64 {
+        let period = self.decay.every_epochs * train_size as f64;
+        let steps = if period > 0.0 {
+            (samples as f64 / period).floor()
+        } else {
+            0.0
+        };
+        self.base_lr * self.decay.rate.powf(steps)
+    }
+
+    fn check(&self) -> Result<()> {
+        ensure!(self.epochs > 0, "epochs must be at least 1");
+        ensure!(self.batch_size > 0, "batch_size must be at least 1");
+        ensure!(self.base_lr > 0.0, "base_lr must be positive, not {}", self.base_lr);
+        ensure!(
+            (0.0..1.0).contains(&self.momentum),
+            "momentum must be in [0, 1), not {}",
+            self.momentum
+        );
+        ensure!(
+            self.decay.rate > 0.0 && self.decay.rate <= 1.0 && self.decay.every_epochs > 0.0,
+            "decay needs a rate in (0, 1] and every_epochs > 0"
+        );
+        ensure!(self.weight_decay >= 0.0, "weight_decay must not be negative");
+        ensure!(self.positive_weight > 0.0, "positive_weight must be positive");
+        Ok(())
+    }
+}
+
+/// What a progress bar shows while training.
+#[derive(Clone, Debug)]
+pub struct Progress {
+    pub epoch: usize,
+    pub epochs: usize,
+    pub step: usize,
+    pub steps: usize,
+    pub loss: f64,
+    pub samples_per_s: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    pub learning_rate: f64,
+    pub train_loss: f64,
+    pub samples_per_s: f64,
+    pub val: Metrics,
+}
+
+/// The training curves, as the report reads them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Curves {
+    pub train_size: usize,
+    pub val_size: usize,
+    pub frozen_layers: Vec<String>,
+    /// Seconds spent computing the frozen layers' outputs once.
+    pub frozen_seconds: f64,
+    pub epochs: Vec<EpochRecord>,
+}
+
+/// The four symmetries of a square crop: identity, left-right, up-down, half-turn.
+pub fn symmetry(image: &[f32], side: usize, which: u8) -> Vec<f32> {
+    let mut out = vec![0.0; image.len()];
+    for r in 0..side {
+        for c in 0..side {
+            let rr = if which & 2 != 0 { side - 1 - r } else { r };
+            let cc = if which & 1 != 0 { side - 1 - c } else { c };
+            out[r * side + c] = image[rr * side + cc];
+        }
+    }
+    out
+}
+
+/// Mean and standard deviation of the training crops' pixels and depths.
+pub fn normalisation(data: &GraspDataset, indices: &[usize]) -> Normalisation {
+    let stats = |values: &mut dyn Iterator<Item = f32>| {
+        let (mut n, mut sum, mut sq) = (0.0f64, 0.0f64, 0.0f64);
+        for v in values {
+            n += 1.0;
+            sum += v as f64;
+            sq += (v as f64).powi(2);
+        }
+        let mean = sum / n.max(1.0);
+        let std = (sq / n.max(1.0) - mean * mean).max(0.0).sqrt();
+        // A constant input carries no information; dividing by 1 keeps it finite.
+        (mean as f32, if std > 1e-12 { std as f32 } else { 1.0 })
+    };
+    let (im_mean, im_std) = stats(&mut indices.iter().flat_map(|&i| data.image(i).iter().copied()));
+    let (pose_mean, pose_std) = stats(&mut indices.iter().map(|&i| data.depths[i]));
+    Normalisation {
+        im_mean,
+        im_std,
+        pose_mean,
+        pose_std,
+    }
+}
+
+/// Where a batch's activations come from.
+enum Feed {
+    /// The inputs, augmented per batch.
+    Raw,
+    /// Outputs of the frozen prefix: `variants` blocks of the split's rows, one per symmetry.
+    Frozen { acts: Activations, variants: usize },
+}
+
+/// Trains `net` on `data`; layers before `frozen` (an index into [`LAYERS`]) keep their weights.
+/// The input normalisation is recomputed on the training split.
+pub fn train(
+    net: &mut Gqcnn,
+    data: &GraspDataset,
+    config: &TrainConfig,
+    frozen: usize,
+    seed: u64,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Curves> {
+    config.check()?;
+    if data.image_size != net.arch.image_size {
+        bail!(
+            "{}: the crops are {crop} x {crop} px, the model ({}) takes {side} x {side}",
+            data.dir.display(),
+            net.arch.name(),
+            crop = data.image_size,
+            side = net.arch.image_size,
+        );
+    }
+    ensure!(
+        !data.train.is_empty() && !data.val.is_empty(),
+        "{}: the split has {} training and {} validation datapoints; both need at least one",
+        data.dir.display(),
+        data.train.len(),
+        data.val.len()
+    );
+    let noise = config.augment.noise();
+    if frozen > 0 && noise.is_some() {
+        bail!(
+            "augment: Gamma and correlated noise change every epoch's crops, but the frozen layers \
+             ({}) are computed once; switch the noise off or train the base layers",
+            LAYERS[..frozen].join(", ")
+        );
+    }
+    for (i, layer) in LAYERS.iter().enumerate() {
+        net.set_trainable(layer, i >= frozen);
+    }
+    net.norm = normalisation(data, &data.train);
+
+    let side = net.arch.image_size;
+    let mut curves = Curves {
+        train_size: data.train.len(),
+        val_size: data.val.len(),
+        frozen_layers: LAYERS[..frozen].iter().map(|s| s.to_string()).collect(),
+        ..Curves::default()
+    };
+    let started = Instant::now();
+    let variants: u8 = if config.augment.symmetrize { 4 } else { 1 };
+    let (train_feed, val_feed) = if frozen == 0 {
+        (Feed::Raw, Feed::Raw)
+    } else {
+        let prefix = |indices: &[usize], variants: u8| -> Result<Feed> {
+            let per_datapoint: usize = net.arch.output_shapes()[..frozen.min(5)]
+                .last()
+                .map(|(_, s)| s.iter().product())
+                .unwrap_or(1);
+            let bytes = indices.len() * variants as usize * per_datapoint * 4;
+            ensure!(
+                bytes < 8 << 30,
+                "the frozen layers' outputs would take {:.1} GiB; freeze up to a later layer",
+                bytes as f64 / (1u64 << 30) as f64
+            );
+            let blocks: Vec<Activations> = (0..variants)
+                .map(|v| prefix_outputs(net, data, indices, v, frozen))
+                .collect();
+            Ok(Feed::Frozen {
+                acts: Activations::cat(&blocks)?,
+                variants: variants as usize,
+            })
+        };
+        (prefix(&data.train, variants)?, prefix(&data.val, 1)?)
+    };
+    curves.frozen_seconds = started.elapsed().as_secs_f64();
+
+    let mut opt = nn::Sgd {
+        momentum: config.momentum,
+        dampening: 0.0,
+        wd: config.weight_decay,
+        nesterov: false,
+    }
+    .build(net.var_store(), config.base_lr)?;
+    let class_weights = Tensor::from_slice(&[1.0f32, config.positive_weight as f32]);
+    let steps = data.train.len().div_ceil(config.batch_size);
+    let mut samples_seen = 0;
+    let mut order: Vec<usize> = (0..data.train.len()).collect();
+    for epoch in 0..config.epochs {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(epoch as u64);
+        order.shuffle(&mut rng);
+        let epoch_start = Instant::now();
+        let mut loss_sum = 0.0;
+        let mut learning_rate = config.base_lr;
+        for (step, rows) in order.chunks(config.batch_size).enumerate() {
+            learning_rate = config.learning_rate(samples_seen, data.train.len());
+            opt.set_lr(learning_rate);
+            let acts = match &train_feed {
+                Feed::Raw => {
+                    let mut images = Vec::with_capacity(rows.len() * side * side);
+                    for &row in rows {
+                        let which = if variants > 1 { rng.random_range(0..4) } else { 0 };
+                        let mut crop = symmetry(data.image(data.train[row]), side, which);
+                        if let Some(spec) = &noise {
+                            noise::apply(&mut crop, side, side, spec, &mut rng);
+                        }
+                        images.extend(crop);
+                    }
+                    raw_inputs(net, data, &images, rows.iter().map(|&r| data.train[r]))
+                }
+                Feed::Frozen { acts, variants } => {
+                    let n = data.train.len();
+                    let index: Vec<i64> = rows
+                        .iter()
+                        .map(|&row| (rng.random_range(0..*variants) * n + row) as i64)
+                        .collect();
+                    acts.select(&Tensor::from_slice(&index))
+                }
+            };
+            let targets = labels_tensor(rows.iter().map(|&r| data.labels[data.train[r]]));
+            let logits = logits_from(net, frozen, acts);
+            let loss = logits.cross_entropy_loss(
+                &targets,
+                Some(&class_weights),
+                Reduction::Mean,
+                -100,
+                0.0,
+            );
+            opt.backward_step(&loss);
+            let loss = loss.double_value(&[]);
+            if !loss.is_finite() {
+                bail!("the training loss became {loss} at epoch {}, step {step}; lower base_lr", epoch + 1);
+            }
+            loss_sum += loss * rows.len() as f64;
+            samples_seen += rows.len();
+            on_progress(&Progress {
+                epoch: epoch + 1,
+                epochs: config.epochs,
+                step: step + 1,
+                steps,
+                loss,
+                samples_per_s: (step * config.batch_size + rows.len()) as f64
+                    / epoch_start.elapsed().as_secs_f64().max(1e-9),
+            });
+        }
+        let samples_per_s = data.train.len() as f64 / epoch_start.elapsed().as_secs_f64().max(1e-9);
+        curves.epochs.push(EpochRecord {
+            epoch: epoch + 1,
+            learning_rate,
+            train_loss: loss_sum / data.train.len() as f64,
+            samples_per_s,
+            val: evaluate(net, data, &data.val, &val_feed, frozen),
+        });
+    }
+    Ok(curves)
+}
+
+/// Keeps the layers up to and including `base_layer`, re-initialises the rest (with `seed`)
+/// and trains; with `optimize_base_layers` false the kept layers stay frozen.
+pub fn finetune(
+    net: &mut Gqcnn,
+    base_layer: &str,
+    optimize_base_layers: bool,
+    data: &GraspDataset,
+    config: &TrainConfig,
+    seed: u64,
+    on_progress: &mut dyn FnMut(&Progress),
+) -> Result<Curves> {
+    let kept = layer_index(base_layer)? + 1;
+    net.reinitialise(&LAYERS[kept..], seed);
+    let frozen = if optimize_base_layers { 0 } else { kept };
+    train(net, data, config, frozen, seed, on_progress)
+}
+
+/// Quality and the mean unweighted loss of `net` on the datapoints `indices`.
+fn evaluate(
+    net: &Gqcnn,
+    data: &GraspDataset,
+    indices: &[usize],
+    feed: &Feed,
+    frozen: usize,
+) -> Metrics {
+    const BATCH: usize = 256;
+    let mut scores = Vec::with_capacity(indices.len());
+    let mut loss_sum = 0.0;
+    tch::no_grad(|| {
+        for (chunk_index, chunk) in indices.chunks(BATCH).enumerate() {
+            let acts = match feed {
+                Feed::Raw => {
+                    let images: Vec<f32> =
+                        chunk.iter().flat_map(|&i| data.image(i).iter().copied()).collect();
+                    raw_inputs(net, data, &images, chunk.iter().copied())
+                }
+                Feed::Frozen { acts, .. } => {
+                    let start = (chunk_index * BATCH) as i64;
+                    acts.select(&Tensor::arange_start(
+                        start,
+                        start + chunk.len() as i64,
+                        (Kind::Int64, tch::Device::Cpu),
+                    ))
+                }
+            };
+            let logits = logits_from(net, frozen, acts);
+            let targets = labels_tensor(chunk.iter().map(|&i| data.labels[i]));
+            loss_sum += logits
+                .cross_entropy_loss::<Tensor>(&targets, None, Reduction::Sum, -100, 0.0)
+                .double_value(&[]);
+            let q = logits.softmax(1, Kind::Float).select(1, 1);
+            scores.extend(Vec::<f32>::try_from(q).expect("float tensor"));
+        }
+    });
+    let labels: Vec<bool> = indices.iter().map(|&i| data.labels[i]).collect();
+    classification(&scores, &labels, loss_sum / indices.len().max(1) as f64)
+}
+
+/// The frozen prefix's outputs for `indices`, with symmetry `which` applied to the crops.
+fn prefix_outputs(
+    net: &Gqcnn,
+    data: &GraspDataset,
+    indices: &[usize],
+    which: u8,
+    frozen: usize,
+) -> Activations {
+    const BATCH: usize = 256;
+    let side = net.arch.image_size;
+    tch::no_grad(|| {
+        let parts: Vec<Activations> = indices
+            .chunks(BATCH)
+            .map(|chunk| {
+                let images: Vec<f32> = chunk
+                    .iter()
+                    .flat_map(|&i| symmetry(data.image(i), side, which))
+                    .collect();
+                let acts = raw_inputs(net, data, &images, chunk.iter().copied());
+                net.forward_range(0, frozen, acts).detach()
+            })
+            .collect();
+        Activations::cat(&parts).expect("blocks taken at one layer")
+    })
+}
+
+fn raw_inputs(
+    net: &Gqcnn,
+    data: &GraspDataset,
+    images: &[f32],
+    indices: impl Iterator<Item = usize>,
+) -> Activations {
+    let side = net.arch.image_size as i64;
+    let depths: Vec<f32> = indices.map(|i| data.depths[i]).collect();
+    let n = depths.len() as i64;
+    net.input(
+        &Tensor::from_slice(images).reshape([n, 1, side, side]),
+        &Tensor::from_slice(&depths).reshape([n, 1]),
+    )
+}
+
+fn logits_from(net: &Gqcnn, frozen: usize, acts: Activations) -> Tensor {
+    match net.forward_range(frozen, LAYERS.len(), acts) {
+        Activations::Merged(t) => t,
+        Activations::Streams { .. } => unreachable!("fc4 merges the streams"),
+    }
+}
+
+fn labels_tensor(labels: impl Iterator<Item = bool>) -> Tensor {
+    let v: Vec<i64> = labels.map(i64::from).collect();
+    Tensor::from_slice(&v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn symmetries_flip_rows_and_columns() {
+        let im: Vec<f32> = (0..9).map(|i| i as f32).collect();
+        assert_eq!(symmetry(&im, 3, 0), im);
+        assert_eq!(symmetry(&im, 3, 1), vec![2., 1., 0., 5., 4., 3., 8., 7., 6.]);
+        assert_eq!(symmetry(&im, 3, 2), vec![6., 7., 8., 3., 4., 5., 0., 1., 2.]);
+        assert_eq!(symmetry(&im, 3, 3), (0..9).rev().map(|i| i as f32).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn the_learning_rate_decays_in_stairs() {
+        let c = TrainConfig::new(10);
+        assert_eq!(c.learning_rate(0, 1000), 0.01);
+        assert_eq!(c.learning_rate(659, 1000), 0.01);
+        assert!((c.learning_rate(660, 1000) - 0.0095).abs() < 1e-12);
+        assert!((c.learning_rate(1400, 1000) - 0.01 * 0.95f64.powi(2)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,94 @@
+//! `finetune`: the base GQCNN fine-tuned on the task dataset, in the libtorch worker.
+
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value as Json, json};
+
+use super::build::DATASET_DIR;
+use super::worker::run_job;
+use crate::engine::{Context, Input, Stage};
+use crate::model::TrainConfig;
+use crate::model::job::{CURVES_FILE, FinetuneJob, MODEL_DIR};
+use crate::model::net::{META_FILE, WEIGHTS_FILE};
+use crate::spec::FilePath;
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FinetuneSpec {
+    /// A model folder (`model.json` and `weights.safetensors`).
+    pub base_model: FilePath,
+    /// Layers up to and including this one are kept, the rest re-initialised (gqcnn's
+    /// `base_model.output_layer`).
+    #[serde(default = "default_base_layer", deserialize_with = "layer_name")]
+    pub base_layer: String,
+    /// Train the kept layers too (gqcnn's `optimize_base_layers`); frozen by default.
+    #[serde(default)]
+    pub optimize_base_layers: bool,
+    pub train: TrainConfig,
+}
+
+fn default_base_layer() -> String {
+    "conv2_2".to_string()
+}
+
+/// Checked when read, so a misspelt layer is reported at its line.
+fn layer_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error> {
+    let name = String::deserialize(d)?;
+    crate::model::arch::layer_index(&name).map_err(serde::de::Error::custom)?;
+    Ok(name)
+}
+
+pub struct FinetuneStage {
+    pub seed: u64,
+    pub spec: FinetuneSpec,
+}
+
+impl Stage for FinetuneStage {
+    fn kind(&self) -> &'static str {
+        "finetune"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        // The base model enters by content, as inputs; where it lies is not a parameter.
+        json!({
+            "seed": self.seed,
+            "base_layer": self.spec.base_layer,
+            "optimize_base_layers": self.spec.optimize_base_layers,
+            "train": self.spec.train,
+        })
+    }
+    fn inputs(&self) -> Vec<Input> {
+        let base = self.spec.base_model.as_path();
+        vec![
+            Input::task("dataset", "build"),
+            Input::file("base.meta", base.join(META_FILE)),
+            Input::file("base.weights", base.join(WEIGHTS_FILE)),
+        ]
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![
+            format!("{MODEL_DIR}/{META_FILE}"),
+            format!("{MODEL_DIR}/{WEIGHTS_FILE}"),
+            CURVES_FILE.to_string(),
+        ]
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let job = FinetuneJob {
+            base_model: self.spec.base_model.as_path().to_path_buf(),
+            dataset: ctx.input("dataset")?.join(DATASET_DIR),
+            base_layer: self.spec.base_layer.clone(),
+            optimize_base_layers: self.spec.optimize_base_layers,
+            train: self.spec.train.clone(),
+            seed: self.seed,
+            out: ctx.out_dir().to_path_buf(),
+            provenance: json!({
+                "dataset_key": ctx.input_key("dataset")?.hex(),
+                "base_weights_key": ctx.input_key("base.weights")?.hex(),
+                "stage_key": ctx.key().hex(),
+            }),
+        };
+        run_job(ctx, "finetune", &job)
+    }
+}

@@ -1,0 +1,91 @@
+//! Running a job in the libtorch worker (`orchestrate-torch`) on behalf of a stage: the job as
+//! JSON in the stage's output folder, the worker's events relayed to the stage's progress, its
+//! stderr into the stage's log.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+use anyhow::{Context as _, Result, bail};
+use serde::Serialize;
+
+use crate::engine::Context;
+
+pub const WORKER: &str = "orchestrate-torch";
+/// Overrides where the worker binary is (tests, installs that split the binaries).
+pub const WORKER_ENV: &str = "ORCHESTRATE_TORCH_WORKER";
+
+/// The worker next to the running binary (`target/<profile>/`), or next to its folder for test
+/// binaries in `target/<profile>/deps/`.
+fn worker_path() -> Result<PathBuf> {
+    if let Some(path) = std::env::var_os(WORKER_ENV) {
+        return Ok(PathBuf::from(path));
+    }
+    let exe = std::env::current_exe().context("cannot tell where this binary is")?;
+    let dir = exe.parent().context("the binary has no folder")?;
+    let candidates = [dir.join(WORKER), dir.join("..").join(WORKER)];
+    candidates
+        .iter()
+        .find(|p| p.is_file())
+        .cloned()
+        .with_context(|| {
+            format!(
+                "the libtorch worker `{WORKER}` is not next to {} (build it with \
+                 `cargo build --release`, which scripts/setup runs, or set {WORKER_ENV})",
+                exe.display()
+            )
+        })
+}
+
+/// Runs `orchestrate-torch <command> <job.json>` and waits for it.
+pub fn run_job(ctx: &mut Context, command: &str, job: &impl Serialize) -> Result<()> {
+    let job_path = ctx.out_dir().join(format!("{command}-job.json"));
+    std::fs::write(&job_path, serde_json::to_vec_pretty(job)?)?;
+    let worker = worker_path()?;
+    ctx.log(format!("{} {command} {}", worker.display(), job_path.display()));
+    let mut child = Command::new(&worker)
+        .arg(command)
+        .arg(&job_path)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start {}", worker.display()))?;
+    let stderr = child.stderr.take().expect("piped");
+    // stderr is drained on its own thread so that a chatty worker never blocks on a full pipe.
+    let log_lines = std::thread::spawn(move || {
+        BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+            .collect::<Vec<String>>()
+    });
+    for line in BufReader::new(child.stdout.take().expect("piped"))
+        .lines()
+        .map_while(Result::ok)
+    {
+        let Ok(event) = serde_json::from_str::<serde_json::Value>(&line) else {
+            ctx.log(format!("worker: {line}"));
+            continue;
+        };
+        if let Some([done, total]) = event["progress"].as_array().map(Vec::as_slice) {
+            ctx.progress(done.as_u64().unwrap_or(0), total.as_u64().unwrap_or(0));
+        }
+        if let Some(status) = event["status"].as_str() {
+            ctx.status(status);
+        }
+    }
+    let status = child.wait()?;
+    let lines = log_lines.join().unwrap_or_default();
+    for line in &lines {
+        ctx.log(format!("worker: {line}"));
+    }
+    if !status.success() {
+        let error = lines
+            .iter()
+            .rev()
+            .find_map(|l| l.strip_prefix("error: "))
+            .unwrap_or("no error message");
+        bail!("{WORKER} {command} failed ({status}): {error}");
+    }
+    Ok(())
+}
