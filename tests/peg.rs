@@ -293,3 +293,74 @@ fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
     assert_eq!(build.dataset.datapoints, 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_finetune_stage_trains_in_the_worker_and_reruns_when_the_base_model_changes() {
+    use orchestrate::model::{Architecture, Gqcnn};
+    let dir = std::env::temp_dir().join(format!("orchestrate-finetune-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("cube.obj"), CUBE_MM).unwrap();
+    let arch = Architecture {
+        filters: 8,
+        fc: 32,
+        ..Architecture::default()
+    };
+    let save_base = |seed| {
+        Gqcnn::new(arch.clone(), seed)
+            .unwrap()
+            .save(&dir.join("base"), serde_json::json!({"seed": seed}))
+            .unwrap()
+    };
+    save_base(1);
+    let text = format!(
+        "{MESH_EXPERIMENT}cameras:\n  top: {{intrinsics: primesense, extrinsics: {{look_at: {{position: [0.5, 0, 0.7], target: [0.5, 0, 0]}}}}}}\n\
+         render: {{camera: top, frames: 4, placement: {{x_range: [0.45, 0.55], y_range: [-0.05, 0.05]}}}}\n\
+         finetune: {{base_model: base, base_layer: conv2_2, train: {{epochs: 2, augment: {{symmetrize: false}}}}}}\n"
+    );
+    let file = dir.join("exp.yaml");
+    std::fs::write(&file, text).unwrap();
+    let cache = dir.join("cache");
+    let (dag, report) = run_file(&file, &cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    assert_eq!(report.built(), 6);
+
+    let task = dag
+        .graph
+        .node_weights()
+        .find(|t| t.label() == "exp/finetune")
+        .unwrap();
+    let out = Store::open(&cache).unwrap().out_dir(&task.key);
+    let (tuned, meta) = Gqcnn::load(&out.join("model")).unwrap();
+    assert_eq!(meta.architecture, arch);
+    assert_eq!(meta.provenance["base_provenance"]["seed"], 1);
+    assert_eq!(meta.provenance["job"]["dataset_key"].as_str().unwrap().len(), 64);
+    assert!(tuned.norm.im_mean > 0.5, "{:?}", tuned.norm);
+    let curves: orchestrate::model::Curves = output(&cache, &dag, "exp/finetune", "curves.json");
+    assert_eq!(curves.epochs.len(), 2);
+    let (base, _) = Gqcnn::load(&dir.join("base")).unwrap();
+    assert!(tuned.param("conv1_2.weight").equal(base.param("conv1_2.weight")));
+
+    let (_, again) = run_file(&file, &cache);
+    assert_eq!(again.built(), 0);
+    // New base weights: only the fine-tuning reruns.
+    save_base(2);
+    let (_, changed) = run_file(&file, &cache);
+    assert_eq!(changed.built(), 1);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_misspelt_base_layer_is_reported_where_it_is_written() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_orchestrate"))
+        .args(["check", "experiments/peg.yaml", "--set"])
+        .arg("finetune={base_model: models/none, base_layer: conv2_3, train: {epochs: 1}}")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("finetune.base_layer: `conv2_3` is not a GQCNN layer")
+            && err.contains("did you mean `conv2_"),
+        "{err}"
+    );
+}
