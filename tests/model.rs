@@ -97,16 +97,32 @@ fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisatio
     let dir = temp("finetune");
     let base_data = block_dataset(&dir.join("base"), 400, 0.7, 2);
     let mut base = Gqcnn::new(small(), 2).unwrap();
-    train(&mut base, &base_data, &TrainConfig::new(1), 0, 2, &mut |_| {}).unwrap();
-    base.save(&dir.join("model"), serde_json::Value::Null).unwrap();
+    train(
+        &mut base,
+        &base_data,
+        &TrainConfig::new(1),
+        0,
+        2,
+        &mut |_| {},
+    )
+    .unwrap();
+    base.save(&dir.join("model"), serde_json::Value::Null)
+        .unwrap();
 
     // The task data lie 10 cm further away: a new normalisation.
     let task = block_dataset(&dir.join("task"), 300, 0.8, 3);
     let tune = || {
         let (mut net, _) = Gqcnn::load(&dir.join("model")).unwrap();
-        let curves =
-            finetune(&mut net, "conv2_2", false, &task, &TrainConfig::new(2), 5, &mut |_| {})
-                .unwrap();
+        let curves = finetune(
+            &mut net,
+            "conv2_2",
+            false,
+            &task,
+            &TrainConfig::new(2),
+            5,
+            &mut |_| {},
+        )
+        .unwrap();
         (net, curves)
     };
     let (tuned, curves) = tune();
@@ -117,11 +133,18 @@ fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisatio
         }
     }
     for name in ["fc3.weight", "pc1.weight", "fc4.weight_image", "fc5.weight"] {
-        assert_ne!(bits(&tuned, name), bits(&base, name), "{name} did not train");
+        assert_ne!(
+            bits(&tuned, name),
+            bits(&base, name),
+            "{name} did not train"
+        );
     }
     assert_eq!(tuned.norm, normalisation(&task, &task.train));
     assert!((tuned.norm.im_mean - base.norm.im_mean - 0.1).abs() < 0.01);
-    assert_eq!(curves.frozen_layers, ["conv1_1", "conv1_2", "conv2_1", "conv2_2"]);
+    assert_eq!(
+        curves.frozen_layers,
+        ["conv1_1", "conv1_2", "conv2_1", "conv2_2"]
+    );
     assert_eq!(curves.epochs.len(), 2);
 
     // The same seed gives the same model, bit for bit.
@@ -132,7 +155,16 @@ fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisatio
 
     // Training the base layers too moves them.
     let (mut net, _) = Gqcnn::load(&dir.join("model")).unwrap();
-    finetune(&mut net, "fc3", true, &task, &TrainConfig::new(1), 5, &mut |_| {}).unwrap();
+    finetune(
+        &mut net,
+        "fc3",
+        true,
+        &task,
+        &TrainConfig::new(1),
+        5,
+        &mut |_| {},
+    )
+    .unwrap();
     assert_ne!(bits(&net, "conv1_1.weight"), bits(&base, "conv1_1.weight"));
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -153,7 +185,9 @@ fn mismatched_data_and_settings_are_refused_with_the_reason() {
         .unwrap_err()
         .to_string();
     assert!(
-        err.contains("the crops are 32 x 32 px, the model (GQCNN-2.0-24px-f16-fc64-p16) takes 24 x 24"),
+        err.contains(
+            "the crops are 32 x 32 px, the model (GQCNN-2.0-24px-f16-fc64-p16) takes 24 x 24"
+        ),
         "{err}"
     );
 
@@ -163,7 +197,10 @@ fn mismatched_data_and_settings_are_refused_with_the_reason() {
     let err = finetune(&mut net, "conv2_2", false, &data, &noisy, 1, &mut |_| {})
         .unwrap_err()
         .to_string();
-    assert!(err.contains("frozen layers (conv1_1, conv1_2, conv2_1, conv2_2) are computed once"), "{err}");
+    assert!(
+        err.contains("frozen layers (conv1_1, conv1_2, conv2_1, conv2_2) are computed once"),
+        "{err}"
+    );
     let err = finetune(&mut net, "conv3_1", false, &data, &noisy, 1, &mut |_| {})
         .unwrap_err()
         .to_string();
@@ -171,7 +208,9 @@ fn mismatched_data_and_settings_are_refused_with_the_reason() {
 
     let mut bad = TrainConfig::new(1);
     bad.momentum = 1.5;
-    let err = train(&mut net, &data, &bad, 0, 1, &mut |_| {}).unwrap_err().to_string();
+    let err = train(&mut net, &data, &bad, 0, 1, &mut |_| {})
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("momentum must be in [0, 1)"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

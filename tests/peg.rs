@@ -334,12 +334,22 @@ fn the_finetune_stage_trains_in_the_worker_and_reruns_when_the_base_model_change
     let (tuned, meta) = Gqcnn::load(&out.join("model")).unwrap();
     assert_eq!(meta.architecture, arch);
     assert_eq!(meta.provenance["base_provenance"]["seed"], 1);
-    assert_eq!(meta.provenance["job"]["dataset_key"].as_str().unwrap().len(), 64);
+    assert_eq!(
+        meta.provenance["job"]["dataset_key"]
+            .as_str()
+            .unwrap()
+            .len(),
+        64
+    );
     assert!(tuned.norm.im_mean > 0.5, "{:?}", tuned.norm);
     let curves: orchestrate::model::Curves = output(&cache, &dag, "exp/finetune", "curves.json");
     assert_eq!(curves.epochs.len(), 2);
     let (base, _) = Gqcnn::load(&dir.join("base")).unwrap();
-    assert!(tuned.param("conv1_2.weight").equal(base.param("conv1_2.weight")));
+    assert!(
+        tuned
+            .param("conv1_2.weight")
+            .equal(base.param("conv1_2.weight"))
+    );
 
     let (_, again) = run_file(&file, &cache);
     assert_eq!(again.built(), 0);

@@ -54,7 +54,11 @@ impl Events {
     fn training(&mut self, p: &Progress) {
         let now = Instant::now();
         let epoch_done = p.step == p.steps;
-        if !epoch_done && self.last.is_some_and(|t| now - t < Duration::from_millis(200)) {
+        if !epoch_done
+            && self
+                .last
+                .is_some_and(|t| now - t < Duration::from_millis(200))
+        {
             return;
         }
         self.last = Some(now);

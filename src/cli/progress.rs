@@ -102,8 +102,11 @@ struct Running {
 
 impl Running {
     fn show(&self) {
-        self.bar
-            .set_message(format!("{} {}", self.percent, self.status).trim().to_string());
+        self.bar.set_message(
+            format!("{} {}", self.percent, self.status)
+                .trim()
+                .to_string(),
+        );
     }
 }
 

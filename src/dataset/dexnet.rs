@@ -56,11 +56,7 @@ pub fn write_dataset(
         let labels: Vec<f32> = chunk.iter().map(|p| p.label).collect();
         let frames: Vec<u32> = chunk.iter().map(|p| p.frame as u32).collect();
         let t = |field: &str| dir.join("tensors").join(format!("{field}_{file:05}.npz"));
-        write_npz(
-            &t(IMAGE_FIELD),
-            &images,
-            &[n, CROP_OUT, CROP_OUT, 1],
-        )?;
+        write_npz(&t(IMAGE_FIELD), &images, &[n, CROP_OUT, CROP_OUT, 1])?;
         write_npz(&t(POSE_FIELD), &poses, &[n, 7])?;
         write_npz(&t(LABEL_FIELD), &labels, &[n])?;
         write_npz(&t("image_labels"), &frames, &[n])?;
@@ -149,15 +145,14 @@ impl GraspDataset {
 /// when `None`).
 pub fn read_dataset(dir: &Path, split: Option<&str>) -> Result<GraspDataset> {
     let config_path = dir.join("config.json");
-    let config: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(&config_path).with_context(|| {
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&config_path).with_context(|| {
             format!(
                 "{} is not a Dex-Net dataset folder (cannot read config.json)",
                 dir.display()
             )
-        })?,
-    )
-    .with_context(|| format!("{}: not JSON", config_path.display()))?;
+        })?)
+        .with_context(|| format!("{}: not JSON", config_path.display()))?;
     let label_field = config["target_metric_name"].as_str().unwrap_or(LABEL_FIELD);
     let threshold = config["metric_thresh"].as_f64().unwrap_or(0.5) as f32;
 
@@ -171,11 +166,19 @@ pub fn read_dataset(dir: &Path, split: Option<&str>) -> Result<GraspDataset> {
             dir.display()
         )
     };
-    if image_shape.len() != 4 || image_shape[0] != n || image_shape[1] != image_shape[2] || image_shape[3] != 1 {
+    if image_shape.len() != 4
+        || image_shape[0] != n
+        || image_shape[1] != image_shape[2]
+        || image_shape[3] != 1
+    {
         return Err(field_error(IMAGE_FIELD, &image_shape, "(N, side, side, 1)"));
     }
     if pose_shape.len() != 2 || pose_shape[0] != n || pose_shape[1] < 3 {
-        return Err(field_error(POSE_FIELD, &pose_shape, "(N, 7) with the grasp depth in column 2"));
+        return Err(field_error(
+            POSE_FIELD,
+            &pose_shape,
+            "(N, 7) with the grasp depth in column 2",
+        ));
     }
     let width = pose_shape[1];
     let depths = (0..n).map(|i| poses[i * width + 2]).collect();
@@ -289,12 +292,20 @@ mod tests {
         assert_eq!(d.labels[3], true);
         assert_eq!(d.labels[4], false);
         assert_eq!(d.train.len() + d.val.len(), 2500);
-        let err = read_dataset(&dir, Some("object_wise")).unwrap_err().to_string();
-        assert!(err.contains("no split `object_wise`; it has: image_wise"), "{err}");
+        let err = read_dataset(&dir, Some("object_wise"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("no split `object_wise`; it has: image_wise"),
+            "{err}"
+        );
         std::fs::remove_file(dir.join("tensors/hand_poses_00001.npz")).unwrap();
         std::fs::remove_file(dir.join("tensors/hand_poses_00002.npz")).unwrap();
         let err = read_dataset(&dir, None).unwrap_err().to_string();
-        assert!(err.contains("field `hand_poses` has shape [1000, 7]"), "{err}");
+        assert!(
+            err.contains("field `hand_poses` has shape [1000, 7]"),
+            "{err}"
+        );
         std::fs::remove_file(dir.join("tensors/hand_poses_00000.npz")).unwrap();
         let err = read_dataset(&dir, None).unwrap_err().to_string();
         assert!(err.contains("no field `hand_poses`"), "{err}");

@@ -104,7 +104,9 @@ pub fn read_npz<T: Element>(path: &Path) -> Result<(Vec<T>, Vec<usize>)> {
     }
     let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     let header = std::str::from_utf8(&bytes[10..10 + len]).with_context(what)?;
-    if !header.contains(&format!("'descr': '{}'", T::DESCR)) || header.contains("'fortran_order': True") {
+    if !header.contains(&format!("'descr': '{}'", T::DESCR))
+        || header.contains("'fortran_order': True")
+    {
         bail!("{}: found header {header}", what());
     }
     let shape_text = header

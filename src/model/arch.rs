@@ -141,7 +141,10 @@ impl Architecture {
         let mut shapes = Vec::new();
         let mut channels = 1;
         for c in CONVS {
-            shapes.push((format!("{}.weight", c.name), vec![f, channels, c.filter, c.filter]));
+            shapes.push((
+                format!("{}.weight", c.name),
+                vec![f, channels, c.filter, c.filter],
+            ));
             shapes.push((format!("{}.bias", c.name), vec![f]));
             channels = f;
         }

@@ -111,6 +111,9 @@ mod tests {
         let labels: Vec<bool> = (0..100).map(|i| i < 2).collect();
         let m = classification(&[0.0; 100], &labels, 0.0);
         assert_eq!(m.accuracy, 0.98);
-        assert_eq!((m.balanced_accuracy, m.precision, m.recall, m.f1), (0.5, 0.0, 0.0, 0.0));
+        assert_eq!(
+            (m.balanced_accuracy, m.precision, m.recall, m.f1),
+            (0.5, 0.0, 0.0, 0.0)
+        );
     }
 }

@@ -263,7 +263,9 @@ impl Gqcnn {
                     + pose.linear(p("weight_pose"), Some(p("bias"))))
                 .relu(),
             ),
-            (7, Activations::Merged(x)) => Activations::Merged(x.linear(p("weight"), Some(p("bias")))),
+            (7, Activations::Merged(x)) => {
+                Activations::Merged(x.linear(p("weight"), Some(p("bias"))))
+            }
             (i, _) => unreachable!("layer {i} applied out of order"),
         }
     }
@@ -435,11 +437,18 @@ mod tests {
         let w = Vec::<f32>::try_from(a.param("fc3.weight").flatten(0, -1)).unwrap();
         let std = (2.0f64 / 4096.0).sqrt();
         let mean = w.iter().map(|&x| x as f64).sum::<f64>() / w.len() as f64;
-        let sd = (w.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / w.len() as f64).sqrt();
+        let sd =
+            (w.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / w.len() as f64).sqrt();
         // A normal truncated at 2 sigma has 0.8796 sigma.
-        assert!(mean.abs() < 1e-4 && (sd / std - 0.8796).abs() < 0.003, "{mean} {sd}");
+        assert!(
+            mean.abs() < 1e-4 && (sd / std - 0.8796).abs() < 0.003,
+            "{mean} {sd}"
+        );
         assert!(w.iter().all(|&x| (x as f64).abs() <= 2.0 * std + 1e-7));
-        assert_eq!(a.param("fc5.bias").abs().sum(Kind::Float).double_value(&[]), 0.0);
+        assert_eq!(
+            a.param("fc5.bias").abs().sum(Kind::Float).double_value(&[]),
+            0.0
+        );
         let b = Gqcnn::new(Architecture::default(), 7).unwrap();
         let c = Gqcnn::new(Architecture::default(), 8).unwrap();
         assert!(a.param("conv1_2.weight").equal(b.param("conv1_2.weight")));
@@ -470,7 +479,9 @@ mod tests {
         let (loaded, meta) = Gqcnn::load(&dir).unwrap();
         assert_eq!(meta.normalisation, net.norm);
         assert_eq!(meta.provenance["note"], "test");
-        let images: Vec<f32> = (0..5 * 1024).map(|i| 0.6 + (i % 37) as f32 * 1e-3).collect();
+        let images: Vec<f32> = (0..5 * 1024)
+            .map(|i| 0.6 + (i % 37) as f32 * 1e-3)
+            .collect();
         let depths = [0.6, 0.61, 0.62, 0.63, 0.64];
         let a = net.predict(&images, &depths, 2);
         let b = loaded.predict(&images, &depths, 2);
@@ -484,8 +495,12 @@ mod tests {
 
     #[test]
     fn a_model_of_another_architecture_is_refused_naming_the_tensor() {
-        let dir = std::env::temp_dir().join(format!("orchestrate-model-arch-{}", std::process::id()));
-        Gqcnn::new(small(), 3).unwrap().save(&dir, serde_json::Value::Null).unwrap();
+        let dir =
+            std::env::temp_dir().join(format!("orchestrate-model-arch-{}", std::process::id()));
+        Gqcnn::new(small(), 3)
+            .unwrap()
+            .save(&dir, serde_json::Value::Null)
+            .unwrap();
         // Claim the full widths while the weights are the small ones.
         let meta_path = dir.join(META_FILE);
         let mut meta: serde_json::Value =
@@ -493,7 +508,10 @@ mod tests {
         meta["architecture"]["filters"] = 64.into();
         std::fs::write(&meta_path, meta.to_string()).unwrap();
         let err = format!("{:#}", Gqcnn::load(&dir).err().unwrap());
-        assert!(err.contains("conv1_1.weight") && err.contains("expects float [64, 1, 7, 7]"), "{err}");
+        assert!(
+            err.contains("conv1_1.weight") && err.contains("expects float [64, 1, 7, 7]"),
+            "{err}"
+        );
         std::fs::write(&meta_path, b"{}").unwrap();
         let err = format!("{:#}", Gqcnn::load(&dir).err().unwrap());
         assert!(err.contains("model.json: not a GQCNN model"), "{err}");

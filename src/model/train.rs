@@ -148,7 +148,11 @@ impl TrainConfig {
     fn check(&self) -> Result<()> {
         ensure!(self.epochs > 0, "epochs must be at least 1");
         ensure!(self.batch_size > 0, "batch_size must be at least 1");
-        ensure!(self.base_lr > 0.0, "base_lr must be positive, not {}", self.base_lr);
+        ensure!(
+            self.base_lr > 0.0,
+            "base_lr must be positive, not {}",
+            self.base_lr
+        );
         ensure!(
             (0.0..1.0).contains(&self.momentum),
             "momentum must be in [0, 1), not {}",
@@ -158,8 +162,14 @@ impl TrainConfig {
             self.decay.rate > 0.0 && self.decay.rate <= 1.0 && self.decay.every_epochs > 0.0,
             "decay needs a rate in (0, 1] and every_epochs > 0"
         );
-        ensure!(self.weight_decay >= 0.0, "weight_decay must not be negative");
-        ensure!(self.positive_weight > 0.0, "positive_weight must be positive");
+        ensure!(
+            self.weight_decay >= 0.0,
+            "weight_decay must not be negative"
+        );
+        ensure!(
+            self.positive_weight > 0.0,
+            "positive_weight must be positive"
+        );
         Ok(())
     }
 }
@@ -340,7 +350,11 @@ pub fn train(
                 Feed::Raw => {
                     let mut images = Vec::with_capacity(rows.len() * side * side);
                     for &row in rows {
-                        let which = if variants > 1 { rng.random_range(0..4) } else { 0 };
+                        let which = if variants > 1 {
+                            rng.random_range(0..4)
+                        } else {
+                            0
+                        };
                         let mut crop = symmetry(data.image(data.train[row]), side, which);
                         if let Some(spec) = &noise {
                             noise::apply(&mut crop, side, side, spec, &mut rng);
@@ -370,7 +384,10 @@ pub fn train(
             opt.backward_step(&loss);
             let loss = loss.double_value(&[]);
             if !loss.is_finite() {
-                bail!("the training loss became {loss} at epoch {}, step {step}; lower base_lr", epoch + 1);
+                bail!(
+                    "the training loss became {loss} at epoch {}, step {step}; lower base_lr",
+                    epoch + 1
+                );
             }
             loss_sum += loss * rows.len() as f64;
             samples_seen += rows.len();
@@ -428,8 +445,10 @@ fn evaluate(
         for (chunk_index, chunk) in indices.chunks(BATCH).enumerate() {
             let acts = match feed {
                 Feed::Raw => {
-                    let images: Vec<f32> =
-                        chunk.iter().flat_map(|&i| data.image(i).iter().copied()).collect();
+                    let images: Vec<f32> = chunk
+                        .iter()
+                        .flat_map(|&i| data.image(i).iter().copied())
+                        .collect();
                     raw_inputs(net, data, &images, chunk.iter().copied())
                 }
                 Feed::Frozen { acts, .. } => {
@@ -515,9 +534,18 @@ mod tests {
     fn symmetries_flip_rows_and_columns() {
         let im: Vec<f32> = (0..9).map(|i| i as f32).collect();
         assert_eq!(symmetry(&im, 3, 0), im);
-        assert_eq!(symmetry(&im, 3, 1), vec![2., 1., 0., 5., 4., 3., 8., 7., 6.]);
-        assert_eq!(symmetry(&im, 3, 2), vec![6., 7., 8., 3., 4., 5., 0., 1., 2.]);
-        assert_eq!(symmetry(&im, 3, 3), (0..9).rev().map(|i| i as f32).collect::<Vec<_>>());
+        assert_eq!(
+            symmetry(&im, 3, 1),
+            vec![2., 1., 0., 5., 4., 3., 8., 7., 6.]
+        );
+        assert_eq!(
+            symmetry(&im, 3, 2),
+            vec![6., 7., 8., 3., 4., 5., 0., 1., 2.]
+        );
+        assert_eq!(
+            symmetry(&im, 3, 3),
+            (0..9).rev().map(|i| i as f32).collect::<Vec<_>>()
+        );
     }
 
     #[test]

@@ -28,10 +28,10 @@ use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
 pub use build::{BUILD_OUTPUT, BuildRecord, BuildSpec, BuildStage, DATASET_DIR};
 pub use finetune::{FinetuneSpec, FinetuneStage};
-pub use worker::{WORKER, WORKER_ENV};
 pub use label::{LABEL_OUTPUT, LabelStage};
 pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
+pub use worker::{WORKER, WORKER_ENV};
 
 /// An experiment file as the paper's pipeline reads it.
 #[derive(Clone, Debug, Deserialize, Serialize)]

@@ -42,7 +42,11 @@ pub fn run_job(ctx: &mut Context, command: &str, job: &impl Serialize) -> Result
     let job_path = ctx.out_dir().join(format!("{command}-job.json"));
     std::fs::write(&job_path, serde_json::to_vec_pretty(job)?)?;
     let worker = worker_path()?;
-    ctx.log(format!("{} {command} {}", worker.display(), job_path.display()));
+    ctx.log(format!(
+        "{} {command} {}",
+        worker.display(),
+        job_path.display()
+    ));
     let mut child = Command::new(&worker)
         .arg(command)
         .arg(&job_path)
