@@ -8,6 +8,7 @@ pub mod grasp;
 pub mod model;
 pub mod random;
 pub mod render;
+pub mod robot;
 pub mod scene;
 pub mod spec;
 pub mod stages;
