@@ -39,8 +39,21 @@ place:
   sampling: {runs: 5, grasps_per_run: 40}
 
 # A pick grasp is valid when a place grasp lies within 5 mm and 10 degrees of it (object frame).
+# `method: feasibility` labels by the robot check instead: the Panda below picks the peg with
+# the grasp and inserts it without collision.
 label:
+  method: proximity
   tolerance: {position_m: 0.005, angle_deg: 10}
+
+# The Franka Panda, standing on the table level with the fixture: grasps from above at the pick
+# become side grasps at the place, whose wrist then points away from the fixture; from the
+# origin that wrist (and the retreat after release) would be out of reach. The camera's body
+# hangs above the table.
+robot:
+  base: {position: [0.0, 0.3, 0.0]}
+  margin: 0.0
+  obstacles:
+    - {name: camera, size: [0.18, 0.04, 0.04], pose: {position: [0.5, 0.0, 0.72]}}
 
 # Camera setups: gqcnn's PrimeSense intrinsics; the training camera above the table, and a
 # different one (for the different-extrinsics evaluation) off to the side.

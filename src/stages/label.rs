@@ -1,18 +1,44 @@
-//! `label`: pick grasps labelled by whether a place grasp corresponds to them.
+//! `label`: pick grasps labelled valid by proximity (a place grasp corresponds to them) or by
+//! feasibility (the robot can pick the part with them and place it).
 
 use anyhow::{Context as _, Result};
 use parry3d_f64::math::Pose3;
+use serde::Serialize;
 use serde_json::{Value as Json, json};
 
 use super::sample::SAMPLE_OUTPUT;
+use super::{PartSpec, params_of};
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::correspond::{Tolerance, dedupe, label};
+use crate::grasp::gripper::Gripper;
 use crate::grasp::record::{GraspRecord, LabelCounts, Labels, SceneGrasps};
+use crate::robot::task::{RobotSpec, TaskCheck, TaskOutcome};
+use crate::scene::SceneSpec;
 
 pub const LABEL_OUTPUT: &str = "labels.json";
+/// With `method: feasibility`: each kept pick grasp with the task check's outcome.
+pub const FEASIBILITY_OUTPUT: &str = "feasibility.json";
 
 pub struct LabelStage {
     pub tolerance: Tolerance,
+    /// The robot task, when labelling by feasibility.
+    pub feasibility: Option<Feasibility>,
+}
+
+/// What the robot check needs: the part, the hand, both scenes and the robot.
+#[derive(Clone, Debug, Serialize)]
+pub struct Feasibility {
+    pub part: PartSpec,
+    pub gripper: Gripper,
+    pub pick: SceneSpec,
+    pub place: SceneSpec,
+    pub robot: RobotSpec,
+}
+
+#[derive(Serialize)]
+struct Checked<'a> {
+    grasp: &'a GraspRecord,
+    outcome: &'a TaskOutcome,
 }
 
 fn read_grasps(ctx: &Context, role: &str) -> Result<SceneGrasps> {
@@ -34,26 +60,71 @@ impl Stage for LabelStage {
         1
     }
     fn params(&self) -> Json {
-        json!({ "tolerance": self.tolerance })
+        match &self.feasibility {
+            None => json!({ "tolerance": self.tolerance }),
+            Some(f) => json!({ "tolerance": self.tolerance, "feasibility": params_of(f) }),
+        }
     }
     fn inputs(&self) -> Vec<Input> {
-        vec![
-            Input::task("pick", "sample.pick"),
-            Input::task("place", "sample.place"),
-        ]
+        match &self.feasibility {
+            None => vec![
+                Input::task("pick", "sample.pick"),
+                Input::task("place", "sample.place"),
+            ],
+            Some(f) => std::iter::once(Input::task("pick", "sample.pick"))
+                .chain(f.part.mesh_input())
+                .collect(),
+        }
     }
     fn outputs(&self) -> Vec<String> {
-        vec![LABEL_OUTPUT.to_string()]
+        let mut out = vec![LABEL_OUTPUT.to_string()];
+        if self.feasibility.is_some() {
+            out.push(FEASIBILITY_OUTPUT.to_string());
+        }
+        out
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let picks = read_grasps(ctx, "pick")?.in_object_frame();
-        let places = read_grasps(ctx, "place")?.in_object_frame();
         let pose = |g: &GraspRecord| Pose3::from(&g.pose);
         let pick_poses: Vec<Pose3> = picks.iter().map(pose).collect();
-        let place_poses: Vec<Pose3> = places.iter().map(pose).collect();
         let kept = dedupe(&pick_poses, &self.tolerance);
         let kept_poses: Vec<Pose3> = kept.iter().map(|&i| pick_poses[i]).collect();
-        let valid = label(&kept_poses, &place_poses, &self.tolerance);
+        let (valid, places) = match &self.feasibility {
+            None => {
+                let places = read_grasps(ctx, "place")?.in_object_frame();
+                let place_poses: Vec<Pose3> = places.iter().map(pose).collect();
+                let valid = label(&kept_poses, &place_poses, &self.tolerance);
+                (valid, places.len())
+            }
+            Some(f) => {
+                let solid = f.part.solid()?;
+                let check = TaskCheck::new(
+                    &f.robot,
+                    &f.gripper,
+                    &solid,
+                    &f.pick.build(&solid)?,
+                    &f.place.build(&solid)?,
+                )?;
+                let outcomes: Vec<TaskOutcome> = kept
+                    .iter()
+                    .zip(&kept_poses)
+                    .map(|(&i, t_object_tcp)| check.check(t_object_tcp, picks[i].width))
+                    .collect();
+                let checked: Vec<Checked> = kept
+                    .iter()
+                    .zip(&outcomes)
+                    .map(|(&i, outcome)| Checked {
+                        grasp: &picks[i],
+                        outcome,
+                    })
+                    .collect();
+                std::fs::write(
+                    ctx.out_dir().join(FEASIBILITY_OUTPUT),
+                    serde_json::to_vec_pretty(&checked)?,
+                )?;
+                (outcomes.iter().map(|o| o.success).collect(), 0)
+            }
+        };
         let (mut yes, mut no) = (Vec::new(), Vec::new());
         for (&i, ok) in kept.iter().zip(valid) {
             if ok {
@@ -65,7 +136,7 @@ impl Stage for LabelStage {
         let counts = LabelCounts {
             pick_sampled: picks.len(),
             pick_duplicates_dropped: picks.len() - kept.len(),
-            place_sampled: places.len(),
+            place_sampled: places,
             valid: yes.len(),
             invalid: no.len(),
         };

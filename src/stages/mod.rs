@@ -23,12 +23,13 @@ use crate::grasp::sampler::SamplerConfig;
 use crate::render::camera::{ExtrinsicsSpec, IntrinsicsSpec};
 use crate::render::frames::{CameraJitter, Placement};
 use crate::render::noise::NoiseSpec;
+use crate::robot::task::RobotSpec;
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
 pub use build::{BUILD_OUTPUT, BuildRecord, BuildSpec, BuildStage, DATASET_DIR};
 pub use finetune::{FinetuneSpec, FinetuneStage};
-pub use label::{LABEL_OUTPUT, LabelStage};
+pub use label::{FEASIBILITY_OUTPUT, Feasibility, LABEL_OUTPUT, LabelStage};
 pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
 pub use worker::{WORKER, WORKER_ENV};
@@ -53,6 +54,9 @@ pub struct Experiment {
     pub place: PlaceSpec,
     #[serde(default)]
     pub label: LabelSpec,
+    /// The Franka Panda that picks and places (its base pose, safety margin, motions).
+    #[serde(default)]
+    pub robot: RobotSpec,
     /// Named camera setups.
     #[serde(default)]
     pub cameras: BTreeMap<String, CameraSpec>,
@@ -178,7 +182,20 @@ pub struct PlaceSpec {
 #[serde(deny_unknown_fields)]
 pub struct LabelSpec {
     #[serde(default)]
+    pub method: LabelMethod,
+    /// For `proximity`, and for dropping near-duplicate pick grasps with either method.
+    #[serde(default)]
     pub tolerance: Tolerance,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelMethod {
+    /// The paper's: a place grasp lies within the tolerance of the pick grasp.
+    #[default]
+    Proximity,
+    /// The robot check: the Panda picks the part with the grasp and places it.
+    Feasibility,
 }
 
 pub struct Paper;
@@ -195,35 +212,43 @@ impl Pipeline for Paper {
             sampling: sampling.clone(),
             scene,
         };
-        let mut stages = vec![
-            Named::new(
-                "sample.pick",
-                sample(
-                    SceneSpec::Pick {
-                        resting: e.pick.resting.clone(),
-                        position: e.pick.position,
-                    },
-                    &e.pick.sampling,
-                ),
-            ),
-            Named::new(
-                "sample.place",
-                sample(
-                    SceneSpec::Place {
-                        part_pose: e.place.part_pose.clone(),
-                        relative_to: e.place.relative_to.clone(),
-                        obstacles: e.place.obstacles.clone(),
-                    },
-                    &e.place.sampling,
-                ),
-            ),
-            Named::new(
-                "label",
-                LabelStage {
-                    tolerance: e.label.tolerance,
-                },
-            ),
-        ];
+        let pick_scene = SceneSpec::Pick {
+            resting: e.pick.resting.clone(),
+            position: e.pick.position,
+        };
+        let place_scene = SceneSpec::Place {
+            part_pose: e.place.part_pose.clone(),
+            relative_to: e.place.relative_to.clone(),
+            obstacles: e.place.obstacles.clone(),
+        };
+        let mut stages = vec![Named::new(
+            "sample.pick",
+            sample(pick_scene.clone(), &e.pick.sampling),
+        )];
+        let feasibility = match e.label.method {
+            // Place grasps are what proximity compares with; the robot check needs none.
+            LabelMethod::Proximity => {
+                stages.push(Named::new(
+                    "sample.place",
+                    sample(place_scene, &e.place.sampling),
+                ));
+                None
+            }
+            LabelMethod::Feasibility => Some(Feasibility {
+                part: e.part.clone(),
+                gripper: e.gripper.clone(),
+                pick: pick_scene,
+                place: place_scene,
+                robot: e.robot.clone(),
+            }),
+        };
+        stages.push(Named::new(
+            "label",
+            LabelStage {
+                tolerance: e.label.tolerance,
+                feasibility,
+            },
+        ));
         if let Some(r) = &e.render {
             let Some(camera) = e.cameras.get(&r.camera) else {
                 let names: Vec<&str> = e.cameras.keys().map(String::as_str).collect();

@@ -1,0 +1,510 @@
+//! The pick-and-place feasibility check, modelled on MoveIt Task Constructor's demo: grasp IK,
+//! approach along hand z, lift along world z, then place IK, lower along world -z, open and
+//! retreat along -hand z. Cartesian moves are checked every `step` with bounded joint jumps;
+//! the free-space "connect" motions between them are not planned.
+//!
+//! The result is success, or the first failing stage with its reason, as the Task Constructor
+//! reports it ("eef in collision", "Collision between ...", "no IK found").
+
+use anyhow::{Result, bail};
+use parry3d_f64::math::{Pose3, Vector};
+use parry3d_f64::shape::{Cuboid, Shape, SharedShape};
+use serde::{Deserialize, Serialize};
+
+use super::collision::{Arm, World, mounted};
+use super::ik::{q7_samples, solve};
+use super::kinematics::{FLANGE_D, HAND_TCP, Joints, Q_MAX, Q_MIN, READY};
+use crate::grasp::gripper::Gripper;
+use crate::scene::{BoxSpec, PoseSpec, Scene, Solid};
+
+const PART: &str = "part";
+const TABLE: &str = "table";
+
+/// The Panda's reach from its shoulder to the TCP with the elbow straight (m).
+pub const REACH: f64 = 0.3266 + 0.3928 + 0.088 + FLANGE_D + HAND_TCP;
+
+/// The robot in an experiment file.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// T_world_base; the base stands on the table (z >= 0).
+    #[serde(default, deserialize_with = "base_pose")]
+    pub base: PoseSpec,
+    /// Added to every link capsule's radius (m); the maker plans with 0.03.
+    #[serde(default, deserialize_with = "margin")]
+    pub margin: f64,
+    /// Values of the redundant q7 tried at each IK pose.
+    #[serde(default = "default_q7")]
+    pub q7_samples: usize,
+    /// The largest change of any joint between two steps of a Cartesian move (rad).
+    #[serde(default = "default_jump")]
+    pub max_joint_step_rad: f64,
+    #[serde(default)]
+    pub motions: Motions,
+    /// Further boxes the arm must avoid in both scenes, such as the camera's body.
+    #[serde(default)]
+    pub obstacles: Vec<BoxSpec>,
+}
+
+fn default_q7() -> usize {
+    17
+}
+fn default_jump() -> f64 {
+    0.3
+}
+
+fn margin<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    let m = f64::deserialize(d)?;
+    if !(m.is_finite() && m >= 0.0) {
+        return Err(serde::de::Error::custom(format!(
+            "the safety margin must be zero or more metres, not {m}"
+        )));
+    }
+    Ok(m)
+}
+
+fn base_pose<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PoseSpec, D::Error> {
+    let pose = PoseSpec::deserialize(d)?;
+    if pose.position[2] < 0.0 {
+        return Err(serde::de::Error::custom(format!(
+            "the base is {} m below the table top (z = 0): the robot would stand inside the table",
+            -pose.position[2]
+        )));
+    }
+    Ok(pose)
+}
+
+impl Default for RobotSpec {
+    fn default() -> Self {
+        RobotSpec {
+            base: PoseSpec::default(),
+            margin: 0.0,
+            q7_samples: default_q7(),
+            max_joint_step_rad: default_jump(),
+            motions: Motions::default(),
+            obstacles: Vec::new(),
+        }
+    }
+}
+
+/// Cartesian distances (m); the defaults are the least the Task Constructor demo accepts.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Motions {
+    pub approach: f64,
+    pub lift: f64,
+    pub lower: f64,
+    pub retreat: f64,
+    pub step: f64,
+}
+
+impl Default for Motions {
+    fn default() -> Self {
+        Motions {
+            approach: 0.10,
+            lift: 0.01,
+            lower: 0.03,
+            retreat: 0.12,
+            step: 0.01,
+        }
+    }
+}
+
+/// The stages of the task, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskStage {
+    Grasp,
+    Approach,
+    Lift,
+    Place,
+    Lower,
+    Retreat,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TaskOutcome {
+    pub success: bool,
+    /// The first stage that failed, and why.
+    pub failed_stage: Option<TaskStage>,
+    pub reason: Option<String>,
+    pub pick_joints: Option<Joints>,
+    pub place_joints: Option<Joints>,
+}
+
+struct Failure {
+    stage: TaskStage,
+    reason: String,
+}
+
+fn fail<T>(stage: TaskStage, reason: String) -> std::result::Result<T, Failure> {
+    Err(Failure { stage, reason })
+}
+
+/// The check for one task: the robot, the hand, the part, and both scenes as collision worlds.
+pub struct TaskCheck {
+    arm: Arm,
+    gripper: Gripper,
+    part: Vec<(Pose3, SharedShape)>,
+    pick: Scene,
+    place: Scene,
+    /// The pick scene with the part resting in it, and without.
+    pick_world: World,
+    pick_world_empty: World,
+    /// The place scene without the part, and with it placed (after release).
+    place_world: World,
+    place_world_placed: World,
+    q7s: Vec<f64>,
+    max_jump: f64,
+    motions: Motions,
+}
+
+impl TaskCheck {
+    pub fn new(
+        spec: &RobotSpec,
+        gripper: &Gripper,
+        solid: &Solid,
+        pick: &Scene,
+        place: &Scene,
+    ) -> Result<TaskCheck> {
+        let t_world_base = spec.base.to_pose();
+        let shoulder = t_world_base.transform_point(Vector::new(0.0, 0.0, 0.333));
+        let (lo, hi) = solid.aabb();
+        let part_radius = (hi - lo).length() / 2.0;
+        for scene in [pick, place] {
+            let distance = (scene.t_world_object.translation - shoulder).length();
+            if distance > REACH + part_radius {
+                bail!(
+                    "{}: the part is {distance:.3} m from the robot's shoulder; the Panda reaches \
+                     about {REACH:.3} m (move the part or `robot.base`)",
+                    scene.name
+                );
+            }
+        }
+        let extra: Vec<(String, Pose3, SharedShape)> = spec
+            .obstacles
+            .iter()
+            .map(|b| {
+                (
+                    b.name.clone(),
+                    b.pose.to_pose(),
+                    SharedShape::new(Cuboid::new(Vector::from(b.size) / 2.0)),
+                )
+            })
+            .collect();
+        let world = |scene: &Scene, with_part: bool| {
+            let mut w = World::default();
+            for o in &scene.obstacles {
+                w.add(&o.name, o.t_world_obstacle, SharedShape::new(o.shape));
+            }
+            for (name, pose, shape) in &extra {
+                w.add(name, *pose, shape.clone());
+            }
+            if with_part {
+                for (t_object_shape, shape) in solid.shapes() {
+                    w.add(PART, scene.t_world_object * *t_object_shape, shape.clone());
+                }
+            }
+            w
+        };
+        let arm = Arm::new(t_world_base, spec.margin);
+        let (capsules, _) = arm.posed(&READY);
+        let base_world = world(pick, false);
+        if let Some(hit) = capsules
+            .iter()
+            .filter(|(name, _, _)| mounted(name))
+            .find_map(|(_, pose, shape)| base_world.hit(pose, *shape, |b| b == TABLE))
+        {
+            bail!("robot.base: the robot's base stands inside `{hit}`");
+        }
+        Ok(TaskCheck {
+            arm,
+            gripper: gripper.clone(),
+            part: solid.shapes().to_vec(),
+            pick_world: world(pick, true),
+            pick_world_empty: base_world,
+            place_world: world(place, false),
+            place_world_placed: world(place, true),
+            pick: pick.clone(),
+            place: place.clone(),
+            q7s: q7_samples(spec.q7_samples.max(1)),
+            max_jump: spec.max_joint_step_rad,
+            motions: spec.motions.clone(),
+        })
+    }
+
+    /// Whether the robot can pick the part with the grasp T_object_tcp (fingers closing to
+    /// `width`) and place it.
+    pub fn check(&self, t_object_tcp: &Pose3, width: f64) -> TaskOutcome {
+        let pick = self.pick(t_object_tcp, width);
+        let place = pick.as_ref().ok().map(|_| self.place(t_object_tcp, width));
+        let failure = match (&pick, &place) {
+            (Err(f), _) | (_, Some(Err(f))) => Some(f),
+            _ => None,
+        };
+        TaskOutcome {
+            success: failure.is_none(),
+            failed_stage: failure.map(|f| f.stage),
+            reason: failure.map(|f| f.reason.clone()),
+            pick_joints: pick.as_ref().ok().copied(),
+            place_joints: place.and_then(|p| p.ok()),
+        }
+    }
+
+    fn pick(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
+        let t_world_tcp = self.pick.t_world_object * *t_object_tcp;
+        let open = self.gripper.opening;
+        // The sampler already checked the open hand against the part itself.
+        self.eef_free(&self.pick_world, &t_world_tcp, open, |b| b == PART)
+            .or_else(|r| fail(TaskStage::Grasp, r))?;
+        let solutions = self
+            .free_solutions(&t_world_tcp, &self.pick_world)
+            .or_else(|r| fail(TaskStage::Grasp, r))?;
+        let t_tcp_object = t_object_tcp.inverse();
+        let mut first_failure = None;
+        for q in solutions {
+            let attempt = self
+                .path(
+                    &q,
+                    &t_world_tcp,
+                    self.motions.approach,
+                    Along::HandZBack,
+                    |q, t| self.robot_free(&self.pick_world, q, t, open, None, |b| b == PART),
+                )
+                .or_else(|r| fail(TaskStage::Approach, r))
+                .and_then(|()| {
+                    self.path(
+                        &q,
+                        &t_world_tcp,
+                        self.motions.lift,
+                        Along::WorldUp,
+                        |q, t| {
+                            let world = &self.pick_world_empty;
+                            self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
+                        },
+                    )
+                    .or_else(|r| fail(TaskStage::Lift, r))
+                });
+            match attempt {
+                Ok(()) => return Ok(q),
+                Err(f) => {
+                    first_failure.get_or_insert(f);
+                }
+            }
+        }
+        Err(first_failure.expect("free_solutions returns at least one"))
+    }
+
+    fn place(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
+        let t_world_tcp = self.place.t_world_object * *t_object_tcp;
+        let t_tcp_object = t_object_tcp.inverse();
+        self.eef_free(&self.place_world, &t_world_tcp, width, |_| false)
+            .or_else(|r| fail(TaskStage::Place, r))?;
+        let solutions = self
+            .free_solutions(&t_world_tcp, &self.place_world)
+            .or_else(|r| fail(TaskStage::Place, r))?;
+        let open = self.gripper.opening;
+        let mut first_failure = None;
+        for q in solutions {
+            let attempt = self
+                .path(
+                    &q,
+                    &t_world_tcp,
+                    self.motions.lower,
+                    Along::WorldUp,
+                    |q, t| {
+                        let world = &self.place_world;
+                        self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
+                    },
+                )
+                .or_else(|r| fail(TaskStage::Lower, r))
+                .and_then(|()| {
+                    // Opening the hand at the place pose, then backing out of the placed part.
+                    let world = &self.place_world_placed;
+                    self.eef_free(world, &t_world_tcp, open, |_| false)
+                        .map_err(|r| format!("opening the hand: {r}"))
+                        .and_then(|()| {
+                            self.path(
+                                &q,
+                                &t_world_tcp,
+                                self.motions.retreat,
+                                Along::HandZBack,
+                                |q, t| self.robot_free(world, q, t, open, None, |_| false),
+                            )
+                        })
+                        .or_else(|r| fail(TaskStage::Retreat, r))
+                });
+            match attempt {
+                Ok(()) => return Ok(q),
+                Err(f) => {
+                    first_failure.get_or_insert(f);
+                }
+            }
+        }
+        Err(first_failure.expect("free_solutions returns at least one"))
+    }
+
+    /// The hand alone at the target, with the fingers at `opening`.
+    fn eef_free(
+        &self,
+        world: &World,
+        t_world_tcp: &Pose3,
+        opening: f64,
+        skip: impl Fn(&str) -> bool,
+    ) -> std::result::Result<(), String> {
+        for b in self.gripper.boxes(opening.min(self.gripper.opening)) {
+            let pose = *t_world_tcp * b.t_grasp_box;
+            if let Some(hit) = world.hit(&pose, &b.shape, &skip) {
+                return Err(format!("eef in collision: {} - {hit}", b.name));
+            }
+        }
+        Ok(())
+    }
+
+    /// Collision-free IK solutions at the target over the q7 samples, nearest to `ready` first.
+    fn free_solutions(
+        &self,
+        t_world_tcp: &Pose3,
+        world: &World,
+    ) -> std::result::Result<Vec<Joints>, String> {
+        let t_base_tcp = self.arm.t_world_base.inverse() * *t_world_tcp;
+        let mut all = Vec::new();
+        for &q7 in &self.q7s {
+            all.extend(solve(&t_base_tcp, q7, 0.0));
+        }
+        if all.is_empty() {
+            return Err("no IK found".to_string());
+        }
+        let mut first_collision = None;
+        let mut free: Vec<Joints> = all
+            .into_iter()
+            .filter(|q| match self.arm_free(world, q) {
+                Ok(()) => true,
+                Err(r) => {
+                    first_collision.get_or_insert(r);
+                    false
+                }
+            })
+            .collect();
+        if free.is_empty() {
+            return Err(first_collision.expect("some solution collided"));
+        }
+        free.sort_by(|a, b| joint_distance(a, &READY).total_cmp(&joint_distance(b, &READY)));
+        Ok(free)
+    }
+
+    fn arm_free(&self, world: &World, q: &Joints) -> std::result::Result<(), String> {
+        let (capsules, _) = self.arm.posed(q);
+        for (name, pose, shape) in &capsules {
+            if let Some(hit) = world.hit(pose, *shape, |b| b == TABLE && mounted(name)) {
+                return Err(format!("Collision between {name} and {hit}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Arm, hand and (when attached, given T_tcp_object) the part at `q`, whose TCP is
+    /// `t_world_tcp`; `hand_skip` names bodies the hand may touch.
+    fn robot_free(
+        &self,
+        world: &World,
+        q: &Joints,
+        t_world_tcp: &Pose3,
+        opening: f64,
+        t_tcp_object: Option<&Pose3>,
+        hand_skip: impl Fn(&str) -> bool,
+    ) -> std::result::Result<(), String> {
+        self.arm_free(world, q)?;
+        self.eef_free(world, t_world_tcp, opening, hand_skip)?;
+        if let Some(t_tcp_object) = t_tcp_object {
+            let t_world_object = *t_world_tcp * *t_tcp_object;
+            for (t_object_shape, shape) in &self.part {
+                let pose = t_world_object * *t_object_shape;
+                if let Some(hit) = world.hit(&pose, shape.as_ref() as &dyn Shape, |_| false) {
+                    return Err(format!("Collision between part and {hit}"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A Cartesian move from the TCP pose `start` (joints `q_start`) over `distance`, checked
+    /// every `step` with IK continuity (same q7, bounded joint jumps) and `free` at each step.
+    fn path(
+        &self,
+        q_start: &Joints,
+        start: &Pose3,
+        distance: f64,
+        along: Along,
+        free: impl Fn(&Joints, &Pose3) -> std::result::Result<(), String>,
+    ) -> std::result::Result<(), String> {
+        let steps = (distance / self.motions.step).ceil().max(1.0) as usize;
+        let direction = match along {
+            Along::HandZBack => start.rotation * Vector::new(0.0, 0.0, -1.0),
+            Along::WorldUp => Vector::new(0.0, 0.0, 1.0),
+        };
+        let mut q = *q_start;
+        for k in 1..=steps {
+            let travelled = distance * k as f64 / steps as f64;
+            let mut pose = *start;
+            pose.translation += direction * travelled;
+            let t_base_tcp = self.arm.t_world_base.inverse() * pose;
+            let Some(next) =
+                nearest_solution(&t_base_tcp, &q).filter(|n| max_jump(n, &q) <= self.max_jump)
+            else {
+                return Err(format!(
+                    "no IK within {} rad of the previous step at {travelled:.3} m",
+                    self.max_jump
+                ));
+            };
+            free(&next, &pose).map_err(|r| format!("{r} at {travelled:.3} m"))?;
+            q = next;
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Along {
+    /// Backwards along the hand's approach axis (from the grasp to the pre-grasp).
+    HandZBack,
+    WorldUp,
+}
+
+/// Changes of q7 tried when keeping it fixed would make the other joints jump: a Cartesian
+/// planner moves the redundant joint too.
+const Q7_NUDGES: [f64; 6] = [-0.05, 0.05, -0.1, 0.1, -0.2, 0.2];
+/// A step whose joints all move less than this needs no q7 nudge.
+const SMOOTH_STEP: f64 = 0.05;
+
+/// The IK solution at `t_base_tcp` closest to `q` (largest joint change), keeping q7 where
+/// that is smooth.
+fn nearest_solution(t_base_tcp: &Pose3, q: &Joints) -> Option<Joints> {
+    let nearest = |q7: f64| {
+        solve(t_base_tcp, q7, q[0])
+            .into_iter()
+            .min_by(|a, b| max_jump(a, q).total_cmp(&max_jump(b, q)))
+    };
+    let same = nearest(q[6]);
+    if same.is_some_and(|s| max_jump(&s, q) <= SMOOTH_STEP) {
+        return same;
+    }
+    Q7_NUDGES
+        .iter()
+        .map(|d| q[6] + d)
+        .filter(|q7| (Q_MIN[6]..=Q_MAX[6]).contains(q7))
+        .filter_map(nearest)
+        .chain(same)
+        .min_by(|a, b| max_jump(a, q).total_cmp(&max_jump(b, q)))
+}
+
+fn max_jump(a: &Joints, b: &Joints) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+fn joint_distance(a: &Joints, b: &Joints) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>()
+}
