@@ -1,0 +1,127 @@
+//! `cargo bench --bench robot`: the Panda on the paper's peg, one core.
+//!
+//! - analytic IK calls per second (one q7, all branches, each checked by forward kinematics);
+//! - the full pick-and-place check per grasp (grasp and place IK over the q7 samples,
+//!   approach, lift, lower, opening, retreat, every 0.01 m with collisions), over the peg's
+//!   de-duplicated pick grasps, median of the per-grasp times (target at most 1 ms).
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+use orchestrate::cli;
+use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
+use orchestrate::grasp::record::Labels;
+use orchestrate::robot::ik::solve;
+use orchestrate::robot::kinematics::{Joints, Q_MAX, Q_MIN, tcp};
+use orchestrate::robot::task::TaskCheck;
+use orchestrate::scene::SceneSpec;
+use orchestrate::spec;
+use orchestrate::stages::{Experiment, LABEL_OUTPUT, Paper};
+use parry3d_f64::math::Pose3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+struct Silent;
+impl Reporter for Silent {}
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
+
+fn main() {
+    if !std::env::args().any(|a| a == "--bench") {
+        return;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let targets: Vec<(Pose3, f64)> = (0..2000)
+        .map(|_| {
+            let q: Joints = std::array::from_fn(|i| rng.random_range(Q_MIN[i]..=Q_MAX[i]));
+            (tcp(&q), q[6])
+        })
+        .collect();
+    let rounds: Vec<f64> = (0..7)
+        .map(|_| {
+            let start = Instant::now();
+            for (target, q7) in &targets {
+                black_box(solve(black_box(target), *q7, 0.0));
+            }
+            start.elapsed().as_secs_f64() / targets.len() as f64
+        })
+        .collect();
+    println!(
+        "analytic IK (all branches, FK-checked): {:.2} us per call (median of 7 rounds of {})",
+        median(rounds) * 1e6,
+        targets.len()
+    );
+
+    // The peg's pick grasps, sampled and de-duplicated by the pipeline itself.
+    let cache =
+        std::env::temp_dir().join(format!("orchestrate-bench-robot-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&cache);
+    let file = Path::new("experiments/peg.yaml");
+    let sets = spec::parse_sets(&["render=null".to_string()]).unwrap();
+    let files = FileHasher::open(cache.join("files.json"));
+    let (_, dag) = cli::load(&Paper, file, &sets, &files).unwrap();
+    let store = Store::open(&cache).unwrap();
+    let opts = Options {
+        jobs: 2,
+        keep_going: false,
+    };
+    assert!(engine::scheduler::run(&dag, &store, &opts, &Silent).ok());
+    let label = dag
+        .graph
+        .node_weights()
+        .find(|t| t.label() == "peg/label")
+        .unwrap();
+    let labels: Labels = serde_json::from_slice(
+        &std::fs::read(store.out_dir(&label.key).join(LABEL_OUTPUT)).unwrap(),
+    )
+    .unwrap();
+    let _ = std::fs::remove_dir_all(&cache);
+
+    let e: Experiment = spec::load(file, &[]).unwrap().remove(0).experiment;
+    let solid = e.part.solid().unwrap();
+    let pick = SceneSpec::Pick {
+        resting: e.pick.resting.clone(),
+        position: e.pick.position,
+    };
+    let place = SceneSpec::Place {
+        part_pose: e.place.part_pose.clone(),
+        relative_to: e.place.relative_to.clone(),
+        obstacles: e.place.obstacles.clone(),
+    };
+    let check = TaskCheck::new(
+        &e.robot,
+        &e.gripper,
+        &solid,
+        &pick.build(&solid).unwrap(),
+        &place.build(&solid).unwrap(),
+    )
+    .unwrap();
+    let grasps: Vec<_> = labels.valid.iter().chain(&labels.invalid).collect();
+    let mut per_grasp = Vec::new();
+    let mut successes = 0;
+    for g in &grasps {
+        let pose = Pose3::from(&g.pose);
+        let times: Vec<f64> = (0..15)
+            .map(|_| {
+                let start = Instant::now();
+                black_box(check.check(black_box(&pose), g.width));
+                start.elapsed().as_secs_f64()
+            })
+            .collect();
+        per_grasp.push(median(times));
+        successes += usize::from(check.check(&pose, g.width).success);
+    }
+    let worst = per_grasp.iter().copied().fold(0.0, f64::max);
+    println!(
+        "pick-and-place check: median {:.3} ms per grasp over {} peg grasps ({} feasible), \
+         slowest {:.3} ms, one core; target <= 1 ms",
+        median(per_grasp) * 1e3,
+        grasps.len(),
+        successes,
+        worst * 1e3
+    );
+}
