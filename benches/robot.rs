@@ -9,21 +9,17 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
-use orchestrate::cli;
-use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
 use orchestrate::grasp::record::Labels;
 use orchestrate::robot::ik::solve;
 use orchestrate::robot::kinematics::{Joints, Q_MAX, Q_MIN, tcp};
-use orchestrate::robot::task::TaskCheck;
-use orchestrate::scene::SceneSpec;
 use orchestrate::spec;
-use orchestrate::stages::{Experiment, LABEL_OUTPUT, Paper};
+use orchestrate::stages::{Experiment, LABEL_OUTPUT};
 use parry3d_f64::math::Pose3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-struct Silent;
-impl Reporter for Silent {}
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 fn median(mut xs: Vec<f64>) -> f64 {
     xs.sort_by(f64::total_cmp);
@@ -61,45 +57,12 @@ fn main() {
         std::env::temp_dir().join(format!("orchestrate-bench-robot-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&cache);
     let file = Path::new("experiments/peg.yaml");
-    let sets = spec::parse_sets(&["render=null".to_string()]).unwrap();
-    let files = FileHasher::open(cache.join("files.json"));
-    let (_, dag) = cli::load(&Paper, file, &sets, &files).unwrap();
-    let store = Store::open(&cache).unwrap();
-    let opts = Options {
-        jobs: 2,
-        keep_going: false,
-    };
-    assert!(engine::scheduler::run(&dag, &store, &opts, &Silent).ok());
-    let label = dag
-        .graph
-        .node_weights()
-        .find(|t| t.label() == "peg/label")
-        .unwrap();
-    let labels: Labels = serde_json::from_slice(
-        &std::fs::read(store.out_dir(&label.key).join(LABEL_OUTPUT)).unwrap(),
-    )
-    .unwrap();
+    let (dag, report) = common::run_file(file, &["render=null"], &cache);
+    assert!(report.ok());
+    let labels: Labels = common::output(&cache, &dag, "peg/label", LABEL_OUTPUT);
     let _ = std::fs::remove_dir_all(&cache);
-
     let e: Experiment = spec::load(file, &[]).unwrap().remove(0).experiment;
-    let solid = e.part.solid().unwrap();
-    let pick = SceneSpec::Pick {
-        resting: e.pick.resting.clone(),
-        position: e.pick.position,
-    };
-    let place = SceneSpec::Place {
-        part_pose: e.place.part_pose.clone(),
-        relative_to: e.place.relative_to.clone(),
-        obstacles: e.place.obstacles.clone(),
-    };
-    let check = TaskCheck::new(
-        &e.robot,
-        &e.gripper,
-        &solid,
-        &pick.build(&solid).unwrap(),
-        &place.build(&solid).unwrap(),
-    )
-    .unwrap();
+    let check = e.feasibility().task_check().unwrap();
     let grasps: Vec<_> = labels.valid.iter().chain(&labels.invalid).collect();
     let mut per_grasp = Vec::new();
     let mut successes = 0;

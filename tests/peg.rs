@@ -2,47 +2,22 @@
 
 use std::path::Path;
 
-use orchestrate::cli;
-use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
+use orchestrate::engine::{self, Store};
 use orchestrate::grasp::record::{Labels, SceneGrasps};
 use orchestrate::stages::{
-    BUILD_OUTPUT, BuildRecord, DATASET_DIR, FramesRecord, LABEL_OUTPUT, Paper, RENDER_OUTPUT,
+    BUILD_OUTPUT, BuildRecord, DATASET_DIR, FramesRecord, LABEL_OUTPUT, RENDER_OUTPUT,
     SAMPLE_OUTPUT,
 };
 
-struct Silent;
-impl Reporter for Silent {}
+mod common;
+use common::output;
 
 fn run(cache: &Path) -> (engine::Dag, engine::Report) {
     run_file(Path::new("experiments/peg.yaml"), cache)
 }
 
 fn run_file(file: &Path, cache: &Path) -> (engine::Dag, engine::Report) {
-    let files = FileHasher::open(cache.join("files.json"));
-    let (_, dag) = cli::load(&Paper, file, &[], &files).unwrap();
-    files.save().unwrap();
-    let store = Store::open(cache).unwrap();
-    let opts = Options {
-        jobs: 2,
-        keep_going: false,
-    };
-    let report = engine::scheduler::run(&dag, &store, &opts, &Silent);
-    (dag, report)
-}
-
-fn output<T: serde::de::DeserializeOwned>(
-    cache: &Path,
-    dag: &engine::Dag,
-    label: &str,
-    file: &str,
-) -> T {
-    let task = dag
-        .graph
-        .node_weights()
-        .find(|t| t.label() == label)
-        .unwrap();
-    let path = Store::open(cache).unwrap().out_dir(&task.key).join(file);
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+    common::run_file(file, &[], cache)
 }
 
 #[test]

@@ -3,73 +3,23 @@
 
 use std::path::Path;
 
-use orchestrate::cli;
-use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
+use orchestrate::engine;
 use orchestrate::grasp::record::{GraspRecord, Labels};
-use orchestrate::robot::task::{TaskCheck, TaskStage};
-use orchestrate::scene::SceneSpec;
-use orchestrate::spec::Override;
-use orchestrate::stages::{Experiment, FEASIBILITY_OUTPUT, LABEL_OUTPUT, Paper};
+use orchestrate::robot::task::TaskStage;
+use orchestrate::stages::{Experiment, FEASIBILITY_OUTPUT, LABEL_OUTPUT};
 use parry3d_f64::math::Pose3;
 
-struct Silent;
-impl Reporter for Silent {}
+mod common;
+use common::output;
 
 fn run(cache: &Path, sets: &[&str]) -> (engine::Dag, engine::Report) {
-    let sets: Vec<Override> =
-        orchestrate::spec::parse_sets(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())
-            .unwrap();
-    let files = FileHasher::open(cache.join("files.json"));
-    let (_, dag) = cli::load(&Paper, Path::new("experiments/peg.yaml"), &sets, &files).unwrap();
-    let store = Store::open(cache).unwrap();
-    let opts = Options {
-        jobs: 2,
-        keep_going: false,
-    };
-    let report = engine::scheduler::run(&dag, &store, &opts, &Silent);
-    (dag, report)
-}
-
-fn output<T: serde::de::DeserializeOwned>(
-    cache: &Path,
-    dag: &engine::Dag,
-    label: &str,
-    file: &str,
-) -> T {
-    let task = dag
-        .graph
-        .node_weights()
-        .find(|t| t.label() == label)
-        .unwrap();
-    let path = Store::open(cache).unwrap().out_dir(&task.key).join(file);
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+    common::run_file(Path::new("experiments/peg.yaml"), sets, cache)
 }
 
 fn experiment() -> Experiment {
     orchestrate::spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0]
         .experiment
         .clone()
-}
-
-fn task_check(e: &Experiment) -> TaskCheck {
-    let solid = e.part.solid().unwrap();
-    let pick = SceneSpec::Pick {
-        resting: e.pick.resting.clone(),
-        position: e.pick.position,
-    };
-    let place = SceneSpec::Place {
-        part_pose: e.place.part_pose.clone(),
-        relative_to: e.place.relative_to.clone(),
-        obstacles: e.place.obstacles.clone(),
-    };
-    TaskCheck::new(
-        &e.robot,
-        &e.gripper,
-        &solid,
-        &pick.build(&solid).unwrap(),
-        &place.build(&solid).unwrap(),
-    )
-    .unwrap()
 }
 
 const THICK_PART_X: f64 = 0.02;
@@ -81,7 +31,7 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
     let (dag, report) = run(&cache, &["render=null"]);
     assert!(report.ok(), "{:?}", report.outcomes);
     let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
-    let check = task_check(&experiment());
+    let check = experiment().feasibility().task_check().unwrap();
     let outcome = |g: &GraspRecord| check.check(&Pose3::from(&g.pose), g.width);
 
     let thick: Vec<_> = labels.valid.iter().map(outcome).collect();

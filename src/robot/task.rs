@@ -261,38 +261,29 @@ impl TaskCheck {
             .free_solutions(&t_world_tcp, &self.pick_world)
             .or_else(|r| fail(TaskStage::Grasp, r))?;
         let t_tcp_object = t_object_tcp.inverse();
-        let mut first_failure = None;
-        for q in solutions {
-            let attempt = self
-                .path(
-                    &q,
+        first_that_moves(solutions, |q| {
+            self.path(
+                q,
+                &t_world_tcp,
+                self.motions.approach,
+                Along::HandZBack,
+                |q, t| self.robot_free(&self.pick_world, q, t, open, None, |b| b == PART),
+            )
+            .or_else(|r| fail(TaskStage::Approach, r))
+            .and_then(|()| {
+                self.path(
+                    q,
                     &t_world_tcp,
-                    self.motions.approach,
-                    Along::HandZBack,
-                    |q, t| self.robot_free(&self.pick_world, q, t, open, None, |b| b == PART),
+                    self.motions.lift,
+                    Along::WorldUp,
+                    |q, t| {
+                        let world = &self.pick_world_empty;
+                        self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
+                    },
                 )
-                .or_else(|r| fail(TaskStage::Approach, r))
-                .and_then(|()| {
-                    self.path(
-                        &q,
-                        &t_world_tcp,
-                        self.motions.lift,
-                        Along::WorldUp,
-                        |q, t| {
-                            let world = &self.pick_world_empty;
-                            self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
-                        },
-                    )
-                    .or_else(|r| fail(TaskStage::Lift, r))
-                });
-            match attempt {
-                Ok(()) => return Ok(q),
-                Err(f) => {
-                    first_failure.get_or_insert(f);
-                }
-            }
-        }
-        Err(first_failure.expect("free_solutions returns at least one"))
+                .or_else(|r| fail(TaskStage::Lift, r))
+            })
+        })
     }
 
     fn place(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
@@ -304,44 +295,35 @@ impl TaskCheck {
             .free_solutions(&t_world_tcp, &self.place_world)
             .or_else(|r| fail(TaskStage::Place, r))?;
         let open = self.gripper.opening;
-        let mut first_failure = None;
-        for q in solutions {
-            let attempt = self
-                .path(
-                    &q,
-                    &t_world_tcp,
-                    self.motions.lower,
-                    Along::WorldUp,
-                    |q, t| {
-                        let world = &self.place_world;
-                        self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
-                    },
-                )
-                .or_else(|r| fail(TaskStage::Lower, r))
-                .and_then(|()| {
-                    // Opening the hand at the place pose, then backing out of the placed part.
-                    let world = &self.place_world_placed;
-                    self.eef_free(world, &t_world_tcp, open, |_| false)
-                        .map_err(|r| format!("opening the hand: {r}"))
-                        .and_then(|()| {
-                            self.path(
-                                &q,
-                                &t_world_tcp,
-                                self.motions.retreat,
-                                Along::HandZBack,
-                                |q, t| self.robot_free(world, q, t, open, None, |_| false),
-                            )
-                        })
-                        .or_else(|r| fail(TaskStage::Retreat, r))
-                });
-            match attempt {
-                Ok(()) => return Ok(q),
-                Err(f) => {
-                    first_failure.get_or_insert(f);
-                }
-            }
-        }
-        Err(first_failure.expect("free_solutions returns at least one"))
+        first_that_moves(solutions, |q| {
+            self.path(
+                q,
+                &t_world_tcp,
+                self.motions.lower,
+                Along::WorldUp,
+                |q, t| {
+                    let world = &self.place_world;
+                    self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
+                },
+            )
+            .or_else(|r| fail(TaskStage::Lower, r))
+            .and_then(|()| {
+                // Opening the hand at the place pose, then backing out of the placed part.
+                let world = &self.place_world_placed;
+                self.eef_free(world, &t_world_tcp, open, |_| false)
+                    .map_err(|r| format!("opening the hand: {r}"))
+                    .and_then(|()| {
+                        self.path(
+                            q,
+                            &t_world_tcp,
+                            self.motions.retreat,
+                            Along::HandZBack,
+                            |q, t| self.robot_free(world, q, t, open, None, |_| false),
+                        )
+                    })
+                    .or_else(|r| fail(TaskStage::Retreat, r))
+            })
+        })
     }
 
     /// The hand alone at the target, with the fingers at `opening`.
@@ -469,6 +451,23 @@ enum Along {
     /// Backwards along the hand's approach axis (from the grasp to the pre-grasp).
     HandZBack,
     WorldUp,
+}
+
+/// The first IK solution from which `moves` succeeds, or the first solution's failure.
+fn first_that_moves(
+    solutions: Vec<Joints>,
+    moves: impl Fn(&Joints) -> std::result::Result<(), Failure>,
+) -> std::result::Result<Joints, Failure> {
+    let mut first_failure = None;
+    for q in solutions {
+        match moves(&q) {
+            Ok(()) => return Ok(q),
+            Err(f) => {
+                first_failure.get_or_insert(f);
+            }
+        }
+    }
+    Err(first_failure.expect("IK stages return at least one solution"))
 }
 
 /// Changes of q7 tried when keeping it fixed would make the other joints jump: a Cartesian

@@ -35,6 +35,19 @@ pub struct Feasibility {
     pub robot: RobotSpec,
 }
 
+impl Feasibility {
+    pub fn task_check(&self) -> Result<TaskCheck> {
+        let solid = self.part.solid()?;
+        TaskCheck::new(
+            &self.robot,
+            &self.gripper,
+            &solid,
+            &self.pick.build(&solid)?,
+            &self.place.build(&solid)?,
+        )
+    }
+}
+
 #[derive(Serialize)]
 struct Checked<'a> {
     grasp: &'a GraspRecord,
@@ -97,14 +110,7 @@ impl Stage for LabelStage {
                 (valid, places.len())
             }
             Some(f) => {
-                let solid = f.part.solid()?;
-                let check = TaskCheck::new(
-                    &f.robot,
-                    &f.gripper,
-                    &solid,
-                    &f.pick.build(&solid)?,
-                    &f.place.build(&solid)?,
-                )?;
+                let check = f.task_check()?;
                 let outcomes: Vec<TaskOutcome> = kept
                     .iter()
                     .zip(&kept_poses)

@@ -71,6 +71,34 @@ pub struct Experiment {
     pub finetune: Option<FinetuneSpec>,
 }
 
+impl Experiment {
+    pub fn pick_scene(&self) -> SceneSpec {
+        SceneSpec::Pick {
+            resting: self.pick.resting.clone(),
+            position: self.pick.position,
+        }
+    }
+
+    pub fn place_scene(&self) -> SceneSpec {
+        SceneSpec::Place {
+            part_pose: self.place.part_pose.clone(),
+            relative_to: self.place.relative_to.clone(),
+            obstacles: self.place.obstacles.clone(),
+        }
+    }
+
+    /// The robot task of this experiment, as the feasibility check sees it.
+    pub fn feasibility(&self) -> Feasibility {
+        Feasibility {
+            part: self.part.clone(),
+            gripper: self.gripper.clone(),
+            pick: self.pick_scene(),
+            place: self.place_scene(),
+            robot: self.robot.clone(),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
@@ -212,35 +240,20 @@ impl Pipeline for Paper {
             sampling: sampling.clone(),
             scene,
         };
-        let pick_scene = SceneSpec::Pick {
-            resting: e.pick.resting.clone(),
-            position: e.pick.position,
-        };
-        let place_scene = SceneSpec::Place {
-            part_pose: e.place.part_pose.clone(),
-            relative_to: e.place.relative_to.clone(),
-            obstacles: e.place.obstacles.clone(),
-        };
         let mut stages = vec![Named::new(
             "sample.pick",
-            sample(pick_scene.clone(), &e.pick.sampling),
+            sample(e.pick_scene(), &e.pick.sampling),
         )];
         let feasibility = match e.label.method {
             // Place grasps are what proximity compares with; the robot check needs none.
             LabelMethod::Proximity => {
                 stages.push(Named::new(
                     "sample.place",
-                    sample(place_scene, &e.place.sampling),
+                    sample(e.place_scene(), &e.place.sampling),
                 ));
                 None
             }
-            LabelMethod::Feasibility => Some(Feasibility {
-                part: e.part.clone(),
-                gripper: e.gripper.clone(),
-                pick: pick_scene,
-                place: place_scene,
-                robot: e.robot.clone(),
-            }),
+            LabelMethod::Feasibility => Some(e.feasibility()),
         };
         stages.push(Named::new(
             "label",

@@ -1,0 +1,44 @@
+//! Running the paper's pipeline in process on an experiment file, for the end-to-end tests
+//! and benchmarks.
+
+use std::path::Path;
+
+use orchestrate::cli;
+use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
+use orchestrate::stages::Paper;
+
+struct Silent;
+impl Reporter for Silent {}
+
+/// Runs `file` with `--set`s into the cache folder `cache`, two stages at a time.
+pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engine::Report) {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
+    let files = FileHasher::open(cache.join("files.json"));
+    let (_, dag) = cli::load(&Paper, file, &sets, &files).unwrap();
+    files.save().unwrap();
+    let store = Store::open(cache).unwrap();
+    let opts = Options {
+        jobs: 2,
+        keep_going: false,
+    };
+    let report = engine::scheduler::run(&dag, &store, &opts, &Silent);
+    (dag, report)
+}
+
+/// A JSON output file of the stage instance `label` (`variant/stage`).
+pub fn output<T: serde::de::DeserializeOwned>(
+    cache: &Path,
+    dag: &engine::Dag,
+    label: &str,
+    file: &str,
+) -> T {
+    let task = dag
+        .graph
+        .node_weights()
+        .find(|t| t.label() == label)
+        .unwrap_or_else(|| panic!("no stage instance {label}"));
+    let path = Store::open(cache).unwrap().out_dir(&task.key).join(file);
+    serde_json::from_slice(&std::fs::read(&path).unwrap())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
