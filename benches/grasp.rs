@@ -13,7 +13,6 @@ use std::time::{Duration, Instant};
 
 use orchestrate::grasp::sampler::Sampler;
 use orchestrate::grasp::{Contact, ContactModel, ferrari_canny_l1};
-use orchestrate::scene::SceneSpec;
 use orchestrate::spec;
 use orchestrate::stages::Experiment;
 use parry3d_f64::math::Vector;
@@ -75,15 +74,12 @@ fn main() {
     }
     let exp =
         &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
-    let solid = exp.part.solid().unwrap();
+    let task = exp.task().unwrap().expect("the peg experiment has a task");
+    let solid = task.part.solid().unwrap();
     let com = solid.mass_properties().com;
-    let pick = SceneSpec::Pick {
-        resting: exp.pick.resting.clone(),
-        position: exp.pick.position,
-    };
-    let scene = pick.build(&solid).unwrap();
+    let scene = task.pick_scene().build(&solid).unwrap();
     let mut config = exp.sampler.clone();
-    config.max_approach_angle_deg = exp.pick.sampling.max_approach_angle_deg;
+    config.max_approach_angle_deg = task.pick.sampling.max_approach_angle_deg;
     let sampler = Sampler::new(&solid, com, &scene, &exp.gripper, &config);
 
     let fc = ferrari_canny_per_eval();

@@ -11,7 +11,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use orchestrate::dataset::dexnet::{Datapoint, read_dataset, write_dataset};
+use orchestrate::dataset::dexnet::{Datapoint, SplitBy, TASK_LABELS, read_dataset, write_dataset};
 use orchestrate::model::train::{TrainConfig, finetune};
 use orchestrate::model::{Architecture, Gqcnn};
 use rand::{Rng, SeedableRng};
@@ -140,9 +140,19 @@ fn finetune_paper_sized() {
             hand_pose: [16.0, 16.0, 0.68, 0.0, 0.0, 0.0, 20.0],
             label: (i % 64 == 0) as u8 as f32,
             frame: (i / 318) as u64,
+            object: 0,
+            pose: 0,
         })
         .collect();
-    write_dataset(&dir.join("data"), &points, 1, 0.1).unwrap();
+    write_dataset(
+        &dir.join("data"),
+        &points,
+        TASK_LABELS,
+        SplitBy::Image,
+        1,
+        0.1,
+    )
+    .unwrap();
     let data = read_dataset(&dir.join("data"), None).unwrap();
     let mut net = Gqcnn::new(Architecture::default(), 1).unwrap();
     let start = Instant::now();

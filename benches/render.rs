@@ -23,7 +23,8 @@ fn main() {
     }
     let exp =
         &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
-    let solid = exp.part.solid().unwrap();
+    let task = exp.task().unwrap().expect("the peg experiment has a task");
+    let solid = task.part.solid().unwrap();
     let t_table_object = rest_on_table(&solid, &Resting::MostProbable, [0.0, 0.0]).unwrap();
     let k = IntrinsicsSpec::Primesense.resolve().unwrap();
     let camera = look_at(Vector::new(0.5, 0.0, 0.7), Vector::new(0.5, 0.0, 0.0)).unwrap();

@@ -62,7 +62,7 @@ fn main() {
     let labels: Labels = common::output(&cache, &dag, "peg/label", LABEL_OUTPUT);
     let _ = std::fs::remove_dir_all(&cache);
     let e: Experiment = spec::load(file, &[]).unwrap().remove(0).experiment;
-    let check = e.feasibility().task_check().unwrap();
+    let check = e.feasibility().unwrap().task_check().unwrap();
     let grasps: Vec<_> = labels.valid.iter().chain(&labels.invalid).collect();
     let mut per_grasp = Vec::new();
     let mut successes = 0;

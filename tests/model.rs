@@ -4,7 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use orchestrate::dataset::dexnet::{Datapoint, GraspDataset, read_dataset, write_dataset};
+use orchestrate::dataset::dexnet::{
+    Datapoint, GraspDataset, SplitBy, TASK_LABELS, read_dataset, write_dataset,
+};
 use orchestrate::model::arch::LAYERS;
 use orchestrate::model::train::{TrainConfig, finetune, normalisation, train};
 use orchestrate::model::{Architecture, Gqcnn};
@@ -56,10 +58,12 @@ fn block_dataset(dir: &Path, n: usize, table: f32, seed: u64) -> GraspDataset {
                 hand_pose: [16.0, 16.0, table - 0.02, 0.0, 0.0, 0.0, 20.0],
                 label: positive as u8 as f32,
                 frame: (i / 10) as u64,
+                object: 0,
+                pose: 0,
             }
         })
         .collect();
-    write_dataset(dir, &points, seed, 0.2).unwrap();
+    write_dataset(dir, &points, TASK_LABELS, SplitBy::Image, seed, 0.2).unwrap();
     read_dataset(dir, None).unwrap()
 }
 

@@ -31,7 +31,7 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
     let (dag, report) = run(&cache, &["render=null"]);
     assert!(report.ok(), "{:?}", report.outcomes);
     let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
-    let check = experiment().feasibility().task_check().unwrap();
+    let check = experiment().feasibility().unwrap().task_check().unwrap();
     let outcome = |g: &GraspRecord| check.check(&Pose3::from(&g.pose), g.width);
 
     let thick: Vec<_> = labels.valid.iter().map(outcome).collect();

@@ -9,10 +9,10 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use orchestrate::model::job::FinetuneJob;
+use orchestrate::model::job::{FinetuneJob, TrainJob};
 use orchestrate::model::train::Progress;
 
-const USAGE: &str = "usage: orchestrate-torch finetune JOB.json";
+const USAGE: &str = "usage: orchestrate-torch finetune|train JOB.json";
 
 fn main() -> ExitCode {
     match run(std::env::args().skip(1).collect()) {
@@ -29,19 +29,20 @@ fn run(args: Vec<String>) -> Result<()> {
         bail!("{USAGE}");
     };
     let text = std::fs::read(job_path).with_context(|| format!("cannot read {job_path}"))?;
-    match command.as_str() {
-        "finetune" => {
-            let job: FinetuneJob = serde_json::from_slice(&text)
-                .with_context(|| format!("{job_path}: not a fine-tune job"))?;
-            let mut events = Events::default();
-            let curves = job.run(&mut |p| events.training(p))?;
-            for e in &curves.epochs {
-                eprintln!("{}", serde_json::to_string(e)?);
-            }
-            Ok(())
-        }
+    let mut events = Events::default();
+    let curves = match command.as_str() {
+        "finetune" => serde_json::from_slice::<FinetuneJob>(&text)
+            .with_context(|| format!("{job_path}: not a fine-tune job"))?
+            .run(&mut |p| events.training(p))?,
+        "train" => serde_json::from_slice::<TrainJob>(&text)
+            .with_context(|| format!("{job_path}: not a training job"))?
+            .run(&mut |p| events.training(p))?,
         other => bail!("unknown job `{other}`; {USAGE}"),
+    };
+    for e in &curves.epochs {
+        eprintln!("{}", serde_json::to_string(e)?);
     }
+    Ok(())
 }
 
 /// Writes progress events, at most a few per second, and a log line per epoch.

@@ -21,13 +21,58 @@ pub const POSE_FIELD: &str = "hand_poses";
 /// The label field: 1 for a grasp that serves the task, 0 otherwise (gqcnn: a metric, threshold 0.5).
 pub const LABEL_FIELD: &str = "grasp_labels";
 
-/// One datapoint: a 32 x 32 crop, gqcnn's hand pose row, the label, and its image.
+/// One datapoint: a 32 x 32 crop, gqcnn's hand pose row, the label metric, and where it
+/// comes from (its image, object and stable pose).
 pub struct Datapoint {
     pub image: Vec<f32>,
     /// [row, col, depth, angle, row - cy, col - cx, width (px)].
     pub hand_pose: [f32; 7],
+    /// The label metric: 0/1 for task labels, robust Ferrari-Canny for a Dex-Net corpus.
     pub label: f32,
     pub frame: u64,
+    pub object: u32,
+    pub pose: u32,
+}
+
+/// Which field holds the label metric and where it becomes positive.
+#[derive(Clone, Copy, Debug)]
+pub struct Labelling {
+    pub field: &'static str,
+    pub threshold: f32,
+}
+
+/// The build stage's 0/1 task labels.
+pub const TASK_LABELS: Labelling = Labelling {
+    field: LABEL_FIELD,
+    threshold: 0.5,
+};
+/// Dex-Net 2.0's: robust Ferrari-Canny above 0.002.
+pub const ROBUST_FERRARI_CANNY: Labelling = Labelling {
+    field: "robust_ferrari_canny",
+    threshold: 0.002,
+};
+
+/// What the validation split holds out: whole images, or whole objects.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SplitBy {
+    Image,
+    Object,
+}
+
+impl SplitBy {
+    fn folder(self) -> &'static str {
+        match self {
+            SplitBy::Image => "image_wise",
+            SplitBy::Object => "object_wise",
+        }
+    }
+
+    fn group(self, p: &Datapoint) -> u64 {
+        match self {
+            SplitBy::Image => p.frame,
+            SplitBy::Object => p.object as u64,
+        }
+    }
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -37,66 +82,74 @@ pub struct DatasetStats {
     pub positive_rate: f64,
     pub train: usize,
     pub val: usize,
+    /// The images (image-wise) or objects (object-wise) held out for validation.
+    #[serde(default)]
+    pub val_groups: Vec<u64>,
 }
 
-/// Writes the dataset into `dir`; the validation split is `val_fraction` of the frames, drawn
-/// with `seed`, so no image has datapoints on both sides.
+/// Writes the dataset into `dir`; the validation split is `val_fraction` of the images (or
+/// objects), drawn with `seed`, so no image (object) has datapoints on both sides.
 pub fn write_dataset(
     dir: &Path,
     points: &[Datapoint],
+    labelling: Labelling,
+    split_by: SplitBy,
     seed: u64,
     val_fraction: f64,
 ) -> Result<DatasetStats> {
+    let split_dir = dir.join("splits").join(split_by.folder());
     std::fs::create_dir_all(dir.join("tensors"))?;
-    std::fs::create_dir_all(dir.join("splits/image_wise"))?;
+    std::fs::create_dir_all(&split_dir)?;
     for (file, chunk) in points.chunks(DATAPOINTS_PER_FILE).enumerate() {
         let n = chunk.len();
         let images: Vec<f32> = chunk.iter().flat_map(|p| p.image.iter().copied()).collect();
         let poses: Vec<f32> = chunk.iter().flat_map(|p| p.hand_pose).collect();
         let labels: Vec<f32> = chunk.iter().map(|p| p.label).collect();
         let frames: Vec<u32> = chunk.iter().map(|p| p.frame as u32).collect();
+        let objects: Vec<u32> = chunk.iter().map(|p| p.object).collect();
+        let stable: Vec<u32> = chunk.iter().map(|p| p.pose).collect();
         let t = |field: &str| dir.join("tensors").join(format!("{field}_{file:05}.npz"));
         write_npz(&t(IMAGE_FIELD), &images, &[n, CROP_OUT, CROP_OUT, 1])?;
         write_npz(&t(POSE_FIELD), &poses, &[n, 7])?;
-        write_npz(&t(LABEL_FIELD), &labels, &[n])?;
+        write_npz(&t(labelling.field), &labels, &[n])?;
         write_npz(&t("image_labels"), &frames, &[n])?;
+        write_npz(&t("obj_labels"), &objects, &[n])?;
+        write_npz(&t("pose_labels"), &stable, &[n])?;
     }
-    let mut frames: Vec<u64> = points.iter().map(|p| p.frame).collect();
-    frames.sort_unstable();
-    frames.dedup();
-    let mut shuffled = frames.clone();
+    let mut groups: Vec<u64> = points.iter().map(|p| split_by.group(p)).collect();
+    groups.sort_unstable();
+    groups.dedup();
+    let mut shuffled = groups.clone();
     shuffled.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    let val_count = ((frames.len() as f64 * val_fraction).round() as usize).clamp(
-        usize::from(frames.len() > 1),
-        frames.len().saturating_sub(1),
+    let val_count = ((groups.len() as f64 * val_fraction).round() as usize).clamp(
+        usize::from(groups.len() > 1),
+        groups.len().saturating_sub(1),
     );
-    let val_frames = &shuffled[..val_count];
-    let (val, train): (Vec<i64>, Vec<i64>) =
-        (0..points.len() as i64).partition(|&i| val_frames.contains(&points[i as usize].frame));
-    write_npz(
-        &dir.join("splits/image_wise/train_indices.npz"),
-        &train,
-        &[train.len()],
-    )?;
-    write_npz(
-        &dir.join("splits/image_wise/val_indices.npz"),
-        &val,
-        &[val.len()],
-    )?;
+    let val_groups: std::collections::HashSet<u64> =
+        shuffled[..val_count].iter().copied().collect();
+    let (val, train): (Vec<i64>, Vec<i64>) = (0..points.len() as i64)
+        .partition(|&i| val_groups.contains(&split_by.group(&points[i as usize])));
+    write_npz(&split_dir.join("train_indices.npz"), &train, &[train.len()])?;
+    write_npz(&split_dir.join("val_indices.npz"), &val, &[val.len()])?;
     let config = json!({
         "datapoints_per_file": DATAPOINTS_PER_FILE,
         "num_datapoints": points.len(),
-        "target_metric_name": LABEL_FIELD,
-        "metric_thresh": 0.5,
+        "target_metric_name": labelling.field,
+        "metric_thresh": labelling.threshold,
         "fields": {
             IMAGE_FIELD: {"dtype": "float32", "height": CROP_OUT, "width": CROP_OUT, "channels": 1},
             POSE_FIELD: {"dtype": "float32", "height": 7},
-            LABEL_FIELD: {"dtype": "float32"},
+            labelling.field: {"dtype": "float32"},
             "image_labels": {"dtype": "uint32"},
+            "obj_labels": {"dtype": "uint32"},
+            "pose_labels": {"dtype": "uint32"},
         },
     });
     std::fs::write(dir.join("config.json"), serde_json::to_vec_pretty(&config)?)?;
-    let positives = points.iter().filter(|p| p.label > 0.5).count();
+    let positives = points
+        .iter()
+        .filter(|p| p.label > labelling.threshold)
+        .count();
     Ok(DatasetStats {
         datapoints: points.len(),
         positives,
@@ -107,6 +160,11 @@ pub fn write_dataset(
         },
         train: train.len(),
         val: val.len(),
+        val_groups: {
+            let mut v: Vec<u64> = val_groups.into_iter().collect();
+            v.sort_unstable();
+            v
+        },
     })
 }
 
@@ -154,7 +212,9 @@ pub fn read_dataset(dir: &Path, split: Option<&str>) -> Result<GraspDataset> {
         })?)
         .with_context(|| format!("{}: not JSON", config_path.display()))?;
     let label_field = config["target_metric_name"].as_str().unwrap_or(LABEL_FIELD);
-    let threshold = config["metric_thresh"].as_f64().unwrap_or(0.5) as f32;
+    let threshold = config["metric_thresh"]
+        .as_f64()
+        .unwrap_or(TASK_LABELS.threshold as f64) as f32;
 
     let (images, image_shape) = read_field::<f32>(dir, IMAGE_FIELD)?;
     let (poses, pose_shape) = read_field::<f32>(dir, POSE_FIELD)?;
@@ -276,6 +336,8 @@ mod tests {
                 hand_pose: [0.0, 0.0, 0.5 + i as f32, 0.0, 0.0, 0.0, 10.0],
                 label: (i % 3 == 0) as u8 as f32,
                 frame: (i / 4) as u64,
+                object: (i / 100) as u32,
+                pose: 0,
             })
             .collect()
     }
@@ -284,7 +346,7 @@ mod tests {
     fn a_written_dataset_reads_back_with_its_split() {
         let dir = std::env::temp_dir().join(format!("orchestrate-dexnet-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        write_dataset(&dir, &points(2500), 1, 0.2).unwrap();
+        write_dataset(&dir, &points(2500), TASK_LABELS, SplitBy::Image, 1, 0.2).unwrap();
         let d = read_dataset(&dir, None).unwrap();
         assert_eq!((d.len(), d.image_size), (2500, CROP_OUT));
         assert_eq!(d.image(1234)[17], 1234.0);
@@ -309,6 +371,29 @@ mod tests {
         std::fs::remove_file(dir.join("tensors/hand_poses_00000.npz")).unwrap();
         let err = read_dataset(&dir, None).unwrap_err().to_string();
         assert!(err.contains("no field `hand_poses`"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_object_wise_split_shares_no_object() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-objects-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut pts = points(2000);
+        for p in &mut pts {
+            p.label = if p.frame % 5 == 0 { 0.004 } else { 0.001 };
+        }
+        let stats =
+            write_dataset(&dir, &pts, ROBUST_FERRARI_CANNY, SplitBy::Object, 2, 0.25).unwrap();
+        assert_eq!(
+            stats.positives,
+            pts.iter().filter(|p| p.label > 0.002).count()
+        );
+        let d = read_dataset(&dir, None).unwrap();
+        assert_eq!(d.labels.iter().filter(|&&l| l).count(), stats.positives);
+        let object = |i: &usize| pts[*i].object;
+        let train: std::collections::HashSet<u32> = d.train.iter().map(object).collect();
+        let val: std::collections::HashSet<u32> = d.val.iter().map(object).collect();
+        assert!(train.is_disjoint(&val) && val.len() == 5 && train.len() == 15);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

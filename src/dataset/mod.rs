@@ -1,5 +1,7 @@
-//! The Dex-Net 2.0 dataset layer: NumPy files for now; the build stage's crops and layout follow.
+//! The Dex-Net 2.0 dataset layer: NumPy files, grasp-centred crops, gqcnn's folder layout, and
+//! the task-agnostic corpus for pretraining.
 
+pub mod corpus;
 pub mod crop;
 pub mod dexnet;
 pub mod npz;

@@ -5,6 +5,7 @@
 
 pub mod mesh;
 pub mod polyhedron;
+pub mod procedural;
 pub mod solid;
 pub mod stable;
 pub mod world;

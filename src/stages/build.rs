@@ -7,7 +7,7 @@ use serde_json::{Value as Json, json};
 
 use super::render::{FramesRecord, RENDER_OUTPUT};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
-use crate::dataset::dexnet::{Datapoint, DatasetStats, write_dataset};
+use crate::dataset::dexnet::{Datapoint, DatasetStats, SplitBy, TASK_LABELS, write_dataset};
 use crate::dataset::npz::read_npz;
 use crate::engine::{Context, Input, Stage};
 
@@ -59,7 +59,8 @@ impl Stage for BuildStage {
         "build"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: obj_labels and pose_labels written.
+        2
     }
     fn params(&self) -> Json {
         json!({ "seed": self.seed, "spec": self.spec })
@@ -111,6 +112,8 @@ impl Stage for BuildStage {
                     hand_pose: pose(g.angle),
                     label: if g.valid { 1.0 } else { 0.0 },
                     frame: frame.index,
+                    object: 0,
+                    pose: 0,
                 });
                 for offset in negative_offsets_deg() {
                     let angle = g.angle + offset.to_radians();
@@ -119,6 +122,8 @@ impl Stage for BuildStage {
                         hand_pose: pose(angle),
                         label: 0.0,
                         frame: frame.index,
+                        object: 0,
+                        pose: 0,
                     });
                 }
             }
@@ -127,6 +132,8 @@ impl Stage for BuildStage {
         let dataset = write_dataset(
             &ctx.out_dir().join(DATASET_DIR),
             &points,
+            TASK_LABELS,
+            SplitBy::Image,
             self.seed,
             self.spec.val_fraction,
         )?;

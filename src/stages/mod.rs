@@ -5,10 +5,12 @@
 //! in the libtorch worker process); evaluate follows.
 
 mod build;
+mod corpus;
 mod finetune;
 mod label;
 mod render;
 mod sample;
+mod train;
 mod worker;
 
 use std::collections::BTreeMap;
@@ -28,10 +30,12 @@ use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
 pub use build::{BUILD_OUTPUT, BuildRecord, BuildSpec, BuildStage, DATASET_DIR};
+pub use corpus::{CORPUS_OUTPUT, CorpusRecord, CorpusStage};
 pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use label::{FEASIBILITY_OUTPUT, Feasibility, LABEL_OUTPUT, LabelStage};
 pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
+pub use train::{PretrainSpec, TrainStage};
 pub use worker::{WORKER, WORKER_ENV};
 
 /// An experiment file as the paper's pipeline reads it.
@@ -43,15 +47,19 @@ pub struct Experiment {
     pub description: Option<String>,
     /// Every random choice of every stage is derived from this seed.
     pub seed: u64,
-    /// The part to grasp, in its object frame.
-    pub part: PartSpec,
+    /// The part to grasp, in its object frame. `part`, `pick` and `place` make the task; an
+    /// experiment without them only pretrains.
+    #[serde(default)]
+    pub part: Option<PartSpec>,
     #[serde(default)]
     pub gripper: Gripper,
     /// Sampler settings shared by both scenes.
     #[serde(default)]
     pub sampler: SamplerConfig,
-    pub pick: PickSpec,
-    pub place: PlaceSpec,
+    #[serde(default)]
+    pub pick: Option<PickSpec>,
+    #[serde(default)]
+    pub place: Option<PlaceSpec>,
     #[serde(default)]
     pub label: LabelSpec,
     /// The Franka Panda that picks and places (its base pose, safety margin, motions).
@@ -69,9 +77,52 @@ pub struct Experiment {
     /// A base GQCNN fine-tuned on that dataset (with `render`).
     #[serde(default)]
     pub finetune: Option<FinetuneSpec>,
+    /// A task-agnostic corpus and a base GQCNN trained on it.
+    #[serde(default)]
+    pub pretrain: Option<PretrainSpec>,
+}
+
+/// The task an experiment describes: the part, and where it is picked and placed.
+#[derive(Clone, Copy)]
+pub struct Task<'a> {
+    pub part: &'a PartSpec,
+    pub pick: &'a PickSpec,
+    pub place: &'a PlaceSpec,
 }
 
 impl Experiment {
+    /// The task, or `None` for a pretraining-only experiment; half a task is an error.
+    pub fn task(&self) -> Result<Option<Task<'_>>> {
+        match (&self.part, &self.pick, &self.place) {
+            (Some(part), Some(pick), Some(place)) => Ok(Some(Task { part, pick, place })),
+            (None, None, None) => Ok(None),
+            (part, pick, place) => {
+                let missing: Vec<&str> = [
+                    ("part", part.is_none()),
+                    ("pick", pick.is_none()),
+                    ("place", place.is_none()),
+                ]
+                .into_iter()
+                .filter_map(|(name, absent)| absent.then_some(name))
+                .collect();
+                bail!(
+                    "the experiment has part of a task: `part`, `pick` and `place` go together, and `{}` is missing",
+                    missing.join("`, `")
+                )
+            }
+        }
+    }
+
+    /// The robot task of this experiment, as the feasibility check sees it.
+    pub fn feasibility(&self) -> Result<Feasibility> {
+        let task = self.task()?.ok_or_else(|| {
+            anyhow::anyhow!("the experiment has no task (`part`, `pick`, `place`)")
+        })?;
+        Ok(task.feasibility(self))
+    }
+}
+
+impl Task<'_> {
     pub fn pick_scene(&self) -> SceneSpec {
         SceneSpec::Pick {
             resting: self.pick.resting.clone(),
@@ -87,14 +138,13 @@ impl Experiment {
         }
     }
 
-    /// The robot task of this experiment, as the feasibility check sees it.
-    pub fn feasibility(&self) -> Feasibility {
+    fn feasibility(&self, e: &Experiment) -> Feasibility {
         Feasibility {
             part: self.part.clone(),
-            gripper: self.gripper.clone(),
+            gripper: e.gripper.clone(),
             pick: self.pick_scene(),
             place: self.place_scene(),
-            robot: self.robot.clone(),
+            robot: e.robot.clone(),
         }
     }
 }
@@ -232,80 +282,110 @@ impl Pipeline for Paper {
     type Experiment = Experiment;
 
     fn stages(&self, e: &Experiment) -> Result<Vec<Named>> {
-        let sample = |scene: SceneSpec, sampling: &Sampling| SampleStage {
-            seed: e.seed,
-            part: e.part.clone(),
-            gripper: e.gripper.clone(),
-            sampler: e.sampler.clone(),
-            sampling: sampling.clone(),
-            scene,
-        };
-        let mut stages = vec![Named::new(
-            "sample.pick",
-            sample(e.pick_scene(), &e.pick.sampling),
-        )];
-        let feasibility = match e.label.method {
-            // Place grasps are what proximity compares with; the robot check needs none.
-            LabelMethod::Proximity => {
-                stages.push(Named::new(
-                    "sample.place",
-                    sample(e.place_scene(), &e.place.sampling),
-                ));
-                None
-            }
-            LabelMethod::Feasibility => Some(e.feasibility()),
-        };
-        stages.push(Named::new(
-            "label",
-            LabelStage {
-                tolerance: e.label.tolerance,
-                feasibility,
-            },
-        ));
-        if let Some(r) = &e.render {
-            let Some(camera) = e.cameras.get(&r.camera) else {
-                let names: Vec<&str> = e.cameras.keys().map(String::as_str).collect();
-                let hint = crate::spec::did_you_mean(&r.camera, names.iter().copied())
-                    .map(|n| format!(" (did you mean `{n}`?)"))
-                    .unwrap_or_default();
-                bail!(
-                    "render.camera: `{}` is not a camera setup; `cameras` has: {}{hint}",
-                    r.camera,
-                    names.join(", ")
-                );
-            };
+        let mut stages = Vec::new();
+        if let Some(p) = &e.pretrain {
             stages.push(Named::new(
-                "render",
-                RenderStage {
-                    part: e.part.clone(),
-                    resting: e.pick.resting.clone(),
-                    camera: camera.clone(),
-                    first_frame: r.first_frame,
-                    frames: r.frames,
-                    placement: r.placement.clone(),
-                    camera_jitter: r.camera_jitter.clone(),
-                    noise: r.noise.clone(),
-                },
-            ));
-            stages.push(Named::new(
-                "build",
-                BuildStage {
+                "corpus",
+                CorpusStage {
                     seed: e.seed,
-                    spec: e.build.clone(),
+                    spec: p.corpus.clone(),
                 },
             ));
-            if let Some(f) = &e.finetune {
-                stages.push(Named::new(
-                    "finetune",
-                    FinetuneStage {
-                        seed: e.seed,
-                        spec: f.clone(),
-                    },
-                ));
-            }
-        } else if e.finetune.is_some() {
-            bail!("finetune: needs `render` (and `build`) to make its dataset");
+            stages.push(Named::new(
+                "pretrain",
+                TrainStage {
+                    seed: e.seed,
+                    architecture: p.architecture.clone(),
+                    train: p.train.clone(),
+                },
+            ));
+        }
+        match e.task()? {
+            Some(task) => stages.extend(task_stages(e, task)?),
+            None if e.pretrain.is_some() => {}
+            None => bail!(
+                "the experiment has nothing to run: describe a task (`part`, `pick`, `place`) or `pretrain`"
+            ),
         }
         Ok(stages)
     }
+}
+
+/// sample, label, and with `render` render, build and finetune.
+fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
+    let sample = |scene: SceneSpec, sampling: &Sampling| SampleStage {
+        seed: e.seed,
+        part: task.part.clone(),
+        gripper: e.gripper.clone(),
+        sampler: e.sampler.clone(),
+        sampling: sampling.clone(),
+        scene,
+    };
+    let mut stages = vec![Named::new(
+        "sample.pick",
+        sample(task.pick_scene(), &task.pick.sampling),
+    )];
+    let feasibility = match e.label.method {
+        // Place grasps are what proximity compares with; the robot check needs none.
+        LabelMethod::Proximity => {
+            stages.push(Named::new(
+                "sample.place",
+                sample(task.place_scene(), &task.place.sampling),
+            ));
+            None
+        }
+        LabelMethod::Feasibility => Some(task.feasibility(e)),
+    };
+    stages.push(Named::new(
+        "label",
+        LabelStage {
+            tolerance: e.label.tolerance,
+            feasibility,
+        },
+    ));
+    if let Some(r) = &e.render {
+        let Some(camera) = e.cameras.get(&r.camera) else {
+            let names: Vec<&str> = e.cameras.keys().map(String::as_str).collect();
+            let hint = crate::spec::did_you_mean(&r.camera, names.iter().copied())
+                .map(|n| format!(" (did you mean `{n}`?)"))
+                .unwrap_or_default();
+            bail!(
+                "render.camera: `{}` is not a camera setup; `cameras` has: {}{hint}",
+                r.camera,
+                names.join(", ")
+            );
+        };
+        stages.push(Named::new(
+            "render",
+            RenderStage {
+                part: task.part.clone(),
+                resting: task.pick.resting.clone(),
+                camera: camera.clone(),
+                first_frame: r.first_frame,
+                frames: r.frames,
+                placement: r.placement.clone(),
+                camera_jitter: r.camera_jitter.clone(),
+                noise: r.noise.clone(),
+            },
+        ));
+        stages.push(Named::new(
+            "build",
+            BuildStage {
+                seed: e.seed,
+                spec: e.build.clone(),
+            },
+        ));
+        if let Some(f) = &e.finetune {
+            stages.push(Named::new(
+                "finetune",
+                FinetuneStage {
+                    seed: e.seed,
+                    spec: f.clone(),
+                },
+            ));
+        }
+    } else if e.finetune.is_some() {
+        bail!("finetune: needs `render` (and `build`) to make its dataset");
+    }
+    Ok(stages)
 }

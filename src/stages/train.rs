@@ -1,0 +1,66 @@
+//! `pretrain`: a GQCNN trained from scratch on the corpus, in the libtorch worker.
+
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value as Json, json};
+
+use super::build::DATASET_DIR;
+use super::worker::run_job;
+use crate::dataset::corpus::CorpusSpec;
+use crate::engine::{Context, Input, Stage};
+use crate::model::job::{CURVES_FILE, MODEL_DIR, TrainJob};
+use crate::model::net::{META_FILE, WEIGHTS_FILE};
+use crate::model::{Architecture, TrainConfig};
+
+/// `pretrain:`: the corpus and how the base model is trained on it.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainSpec {
+    pub corpus: CorpusSpec,
+    /// GQCNN-2.0's widths unless given.
+    #[serde(default)]
+    pub architecture: Architecture,
+    pub train: TrainConfig,
+}
+
+pub struct TrainStage {
+    pub seed: u64,
+    pub architecture: Architecture,
+    pub train: TrainConfig,
+}
+
+impl Stage for TrainStage {
+    fn kind(&self) -> &'static str {
+        "train"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        json!({ "seed": self.seed, "architecture": self.architecture, "train": self.train })
+    }
+    fn inputs(&self) -> Vec<Input> {
+        vec![Input::task("dataset", "corpus")]
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![
+            format!("{MODEL_DIR}/{META_FILE}"),
+            format!("{MODEL_DIR}/{WEIGHTS_FILE}"),
+            CURVES_FILE.to_string(),
+        ]
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let job = TrainJob {
+            dataset: ctx.input("dataset")?.join(DATASET_DIR),
+            architecture: self.architecture.clone(),
+            train: self.train.clone(),
+            seed: self.seed,
+            out: ctx.out_dir().to_path_buf(),
+            provenance: json!({
+                "dataset_key": ctx.input_key("dataset")?.hex(),
+                "stage_key": ctx.key().hex(),
+            }),
+        };
+        run_job(ctx, "train", &job)
+    }
+}
