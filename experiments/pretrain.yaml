@@ -8,11 +8,11 @@ seed: 20170707
 
 pretrain:
   corpus:
-    objects: 400
+    objects: 160
     shapes: {primitives: [1, 4], thickness_m: [0.015, 0.045], longest_m: 0.15}
     stable_poses: 3
     grasps_per_pose: 30
-    images_per_pose: 4
+    images_per_pose: 12
     gripper_opening: 0.05
     sampler: {friction: 0.5, robust_samples: 25}
     max_approach_angle_deg: 15
