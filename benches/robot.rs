@@ -57,7 +57,7 @@ fn main() {
         std::env::temp_dir().join(format!("orchestrate-bench-robot-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&cache);
     let file = Path::new("experiments/peg.yaml");
-    let (dag, report) = common::run_file(file, &["render=null"], &cache);
+    let (dag, report) = common::run_file(file, &["render=null", "finetune=null"], &cache);
     assert!(report.ok());
     let labels: Labels = common::output(&cache, &dag, "peg/label", LABEL_OUTPUT);
     let _ = std::fs::remove_dir_all(&cache);

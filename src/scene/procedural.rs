@@ -134,6 +134,7 @@ fn scaled(shape: &Primitive, s: f64) -> Primitive {
 
 #[cfg(test)]
 mod tests {
+    use parry3d_f64::math::Vector;
     use rand::SeedableRng;
 
     use super::*;
@@ -151,6 +152,22 @@ mod tests {
             assert!(e[0] <= 0.045 + 1e-9 && e[2] <= 0.15 + 1e-9, "{e:?}");
             let m = solid.mass_properties();
             assert!(m.volume > 0.0 && m.com.length() < 0.1, "{m:?}");
+            // Closed: every edge of the surface is shared by an even number of triangles
+            // (two per primitive surface it lies on).
+            let key = |p: Vector| [p.x, p.y, p.z].map(|c| (c * 1e7).round() as i64);
+            let mut edges = std::collections::HashMap::new();
+            for t in solid.surface_triangles(&parry3d_f64::math::Pose3::identity()) {
+                for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                    let (a, b) = (key(a), key(b));
+                    *edges
+                        .entry(if a < b { (a, b) } else { (b, a) })
+                        .or_insert(0) += 1;
+                }
+            }
+            assert!(
+                edges.values().all(|n| n % 2 == 0),
+                "seed {seed}: an open surface"
+            );
         }
         let a = random_parts(&spec, &mut ChaCha8Rng::seed_from_u64(3));
         let b = random_parts(&spec, &mut ChaCha8Rng::seed_from_u64(3));

@@ -106,7 +106,7 @@ impl Experiment {
                 .filter_map(|(name, absent)| absent.then_some(name))
                 .collect();
                 bail!(
-                    "the experiment has part of a task: `part`, `pick` and `place` go together, and `{}` is missing",
+                    "the experiment has part of a task: `part`, `pick` and `place` go together; missing: `{}`",
                     missing.join("`, `")
                 )
             }
