@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::arch::Architecture;
-use super::net::Gqcnn;
+use super::net::{Gqcnn, META_FILE, WEIGHTS_FILE};
 use super::train::{Curves, Progress, TrainConfig, finetune, train};
 use crate::dataset::dexnet::read_dataset;
 
@@ -48,27 +48,46 @@ impl TrainJob {
         let data = read_dataset(&self.dataset, self.train.split.as_deref())?;
         let mut net = Gqcnn::new(self.architecture.clone(), self.seed)?;
         let curves = train(&mut net, &data, &self.train, 0, self.seed, on_progress)?;
-        let provenance = serde_json::json!({
-            "recipe": "train",
-            "train": self.train,
-            "seed": self.seed,
-            "validation": curves.epochs.last().map(|e| e.val),
-            "job": self.provenance,
-        });
-        save(&net, &curves, &self.out, provenance)?;
-        Ok(curves)
+        let recipe = serde_json::json!({ "recipe": "train" });
+        save(
+            &net,
+            curves,
+            &self.out,
+            recipe,
+            &self.train,
+            self.seed,
+            &self.provenance,
+        )
     }
 }
 
+/// The files a training job writes, relative to its output folder.
+pub fn outputs() -> Vec<String> {
+    vec![
+        format!("{MODEL_DIR}/{META_FILE}"),
+        format!("{MODEL_DIR}/{WEIGHTS_FILE}"),
+        CURVES_FILE.to_string(),
+    ]
+}
+
+/// Writes the model, with the recipe, the training configuration, the seed, the final
+/// validation metrics and the job's provenance in `model.json`, and the curves.
 fn save(
     net: &Gqcnn,
-    curves: &Curves,
+    curves: Curves,
     out: &std::path::Path,
-    provenance: serde_json::Value,
-) -> Result<()> {
-    net.save(&out.join(MODEL_DIR), provenance)?;
-    std::fs::write(out.join(CURVES_FILE), serde_json::to_vec_pretty(curves)?)?;
-    Ok(())
+    mut recipe: serde_json::Value,
+    train: &TrainConfig,
+    seed: u64,
+    job: &serde_json::Value,
+) -> Result<Curves> {
+    recipe["train"] = serde_json::to_value(train)?;
+    recipe["seed"] = seed.into();
+    recipe["validation"] = serde_json::to_value(curves.epochs.last().map(|e| e.val))?;
+    recipe["job"] = job.clone();
+    net.save(&out.join(MODEL_DIR), recipe)?;
+    std::fs::write(out.join(CURVES_FILE), serde_json::to_vec_pretty(&curves)?)?;
+    Ok(curves)
 }
 
 impl FinetuneJob {
@@ -85,18 +104,21 @@ impl FinetuneJob {
             self.seed,
             on_progress,
         )?;
-        let provenance = serde_json::json!({
+        let recipe = serde_json::json!({
             "recipe": "finetune",
             "base_model": base_meta.name,
             "base_provenance": base_meta.provenance,
             "base_layer": self.base_layer,
             "optimize_base_layers": self.optimize_base_layers,
-            "train": self.train,
-            "seed": self.seed,
-            "validation": curves.epochs.last().map(|e| e.val),
-            "job": self.provenance,
         });
-        save(&net, &curves, &self.out, provenance)?;
-        Ok(curves)
+        save(
+            &net,
+            curves,
+            &self.out,
+            recipe,
+            &self.train,
+            self.seed,
+            &self.provenance,
+        )
     }
 }

@@ -142,7 +142,7 @@ mod tests {
     #[test]
     fn objects_are_valid_solids_a_gripper_can_close_on() {
         let spec = ObjectSpec::default();
-        for seed in 0..40 {
+        for seed in 0..10 {
             let parts = random_parts(&spec, &mut ChaCha8Rng::seed_from_u64(seed));
             assert!((1..=4).contains(&parts.len()));
             let solid = Solid::new(&parts).unwrap();

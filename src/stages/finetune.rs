@@ -8,7 +8,7 @@ use super::build::DATASET_DIR;
 use super::worker::run_job;
 use crate::engine::{Context, Input, Stage};
 use crate::model::TrainConfig;
-use crate::model::job::{CURVES_FILE, FinetuneJob, MODEL_DIR};
+use crate::model::job::{self, FinetuneJob};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::spec::FilePath;
 
@@ -68,11 +68,7 @@ impl Stage for FinetuneStage {
         ]
     }
     fn outputs(&self) -> Vec<String> {
-        vec![
-            format!("{MODEL_DIR}/{META_FILE}"),
-            format!("{MODEL_DIR}/{WEIGHTS_FILE}"),
-            CURVES_FILE.to_string(),
-        ]
+        job::outputs()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let job = FinetuneJob {

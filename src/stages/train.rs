@@ -8,8 +8,7 @@ use super::build::DATASET_DIR;
 use super::worker::run_job;
 use crate::dataset::corpus::CorpusSpec;
 use crate::engine::{Context, Input, Stage};
-use crate::model::job::{CURVES_FILE, MODEL_DIR, TrainJob};
-use crate::model::net::{META_FILE, WEIGHTS_FILE};
+use crate::model::job::{self, TrainJob};
 use crate::model::{Architecture, TrainConfig};
 
 /// `pretrain:`: the corpus and how the base model is trained on it.
@@ -43,11 +42,7 @@ impl Stage for TrainStage {
         vec![Input::task("dataset", "corpus")]
     }
     fn outputs(&self) -> Vec<String> {
-        vec![
-            format!("{MODEL_DIR}/{META_FILE}"),
-            format!("{MODEL_DIR}/{WEIGHTS_FILE}"),
-            CURVES_FILE.to_string(),
-        ]
+        job::outputs()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let job = TrainJob {
