@@ -70,3 +70,14 @@ render:
   camera: train
   frames: 20
   placement: {x_range: [0.42, 0.58], y_range: [-0.08, 0.08]}
+
+# Fine-tuning the shipped base GQCNN-2.0 (experiments/pretrain.yaml) on the peg dataset as the
+# paper did: 60 epochs, batch 64, base rate 0.01 with momentum, decay rate 0.999; the
+# convolutions are kept and frozen (computed once), fc3 to fc5 trained anew.
+finetune:
+  base_model: ../models/gqcnn-2.0-base
+  base_layer: conv2_2
+  optimize_base_layers: false
+  train:
+    epochs: 60
+    decay: {rate: 0.999, every_epochs: 0.66}
