@@ -10,7 +10,7 @@ use orchestrate::stages::{
 };
 
 mod common;
-use common::output;
+use common::{CUBE_MM, output};
 
 /// The peg experiment up to the dataset: fine-tuning GQCNN-2.0 for 60 epochs is the
 /// benchmark's and the finetune test's (with a narrow network) to run.
@@ -144,9 +144,6 @@ print(n)
     assert_eq!(again.built(), 0);
     let _ = std::fs::remove_dir_all(&cache);
 }
-
-const CUBE_MM: &str = "v 0 0 0\nv 40 0 0\nv 40 40 0\nv 0 40 0\nv 0 0 40\nv 40 0 40\nv 40 40 40\nv 0 40 40\n\
-    f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
 
 const MESH_EXPERIMENT: &str = "seed: 1
 part: {mesh: {file: cube.obj, unit: mm}}

@@ -5,7 +5,7 @@ use std::collections::HashSet;
 use std::path::Path;
 
 mod common;
-use common::{output, run_file};
+use common::{CUBE_MM, output, run_file};
 use orchestrate::dataset::npz::read_npz;
 use orchestrate::engine::Store;
 use orchestrate::model::{Curves, Gqcnn};
@@ -15,6 +15,7 @@ const TINY: &str = "seed: 3
 pretrain:
   corpus:
     objects: 4
+    meshes: [{file: cube.obj, unit: mm}]
     stable_poses: 2
     grasps_per_pose: 5
     images_per_pose: 2
@@ -44,12 +45,17 @@ fn a_tiny_corpus_trains_a_base_model_and_is_reproducible() {
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("tiny.yaml");
     std::fs::write(&file, TINY).unwrap();
+    // A 30 mm cube: the corpus gripper opens to 50 mm.
+    std::fs::write(dir.join("cube.obj"), CUBE_MM.replace("40", "30")).unwrap();
     let (dag, report) = run_file(&file, &[], &dir.join("a"));
     assert!(report.ok(), "{:?}", report.outcomes);
     assert_eq!(report.built(), 2);
 
     let record: CorpusRecord = output(&dir.join("a"), &dag, "tiny/corpus", CORPUS_OUTPUT);
-    assert_eq!(record.objects.len(), 4);
+    assert_eq!(record.objects.len(), 5);
+    // The cube from the mesh file, after the procedural objects: 6 faces to rest on.
+    assert_eq!(record.objects[4].stable_pose_probabilities.len(), 6);
+    assert!(record.objects[4].datapoints > 0, "{:?}", record.objects[4]);
     for o in &record.objects {
         let sum: f64 = o.stable_pose_probabilities.iter().sum();
         assert!((sum - 1.0).abs() < 1e-9, "{o:?}");

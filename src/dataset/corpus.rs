@@ -17,6 +17,7 @@ use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::render::camera::{Intrinsics, look_at};
 use crate::render::depth::{Drawable, render};
 use crate::render::frames::{LabelledGrasp, project_grasps};
+use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::procedural::{ObjectSpec, random_parts};
 use crate::scene::{Scene, Solid, stable_poses};
 
@@ -54,6 +55,10 @@ impl Default for CameraDistribution {
 pub struct CorpusSpec {
     /// Procedural objects.
     pub objects: usize,
+    /// Closed STL or OBJ meshes added after the procedural objects, at the size they are given.
+    /// Left out of the parameters when empty, so corpora without meshes keep their keys.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub meshes: Vec<MeshSpec>,
     #[serde(default)]
     pub shapes: ObjectSpec,
     /// Most probable stable poses per object.
@@ -149,10 +154,26 @@ fn object_seed(seed: u64, index: u32, purpose: &str) -> u64 {
     u64::from_le_bytes(h.as_bytes()[..8].try_into().expect("8 bytes"))
 }
 
-/// The procedural object `index` of the corpus.
+/// Object `index` of the corpus: procedural, then the meshes.
 pub fn object(spec: &CorpusSpec, seed: u64, index: u32) -> Result<Solid> {
-    let mut rng = ChaCha8Rng::seed_from_u64(object_seed(seed, index, "shape"));
-    Solid::new(&random_parts(&spec.shapes, &mut rng))
+    match (index as usize).checked_sub(spec.objects) {
+        None => {
+            let mut rng = ChaCha8Rng::seed_from_u64(object_seed(seed, index, "shape"));
+            Solid::new(&random_parts(&spec.shapes, &mut rng))
+        }
+        Some(m) => {
+            let mesh = &spec.meshes[m];
+            Solid::from_mesh(mesh::load(mesh.file.as_path(), mesh.unit)?)
+                .with_context(|| format!("corpus.meshes[{m}]"))
+        }
+    }
+}
+
+impl CorpusSpec {
+    /// Procedural objects and meshes.
+    pub fn total_objects(&self) -> usize {
+        self.objects + self.meshes.len()
+    }
 }
 
 /// Every datapoint of object `index`: grasps sampled in each of its most probable stable poses,
@@ -316,7 +337,7 @@ pub fn corpus(
                     let mut mine = Vec::new();
                     loop {
                         let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= spec.objects {
+                        if i >= spec.total_objects() {
                             break;
                         }
                         mine.push((i as u32, object_datapoints(spec, seed, i as u32)));
@@ -349,6 +370,7 @@ mod tests {
     fn tiny() -> CorpusSpec {
         CorpusSpec {
             objects: 3,
+            meshes: Vec::new(),
             shapes: ObjectSpec::default(),
             stable_poses: 2,
             grasps_per_pose: 6,

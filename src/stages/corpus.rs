@@ -32,10 +32,24 @@ impl Stage for CorpusStage {
         1
     }
     fn params(&self) -> Json {
-        json!({ "seed": self.seed, "spec": self.spec })
+        // Meshes enter by content, as inputs; where they lie is not a parameter.
+        let mut spec = serde_json::to_value(&self.spec).expect("plain data serializes");
+        // `get_mut`, not indexing: indexing would add `meshes: null` and change every key.
+        let meshes = spec.get_mut("meshes").and_then(Json::as_array_mut);
+        for mesh in meshes.into_iter().flatten() {
+            if let Some(m) = mesh.as_object_mut() {
+                m.remove("file");
+            }
+        }
+        json!({ "seed": self.seed, "spec": spec })
     }
     fn inputs(&self) -> Vec<Input> {
-        Vec::new()
+        self.spec
+            .meshes
+            .iter()
+            .enumerate()
+            .map(|(i, m)| Input::file(&format!("mesh.{i}"), m.file.as_path()))
+            .collect()
     }
     fn outputs(&self) -> Vec<String> {
         vec![
@@ -44,7 +58,7 @@ impl Stage for CorpusStage {
         ]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let total = self.spec.objects as u64;
+        let total = self.spec.total_objects() as u64;
         let progress = &*ctx;
         let (points, objects) = corpus(&self.spec, self.seed, 2, &|done| {
             progress.progress(done as u64, total)

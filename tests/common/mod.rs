@@ -42,3 +42,8 @@ pub fn output<T: serde::de::DeserializeOwned>(
     serde_json::from_slice(&std::fs::read(&path).unwrap())
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
+
+/// A closed 40 mm cube as an OBJ file in millimetres.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub const CUBE_MM: &str = "v 0 0 0\nv 40 0 0\nv 40 40 0\nv 0 40 0\nv 0 0 40\nv 40 0 40\nv 40 40 40\nv 0 40 40\n\
+    f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
