@@ -177,7 +177,7 @@ impl CorpusSpec {
 }
 
 /// Every datapoint of object `index`: grasps sampled in each of its most probable stable poses,
-/// seen from `images_per_pose` random cameras. `frame_base` numbers its images.
+/// seen from `images_per_pose` random cameras.
 pub fn object_datapoints(
     spec: &CorpusSpec,
     seed: u64,

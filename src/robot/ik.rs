@@ -21,6 +21,15 @@ const D7E: f64 = FLANGE_D + HAND_TCP;
 pub const POSITION_TOLERANCE: f64 = 1e-6;
 pub const ANGLE_TOLERANCE: f64 = 1e-6;
 
+/// The TCP's farthest distance from the shoulder (joint 2's origin): the upper arm and forearm
+/// straight, the wrist offset and the hand in line (m).
+pub fn reach() -> f64 {
+    (A4 * A4 + D3 * D3).sqrt() + (A4 * A4 + D5 * D5).sqrt() + A7 + D7E
+}
+
+/// The shoulder (joint 2's origin) in the base frame.
+pub const SHOULDER_HEIGHT: f64 = D1;
+
 fn rows(r0: Vector, r1: Vector, r2: Vector) -> Mat3 {
     Mat3::from_cols(r0, r1, r2).transpose()
 }

@@ -12,16 +12,13 @@ use parry3d_f64::shape::{Cuboid, Shape, SharedShape};
 use serde::{Deserialize, Serialize};
 
 use super::collision::{Arm, World, mounted};
-use super::ik::{q7_samples, solve};
-use super::kinematics::{FLANGE_D, HAND_TCP, Joints, Q_MAX, Q_MIN, READY};
+use super::ik::{SHOULDER_HEIGHT, q7_samples, reach, solve};
+use super::kinematics::{Joints, Q_MAX, Q_MIN, READY};
 use crate::grasp::gripper::Gripper;
 use crate::scene::{BoxSpec, PoseSpec, Scene, Solid};
 
 const PART: &str = "part";
 const TABLE: &str = "table";
-
-/// The Panda's reach from its shoulder to the TCP with the elbow straight (m).
-pub const REACH: f64 = 0.3266 + 0.3928 + 0.088 + FLANGE_D + HAND_TCP;
 
 /// The robot in an experiment file.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -146,8 +143,8 @@ pub struct TaskCheck {
     arm: Arm,
     gripper: Gripper,
     part: Vec<(Pose3, SharedShape)>,
-    pick: Scene,
-    place: Scene,
+    t_world_object_pick: Pose3,
+    t_world_object_place: Pose3,
     /// The pick scene with the part resting in it, and without.
     pick_world: World,
     pick_world_empty: World,
@@ -168,15 +165,16 @@ impl TaskCheck {
         place: &Scene,
     ) -> Result<TaskCheck> {
         let t_world_base = spec.base.to_pose();
-        let shoulder = t_world_base.transform_point(Vector::new(0.0, 0.0, 0.333));
+        let shoulder = t_world_base.transform_point(Vector::new(0.0, 0.0, SHOULDER_HEIGHT));
+        let reach = reach();
         let (lo, hi) = solid.aabb();
         let part_radius = (hi - lo).length() / 2.0;
         for scene in [pick, place] {
             let distance = (scene.t_world_object.translation - shoulder).length();
-            if distance > REACH + part_radius {
+            if distance > reach + part_radius {
                 bail!(
                     "{}: the part is {distance:.3} m from the robot's shoulder; the Panda reaches \
-                     about {REACH:.3} m (move the part or `robot.base`)",
+                     about {reach:.3} m (move the part or `robot.base`)",
                     scene.name
                 );
             }
@@ -225,8 +223,8 @@ impl TaskCheck {
             pick_world_empty: base_world,
             place_world: world(place, false),
             place_world_placed: world(place, true),
-            pick: pick.clone(),
-            place: place.clone(),
+            t_world_object_pick: pick.t_world_object,
+            t_world_object_place: place.t_world_object,
             q7s: q7_samples(spec.q7_samples.max(1)),
             max_jump: spec.max_joint_step_rad,
             motions: spec.motions.clone(),
@@ -252,7 +250,7 @@ impl TaskCheck {
     }
 
     fn pick(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
-        let t_world_tcp = self.pick.t_world_object * *t_object_tcp;
+        let t_world_tcp = self.t_world_object_pick * *t_object_tcp;
         let open = self.gripper.opening;
         // The sampler already checked the open hand against the part itself.
         self.eef_free(&self.pick_world, &t_world_tcp, open, |b| b == PART)
@@ -287,7 +285,7 @@ impl TaskCheck {
     }
 
     fn place(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
-        let t_world_tcp = self.place.t_world_object * *t_object_tcp;
+        let t_world_tcp = self.t_world_object_place * *t_object_tcp;
         let t_tcp_object = t_object_tcp.inverse();
         self.eef_free(&self.place_world, &t_world_tcp, width, |_| false)
             .or_else(|r| fail(TaskStage::Place, r))?;
