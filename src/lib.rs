@@ -6,6 +6,7 @@ pub mod dataset;
 pub mod engine;
 pub mod grasp;
 pub mod model;
+pub mod policy;
 pub mod random;
 pub mod render;
 pub mod robot;

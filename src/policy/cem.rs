@@ -1,0 +1,408 @@
+//! gqcnn's `CrossEntropyRobustGraspingPolicy`: antipodal seeds, then a few rounds of scoring
+//! every candidate in one batch, fitting a Gaussian mixture to the best quarter (in normalised
+//! jaw-end-and-depth features) and drawing the next candidates from it; the best grasp of the
+//! last round is the plan.
+
+use anyhow::{Context as _, Result, bail};
+use linfa::DatasetBase;
+use linfa::traits::Fit;
+use linfa_clustering::GaussianMixtureModel;
+use linfa_linalg::cholesky::Cholesky;
+use ndarray::{Array2, ArrayView1};
+use rand::Rng;
+use rand_xoshiro::Xoshiro256Plus;
+use rand_xoshiro::rand_core::SeedableRng as _;
+use serde::{Deserialize, Serialize};
+
+use super::sampler::{self, DepthView, SamplerSpec};
+use super::{Approach, ImageGrasp};
+use crate::random::gaussian;
+use crate::render::camera::Intrinsics;
+
+/// The policy's settings; the defaults are Dex-Net 2.0's.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicySpec {
+    /// Antipodal grasps the first round scores.
+    pub seed_samples: usize,
+    /// Rounds of fitting and resampling.
+    pub iterations: usize,
+    /// Candidates drawn from the mixture per round.
+    pub samples_per_iteration: usize,
+    /// The share of a round's candidates the mixture is fit on.
+    pub elite_fraction: f64,
+    /// Mixture components per elite grasp.
+    pub gmm_component_fraction: f64,
+    /// Added to the diagonal of every component's covariance (normalised features).
+    pub gmm_reg_covar: f64,
+    /// Draws per round before giving up on filling it with admissible grasps.
+    pub max_resamples: usize,
+    /// Keep grasp centres on the part's pixels (the rendered mask).
+    pub segmask: bool,
+    /// How the hand approaches the planar grasp in 3D.
+    pub approach: Approach,
+    pub sampler: SamplerSpec,
+}
+
+impl Default for PolicySpec {
+    fn default() -> Self {
+        PolicySpec {
+            seed_samples: 250,
+            iterations: 3,
+            samples_per_iteration: 50,
+            elite_fraction: 0.25,
+            gmm_component_fraction: 0.4,
+            gmm_reg_covar: 0.01,
+            max_resamples: 20,
+            segmask: true,
+            approach: Approach::OpticalAxis,
+            sampler: SamplerSpec::default(),
+        }
+    }
+}
+
+impl PolicySpec {
+    pub fn validate(&self) -> Result<()> {
+        if self.seed_samples == 0 || self.samples_per_iteration == 0 {
+            bail!("seed_samples and samples_per_iteration must be at least 1");
+        }
+        if !(self.elite_fraction > 0.0 && self.elite_fraction <= 1.0) {
+            bail!(
+                "elite_fraction must be in (0, 1], got {}",
+                self.elite_fraction
+            );
+        }
+        if !(self.gmm_component_fraction > 0.0 && self.gmm_component_fraction <= 1.0) {
+            bail!(
+                "gmm_component_fraction must be in (0, 1], got {}",
+                self.gmm_component_fraction
+            );
+        }
+        if self.gmm_reg_covar <= 0.0 {
+            bail!("gmm_reg_covar must be positive");
+        }
+        self.sampler.validate().context("sampler")
+    }
+}
+
+/// The planned grasp with its predicted quality, and what planning it took.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    pub grasp: ImageGrasp,
+    pub quality: f32,
+    /// Candidates the quality function scored, over all rounds.
+    pub scored: usize,
+    pub seeds: usize,
+}
+
+/// Plans one grasp on `view`, scoring candidates with `quality` (one call per round, all of
+/// the round's candidates at once). `None` when the image offers no antipodal grasp.
+pub fn plan(
+    view: &DepthView,
+    k: &Intrinsics,
+    spec: &PolicySpec,
+    rng: &mut impl Rng,
+    quality: &mut dyn FnMut(&[ImageGrasp]) -> Result<Vec<f32>>,
+) -> Result<Option<Plan>> {
+    let masked;
+    let view = if spec.segmask {
+        view
+    } else {
+        masked = DepthView {
+            mask: None,
+            ..*view
+        };
+        &masked
+    };
+    let mut grasps = sampler::sample(view, k, &spec.sampler, spec.seed_samples, rng);
+    let seeds = grasps.len();
+    if grasps.is_empty() {
+        return Ok(None);
+    }
+    let width_px = sampler::max_width_px(view, k, spec.sampler.gripper_width_m);
+    let mut scored = 0;
+    for _ in 0..spec.iterations {
+        let q = score(quality, &grasps)?;
+        scored += q.len();
+        let elite = best_first(&q)
+            .into_iter()
+            .take(((spec.elite_fraction * grasps.len() as f64).ceil() as usize).max(1))
+            .map(|i| grasps[i].features(width_px))
+            .collect::<Vec<_>>();
+        let mixture = Mixture::fit(&elite, spec, rng)?;
+        let mut next = Vec::with_capacity(spec.samples_per_iteration);
+        for _ in 0..spec.max_resamples.max(1) {
+            for f in mixture.sample(spec.samples_per_iteration, rng) {
+                let g = ImageGrasp::from_features(&f);
+                if next.len() < spec.samples_per_iteration && view.admits(&g, 0.0) {
+                    next.push(g);
+                }
+            }
+            if next.len() >= spec.samples_per_iteration {
+                break;
+            }
+        }
+        if next.is_empty() {
+            // Every draw left the part: the elite grasps are the best there is.
+            break;
+        }
+        grasps = next;
+    }
+    let q = score(quality, &grasps)?;
+    scored += q.len();
+    let best = best_first(&q)[0];
+    Ok(Some(Plan {
+        grasp: grasps[best],
+        quality: q[best],
+        scored,
+        seeds,
+    }))
+}
+
+fn score(
+    quality: &mut dyn FnMut(&[ImageGrasp]) -> Result<Vec<f32>>,
+    grasps: &[ImageGrasp],
+) -> Result<Vec<f32>> {
+    let q = quality(grasps)?;
+    if q.len() != grasps.len() {
+        bail!(
+            "the quality function scored {} of {} grasps",
+            q.len(),
+            grasps.len()
+        );
+    }
+    Ok(q)
+}
+
+/// Indices by descending quality, ties by index (so that plans are reproducible).
+fn best_first(q: &[f32]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..q.len()).collect();
+    order.sort_by(|&a, &b| q[b].total_cmp(&q[a]).then(a.cmp(&b)));
+    order
+}
+
+/// A Gaussian mixture over standardised features, with each component's Cholesky factor for
+/// drawing from it.
+struct Mixture {
+    mean: [f64; 5],
+    std: [f64; 5],
+    weights: Vec<f64>,
+    means: Vec<[f64; 5]>,
+    factors: Vec<Array2<f64>>,
+}
+
+impl Mixture {
+    fn fit(features: &[[f64; 5]], spec: &PolicySpec, rng: &mut impl Rng) -> Result<Mixture> {
+        let n = features.len() as f64;
+        let mut mean = [0.0; 5];
+        let mut std = [0.0; 5];
+        for d in 0..5 {
+            mean[d] = features.iter().map(|f| f[d]).sum::<f64>() / n;
+            let var = features
+                .iter()
+                .map(|f| (f[d] - mean[d]).powi(2))
+                .sum::<f64>()
+                / n;
+            // gqcnn's guard for a feature all elite grasps share.
+            std[d] = if var > 0.0 { var.sqrt() } else { 1e-6 };
+        }
+        let data = Array2::from_shape_fn((features.len(), 5), |(i, d)| {
+            (features[i][d] - mean[d]) / std[d]
+        });
+        let components =
+            ((spec.gmm_component_fraction * n).ceil() as usize).clamp(1, features.len());
+        let gmm = GaussianMixtureModel::params_with_rng(
+            components,
+            Xoshiro256Plus::seed_from_u64(rng.random()),
+        )
+        .reg_covariance(spec.gmm_reg_covar)
+        .fit(&DatasetBase::from(data))
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "fitting a {components}-component mixture to {} elite grasps: {e}",
+                features.len()
+            )
+        })?;
+        let factors = gmm
+            .covariances()
+            .outer_iter()
+            .map(|c| {
+                c.cholesky()
+                    .map_err(|e| anyhow::anyhow!("a mixture covariance: {e}"))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let row = |r: ArrayView1<f64>| [r[0], r[1], r[2], r[3], r[4]];
+        Ok(Mixture {
+            mean,
+            std,
+            weights: gmm.weights().to_vec(),
+            means: gmm.means().outer_iter().map(row).collect(),
+            factors,
+        })
+    }
+
+    /// `n` draws, in the original feature units.
+    fn sample(&self, n: usize, rng: &mut impl Rng) -> Vec<[f64; 5]> {
+        let total: f64 = self.weights.iter().sum();
+        (0..n)
+            .map(|_| {
+                let mut pick = rng.random::<f64>() * total;
+                let c = self
+                    .weights
+                    .iter()
+                    .position(|w| {
+                        pick -= w;
+                        pick <= 0.0
+                    })
+                    .unwrap_or(self.weights.len() - 1);
+                let z: [f64; 5] = std::array::from_fn(|_| gaussian(rng));
+                let l = &self.factors[c];
+                std::array::from_fn(|d| {
+                    let x = self.means[c][d] + (0..=d).map(|j| l[[d, j]] * z[j]).sum::<f64>();
+                    self.mean[d] + self.std[d] * x
+                })
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::camera::IntrinsicsSpec;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// A table at 0.7 m with two bars 0.02 m high, both graspable across: one at u = 220, one
+    /// at u = 420.
+    fn two_bars() -> (Vec<f32>, Vec<bool>) {
+        let (w, h) = (640, 480);
+        let mut depth = vec![0.7f32; w * h];
+        let mut mask = vec![false; w * h];
+        for y in 180..300 {
+            for x in (210..230).chain(410..430) {
+                depth[y * w + x] = 0.68;
+                mask[y * w + x] = true;
+            }
+        }
+        (depth, mask)
+    }
+
+    /// Peaks at the right bar's centre, across it, 1 cm under its top.
+    fn known_quality(g: &ImageGrasp) -> f32 {
+        let d = ((g.u - 420.0) / 20.0).powi(2)
+            + ((g.v - 240.0) / 20.0).powi(2)
+            + (g.angle / 0.3).powi(2)
+            + ((g.depth - 0.69) / 0.01).powi(2);
+        (-d).exp() as f32
+    }
+
+    #[test]
+    fn the_policy_finds_the_one_clearly_best_grasp() {
+        let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+        let (depth, mask) = two_bars();
+        let view = DepthView {
+            width: 640,
+            height: 480,
+            depth: &depth,
+            mask: Some(&mask),
+        };
+        let spec = PolicySpec::default();
+        let mut batches = Vec::new();
+        let mut quality = |gs: &[ImageGrasp]| -> Result<Vec<f32>> {
+            batches.push(gs.len());
+            Ok(gs.iter().map(known_quality).collect())
+        };
+        let plan = plan(
+            &view,
+            &k,
+            &spec,
+            &mut ChaCha8Rng::seed_from_u64(5),
+            &mut quality,
+        )
+        .unwrap()
+        .expect("the bars have antipodal grasps");
+        // One batch per round: the seeds, then each round's draws.
+        assert_eq!(batches.len(), spec.iterations + 1, "{batches:?}");
+        assert_eq!(batches[0], 250);
+        assert_eq!(plan.scored, batches.iter().sum::<usize>());
+        let g = plan.grasp;
+        assert!(
+            (g.u - 420.0).abs() < 6.0 && (g.v - 240.0).abs() < 15.0,
+            "{g:?}"
+        );
+        assert!(
+            g.angle.abs() < 0.25 && (g.depth - 0.69).abs() < 0.006,
+            "{g:?}"
+        );
+        assert!(plan.quality > 0.5, "{}", plan.quality);
+    }
+
+    #[test]
+    fn the_same_seed_plans_the_same_grasp_and_a_flat_image_none() {
+        let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+        let (depth, mask) = two_bars();
+        let view = DepthView {
+            width: 640,
+            height: 480,
+            depth: &depth,
+            mask: Some(&mask),
+        };
+        let spec = PolicySpec::default();
+        let mut quality = |gs: &[ImageGrasp]| Ok(gs.iter().map(known_quality).collect());
+        let a = plan(
+            &view,
+            &k,
+            &spec,
+            &mut ChaCha8Rng::seed_from_u64(2),
+            &mut quality,
+        )
+        .unwrap();
+        let b = plan(
+            &view,
+            &k,
+            &spec,
+            &mut ChaCha8Rng::seed_from_u64(2),
+            &mut quality,
+        )
+        .unwrap();
+        assert_eq!(a, b);
+        let flat = vec![0.7f32; 640 * 480];
+        let view = DepthView {
+            width: 640,
+            height: 480,
+            depth: &flat,
+            mask: None,
+        };
+        let none = plan(
+            &view,
+            &k,
+            &spec,
+            &mut ChaCha8Rng::seed_from_u64(2),
+            &mut quality,
+        );
+        assert_eq!(none.unwrap(), None);
+    }
+
+    #[test]
+    fn a_quality_function_that_drops_grasps_is_an_error() {
+        let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+        let (depth, mask) = two_bars();
+        let view = DepthView {
+            width: 640,
+            height: 480,
+            depth: &depth,
+            mask: Some(&mask),
+        };
+        let mut short = |gs: &[ImageGrasp]| Ok(vec![0.5; gs.len() - 1]);
+        let err = plan(
+            &view,
+            &k,
+            &PolicySpec::default(),
+            &mut ChaCha8Rng::seed_from_u64(2),
+            &mut short,
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("scored 249 of 250"), "{err}");
+    }
+}
