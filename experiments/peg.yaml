@@ -81,3 +81,33 @@ finetune:
   train:
     epochs: 60
     decay: {rate: 0.999, every_epochs: 0.66}
+
+# The paper's Tables 1 and 2. Each model plans one grasp per unseen frame with gqcnn's
+# cross-entropy policy (Dex-Net 2.0's settings), the hand closes on it, and the Panda picks the
+# peg and inserts it. Dex-Net's depth offsets (0.005-0.04 m under the nearest surface) suit its
+# long fingers; the Panda's fingertips reach 8.8 mm past the TCP and the peg is 10-20 mm tall,
+# so a TCP deeper than about 1 cm puts them into the table.
+evaluate:
+  policy:
+    approach: camera_ray
+    sampler: {depth_offsets_m: [0.0, 0.01]}
+  models:
+    - name: base
+      title: Pre-trained GQCNN-2.0 (shipped base)
+      model: {folder: ../models/gqcnn-2.0-base}
+      # Its corpus's crops (experiments/pretrain.yaml), Dex-Net 2.0's 96 px.
+      crop_size: 96
+    - name: finetuned
+      title: Fine-tuned GQCNN (peg)
+      model: finetuned
+  sets:
+    - name: same-camera
+      title: "Table 1: the training camera's extrinsics (20 frames)"
+      camera: train
+      frames: 20
+      first_frame: 1000
+    - name: other-camera
+      title: "Table 2: a different camera (40 frames)"
+      camera: side
+      frames: 40
+      first_frame: 2000

@@ -4,11 +4,13 @@
 pub mod cli;
 pub mod dataset;
 pub mod engine;
+pub mod evaluate;
 pub mod grasp;
 pub mod model;
 pub mod policy;
 pub mod random;
 pub mod render;
+pub mod report;
 pub mod robot;
 pub mod scene;
 pub mod spec;

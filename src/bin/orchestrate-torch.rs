@@ -9,10 +9,10 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use orchestrate::model::job::{FinetuneJob, TrainJob};
+use orchestrate::model::job::{FinetuneJob, PlanJob, TrainJob};
 use orchestrate::model::train::Progress;
 
-const USAGE: &str = "usage: orchestrate-torch finetune|train JOB.json";
+const USAGE: &str = "usage: orchestrate-torch finetune|train|plan JOB.json";
 
 fn main() -> ExitCode {
     match run(std::env::args().skip(1).collect()) {
@@ -37,6 +37,21 @@ fn run(args: Vec<String>) -> Result<()> {
         "train" => serde_json::from_slice::<TrainJob>(&text)
             .with_context(|| format!("{job_path}: not a training job"))?
             .run(&mut |p| events.training(p))?,
+        "plan" => {
+            let job = serde_json::from_slice::<PlanJob>(&text)
+                .with_context(|| format!("{job_path}: not a planning job"))?;
+            let mut times = Vec::new();
+            job.run(&mut |done, total, seconds| {
+                times.push(seconds);
+                eprintln!("frame {done}/{total}: planned in {seconds:.3} s");
+                events.emit(done as u64, total as u64, &format!("{seconds:.2} s per frame"));
+            })?;
+            times.sort_by(f64::total_cmp);
+            if let Some(median) = times.get(times.len() / 2) {
+                eprintln!("median planning time {median:.3} s over {} frames", times.len());
+            }
+            return Ok(());
+        }
         other => bail!("unknown job `{other}`; {USAGE}"),
     };
     for e in &curves.epochs {
@@ -69,13 +84,19 @@ impl Events {
             "epoch {}/{} loss {:.4} {:.0} samples/s",
             p.epoch, p.epochs, p.loss, p.samples_per_s
         );
+        self.emit(done, total, &status);
+        if epoch_done {
+            eprintln!("{status}");
+        }
+    }
+}
+
+impl Events {
+    fn emit(&self, done: u64, total: u64, status: &str) {
         let line = serde_json::json!({"progress": [done, total], "status": status});
         let mut out = std::io::stdout().lock();
         // A closed pipe means the orchestrator is gone; the job itself decides success.
         let _ = writeln!(out, "{line}");
         let _ = out.flush();
-        if epoch_done {
-            eprintln!("{status}");
-        }
     }
 }

@@ -27,6 +27,10 @@ pub struct Cli {
     /// The cache folder [default: ./cache]
     #[arg(long, global = true, env = "ORCHESTRATE_CACHE", value_name = "DIR")]
     cache: Option<PathBuf>,
+    /// Where published outputs (the comparison tables) are copied after a run [default:
+    /// ./reports]
+    #[arg(long, global = true, env = "ORCHESTRATE_REPORTS", value_name = "DIR")]
+    reports: Option<PathBuf>,
     /// Override a key of the experiment: path.to.key=value, the value in YAML syntax
     #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
     sets: Vec<String>,
@@ -153,6 +157,12 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             let reporter = progress::for_terminal(*json);
             let report = engine::scheduler::run(&dag, &store, &opts, reporter.as_ref());
             reporter.finish(&dag, &report);
+            let reports = cli.reports.clone().unwrap_or_else(|| PathBuf::from("reports"));
+            for path in publish(&dag, &store, &reports)? {
+                if !*json {
+                    eprintln!("report: {}", path.display());
+                }
+            }
             if *json {
                 print_json(&run_json(&dag, &report))?;
             }
@@ -229,6 +239,33 @@ pub fn load<P: Pipeline>(
         .collect::<Result<_>>()?;
     let dag = Dag::build(&staged, files).with_context(|| format!("{}", file.display()))?;
     Ok((variants.len(), dag))
+}
+
+/// Copies the outputs of every published task that is in the store to
+/// `<reports>/<variant>/`, rewriting only files whose bytes changed; returns the paths.
+fn publish(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    for task in dag.graph.node_weights() {
+        if task.published.is_empty() || !store.contains(&task.key) {
+            continue;
+        }
+        for variant in &task.published {
+            let dir = reports.join(variant);
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            for file in task.stage.outputs() {
+                let from = store.out_dir(&task.key).join(&file);
+                let bytes = std::fs::read(&from)
+                    .with_context(|| format!("cannot read {}", from.display()))?;
+                let to = dir.join(&file);
+                if std::fs::read(&to).ok().as_deref() != Some(bytes.as_slice()) {
+                    engine::store::write_atomically(&to, &bytes)?;
+                }
+                written.push(to);
+            }
+        }
+    }
+    Ok(written)
 }
 
 fn print_json(value: &serde_json::Value) -> Result<()> {

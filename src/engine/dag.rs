@@ -26,6 +26,8 @@ pub struct Task {
     pub inputs: Vec<TaskInput>,
     /// `variant/name` of every instance this task stands for.
     pub labels: Vec<String>,
+    /// The variants that publish this task's outputs as reports.
+    pub published: Vec<String>,
 }
 
 impl Task {
@@ -169,6 +171,9 @@ impl Dag {
             let node = match self.by_key.get(&key) {
                 Some(&existing) => {
                     self.graph[existing].labels.push(label(&stages[i].name));
+                    if stages[i].publish {
+                        self.graph[existing].published.push(variant.to_string());
+                    }
                     existing
                 }
                 None => {
@@ -185,6 +190,11 @@ impl Dag {
                         params,
                         inputs,
                         labels: vec![label(&stages[i].name)],
+                        published: if stages[i].publish {
+                            vec![variant.to_string()]
+                        } else {
+                            Vec::new()
+                        },
                     });
                     for source in sources {
                         self.graph.update_edge(source, node, ());

@@ -147,6 +147,8 @@ impl<'a> Context<'a> {
 pub struct Named {
     pub name: String,
     pub stage: Arc<dyn Stage>,
+    /// Whether its outputs are copied to the reports folder after a run (tables, plots).
+    pub publish: bool,
 }
 
 impl Named {
@@ -154,7 +156,14 @@ impl Named {
         Named {
             name: name.into(),
             stage: Arc::new(stage),
+            publish: false,
         }
+    }
+
+    /// Marks the instance's outputs for `reports/<variant>/`.
+    pub fn published(mut self) -> Self {
+        self.publish = true;
+        self
     }
 }
 

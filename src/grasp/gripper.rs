@@ -120,6 +120,24 @@ impl Gripper {
             })
             .collect()
     }
+
+    /// Points on the inner face of a finger pad (grasp frame, `side` +1 for the left finger
+    /// at +y), `nx` across by `nz` along its length, with the fingers `opening` apart: where
+    /// the pad can first touch a part as it closes.
+    pub fn pad_points(opening: f64, side: f64, nx: usize, nz: usize) -> Vec<Vector> {
+        let (z0, z1) = (FINGER_Z.0 - TCP_OFFSET, FINGER_Z.1 - TCP_OFFSET);
+        let along = |i: usize, n: usize| if n > 1 { i as f64 / (n - 1) as f64 } else { 0.5 };
+        (0..nx)
+            .flat_map(|i| (0..nz).map(move |j| (i, j)))
+            .map(|(i, j)| {
+                Vector::new(
+                    FINGER_HALF_WIDTH * (2.0 * along(i, nx) - 1.0),
+                    side * opening / 2.0,
+                    z0 + (z1 - z0) * along(j, nz),
+                )
+            })
+            .collect()
+    }
 }
 
 /// Finger extents in the hand frame: from the finger joint to the tip along z, 17.5 mm wide
@@ -153,6 +171,19 @@ mod tests {
         let outer = left.t_grasp_box.translation.y + left.shape.half_extents.y;
         assert!((inner - 0.01).abs() < 1e-12 && (outer - 0.0552).abs() < 1e-12);
         assert!(sweep[1].t_grasp_box.translation.y < 0.0);
+    }
+
+    #[test]
+    fn pad_points_cover_the_inner_face_of_the_finger() {
+        let points = Gripper::pad_points(0.08, -1.0, 3, 5);
+        assert_eq!(points.len(), 15);
+        let right = &Gripper::default().boxes(0.08)[2];
+        for p in &points {
+            let local = *p - right.t_grasp_box.translation;
+            let h = right.shape.half_extents;
+            assert!((local.y - h.y).abs() < 1e-12, "{local:?}");
+            assert!(local.x.abs() <= h.x + 1e-12 && local.z.abs() <= h.z + 1e-12);
+        }
     }
 
     #[test]

@@ -66,6 +66,15 @@ pub struct Grasp {
     pub robust_quality: f64,
 }
 
+/// A hand closed on the part.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Closure {
+    /// The distance between the closed finger pads (m).
+    pub width: f64,
+    /// Ferrari-Canny L1 of the two contacts.
+    pub quality: f64,
+}
+
 /// What happened to the candidates of one run.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SampleStats {
@@ -253,16 +262,90 @@ impl<'a> Sampler<'a> {
 
     /// Whether the open hand, anywhere along its approach, overlaps the part or the scene.
     fn hand_collides(&self, t_object_grasp: &Pose3) -> bool {
+        self.hand_collision(t_object_grasp).is_some()
+    }
+
+    /// The first hand box that overlaps the part or the scene anywhere along the approach, and
+    /// what it hits.
+    fn hand_collision(&self, t_object_grasp: &Pose3) -> Option<String> {
         let t_world_grasp = self.scene.t_world_object * *t_object_grasp;
-        self.swept.iter().any(|b| {
+        self.swept.iter().find_map(|b| {
             let t_world_box = t_world_grasp * b.t_grasp_box;
-            if self.scene.collision(&t_world_box, &b.shape).is_some() {
-                return true;
+            if let Some(hit) = self.scene.collision(&t_world_box, &b.shape) {
+                return Some(format!("{} - {hit}", b.name));
             }
             let t_object_box = *t_object_grasp * b.t_grasp_box;
-            self.solid.shapes().iter().any(|(t_object_shape, shape)| {
-                matches!(contact(&t_object_box, &b.shape, t_object_shape, shape.as_ref(), 0.0), Ok(Some(c)) if c.dist < -1e-4)
-            })
+            self.solid
+                .shapes()
+                .iter()
+                .any(|(t_object_shape, shape)| {
+                    matches!(contact(&t_object_box, &b.shape, t_object_shape, shape.as_ref(), 0.0), Ok(Some(c)) if c.dist < -1e-4)
+                })
+                .then(|| format!("{} - part", b.name))
+        })
+    }
+
+    /// Closing the hand at a grasp planned elsewhere (a policy's), checked as the sampler
+    /// checks its own: the open hand's approach clear of the part and the scene, both finger
+    /// pads meeting the part, the two contacts in force closure, the closing fingers clear of
+    /// the scene. Each pad stops where the first of its points meets the part; the contact is
+    /// the patch within half a millimetre of that.
+    pub fn close(&self, t_object_grasp: &Pose3) -> Result<Closure, String> {
+        if let Some(hit) = self.hand_collision(t_object_grasp) {
+            return Err(format!("open hand in collision: {hit}"));
+        }
+        let y = t_object_grasp.rotation * Vector::Y;
+        let pad = |side: f64, name: &str| -> Result<(Contact, f64), String> {
+            let dir = -side * y;
+            let hits: Vec<(f64, Vector, Vector)> = Gripper::pad_points(self.opening, side, 3, 7)
+                .into_iter()
+                .filter_map(|p| {
+                    let from = t_object_grasp.transform_point(p);
+                    let (toi, normal_out) = self.solid.cast_ray(from, dir, self.opening)?;
+                    Some((toi, from + dir * toi, normal_out))
+                })
+                .collect();
+            let first = hits
+                .iter()
+                .map(|h| h.0)
+                .reduce(f64::min)
+                .ok_or_else(|| format!("the {name} pad closes without touching the part"))?;
+            let patch: Vec<_> = hits.iter().filter(|h| h.0 <= first + 5e-4).collect();
+            let point = patch.iter().map(|h| h.1).sum::<Vector>() / patch.len() as f64;
+            let normal_out = patch.iter().map(|h| h.2).sum::<Vector>().normalize();
+            Ok((
+                Contact {
+                    point,
+                    normal_in: -normal_out,
+                },
+                first,
+            ))
+        };
+        let (a, travel_a) = pad(1.0, "left")?;
+        let (b, travel_b) = pad(-1.0, "right")?;
+        let width = (self.opening - travel_a - travel_b).max(0.0);
+        if width < self.config.min_contact_distance {
+            return Err(format!(
+                "the fingers close to {:.1} mm: nothing between them",
+                width * 1000.0
+            ));
+        }
+        if !force_closure(&a, &b, self.config.friction) {
+            return Err(format!(
+                "no force closure at friction {}",
+                self.config.friction
+            ));
+        }
+        if self.closing_hits_scene(t_object_grasp, &self.gripper.closing_sweep(width)) {
+            return Err("the closing fingers hit the scene".to_string());
+        }
+        let model = ContactModel {
+            friction: self.config.friction,
+            ..ContactModel::default()
+        };
+        Ok(Closure {
+            width,
+            quality: ferrari_canny_l1(&[a, b], self.com, &model),
         })
     }
 
@@ -442,6 +525,37 @@ mod tests {
         assert!(!sampler.hand_collides(&at(0.0)));
         // 15 mm lower: the centre 5 mm above the table, the fingertips below it.
         assert!(sampler.hand_collides(&at(-0.015)));
+    }
+
+    #[test]
+    fn closing_on_a_cube_holds_it_and_misses_beside_it() {
+        let (solid, scene) = cube_on_table();
+        let config = SamplerConfig::default();
+        let gripper = Gripper::default();
+        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &gripper, &config);
+        let down = Rot3::from_mat3(&Mat3::from_cols(Vector::Y, Vector::X, Vector::NEG_Z));
+        let at = |x: f64, z: f64| Pose3::from_parts(Vector::new(x, 0.0, z), down);
+        let held = sampler.close(&at(0.0, 0.0)).unwrap();
+        assert!((held.width - 0.04).abs() < 1e-9 && held.quality > 0.0, "{held:?}");
+        // 5 mm above the top face the TCP line misses, but the fingertips (8.8 mm past the
+        // TCP) still reach 3.8 mm down the sides.
+        assert!(sampler.close(&at(0.0, 0.025)).is_ok());
+        assert!(
+            sampler
+                .close(&at(0.0, 0.03))
+                .unwrap_err()
+                .contains("without touching")
+        );
+        // Off-centre by 3 cm along the jaw: the right finger starts inside the cube.
+        assert!(
+            sampler
+                .close(&at(0.03, 0.0))
+                .unwrap_err()
+                .starts_with("open hand in collision")
+        );
+        // Too low: the fingertips go through the table.
+        let err = sampler.close(&at(0.0, -0.015)).unwrap_err();
+        assert!(err.contains("table"), "{err}");
     }
 
     #[test]

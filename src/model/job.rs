@@ -6,12 +6,23 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
+use rand::SeedableRng as _;
+
 use super::arch::Architecture;
 use super::net::{Gqcnn, META_FILE, WEIGHTS_FILE};
 use super::train::{Curves, Progress, TrainConfig, finetune, train};
+use crate::dataset::crop::{DepthImage, grasp_crop};
 use crate::dataset::dexnet::read_dataset;
+use crate::dataset::npz::read_npz;
+use crate::grasp::record::PoseRecord;
+use crate::policy::cem::{Plan, PolicySpec, plan};
+use crate::policy::sampler::DepthView;
+use crate::render::camera::Intrinsics;
+use crate::render::depth::TABLE_ID;
+use crate::render::frames::{frame_rng, read_gray_png};
 
 pub const MODEL_DIR: &str = "model";
+pub const PLANS_FILE: &str = "plans.json";
 pub const CURVES_FILE: &str = "curves.json";
 
 /// Fine-tune the model in `base_model` on the dataset folder `dataset`; write `out/model/` and
@@ -120,5 +131,98 @@ impl FinetuneJob {
             self.seed,
             &self.provenance,
         )
+    }
+}
+
+/// Plan a grasp with the model in `model` on each depth frame; write `out/plans.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanJob {
+    pub model: PathBuf,
+    pub intrinsics: Intrinsics,
+    pub frames: Vec<FrameFiles>,
+    /// The crop, in image pixels, the model's training crops were cut at.
+    pub crop_size: usize,
+    pub policy: PolicySpec,
+    pub seed: u64,
+    pub out: PathBuf,
+}
+
+/// A rendered frame: its depth image (`.npz`) and the part's mask (PNG, part = 1).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameFiles {
+    pub index: u64,
+    pub depth: PathBuf,
+    pub mask: PathBuf,
+}
+
+/// The plan for one frame, as a planar grasp and as T_camera_grasp (by the policy's
+/// `approach`): none when the image offers no antipodal grasp.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FramePlan {
+    pub frame: u64,
+    pub plan: Option<Plan>,
+    pub t_camera_grasp: Option<PoseRecord>,
+}
+
+impl PlanJob {
+    /// Plans frame by frame; `on_frame(done, total, seconds)` after each.
+    pub fn run(&self, on_frame: &mut dyn FnMut(usize, usize, f64)) -> Result<Vec<FramePlan>> {
+        let (net, _) = Gqcnn::load(&self.model)
+            .with_context(|| format!("model {}", self.model.display()))?;
+        let mut plans = Vec::with_capacity(self.frames.len());
+        for (done, f) in self.frames.iter().enumerate() {
+            let start = std::time::Instant::now();
+            let (depth, shape) = read_npz::<f32>(&f.depth)?;
+            let (mask, mask_shape) = read_gray_png(&f.mask)?;
+            if mask_shape != shape {
+                anyhow::bail!(
+                    "{}: a {:?} mask for a {:?} depth image",
+                    f.mask.display(),
+                    mask_shape,
+                    shape
+                );
+            }
+            let mask: Vec<bool> = mask.iter().map(|&m| m != TABLE_ID).collect();
+            let view = DepthView {
+                width: shape[1],
+                height: shape[0],
+                depth: &depth,
+                mask: Some(&mask),
+            };
+            let image = DepthImage {
+                width: shape[1],
+                height: shape[0],
+                depth: &depth,
+            };
+            let mut quality = |grasps: &[crate::policy::ImageGrasp]| -> Result<Vec<f32>> {
+                let crops: Vec<f32> = grasps
+                    .iter()
+                    .flat_map(|g| grasp_crop(&image, g.u, g.v, g.angle, self.crop_size))
+                    .collect();
+                let depths: Vec<f32> = grasps.iter().map(|g| g.depth as f32).collect();
+                Ok(net.predict(&crops, &depths, 512))
+            };
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(rand::Rng::random(
+                &mut frame_rng(&format!("policy/{}", self.seed), f.index),
+            ));
+            let plan = plan(&view, &self.intrinsics, &self.policy, &mut rng, &mut quality)
+                .with_context(|| format!("frame {}", f.index))?;
+            let t_camera_grasp = plan.as_ref().map(|p| {
+                PoseRecord::from(&p.grasp.t_camera_grasp(&self.intrinsics, self.policy.approach))
+            });
+            plans.push(FramePlan {
+                frame: f.index,
+                plan,
+                t_camera_grasp,
+            });
+            on_frame(done + 1, self.frames.len(), start.elapsed().as_secs_f64());
+        }
+        std::fs::write(
+            self.out.join(PLANS_FILE),
+            serde_json::to_vec_pretty(&plans)?,
+        )?;
+        Ok(plans)
     }
 }

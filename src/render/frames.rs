@@ -133,6 +133,29 @@ pub fn write_gray_png(path: &Path, width: usize, height: usize, data: &[u8]) -> 
     write_png(path, width, height, png::ColorType::Grayscale, data)
 }
 
+/// A grey PNG's pixels and its [height, width].
+pub fn read_gray_png(path: &Path) -> Result<(Vec<u8>, Vec<usize>)> {
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .with_context(|| format!("{} is not a PNG image", path.display()))?;
+    let mut data = vec![0; reader.output_buffer_size().unwrap_or(0)];
+    let info = reader
+        .next_frame(&mut data)
+        .with_context(|| format!("{}: cannot decode", path.display()))?;
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+        anyhow::bail!(
+            "{}: expected an 8-bit grey image, found {:?} at {:?}",
+            path.display(),
+            info.color_type,
+            info.bit_depth
+        );
+    }
+    data.truncate(info.buffer_size());
+    Ok((data, vec![info.height as usize, info.width as usize]))
+}
+
 /// The shaded frame with each grasp drawn along its axis: green if valid, red if not.
 pub fn write_preview(path: &Path, frame: &Frame, grasps: &[Grasp2d]) -> Result<()> {
     let mut rgb: Vec<u8> = frame.shade.iter().flat_map(|&s| [s, s, s]).collect();
@@ -180,6 +203,30 @@ mod tests {
     use crate::render::camera::{IntrinsicsSpec, look_at};
     use crate::render::depth::{Drawable, render};
     use crate::scene::{Part, PoseSpec, Primitive, Solid};
+
+    #[test]
+    fn grey_pngs_read_back_as_written() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-png-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("mask.png");
+        let data: Vec<u8> = (0..12).map(|i| (i % 2) as u8).collect();
+        write_gray_png(&path, 4, 3, &data).unwrap();
+        assert_eq!(read_gray_png(&path).unwrap(), (data, vec![3, 4]));
+        write_preview(
+            &path,
+            &crate::render::depth::Frame {
+                width: 1,
+                height: 1,
+                depth: vec![0.5],
+                mask: vec![0],
+                shade: vec![9],
+            },
+            &[],
+        )
+        .unwrap();
+        assert!(read_gray_png(&path).unwrap_err().to_string().contains("8-bit grey"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn frames_are_the_same_for_the_same_index_and_inside_the_ranges() {

@@ -1,11 +1,14 @@
 //! The paper's pipeline: the typed experiment and the stage adapters that turn it into tasks.
 //!
 //! Each stage is a thin adapter between the engine and one domain module: `sample` (twice,
-//! for the pick and the place scene), `label`, `render`, `build` and `finetune` (which runs
-//! in the libtorch worker process); evaluate follows.
+//! for the pick and the place scene), `label`, `render`, `build`, `finetune` (which runs in
+//! the libtorch worker process), and per model variant and evaluation set `render.<set>`,
+//! `policy.<model>.<set>` (the worker again) and `evaluate.<model>.<set>`, gathered by
+//! `report`.
 
 mod build;
 mod corpus;
+mod evaluate;
 mod finetune;
 mod label;
 mod render;
@@ -15,7 +18,7 @@ mod worker;
 
 use std::collections::BTreeMap;
 
-use anyhow::{Result, bail};
+use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::{Input, Named, Pipeline};
@@ -31,6 +34,10 @@ use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
 pub use build::{BUILD_OUTPUT, BuildRecord, BuildSpec, BuildStage, DATASET_DIR};
 pub use corpus::{CORPUS_OUTPUT, CorpusRecord, CorpusStage};
+pub use evaluate::{
+    EVALUATION_OUTPUT, EvalSet, EvaluateSpec, EvaluateStage, EvaluationRecord, ModelSource,
+    ModelVariant, PolicyStage, ReportStage, SUMMARY_OUTPUT, TABLES_CSV, TABLES_MD,
+};
 pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use label::{FEASIBILITY_OUTPUT, Feasibility, LABEL_OUTPUT, LabelStage};
 pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
@@ -80,6 +87,9 @@ pub struct Experiment {
     /// A task-agnostic corpus and a base GQCNN trained on it.
     #[serde(default)]
     pub pretrain: Option<PretrainSpec>,
+    /// Model variants planning grasps on unseen frames, checked on the robot task.
+    #[serde(default)]
+    pub evaluate: Option<EvaluateSpec>,
 }
 
 /// The task an experiment describes: the part, and where it is picked and placed.
@@ -344,17 +354,7 @@ fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
         },
     ));
     if let Some(r) = &e.render {
-        let Some(camera) = e.cameras.get(&r.camera) else {
-            let names: Vec<&str> = e.cameras.keys().map(String::as_str).collect();
-            let hint = crate::spec::did_you_mean(&r.camera, names.iter().copied())
-                .map(|n| format!(" (did you mean `{n}`?)"))
-                .unwrap_or_default();
-            bail!(
-                "render.camera: `{}` is not a camera setup; `cameras` has: {}{hint}",
-                r.camera,
-                names.join(", ")
-            );
-        };
+        let camera = camera(e, &r.camera).context("render.camera")?;
         stages.push(Named::new(
             "render",
             RenderStage {
@@ -366,6 +366,7 @@ fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
                 placement: r.placement.clone(),
                 camera_jitter: r.camera_jitter.clone(),
                 noise: r.noise.clone(),
+                labelled: true,
             },
         ));
         stages.push(Named::new(
@@ -387,5 +388,139 @@ fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
     } else if e.finetune.is_some() {
         bail!("finetune: needs `render` (and `build`) to make its dataset");
     }
+    if let Some(ev) = &e.evaluate {
+        stages.extend(evaluate_stages(e, task, ev)?);
+    }
+    Ok(stages)
+}
+
+/// A camera setup by name, with the names there are when it is not one.
+fn camera<'a>(e: &'a Experiment, name: &str) -> Result<&'a CameraSpec> {
+    e.cameras.get(name).ok_or_else(|| {
+        let names: Vec<&str> = e.cameras.keys().map(String::as_str).collect();
+        let hint = crate::spec::did_you_mean(name, names.iter().copied())
+            .map(|n| format!(" (did you mean `{n}`?)"))
+            .unwrap_or_default();
+        anyhow::anyhow!(
+            "`{name}` is not a camera setup; `cameras` has: {}{hint}",
+            names.join(", ")
+        )
+    })
+}
+
+/// Per set `render.<set>`; per model and set `policy.<model>.<set>` and
+/// `evaluate.<model>.<set>`; and the `report` over all of them.
+fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<Named>> {
+    if ev.models.is_empty() || ev.sets.is_empty() {
+        bail!("evaluate: needs at least one entry in `models` and one in `sets`");
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for (what, name) in ev
+        .models
+        .iter()
+        .map(|m| ("evaluate.models: model", &m.name))
+        .chain(ev.sets.iter().map(|s| ("evaluate.sets: set", &s.name)))
+    {
+        evaluate::check_name(what, name)?;
+        if !seen.insert((what, name)) {
+            bail!("{what} `{name}` appears twice");
+        }
+    }
+    let mut stages = Vec::new();
+    for set in &ev.sets {
+        let at = || format!("evaluate.sets: set `{}`", set.name);
+        let camera = camera(e, &set.camera).with_context(|| format!("{}: camera", at()))?;
+        let placement = set
+            .placement
+            .clone()
+            .or_else(|| e.render.as_ref().map(|r| r.placement.clone()))
+            .with_context(|| format!("{}: needs a `placement` (there is no `render` to take it from)", at()))?;
+        if let Some(r) = &e.render {
+            let (a, b) = (set.first_frame, set.first_frame + set.frames);
+            let (c, d) = (r.first_frame, r.first_frame + r.frames);
+            if a < d && c < b {
+                bail!(
+                    "{}: frames {a}..{b} overlap the training frames {c}..{d}; frames are seeded \
+                     by index, so set `first_frame` to {d} or more",
+                    at()
+                );
+            }
+        }
+        if set.frames == 0 {
+            bail!("{}: `frames` must be at least 1", at());
+        }
+        stages.push(Named::new(
+            format!("render.{}", set.name),
+            RenderStage {
+                part: task.part.clone(),
+                resting: task.pick.resting.clone(),
+                camera: camera.clone(),
+                first_frame: set.first_frame,
+                frames: set.frames,
+                placement,
+                camera_jitter: None,
+                noise: set
+                    .noise
+                    .clone()
+                    .or_else(|| e.render.as_ref().map(|r| r.noise.clone()))
+                    .unwrap_or_default(),
+                labelled: false,
+            },
+        ));
+        for m in &ev.models {
+            let crop_size = match (&m.model, m.crop_size) {
+                (_, Some(c)) => c,
+                (ModelSource::Finetuned, None) => e.build.crop_size,
+                (ModelSource::Folder(_), None) => bail!(
+                    "evaluate.models: model `{}`: a model folder needs `crop_size`, the square \
+                     (px) its training crops were cut at",
+                    m.name
+                ),
+            };
+            if m.model == ModelSource::Finetuned && e.finetune.is_none() {
+                bail!(
+                    "evaluate.models: model `{}` is `finetuned`, but the experiment has no `finetune`",
+                    m.name
+                );
+            }
+            let policy_task = format!("policy.{}.{}", m.name, set.name);
+            stages.push(Named::new(
+                policy_task.clone(),
+                PolicyStage {
+                    seed: e.seed,
+                    policy: ev.policy.clone(),
+                    crop_size,
+                    model: m.model.clone(),
+                    frames_task: format!("render.{}", set.name),
+                },
+            ));
+            stages.push(Named::new(
+                format!("evaluate.{}.{}", m.name, set.name),
+                EvaluateStage {
+                    part: task.part.clone(),
+                    gripper: e.gripper.clone(),
+                    sampler: e.sampler.clone(),
+                    place: task.place_scene(),
+                    robot: e.robot.clone(),
+                    frames_task: format!("render.{}", set.name),
+                    policy_task,
+                },
+            ));
+        }
+    }
+    let titled = |name: &String, title: &Option<String>| evaluate::Titled {
+        name: name.clone(),
+        title: title.clone().unwrap_or_else(|| name.clone()),
+    };
+    stages.push(
+        Named::new(
+            "report",
+            ReportStage {
+                models: ev.models.iter().map(|m| titled(&m.name, &m.title)).collect(),
+                sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
+            },
+        )
+        .published(),
+    );
     Ok(stages)
 }

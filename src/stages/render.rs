@@ -33,6 +33,15 @@ pub struct RenderStage {
     pub placement: Placement,
     pub camera_jitter: Option<CameraJitter>,
     pub noise: NoiseSpec,
+    /// Frames with the labelled grasps carried in (training), or the part alone (evaluation).
+    /// Left out of the parameters when set, so training frames keep the keys they had before
+    /// evaluation frames existed.
+    #[serde(skip_serializing_if = "is_true")]
+    pub labelled: bool,
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// `frames.json`: the camera, each frame's part pose and grasp count, and what was dropped.
@@ -65,7 +74,10 @@ impl Stage for RenderStage {
         params_of(self)
     }
     fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![Input::task("labels", "label")];
+        let mut inputs = Vec::new();
+        if self.labelled {
+            inputs.push(Input::task("labels", "label"));
+        }
         inputs.extend(self.part.mesh_input());
         inputs
     }
@@ -85,22 +97,11 @@ impl Stage for RenderStage {
             .context("camera extrinsics")?;
         let solid = self.part.solid().context("part")?;
         let t_table_object = rest_on_table(&solid, &self.resting, [0.0, 0.0])?;
-        let path = ctx.input("labels")?.join(LABEL_OUTPUT);
-        let labels: Labels = serde_json::from_slice(
-            &std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?,
-        )
-        .with_context(|| format!("{} is not a labels file", path.display()))?;
-        let grasps: Vec<LabelledGrasp> = labels
-            .valid
-            .iter()
-            .map(|g| (g, true))
-            .chain(labels.invalid.iter().map(|g| (g, false)))
-            .map(|(g, valid)| LabelledGrasp {
-                t_object_grasp: Pose3::from(&g.pose),
-                width: g.width,
-                valid,
-            })
-            .collect();
+        let grasps = if self.labelled {
+            read_labelled(ctx)?
+        } else {
+            Vec::new()
+        };
         let out = ctx.out_dir().to_path_buf();
         let indices: Vec<u64> = (self.first_frame..self.first_frame + self.frames).collect();
         let finished = std::sync::atomic::AtomicU64::new(0);
@@ -235,4 +236,24 @@ impl Stage for RenderStage {
         std::fs::write(out.join(RENDER_OUTPUT), serde_json::to_vec_pretty(&record)?)?;
         Ok(())
     }
+}
+
+/// The label stage's grasps, valid and not, in the object frame.
+fn read_labelled(ctx: &Context) -> Result<Vec<LabelledGrasp>> {
+    let path = ctx.input("labels")?.join(LABEL_OUTPUT);
+    let labels: Labels = serde_json::from_slice(
+        &std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?,
+    )
+    .with_context(|| format!("{} is not a labels file", path.display()))?;
+    Ok(labels
+        .valid
+        .iter()
+        .map(|g| (g, true))
+        .chain(labels.invalid.iter().map(|g| (g, false)))
+        .map(|(g, valid)| LabelledGrasp {
+            t_object_grasp: Pose3::from(&g.pose),
+            width: g.width,
+            valid,
+        })
+        .collect())
 }
