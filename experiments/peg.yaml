@@ -83,14 +83,16 @@ finetune:
     decay: {rate: 0.999, every_epochs: 0.66}
 
 # The paper's Tables 1 and 2. Each model plans one grasp per unseen frame with gqcnn's
-# cross-entropy policy (Dex-Net 2.0's settings), the hand closes on it, and the Panda picks the
-# peg and inserts it. Dex-Net's depth offsets (0.005-0.04 m under the nearest surface) suit its
-# long fingers; the Panda's fingertips reach 8.8 mm past the TCP and the peg is 10-20 mm tall,
-# so a TCP deeper than about 1 cm puts them into the table.
+# cross-entropy policy (Dex-Net 2.0's settings but two), the hand closes on it, and the Panda
+# picks the peg and inserts it. The two: candidates antipodal under the task's friction (0.5,
+# as the grasps were sampled and are judged), not Dex-Net's 0.8; and the TCP at most 2 mm under
+# the nearest surface on the jaw line, not Dex-Net's 5-40 mm for its long fingers: the Panda's
+# fingertips reach 8.8 mm past the TCP and the peg's thin part is 10 mm tall, so deeper grasps
+# put them into the table, and no training grasp ever showed the networks that.
 evaluate:
   policy:
     approach: camera_ray
-    sampler: {depth_offsets_m: [0.0, 0.01]}
+    sampler: {friction: 0.5, depth_offsets_m: [0.0, 0.002]}
   models:
     - name: base
       title: Pre-trained GQCNN-2.0 (shipped base)

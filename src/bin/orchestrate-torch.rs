@@ -44,11 +44,18 @@ fn run(args: Vec<String>) -> Result<()> {
             job.run(&mut |done, total, seconds| {
                 times.push(seconds);
                 eprintln!("frame {done}/{total}: planned in {seconds:.3} s");
-                events.emit(done as u64, total as u64, &format!("{seconds:.2} s per frame"));
+                events.emit(
+                    done as u64,
+                    total as u64,
+                    &format!("{seconds:.2} s per frame"),
+                );
             })?;
             times.sort_by(f64::total_cmp);
             if let Some(median) = times.get(times.len() / 2) {
-                eprintln!("median planning time {median:.3} s over {} frames", times.len());
+                eprintln!(
+                    "median planning time {median:.3} s over {} frames",
+                    times.len()
+                );
             }
             return Ok(());
         }

@@ -157,7 +157,10 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             let reporter = progress::for_terminal(*json);
             let report = engine::scheduler::run(&dag, &store, &opts, reporter.as_ref());
             reporter.finish(&dag, &report);
-            let reports = cli.reports.clone().unwrap_or_else(|| PathBuf::from("reports"));
+            let reports = cli
+                .reports
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("reports"));
             for path in publish(&dag, &store, &reports)? {
                 if !*json {
                     eprintln!("report: {}", path.display());

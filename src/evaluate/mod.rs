@@ -11,8 +11,8 @@ use serde::{Deserialize, Serialize};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::PoseRecord;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
-use crate::policy::cem::Plan;
 use crate::policy::ImageGrasp;
+use crate::policy::cem::Plan;
 use crate::robot::task::{RobotSpec, TaskCheck, TaskStage};
 use crate::scene::{Scene, Solid};
 
@@ -108,15 +108,16 @@ impl Evaluator<'_> {
         let t_object_tcp = frame.t_world_object.inverse() * t_world_tcp;
         let pick = Scene::new("pick", frame.t_world_object, &[])?;
         let com: Vector = self.solid.mass_properties().com;
-        let closure =
-            match Sampler::new(self.solid, com, &pick, self.gripper, self.sampler).close(&t_object_tcp) {
-                Ok(c) => c,
-                Err(reason) => {
-                    trial.failed = Some(Step::Close);
-                    trial.reason = Some(reason);
-                    return Ok(trial);
-                }
-            };
+        let closure = match Sampler::new(self.solid, com, &pick, self.gripper, self.sampler)
+            .close(&t_object_tcp)
+        {
+            Ok(c) => c,
+            Err(reason) => {
+                trial.failed = Some(Step::Close);
+                trial.reason = Some(reason);
+                return Ok(trial);
+            }
+        };
         trial.width = Some(closure.width);
         let check = TaskCheck::new(self.robot, self.gripper, self.solid, &pick, self.place)?;
         let outcome = check.check(&t_object_tcp, closure.width);
@@ -209,10 +210,16 @@ mod tests {
     fn wilson_intervals_match_the_closed_form() {
         // 18 of 20: the textbook interval [0.699, 0.972].
         let [lo, hi] = wilson(18, 20, 1.959_963_984_540_054);
-        assert!((lo - 0.6990).abs() < 5e-4 && (hi - 0.9721).abs() < 5e-4, "{lo} {hi}");
+        assert!(
+            (lo - 0.6990).abs() < 5e-4 && (hi - 0.9721).abs() < 5e-4,
+            "{lo} {hi}"
+        );
         // All or nothing stays inside [0, 1] and leaves room on the open side.
         let [lo, hi] = wilson(20, 20, 1.96);
-        assert!(lo > 0.8 && lo < 0.85 && (hi - 1.0).abs() < 1e-12, "{lo} {hi}");
+        assert!(
+            lo > 0.8 && lo < 0.85 && (hi - 1.0).abs() < 1e-12,
+            "{lo} {hi}"
+        );
         assert_eq!(wilson(0, 0, 1.96), [0.0, 1.0]);
     }
 

@@ -126,7 +126,13 @@ impl Gripper {
     /// the pad can first touch a part as it closes.
     pub fn pad_points(opening: f64, side: f64, nx: usize, nz: usize) -> Vec<Vector> {
         let (z0, z1) = (FINGER_Z.0 - TCP_OFFSET, FINGER_Z.1 - TCP_OFFSET);
-        let along = |i: usize, n: usize| if n > 1 { i as f64 / (n - 1) as f64 } else { 0.5 };
+        let along = |i: usize, n: usize| {
+            if n > 1 {
+                i as f64 / (n - 1) as f64
+            } else {
+                0.5
+            }
+        };
         (0..nx)
             .flat_map(|i| (0..nz).map(move |j| (i, j)))
             .map(|(i, j)| {

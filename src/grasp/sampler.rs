@@ -536,7 +536,10 @@ mod tests {
         let down = Rot3::from_mat3(&Mat3::from_cols(Vector::Y, Vector::X, Vector::NEG_Z));
         let at = |x: f64, z: f64| Pose3::from_parts(Vector::new(x, 0.0, z), down);
         let held = sampler.close(&at(0.0, 0.0)).unwrap();
-        assert!((held.width - 0.04).abs() < 1e-9 && held.quality > 0.0, "{held:?}");
+        assert!(
+            (held.width - 0.04).abs() < 1e-9 && held.quality > 0.0,
+            "{held:?}"
+        );
         // 5 mm above the top face the TCP line misses, but the fingertips (8.8 mm past the
         // TCP) still reach 3.8 mm down the sides.
         assert!(sampler.close(&at(0.0, 0.025)).is_ok());

@@ -169,8 +169,8 @@ pub struct FramePlan {
 impl PlanJob {
     /// Plans frame by frame; `on_frame(done, total, seconds)` after each.
     pub fn run(&self, on_frame: &mut dyn FnMut(usize, usize, f64)) -> Result<Vec<FramePlan>> {
-        let (net, _) = Gqcnn::load(&self.model)
-            .with_context(|| format!("model {}", self.model.display()))?;
+        let (net, _) =
+            Gqcnn::load(&self.model).with_context(|| format!("model {}", self.model.display()))?;
         let mut plans = Vec::with_capacity(self.frames.len());
         for (done, f) in self.frames.iter().enumerate() {
             let start = std::time::Instant::now();
@@ -207,10 +207,19 @@ impl PlanJob {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(rand::Rng::random(
                 &mut frame_rng(&format!("policy/{}", self.seed), f.index),
             ));
-            let plan = plan(&view, &self.intrinsics, &self.policy, &mut rng, &mut quality)
-                .with_context(|| format!("frame {}", f.index))?;
+            let plan = plan(
+                &view,
+                &self.intrinsics,
+                &self.policy,
+                &mut rng,
+                &mut quality,
+            )
+            .with_context(|| format!("frame {}", f.index))?;
             let t_camera_grasp = plan.as_ref().map(|p| {
-                PoseRecord::from(&p.grasp.t_camera_grasp(&self.intrinsics, self.policy.approach))
+                PoseRecord::from(
+                    &p.grasp
+                        .t_camera_grasp(&self.intrinsics, self.policy.approach),
+                )
             });
             plans.push(FramePlan {
                 frame: f.index,

@@ -2,6 +2,11 @@
 //! every candidate in one batch, fitting a Gaussian mixture to the best quarter (in normalised
 //! jaw-end-and-depth features) and drawing the next candidates from it; the best grasp of the
 //! last round is the plan.
+//!
+//! One departure from gqcnn: a draw is kept only when its depth lies within the sampler's
+//! offsets under the nearest surface on its jaw line. Without it the mixture walks the depth
+//! off the range any training grasp had, where the networks extrapolate: on the peg the
+//! fine-tuned network rated a TCP at the table's depth (fingertips 9 mm into it) 0.9999.
 
 use anyhow::{Context as _, Result, bail};
 use linfa::DatasetBase;
@@ -134,7 +139,10 @@ pub fn plan(
         for _ in 0..spec.max_resamples.max(1) {
             for f in mixture.sample(spec.samples_per_iteration, rng) {
                 let g = ImageGrasp::from_features(&f);
-                if next.len() < spec.samples_per_iteration && view.admits(&g, 0.0) {
+                if next.len() < spec.samples_per_iteration
+                    && view.admits(&g, 0.0)
+                    && sampler::depth_admissible(view, &g, width_px, &spec.sampler)
+                {
                     next.push(g);
                 }
             }

@@ -178,19 +178,39 @@ pub fn sample(
     grasps
 }
 
+/// Whether a grasp's depth lies within the offsets under the nearest surface on its jaw line
+/// (`width_px` long): the depths the sampler itself proposes there.
+pub fn depth_admissible(
+    view: &DepthView,
+    g: &ImageGrasp,
+    width_px: f64,
+    spec: &SamplerSpec,
+) -> bool {
+    let f = g.features(width_px);
+    let [lo, hi] = spec.depth_offsets_m;
+    nearest_depth_along(view, [f[0], f[1]], [f[2], f[3]])
+        .is_some_and(|n| g.depth >= n + lo - 1e-9 && g.depth <= n + hi + 1e-9)
+}
+
 fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
 
 /// The smallest valid depth on the segment between two pixels.
 fn nearest_depth_along(view: &DepthView, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
+    let clamp = |p: [f64; 2]| {
+        [
+            p[0].clamp(0.0, (view.width - 1) as f64),
+            p[1].clamp(0.0, (view.height - 1) as f64),
+        ]
+    };
+    let (a, b) = (clamp(a), clamp(b));
     let steps = (a[0] - b[0]).hypot(a[1] - b[1]).ceil().max(1.0) as usize;
     (0..=steps)
         .map(|s| {
             let t = s as f64 / steps as f64;
             let (x, y) = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]));
-            let (x, y) = (x.round() as usize, y.round() as usize);
-            view.at(x.min(view.width - 1), y.min(view.height - 1))
+            view.at(x.round() as usize, y.round() as usize)
         })
         .filter(|d| d.is_finite() && *d > 0.0)
         .map(f64::from)
@@ -340,6 +360,22 @@ mod tests {
             &mut ChaCha8Rng::seed_from_u64(1),
         );
         assert!(grasps.is_empty(), "{grasps:?}");
+    }
+
+    #[test]
+    fn depths_are_admissible_only_within_the_offsets_under_the_jaw_line() {
+        let (depth, mask) = bar_image(10);
+        let view = DepthView {
+            width: 640,
+            height: 480,
+            depth: &depth,
+            mask: Some(&mask),
+        };
+        let spec = SamplerSpec::default();
+        let at = |d: f64| ImageGrasp::new(320.0, 240.0, 0.0, d);
+        assert!(depth_admissible(&view, &at(0.69), 38.0, &spec));
+        assert!(!depth_admissible(&view, &at(0.68), 38.0, &spec));
+        assert!(!depth_admissible(&view, &at(0.73), 38.0, &spec));
     }
 
     #[test]

@@ -224,7 +224,12 @@ mod tests {
             &[],
         )
         .unwrap();
-        assert!(read_gray_png(&path).unwrap_err().to_string().contains("8-bit grey"));
+        assert!(
+            read_gray_png(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("8-bit grey")
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -45,9 +45,7 @@ pub fn markdown(tables: &[Table]) -> String {
 }
 
 pub fn csv(tables: &[Table]) -> String {
-    let mut out = String::from(
-        "set,model,measure,successes,trials,rate,ci95_low,ci95_high\n",
-    );
+    let mut out = String::from("set,model,measure,successes,trials,rate,ci95_low,ci95_high\n");
     for t in tables {
         for (model, s) in &t.rows {
             for (measure, r) in [("task", &s.task), ("pick", &s.pick), ("place", &s.place)] {
@@ -110,9 +108,15 @@ mod tests {
         assert!(md.contains(
             "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) |"
         ));
-        assert!(md.contains("| base | 0.65 (13/20) [0.43, 0.82] | 1.00 (20/20)"), "{md}");
+        assert!(
+            md.contains("| base | 0.65 (13/20) [0.43, 0.82] | 1.00 (20/20)"),
+            "{md}"
+        );
         let csv = csv(&tables);
         assert_eq!(csv.lines().count(), 1 + 2 * 3);
-        assert!(csv.contains("Same camera,\"fine-tuned, peg\",task,18,20,0.9000"), "{csv}");
+        assert!(
+            csv.contains("Same camera,\"fine-tuned, peg\",task,18,20,0.9000"),
+            "{csv}"
+        );
     }
 }

@@ -14,7 +14,7 @@ use crate::engine::{Context, Input, Stage};
 use crate::evaluate::{Evaluator, Frame, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
-use crate::model::job::{FramePlan, FrameFiles, MODEL_DIR, PLANS_FILE, PlanJob};
+use crate::model::job::{FrameFiles, FramePlan, MODEL_DIR, PLANS_FILE, PlanJob};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::policy::cem::PolicySpec;
 use crate::render::frames::Placement;

@@ -434,7 +434,12 @@ fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<
             .placement
             .clone()
             .or_else(|| e.render.as_ref().map(|r| r.placement.clone()))
-            .with_context(|| format!("{}: needs a `placement` (there is no `render` to take it from)", at()))?;
+            .with_context(|| {
+                format!(
+                    "{}: needs a `placement` (there is no `render` to take it from)",
+                    at()
+                )
+            })?;
         if let Some(r) = &e.render {
             let (a, b) = (set.first_frame, set.first_frame + set.frames);
             let (c, d) = (r.first_frame, r.first_frame + r.frames);
@@ -516,7 +521,11 @@ fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<
         Named::new(
             "report",
             ReportStage {
-                models: ev.models.iter().map(|m| titled(&m.name, &m.title)).collect(),
+                models: ev
+                    .models
+                    .iter()
+                    .map(|m| titled(&m.name, &m.title))
+                    .collect(),
                 sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
             },
         )

@@ -1,0 +1,123 @@
+//! `cargo bench --bench policy`: planning one grasp on a 640 x 480 depth frame of the peg with
+//! the shipped GQCNN-2.0 (models/gqcnn-2.0-base) and the peg experiment's policy: the whole
+//! plan (sampler, 3 rounds of mixture refits, 400 crops scored), and its parts, the antipodal
+//! sampler alone and one batch of 400 crops through the network. Medians over 10 frames, the
+//! part at a new pose in each, in this process (libtorch's threads: all cores).
+
+use std::path::Path;
+use std::time::Instant;
+
+use orchestrate::dataset::crop::{DepthImage, grasp_crop};
+use orchestrate::model::Gqcnn;
+use orchestrate::policy::ImageGrasp;
+use orchestrate::policy::cem::plan;
+use orchestrate::policy::sampler::{DepthView, sample};
+use orchestrate::render::depth::{Drawable, TABLE_ID, render};
+use orchestrate::render::frames::frame_pose;
+use orchestrate::scene::rest_on_table;
+use orchestrate::spec;
+use orchestrate::stages::Experiment;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+const FRAMES: u64 = 10;
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
+
+fn main() {
+    if !std::env::args().any(|a| a == "--bench") {
+        return;
+    }
+    let exp =
+        &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
+    let task = exp.task().unwrap().expect("the peg experiment has a task");
+    let render_spec = exp.render.as_ref().expect("the peg renders frames");
+    let policy = &exp.evaluate.as_ref().expect("the peg evaluates").policy;
+    let camera = &exp.cameras[&render_spec.camera];
+    let k = camera.intrinsics.resolve().unwrap();
+    let t_world_camera = camera.extrinsics.resolve().unwrap();
+    let solid = task.part.solid().unwrap();
+    let t_table_object = rest_on_table(&solid, &task.pick.resting, [0.0, 0.0]).unwrap();
+    let (net, _) = Gqcnn::load(Path::new("models/gqcnn-2.0-base")).unwrap();
+    let crop_size = 96;
+    println!(
+        "libtorch threads: {}; {} x {} frames, crops {crop_size} px",
+        tch::get_num_threads(),
+        k.width,
+        k.height
+    );
+    let (mut whole, mut sampling, mut scoring) = (Vec::new(), Vec::new(), Vec::new());
+    let mut scored = 0;
+    for i in 0..FRAMES {
+        let t_world_object = frame_pose(&t_table_object, &render_spec.placement, 5000 + i);
+        let triangles = solid.surface_triangles(&t_world_object);
+        let frame = render(
+            &k,
+            &t_world_camera,
+            &[Drawable {
+                id: 1,
+                triangles: &triangles,
+            }],
+        );
+        let mask: Vec<bool> = frame.mask.iter().map(|&m| m != TABLE_ID).collect();
+        let view = DepthView {
+            width: frame.width,
+            height: frame.height,
+            depth: &frame.depth,
+            mask: Some(&mask),
+        };
+        let image = DepthImage {
+            width: frame.width,
+            height: frame.height,
+            depth: &frame.depth,
+        };
+        let quality = |grasps: &[ImageGrasp]| {
+            let crops: Vec<f32> = grasps
+                .iter()
+                .flat_map(|g| grasp_crop(&image, g.u, g.v, g.angle, crop_size))
+                .collect();
+            let depths: Vec<f32> = grasps.iter().map(|g| g.depth as f32).collect();
+            net.predict(&crops, &depths, 512)
+        };
+        let start = Instant::now();
+        let p = plan(
+            &view,
+            &k,
+            policy,
+            &mut ChaCha8Rng::seed_from_u64(i),
+            &mut |g| Ok(quality(g)),
+        )
+        .unwrap()
+        .expect("the peg has antipodal grasps");
+        whole.push(start.elapsed().as_secs_f64());
+        scored = p.scored;
+
+        let start = Instant::now();
+        let seeds = sample(
+            &view,
+            &k,
+            &policy.sampler,
+            policy.seed_samples,
+            &mut ChaCha8Rng::seed_from_u64(i),
+        );
+        sampling.push(start.elapsed().as_secs_f64());
+
+        let batch: Vec<ImageGrasp> = seeds.iter().cycle().take(p.scored).copied().collect();
+        let start = Instant::now();
+        std::hint::black_box(quality(&batch));
+        scoring.push(start.elapsed().as_secs_f64());
+    }
+    println!(
+        "plan: median {:.3} s per frame ({scored} candidates scored; target 1 s)",
+        median(whole)
+    );
+    println!(
+        "  antipodal sampler: median {:.3} s; {scored} crops through GQCNN-2.0 in one go: \
+         median {:.3} s",
+        median(sampling),
+        median(scoring)
+    );
+}
