@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use orchestrate::dataset::crop::{DepthImage, grasp_crop};
 use orchestrate::model::Gqcnn;
+use orchestrate::model::job::SCORING_BATCH;
 use orchestrate::policy::ImageGrasp;
 use orchestrate::policy::cem::plan;
 use orchestrate::policy::sampler::{DepthView, sample};
@@ -21,6 +22,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 const FRAMES: u64 = 10;
+const BATCHES: [usize; 4] = [16, 32, 64, 128];
 
 fn median(mut xs: Vec<f64>) -> f64 {
     xs.sort_by(f64::total_cmp);
@@ -51,6 +53,7 @@ fn main() {
     );
     let (mut whole, mut sampling, mut scoring) = (Vec::new(), Vec::new(), Vec::new());
     let mut scored = 0;
+    let mut by_batch = vec![Vec::new(); BATCHES.len()];
     for i in 0..FRAMES {
         let t_world_object = frame_pose(&t_table_object, &render_spec.placement, 5000 + i);
         let triangles = solid.surface_triangles(&t_world_object);
@@ -74,14 +77,15 @@ fn main() {
             height: frame.height,
             depth: &frame.depth,
         };
-        let quality = |grasps: &[ImageGrasp]| {
+        let quality_in = |grasps: &[ImageGrasp], batch: usize| {
             let crops: Vec<f32> = grasps
                 .iter()
                 .flat_map(|g| grasp_crop(&image, g.u, g.v, g.angle, crop_size))
                 .collect();
             let depths: Vec<f32> = grasps.iter().map(|g| g.depth as f32).collect();
-            net.predict(&crops, &depths, 512)
+            net.predict(&crops, &depths, batch)
         };
+        let quality = |grasps: &[ImageGrasp]| quality_in(grasps, SCORING_BATCH);
         let start = Instant::now();
         let p = plan(
             &view,
@@ -109,15 +113,26 @@ fn main() {
         let start = Instant::now();
         std::hint::black_box(quality(&batch));
         scoring.push(start.elapsed().as_secs_f64());
+        for (j, b) in BATCHES.iter().enumerate() {
+            let start = Instant::now();
+            std::hint::black_box(quality_in(&batch, *b));
+            by_batch[j].push(start.elapsed().as_secs_f64());
+        }
     }
     println!(
         "plan: median {:.3} s per frame ({scored} candidates scored; target 1 s)",
         median(whole)
     );
     println!(
-        "  antipodal sampler: median {:.3} s; {scored} crops through GQCNN-2.0 in one go: \
-         median {:.3} s",
+        "  antipodal sampler: median {:.3} s; {scored} crops through GQCNN-2.0 in batches of \
+         {SCORING_BATCH}: median {:.3} s",
         median(sampling),
         median(scoring)
     );
+    for (b, times) in BATCHES.iter().zip(by_batch) {
+        println!(
+            "  the same crops in batches of {b}: median {:.3} s",
+            median(times)
+        );
+    }
 }

@@ -56,14 +56,17 @@ robot:
     - {name: camera, size: [0.18, 0.04, 0.04], pose: {position: [0.5, 0.0, 0.72]}}
 
 # Camera setups: gqcnn's PrimeSense intrinsics; the training camera above the table, and a
-# different one (for the different-extrinsics evaluation) off to the side.
+# different one (for the different-extrinsics evaluation) moved 16 cm and tilted 13 degrees.
+# Planar grasps approach along the camera's rays, so a camera far off vertical tilts every
+# grasp with it: from [0.75, 0.25, 0.6] (31 degrees) the hand hit the table in 35 of 40 frames.
+# Dex-Net 2.0's images come from cameras within 5 degrees of vertical.
 cameras:
   train:
     intrinsics: primesense
     extrinsics: {look_at: {position: [0.5, 0.0, 0.7], target: [0.5, 0.0, 0.0]}}
   side:
     intrinsics: primesense
-    extrinsics: {look_at: {position: [0.75, 0.25, 0.6], target: [0.5, 0.0, 0.0]}}
+    extrinsics: {look_at: {position: [0.62, 0.1, 0.68], target: [0.5, 0.0, 0.0]}}
 
 # The paper's 20 training frames: the peg in its resting pose at a random place and yaw.
 render:

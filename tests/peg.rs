@@ -15,7 +15,11 @@ use common::{CUBE_MM, output};
 /// The peg experiment up to the dataset: fine-tuning GQCNN-2.0 for 60 epochs is the
 /// benchmark's and the finetune test's (with a narrow network) to run.
 fn run(cache: &Path) -> (engine::Dag, engine::Report) {
-    common::run_file(Path::new("experiments/peg.yaml"), &["finetune=null"], cache)
+    common::run_file(
+        Path::new("experiments/peg.yaml"),
+        &["finetune=null", "evaluate=null"],
+        cache,
+    )
 }
 
 fn run_file(file: &Path, cache: &Path) -> (engine::Dag, engine::Report) {

@@ -28,7 +28,7 @@ const THICK_PART_X: f64 = 0.02;
 fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
     let cache = std::env::temp_dir().join(format!("orchestrate-robot-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&cache);
-    let (dag, report) = run(&cache, &["render=null", "finetune=null"]);
+    let (dag, report) = run(&cache, &["render=null", "finetune=null", "evaluate=null"]);
     assert!(report.ok(), "{:?}", report.outcomes);
     let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
     let check = experiment().feasibility().unwrap().task_check().unwrap();
@@ -75,7 +75,12 @@ fn labelling_by_feasibility_keeps_exactly_the_placeable_grasps() {
     let _ = std::fs::remove_dir_all(&cache);
     let (dag, report) = run(
         &cache,
-        &["render=null", "finetune=null", "label.method=feasibility"],
+        &[
+            "render=null",
+            "finetune=null",
+            "evaluate=null",
+            "label.method=feasibility",
+        ],
     );
     assert!(report.ok(), "{:?}", report.outcomes);
     // No place grasps are sampled for this method.
@@ -127,6 +132,7 @@ fn bad_robot_settings_are_reported_where_they_are_written() {
         &[
             "render=null",
             "finetune=null",
+            "evaluate=null",
             "label.method=feasibility",
             "place={part_pose: {position: [1.6, 0.3, 0.15], rpy_deg: [0, -90, 0]}, sampling: {runs: 1, grasps_per_run: 1}}",
         ],

@@ -23,6 +23,9 @@ use crate::render::frames::{frame_rng, read_gray_png};
 
 pub const MODEL_DIR: &str = "model";
 pub const PLANS_FILE: &str = "plans.json";
+/// Candidates per forward pass when planning: on 2 cores, batches of 16-32 crops ran 25% faster
+/// than one of 400 (`cargo bench --bench policy`).
+pub const SCORING_BATCH: usize = 32;
 pub const CURVES_FILE: &str = "curves.json";
 
 /// Fine-tune the model in `base_model` on the dataset folder `dataset`; write `out/model/` and
@@ -202,7 +205,7 @@ impl PlanJob {
                     .flat_map(|g| grasp_crop(&image, g.u, g.v, g.angle, self.crop_size))
                     .collect();
                 let depths: Vec<f32> = grasps.iter().map(|g| g.depth as f32).collect();
-                Ok(net.predict(&crops, &depths, 512))
+                Ok(net.predict(&crops, &depths, SCORING_BATCH))
             };
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(rand::Rng::random(
                 &mut frame_rng(&format!("policy/{}", self.seed), f.index),

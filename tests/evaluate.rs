@@ -1,0 +1,146 @@
+//! A tiny evaluation of the peg end to end through the command line: frames the networks never
+//! saw, the shipped base GQCNN-2.0 planning on them in the worker, the robot check, and the
+//! tables published to the reports folder; then what a change reruns, and the errors.
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use orchestrate::engine::Outcome;
+use orchestrate::evaluate::{Step, summarise};
+use orchestrate::stages::{EVALUATION_OUTPUT, EvaluationRecord, Paper};
+use parry3d_f64::math::Vector;
+
+mod common;
+use common::output;
+
+/// The shipped base on 2 frames, with a small search (60 seeds, 2 rounds of 20).
+const TINY: [&str; 6] = [
+    "finetune=null",
+    "evaluate.models=[{name: base, title: Shipped base, model: {folder: models/gqcnn-2.0-base}, crop_size: 96}]",
+    "evaluate.sets=[{name: tiny, title: Two frames, camera: train, frames: 2, first_frame: 1000}]",
+    "evaluate.policy.seed_samples=60",
+    "evaluate.policy.samples_per_iteration=20",
+    "evaluate.policy.iterations=2",
+];
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("orchestrate-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn cli(cache: &Path, reports: &Path, sets: &[&str], command: &str) -> ExitCode {
+    let mut args: Vec<OsString> = vec!["orchestrate".into()];
+    args.extend([
+        "--cache".into(),
+        cache.into(),
+        "--reports".into(),
+        reports.into(),
+    ]);
+    for s in sets {
+        args.extend(["--set".into(), OsString::from(s)]);
+    }
+    args.extend([command.into(), "experiments/peg.yaml".into()]);
+    orchestrate::cli::main_with(&Paper, args)
+}
+
+#[test]
+fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() {
+    let (cache, reports) = (temp("eval-cache"), temp("eval-reports"));
+    assert_eq!(cli(&cache, &reports, &TINY, "run"), ExitCode::SUCCESS);
+
+    let (dag, report) = common::run_file(Path::new("experiments/peg.yaml"), &TINY, &cache);
+    assert!(report.ok() && report.built() == 0, "{:?}", report.outcomes);
+    let record: EvaluationRecord =
+        output(&cache, &dag, "peg/evaluate.base.tiny", EVALUATION_OUTPUT);
+    assert_eq!(record.trials.len(), 2);
+    let again = summarise(&record.trials);
+    let s = &record.summary;
+    assert_eq!((s.task, s.pick, s.place), (again.task, again.pick, again.place));
+    assert_eq!(s.failures, again.failures);
+    for t in &record.trials {
+        assert!((1000..1002).contains(&t.frame));
+        match t.failed {
+            Some(Step::Plan) => assert!(t.grasp.is_none()),
+            failed => {
+                let tcp = t.t_world_tcp.as_ref().expect("a planned grasp has a pose");
+                // The peg lies within x 0.42-0.58, y -0.08-0.08 (its 10 cm long): the grasp
+                // is on it, just above the table.
+                let p = Vector::from(tcp.position);
+                assert!(p.x > 0.35 && p.x < 0.65 && p.y.abs() < 0.15, "{p:?}");
+                assert!(p.z > 0.0 && p.z < 0.05, "{p:?}");
+                assert_eq!(t.pick, failed.is_none_or(|s| !s.is_pick()));
+                assert_eq!(t.place, failed.is_none());
+                assert!(t.quality.is_some_and(|q| (0.0..=1.0).contains(&q)));
+            }
+        }
+    }
+    let tables = std::fs::read_to_string(reports.join("peg/tables.md")).unwrap();
+    assert!(tables.contains("### Two frames"), "{tables}");
+    assert!(
+        tables.contains(&format!(
+            "| Shipped base | {:.2} ({}/2)",
+            record.summary.task.rate, record.summary.task.successes
+        )),
+        "{tables}"
+    );
+    let csv = std::fs::read_to_string(reports.join("peg/tables.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3);
+
+    // A safety margin on the arm changes the check, not the plans.
+    let mut margin = TINY.to_vec();
+    margin.push("robot.margin=0.005");
+    let (dag, report) = common::run_file(Path::new("experiments/peg.yaml"), &margin, &cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let rebuilt: Vec<&str> = dag
+        .graph
+        .node_indices()
+        .filter(|i| matches!(report.outcomes[i.index()], Outcome::Built { .. }))
+        .map(|i| dag.task(i).label())
+        .collect();
+    assert_eq!(rebuilt.len(), 2, "{rebuilt:?}");
+    assert!(rebuilt.contains(&"peg/evaluate.base.tiny") && rebuilt.contains(&"peg/report"));
+    std::fs::remove_dir_all(&cache).unwrap();
+    std::fs::remove_dir_all(&reports).unwrap();
+}
+
+/// The error `check` reports for the peg with these overrides.
+fn check_error(sets: &[&str]) -> String {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
+    let cache = temp("eval-check");
+    let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
+    let err = orchestrate::cli::load(&Paper, Path::new("experiments/peg.yaml"), &sets, &files)
+        .err()
+        .expect("an error");
+    format!("{err:#}")
+}
+
+#[test]
+fn bad_evaluations_are_named() {
+    let err =
+        check_error(&["evaluate.sets=[{name: s, camera: train, frames: 5, first_frame: 18}]"]);
+    assert!(
+        err.contains("set `s`: frames 18..23 overlap the training frames 0..20"),
+        "{err}"
+    );
+    let err = check_error(&["evaluate.models=[{name: m, model: {folder: models/gqcnn-2.0-base}}]"]);
+    assert!(
+        err.contains("model `m`: a model folder needs `crop_size`"),
+        "{err}"
+    );
+    let err = check_error(&["finetune=null"]);
+    assert!(
+        err.contains("model `finetuned` is `finetuned`, but the experiment has no `finetune`"),
+        "{err}"
+    );
+    let err =
+        check_error(&["evaluate.sets=[{name: s, camera: tarin, frames: 5, first_frame: 100}]"]);
+    assert!(err.contains("did you mean `train`?"), "{err}");
+    let err =
+        check_error(&["evaluate.sets=[{name: a.b, camera: train, frames: 5, first_frame: 100}]"]);
+    assert!(err.contains("set `a.b`: use letters"), "{err}");
+    let err = check_error(&["evaluate.policy.elite_fraction=0"]);
+    assert!(err.contains("elite_fraction must be in (0, 1]"), "{err}");
+}
