@@ -57,7 +57,10 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
     assert_eq!(record.trials.len(), 2);
     let again = summarise(&record.trials);
     let s = &record.summary;
-    assert_eq!((s.task, s.pick, s.place), (again.task, again.pick, again.place));
+    assert_eq!(
+        (s.task, s.pick, s.place),
+        (again.task, again.pick, again.place)
+    );
     assert_eq!(s.failures, again.failures);
     for t in &record.trials {
         assert!((1000..1002).contains(&t.frame));
