@@ -219,7 +219,7 @@ fn the_binary_checks_the_peg_experiment_and_reports_bad_values_where_they_are() 
         "{}",
         String::from_utf8_lossy(&ok.stderr)
     );
-    assert!(String::from_utf8_lossy(&ok.stdout).contains("6 stage instances"));
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("17 stage instances"));
 
     let camera = check(&["render.camera=trian"]);
     let err = String::from_utf8_lossy(&camera.stderr);
