@@ -22,24 +22,20 @@ use tch::{Kind, Tensor};
 /// Unlike `torch.nn.LocalResponseNorm`, alpha is *not* divided by the window size; GQCNN-2.0's
 /// weights were trained with this definition (radius 2, alpha 2e-5, beta 0.75, bias 1).
 pub fn local_response_norm(x: &Tensor, radius: i64, alpha: f64, beta: f64, bias: f64) -> Tensor {
-    let squared = x.square();
-    // Sum over a window of channels: pad the channel axis and take a running sum with a 3D
-    // average pool of depth 2r+1 over (C, H, W) = (window, 1, 1), times the window size.
-    let window = 2 * radius + 1;
-    let padded = squared
-        .unsqueeze(1)
-        .constant_pad_nd([0, 0, 0, 0, radius, radius]);
-    let sum = padded
-        .avg_pool3d(
-            [window, 1, 1],
-            [1, 1, 1],
-            [0, 0, 0],
-            false,
-            true,
-            None::<i64>,
-        )
-        .squeeze_dim(1)
-        * window as f64;
+    // The window sum is a 1 x 1 convolution with a banded channel matrix (1 where the channels
+    // are at most `radius` apart): one GEMM, four times faster on 2 cores than the running
+    // average pool over a padded channel axis that PyTorch's own LRN uses, which took as long
+    // as the 5 x 5 convolution before it.
+    let channels = x.size()[1];
+    let band: Vec<f32> = (0..channels * channels)
+        .map(|i| f32::from(u8::from((i / channels - i % channels).abs() <= radius)))
+        .collect();
+    let band = Tensor::from_slice(&band)
+        .reshape([channels, channels, 1, 1])
+        .to_kind(x.kind());
+    let sum = x
+        .square()
+        .conv2d(&band, None::<Tensor>, [1, 1], [0, 0], [1, 1], 1);
     x / (sum * alpha + bias).pow_tensor_scalar(beta)
 }
 
@@ -72,6 +68,38 @@ mod tests {
                 got[c]
             );
         }
+    }
+
+    /// The running-average form (PyTorch's `local_response_norm`, scaled to TensorFlow's alpha).
+    fn lrn_by_pooling(x: &Tensor, radius: i64, alpha: f64, beta: f64, bias: f64) -> Tensor {
+        let window = 2 * radius + 1;
+        let sum = x
+            .square()
+            .unsqueeze(1)
+            .constant_pad_nd([0, 0, 0, 0, radius, radius])
+            .avg_pool3d(
+                [window, 1, 1],
+                [1, 1, 1],
+                [0, 0, 0],
+                false,
+                true,
+                None::<i64>,
+            )
+            .squeeze_dim(1)
+            * window as f64;
+        x / (sum * alpha + bias).pow_tensor_scalar(beta)
+    }
+
+    #[test]
+    fn lrn_by_convolution_equals_the_pooled_form() {
+        tch::manual_seed(4);
+        let x = Tensor::randn([8, 64, 16, 16], (KIND, tch::Device::Cpu)).relu() * 30.0;
+        let a = local_response_norm(&x, 2, 2e-5, 0.75, 1.0);
+        let b = lrn_by_pooling(&x, 2, 2e-5, 0.75, 1.0);
+        // Equal to float rounding: the sums are the same, accumulated in another order.
+        let worst = f64::try_from((&a - &b).abs().max()).unwrap();
+        let scale = f64::try_from(b.abs().max()).unwrap();
+        assert!(scale > 10.0 && worst <= 1e-6 * scale, "{worst} of {scale}");
     }
 
     #[test]
