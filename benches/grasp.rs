@@ -7,17 +7,18 @@
 //! - `orchestrate run experiments/peg.yaml` with an empty cache (sample and label), median of 5.
 
 use std::hint::black_box;
-use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 use orchestrate::grasp::sampler::Sampler;
 use orchestrate::grasp::{Contact, ContactModel, ferrari_canny_l1};
-use orchestrate::spec;
-use orchestrate::stages::Experiment;
 use parry3d_f64::math::Vector;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+#[path = "../tests/common/mod.rs"]
+#[allow(dead_code)] // The benchmark uses a part of the tests' helpers.
+mod common;
 
 const THREADS: usize = 2;
 
@@ -72,8 +73,7 @@ fn main() {
     if !std::env::args().any(|a| a == "--bench") {
         return;
     }
-    let exp =
-        &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
+    let exp = &common::peg();
     let task = exp.task().unwrap().expect("the peg experiment has a task");
     let solid = task.part.solid().unwrap();
     let com = solid.mass_properties().com;

@@ -16,25 +16,22 @@ use orchestrate::policy::sampler::{DepthView, sample};
 use orchestrate::render::depth::{Drawable, TABLE_ID, render};
 use orchestrate::render::frames::frame_pose;
 use orchestrate::scene::rest_on_table;
-use orchestrate::spec;
-use orchestrate::stages::Experiment;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+#[path = "../tests/common/mod.rs"]
+#[allow(dead_code)] // The benchmark uses a part of the tests' helpers.
+mod common;
+use common::median;
+
 const FRAMES: u64 = 10;
 const BATCHES: [usize; 4] = [16, 32, 64, 128];
-
-fn median(mut xs: Vec<f64>) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    xs[xs.len() / 2]
-}
 
 fn main() {
     if !std::env::args().any(|a| a == "--bench") {
         return;
     }
-    let exp =
-        &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
+    let exp = &common::peg();
     let task = exp.task().unwrap().expect("the peg experiment has a task");
     let render_spec = exp.render.as_ref().expect("the peg renders frames");
     let policy = &exp.evaluate.as_ref().expect("the peg evaluates").policy;

@@ -3,16 +3,17 @@
 //! every frame; and grasp crops per second.
 
 use std::hint::black_box;
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use orchestrate::dataset::crop::{DepthImage, grasp_crop};
 use orchestrate::render::camera::{IntrinsicsSpec, look_at};
 use orchestrate::render::depth::{Drawable, render};
 use orchestrate::scene::{Resting, rest_on_table};
-use orchestrate::spec;
-use orchestrate::stages::Experiment;
 use parry3d_f64::math::{Pose3, Rot3, Vector};
+
+#[path = "../tests/common/mod.rs"]
+#[allow(dead_code)] // The benchmark uses a part of the tests' helpers.
+mod common;
 
 const THREADS: usize = 2;
 const FRAMES: usize = 200;
@@ -21,8 +22,7 @@ fn main() {
     if !std::env::args().any(|a| a == "--bench") {
         return;
     }
-    let exp =
-        &spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0].experiment;
+    let exp = &common::peg();
     let task = exp.task().unwrap().expect("the peg experiment has a task");
     let solid = task.part.solid().unwrap();
     let t_table_object = rest_on_table(&solid, &Resting::MostProbable, [0.0, 0.0]).unwrap();

@@ -20,11 +20,7 @@ use rand_chacha::ChaCha8Rng;
 
 #[path = "../tests/common/mod.rs"]
 mod common;
-
-fn median(mut xs: Vec<f64>) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    xs[xs.len() / 2]
-}
+use common::median;
 
 fn main() {
     if !std::env::args().any(|a| a == "--bench") {

@@ -6,7 +6,7 @@ use std::path::Path;
 use orchestrate::engine;
 use orchestrate::grasp::record::{GraspRecord, Labels};
 use orchestrate::robot::task::TaskStage;
-use orchestrate::stages::{Experiment, FEASIBILITY_OUTPUT, LABEL_OUTPUT};
+use orchestrate::stages::{FEASIBILITY_OUTPUT, LABEL_OUTPUT};
 use parry3d_f64::math::Pose3;
 
 mod common;
@@ -14,12 +14,6 @@ use common::output;
 
 fn run(cache: &Path, sets: &[&str]) -> (engine::Dag, engine::Report) {
     common::run_file(Path::new("experiments/peg.yaml"), sets, cache)
-}
-
-fn experiment() -> Experiment {
-    orchestrate::spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0]
-        .experiment
-        .clone()
 }
 
 const THICK_PART_X: f64 = 0.02;
@@ -31,7 +25,7 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
     let (dag, report) = run(&cache, &["render=null", "finetune=null", "evaluate=null"]);
     assert!(report.ok(), "{:?}", report.outcomes);
     let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
-    let check = experiment().feasibility().unwrap().task_check().unwrap();
+    let check = common::peg().feasibility().unwrap().task_check().unwrap();
     let outcome = |g: &GraspRecord| check.check(&Pose3::from(&g.pose), g.width);
 
     let thick: Vec<_> = labels.valid.iter().map(outcome).collect();

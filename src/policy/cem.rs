@@ -119,12 +119,12 @@ pub fn plan(
         };
         &masked
     };
-    let mut grasps = sampler::sample(view, k, &spec.sampler, spec.seed_samples, rng);
+    let width_px = sampler::max_width_px(view, k, spec.sampler.gripper_width_m);
+    let mut grasps = sampler::sample_within(view, width_px, &spec.sampler, spec.seed_samples, rng);
     let seeds = grasps.len();
     if grasps.is_empty() {
         return Ok(None);
     }
-    let width_px = sampler::max_width_px(view, k, spec.sampler.gripper_width_m);
     let mut scored = 0;
     for _ in 0..spec.iterations {
         let q = score(quality, &grasps)?;
@@ -277,6 +277,7 @@ impl Mixture {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::policy::sampler::vga_view;
     use crate::render::camera::IntrinsicsSpec;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
@@ -309,12 +310,7 @@ mod tests {
     fn the_policy_finds_the_one_clearly_best_grasp() {
         let k = IntrinsicsSpec::Primesense.resolve().unwrap();
         let (depth, mask) = two_bars();
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &depth,
-            mask: Some(&mask),
-        };
+        let view = vga_view(&depth, Some(&mask));
         let spec = PolicySpec::default();
         let mut batches = Vec::new();
         let mut quality = |gs: &[ImageGrasp]| -> Result<Vec<f32>> {
@@ -350,12 +346,7 @@ mod tests {
     fn the_same_seed_plans_the_same_grasp_and_a_flat_image_none() {
         let k = IntrinsicsSpec::Primesense.resolve().unwrap();
         let (depth, mask) = two_bars();
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &depth,
-            mask: Some(&mask),
-        };
+        let view = vga_view(&depth, Some(&mask));
         let spec = PolicySpec::default();
         let mut quality = |gs: &[ImageGrasp]| Ok(gs.iter().map(known_quality).collect());
         let a = plan(
@@ -376,12 +367,7 @@ mod tests {
         .unwrap();
         assert_eq!(a, b);
         let flat = vec![0.7f32; 640 * 480];
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &flat,
-            mask: None,
-        };
+        let view = vga_view(&flat, None);
         let none = plan(
             &view,
             &k,
@@ -396,12 +382,7 @@ mod tests {
     fn a_quality_function_that_drops_grasps_is_an_error() {
         let k = IntrinsicsSpec::Primesense.resolve().unwrap();
         let (depth, mask) = two_bars();
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &depth,
-            mask: Some(&mask),
-        };
+        let view = vga_view(&depth, Some(&mask));
         let mut short = |gs: &[ImageGrasp]| Ok(vec![0.5; gs.len() - 1]);
         let err = plan(
             &view,

@@ -114,6 +114,17 @@ impl DepthView<'_> {
     }
 }
 
+/// A 640 x 480 view, for tests.
+#[cfg(test)]
+pub(crate) fn vga_view<'a>(depth: &'a [f32], mask: Option<&'a [bool]>) -> DepthView<'a> {
+    DepthView {
+        width: 640,
+        height: 480,
+        depth,
+        mask,
+    }
+}
+
 /// An edge pixel (full-resolution coordinates) and its outward normal in the image.
 #[derive(Clone, Copy, Debug)]
 struct Edge {
@@ -140,8 +151,19 @@ pub fn sample(
     n: usize,
     rng: &mut impl Rng,
 ) -> Vec<ImageGrasp> {
-    let edges = edges(view, spec);
     let max_width = max_width_px(view, k, spec.gripper_width_m);
+    sample_within(view, max_width, spec, n, rng)
+}
+
+/// [`sample`] with the widest jaw (px) known: the policy needs it again for its features.
+pub fn sample_within(
+    view: &DepthView,
+    max_width: f64,
+    spec: &SamplerSpec,
+    n: usize,
+    rng: &mut impl Rng,
+) -> Vec<ImageGrasp> {
+    let edges = edges(view, spec);
     let cos_cone = spec.friction.atan().cos();
     let mut pairs = Vec::new();
     for (i, a) in edges.iter().enumerate() {
@@ -322,12 +344,7 @@ mod tests {
     fn grasps_on_a_bar_close_across_it_on_top_of_it() {
         let k = IntrinsicsSpec::Primesense.resolve().unwrap();
         let (depth, mask) = bar_image(10);
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &depth,
-            mask: Some(&mask),
-        };
+        let view = vga_view(&depth, Some(&mask));
         let spec = SamplerSpec::default();
         let grasps = sample(&view, &k, &spec, 100, &mut ChaCha8Rng::seed_from_u64(1));
         assert!(grasps.len() >= 50, "{}", grasps.len());
@@ -346,12 +363,7 @@ mod tests {
         let k = IntrinsicsSpec::Primesense.resolve().unwrap();
         // 100 px wide and 80 px long at 0.68 m: 0.13 m by 0.10 m, wider than a 0.05 m jaw.
         let (depth, mask) = bar_image(50);
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &depth,
-            mask: Some(&mask),
-        };
+        let view = vga_view(&depth, Some(&mask));
         let grasps = sample(
             &view,
             &k,
@@ -365,12 +377,7 @@ mod tests {
     #[test]
     fn depths_are_admissible_only_within_the_offsets_under_the_jaw_line() {
         let (depth, mask) = bar_image(10);
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &depth,
-            mask: Some(&mask),
-        };
+        let view = vga_view(&depth, Some(&mask));
         let spec = SamplerSpec::default();
         let at = |d: f64| ImageGrasp::new(320.0, 240.0, 0.0, d);
         assert!(depth_admissible(&view, &at(0.69), 38.0, &spec));

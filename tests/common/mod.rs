@@ -5,7 +5,7 @@ use std::path::Path;
 
 use orchestrate::cli;
 use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
-use orchestrate::stages::Paper;
+use orchestrate::stages::{Experiment, Paper};
 
 struct Silent;
 impl Reporter for Silent {}
@@ -47,3 +47,18 @@ pub fn output<T: serde::de::DeserializeOwned>(
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub const CUBE_MM: &str = "v 0 0 0\nv 40 0 0\nv 40 40 0\nv 0 40 0\nv 0 0 40\nv 40 0 40\nv 40 40 40\nv 0 40 40\n\
     f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
+
+/// The paper's peg experiment as typed, read from `experiments/peg.yaml`.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn peg() -> Experiment {
+    orchestrate::spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0]
+        .experiment
+        .clone()
+}
+
+/// The middle value (the upper one of an even count), for benchmark rounds.
+#[allow(dead_code)]
+pub fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
