@@ -125,7 +125,9 @@ fn bad_evaluations_are_named() {
     let err =
         check_error(&["evaluate.sets=[{name: s, camera: train, frames: 5, first_frame: 18}]"]);
     assert!(
-        err.contains("set `s`: frames 18..23 overlap the training frames 0..20"),
+        err.contains(
+            "evaluate.sets[0].first_frame: frames 18..23 overlap the training frames 0..20"
+        ),
         "{err}"
     );
     let err = check_error(&["evaluate.models=[{name: m, model: {folder: models/gqcnn-2.0-base}}]"]);

@@ -237,12 +237,53 @@ fn plan_show_gc_and_status_speak_json_and_text() {
     );
 }
 
+fn gc_beside_a_run_never_takes_its_staging_folder() {
+    let Fixture { file, cache, .. } = fixture("gc-race", "stages:\n  slow: {work_ms: 300}\n");
+    let c = path(&cache);
+    let plan: Json =
+        serde_json::from_slice(&output(&["plan", path(&file), "--cache", c, "--json"]).stdout)
+            .unwrap();
+    let key = plan["tasks"][0]["key"].as_str().unwrap().to_string();
+    let store = Store::open(&cache).unwrap();
+    for round in 0..6 {
+        // What a killed run of the same key left: gc may take it, unless the new run has it.
+        let leftover = cache.join("staging").join(&key).join("out");
+        std::fs::create_dir_all(&leftover).unwrap();
+        std::fs::write(leftover.join(VALUE), "torn").unwrap();
+        let run = spawn(&["run", path(&file), "--cache", c, "--json"]);
+        // Two gc processes beside it, one started at once and one while the stage works.
+        let early = spawn(&["gc", path(&file), "--cache", c]);
+        std::thread::sleep(Duration::from_millis(100 + 40 * round));
+        let late = output(&["gc", path(&file), "--cache", c]);
+        for gc in [early.wait_with_output().unwrap(), late] {
+            assert!(
+                gc.status.success(),
+                "{}",
+                String::from_utf8_lossy(&gc.stderr)
+            );
+        }
+        let out = run.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "round {round}: the run lost its staging folder to gc: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let keys = store.keys().unwrap();
+        assert_eq!(keys.len(), 1);
+        let value = std::fs::read_to_string(store.out_dir(&keys[0]).join(VALUE)).unwrap();
+        assert_eq!(value.len(), 64, "complete output");
+        assert_eq!(staging_entries(&cache), Vec::<PathBuf>::new());
+        // Next round builds it again.
+        assert!(store.remove(&keys[0]).unwrap());
+    }
+}
+
 fn main() -> ExitCode {
     if std::env::var_os(CHILD_ENV).is_some() {
         let args = std::iter::once("orchestrate".into()).chain(std::env::args_os().skip(1));
         return orchestrate::cli::main_with(&Testbed, args);
     }
-    let tests: [(&str, fn()); 3] = [
+    let tests: [(&str, fn()); 4] = [
         (
             "sigkill_in_the_middle_of_a_stage_leaves_no_artifact",
             sigkill_in_the_middle_of_a_stage_leaves_no_artifact,
@@ -254,6 +295,10 @@ fn main() -> ExitCode {
         (
             "plan_show_gc_and_status_speak_json_and_text",
             plan_show_gc_and_status_speak_json_and_text,
+        ),
+        (
+            "gc_beside_a_run_never_takes_its_staging_folder",
+            gc_beside_a_run_never_takes_its_staging_folder,
         ),
     ];
     // cargo passes filters and libtest flags; honour the filters, ignore the flags.

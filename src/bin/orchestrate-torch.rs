@@ -41,9 +41,20 @@ fn run(args: Vec<String>) -> Result<()> {
             let job = serde_json::from_slice::<PlanJob>(&text)
                 .with_context(|| format!("{job_path}: not a planning job"))?;
             let mut times = Vec::new();
-            job.run(&mut |done, total, seconds| {
+            let record = job.run(&mut |planned, done, total, seconds| {
                 times.push(seconds);
                 eprintln!("frame {done}/{total}: planned in {seconds:.3} s");
+                for f in planned.plan.iter().flat_map(|p| &p.fallbacks) {
+                    eprintln!(
+                        "frame {}: round {}: the mixture over {} elite grasps fell back to {} \
+                         after: {}",
+                        planned.frame,
+                        f.round,
+                        f.elite,
+                        f.used,
+                        f.failed.join("; ")
+                    );
+                }
                 events.emit(
                     done as u64,
                     total as u64,
@@ -57,6 +68,12 @@ fn run(args: Vec<String>) -> Result<()> {
                     times.len()
                 );
             }
+            eprintln!(
+                "mixture fallbacks: {} rounds in {} of {} frames",
+                record.fallbacks,
+                record.frames_with_fallbacks,
+                record.frames.len()
+            );
             return Ok(());
         }
         other => bail!("unknown job `{other}`; {USAGE}"),

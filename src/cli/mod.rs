@@ -234,9 +234,20 @@ pub fn load<P: Pipeline>(
             } else {
                 format!("{stem}[{}]", v.name)
             };
-            let stages = pipeline
-                .stages(&v.experiment)
-                .with_context(|| format!("{}: variant `{}`", file.display(), v.name))?;
+            let stages = pipeline.stages(&v.experiment).map_err(|e| {
+                // A setting out of range: point at it in the file.
+                match e.downcast::<spec::Invalid>() {
+                    Ok(invalid) => {
+                        let located = spec::locate(&v.tree, &invalid);
+                        anyhow::Error::new(if v.name == BASE_VARIANT {
+                            located
+                        } else {
+                            located.with_note(format!("in sweep variant `{}`", v.name))
+                        })
+                    }
+                    Err(e) => e.context(format!("{}: variant `{}`", file.display(), v.name)),
+                }
+            })?;
             Ok((prefix, stages))
         })
         .collect::<Result<_>>()?;
@@ -492,12 +503,11 @@ fn gc<P: Pipeline>(
         removed += 1;
         freed += size;
     }
-    let abandoned = store.abandoned_staging()?;
-    for dir in &abandoned {
-        if !dry_run {
-            std::fs::remove_dir_all(dir).ok();
-        }
-    }
+    let abandoned = if dry_run {
+        store.abandoned_staging()?
+    } else {
+        store.remove_abandoned_staging()?
+    };
     let verb = if dry_run { "would free" } else { "freed" };
     println!(
         "{removed} artifacts and {} staging folders: {verb} {:.1} MB",

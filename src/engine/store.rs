@@ -265,6 +265,19 @@ impl Store {
 
     /// Staging folders whose key nobody holds: what dead runs left behind.
     pub fn abandoned_staging(&self) -> Result<Vec<PathBuf>> {
+        self.sweep_staging(|_| Ok(()))
+    }
+
+    /// Deletes what dead runs left in staging, each folder under its key's lock, so that a run
+    /// that takes the key meanwhile waits rather than losing the folder it has just begun.
+    pub fn remove_abandoned_staging(&self) -> Result<Vec<PathBuf>> {
+        self.sweep_staging(|dir| {
+            fs::remove_dir_all(dir).with_context(|| format!("cannot remove {}", dir.display()))
+        })
+    }
+
+    /// Calls `f` on every staging folder whose key this process could lock, holding the lock.
+    fn sweep_staging(&self, mut f: impl FnMut(&Path) -> Result<()>) -> Result<Vec<PathBuf>> {
         let mut out = Vec::new();
         for entry in fs::read_dir(self.root.join("staging"))? {
             let entry = entry?;
@@ -272,7 +285,12 @@ impl Store {
             let Some(key) = name.split('.').next().and_then(|h| h.parse::<Key>().ok()) else {
                 continue;
             };
-            if self.try_lock(&key)?.is_some() {
+            let Some(_lock) = self.try_lock(&key)? else {
+                continue;
+            };
+            // Listed before the lock was taken: the holder may have committed it since.
+            if entry.path().exists() {
+                f(&entry.path())?;
                 out.push(entry.path());
             }
         }

@@ -60,6 +60,45 @@ pub fn label(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) -> Vec<bool> {
         .collect()
 }
 
+/// A pick grasp and the place grasp nearest to it, and how far apart they are.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Nearest {
+    pub pick: usize,
+    pub place: usize,
+    pub distance_m: f64,
+    pub angle_deg: f64,
+}
+
+impl Nearest {
+    /// Distance in units of the tolerance: a pair corresponds when both parts are within 1.
+    fn excess(&self, tol: &Tolerance) -> f64 {
+        (self.distance_m / tol.position_m).max(self.angle_deg / tol.angle_deg)
+    }
+}
+
+/// For each pick grasp its nearest place grasp (by the larger of the two distances in units of
+/// the tolerance), nearest pairs first; empty without place grasps.
+pub fn nearest_pairs(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) -> Vec<Nearest> {
+    let mut pairs: Vec<Nearest> = picks
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            places
+                .iter()
+                .enumerate()
+                .map(|(j, q)| Nearest {
+                    pick: i,
+                    place: j,
+                    distance_m: (p.translation - q.translation).length(),
+                    angle_deg: grasp_angle(p.rotation, q.rotation).to_degrees(),
+                })
+                .min_by(|a, b| a.excess(tol).total_cmp(&b.excess(tol)))
+        })
+        .collect();
+    pairs.sort_by(|a, b| a.excess(tol).total_cmp(&b.excess(tol)));
+    pairs
+}
+
 #[cfg(test)]
 mod tests {
     use parry3d_f64::math::Vector;
@@ -107,5 +146,19 @@ mod tests {
         assert_eq!(dedupe(&picks, &tol), [0, 2]);
         let places = [pose(0.0205, 3.0)];
         assert_eq!(label(&[picks[0], picks[2]], &places, &tol), [false, true]);
+    }
+
+    #[test]
+    fn nearest_pairs_come_nearest_first_in_units_of_the_tolerance() {
+        let tol = Tolerance::default();
+        let picks = [pose(0.0, 0.0), pose(0.1, 0.0)];
+        let places = [pose(0.03, 0.0), pose(0.1, 40.0)];
+        let pairs = nearest_pairs(&picks, &places, &tol);
+        // 40 degrees is 4 tolerances, 3 cm is 6.
+        assert_eq!((pairs[0].pick, pairs[0].place), (1, 1));
+        assert!((pairs[0].angle_deg - 40.0).abs() < 1e-9 && pairs[0].distance_m < 1e-12);
+        assert_eq!((pairs[1].pick, pairs[1].place), (0, 0));
+        assert!((pairs[1].distance_m - 0.03).abs() < 1e-12);
+        assert!(nearest_pairs(&picks, &[], &tol).is_empty());
     }
 }

@@ -160,6 +160,26 @@ pub struct FrameFiles {
     pub mask: PathBuf,
 }
 
+/// `plans.json`: every frame's plan, and how many of the policy's mixture fits fell back.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlansRecord {
+    /// Rounds, over all frames, whose mixture fell back from the requested fit.
+    pub fallbacks: usize,
+    pub frames_with_fallbacks: usize,
+    pub frames: Vec<FramePlan>,
+}
+
+impl PlansRecord {
+    pub fn new(frames: Vec<FramePlan>) -> Self {
+        let per_frame = |f: &FramePlan| f.plan.as_ref().map_or(0, |p| p.fallbacks.len());
+        PlansRecord {
+            fallbacks: frames.iter().map(per_frame).sum(),
+            frames_with_fallbacks: frames.iter().filter(|f| per_frame(f) > 0).count(),
+            frames,
+        }
+    }
+}
+
 /// The plan for one frame, as a planar grasp and as T_camera_grasp (by the policy's
 /// `approach`): none when the image offers no antipodal grasp.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -170,8 +190,11 @@ pub struct FramePlan {
 }
 
 impl PlanJob {
-    /// Plans frame by frame; `on_frame(done, total, seconds)` after each.
-    pub fn run(&self, on_frame: &mut dyn FnMut(usize, usize, f64)) -> Result<Vec<FramePlan>> {
+    /// Plans frame by frame; `on_frame(plan, done, total, seconds)` after each.
+    pub fn run(
+        &self,
+        on_frame: &mut dyn FnMut(&FramePlan, usize, usize, f64),
+    ) -> Result<PlansRecord> {
         let (net, _) =
             Gqcnn::load(&self.model).with_context(|| format!("model {}", self.model.display()))?;
         let mut plans = Vec::with_capacity(self.frames.len());
@@ -224,17 +247,24 @@ impl PlanJob {
                         .t_camera_grasp(&self.intrinsics, self.policy.approach),
                 )
             });
-            plans.push(FramePlan {
+            let planned = FramePlan {
                 frame: f.index,
                 plan,
                 t_camera_grasp,
-            });
-            on_frame(done + 1, self.frames.len(), start.elapsed().as_secs_f64());
+            };
+            on_frame(
+                &planned,
+                done + 1,
+                self.frames.len(),
+                start.elapsed().as_secs_f64(),
+            );
+            plans.push(planned);
         }
+        let record = PlansRecord::new(plans);
         std::fs::write(
             self.out.join(PLANS_FILE),
-            serde_json::to_vec_pretty(&plans)?,
+            serde_json::to_vec_pretty(&record)?,
         )?;
-        Ok(plans)
+        Ok(record)
     }
 }

@@ -21,6 +21,7 @@ use super::metrics::{Metrics, classification};
 use super::net::{Activations, Gqcnn, Normalisation};
 use crate::dataset::dexnet::GraspDataset;
 use crate::render::noise::{self, Correlated, NoiseSpec};
+use crate::spec::invalid::{Checked, at_least, expect, non_negative, positive};
 
 /// gqcnn's learning rate: `base_lr * rate ^ floor(samples seen / (every_epochs * train size))`.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -145,31 +146,28 @@ impl TrainConfig {
         self.base_lr * self.decay.rate.powf(steps)
     }
 
-    fn check(&self) -> Result<()> {
-        ensure!(self.epochs > 0, "epochs must be at least 1");
-        ensure!(self.batch_size > 0, "batch_size must be at least 1");
-        ensure!(
-            self.base_lr > 0.0,
-            "base_lr must be positive, not {}",
-            self.base_lr
-        );
-        ensure!(
-            (0.0..1.0).contains(&self.momentum),
-            "momentum must be in [0, 1), not {}",
-            self.momentum
-        );
-        ensure!(
-            self.decay.rate > 0.0 && self.decay.rate <= 1.0 && self.decay.every_epochs > 0.0,
-            "decay needs a rate in (0, 1] and every_epochs > 0"
-        );
-        ensure!(
-            self.weight_decay >= 0.0,
-            "weight_decay must not be negative"
-        );
-        ensure!(
-            self.positive_weight > 0.0,
-            "positive_weight must be positive"
-        );
+    /// Each setting in its range, named by its key under the training settings.
+    pub fn validate(&self) -> Checked {
+        at_least("epochs", self.epochs as u64, 1)?;
+        at_least("batch_size", self.batch_size as u64, 1)?;
+        positive("base_lr", self.base_lr)?;
+        expect("momentum", (0.0..1.0).contains(&self.momentum), || {
+            format!("must be in [0, 1), got {}", self.momentum)
+        })?;
+        expect(
+            "decay.rate",
+            self.decay.rate > 0.0 && self.decay.rate <= 1.0,
+            || format!("must be in (0, 1], got {}", self.decay.rate),
+        )?;
+        positive("decay.every_epochs", self.decay.every_epochs)?;
+        non_negative("weight_decay", self.weight_decay)?;
+        positive("positive_weight", self.positive_weight)?;
+        if let Some(shape) = self.augment.gamma_shape {
+            positive("augment.gamma_shape", shape)?;
+        }
+        if let Some(c) = &self.augment.correlated {
+            c.validate().map_err(|e| e.within("augment.correlated"))?;
+        }
         Ok(())
     }
 }
@@ -260,7 +258,7 @@ pub fn train(
     seed: u64,
     on_progress: &mut dyn FnMut(&Progress),
 ) -> Result<Curves> {
-    config.check()?;
+    config.validate()?;
     if data.image_size != net.arch.image_size {
         bail!(
             "{}: the crops are {crop} x {crop} px, the model ({}) takes {side} x {side}",
@@ -276,6 +274,15 @@ pub fn train(
         data.dir.display(),
         data.train.len(),
         data.val.len()
+    );
+    let positives = data.train.iter().filter(|&&i| data.labels[i]).count();
+    ensure!(
+        positives > 0,
+        "{}: the training split has no positive among its {} datapoints, so a network trained on \
+         it learns only to say no; label some grasps valid first (the label stage's message says \
+         how far the nearest pick and place grasps were)",
+        data.dir.display(),
+        data.train.len()
     );
     let noise = config.augment.noise();
     if frozen > 0 && noise.is_some() {

@@ -7,10 +7,15 @@
 //! offsets under the nearest surface on its jaw line. Without it the mixture walks the depth
 //! off the range any training grasp had, where the networks extrapolate: on the peg the
 //! fine-tuned network rated a TCP at the table's depth (fingertips 9 mm into it) 0.9999.
+//!
+//! A second one: gqcnn fits its mixtures with scikit-learn, which warns and keeps its last EM
+//! iterate when EM does not converge. linfa returns an error and no model instead, so a failed
+//! fit steps down a ladder (the covariances regularised harder, then fewer components, then
+//! one Gaussian around the elite, which cannot fail) and the plan records each step down.
 
 use anyhow::{Context as _, Result, bail};
 use linfa::DatasetBase;
-use linfa::traits::Fit;
+use linfa::traits::Fit as _;
 use linfa_clustering::GaussianMixtureModel;
 use linfa_linalg::cholesky::Cholesky;
 use ndarray::{Array2, ArrayView1};
@@ -98,6 +103,48 @@ pub struct Plan {
     /// Candidates the quality function scored, over all rounds.
     pub scored: usize,
     pub seeds: usize,
+    /// The rounds whose mixture could not be fit as asked.
+    pub fallbacks: Vec<Fallback>,
+}
+
+/// A round whose requested mixture failed to fit, what failed and what was drawn from instead.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fallback {
+    /// 0 for the round after the seeds.
+    pub round: usize,
+    pub elite: usize,
+    /// Each failed fit, as `k components, reg_covar r: why`.
+    pub failed: Vec<String>,
+    pub used: Fit,
+}
+
+/// What a round's candidates were drawn from.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fit {
+    Mixture {
+        components: usize,
+        reg_covar: f64,
+    },
+    /// One Gaussian with the elite's per-feature spread: Dex-Net's cross-entropy method with a
+    /// single component, which needs no EM.
+    AroundElite {
+        reg_covar: f64,
+    },
+}
+
+impl std::fmt::Display for Fit {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            Fit::Mixture {
+                components,
+                reg_covar,
+            } => write!(f, "{components} components, reg_covar {reg_covar}"),
+            Fit::AroundElite { reg_covar } => {
+                write!(f, "one Gaussian around the elite, reg_covar {reg_covar}")
+            }
+        }
+    }
 }
 
 /// Plans one grasp on `view`, scoring candidates with `quality` (one call per round, all of
@@ -126,7 +173,8 @@ pub fn plan(
         return Ok(None);
     }
     let mut scored = 0;
-    for _ in 0..spec.iterations {
+    let mut fallbacks = Vec::new();
+    for round in 0..spec.iterations {
         let q = score(quality, &grasps)?;
         scored += q.len();
         let elite = best_first(&q)
@@ -134,7 +182,13 @@ pub fn plan(
             .take(((spec.elite_fraction * grasps.len() as f64).ceil() as usize).max(1))
             .map(|i| grasps[i].features(width_px))
             .collect::<Vec<_>>();
-        let mixture = Mixture::fit(&elite, spec, rng)?;
+        let (mixture, fallback) = Mixture::fit(&elite, spec, rng);
+        fallbacks.extend(fallback.map(|(failed, used)| Fallback {
+            round,
+            elite: elite.len(),
+            failed,
+            used,
+        }));
         let mut next = Vec::with_capacity(spec.samples_per_iteration);
         for _ in 0..spec.max_resamples.max(1) {
             for f in mixture.sample(spec.samples_per_iteration, rng) {
@@ -164,6 +218,7 @@ pub fn plan(
         quality: q[best],
         scored,
         seeds,
+        fallbacks,
     }))
 }
 
@@ -189,48 +244,64 @@ fn best_first(q: &[f32]) -> Vec<usize> {
     order
 }
 
-/// A Gaussian mixture over standardised features, with each component's Cholesky factor for
-/// drawing from it.
+/// A Gaussian mixture over standardised features.
 struct Mixture {
     mean: [f64; 5],
     std: [f64; 5],
+    c: Components,
+}
+
+/// The components in standardised units, each with its Cholesky factor for drawing from it.
+struct Components {
     weights: Vec<f64>,
     means: Vec<[f64; 5]>,
     factors: Vec<Array2<f64>>,
 }
 
-impl Mixture {
-    fn fit(features: &[[f64; 5]], spec: &PolicySpec, rng: &mut impl Rng) -> Result<Mixture> {
-        let n = features.len() as f64;
-        let mut mean = [0.0; 5];
-        let mut std = [0.0; 5];
-        for d in 0..5 {
-            mean[d] = features.iter().map(|f| f[d]).sum::<f64>() / n;
-            let var = features
-                .iter()
-                .map(|f| (f[d] - mean[d]).powi(2))
-                .sum::<f64>()
-                / n;
-            // gqcnn's guard for a feature all elite grasps share.
-            std[d] = if var > 0.0 { var.sqrt() } else { 1e-6 };
+/// Per-feature mean and standard deviation of the elite.
+fn standardisation(features: &[[f64; 5]]) -> ([f64; 5], [f64; 5]) {
+    let n = features.len() as f64;
+    let mut mean = [0.0; 5];
+    let mut std = [0.0; 5];
+    for d in 0..5 {
+        mean[d] = features.iter().map(|f| f[d]).sum::<f64>() / n;
+        let var = features
+            .iter()
+            .map(|f| (f[d] - mean[d]).powi(2))
+            .sum::<f64>()
+            / n;
+        // gqcnn's guard for a feature all elite grasps share.
+        std[d] = if var > 0.0 { var.sqrt() } else { 1e-6 };
+    }
+    (mean, std)
+}
+
+/// How much harder the fallbacks regularise the covariances than the policy asks.
+const HARDER: f64 = 10.0;
+
+/// The mixtures to try in order, as (components, reg_covar): the requested one, then with the
+/// covariances regularised harder, halving the components down to one.
+fn mixture_ladder(elite: usize, spec: &PolicySpec) -> Vec<(usize, f64)> {
+    let requested = ((spec.gmm_component_fraction * elite as f64).ceil() as usize).clamp(1, elite);
+    let harder = spec.gmm_reg_covar * HARDER;
+    let mut ladder = vec![(requested, spec.gmm_reg_covar)];
+    let mut components = requested;
+    loop {
+        ladder.push((components, harder));
+        if components == 1 {
+            return ladder;
         }
-        let data = Array2::from_shape_fn((features.len(), 5), |(i, d)| {
-            (features[i][d] - mean[d]) / std[d]
-        });
-        let components =
-            ((spec.gmm_component_fraction * n).ceil() as usize).clamp(1, features.len());
-        let gmm = GaussianMixtureModel::params_with_rng(
-            components,
-            Xoshiro256Plus::seed_from_u64(rng.random()),
-        )
-        .reg_covariance(spec.gmm_reg_covar)
-        .fit(&DatasetBase::from(data))
-        .map_err(|e| {
-            anyhow::anyhow!(
-                "fitting a {components}-component mixture to {} elite grasps: {e}",
-                features.len()
-            )
-        })?;
+        components /= 2;
+    }
+}
+
+impl Components {
+    /// linfa's EM (k-means initialised, as scikit-learn's), seeded.
+    fn fit(data: &Array2<f64>, components: usize, reg_covar: f64, seed: u64) -> Result<Self> {
+        let gmm =
+            GaussianMixtureModel::params_with_rng(components, Xoshiro256Plus::seed_from_u64(seed))
+                .reg_covariance(reg_covar)
+                .fit(&DatasetBase::from(data.clone()))?;
         let factors = gmm
             .covariances()
             .outer_iter()
@@ -240,33 +311,104 @@ impl Mixture {
             })
             .collect::<Result<Vec<_>>>()?;
         let row = |r: ArrayView1<f64>| [r[0], r[1], r[2], r[3], r[4]];
-        Ok(Mixture {
-            mean,
-            std,
+        let c = Components {
             weights: gmm.weights().to_vec(),
             means: gmm.means().outer_iter().map(row).collect(),
             factors,
-        })
+        };
+        if !c.is_finite() {
+            bail!("the fit has non-finite parameters");
+        }
+        Ok(c)
+    }
+
+    /// The elite's mean with its per-feature variance plus `reg_covar` (standardised, so the
+    /// variance is 1, or 0 for a shared feature).
+    fn around_elite(data: &Array2<f64>, reg_covar: f64) -> Self {
+        let n = data.nrows() as f64;
+        let mean: [f64; 5] = std::array::from_fn(|d| data.column(d).sum() / n);
+        let factor = Array2::from_shape_fn((5, 5), |(i, j)| {
+            if i == j {
+                let var = data
+                    .column(i)
+                    .iter()
+                    .map(|x| (x - mean[i]).powi(2))
+                    .sum::<f64>()
+                    / n;
+                (var + reg_covar).sqrt()
+            } else {
+                0.0
+            }
+        });
+        Components {
+            weights: vec![1.0],
+            means: vec![mean],
+            factors: vec![factor],
+        }
+    }
+
+    fn is_finite(&self) -> bool {
+        self.weights.iter().all(|w| w.is_finite())
+            && self.weights.iter().sum::<f64>() > 0.0
+            && self.means.iter().flatten().all(|x| x.is_finite())
+            && self.factors.iter().all(|l| l.iter().all(|x| x.is_finite()))
+    }
+}
+
+impl Mixture {
+    /// The requested mixture, or the first rung of the fallback ladder that fits, with the
+    /// failures and the fit used when it is not the requested one. Never fails: the last rung
+    /// needs no EM.
+    fn fit(
+        features: &[[f64; 5]],
+        spec: &PolicySpec,
+        rng: &mut impl Rng,
+    ) -> (Mixture, Option<(Vec<String>, Fit)>) {
+        let (mean, std) = standardisation(features);
+        let data = Array2::from_shape_fn((features.len(), 5), |(i, d)| {
+            (features[i][d] - mean[d]) / std[d]
+        });
+        // One draw whatever the ladder does, so that a fallback moves no later random choice.
+        let seed: u64 = rng.random();
+        let mut failed = Vec::new();
+        for (components, reg_covar) in mixture_ladder(features.len(), spec) {
+            let fit = Fit::Mixture {
+                components,
+                reg_covar,
+            };
+            match Components::fit(&data, components, reg_covar, seed) {
+                Ok(c) => {
+                    let fallback = (!failed.is_empty()).then_some((failed, fit));
+                    return (Mixture { mean, std, c }, fallback);
+                }
+                Err(e) => failed.push(format!("{fit}: {e}")),
+            }
+        }
+        let reg_covar = spec.gmm_reg_covar * HARDER;
+        let c = Components::around_elite(&data, reg_covar);
+        let used = Fit::AroundElite { reg_covar };
+        (Mixture { mean, std, c }, Some((failed, used)))
     }
 
     /// `n` draws, in the original feature units.
     fn sample(&self, n: usize, rng: &mut impl Rng) -> Vec<[f64; 5]> {
-        let total: f64 = self.weights.iter().sum();
+        let c = &self.c;
+        let total: f64 = c.weights.iter().sum();
         (0..n)
             .map(|_| {
                 let mut pick = rng.random::<f64>() * total;
-                let c = self
+                let k = c
                     .weights
                     .iter()
                     .position(|w| {
                         pick -= w;
                         pick <= 0.0
                     })
-                    .unwrap_or(self.weights.len() - 1);
+                    .unwrap_or(c.weights.len() - 1);
                 let z: [f64; 5] = std::array::from_fn(|_| gaussian(rng));
-                let l = &self.factors[c];
+                let l = &c.factors[k];
                 std::array::from_fn(|d| {
-                    let x = self.means[c][d] + (0..=d).map(|j| l[[d, j]] * z[j]).sum::<f64>();
+                    let x = c.means[k][d] + (0..=d).map(|j| l[[d, j]] * z[j]).sum::<f64>();
                     self.mean[d] + self.std[d] * x
                 })
             })
@@ -393,5 +535,63 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("scored 249 of 250"), "{err}");
+    }
+
+    #[test]
+    fn the_ladder_regularises_then_halves_the_components_down_to_one() {
+        let spec = PolicySpec::default();
+        assert_eq!(
+            mixture_ladder(59, &spec),
+            [
+                (24, 0.01),
+                (24, 0.1),
+                (12, 0.1),
+                (6, 0.1),
+                (3, 0.1),
+                (1, 0.1)
+            ]
+        );
+        assert_eq!(mixture_ladder(1, &spec), [(1, 0.01), (1, 0.1)]);
+    }
+
+    #[test]
+    fn a_degenerate_elite_falls_back_and_is_still_drawn_around() {
+        // Two grasps repeated: 24 components cannot each get a point.
+        let a = [300.0, 200.0, 340.0, 200.0, 0.69];
+        let b = [310.0, 205.0, 350.0, 205.0, 0.68];
+        let elite: Vec<[f64; 5]> = (0..59).map(|i| if i % 2 == 0 { a } else { b }).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (mixture, fallback) = Mixture::fit(&elite, &PolicySpec::default(), &mut rng);
+        let (failed, used) = fallback.expect("24 components on two distinct points cannot fit");
+        assert!(
+            failed[0].starts_with("24 components, reg_covar 0.01: "),
+            "{failed:?}"
+        );
+        assert_ne!(
+            used,
+            Fit::Mixture {
+                components: 24,
+                reg_covar: 0.01
+            }
+        );
+        for draw in mixture.sample(200, &mut rng) {
+            for d in 0..5 {
+                let (lo, hi) = (a[d].min(b[d]), a[d].max(b[d]));
+                let margin = 4.0 * (hi - lo).max(1e-5);
+                assert!(draw[d] > lo - margin && draw[d] < hi + margin, "{draw:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_gaussian_around_the_elite_has_its_mean_and_spread() {
+        let data =
+            Array2::from_shape_fn((4, 5), |(i, d)| if d == 4 { 0.0 } else { i as f64 - 1.5 });
+        let c = Components::around_elite(&data, 0.1);
+        assert_eq!(c.means, [[0.0; 5]]);
+        let l = &c.factors[0];
+        assert!((l[[0, 0]] - (1.25f64 + 0.1).sqrt()).abs() < 1e-12);
+        assert!((l[[4, 4]] - 0.1f64.sqrt()).abs() < 1e-12 && l[[1, 0]] == 0.0);
+        assert!(c.is_finite());
     }
 }

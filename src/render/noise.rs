@@ -5,6 +5,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::random::gaussian;
+use crate::spec::invalid::{Checked, at_least, non_negative, positive, within};
 
 /// Which noise to add; all off by default.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
@@ -37,6 +38,31 @@ pub struct Axial {
     pub a: f64,
     pub b: f64,
     pub c: f64,
+}
+
+impl NoiseSpec {
+    pub fn validate(&self) -> Checked {
+        if let Some(shape) = self.gamma_shape {
+            positive("gamma_shape", shape)?;
+        }
+        if let Some(c) = &self.correlated {
+            c.validate().map_err(|e| e.within("correlated"))?;
+        }
+        if let Some(a) = &self.axial {
+            non_negative("axial.a", a.a)?;
+            non_negative("axial.b", a.b)?;
+            non_negative("axial.c", a.c)?;
+        }
+        Ok(())
+    }
+}
+
+impl Correlated {
+    pub fn validate(&self) -> Checked {
+        non_negative("sigma", self.sigma)?;
+        within("rate", self.rate, 0.0, 1.0)?;
+        at_least("grid_factor", self.grid_factor as u64, 1)
+    }
 }
 
 /// Adds the noise to a `width` x `height` depth image in place; pixels without depth stay 0.

@@ -8,6 +8,7 @@
 mod de;
 mod error;
 mod include;
+pub mod invalid;
 mod overrides;
 mod sweep;
 mod tree;
@@ -18,15 +19,18 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer, Serialize};
 
 pub use error::{SpecError, did_you_mean};
+pub use invalid::{Checked, Invalid, locate};
 pub use overrides::{Override, parse_set};
 pub use sweep::BASE_VARIANT;
 pub use tree::{Node, Origin, Value};
 
-/// One variant of an experiment, typed.
+/// One variant of an experiment, typed, with the tree it was read from (to locate the errors
+/// of later checks).
 #[derive(Clone, Debug)]
 pub struct Variant<T> {
     pub name: String,
     pub experiment: T,
+    pub tree: Node,
 }
 
 /// Parses every `--set` argument up front, so a malformed one fails before any file is read.
@@ -59,6 +63,7 @@ pub fn load<T: DeserializeOwned>(
             Ok(Variant {
                 name: v.name,
                 experiment,
+                tree: v.tree,
             })
         })
         .collect()

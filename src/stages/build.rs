@@ -1,7 +1,7 @@
 //! `build`: the Dex-Net 2.0 dataset from the rendered frames: a grasp-aligned crop per grasp
 //! plus 12 turned negatives.
 
-use anyhow::{Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
@@ -128,6 +128,15 @@ impl Stage for BuildStage {
                 }
             }
             ctx.progress(done as u64 + 1, record.frames.len() as u64);
+        }
+        if !points.iter().any(|p| p.label > 0.0) {
+            bail!(
+                "the {} frames hold {grasps} grasps and none is valid, so the dataset would have \
+                 no positive and a fine-tune on it would learn only to say no; the label stage \
+                 must find valid pick grasps, and the frames must show them (`render.frames`, \
+                 `render.placement`)",
+                record.frames.len()
+            );
         }
         let dataset = write_dataset(
             &ctx.out_dir().join(DATASET_DIR),

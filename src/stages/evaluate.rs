@@ -14,7 +14,7 @@ use crate::engine::{Context, Input, Stage};
 use crate::evaluate::{Evaluator, Frame, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
-use crate::model::job::{FrameFiles, FramePlan, MODEL_DIR, PLANS_FILE, PlanJob};
+use crate::model::job::{FrameFiles, MODEL_DIR, PLANS_FILE, PlanJob, PlansRecord};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::policy::cem::PolicySpec;
 use crate::render::frames::Placement;
@@ -43,7 +43,8 @@ pub struct EvaluateSpec {
 
 fn policy<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PolicySpec, D::Error> {
     let spec = PolicySpec::deserialize(d)?;
-    spec.validate().map_err(serde::de::Error::custom)?;
+    spec.validate()
+        .map_err(|e| serde::de::Error::custom(format!("{e:#}")))?;
     Ok(spec)
 }
 
@@ -117,7 +118,8 @@ impl Stage for PolicyStage {
         "policy"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: LRN as a banded 1x1 convolution; mixture fallbacks, counted in plans.json.
+        2
     }
     fn params(&self) -> Json {
         json!({ "seed": self.seed, "policy": self.policy, "crop_size": self.crop_size })
@@ -222,7 +224,7 @@ impl Stage for EvaluateStage {
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let record = read_frames(ctx.input("frames")?)?;
-        let plans: Vec<FramePlan> = read_json(
+        let plans: PlansRecord = read_json(
             &ctx.input("plans")?.join(PLANS_FILE),
             "a plans file of the policy stage",
         )?;
@@ -238,6 +240,7 @@ impl Stage for EvaluateStage {
         let mut trials = Vec::with_capacity(record.frames.len());
         for (done, f) in record.frames.iter().enumerate() {
             let planned = plans
+                .frames
                 .iter()
                 .find(|p| p.frame == f.index)
                 .with_context(|| format!("the plans have no frame {}", f.index))?;

@@ -48,7 +48,8 @@ impl Stage for FinetuneStage {
         "finetune"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).
+        2
     }
     fn params(&self) -> Json {
         // The base model enters by content, as inputs; where it lies is not a parameter.

@@ -1,7 +1,7 @@
 //! `label`: pick grasps labelled valid by proximity (a place grasp corresponds to them) or by
 //! feasibility (the robot can pick the part with them and place it).
 
-use anyhow::{Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use parry3d_f64::math::Pose3;
 use serde::Serialize;
 use serde_json::{Value as Json, json};
@@ -9,7 +9,7 @@ use serde_json::{Value as Json, json};
 use super::sample::SAMPLE_OUTPUT;
 use super::{PartSpec, params_of};
 use crate::engine::{Context, Input, Stage};
-use crate::grasp::correspond::{Tolerance, dedupe, label};
+use crate::grasp::correspond::{Tolerance, dedupe, label, nearest_pairs};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::{GraspRecord, LabelCounts, Labels, SceneGrasps};
 use crate::robot::task::{RobotSpec, TaskCheck, TaskOutcome};
@@ -46,6 +46,68 @@ impl Feasibility {
             &self.place.build(&solid)?,
         )
     }
+}
+
+const WHAT_TO_CHANGE: &str = "change the part's resting pose (`pick.resting`), its place \
+pose (`place.part_pose`) or the fixtures (`place.obstacles`), or sample more grasps \
+(`pick.sampling`, `place.sampling`)";
+
+/// Why proximity labelled no pick grasp valid: the counts and the nearest pairs.
+fn no_corresponding_grasp(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) -> String {
+    let pairs = nearest_pairs(picks, places, tol);
+    let nearest: Vec<String> = pairs
+        .iter()
+        .take(3)
+        .map(|n| {
+            format!(
+                "pick grasp {} and place grasp {}: {:.1} mm, {:.1} deg",
+                n.pick,
+                n.place,
+                n.distance_m * 1e3,
+                n.angle_deg
+            )
+        })
+        .collect();
+    format!(
+        "no pick grasp is valid: none of the {} pick grasps (after dropping near-duplicates) has \
+         a place grasp among {} within {} mm and {} deg{}. A fine-tune on a dataset without a \
+         positive would learn nothing; {WHAT_TO_CHANGE}, or set `label.method: feasibility` to \
+         see which step of the robot task fails",
+        picks.len(),
+        places.len(),
+        tol.position_m * 1e3,
+        tol.angle_deg,
+        if nearest.is_empty() {
+            String::new()
+        } else {
+            format!("; the nearest pairs: {}", nearest.join("; "))
+        }
+    )
+}
+
+/// Why feasibility labelled no pick grasp valid: the failing steps, counted.
+fn no_feasible_grasp(outcomes: &[TaskOutcome]) -> String {
+    let mut by_step = std::collections::BTreeMap::<String, usize>::new();
+    for o in outcomes {
+        let step = o.failed_stage.map_or_else(
+            || "unknown".to_string(),
+            |s| format!("{s:?}").to_lowercase(),
+        );
+        *by_step.entry(step).or_default() += 1;
+    }
+    let steps: Vec<String> = by_step.iter().map(|(s, n)| format!("{s}: {n}")).collect();
+    let example = outcomes
+        .iter()
+        .find_map(|o| o.reason.as_deref())
+        .unwrap_or("no reason given");
+    format!(
+        "no pick grasp is valid: the robot task failed for all {} pick grasps (after dropping \
+         near-duplicates), by step: {} (for example: {example}; the stage's log has every \
+         outcome). A fine-tune on a dataset without a positive would learn nothing; \
+         {WHAT_TO_CHANGE}",
+        outcomes.len(),
+        steps.join(", "),
+    )
 }
 
 #[derive(Serialize)]
@@ -107,6 +169,13 @@ impl Stage for LabelStage {
                 let places = read_grasps(ctx, "place")?.in_object_frame();
                 let place_poses: Vec<Pose3> = places.iter().map(pose).collect();
                 let valid = label(&kept_poses, &place_poses, &self.tolerance);
+                if !valid.contains(&true) {
+                    bail!(no_corresponding_grasp(
+                        &kept_poses,
+                        &place_poses,
+                        &self.tolerance
+                    ));
+                }
                 (valid, places.len())
             }
             Some(f) => {
@@ -128,6 +197,16 @@ impl Stage for LabelStage {
                     ctx.out_dir().join(FEASIBILITY_OUTPUT),
                     serde_json::to_vec_pretty(&checked)?,
                 )?;
+                if !outcomes.iter().any(|o| o.success) {
+                    for (i, o) in outcomes.iter().enumerate() {
+                        ctx.log(format!(
+                            "pick grasp {i}: {:?}: {}",
+                            o.failed_stage,
+                            o.reason.as_deref().unwrap_or("")
+                        ));
+                    }
+                    bail!(no_feasible_grasp(&outcomes));
+                }
                 (outcomes.iter().map(|o| o.success).collect(), 0)
             }
         };

@@ -7,6 +7,7 @@
 //! `report`.
 
 mod build;
+mod checks;
 mod corpus;
 mod evaluate;
 mod finetune;
@@ -292,6 +293,7 @@ impl Pipeline for Paper {
     type Experiment = Experiment;
 
     fn stages(&self, e: &Experiment) -> Result<Vec<Named>> {
+        e.validate()?;
         let mut stages = Vec::new();
         if let Some(p) = &e.pretrain {
             stages.push(Named::new(
@@ -440,20 +442,6 @@ fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<
                     at()
                 )
             })?;
-        if let Some(r) = &e.render {
-            let (a, b) = (set.first_frame, set.first_frame + set.frames);
-            let (c, d) = (r.first_frame, r.first_frame + r.frames);
-            if a < d && c < b {
-                bail!(
-                    "{}: frames {a}..{b} overlap the training frames {c}..{d}; frames are seeded \
-                     by index, so set `first_frame` to {d} or more",
-                    at()
-                );
-            }
-        }
-        if set.frames == 0 {
-            bail!("{}: `frames` must be at least 1", at());
-        }
         stages.push(Named::new(
             format!("render.{}", set.name),
             RenderStage {

@@ -33,7 +33,8 @@ impl Stage for TrainStage {
         "train"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).
+        2
     }
     fn params(&self) -> Json {
         json!({ "seed": self.seed, "architecture": self.architecture, "train": self.train })

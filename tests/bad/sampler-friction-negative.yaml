@@ -1,0 +1,3 @@
+# expect: 3:21: sampler.friction: must be positive, got -0.5
+include: ../../experiments/peg.yaml
+sampler: {friction: -0.5}

@@ -1,0 +1,69 @@
+//! `check` rejects what a stage would reject later, at the file, line and column of the value:
+//! every file in `tests/bad/` includes a good experiment, spoils one setting, and says on its
+//! first line (`# expect: LINE:COL: key.path: message`) the error it must give.
+
+use std::path::{Path, PathBuf};
+
+use orchestrate::engine::FileHasher;
+use orchestrate::stages::Paper;
+
+const EXPECT: &str = "# expect: ";
+
+fn bad_files() -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir("tests/bad")
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// What `check FILE` prints after `error: `.
+fn check_error(file: &Path, files: &FileHasher) -> Option<String> {
+    orchestrate::cli::load(&Paper, file, &[], files)
+        .err()
+        .map(|e| format!("{e:#}"))
+}
+
+#[test]
+fn every_bad_file_is_refused_at_its_value_with_its_message() {
+    let files = bad_files();
+    assert!(files.len() >= 40, "{} bad files", files.len());
+    let cache = std::env::temp_dir().join(format!("orchestrate-check-{}", std::process::id()));
+    let hasher = FileHasher::open(cache.join("files.json"));
+    let mut wrong = Vec::new();
+    for file in &files {
+        let text = std::fs::read_to_string(file).unwrap();
+        let expect = text
+            .lines()
+            .next()
+            .and_then(|l| l.strip_prefix(EXPECT))
+            .unwrap_or_else(|| panic!("{}: the first line must be `{EXPECT}...`", file.display()));
+        let want = format!("{}:{expect}", file.display());
+        match check_error(file, &hasher) {
+            Some(got) if got.contains(&want) => {}
+            got => wrong.push(format!(
+                "{}\n  want: {want}\n  got:  {}",
+                file.display(),
+                got.as_deref().unwrap_or("ok")
+            )),
+        }
+    }
+    let _ = std::fs::remove_dir_all(&cache);
+    assert!(wrong.is_empty(), "\n{}", wrong.join("\n"));
+}
+
+#[test]
+fn the_shipped_experiments_pass() {
+    let cache = std::env::temp_dir().join(format!("orchestrate-check-ok-{}", std::process::id()));
+    let hasher = FileHasher::open(cache.join("files.json"));
+    for file in [
+        "experiments/peg.yaml",
+        "experiments/pretrain.yaml",
+        "experiments/peg-tolerance-sweep.yaml",
+    ] {
+        assert_eq!(check_error(Path::new(file), &hasher), None, "{file}");
+    }
+    let _ = std::fs::remove_dir_all(&cache);
+}

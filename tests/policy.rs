@@ -1,0 +1,105 @@
+//! The policy never fails a stage on numerics: it plans 500 frames (random part poses, both
+//! cameras of peg.yaml, the shipped base and a fine-tuned model, the peg and a bracket) with
+//! the peg's policy settings, and every frame gets a plan; the mixture fallbacks it took are
+//! printed.
+
+use std::path::Path;
+
+use orchestrate::engine::Store;
+use orchestrate::model::job::{PLANS_FILE, PlansRecord};
+
+mod common;
+
+/// Frames per (part, camera, model): 4 x 75 on the peg, 4 x 50 on the bracket.
+const PEG_FRAMES: u64 = 75;
+const BRACKET_FRAMES: u64 = 50;
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("orchestrate-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// Both cameras, each with `frames` frames placed as peg.yaml's training frames are.
+fn sets(frames: u64) -> String {
+    let placement = "placement: {x_range: [0.42, 0.58], y_range: [-0.08, 0.08]}";
+    format!(
+        "evaluate.sets=[{{name: same, camera: train, frames: {frames}, first_frame: 1000, {placement}}}, \
+         {{name: other, camera: side, frames: {frames}, first_frame: 2000, {placement}}}]"
+    )
+}
+
+/// The plans of every policy stage instance, by label.
+fn plans(cache: &Path, dag: &orchestrate::engine::Dag) -> Vec<(String, PlansRecord)> {
+    let store = Store::open(cache).unwrap();
+    let mut out: Vec<(String, PlansRecord)> = dag
+        .graph
+        .node_weights()
+        .filter(|t| t.stage.kind() == "policy")
+        .map(|t| {
+            let path = store.out_dir(&t.key).join(PLANS_FILE);
+            let record = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+            (t.label().to_string(), record)
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+#[test]
+fn the_policy_plans_500_frames_without_a_numerical_failure() {
+    let cache = temp("policy-cache");
+    // The peg, fine-tuned briefly on 5 frames: a network that ranks unlike the base.
+    let peg_sets = sets(PEG_FRAMES);
+    let (peg, report) = common::run_file(
+        Path::new("experiments/peg.yaml"),
+        &["render.frames=5", "finetune.train.epochs=5", &peg_sets],
+        &cache,
+    );
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let finetune = peg
+        .graph
+        .node_weights()
+        .find(|t| t.stage.kind() == "finetune")
+        .unwrap();
+    let tuned = Store::open(&cache)
+        .unwrap()
+        .out_dir(&finetune.key)
+        .join("model");
+
+    let bracket_sets = sets(BRACKET_FRAMES);
+    let models = format!(
+        "evaluate.models=[{{name: base, model: {{folder: models/gqcnn-2.0-base}}, crop_size: 96}}, \
+         {{name: tuned, model: {{folder: {}}}, crop_size: 128}}]",
+        tuned.display()
+    );
+    let (bracket, report) = common::run_file(
+        Path::new("tests/fixtures/bracket.yaml"),
+        &[&models, &bracket_sets],
+        &cache,
+    );
+    assert!(report.ok(), "{:?}", report.outcomes);
+
+    let all: Vec<(String, PlansRecord)> = plans(&cache, &peg)
+        .into_iter()
+        .chain(plans(&cache, &bracket))
+        .collect();
+    let frames: usize = all.iter().map(|(_, p)| p.frames.len()).sum();
+    assert_eq!(frames, 500);
+    let mut fallbacks = 0;
+    for (label, p) in &all {
+        let planned = p.frames.iter().filter(|f| f.plan.is_some()).count();
+        eprintln!(
+            "{label}: {planned}/{} frames planned, {} mixture fallbacks in {} frames",
+            p.frames.len(),
+            p.fallbacks,
+            p.frames_with_fallbacks
+        );
+        // A frame without a plan is one whose image offers no antipodal grasp, not a failure;
+        // the part is in view of both cameras in every frame, so each has one.
+        assert_eq!(planned, p.frames.len(), "{label}");
+        fallbacks += p.fallbacks;
+    }
+    eprintln!("500 frames planned; {fallbacks} mixture fits fell back");
+    std::fs::remove_dir_all(&cache).unwrap();
+}
