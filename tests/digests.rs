@@ -5,7 +5,8 @@
 //! cache.
 //!
 //! The digest covers every output file: bytes as they are, except JSON (parsed, with the keys
-//! that hold timings or absolute paths dropped) and, for the libtorch stages, floats rounded to
+//! that hold timings dropped and the cache's and the checkout's folders written as `<cache>` and
+//! `<root>`) and, for the libtorch stages, floats rounded to
 //! 3 significant digits, and libtorch runs on one thread, so that what is digested is what one
 //! machine reproduces.
 //!
@@ -24,7 +25,7 @@ const RECORD_ENV: &str = "ORCHESTRATE_RECORD_DIGESTS";
 const DIGESTS: &str = "tests/digests.json";
 
 /// Keys whose values differ between runs of the same code: timings, hosts and where files are.
-const VOLATILE: [&str; 6] = ["samples_per_s", "seconds", "job", "dataset", "model", "out"];
+const VOLATILE: [&str; 3] = ["samples_per_s", "seconds", "frozen_seconds"];
 
 /// Stage kinds whose outputs come from libtorch, digested with rounded floats.
 const LIBTORCH: [&str; 3] = ["finetune", "train", "policy"];
@@ -56,28 +57,43 @@ fn round(x: f64, digits: i32) -> f64 {
     (x * scale).round() / scale
 }
 
-fn canonical_json(v: &Json, rounded: bool) -> Json {
-    match v {
-        Json::Object(m) => Json::Object(
-            m.iter()
-                .filter(|(k, _)| !VOLATILE.contains(&k.as_str()))
-                .map(|(k, v)| (k.clone(), canonical_json(v, rounded)))
-                .collect(),
-        ),
-        Json::Array(a) => Json::Array(a.iter().map(|v| canonical_json(v, rounded)).collect()),
-        Json::Number(n) if rounded && n.is_f64() => {
-            serde_json::json!(round(n.as_f64().unwrap(), 3))
+/// How outputs are made comparable: the folders that stand in paths, and whether floats are
+/// rounded.
+struct Canon {
+    /// (absolute folder, its stand-in), longest first.
+    roots: Vec<(String, &'static str)>,
+    rounded: bool,
+}
+
+impl Canon {
+    fn json(&self, v: &Json) -> Json {
+        match v {
+            Json::Object(m) => Json::Object(
+                m.iter()
+                    .filter(|(k, _)| !VOLATILE.contains(&k.as_str()))
+                    .map(|(k, v)| (k.clone(), self.json(v)))
+                    .collect(),
+            ),
+            Json::Array(a) => Json::Array(a.iter().map(|v| self.json(v)).collect()),
+            Json::Number(n) if self.rounded && n.is_f64() => {
+                serde_json::json!(round(n.as_f64().unwrap(), 3))
+            }
+            Json::String(text) => Json::String(
+                self.roots
+                    .iter()
+                    .fold(text.clone(), |t, (dir, name)| t.replace(dir.as_str(), name)),
+            ),
+            other => other.clone(),
         }
-        other => other.clone(),
     }
 }
 
 /// A safetensors file with every F32 rounded: its header (names, shapes) and the values.
-fn canonical_safetensors(bytes: &[u8]) -> Vec<u8> {
+fn canonical_safetensors(canon: &Canon, bytes: &[u8]) -> Vec<u8> {
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let header: Json = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
     let data = &bytes[8 + n..];
-    let mut out = serde_json::to_vec(&canonical_json(&header, false)).unwrap();
+    let mut out = serde_json::to_vec(&canon.json(&header)).unwrap();
     let tensors = header.as_object().unwrap();
     for (name, t) in tensors.iter().filter(|(k, _)| *k != "__metadata__") {
         assert_eq!(t["dtype"], "F32", "{name}");
@@ -105,7 +121,7 @@ fn files_under(dir: &Path) -> Vec<PathBuf> {
 }
 
 /// The digest of one stage instance's output folder.
-fn digest_dir(dir: &Path, libtorch: bool) -> blake3::Hash {
+fn digest_dir(dir: &Path, canon: &Canon) -> blake3::Hash {
     let mut h = blake3::Hasher::new();
     for path in files_under(dir) {
         let name = path
@@ -117,9 +133,9 @@ fn digest_dir(dir: &Path, libtorch: bool) -> blake3::Hash {
         let canonical = match path.extension().and_then(|e| e.to_str()) {
             Some("json") => {
                 let v: Json = serde_json::from_slice(&bytes).unwrap();
-                serde_json::to_vec(&canonical_json(&v, libtorch)).unwrap()
+                serde_json::to_vec(&canon.json(&v)).unwrap()
             }
-            Some("safetensors") if libtorch => canonical_safetensors(&bytes),
+            Some("safetensors") if canon.rounded => canonical_safetensors(canon, &bytes),
             _ => bytes,
         };
         h.update(name.as_bytes());
@@ -142,6 +158,11 @@ fn every_stage_kind_writes_what_its_version_recorded() {
         common::run_file(Path::new("tests/fixtures/digests.yaml"), &FIXTURE, &cache);
     assert!(report.ok(), "{:?}", report.outcomes);
     let store = Store::open(&cache).unwrap();
+    let mut roots = vec![
+        (cache.display().to_string(), "<cache>"),
+        (std::env::current_dir().unwrap().display().to_string(), "<root>"),
+    ];
+    roots.sort_by_key(|(dir, _)| std::cmp::Reverse(dir.len()));
 
     // Per kind: the digests of its instances, by label.
     let mut by_kind: BTreeMap<String, (u32, blake3::Hasher)> = BTreeMap::new();
@@ -149,7 +170,11 @@ fn every_stage_kind_writes_what_its_version_recorded() {
     tasks.sort_by_key(|t| t.label().to_string());
     for t in tasks {
         let kind = t.stage.kind();
-        let d = digest_dir(&store.out_dir(&t.key), LIBTORCH.contains(&kind));
+        let canon = Canon {
+            roots: roots.clone(),
+            rounded: LIBTORCH.contains(&kind),
+        };
+        let d = digest_dir(&store.out_dir(&t.key), &canon);
         let entry = by_kind
             .entry(kind.to_string())
             .or_insert_with(|| (t.stage.version(), blake3::Hasher::new()));
@@ -178,12 +203,15 @@ fn every_stage_kind_writes_what_its_version_recorded() {
     for (at, digest) in &measured {
         match recorded.get(at) {
             Some(r) if r == digest => {}
-            Some(_) => {
+            Some(r) => {
                 let (kind, version) = at.split_once('@').unwrap();
                 problems.push(format!(
-                    "stage kind `{kind}` writes other outputs than version {version} recorded: \
-                     bump its version to {} (`fn version` of its stage in src/stages/), then \
-                     record the new digest with {RECORD_ENV}=1 cargo test --test digests",
+                    "stage kind `{kind}` writes other outputs than version {version} recorded \
+                     ({} now, {} recorded): bump its version to {} (`fn version` of its stage \
+                     in src/stages/), then record the new digest with {RECORD_ENV}=1 cargo test \
+                     --test digests",
+                    &digest[..12],
+                    &r[..12],
                     version.parse::<u32>().unwrap() + 1
                 ));
             }
