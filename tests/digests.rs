@@ -160,7 +160,10 @@ fn every_stage_kind_writes_what_its_version_recorded() {
     let store = Store::open(&cache).unwrap();
     let mut roots = vec![
         (cache.display().to_string(), "<cache>"),
-        (std::env::current_dir().unwrap().display().to_string(), "<root>"),
+        (
+            std::env::current_dir().unwrap().display().to_string(),
+            "<root>",
+        ),
     ];
     roots.sort_by_key(|(dir, _)| std::cmp::Reverse(dir.len()));
 

@@ -215,6 +215,9 @@ fn mismatched_data_and_settings_are_refused_with_the_reason() {
     let err = train(&mut net, &data, &bad, 0, 1, &mut |_| {})
         .unwrap_err()
         .to_string();
-    assert!(err.contains("momentum must be in [0, 1)"), "{err}");
+    assert!(
+        err.contains("momentum: must be in [0, 1), got 1.5"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

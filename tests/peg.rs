@@ -149,9 +149,11 @@ print(n)
     let _ = std::fs::remove_dir_all(&cache);
 }
 
+/// A cube with few grasps: only a loose tolerance finds a place grasp near a pick grasp.
 const MESH_EXPERIMENT: &str = "seed: 1
 part: {mesh: {file: cube.obj, unit: mm}}
 sampler: {robust_samples: 3}
+label: {tolerance: {position_m: 0.03, angle_deg: 90}}
 pick: {sampling: {runs: 1, grasps_per_run: 4, max_approach_angle_deg: 30}}
 place:
   part_pose: {position: [0.5, 0.3, 0.1]}
@@ -261,14 +263,19 @@ fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
     let file = dir.join("exp.yaml");
     std::fs::write(&file, text).unwrap();
     let (dag, report) = run_file(&file, &dir.join("cache"));
-    assert!(report.ok(), "{:?}", report.outcomes);
     let frames: FramesRecord = output(&dir.join("cache"), &dag, "exp/render", RENDER_OUTPUT);
     assert_eq!(
         (frames.frames.len(), frames.invisible_frames.clone()),
         (0, vec![0, 1, 2])
     );
-    let build: BuildRecord = output(&dir.join("cache"), &dag, "exp/build", BUILD_OUTPUT);
-    assert_eq!(build.dataset.datapoints, 0);
+    // A dataset without a positive is refused, saying why.
+    let error = failure(&report);
+    assert!(
+        error.starts_with(
+            "the dataset would have no positive: 0 frames show the part (3 out of view)"
+        ),
+        "{error}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -351,4 +358,61 @@ fn a_misspelt_base_layer_is_reported_where_it_is_written() {
             && err.contains("did you mean `conv2_"),
         "{err}"
     );
+}
+
+/// The error of the one failed stage instance of a run.
+fn failure(report: &engine::Report) -> String {
+    let errors: Vec<&String> = report
+        .outcomes
+        .iter()
+        .filter_map(|o| match o {
+            engine::Outcome::Failed { error, .. } => Some(error),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(errors.len(), 1, "{:?}", report.outcomes);
+    errors[0].clone()
+}
+
+#[test]
+fn a_task_without_a_valid_grasp_fails_label_saying_how_near_it_came() {
+    let cache = std::env::temp_dir().join(format!("orchestrate-no-valid-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&cache);
+    // A tolerance no two sampled grasps meet.
+    let (_, report) = common::run_file(
+        Path::new("experiments/peg.yaml"),
+        &[
+            "label.tolerance={position_m: 0.00001, angle_deg: 0.01}",
+            "finetune=null",
+            "evaluate=null",
+        ],
+        &cache,
+    );
+    let error = failure(&report);
+    for part in [
+        "no pick grasp is valid: none of the ",
+        "place grasp among 200 within 0.01 mm and 0.01 deg",
+        "the nearest pairs: pick grasp ",
+        "`label.method: feasibility`",
+        "`place.part_pose`",
+    ] {
+        assert!(error.contains(part), "{part:?} in {error}");
+    }
+    // By the robot check, with links so fat that the arm hits whatever it comes near.
+    let (_, report) = common::run_file(
+        Path::new("experiments/peg.yaml"),
+        &[
+            "label.method=feasibility",
+            "robot.margin=0.3",
+            "finetune=null",
+            "evaluate=null",
+        ],
+        &cache,
+    );
+    let error = failure(&report);
+    assert!(
+        error.contains("the robot task failed for all ") && error.contains("by step: grasp: "),
+        "{error}"
+    );
+    let _ = std::fs::remove_dir_all(&cache);
 }

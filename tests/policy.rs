@@ -1,7 +1,13 @@
 //! The policy never fails a stage on numerics: it plans 500 frames (random part poses, both
-//! cameras of peg.yaml, the shipped base and a fine-tuned model, the peg and a bracket) with
-//! the peg's policy settings, and every frame gets a plan; the mixture fallbacks it took are
-//! printed.
+//! cameras of peg.yaml, the shipped base and a fine-tuned model, the peg and a bracket) and
+//! every frame gets a plan; the mixture fallbacks it took are printed.
+//!
+//! The search is smaller than peg.yaml's (60 seeds, 2 rounds of 20: a quarter of the network's
+//! cost, which is most of the test's time). linfa's EM rarely fails on real elites: in the runs
+//! made while writing this test, neither that search nor one with every elite grasp its own
+//! component nor one with covariances regularised by 1e-9 needed a fallback, so the ladder
+//! itself is tested on degenerate elites in `policy::cem`, and `scripts/reproduce` reports the
+//! fallbacks of peg.yaml's own 120 evaluation frames (the frame of issue 13 among them).
 
 use std::path::Path;
 
@@ -19,6 +25,13 @@ fn temp(name: &str) -> std::path::PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }
+
+/// 60 seeds, 2 rounds of 20.
+const SEARCH: [&str; 3] = [
+    "evaluate.policy.seed_samples=60",
+    "evaluate.policy.iterations=2",
+    "evaluate.policy.samples_per_iteration=20",
+];
 
 /// Both cameras, each with `frames` frames placed as peg.yaml's training frames are.
 fn sets(frames: u64) -> String {
@@ -51,11 +64,9 @@ fn the_policy_plans_500_frames_without_a_numerical_failure() {
     let cache = temp("policy-cache");
     // The peg, fine-tuned briefly on 5 frames: a network that ranks unlike the base.
     let peg_sets = sets(PEG_FRAMES);
-    let (peg, report) = common::run_file(
-        Path::new("experiments/peg.yaml"),
-        &["render.frames=5", "finetune.train.epochs=5", &peg_sets],
-        &cache,
-    );
+    let mut peg_args = vec!["render.frames=5", "finetune.train.epochs=5", &peg_sets];
+    peg_args.extend(SEARCH);
+    let (peg, report) = common::run_file(Path::new("experiments/peg.yaml"), &peg_args, &cache);
     assert!(report.ok(), "{:?}", report.outcomes);
     let finetune = peg
         .graph
@@ -73,9 +84,11 @@ fn the_policy_plans_500_frames_without_a_numerical_failure() {
          {{name: tuned, model: {{folder: {}}}, crop_size: 128}}]",
         tuned.display()
     );
+    let mut bracket_args = vec![models.as_str(), &bracket_sets];
+    bracket_args.extend(SEARCH);
     let (bracket, report) = common::run_file(
         Path::new("tests/fixtures/bracket.yaml"),
-        &[&models, &bracket_sets],
+        &bracket_args,
         &cache,
     );
     assert!(report.ok(), "{:?}", report.outcomes);

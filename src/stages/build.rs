@@ -131,11 +131,12 @@ impl Stage for BuildStage {
         }
         if !points.iter().any(|p| p.label > 0.0) {
             bail!(
-                "the {} frames hold {grasps} grasps and none is valid, so the dataset would have \
-                 no positive and a fine-tune on it would learn only to say no; the label stage \
-                 must find valid pick grasps, and the frames must show them (`render.frames`, \
-                 `render.placement`)",
-                record.frames.len()
+                "the dataset would have no positive: {} frames show the part ({} out of view), \
+                 with {grasps} grasps and none valid; a fine-tune on it would learn only to say \
+                 no. The label stage must find valid pick grasps and the frames must show them \
+                 (`render.frames`, `render.placement`, `render.camera`)",
+                record.frames.len(),
+                record.invisible_frames.len()
             );
         }
         let dataset = write_dataset(

@@ -27,6 +27,7 @@ pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engin
 }
 
 /// A JSON output file of the stage instance `label` (`variant/stage`).
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn output<T: serde::de::DeserializeOwned>(
     cache: &Path,
     dag: &engine::Dag,
