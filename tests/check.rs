@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use orchestrate::engine::FileHasher;
 use orchestrate::stages::Paper;
 
+mod common;
+
 const EXPECT: &str = "# expect: ";
 
 fn bad_files() -> Vec<PathBuf> {
@@ -30,7 +32,7 @@ fn check_error(file: &Path, files: &FileHasher) -> Option<String> {
 fn every_bad_file_is_refused_at_its_value_with_its_message() {
     let files = bad_files();
     assert!(files.len() >= 40, "{} bad files", files.len());
-    let cache = std::env::temp_dir().join(format!("orchestrate-check-{}", std::process::id()));
+    let cache = common::scratch("check");
     let hasher = FileHasher::open(cache.join("files.json"));
     let mut wrong = Vec::new();
     for file in &files {
@@ -56,7 +58,7 @@ fn every_bad_file_is_refused_at_its_value_with_its_message() {
 
 #[test]
 fn the_shipped_experiments_pass() {
-    let cache = std::env::temp_dir().join(format!("orchestrate-check-ok-{}", std::process::id()));
+    let cache = common::scratch("check-ok");
     let hasher = FileHasher::open(cache.join("files.json"));
     for file in [
         "experiments/peg.yaml",

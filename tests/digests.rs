@@ -42,12 +42,6 @@ const FIXTURE: [&str; 7] = [
     "evaluate.policy.iterations=1",
 ];
 
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("orchestrate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
 /// Rounds `x` to `digits` significant digits.
 fn round(x: f64, digits: i32) -> f64 {
     if x == 0.0 || !x.is_finite() {
@@ -153,7 +147,7 @@ fn every_stage_kind_writes_what_its_version_recorded() {
         std::env::set_var("OMP_NUM_THREADS", "1");
         std::env::set_var("MKL_NUM_THREADS", "1");
     }
-    let cache = temp("digests");
+    let cache = common::scratch("digests");
     let (dag, report) =
         common::run_file(Path::new("tests/fixtures/digests.yaml"), &FIXTURE, &cache);
     assert!(report.ok(), "{:?}", report.outcomes);

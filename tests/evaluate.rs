@@ -3,7 +3,7 @@
 //! tables published to the reports folder; then what a change reruns, and the errors.
 
 use std::ffi::OsString;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
 use orchestrate::engine::Outcome;
@@ -24,12 +24,6 @@ const TINY: [&str; 6] = [
     "evaluate.policy.iterations=2",
 ];
 
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("orchestrate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
 fn cli(cache: &Path, reports: &Path, sets: &[&str], command: &str) -> ExitCode {
     let mut args: Vec<OsString> = vec!["orchestrate".into()];
     args.extend([
@@ -47,7 +41,10 @@ fn cli(cache: &Path, reports: &Path, sets: &[&str], command: &str) -> ExitCode {
 
 #[test]
 fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() {
-    let (cache, reports) = (temp("eval-cache"), temp("eval-reports"));
+    let (cache, reports) = (
+        common::scratch("eval-cache"),
+        common::scratch("eval-reports"),
+    );
     assert_eq!(cli(&cache, &reports, &TINY, "run"), ExitCode::SUCCESS);
 
     let (dag, report) = common::run_file(Path::new("experiments/peg.yaml"), &TINY, &cache);
@@ -112,7 +109,7 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
 fn check_error(sets: &[&str]) -> String {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
-    let cache = temp("eval-check");
+    let cache = common::scratch("eval-check");
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
     let err = orchestrate::cli::load(&Paper, Path::new("experiments/peg.yaml"), &sets, &files)
         .err()

@@ -2,7 +2,7 @@
 //! files a build stage writes. Narrow variants keep this fast on two cores; the layer code is
 //! the same as GQCNN-2.0's.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use orchestrate::dataset::dexnet::{
     Datapoint, GraspDataset, SplitBy, TASK_LABELS, read_dataset, write_dataset,
@@ -13,18 +13,14 @@ use orchestrate::model::{Architecture, Gqcnn};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+mod common;
+
 fn small() -> Architecture {
     Architecture {
         filters: 16,
         fc: 64,
         ..Architecture::default()
     }
-}
-
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("orchestrate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
 }
 
 /// Crops of a table at `table` m with a 6 x 6 px block 3 cm closer to the camera: at the
@@ -77,7 +73,7 @@ fn bits(net: &Gqcnn, name: &str) -> Vec<u32> {
 
 #[test]
 fn a_label_that_is_a_function_of_the_image_is_learned() {
-    let dir = temp("learn");
+    let dir = common::scratch("learn");
     let data = block_dataset(&dir, 800, 0.7, 1);
     let mut net = Gqcnn::new(small(), 1).unwrap();
     let mut config = TrainConfig::new(6);
@@ -98,7 +94,7 @@ fn a_label_that_is_a_function_of_the_image_is_learned() {
 
 #[test]
 fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisation() {
-    let dir = temp("finetune");
+    let dir = common::scratch("finetune");
     let base_data = block_dataset(&dir.join("base"), 400, 0.7, 2);
     let mut base = Gqcnn::new(small(), 2).unwrap();
     train(
@@ -175,7 +171,7 @@ fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisatio
 
 #[test]
 fn mismatched_data_and_settings_are_refused_with_the_reason() {
-    let dir = temp("mismatch");
+    let dir = common::scratch("mismatch");
     let data = block_dataset(&dir, 100, 0.7, 4);
     let mut net = Gqcnn::new(
         Architecture {

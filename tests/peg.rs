@@ -28,8 +28,7 @@ fn run_file(file: &Path, cache: &Path) -> (engine::Dag, engine::Report) {
 
 #[test]
 fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
-    let cache = std::env::temp_dir().join(format!("orchestrate-peg-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&cache);
+    let cache = common::scratch("peg");
     let (dag, report) = run(&cache);
     assert!(report.ok(), "{:?}", report.outcomes);
     assert_eq!(report.built(), 5);
@@ -111,37 +110,7 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
         .unwrap()
         .out_dir(&build_task.key)
         .join(DATASET_DIR);
-    let script = r#"
-import sys, json, glob, numpy as np
-d = sys.argv[1]
-config = json.load(open(d + '/config.json'))
-n = config['num_datapoints']
-def field(name):
-    files = sorted(glob.glob(d + '/tensors/' + name + '_*.npz'))
-    assert files and files[0].endswith('_00000.npz'), (name, files)
-    arrays = [np.load(f)['arr_0'] for f in files]
-    assert all(len(a) == 1000 for a in arrays[:-1]), name
-    return np.concatenate(arrays)
-ims = field('depth_ims_tf_table'); poses = field('hand_poses'); labels = field('grasp_labels')
-assert ims.shape == (n, 32, 32, 1) and ims.dtype == np.float32, (ims.shape, ims.dtype)
-assert poses.shape == (n, 7) and poses.dtype == np.float32
-assert labels.shape == (n,) and set(np.unique(labels)) <= {0.0, 1.0}
-assert 0.5 < ims.min() and ims.max() < 1.0 and np.all(poses[:, 2] > 0.5)
-train = np.load(d + '/splits/image_wise/train_indices.npz')['arr_0']
-val = np.load(d + '/splits/image_wise/val_indices.npz')['arr_0']
-assert len(np.intersect1d(train, val)) == 0 and len(train) + len(val) == n
-print(n)
-"#;
-    let python = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/python");
-    let out = std::process::Command::new(python)
-        .args(["-c", script, dataset.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::numpy_check("dexnet_dataset.py", &dataset);
 
     // Nothing changed: nothing runs.
     let (_, again) = run(&cache);
@@ -163,9 +132,7 @@ place:
 
 #[test]
 fn a_mesh_part_enters_by_content_and_a_broken_one_is_reported() {
-    let dir = std::env::temp_dir().join(format!("orchestrate-mesh-part-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("mesh-part");
     std::fs::write(dir.join("cube.obj"), CUBE_MM).unwrap();
     let file = dir.join("exp.yaml");
     std::fs::write(&file, MESH_EXPERIMENT).unwrap();
@@ -252,9 +219,7 @@ fn the_binary_checks_the_peg_experiment_and_reports_bad_values_where_they_are() 
 
 #[test]
 fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
-    let dir = std::env::temp_dir().join(format!("orchestrate-invisible-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("invisible");
     std::fs::write(dir.join("cube.obj"), CUBE_MM).unwrap();
     let text = format!(
         "{MESH_EXPERIMENT}cameras:\n  top: {{intrinsics: primesense, extrinsics: {{look_at: {{position: [0.5, 0, 0.7], target: [0.5, 0, 0]}}}}}}\n\
@@ -282,9 +247,7 @@ fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
 #[test]
 fn the_finetune_stage_trains_in_the_worker_and_reruns_when_the_base_model_changes() {
     use orchestrate::model::{Architecture, Gqcnn};
-    let dir = std::env::temp_dir().join(format!("orchestrate-finetune-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("finetune");
     std::fs::write(dir.join("cube.obj"), CUBE_MM).unwrap();
     let arch = Architecture {
         filters: 8,
@@ -376,8 +339,7 @@ fn failure(report: &engine::Report) -> String {
 
 #[test]
 fn a_task_without_a_valid_grasp_fails_label_saying_how_near_it_came() {
-    let cache = std::env::temp_dir().join(format!("orchestrate-no-valid-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&cache);
+    let cache = common::scratch("no-valid");
     // A tolerance no two sampled grasps meet.
     let (_, report) = common::run_file(
         Path::new("experiments/peg.yaml"),

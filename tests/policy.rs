@@ -20,12 +20,6 @@ mod common;
 const PEG_FRAMES: u64 = 75;
 const BRACKET_FRAMES: u64 = 50;
 
-fn temp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("orchestrate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
 /// 60 seeds, 2 rounds of 20.
 const SEARCH: [&str; 3] = [
     "evaluate.policy.seed_samples=60",
@@ -61,7 +55,7 @@ fn plans(cache: &Path, dag: &orchestrate::engine::Dag) -> Vec<(String, PlansReco
 
 #[test]
 fn the_policy_plans_500_frames_without_a_numerical_failure() {
-    let cache = temp("policy-cache");
+    let cache = common::scratch("policy-cache");
     // The peg, fine-tuned briefly on 5 frames: a network that ranks unlike the base.
     let peg_sets = sets(PEG_FRAMES);
     let mut peg_args = vec!["render.frames=5", "finetune.train.epochs=5", &peg_sets];

@@ -40,9 +40,7 @@ fn dataset_dir(cache: &Path, dag: &orchestrate::engine::Dag) -> std::path::PathB
 
 #[test]
 fn a_tiny_corpus_trains_a_base_model_and_is_reproducible() {
-    let dir = std::env::temp_dir().join(format!("orchestrate-pretrain-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("pretrain");
     let file = dir.join("tiny.yaml");
     std::fs::write(&file, TINY).unwrap();
     // A 30 mm cube: the corpus gripper opens to 50 mm.

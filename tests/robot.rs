@@ -20,8 +20,7 @@ const THICK_PART_X: f64 = 0.02;
 
 #[test]
 fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
-    let cache = std::env::temp_dir().join(format!("orchestrate-robot-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&cache);
+    let cache = common::scratch("robot");
     let (dag, report) = run(&cache, &["render=null", "finetune=null", "evaluate=null"]);
     assert!(report.ok(), "{:?}", report.outcomes);
     let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
@@ -64,9 +63,7 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
 
 #[test]
 fn labelling_by_feasibility_keeps_exactly_the_placeable_grasps() {
-    let cache =
-        std::env::temp_dir().join(format!("orchestrate-robot-label-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&cache);
+    let cache = common::scratch("robot-label");
     let (dag, report) = run(
         &cache,
         &[
@@ -118,9 +115,7 @@ fn bad_robot_settings_are_reported_where_they_are_written() {
         "{err}"
     );
 
-    let cache =
-        std::env::temp_dir().join(format!("orchestrate-robot-reach-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&cache);
+    let cache = common::scratch("robot-reach");
     let (_, report) = run(
         &cache,
         &[

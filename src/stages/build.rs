@@ -44,6 +44,8 @@ impl Default for BuildSpec {
 pub struct BuildStage {
     pub seed: u64,
     pub spec: BuildSpec,
+    /// The render stage instance whose frames it crops.
+    pub frames_task: String,
 }
 
 /// `build.json`: what went into the dataset.
@@ -66,7 +68,7 @@ impl Stage for BuildStage {
         json!({ "seed": self.seed, "spec": self.spec })
     }
     fn inputs(&self) -> Vec<Input> {
-        vec![Input::task("frames", "render")]
+        vec![Input::task("frames", &self.frames_task)]
     }
     fn outputs(&self) -> Vec<String> {
         vec![

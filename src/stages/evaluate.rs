@@ -71,6 +71,15 @@ pub enum ModelSource {
     Folder(FilePath),
 }
 
+/// Where a policy's network comes from, as the wiring resolved it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PolicyModel {
+    /// The stage instance that trained it; its output folder holds the model folder.
+    Task(String),
+    /// A model folder, entering by content.
+    Folder(FilePath),
+}
+
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct EvalSet {
@@ -109,7 +118,7 @@ pub struct PolicyStage {
     pub seed: u64,
     pub policy: PolicySpec,
     pub crop_size: usize,
-    pub model: ModelSource,
+    pub model: PolicyModel,
     pub frames_task: String,
 }
 
@@ -127,9 +136,9 @@ impl Stage for PolicyStage {
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = vec![Input::task("frames", &self.frames_task)];
         match &self.model {
-            ModelSource::Finetuned => inputs.push(Input::task("model", "finetune")),
+            PolicyModel::Task(task) => inputs.push(Input::task("model", task)),
             // By content: moving the folder reruns nothing.
-            ModelSource::Folder(dir) => inputs.extend([
+            PolicyModel::Folder(dir) => inputs.extend([
                 Input::file("model.meta", dir.as_path().join(META_FILE)),
                 Input::file("model.weights", dir.as_path().join(WEIGHTS_FILE)),
             ]),
@@ -143,8 +152,8 @@ impl Stage for PolicyStage {
         let frames_dir = ctx.input("frames")?.to_path_buf();
         let record = read_frames(&frames_dir)?;
         let model = match &self.model {
-            ModelSource::Finetuned => ctx.input("model")?.join(MODEL_DIR),
-            ModelSource::Folder(_) => ctx
+            PolicyModel::Task(_) => ctx.input("model")?.join(MODEL_DIR),
+            PolicyModel::Folder(_) => ctx
                 .input("model.meta")?
                 .parent()
                 .context("the model file has no folder")?
@@ -295,6 +304,9 @@ pub struct Titled {
 pub struct ReportStage {
     pub models: Vec<Titled>,
     pub sets: Vec<Titled>,
+    /// The evaluate stage instance of a model and a set.
+    #[serde(skip)]
+    pub evaluation_task: fn(model: &str, set: &str) -> String,
 }
 
 impl ReportStage {
@@ -320,7 +332,7 @@ impl Stage for ReportStage {
                 self.models.iter().map(move |m| {
                     Input::task(
                         &Self::role(&m.name, &s.name),
-                        &format!("evaluate.{}.{}", m.name, s.name),
+                        &(self.evaluation_task)(&m.name, &s.name),
                     )
                 })
             })

@@ -41,6 +41,8 @@ fn layer_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error
 pub struct FinetuneStage {
     pub seed: u64,
     pub spec: FinetuneSpec,
+    /// The build stage instance whose dataset it trains on.
+    pub dataset_task: String,
 }
 
 impl Stage for FinetuneStage {
@@ -63,7 +65,7 @@ impl Stage for FinetuneStage {
     fn inputs(&self) -> Vec<Input> {
         let base = self.spec.base_model.as_path();
         vec![
-            Input::task("dataset", "build"),
+            Input::task("dataset", &self.dataset_task),
             Input::file("base.meta", base.join(META_FILE)),
             Input::file("base.weights", base.join(WEIGHTS_FILE)),
         ]

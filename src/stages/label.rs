@@ -23,6 +23,9 @@ pub struct LabelStage {
     pub tolerance: Tolerance,
     /// The robot task, when labelling by feasibility.
     pub feasibility: Option<Feasibility>,
+    /// The sample stage instances of the pick scene and (for proximity) the place scene.
+    pub pick_task: String,
+    pub place_task: String,
 }
 
 /// What the robot check needs: the part, the hand, both scenes and the robot.
@@ -143,10 +146,10 @@ impl Stage for LabelStage {
     fn inputs(&self) -> Vec<Input> {
         match &self.feasibility {
             None => vec![
-                Input::task("pick", "sample.pick"),
-                Input::task("place", "sample.place"),
+                Input::task("pick", &self.pick_task),
+                Input::task("place", &self.place_task),
             ],
-            Some(f) => std::iter::once(Input::task("pick", "sample.pick"))
+            Some(f) => std::iter::once(Input::task("pick", &self.pick_task))
                 .chain(f.part.mesh_input())
                 .collect(),
         }

@@ -15,14 +15,15 @@ mod label;
 mod render;
 mod sample;
 mod train;
+mod wiring;
 mod worker;
 
 use std::collections::BTreeMap;
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::engine::{Input, Named, Pipeline};
+use crate::engine::Input;
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
@@ -44,6 +45,7 @@ pub use label::{FEASIBILITY_OUTPUT, Feasibility, LABEL_OUTPUT, LabelStage};
 pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
 pub use train::{PretrainSpec, TrainStage};
+pub use wiring::{Paper, names};
 pub use worker::{WORKER, WORKER_ENV};
 
 /// An experiment file as the paper's pipeline reads it.
@@ -285,239 +287,4 @@ pub enum LabelMethod {
     Proximity,
     /// The robot check: the Panda picks the part with the grasp and places it.
     Feasibility,
-}
-
-pub struct Paper;
-
-impl Pipeline for Paper {
-    type Experiment = Experiment;
-
-    fn stages(&self, e: &Experiment) -> Result<Vec<Named>> {
-        e.validate()?;
-        let mut stages = Vec::new();
-        if let Some(p) = &e.pretrain {
-            stages.push(Named::new(
-                "corpus",
-                CorpusStage {
-                    seed: e.seed,
-                    spec: p.corpus.clone(),
-                },
-            ));
-            stages.push(Named::new(
-                "pretrain",
-                TrainStage {
-                    seed: e.seed,
-                    architecture: p.architecture.clone(),
-                    train: p.train.clone(),
-                },
-            ));
-        }
-        match e.task()? {
-            Some(task) => stages.extend(task_stages(e, task)?),
-            None if e.pretrain.is_some() => {}
-            None => bail!(
-                "the experiment has nothing to run: describe a task (`part`, `pick`, `place`) or `pretrain`"
-            ),
-        }
-        Ok(stages)
-    }
-}
-
-/// sample, label, and with `render` render, build and finetune.
-fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
-    let sample = |scene: SceneSpec, sampling: &Sampling| SampleStage {
-        seed: e.seed,
-        part: task.part.clone(),
-        gripper: e.gripper.clone(),
-        sampler: e.sampler.clone(),
-        sampling: sampling.clone(),
-        scene,
-    };
-    let mut stages = vec![Named::new(
-        "sample.pick",
-        sample(task.pick_scene(), &task.pick.sampling),
-    )];
-    let feasibility = match e.label.method {
-        // Place grasps are what proximity compares with; the robot check needs none.
-        LabelMethod::Proximity => {
-            stages.push(Named::new(
-                "sample.place",
-                sample(task.place_scene(), &task.place.sampling),
-            ));
-            None
-        }
-        LabelMethod::Feasibility => Some(task.feasibility(e)),
-    };
-    stages.push(Named::new(
-        "label",
-        LabelStage {
-            tolerance: e.label.tolerance,
-            feasibility,
-        },
-    ));
-    if let Some(r) = &e.render {
-        let camera = camera(e, &r.camera).context("render.camera")?;
-        stages.push(Named::new(
-            "render",
-            RenderStage {
-                part: task.part.clone(),
-                resting: task.pick.resting.clone(),
-                camera: camera.clone(),
-                first_frame: r.first_frame,
-                frames: r.frames,
-                placement: r.placement.clone(),
-                camera_jitter: r.camera_jitter.clone(),
-                noise: r.noise.clone(),
-                labelled: true,
-            },
-        ));
-        stages.push(Named::new(
-            "build",
-            BuildStage {
-                seed: e.seed,
-                spec: e.build.clone(),
-            },
-        ));
-        if let Some(f) = &e.finetune {
-            stages.push(Named::new(
-                "finetune",
-                FinetuneStage {
-                    seed: e.seed,
-                    spec: f.clone(),
-                },
-            ));
-        }
-    } else if e.finetune.is_some() {
-        bail!("finetune: needs `render` (and `build`) to make its dataset");
-    }
-    if let Some(ev) = &e.evaluate {
-        stages.extend(evaluate_stages(e, task, ev)?);
-    }
-    Ok(stages)
-}
-
-/// A camera setup by name, with the names there are when it is not one.
-fn camera<'a>(e: &'a Experiment, name: &str) -> Result<&'a CameraSpec> {
-    e.cameras.get(name).ok_or_else(|| {
-        let names: Vec<&str> = e.cameras.keys().map(String::as_str).collect();
-        let hint = crate::spec::did_you_mean(name, names.iter().copied())
-            .map(|n| format!(" (did you mean `{n}`?)"))
-            .unwrap_or_default();
-        anyhow::anyhow!(
-            "`{name}` is not a camera setup; `cameras` has: {}{hint}",
-            names.join(", ")
-        )
-    })
-}
-
-/// Per set `render.<set>`; per model and set `policy.<model>.<set>` and
-/// `evaluate.<model>.<set>`; and the `report` over all of them.
-fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<Named>> {
-    if ev.models.is_empty() || ev.sets.is_empty() {
-        bail!("evaluate: needs at least one entry in `models` and one in `sets`");
-    }
-    let mut seen = std::collections::BTreeSet::new();
-    for (what, name) in ev
-        .models
-        .iter()
-        .map(|m| ("evaluate.models: model", &m.name))
-        .chain(ev.sets.iter().map(|s| ("evaluate.sets: set", &s.name)))
-    {
-        evaluate::check_name(what, name)?;
-        if !seen.insert((what, name)) {
-            bail!("{what} `{name}` appears twice");
-        }
-    }
-    let mut stages = Vec::new();
-    for set in &ev.sets {
-        let at = || format!("evaluate.sets: set `{}`", set.name);
-        let camera = camera(e, &set.camera).with_context(|| format!("{}: camera", at()))?;
-        let placement = set
-            .placement
-            .clone()
-            .or_else(|| e.render.as_ref().map(|r| r.placement.clone()))
-            .with_context(|| {
-                format!(
-                    "{}: needs a `placement` (there is no `render` to take it from)",
-                    at()
-                )
-            })?;
-        stages.push(Named::new(
-            format!("render.{}", set.name),
-            RenderStage {
-                part: task.part.clone(),
-                resting: task.pick.resting.clone(),
-                camera: camera.clone(),
-                first_frame: set.first_frame,
-                frames: set.frames,
-                placement,
-                camera_jitter: None,
-                noise: set
-                    .noise
-                    .clone()
-                    .or_else(|| e.render.as_ref().map(|r| r.noise.clone()))
-                    .unwrap_or_default(),
-                labelled: false,
-            },
-        ));
-        for m in &ev.models {
-            let crop_size = match (&m.model, m.crop_size) {
-                (_, Some(c)) => c,
-                (ModelSource::Finetuned, None) => e.build.crop_size,
-                (ModelSource::Folder(_), None) => bail!(
-                    "evaluate.models: model `{}`: a model folder needs `crop_size`, the square \
-                     (px) its training crops were cut at",
-                    m.name
-                ),
-            };
-            if m.model == ModelSource::Finetuned && e.finetune.is_none() {
-                bail!(
-                    "evaluate.models: model `{}` is `finetuned`, but the experiment has no `finetune`",
-                    m.name
-                );
-            }
-            let policy_task = format!("policy.{}.{}", m.name, set.name);
-            stages.push(Named::new(
-                policy_task.clone(),
-                PolicyStage {
-                    seed: e.seed,
-                    policy: ev.policy.clone(),
-                    crop_size,
-                    model: m.model.clone(),
-                    frames_task: format!("render.{}", set.name),
-                },
-            ));
-            stages.push(Named::new(
-                format!("evaluate.{}.{}", m.name, set.name),
-                EvaluateStage {
-                    part: task.part.clone(),
-                    gripper: e.gripper.clone(),
-                    sampler: e.sampler.clone(),
-                    place: task.place_scene(),
-                    robot: e.robot.clone(),
-                    frames_task: format!("render.{}", set.name),
-                    policy_task,
-                },
-            ));
-        }
-    }
-    let titled = |name: &String, title: &Option<String>| evaluate::Titled {
-        name: name.clone(),
-        title: title.clone().unwrap_or_else(|| name.clone()),
-    };
-    stages.push(
-        Named::new(
-            "report",
-            ReportStage {
-                models: ev
-                    .models
-                    .iter()
-                    .map(|m| titled(&m.name, &m.title))
-                    .collect(),
-                sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
-            },
-        )
-        .published(),
-    );
-    Ok(stages)
 }

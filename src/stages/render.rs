@@ -33,15 +33,10 @@ pub struct RenderStage {
     pub placement: Placement,
     pub camera_jitter: Option<CameraJitter>,
     pub noise: NoiseSpec,
-    /// Frames with the labelled grasps carried in (training), or the part alone (evaluation).
-    /// Left out of the parameters when set, so training frames keep the keys they had before
-    /// evaluation frames existed.
-    #[serde(skip_serializing_if = "is_true")]
-    pub labelled: bool,
-}
-
-fn is_true(b: &bool) -> bool {
-    *b
+    /// The label stage instance whose grasps are carried into the frames (training), or none
+    /// for the part alone (evaluation).
+    #[serde(skip)]
+    pub labels_task: Option<String>,
 }
 
 /// `frames.json`: the camera, each frame's part pose and grasp count, and what was dropped.
@@ -71,12 +66,18 @@ impl Stage for RenderStage {
         3
     }
     fn params(&self) -> Json {
-        params_of(self)
+        let mut params = params_of(self);
+        // Only unlabelled frames say so, so that training frames keep the keys they had before
+        // evaluation frames existed.
+        if self.labels_task.is_none() {
+            params["labelled"] = Json::Bool(false);
+        }
+        params
     }
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = Vec::new();
-        if self.labelled {
-            inputs.push(Input::task("labels", "label"));
+        if let Some(labels) = &self.labels_task {
+            inputs.push(Input::task("labels", labels));
         }
         inputs.extend(self.part.mesh_input());
         inputs
@@ -97,7 +98,7 @@ impl Stage for RenderStage {
             .context("camera extrinsics")?;
         let solid = self.part.solid().context("part")?;
         let t_table_object = rest_on_table(&solid, &self.resting, [0.0, 0.0])?;
-        let grasps = if self.labelled {
+        let grasps = if self.labels_task.is_some() {
             read_labelled(ctx)?
         } else {
             Vec::new()

@@ -26,6 +26,8 @@ pub struct TrainStage {
     pub seed: u64,
     pub architecture: Architecture,
     pub train: TrainConfig,
+    /// The corpus stage instance whose dataset it trains on.
+    pub dataset_task: String,
 }
 
 impl Stage for TrainStage {
@@ -40,7 +42,7 @@ impl Stage for TrainStage {
         json!({ "seed": self.seed, "architecture": self.architecture, "train": self.train })
     }
     fn inputs(&self) -> Vec<Input> {
-        vec![Input::task("dataset", "corpus")]
+        vec![Input::task("dataset", &self.dataset_task)]
     }
     fn outputs(&self) -> Vec<String> {
         job::outputs()

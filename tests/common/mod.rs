@@ -7,10 +7,12 @@ use orchestrate::cli;
 use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
 use orchestrate::stages::{Experiment, Paper};
 
+#[allow(dead_code)] // Used by `run_file`, which not every test binary uses.
 struct Silent;
 impl Reporter for Silent {}
 
 /// Runs `file` with `--set`s into the cache folder `cache`, two stages at a time.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engine::Report) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
@@ -62,4 +64,32 @@ pub fn peg() -> Experiment {
 pub fn median(mut xs: Vec<f64>) -> f64 {
     xs.sort_by(f64::total_cmp);
     xs[xs.len() / 2]
+}
+
+/// An empty scratch folder for one test, `orchestrate-<name>-<pid>` under the temp folder. A
+/// test removes it when it passes, so that a failing one leaves its files to look at.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("orchestrate-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs `tests/numpy_checks/<script>` on `dir` with the project's Python (`.venv`, which has
+/// NumPy) and fails the test with its error unless it passes.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn numpy_check(script: &str, dir: &Path) {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = std::process::Command::new(format!("{root}/.venv/bin/python"))
+        .arg(format!("{root}/tests/numpy_checks/{script}"))
+        .arg(dir)
+        .output()
+        .expect("the project's .venv (scripts/setup) provides numpy");
+    assert!(
+        out.status.success(),
+        "{script} {}: {}",
+        dir.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

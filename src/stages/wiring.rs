@@ -1,0 +1,286 @@
+//! The pipeline's wiring: which stage instances an experiment makes, under which names, with
+//! which inputs. Instance names are made here only and handed to the stages that read them.
+
+use anyhow::{Context as _, Result, bail};
+
+use super::evaluate::{self, PolicyModel};
+use super::{
+    BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment, FinetuneStage,
+    LabelMethod, LabelStage, ModelSource, PolicyStage, RenderStage, ReportStage, SampleStage,
+    Sampling, Task, TrainStage,
+};
+use crate::engine::{Named, Pipeline};
+use crate::scene::SceneSpec;
+
+/// The stage instance names of the paper's pipeline.
+pub mod names {
+    pub const SAMPLE_PICK: &str = "sample.pick";
+    pub const SAMPLE_PLACE: &str = "sample.place";
+    pub const LABEL: &str = "label";
+    pub const RENDER: &str = "render";
+    pub const BUILD: &str = "build";
+    pub const FINETUNE: &str = "finetune";
+    pub const CORPUS: &str = "corpus";
+    pub const PRETRAIN: &str = "pretrain";
+    pub const REPORT: &str = "report";
+
+    /// The unlabelled frames of an evaluation set.
+    pub fn render_set(set: &str) -> String {
+        format!("render.{set}")
+    }
+
+    /// A model's plans on a set.
+    pub fn policy(model: &str, set: &str) -> String {
+        format!("policy.{model}.{set}")
+    }
+
+    /// The robot check of a model's plans on a set.
+    pub fn evaluate(model: &str, set: &str) -> String {
+        format!("evaluate.{model}.{set}")
+    }
+}
+
+pub struct Paper;
+
+impl Pipeline for Paper {
+    type Experiment = Experiment;
+
+    fn stages(&self, e: &Experiment) -> Result<Vec<Named>> {
+        e.validate()?;
+        let mut stages = Vec::new();
+        if let Some(p) = &e.pretrain {
+            stages.push(Named::new(
+                names::CORPUS,
+                CorpusStage {
+                    seed: e.seed,
+                    spec: p.corpus.clone(),
+                },
+            ));
+            stages.push(Named::new(
+                names::PRETRAIN,
+                TrainStage {
+                    seed: e.seed,
+                    architecture: p.architecture.clone(),
+                    train: p.train.clone(),
+                    dataset_task: names::CORPUS.into(),
+                },
+            ));
+        }
+        match e.task()? {
+            Some(task) => stages.extend(task_stages(e, task)?),
+            None if e.pretrain.is_some() => {}
+            None => bail!(
+                "the experiment has nothing to run: describe a task (`part`, `pick`, `place`) or `pretrain`"
+            ),
+        }
+        Ok(stages)
+    }
+}
+
+/// sample, label, and with `render` render, build and finetune.
+fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
+    let sample = |scene: SceneSpec, sampling: &Sampling| SampleStage {
+        seed: e.seed,
+        part: task.part.clone(),
+        gripper: e.gripper.clone(),
+        sampler: e.sampler.clone(),
+        sampling: sampling.clone(),
+        scene,
+    };
+    let mut stages = vec![Named::new(
+        names::SAMPLE_PICK,
+        sample(task.pick_scene(), &task.pick.sampling),
+    )];
+    let feasibility = match e.label.method {
+        // Place grasps are what proximity compares with; the robot check needs none.
+        LabelMethod::Proximity => {
+            stages.push(Named::new(
+                names::SAMPLE_PLACE,
+                sample(task.place_scene(), &task.place.sampling),
+            ));
+            None
+        }
+        LabelMethod::Feasibility => Some(task.feasibility(e)),
+    };
+    stages.push(Named::new(
+        names::LABEL,
+        LabelStage {
+            tolerance: e.label.tolerance,
+            feasibility,
+            pick_task: names::SAMPLE_PICK.into(),
+            place_task: names::SAMPLE_PLACE.into(),
+        },
+    ));
+    if let Some(r) = &e.render {
+        let camera = camera(e, &r.camera).context("render.camera")?;
+        stages.push(Named::new(
+            names::RENDER,
+            RenderStage {
+                part: task.part.clone(),
+                resting: task.pick.resting.clone(),
+                camera: camera.clone(),
+                first_frame: r.first_frame,
+                frames: r.frames,
+                placement: r.placement.clone(),
+                camera_jitter: r.camera_jitter.clone(),
+                noise: r.noise.clone(),
+                labels_task: Some(names::LABEL.into()),
+            },
+        ));
+        stages.push(Named::new(
+            names::BUILD,
+            BuildStage {
+                seed: e.seed,
+                spec: e.build.clone(),
+                frames_task: names::RENDER.into(),
+            },
+        ));
+        if let Some(f) = &e.finetune {
+            stages.push(Named::new(
+                names::FINETUNE,
+                FinetuneStage {
+                    seed: e.seed,
+                    spec: f.clone(),
+                    dataset_task: names::BUILD.into(),
+                },
+            ));
+        }
+    } else if e.finetune.is_some() {
+        bail!("finetune: needs `render` (and `build`) to make its dataset");
+    }
+    if let Some(ev) = &e.evaluate {
+        stages.extend(evaluate_stages(e, task, ev)?);
+    }
+    Ok(stages)
+}
+
+/// A camera setup by name, with the names there are when it is not one.
+fn camera<'a>(e: &'a Experiment, name: &str) -> Result<&'a CameraSpec> {
+    e.cameras.get(name).ok_or_else(|| {
+        let names: Vec<&str> = e.cameras.keys().map(String::as_str).collect();
+        let hint = crate::spec::did_you_mean(name, names.iter().copied())
+            .map(|n| format!(" (did you mean `{n}`?)"))
+            .unwrap_or_default();
+        anyhow::anyhow!(
+            "`{name}` is not a camera setup; `cameras` has: {}{hint}",
+            names.join(", ")
+        )
+    })
+}
+
+/// Per set `render.<set>`; per model and set `policy.<model>.<set>` and
+/// `evaluate.<model>.<set>`; and the `report` over all of them.
+fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<Named>> {
+    if ev.models.is_empty() || ev.sets.is_empty() {
+        bail!("evaluate: needs at least one entry in `models` and one in `sets`");
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for (what, name) in ev
+        .models
+        .iter()
+        .map(|m| ("evaluate.models: model", &m.name))
+        .chain(ev.sets.iter().map(|s| ("evaluate.sets: set", &s.name)))
+    {
+        evaluate::check_name(what, name)?;
+        if !seen.insert((what, name)) {
+            bail!("{what} `{name}` appears twice");
+        }
+    }
+    let mut stages = Vec::new();
+    for set in &ev.sets {
+        let at = || format!("evaluate.sets: set `{}`", set.name);
+        let camera = camera(e, &set.camera).with_context(|| format!("{}: camera", at()))?;
+        let placement = set
+            .placement
+            .clone()
+            .or_else(|| e.render.as_ref().map(|r| r.placement.clone()))
+            .with_context(|| {
+                format!(
+                    "{}: needs a `placement` (there is no `render` to take it from)",
+                    at()
+                )
+            })?;
+        let frames_task = names::render_set(&set.name);
+        stages.push(Named::new(
+            frames_task.clone(),
+            RenderStage {
+                part: task.part.clone(),
+                resting: task.pick.resting.clone(),
+                camera: camera.clone(),
+                first_frame: set.first_frame,
+                frames: set.frames,
+                placement,
+                camera_jitter: None,
+                noise: set
+                    .noise
+                    .clone()
+                    .or_else(|| e.render.as_ref().map(|r| r.noise.clone()))
+                    .unwrap_or_default(),
+                labels_task: None,
+            },
+        ));
+        for m in &ev.models {
+            let crop_size = match (&m.model, m.crop_size) {
+                (_, Some(c)) => c,
+                (ModelSource::Finetuned, None) => e.build.crop_size,
+                (ModelSource::Folder(_), None) => bail!(
+                    "evaluate.models: model `{}`: a model folder needs `crop_size`, the square \
+                     (px) its training crops were cut at",
+                    m.name
+                ),
+            };
+            if m.model == ModelSource::Finetuned && e.finetune.is_none() {
+                bail!(
+                    "evaluate.models: model `{}` is `finetuned`, but the experiment has no `finetune`",
+                    m.name
+                );
+            }
+            let policy_task = names::policy(&m.name, &set.name);
+            stages.push(Named::new(
+                policy_task.clone(),
+                PolicyStage {
+                    seed: e.seed,
+                    policy: ev.policy.clone(),
+                    crop_size,
+                    model: match &m.model {
+                        ModelSource::Finetuned => PolicyModel::Task(names::FINETUNE.into()),
+                        ModelSource::Folder(dir) => PolicyModel::Folder(dir.clone()),
+                    },
+                    frames_task: frames_task.clone(),
+                },
+            ));
+            stages.push(Named::new(
+                names::evaluate(&m.name, &set.name),
+                EvaluateStage {
+                    part: task.part.clone(),
+                    gripper: e.gripper.clone(),
+                    sampler: e.sampler.clone(),
+                    place: task.place_scene(),
+                    robot: e.robot.clone(),
+                    frames_task: frames_task.clone(),
+                    policy_task,
+                },
+            ));
+        }
+    }
+    let titled = |name: &String, title: &Option<String>| evaluate::Titled {
+        name: name.clone(),
+        title: title.clone().unwrap_or_else(|| name.clone()),
+    };
+    stages.push(
+        Named::new(
+            names::REPORT,
+            ReportStage {
+                models: ev
+                    .models
+                    .iter()
+                    .map(|m| titled(&m.name, &m.title))
+                    .collect(),
+                sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
+                evaluation_task: names::evaluate,
+            },
+        )
+        .published(),
+    );
+    Ok(stages)
+}
