@@ -5,8 +5,7 @@ use std::path::Path;
 use orchestrate::engine::{self, Store};
 use orchestrate::grasp::record::{Labels, SceneGrasps};
 use orchestrate::stages::{
-    BUILD_OUTPUT, BuildRecord, DATASET_DIR, FramesRecord, LABEL_OUTPUT, RENDER_OUTPUT,
-    SAMPLE_OUTPUT,
+    BUILD_OUTPUT, BuildRecord, DATASET_DIR, LABEL_OUTPUT, RenderOutput, SAMPLE_OUTPUT,
 };
 
 mod common;
@@ -71,7 +70,9 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     );
 
     // 20 frames, each with every labelled grasp that lands on the part in view.
-    let frames: FramesRecord = output(&cache, &dag, "peg/render", RENDER_OUTPUT);
+    let frames = RenderOutput::at(&common::out_dir(&cache, &dag, "peg/render"))
+        .record()
+        .unwrap();
     assert_eq!(frames.frames.len() + frames.invisible_frames.len(), 20);
     let kept = labels.valid.len() + labels.invalid.len();
     assert_eq!(
@@ -228,7 +229,9 @@ fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
     let file = dir.join("exp.yaml");
     std::fs::write(&file, text).unwrap();
     let (dag, report) = run_file(&file, &dir.join("cache"));
-    let frames: FramesRecord = output(&dir.join("cache"), &dag, "exp/render", RENDER_OUTPUT);
+    let frames = RenderOutput::at(&common::out_dir(&dir.join("cache"), &dag, "exp/render"))
+        .record()
+        .unwrap();
     assert_eq!(
         (frames.frames.len(), frames.invisible_frames.clone()),
         (0, vec![0, 1, 2])

@@ -5,10 +5,9 @@ use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
-use super::render::{FramesRecord, RENDER_OUTPUT};
+use super::render::RenderOutput;
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
 use crate::dataset::dexnet::{Datapoint, DatasetStats, SplitBy, TASK_LABELS, write_dataset};
-use crate::dataset::npz::read_npz;
 use crate::engine::{Context, Input, Stage};
 
 pub const BUILD_OUTPUT: &str = "build.json";
@@ -77,23 +76,18 @@ impl Stage for BuildStage {
         ]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let frames_dir = ctx.input("frames")?.to_path_buf();
-        let path = frames_dir.join(RENDER_OUTPUT);
-        let record: FramesRecord = serde_json::from_slice(
-            &std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?,
-        )
-        .with_context(|| format!("{} is not a frames file", path.display()))?;
+        let frames = RenderOutput::at(ctx.input("frames")?);
+        let record = frames.record()?;
         let k = record.intrinsics;
         check_crop(self.spec.crop_size, k.width as usize, k.height as usize)
             .context("build.crop_size")?;
         let mut points = Vec::new();
         let mut grasps = 0;
         for (done, frame) in record.frames.iter().enumerate() {
-            let (depth, shape) =
-                read_npz::<f32>(&frames_dir.join(format!("depth_{:05}.npz", frame.index)))?;
+            let (depth, [height, width]) = frames.depth(frame.index)?;
             let image = DepthImage {
-                width: shape[1],
-                height: shape[0],
+                width,
+                height,
                 depth: &depth,
             };
             for g in &frame.grasps {

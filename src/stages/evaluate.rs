@@ -7,7 +7,8 @@ use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
-use super::render::{FramesRecord, RENDER_OUTPUT};
+use super::artifact::read_json;
+use super::render::RenderOutput;
 use super::worker::run_job;
 use super::{PartSpec, params_of};
 use crate::engine::{Context, Input, Stage};
@@ -149,8 +150,8 @@ impl Stage for PolicyStage {
         vec![PLANS_FILE.to_string()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let frames_dir = ctx.input("frames")?.to_path_buf();
-        let record = read_frames(&frames_dir)?;
+        let frames = RenderOutput::at(ctx.input("frames")?);
+        let record = frames.record()?;
         let model = match &self.model {
             PolicyModel::Task(_) => ctx.input("model")?.join(MODEL_DIR),
             PolicyModel::Folder(_) => ctx
@@ -167,8 +168,8 @@ impl Stage for PolicyStage {
                 .iter()
                 .map(|f| FrameFiles {
                     index: f.index,
-                    depth: frames_dir.join(format!("depth_{:05}.npz", f.index)),
-                    mask: frames_dir.join(format!("mask_{:05}.png", f.index)),
+                    depth: frames.depth_path(f.index),
+                    mask: frames.mask_path(f.index),
                 })
                 .collect(),
             crop_size: self.crop_size,
@@ -178,15 +179,6 @@ impl Stage for PolicyStage {
         };
         run_job(ctx, "plan", &job)
     }
-}
-
-fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path, what: &str) -> Result<T> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_slice(&bytes).with_context(|| format!("{} is not {what}", path.display()))
-}
-
-fn read_frames(dir: &std::path::Path) -> Result<FramesRecord> {
-    read_json(&dir.join(RENDER_OUTPUT), "a frames file")
 }
 
 /// `evaluation.json`: the set's rates and every frame's trial.
@@ -232,7 +224,7 @@ impl Stage for EvaluateStage {
         vec![EVALUATION_OUTPUT.to_string()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let record = read_frames(ctx.input("frames")?)?;
+        let record = RenderOutput::at(ctx.input("frames")?).record()?;
         let plans: PlansRecord = read_json(
             &ctx.input("plans")?.join(PLANS_FILE),
             "a plans file of the policy stage",
@@ -348,8 +340,10 @@ impl Stage for ReportStage {
         for s in &self.sets {
             for m in &self.models {
                 let dir = ctx.input(&Self::role(&m.name, &s.name))?;
-                let record: EvaluationRecord =
-                    read_json(&dir.join(EVALUATION_OUTPUT), "an evaluation file")?;
+                let record: EvaluationRecord = read_json(
+                    &dir.join(EVALUATION_OUTPUT),
+                    "an evaluation file of the evaluate stage",
+                )?;
                 summaries.push((s, m, record.summary));
             }
         }

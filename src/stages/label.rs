@@ -1,11 +1,12 @@
 //! `label`: pick grasps labelled valid by proximity (a place grasp corresponds to them) or by
 //! feasibility (the robot can pick the part with them and place it).
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Result, bail};
 use parry3d_f64::math::Pose3;
 use serde::Serialize;
 use serde_json::{Value as Json, json};
 
+use super::artifact::read_json;
 use super::sample::SAMPLE_OUTPUT;
 use super::{PartSpec, params_of};
 use crate::engine::{Context, Input, Stage};
@@ -120,14 +121,10 @@ struct Checked<'a> {
 }
 
 fn read_grasps(ctx: &Context, role: &str) -> Result<SceneGrasps> {
-    let path = ctx.input(role)?.join(SAMPLE_OUTPUT);
-    let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_slice(&bytes).with_context(|| {
-        format!(
-            "{} is not a grasps file of the sample stage",
-            path.display()
-        )
-    })
+    read_json(
+        &ctx.input(role)?.join(SAMPLE_OUTPUT),
+        "a grasps file of the sample stage",
+    )
 }
 
 impl Stage for LabelStage {

@@ -6,6 +6,7 @@
 //! `policy.<model>.<set>` (the worker again) and `evaluate.<model>.<set>`, gathered by
 //! `report`.
 
+mod artifact;
 mod build;
 mod checks;
 mod corpus;
@@ -42,7 +43,7 @@ pub use evaluate::{
 };
 pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use label::{FEASIBILITY_OUTPUT, Feasibility, LABEL_OUTPUT, LabelStage};
-pub use render::{FramesRecord, RENDER_OUTPUT, RenderStage};
+pub use render::{FramesRecord, RenderOutput, RenderStage};
 pub use sample::{SAMPLE_OUTPUT, SampleStage};
 pub use train::{PretrainSpec, TrainStage};
 pub use wiring::{Paper, names};

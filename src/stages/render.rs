@@ -1,14 +1,17 @@
 //! `render`: depth images of the part at random table poses, with the labelled pick grasps
 //! carried into each image.
 
+use std::path::{Path, PathBuf};
+
 use anyhow::{Context as _, Result};
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
+use super::artifact::{read_json, write_json};
 use super::label::LABEL_OUTPUT;
 use super::{CameraSpec, PartSpec, params_of};
-use crate::dataset::npz::write_npz;
+use crate::dataset::npz::{read_npz, write_npz};
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::record::{Labels, PoseRecord};
 use crate::render::camera::Intrinsics;
@@ -20,8 +23,65 @@ use crate::render::frames::{
 use crate::render::noise::{self, NoiseSpec};
 use crate::scene::{Resting, rest_on_table};
 
-pub const RENDER_OUTPUT: &str = "frames.json";
 const PART_ID: u8 = 1;
+
+/// The render stage's output folder: `frames.json`, and per frame in view `depth_NNNNN.npz`
+/// (float32 metres along the optical axis), `mask_NNNNN.png` (one id per object),
+/// `preview_NNNNN.png` and `grasps_NNNNN.json`. The only code that knows those names.
+pub struct RenderOutput<'a> {
+    dir: &'a Path,
+}
+
+impl<'a> RenderOutput<'a> {
+    const RECORD: &'static str = "frames.json";
+
+    pub fn at(dir: &'a Path) -> Self {
+        RenderOutput { dir }
+    }
+
+    /// The files the stage declares; the per-frame ones depend on what is in view.
+    fn declared() -> Vec<String> {
+        vec![Self::RECORD.to_string()]
+    }
+
+    /// `frames.json`: the camera and every frame in view.
+    pub fn record(&self) -> Result<FramesRecord> {
+        read_json(
+            &self.dir.join(Self::RECORD),
+            "a frames file of the render stage",
+        )
+    }
+
+    fn write_record(&self, record: &FramesRecord) -> Result<()> {
+        write_json(&self.dir.join(Self::RECORD), record)
+    }
+
+    pub fn depth_path(&self, index: u64) -> PathBuf {
+        self.dir.join(format!("depth_{index:05}.npz"))
+    }
+
+    pub fn mask_path(&self, index: u64) -> PathBuf {
+        self.dir.join(format!("mask_{index:05}.png"))
+    }
+
+    fn preview_path(&self, index: u64) -> PathBuf {
+        self.dir.join(format!("preview_{index:05}.png"))
+    }
+
+    fn grasps_path(&self, index: u64) -> PathBuf {
+        self.dir.join(format!("grasps_{index:05}.json"))
+    }
+
+    /// A frame's depth image and its shape (rows, columns).
+    pub fn depth(&self, index: u64) -> Result<(Vec<f32>, [usize; 2])> {
+        let path = self.depth_path(index);
+        let (depth, shape) = read_npz::<f32>(&path)?;
+        match shape[..] {
+            [rows, cols] => Ok((depth, [rows, cols])),
+            _ => anyhow::bail!("{}: a depth image of shape {shape:?}", path.display()),
+        }
+    }
+}
 
 #[derive(Clone, Debug, Serialize)]
 pub struct RenderStage {
@@ -83,7 +143,7 @@ impl Stage for RenderStage {
         inputs
     }
     fn outputs(&self) -> Vec<String> {
-        vec![RENDER_OUTPUT.to_string()]
+        RenderOutput::declared()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let k = self
@@ -103,7 +163,8 @@ impl Stage for RenderStage {
         } else {
             Vec::new()
         };
-        let out = ctx.out_dir().to_path_buf();
+        let out_dir = ctx.out_dir().to_path_buf();
+        let out = RenderOutput::at(&out_dir);
         let indices: Vec<u64> = (self.first_frame..self.first_frame + self.frames).collect();
         let finished = std::sync::atomic::AtomicU64::new(0);
         let progress = &*ctx;
@@ -145,21 +206,17 @@ impl Stage for RenderStage {
                 &mut frame_rng("noise", index),
             );
             write_npz(
-                &out.join(format!("depth_{index:05}.npz")),
+                &out.depth_path(index),
                 &frame.depth,
                 &[frame.height, frame.width],
             )?;
             write_gray_png(
-                &out.join(format!("mask_{index:05}.png")),
+                &out.mask_path(index),
                 frame.width,
                 frame.height,
                 &frame.mask,
             )?;
-            write_preview(
-                &out.join(format!("preview_{index:05}.png")),
-                &frame,
-                &grasps_2d,
-            )?;
+            write_preview(&out.preview_path(index), &frame, &grasps_2d)?;
             let record = FrameRecord {
                 index,
                 object_pose: (&t_world_object).into(),
@@ -167,10 +224,7 @@ impl Stage for RenderStage {
                 grasps: grasps_2d,
             };
             // One JSON per frame as in the paper, besides the collected frames.json.
-            std::fs::write(
-                out.join(format!("grasps_{index:05}.json")),
-                serde_json::to_vec_pretty(&record)?,
-            )?;
+            write_json(&out.grasps_path(index), &record)?;
             Ok(Some((record, counts)))
         };
         // Frames are independent: two workers, interleaved; the record keeps frame order.
@@ -234,18 +288,17 @@ impl Stage for RenderStage {
             record.invisible_frames.len(),
             record.grasps
         ));
-        std::fs::write(out.join(RENDER_OUTPUT), serde_json::to_vec_pretty(&record)?)?;
+        out.write_record(&record)?;
         Ok(())
     }
 }
 
 /// The label stage's grasps, valid and not, in the object frame.
 fn read_labelled(ctx: &Context) -> Result<Vec<LabelledGrasp>> {
-    let path = ctx.input("labels")?.join(LABEL_OUTPUT);
-    let labels: Labels = serde_json::from_slice(
-        &std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?,
-    )
-    .with_context(|| format!("{} is not a labels file", path.display()))?;
+    let labels: Labels = read_json(
+        &ctx.input("labels")?.join(LABEL_OUTPUT),
+        "a labels file of the label stage",
+    )?;
     Ok(labels
         .valid
         .iter()

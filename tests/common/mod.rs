@@ -28,6 +28,17 @@ pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engin
     (dag, report)
 }
 
+/// The output folder of the stage instance `label` (`variant/stage`).
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn out_dir(cache: &Path, dag: &engine::Dag, label: &str) -> std::path::PathBuf {
+    let task = dag
+        .graph
+        .node_weights()
+        .find(|t| t.label() == label)
+        .unwrap_or_else(|| panic!("no stage instance {label}"));
+    Store::open(cache).unwrap().out_dir(&task.key)
+}
+
 /// A JSON output file of the stage instance `label` (`variant/stage`).
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn output<T: serde::de::DeserializeOwned>(
@@ -36,12 +47,7 @@ pub fn output<T: serde::de::DeserializeOwned>(
     label: &str,
     file: &str,
 ) -> T {
-    let task = dag
-        .graph
-        .node_weights()
-        .find(|t| t.label() == label)
-        .unwrap_or_else(|| panic!("no stage instance {label}"));
-    let path = Store::open(cache).unwrap().out_dir(&task.key).join(file);
+    let path = out_dir(cache, dag, label).join(file);
     serde_json::from_slice(&std::fs::read(&path).unwrap())
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
