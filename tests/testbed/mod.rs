@@ -106,7 +106,9 @@ impl Stage for Step {
                 .create(true)
                 .append(true)
                 .open(log)?;
-            writeln!(f, "{} {}", self.name, ctx.key())?;
+            // One write per line: `writeln!` on a File makes a write per piece, and two
+            // processes appending at once then tear each other's lines.
+            f.write_all(format!("{} {}\n", self.name, ctx.key()).as_bytes())?;
         }
         let mut digest = blake3::Hasher::new();
         digest.update(self.params().to_string().as_bytes());
