@@ -74,12 +74,15 @@ fn main() {
         return;
     }
     let exp = &common::peg();
-    let task = exp.task().unwrap().expect("the peg experiment has a task");
-    let solid = task.part.solid().unwrap();
+    let assembly = exp
+        .assembly()
+        .unwrap()
+        .expect("the peg experiment has an assembly");
+    let solid = assembly.part.solid().unwrap();
     let com = solid.mass_properties().com;
-    let scene = task.pick_scene().build(&solid).unwrap();
+    let scene = assembly.pick_scene().build(&solid).unwrap();
     let mut config = exp.sampler.clone();
-    config.max_approach_angle_deg = task.pick.sampling.max_approach_angle_deg;
+    config.max_approach_angle_deg = assembly.pick.sampling.max_approach_angle_deg;
     let sampler = Sampler::new(&solid, com, &scene, &exp.gripper, &config);
 
     let fc = ferrari_canny_per_eval();
@@ -118,8 +121,7 @@ fn main() {
     let exe = env!("CARGO_BIN_EXE_orchestrate");
     let runs: Vec<Duration> = (0..5)
         .map(|i| {
-            let cache = std::env::temp_dir()
-                .join(format!("orchestrate-bench-peg-{}-{i}", std::process::id()));
+            let cache = common::scratch(&format!("bench-peg-{i}"));
             let start = Instant::now();
             let out = Command::new(exe)
                 .args(["run", "experiments/peg.yaml", "--cache"])

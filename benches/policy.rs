@@ -32,14 +32,17 @@ fn main() {
         return;
     }
     let exp = &common::peg();
-    let task = exp.task().unwrap().expect("the peg experiment has a task");
+    let assembly = exp
+        .assembly()
+        .unwrap()
+        .expect("the peg experiment has an assembly");
     let render_spec = exp.render.as_ref().expect("the peg renders frames");
     let policy = &exp.evaluate.as_ref().expect("the peg evaluates").policy;
     let camera = &exp.cameras[&render_spec.camera];
     let k = camera.intrinsics.resolve().unwrap();
     let t_world_camera = camera.extrinsics.resolve().unwrap();
-    let solid = task.part.solid().unwrap();
-    let t_table_object = rest_on_table(&solid, &task.pick.resting, [0.0, 0.0]).unwrap();
+    let solid = assembly.part.solid().unwrap();
+    let t_table_object = rest_on_table(&solid, &assembly.pick.resting, [0.0, 0.0]).unwrap();
     let (net, _) = Gqcnn::load(Path::new("models/gqcnn-2.0-base")).unwrap();
     let crop_size = 96;
     println!(

@@ -23,8 +23,11 @@ fn main() {
         return;
     }
     let exp = &common::peg();
-    let task = exp.task().unwrap().expect("the peg experiment has a task");
-    let solid = task.part.solid().unwrap();
+    let assembly = exp
+        .assembly()
+        .unwrap()
+        .expect("the peg experiment has an assembly");
+    let solid = assembly.part.solid().unwrap();
     let t_table_object = rest_on_table(&solid, &Resting::MostProbable, [0.0, 0.0]).unwrap();
     let k = IntrinsicsSpec::Primesense.resolve().unwrap();
     let camera = look_at(Vector::new(0.5, 0.0, 0.7), Vector::new(0.5, 0.0, 0.0)).unwrap();

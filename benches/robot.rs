@@ -9,11 +9,10 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
-use orchestrate::grasp::record::Labels;
 use orchestrate::robot::ik::solve;
 use orchestrate::robot::kinematics::{Joints, Q_MAX, Q_MIN, tcp};
 use orchestrate::spec;
-use orchestrate::stages::{Experiment, LABEL_OUTPUT};
+use orchestrate::stages::{Experiment, LabelOutput};
 use parry3d_f64::math::Pose3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -49,16 +48,16 @@ fn main() {
     );
 
     // The peg's pick grasps, sampled and de-duplicated by the pipeline itself.
-    let cache =
-        std::env::temp_dir().join(format!("orchestrate-bench-robot-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&cache);
+    let cache = common::scratch("bench-robot");
     let file = Path::new("experiments/peg.yaml");
     let (dag, report) = common::run_file(file, &["render=null", "finetune=null"], &cache);
     assert!(report.ok());
-    let labels: Labels = common::output(&cache, &dag, "peg/label", LABEL_OUTPUT);
+    let labels = LabelOutput::at(&common::out_dir(&cache, &dag, "peg/label"))
+        .labels()
+        .unwrap();
     let _ = std::fs::remove_dir_all(&cache);
     let e: Experiment = spec::load(file, &[]).unwrap().remove(0).experiment;
-    let check = e.feasibility().unwrap().task_check().unwrap();
+    let check = e.feasibility().unwrap().pick_place_check().unwrap();
     let grasps: Vec<_> = labels.valid.iter().chain(&labels.invalid).collect();
     let mut per_grasp = Vec::new();
     let mut successes = 0;

@@ -1,6 +1,7 @@
 //! `orchestrate`: task-specific grasp data, GQCNN fine-tuning and robot-task evaluation, from
 //! one YAML file, as a content-addressed DAG of cached stages. See ARCHITECTURE.md.
 
+pub mod artifact;
 pub mod cli;
 pub mod dataset;
 pub mod engine;

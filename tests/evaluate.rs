@@ -8,11 +8,10 @@ use std::process::ExitCode;
 
 use orchestrate::engine::Outcome;
 use orchestrate::evaluate::{Step, summarise};
-use orchestrate::stages::{EVALUATION_OUTPUT, EvaluationRecord, Paper};
+use orchestrate::stages::{EvaluationOutput, Paper};
 use parry3d_f64::math::Vector;
 
 mod common;
-use common::output;
 
 /// The shipped base on 2 frames, with a small search (60 seeds, 2 rounds of 20).
 const TINY: [&str; 6] = [
@@ -49,8 +48,9 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
 
     let (dag, report) = common::run_file(Path::new("experiments/peg.yaml"), &TINY, &cache);
     assert!(report.ok() && report.built() == 0, "{:?}", report.outcomes);
-    let record: EvaluationRecord =
-        output(&cache, &dag, "peg/evaluate.base.tiny", EVALUATION_OUTPUT);
+    let record = EvaluationOutput::at(&common::out_dir(&cache, &dag, "peg/evaluate.base.tiny"))
+        .record()
+        .unwrap();
     assert_eq!(record.trials.len(), 2);
     let again = summarise(&record.trials);
     let s = &record.summary;
@@ -62,7 +62,7 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
     for t in &record.trials {
         assert!((1000..1002).contains(&t.frame));
         match t.failed {
-            Some(Step::Plan) => assert!(t.grasp.is_none()),
+            Some(Step::PLAN) => assert!(t.grasp.is_none()),
             failed => {
                 let tcp = t.t_world_tcp.as_ref().expect("a planned grasp has a pose");
                 // The peg lies within x 0.42-0.58, y -0.08-0.08 (its 10 cm long): the grasp

@@ -106,13 +106,13 @@ fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisatio
         &mut |_| {},
     )
     .unwrap();
-    base.save(&dir.join("model"), serde_json::Value::Null)
+    base.save(&dir.join("net"), serde_json::Value::Null)
         .unwrap();
 
     // The task data lie 10 cm further away: a new normalisation.
     let task = block_dataset(&dir.join("task"), 300, 0.8, 3);
     let tune = || {
-        let (mut net, _) = Gqcnn::load(&dir.join("model")).unwrap();
+        let (mut net, _) = Gqcnn::load(&dir.join("net")).unwrap();
         let curves = finetune(
             &mut net,
             "conv2_2",
@@ -154,7 +154,7 @@ fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisatio
     }
 
     // Training the base layers too moves them.
-    let (mut net, _) = Gqcnn::load(&dir.join("model")).unwrap();
+    let (mut net, _) = Gqcnn::load(&dir.join("net")).unwrap();
     finetune(
         &mut net,
         "fc3",

@@ -2,14 +2,12 @@
 
 use std::path::Path;
 
-use orchestrate::engine::{self, Store};
-use orchestrate::grasp::record::{Labels, SceneGrasps};
-use orchestrate::stages::{
-    BUILD_OUTPUT, BuildRecord, DATASET_DIR, LABEL_OUTPUT, RenderOutput, SAMPLE_OUTPUT,
-};
+use orchestrate::engine;
+use orchestrate::model::job::TrainedOutput;
+use orchestrate::stages::{BuildOutput, LabelOutput, RenderOutput, SampleOutput};
 
 mod common;
-use common::{CUBE_MM, output};
+use common::{CUBE_MM, out_dir};
 
 /// The peg experiment up to the dataset: fine-tuning GQCNN-2.0 for 60 epochs is the
 /// benchmark's and the finetune test's (with a narrow network) to run.
@@ -32,8 +30,12 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     assert!(report.ok(), "{:?}", report.outcomes);
     assert_eq!(report.built(), 5);
 
-    let pick: SceneGrasps = output(&cache, &dag, "peg/sample.pick", SAMPLE_OUTPUT);
-    let place: SceneGrasps = output(&cache, &dag, "peg/sample.place", SAMPLE_OUTPUT);
+    let grasps = |label| {
+        SampleOutput::at(&out_dir(&cache, &dag, label))
+            .grasps()
+            .unwrap()
+    };
+    let (pick, place) = (grasps("peg/sample.pick"), grasps("peg/sample.place"));
     assert_eq!((pick.grasps.len(), place.grasps.len()), (30, 200));
     assert!(
         pick.grasps
@@ -50,7 +52,9 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
             .iter()
             .all(|g| on_thick_part(g.pose.position[0]))
     );
-    let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
+    let labels = LabelOutput::at(&out_dir(&cache, &dag, "peg/label"))
+        .labels()
+        .unwrap();
     assert!(
         !labels.valid.is_empty() && !labels.invalid.is_empty(),
         "{:?}",
@@ -70,7 +74,7 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     );
 
     // 20 frames, each with every labelled grasp that lands on the part in view.
-    let frames = RenderOutput::at(&common::out_dir(&cache, &dag, "peg/render"))
+    let frames = RenderOutput::at(&out_dir(&cache, &dag, "peg/render"))
         .record()
         .unwrap();
     assert_eq!(frames.frames.len() + frames.invisible_frames.len(), 20);
@@ -89,7 +93,8 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     }
 
     // The dataset: one crop per projected grasp and 12 turned negatives, in gqcnn's layout.
-    let build: BuildRecord = output(&cache, &dag, "peg/build", BUILD_OUTPUT);
+    let build_dir = out_dir(&cache, &dag, "peg/build");
+    let build = BuildOutput::at(&build_dir).record().unwrap();
     assert_eq!(build.grasps, frames.grasps.projected);
     assert_eq!(build.dataset.datapoints, 13 * build.grasps);
     let valid_in_frames: usize = frames
@@ -102,16 +107,7 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
         build.dataset.train + build.dataset.val,
         build.dataset.datapoints
     );
-    let build_task = dag
-        .graph
-        .node_weights()
-        .find(|t| t.label() == "peg/build")
-        .unwrap();
-    let dataset = Store::open(&cache)
-        .unwrap()
-        .out_dir(&build_task.key)
-        .join(DATASET_DIR);
-    common::numpy_check("dexnet_dataset.py", &dataset);
+    common::numpy_check("dexnet_dataset.py", &BuildOutput::at(&build_dir).dataset());
 
     // Nothing changed: nothing runs.
     let (_, again) = run(&cache);
@@ -229,7 +225,7 @@ fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
     let file = dir.join("exp.yaml");
     std::fs::write(&file, text).unwrap();
     let (dag, report) = run_file(&file, &dir.join("cache"));
-    let frames = RenderOutput::at(&common::out_dir(&dir.join("cache"), &dag, "exp/render"))
+    let frames = RenderOutput::at(&out_dir(&dir.join("cache"), &dag, "exp/render"))
         .record()
         .unwrap();
     assert_eq!(
@@ -276,13 +272,9 @@ fn the_finetune_stage_trains_in_the_worker_and_reruns_when_the_base_model_change
     assert!(report.ok(), "{:?}", report.outcomes);
     assert_eq!(report.built(), 6);
 
-    let task = dag
-        .graph
-        .node_weights()
-        .find(|t| t.label() == "exp/finetune")
-        .unwrap();
-    let out = Store::open(&cache).unwrap().out_dir(&task.key);
-    let (tuned, meta) = Gqcnn::load(&out.join("model")).unwrap();
+    let out = out_dir(&cache, &dag, "exp/finetune");
+    let trained = TrainedOutput::at(&out);
+    let (tuned, meta) = Gqcnn::load(&trained.model()).unwrap();
     assert_eq!(meta.architecture, arch);
     assert_eq!(meta.provenance["base_provenance"]["seed"], 1);
     assert_eq!(
@@ -293,7 +285,7 @@ fn the_finetune_stage_trains_in_the_worker_and_reruns_when_the_base_model_change
         64
     );
     assert!(tuned.norm.im_mean > 0.5, "{:?}", tuned.norm);
-    let curves: orchestrate::model::Curves = output(&cache, &dag, "exp/finetune", "curves.json");
+    let curves = trained.curves().unwrap();
     assert_eq!(curves.epochs.len(), 2);
     let (base, _) = Gqcnn::load(&dir.join("base")).unwrap();
     assert!(

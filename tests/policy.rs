@@ -12,7 +12,7 @@
 use std::path::Path;
 
 use orchestrate::engine::Store;
-use orchestrate::model::job::{PLANS_FILE, PlansRecord};
+use orchestrate::model::job::{PlansOutput, PlansRecord, TrainedOutput};
 
 mod common;
 
@@ -44,8 +44,7 @@ fn plans(cache: &Path, dag: &orchestrate::engine::Dag) -> Vec<(String, PlansReco
         .node_weights()
         .filter(|t| t.stage.kind() == "policy")
         .map(|t| {
-            let path = store.out_dir(&t.key).join(PLANS_FILE);
-            let record = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+            let record = PlansOutput::at(&store.out_dir(&t.key)).plans().unwrap();
             (t.label().to_string(), record)
         })
         .collect();
@@ -67,10 +66,7 @@ fn the_policy_plans_500_frames_without_a_numerical_failure() {
         .node_weights()
         .find(|t| t.stage.kind() == "finetune")
         .unwrap();
-    let tuned = Store::open(&cache)
-        .unwrap()
-        .out_dir(&finetune.key)
-        .join("model");
+    let tuned = TrainedOutput::at(&Store::open(&cache).unwrap().out_dir(&finetune.key)).model();
 
     let bracket_sets = sets(BRACKET_FRAMES);
     let models = format!(

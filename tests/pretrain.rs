@@ -5,11 +5,11 @@ use std::collections::HashSet;
 use std::path::Path;
 
 mod common;
-use common::{CUBE_MM, output, run_file};
+use common::{CUBE_MM, out_dir, run_file};
 use orchestrate::dataset::npz::read_npz;
-use orchestrate::engine::Store;
-use orchestrate::model::{Curves, Gqcnn};
-use orchestrate::stages::{CORPUS_OUTPUT, CorpusRecord, DATASET_DIR};
+use orchestrate::model::Gqcnn;
+use orchestrate::model::job::TrainedOutput;
+use orchestrate::stages::CorpusOutput;
 
 const TINY: &str = "seed: 3
 pretrain:
@@ -27,15 +27,7 @@ pretrain:
 ";
 
 fn dataset_dir(cache: &Path, dag: &orchestrate::engine::Dag) -> std::path::PathBuf {
-    let task = dag
-        .graph
-        .node_weights()
-        .find(|t| t.label() == "tiny/corpus")
-        .unwrap();
-    Store::open(cache)
-        .unwrap()
-        .out_dir(&task.key)
-        .join(DATASET_DIR)
+    CorpusOutput::at(&out_dir(cache, dag, "tiny/corpus")).dataset()
 }
 
 #[test]
@@ -49,7 +41,9 @@ fn a_tiny_corpus_trains_a_base_model_and_is_reproducible() {
     assert!(report.ok(), "{:?}", report.outcomes);
     assert_eq!(report.built(), 2);
 
-    let record: CorpusRecord = output(&dir.join("a"), &dag, "tiny/corpus", CORPUS_OUTPUT);
+    let record = CorpusOutput::at(&out_dir(&dir.join("a"), &dag, "tiny/corpus"))
+        .record()
+        .unwrap();
     assert_eq!(record.objects.len(), 5);
     // The cube from the mesh file, after the procedural objects: 6 faces to rest on.
     assert_eq!(record.objects[4].stable_pose_probabilities.len(), 6);
@@ -70,22 +64,12 @@ fn a_tiny_corpus_trains_a_base_model_and_is_reproducible() {
     assert!(side(&train).is_disjoint(&side(&val)));
     assert_eq!(side(&val).len(), 1);
 
-    let (model, meta) = Gqcnn::load(
-        &Store::open(&dir.join("a"))
-            .unwrap()
-            .out_dir(
-                &dag.graph
-                    .node_weights()
-                    .find(|t| t.label() == "tiny/pretrain")
-                    .unwrap()
-                    .key,
-            )
-            .join("model"),
-    )
-    .unwrap();
+    let pretrained_dir = out_dir(&dir.join("a"), &dag, "tiny/pretrain");
+    let pretrained = TrainedOutput::at(&pretrained_dir);
+    let (model, meta) = Gqcnn::load(&pretrained.model()).unwrap();
     assert_eq!(meta.provenance["recipe"], "train");
     assert!(model.norm.im_mean > 0.5);
-    let curves: Curves = output(&dir.join("a"), &dag, "tiny/pretrain", "curves.json");
+    let curves = pretrained.curves().unwrap();
     assert_eq!(curves.epochs.len(), 1);
 
     // The same seed in another cache: byte-identical dataset files.

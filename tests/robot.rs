@@ -4,13 +4,13 @@
 use std::path::Path;
 
 use orchestrate::engine;
-use orchestrate::grasp::record::{GraspRecord, Labels};
-use orchestrate::robot::task::TaskStage;
-use orchestrate::stages::{FEASIBILITY_OUTPUT, LABEL_OUTPUT};
+use orchestrate::grasp::record::GraspRecord;
+use orchestrate::robot::pick_place::{PickPlaceOutcome, PickPlaceStep, Reason};
+use orchestrate::stages::LabelOutput;
 use parry3d_f64::math::Pose3;
 
 mod common;
-use common::output;
+use common::out_dir;
 
 fn run(cache: &Path, sets: &[&str]) -> (engine::Dag, engine::Report) {
     common::run_file(Path::new("experiments/peg.yaml"), sets, cache)
@@ -23,13 +23,19 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
     let cache = common::scratch("robot");
     let (dag, report) = run(&cache, &["render=null", "finetune=null", "evaluate=null"]);
     assert!(report.ok(), "{:?}", report.outcomes);
-    let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
-    let check = common::peg().feasibility().unwrap().task_check().unwrap();
+    let labels = LabelOutput::at(&out_dir(&cache, &dag, "peg/label"))
+        .labels()
+        .unwrap();
+    let check = common::peg()
+        .feasibility()
+        .unwrap()
+        .pick_place_check()
+        .unwrap();
     let outcome = |g: &GraspRecord| check.check(&Pose3::from(&g.pose), g.width);
 
     let thick: Vec<_> = labels.valid.iter().map(outcome).collect();
     assert!(
-        thick.iter().any(|o| o.success),
+        thick.iter().any(PickPlaceOutcome::is_placed),
         "no thick-part grasp was placed: {thick:#?}"
     );
     let thin: Vec<&GraspRecord> = labels
@@ -40,22 +46,21 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
     assert!(!thin.is_empty());
     for g in thin {
         let o = outcome(g);
-        assert!(!o.success);
-        if o.failed_stage == Some(TaskStage::Place) {
-            let reason = o.reason.unwrap();
-            assert!(
-                reason.contains("block") || reason.contains("table") || reason.contains("platform"),
-                "{reason}"
-            );
+        let failure = o.failure().expect("a thin-part grasp is never placed");
+        if failure.step == PickPlaceStep::Place {
+            // The hand or the carried part meets the fixture, the platform or the table.
+            match &failure.reason {
+                Reason::Collision { obstacle, .. } => assert!(
+                    ["block", "table", "platform"]
+                        .iter()
+                        .any(|o| obstacle.contains(o)),
+                    "{failure}"
+                ),
+                _ => panic!("{failure}"),
+            }
         } else {
             // Some thin-part grasps cannot even be picked; none gets past the place.
-            assert!(
-                matches!(
-                    o.failed_stage,
-                    Some(TaskStage::Grasp | TaskStage::Approach | TaskStage::Lift)
-                ),
-                "{o:?}"
-            );
+            assert!(failure.step.is_pick(), "{o:?}");
         }
     }
     let _ = std::fs::remove_dir_all(&cache);
@@ -80,17 +85,21 @@ fn labelling_by_feasibility_keeps_exactly_the_placeable_grasps() {
             .node_weights()
             .all(|t| t.label() != "peg/sample.place")
     );
-    let labels: Labels = output(&cache, &dag, "peg/label", LABEL_OUTPUT);
+    let labels = LabelOutput::at(&out_dir(&cache, &dag, "peg/label"))
+        .labels()
+        .unwrap();
     assert!(!labels.valid.is_empty(), "{:?}", labels.counts);
     for g in &labels.valid {
         assert!(g.pose.position[0] >= THICK_PART_X - 1e-6, "{g:?}");
     }
-    let checked: Vec<serde_json::Value> = output(&cache, &dag, "peg/label", FEASIBILITY_OUTPUT);
+    let checked = LabelOutput::at(&out_dir(&cache, &dag, "peg/label"))
+        .feasibility()
+        .unwrap();
     assert_eq!(checked.len(), labels.valid.len() + labels.invalid.len());
     assert!(
         checked
             .iter()
-            .any(|c| c["outcome"]["failed_stage"] == "place")
+            .any(|c| c.outcome.failed_stage == Some(PickPlaceStep::Place))
     );
     let _ = std::fs::remove_dir_all(&cache);
 }

@@ -56,8 +56,8 @@ pub struct CorpusSpec {
     /// Procedural objects.
     pub objects: usize,
     /// Closed STL or OBJ meshes added after the procedural objects, at the size they are given.
-    /// Left out of the parameters when empty, so corpora without meshes keep their keys.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    /// Not serialized: the corpus stage's parameters carry them without their files.
+    #[serde(default, skip_serializing)]
     pub meshes: Vec<MeshSpec>,
     #[serde(default)]
     pub shapes: ObjectSpec,

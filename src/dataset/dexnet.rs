@@ -15,6 +15,9 @@ use serde_json::json;
 use super::crop::CROP_OUT;
 use super::npz::{Element, read_npz, write_npz};
 
+/// The dataset's description (fields, label, split), as in Dex-Net's tensor dataset layout.
+pub const CONFIG_FILE: &str = "config.json";
+
 pub const DATAPOINTS_PER_FILE: usize = 1000;
 pub const IMAGE_FIELD: &str = "depth_ims_tf_table";
 pub const POSE_FIELD: &str = "hand_poses";
@@ -145,7 +148,7 @@ pub fn write_dataset(
             "pose_labels": {"dtype": "uint32"},
         },
     });
-    std::fs::write(dir.join("config.json"), serde_json::to_vec_pretty(&config)?)?;
+    std::fs::write(dir.join(CONFIG_FILE), serde_json::to_vec_pretty(&config)?)?;
     let positives = points
         .iter()
         .filter(|p| p.label > labelling.threshold)
@@ -202,7 +205,7 @@ impl GraspDataset {
 /// from config.json above `metric_thresh`; `split` names a folder in `splits/` (the only one
 /// when `None`).
 pub fn read_dataset(dir: &Path, split: Option<&str>) -> Result<GraspDataset> {
-    let config_path = dir.join("config.json");
+    let config_path = dir.join(CONFIG_FILE);
     let config: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&config_path).with_context(|| {
             format!(

@@ -13,42 +13,38 @@ use crate::grasp::record::PoseRecord;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::policy::ImageGrasp;
 use crate::policy::cem::Plan;
-use crate::robot::task::{RobotSpec, TaskCheck, TaskStage};
+use crate::robot::pick_place::{PickPlaceCheck, PickPlaceStep, RobotSpec};
 use crate::scene::{Scene, Solid};
 
-/// Where a trial failed: planning, closing the hand, or a stage of the robot task.
+/// Where a trial failed: before the robot (planning, closing the hand), or at a step of the
+/// pick and place. Written as the step's name ("plan", "close", "grasp", ...).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Step {
+    Trial(TrialStep),
+    Robot(PickPlaceStep),
+}
+
+/// The steps of a trial before the robot moves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Step {
+pub enum TrialStep {
     /// The policy found no grasp in the image.
     Plan,
     /// The hand, closed at the grasp, does not hold the part.
     Close,
-    Grasp,
-    Approach,
-    Lift,
-    Place,
-    Lower,
-    Retreat,
-}
-
-impl From<TaskStage> for Step {
-    fn from(s: TaskStage) -> Step {
-        match s {
-            TaskStage::Grasp => Step::Grasp,
-            TaskStage::Approach => Step::Approach,
-            TaskStage::Lift => Step::Lift,
-            TaskStage::Place => Step::Place,
-            TaskStage::Lower => Step::Lower,
-            TaskStage::Retreat => Step::Retreat,
-        }
-    }
 }
 
 impl Step {
+    pub const PLAN: Step = Step::Trial(TrialStep::Plan);
+    pub const CLOSE: Step = Step::Trial(TrialStep::Close);
+
     /// Steps up to the lift pick the part; the rest place it.
     pub fn is_pick(self) -> bool {
-        self <= Step::Lift
+        match self {
+            Step::Trial(_) => true,
+            Step::Robot(s) => s.is_pick(),
+        }
     }
 }
 
@@ -95,7 +91,7 @@ impl Evaluator<'_> {
             width: None,
             pick: false,
             place: false,
-            failed: Some(Step::Plan),
+            failed: Some(Step::PLAN),
             reason: Some("no antipodal grasp in the image".to_string()),
         };
         let Some((plan, t_camera_grasp)) = frame.plan else {
@@ -112,20 +108,19 @@ impl Evaluator<'_> {
             .close(&t_object_tcp)
         {
             Ok(c) => c,
-            Err(reason) => {
-                trial.failed = Some(Step::Close);
-                trial.reason = Some(reason);
+            Err(failure) => {
+                trial.failed = Some(Step::CLOSE);
+                trial.reason = Some(failure.to_string());
                 return Ok(trial);
             }
         };
         trial.width = Some(closure.width);
-        let check = TaskCheck::new(self.robot, self.gripper, self.solid, &pick, self.place)?;
+        let check = PickPlaceCheck::new(self.robot, self.gripper, self.solid, &pick, self.place)?;
         let outcome = check.check(&t_object_tcp, closure.width);
-        let failed = outcome.failed_stage.map(Step::from);
-        trial.pick = failed.is_none_or(|s| !s.is_pick());
-        trial.place = outcome.success;
-        trial.failed = failed;
-        trial.reason = outcome.reason;
+        trial.pick = outcome.is_picked();
+        trial.place = outcome.is_placed();
+        trial.failed = outcome.failure().map(|f| Step::Robot(f.step));
+        trial.reason = outcome.failure().map(ToString::to_string);
         Ok(trial)
     }
 }
@@ -241,16 +236,17 @@ mod tests {
     fn place_counts_among_the_picked_frames() {
         let trials = [
             trial(true, true, None),
-            trial(true, false, Some(Step::Place)),
-            trial(false, false, Some(Step::Close)),
+            trial(true, false, Some(Step::Robot(PickPlaceStep::Place))),
+            trial(false, false, Some(Step::CLOSE)),
             trial(true, true, None),
         ];
         let s = summarise(&trials);
         assert_eq!((s.task.successes, s.task.trials), (2, 4));
         assert_eq!((s.pick.successes, s.pick.trials), (3, 4));
         assert_eq!((s.place.successes, s.place.trials), (2, 3));
-        assert_eq!(s.failures[&Step::Place], 1);
-        assert_eq!(s.failures[&Step::Close], 1);
-        assert!(Step::Lift.is_pick() && !Step::Place.is_pick());
+        assert_eq!(s.failures[&Step::Robot(PickPlaceStep::Place)], 1);
+        assert_eq!(s.failures[&Step::CLOSE], 1);
+        assert!(Step::Robot(PickPlaceStep::Lift).is_pick());
+        assert!(!Step::Robot(PickPlaceStep::Place).is_pick());
     }
 }

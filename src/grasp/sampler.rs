@@ -75,6 +75,46 @@ pub struct Closure {
     pub quality: f64,
 }
 
+/// Why the hand, closed at a grasp, does not hold the part.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CloseFailure {
+    /// The open hand at the grasp meets the part or the scene: a box of the hand, and what.
+    OpenHandCollision {
+        hand: &'static str,
+        obstacle: String,
+    },
+    /// A finger pad closes without touching the part.
+    PadMisses { finger: &'static str },
+    /// The pads close to less than the contact distance: nothing between them.
+    NothingBetween { width_m: f64 },
+    /// The two contacts are not in force closure at the friction.
+    NoForceClosure { friction: f64 },
+    /// The closing fingers pass through the table or a fixture.
+    ClosingHitsScene,
+}
+
+impl std::fmt::Display for CloseFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CloseFailure::OpenHandCollision { hand, obstacle } => {
+                write!(f, "open hand in collision: {hand} - {obstacle}")
+            }
+            CloseFailure::PadMisses { finger } => {
+                write!(f, "the {finger} pad closes without touching the part")
+            }
+            CloseFailure::NothingBetween { width_m } => write!(
+                f,
+                "the fingers close to {:.1} mm: nothing between them",
+                width_m * 1000.0
+            ),
+            CloseFailure::NoForceClosure { friction } => {
+                write!(f, "no force closure at friction {friction}")
+            }
+            CloseFailure::ClosingHitsScene => write!(f, "the closing fingers hit the scene"),
+        }
+    }
+}
+
 /// What happened to the candidates of one run.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SampleStats {
@@ -267,12 +307,13 @@ impl<'a> Sampler<'a> {
 
     /// The first hand box that overlaps the part or the scene anywhere along the approach, and
     /// what it hits.
-    fn hand_collision(&self, t_object_grasp: &Pose3) -> Option<String> {
+    /// The first box of the open hand that meets the scene or the part, and what it meets.
+    fn hand_collision(&self, t_object_grasp: &Pose3) -> Option<(&'static str, String)> {
         let t_world_grasp = self.scene.t_world_object * *t_object_grasp;
         self.swept.iter().find_map(|b| {
             let t_world_box = t_world_grasp * b.t_grasp_box;
             if let Some(hit) = self.scene.collision(&t_world_box, &b.shape) {
-                return Some(format!("{} - {hit}", b.name));
+                return Some((b.name, hit.to_string()));
             }
             let t_object_box = *t_object_grasp * b.t_grasp_box;
             self.solid
@@ -281,7 +322,7 @@ impl<'a> Sampler<'a> {
                 .any(|(t_object_shape, shape)| {
                     matches!(contact(&t_object_box, &b.shape, t_object_shape, shape.as_ref(), 0.0), Ok(Some(c)) if c.dist < -1e-4)
                 })
-                .then(|| format!("{} - part", b.name))
+                .then(|| (b.name, "part".to_string()))
         })
     }
 
@@ -290,12 +331,12 @@ impl<'a> Sampler<'a> {
     /// pads meeting the part, the two contacts in force closure, the closing fingers clear of
     /// the scene. Each pad stops where the first of its points meets the part; the contact is
     /// the patch within half a millimetre of that.
-    pub fn close(&self, t_object_grasp: &Pose3) -> Result<Closure, String> {
-        if let Some(hit) = self.hand_collision(t_object_grasp) {
-            return Err(format!("open hand in collision: {hit}"));
+    pub fn close(&self, t_object_grasp: &Pose3) -> Result<Closure, CloseFailure> {
+        if let Some((hand, obstacle)) = self.hand_collision(t_object_grasp) {
+            return Err(CloseFailure::OpenHandCollision { hand, obstacle });
         }
         let y = t_object_grasp.rotation * Vector::Y;
-        let pad = |side: f64, name: &str| -> Result<(Contact, f64), String> {
+        let pad = |side: f64, finger: &'static str| -> Result<(Contact, f64), CloseFailure> {
             let dir = -side * y;
             let hits: Vec<(f64, Vector, Vector)> = Gripper::pad_points(self.opening, side, 3, 7)
                 .into_iter()
@@ -309,7 +350,7 @@ impl<'a> Sampler<'a> {
                 .iter()
                 .map(|h| h.0)
                 .reduce(f64::min)
-                .ok_or_else(|| format!("the {name} pad closes without touching the part"))?;
+                .ok_or(CloseFailure::PadMisses { finger })?;
             let patch: Vec<_> = hits.iter().filter(|h| h.0 <= first + 5e-4).collect();
             let point = patch.iter().map(|h| h.1).sum::<Vector>() / patch.len() as f64;
             let normal_out = patch.iter().map(|h| h.2).sum::<Vector>().normalize();
@@ -325,19 +366,15 @@ impl<'a> Sampler<'a> {
         let (b, travel_b) = pad(-1.0, "right")?;
         let width = (self.opening - travel_a - travel_b).max(0.0);
         if width < self.config.min_contact_distance {
-            return Err(format!(
-                "the fingers close to {:.1} mm: nothing between them",
-                width * 1000.0
-            ));
+            return Err(CloseFailure::NothingBetween { width_m: width });
         }
         if !force_closure(&a, &b, self.config.friction) {
-            return Err(format!(
-                "no force closure at friction {}",
-                self.config.friction
-            ));
+            return Err(CloseFailure::NoForceClosure {
+                friction: self.config.friction,
+            });
         }
         if self.closing_hits_scene(t_object_grasp, &self.gripper.closing_sweep(width)) {
-            return Err("the closing fingers hit the scene".to_string());
+            return Err(CloseFailure::ClosingHitsScene);
         }
         let model = ContactModel {
             friction: self.config.friction,
@@ -543,22 +580,21 @@ mod tests {
         // 5 mm above the top face the TCP line misses, but the fingertips (8.8 mm past the
         // TCP) still reach 3.8 mm down the sides.
         assert!(sampler.close(&at(0.0, 0.025)).is_ok());
-        assert!(
-            sampler
-                .close(&at(0.0, 0.03))
-                .unwrap_err()
-                .contains("without touching")
-        );
+        assert!(matches!(
+            sampler.close(&at(0.0, 0.03)),
+            Err(CloseFailure::PadMisses { .. })
+        ));
         // Off-centre by 3 cm along the jaw: the right finger starts inside the cube.
-        assert!(
-            sampler
-                .close(&at(0.03, 0.0))
-                .unwrap_err()
-                .starts_with("open hand in collision")
-        );
+        assert!(matches!(
+            sampler.close(&at(0.03, 0.0)),
+            Err(CloseFailure::OpenHandCollision { obstacle, .. }) if obstacle == "part"
+        ));
         // Too low: the fingertips go through the table.
         let err = sampler.close(&at(0.0, -0.015)).unwrap_err();
-        assert!(err.contains("table"), "{err}");
+        assert!(
+            matches!(&err, CloseFailure::OpenHandCollision { obstacle, .. } if obstacle == "table"),
+            "{err}"
+        );
     }
 
     #[test]

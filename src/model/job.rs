@@ -1,7 +1,7 @@
 //! Jobs a worker process runs: plain data in, files out, so that the orchestrator can hand
 //! libtorch work to `orchestrate-torch` without loading libtorch itself.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -11,6 +11,7 @@ use rand::SeedableRng as _;
 use super::arch::Architecture;
 use super::net::{Gqcnn, META_FILE, WEIGHTS_FILE};
 use super::train::{Curves, Progress, TrainConfig, finetune, train};
+use crate::artifact::Record;
 use crate::dataset::crop::{DepthImage, grasp_crop};
 use crate::dataset::dexnet::read_dataset;
 use crate::dataset::npz::read_npz;
@@ -21,12 +22,72 @@ use crate::render::camera::Intrinsics;
 use crate::render::depth::TABLE_ID;
 use crate::render::frames::{frame_rng, read_gray_png};
 
-pub const MODEL_DIR: &str = "model";
-pub const PLANS_FILE: &str = "plans.json";
 /// Candidates per forward pass when planning: on 2 cores, batches of 16-32 crops ran 25% faster
 /// than one of 400 (`cargo bench --bench policy`).
 pub const SCORING_BATCH: usize = 32;
-pub const CURVES_FILE: &str = "curves.json";
+
+/// The output folder of a training job (finetune, pretrain): the model folder `model/` and the
+/// learning curves `curves.json`. The only code that knows those names.
+pub struct TrainedOutput<'a> {
+    dir: &'a Path,
+}
+
+impl<'a> TrainedOutput<'a> {
+    const MODEL: &'static str = "model";
+    const CURVES: Record<Curves> = Record::new("curves.json", "the curves of a training job");
+
+    pub fn at(dir: &'a Path) -> Self {
+        TrainedOutput { dir }
+    }
+
+    /// The files a training job writes, relative to its output folder.
+    pub fn declared() -> Vec<String> {
+        vec![
+            format!("{}/{META_FILE}", Self::MODEL),
+            format!("{}/{WEIGHTS_FILE}", Self::MODEL),
+            Self::CURVES.declared(),
+        ]
+    }
+
+    /// The model folder, as `Gqcnn::load` takes it.
+    pub fn model(&self) -> PathBuf {
+        self.dir.join(Self::MODEL)
+    }
+
+    pub fn curves(&self) -> Result<Curves> {
+        Self::CURVES.read(self.dir)
+    }
+
+    fn write(&self, net: &Gqcnn, recipe: serde_json::Value, curves: &Curves) -> Result<()> {
+        net.save(&self.model(), recipe)?;
+        Self::CURVES.write(self.dir, curves)
+    }
+}
+
+/// The output folder of a planning job: `plans.json`.
+pub struct PlansOutput<'a> {
+    dir: &'a Path,
+}
+
+impl<'a> PlansOutput<'a> {
+    const PLANS: Record<PlansRecord> = Record::new("plans.json", "a plans file of a planning job");
+
+    pub fn at(dir: &'a Path) -> Self {
+        PlansOutput { dir }
+    }
+
+    pub fn declared() -> Vec<String> {
+        vec![Self::PLANS.declared()]
+    }
+
+    pub fn plans(&self) -> Result<PlansRecord> {
+        Self::PLANS.read(self.dir)
+    }
+
+    fn write(&self, record: &PlansRecord) -> Result<()> {
+        Self::PLANS.write(self.dir, record)
+    }
+}
 
 /// Fine-tune the model in `base_model` on the dataset folder `dataset`; write `out/model/` and
 /// `out/curves.json`.
@@ -75,15 +136,6 @@ impl TrainJob {
     }
 }
 
-/// The files a training job writes, relative to its output folder.
-pub fn outputs() -> Vec<String> {
-    vec![
-        format!("{MODEL_DIR}/{META_FILE}"),
-        format!("{MODEL_DIR}/{WEIGHTS_FILE}"),
-        CURVES_FILE.to_string(),
-    ]
-}
-
 /// Writes the model, with the recipe, the training configuration, the seed, the final
 /// validation metrics and the job's provenance in `model.json`, and the curves.
 fn save(
@@ -99,8 +151,7 @@ fn save(
     recipe["seed"] = seed.into();
     recipe["validation"] = serde_json::to_value(curves.epochs.last().map(|e| e.val))?;
     recipe["job"] = job.clone();
-    net.save(&out.join(MODEL_DIR), recipe)?;
-    std::fs::write(out.join(CURVES_FILE), serde_json::to_vec_pretty(&curves)?)?;
+    TrainedOutput::at(out).write(net, recipe, &curves)?;
     Ok(curves)
 }
 
@@ -261,10 +312,7 @@ impl PlanJob {
             plans.push(planned);
         }
         let record = PlansRecord::new(plans);
-        std::fs::write(
-            self.out.join(PLANS_FILE),
-            serde_json::to_vec_pretty(&record)?,
-        )?;
+        PlansOutput::at(&self.out).write(&record)?;
         Ok(record)
     }
 }

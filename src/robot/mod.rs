@@ -4,4 +4,4 @@
 pub mod collision;
 pub mod ik;
 pub mod kinematics;
-pub mod task;
+pub mod pick_place;

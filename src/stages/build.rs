@@ -1,17 +1,42 @@
 //! `build`: the Dex-Net 2.0 dataset from the rendered frames: a grasp-aligned crop per grasp
 //! plus 12 turned negatives.
 
+use std::path::{Path, PathBuf};
+
 use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
-use serde_json::{Value as Json, json};
+use serde_json::Value as Json;
+
+use super::to_params;
 
 use super::render::RenderOutput;
+use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
 use crate::dataset::dexnet::{Datapoint, DatasetStats, SplitBy, TASK_LABELS, write_dataset};
 use crate::engine::{Context, Input, Stage};
 
-pub const BUILD_OUTPUT: &str = "build.json";
-pub const DATASET_DIR: &str = "dataset";
+/// The build stage's output folder: `build.json` and the dataset folder.
+pub struct BuildOutput<'a> {
+    dir: &'a Path,
+}
+
+impl<'a> BuildOutput<'a> {
+    const RECORD: Record<BuildRecord> =
+        Record::new("build.json", "a build file of the build stage");
+
+    pub fn at(dir: &'a Path) -> Self {
+        BuildOutput { dir }
+    }
+
+    /// What went into the dataset.
+    pub fn record(&self) -> Result<BuildRecord> {
+        Self::RECORD.read(self.dir)
+    }
+
+    pub fn dataset(&self) -> PathBuf {
+        DatasetFolder::at(self.dir)
+    }
+}
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -40,6 +65,13 @@ impl Default for BuildSpec {
     }
 }
 
+/// What a build stage's key covers.
+#[derive(Serialize)]
+struct Params<'a> {
+    seed: u64,
+    spec: &'a BuildSpec,
+}
+
 pub struct BuildStage {
     pub seed: u64,
     pub spec: BuildSpec,
@@ -64,16 +96,16 @@ impl Stage for BuildStage {
         2
     }
     fn params(&self) -> Json {
-        json!({ "seed": self.seed, "spec": self.spec })
+        to_params(&Params {
+            seed: self.seed,
+            spec: &self.spec,
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         vec![Input::task("frames", &self.frames_task)]
     }
     fn outputs(&self) -> Vec<String> {
-        vec![
-            BUILD_OUTPUT.to_string(),
-            format!("{DATASET_DIR}/config.json"),
-        ]
+        vec![BuildOutput::RECORD.declared(), DatasetFolder::declared()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let frames = RenderOutput::at(ctx.input("frames")?);
@@ -136,7 +168,7 @@ impl Stage for BuildStage {
             );
         }
         let dataset = write_dataset(
-            &ctx.out_dir().join(DATASET_DIR),
+            &DatasetFolder::at(ctx.out_dir()),
             &points,
             TASK_LABELS,
             SplitBy::Image,
@@ -149,10 +181,6 @@ impl Stage for BuildStage {
             dataset,
         };
         ctx.log(format!("{summary:?}"));
-        std::fs::write(
-            ctx.out_dir().join(BUILD_OUTPUT),
-            serde_json::to_vec_pretty(&summary)?,
-        )?;
-        Ok(())
+        BuildOutput::RECORD.write(ctx.out_dir(), &summary)
     }
 }

@@ -9,7 +9,7 @@ use crate::dataset::crop::check_crop;
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::sampler::SamplerConfig;
 use crate::render::frames::{CameraJitter, Placement};
-use crate::robot::task::RobotSpec;
+use crate::robot::pick_place::RobotSpec;
 use crate::scene::BoxSpec;
 use crate::spec::invalid::{
     Checked, Invalid, at_least, expect, non_negative, ordered, positive, within,

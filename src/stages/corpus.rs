@@ -1,15 +1,57 @@
 //! `corpus`: the task-agnostic Dex-Net 2.0 style dataset a base GQCNN is pretrained on.
 
+use std::path::{Path, PathBuf};
+
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
-use serde_json::{Value as Json, json};
+use serde_json::Value as Json;
 
-use super::build::DATASET_DIR;
+use super::{MeshParams, to_params};
+
+use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::corpus::{CorpusSpec, ObjectRecord, corpus};
 use crate::dataset::dexnet::{DatasetStats, ROBUST_FERRARI_CANNY, SplitBy, write_dataset};
 use crate::engine::{Context, Input, Stage};
 
-pub const CORPUS_OUTPUT: &str = "corpus.json";
+/// The corpus stage's output folder: `corpus.json` and the dataset folder.
+pub struct CorpusOutput<'a> {
+    dir: &'a Path,
+}
+
+impl<'a> CorpusOutput<'a> {
+    const RECORD: Record<CorpusRecord> =
+        Record::new("corpus.json", "a corpus file of the corpus stage");
+
+    pub fn at(dir: &'a Path) -> Self {
+        CorpusOutput { dir }
+    }
+
+    /// The objects and what they gave.
+    pub fn record(&self) -> Result<CorpusRecord> {
+        Self::RECORD.read(self.dir)
+    }
+
+    pub fn dataset(&self) -> PathBuf {
+        DatasetFolder::at(self.dir)
+    }
+}
+
+/// What a corpus stage's key covers. The meshes enter by content, as inputs, so where they lie
+/// is not a parameter.
+#[derive(Serialize)]
+struct Params<'a> {
+    seed: u64,
+    spec: SpecParams<'a>,
+}
+
+#[derive(Serialize)]
+struct SpecParams<'a> {
+    #[serde(flatten)]
+    spec: &'a CorpusSpec,
+    /// Left out when empty, so that corpora without meshes keep their keys.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    meshes: Vec<MeshParams>,
+}
 
 pub struct CorpusStage {
     pub seed: u64,
@@ -32,16 +74,13 @@ impl Stage for CorpusStage {
         1
     }
     fn params(&self) -> Json {
-        // Meshes enter by content, as inputs; where they lie is not a parameter.
-        let mut spec = serde_json::to_value(&self.spec).expect("plain data serializes");
-        // `get_mut`, not indexing: indexing would add `meshes: null` and change every key.
-        let meshes = spec.get_mut("meshes").and_then(Json::as_array_mut);
-        for mesh in meshes.into_iter().flatten() {
-            if let Some(m) = mesh.as_object_mut() {
-                m.remove("file");
-            }
-        }
-        json!({ "seed": self.seed, "spec": spec })
+        to_params(&Params {
+            seed: self.seed,
+            spec: SpecParams {
+                spec: &self.spec,
+                meshes: self.spec.meshes.iter().map(MeshParams::from).collect(),
+            },
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         self.spec
@@ -52,10 +91,7 @@ impl Stage for CorpusStage {
             .collect()
     }
     fn outputs(&self) -> Vec<String> {
-        vec![
-            CORPUS_OUTPUT.to_string(),
-            format!("{DATASET_DIR}/config.json"),
-        ]
+        vec![CorpusOutput::RECORD.declared(), DatasetFolder::declared()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let total = self.spec.total_objects() as u64;
@@ -64,7 +100,7 @@ impl Stage for CorpusStage {
             progress.progress(done as u64, total)
         })?;
         let dataset = write_dataset(
-            &ctx.out_dir().join(DATASET_DIR),
+            &DatasetFolder::at(ctx.out_dir()),
             &points,
             ROBUST_FERRARI_CANNY,
             SplitBy::Object,
@@ -80,10 +116,6 @@ impl Stage for CorpusStage {
             record.dataset.train,
             record.dataset.val
         ));
-        std::fs::write(
-            ctx.out_dir().join(CORPUS_OUTPUT),
-            serde_json::to_vec_pretty(&record)?,
-        )?;
-        Ok(())
+        CorpusOutput::RECORD.write(ctx.out_dir(), &record)
     }
 }

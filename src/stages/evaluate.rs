@@ -2,33 +2,61 @@
 //! unseen frame (in the libtorch worker), `evaluate` runs the robot check on it, and `report`
 //! writes the paper's tables from all of them.
 
+use std::path::Path;
+
 use anyhow::{Context as _, Result, bail};
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
-use super::artifact::read_json;
 use super::render::RenderOutput;
 use super::worker::run_job;
-use super::{PartSpec, params_of};
+use super::{PartParams, PartSpec, to_params};
+use crate::artifact::{Record, write_json};
 use crate::engine::{Context, Input, Stage};
 use crate::evaluate::{Evaluator, Frame, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
-use crate::model::job::{FrameFiles, MODEL_DIR, PLANS_FILE, PlanJob, PlansRecord};
+use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::policy::cem::PolicySpec;
 use crate::render::frames::Placement;
 use crate::render::noise::NoiseSpec;
 use crate::report::{self, Table};
-use crate::robot::task::RobotSpec;
+use crate::robot::pick_place::RobotSpec;
 use crate::scene::SceneSpec;
 use crate::spec::FilePath;
 
-pub const EVALUATION_OUTPUT: &str = "evaluation.json";
-pub const TABLES_MD: &str = "tables.md";
-pub const TABLES_CSV: &str = "tables.csv";
-pub const SUMMARY_OUTPUT: &str = "summary.json";
+/// The evaluate stage's output folder: `evaluation.json`.
+pub struct EvaluationOutput<'a> {
+    dir: &'a Path,
+}
+
+impl<'a> EvaluationOutput<'a> {
+    const RECORD: Record<EvaluationRecord> = Record::new(
+        "evaluation.json",
+        "an evaluation file of the evaluate stage",
+    );
+
+    pub fn at(dir: &'a Path) -> Self {
+        EvaluationOutput { dir }
+    }
+
+    /// The set's rates and every frame's trial.
+    pub fn record(&self) -> Result<EvaluationRecord> {
+        Self::RECORD.read(self.dir)
+    }
+}
+
+/// The report's output folder, which the CLI copies to `reports/<experiment>/` as it is:
+/// `tables.md`, `tables.csv` and `summary.json`.
+struct ReportOutput;
+
+impl ReportOutput {
+    const TABLES_MD: &'static str = "tables.md";
+    const TABLES_CSV: &'static str = "tables.csv";
+    const SUMMARY: &'static str = "summary.json";
+}
 
 /// `evaluate:` in the experiment: the policy, the model variants and the evaluation sets.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -114,6 +142,14 @@ pub fn check_name(what: &str, name: &str) -> Result<()> {
     Ok(())
 }
 
+/// What a policy stage's key covers; the model enters as an input.
+#[derive(Serialize)]
+struct PolicyParams<'a> {
+    seed: u64,
+    policy: &'a PolicySpec,
+    crop_size: usize,
+}
+
 /// `policy.<model>.<set>`: a grasp planned on every frame of the set by the model.
 pub struct PolicyStage {
     pub seed: u64,
@@ -132,7 +168,11 @@ impl Stage for PolicyStage {
         2
     }
     fn params(&self) -> Json {
-        json!({ "seed": self.seed, "policy": self.policy, "crop_size": self.crop_size })
+        to_params(&PolicyParams {
+            seed: self.seed,
+            policy: &self.policy,
+            crop_size: self.crop_size,
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = vec![Input::task("frames", &self.frames_task)];
@@ -147,13 +187,13 @@ impl Stage for PolicyStage {
         inputs
     }
     fn outputs(&self) -> Vec<String> {
-        vec![PLANS_FILE.to_string()]
+        PlansOutput::declared()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let frames = RenderOutput::at(ctx.input("frames")?);
         let record = frames.record()?;
         let model = match &self.model {
-            PolicyModel::Task(_) => ctx.input("model")?.join(MODEL_DIR),
+            PolicyModel::Task(_) => TrainedOutput::at(ctx.input("model")?).model(),
             PolicyModel::Folder(_) => ctx
                 .input("model.meta")?
                 .parent()
@@ -189,17 +229,25 @@ pub struct EvaluationRecord {
 }
 
 /// `evaluate.<model>.<set>`: the robot check on every planned grasp.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug)]
 pub struct EvaluateStage {
     pub part: PartSpec,
     pub gripper: Gripper,
     pub sampler: SamplerConfig,
     pub place: SceneSpec,
     pub robot: RobotSpec,
-    #[serde(skip)]
     pub frames_task: String,
-    #[serde(skip)]
     pub policy_task: String,
+}
+
+/// What an evaluate stage's key covers.
+#[derive(Serialize)]
+struct EvaluateParams<'a> {
+    part: PartParams<'a>,
+    gripper: &'a Gripper,
+    sampler: &'a SamplerConfig,
+    place: &'a SceneSpec,
+    robot: &'a RobotSpec,
 }
 
 impl Stage for EvaluateStage {
@@ -210,7 +258,13 @@ impl Stage for EvaluateStage {
         1
     }
     fn params(&self) -> Json {
-        params_of(self)
+        to_params(&EvaluateParams {
+            part: self.part.params(),
+            gripper: &self.gripper,
+            sampler: &self.sampler,
+            place: &self.place,
+            robot: &self.robot,
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = vec![
@@ -221,14 +275,11 @@ impl Stage for EvaluateStage {
         inputs
     }
     fn outputs(&self) -> Vec<String> {
-        vec![EVALUATION_OUTPUT.to_string()]
+        vec![EvaluationOutput::RECORD.declared()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let record = RenderOutput::at(ctx.input("frames")?).record()?;
-        let plans: PlansRecord = read_json(
-            &ctx.input("plans")?.join(PLANS_FILE),
-            "a plans file of the policy stage",
-        )?;
+        let plans = PlansOutput::at(ctx.input("plans")?).plans()?;
         let solid = self.part.solid().context("part")?;
         let place = self.place.build(&solid).context("place scene")?;
         let evaluator = Evaluator {
@@ -275,11 +326,7 @@ impl Stage for EvaluateStage {
             summary.place.successes,
             summary.place.trials
         ));
-        std::fs::write(
-            ctx.out_dir().join(EVALUATION_OUTPUT),
-            serde_json::to_vec_pretty(&EvaluationRecord { summary, trials })?,
-        )?;
-        Ok(())
+        EvaluationOutput::RECORD.write(ctx.out_dir(), &EvaluationRecord { summary, trials })
     }
 }
 
@@ -292,13 +339,19 @@ pub struct Titled {
 
 /// `report`: the tables, one per evaluation set with a row per model; the CLI copies them to
 /// `reports/<experiment>/`.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug)]
 pub struct ReportStage {
     pub models: Vec<Titled>,
     pub sets: Vec<Titled>,
     /// The evaluate stage instance of a model and a set.
-    #[serde(skip)]
     pub evaluation_task: fn(model: &str, set: &str) -> String,
+}
+
+/// What a report stage's key covers.
+#[derive(Serialize)]
+struct ReportParams<'a> {
+    models: &'a [Titled],
+    sets: &'a [Titled],
 }
 
 impl ReportStage {
@@ -315,7 +368,10 @@ impl Stage for ReportStage {
         1
     }
     fn params(&self) -> Json {
-        serde_json::to_value(self).expect("plain data serializes")
+        to_params(&ReportParams {
+            models: &self.models,
+            sets: &self.sets,
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         self.sets
@@ -331,19 +387,20 @@ impl Stage for ReportStage {
             .collect()
     }
     fn outputs(&self) -> Vec<String> {
-        [TABLES_MD, TABLES_CSV, SUMMARY_OUTPUT]
-            .map(String::from)
-            .to_vec()
+        [
+            ReportOutput::TABLES_MD,
+            ReportOutput::TABLES_CSV,
+            ReportOutput::SUMMARY,
+        ]
+        .map(String::from)
+        .to_vec()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let mut summaries = Vec::new();
         for s in &self.sets {
             for m in &self.models {
                 let dir = ctx.input(&Self::role(&m.name, &s.name))?;
-                let record: EvaluationRecord = read_json(
-                    &dir.join(EVALUATION_OUTPUT),
-                    "an evaluation file of the evaluate stage",
-                )?;
+                let record = EvaluationOutput::at(dir).record()?;
                 summaries.push((s, m, record.summary));
             }
         }
@@ -360,13 +417,12 @@ impl Stage for ReportStage {
             })
             .collect();
         let out = ctx.out_dir();
-        std::fs::write(out.join(TABLES_MD), report::markdown(&tables))?;
-        std::fs::write(out.join(TABLES_CSV), report::csv(&tables))?;
+        std::fs::write(out.join(ReportOutput::TABLES_MD), report::markdown(&tables))?;
+        std::fs::write(out.join(ReportOutput::TABLES_CSV), report::csv(&tables))?;
         let json: Vec<Json> = summaries
             .iter()
             .map(|(s, m, summary)| json!({ "set": s.name, "model": m.name, "summary": summary }))
             .collect();
-        std::fs::write(out.join(SUMMARY_OUTPUT), serde_json::to_vec_pretty(&json)?)?;
-        Ok(())
+        write_json(&out.join(ReportOutput::SUMMARY), &json)
     }
 }

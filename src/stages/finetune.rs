@@ -4,11 +4,12 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
-use super::build::DATASET_DIR;
+use super::to_params;
 use super::worker::run_job;
+use crate::artifact::DatasetFolder;
 use crate::engine::{Context, Input, Stage};
 use crate::model::TrainConfig;
-use crate::model::job::{self, FinetuneJob};
+use crate::model::job::{FinetuneJob, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::spec::FilePath;
 
@@ -38,6 +39,16 @@ fn layer_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error
     Ok(name)
 }
 
+/// What a finetune stage's key covers: the base model enters by content, as inputs, so where
+/// it lies is not a parameter.
+#[derive(Serialize)]
+struct Params<'a> {
+    seed: u64,
+    base_layer: &'a str,
+    optimize_base_layers: bool,
+    train: &'a TrainConfig,
+}
+
 pub struct FinetuneStage {
     pub seed: u64,
     pub spec: FinetuneSpec,
@@ -54,12 +65,11 @@ impl Stage for FinetuneStage {
         2
     }
     fn params(&self) -> Json {
-        // The base model enters by content, as inputs; where it lies is not a parameter.
-        json!({
-            "seed": self.seed,
-            "base_layer": self.spec.base_layer,
-            "optimize_base_layers": self.spec.optimize_base_layers,
-            "train": self.spec.train,
+        to_params(&Params {
+            seed: self.seed,
+            base_layer: &self.spec.base_layer,
+            optimize_base_layers: self.spec.optimize_base_layers,
+            train: &self.spec.train,
         })
     }
     fn inputs(&self) -> Vec<Input> {
@@ -71,12 +81,12 @@ impl Stage for FinetuneStage {
         ]
     }
     fn outputs(&self) -> Vec<String> {
-        job::outputs()
+        TrainedOutput::declared()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let job = FinetuneJob {
             base_model: self.spec.base_model.as_path().to_path_buf(),
-            dataset: ctx.input("dataset")?.join(DATASET_DIR),
+            dataset: DatasetFolder::at(ctx.input("dataset")?),
             base_layer: self.spec.base_layer.clone(),
             optimize_base_layers: self.spec.optimize_base_layers,
             train: self.spec.train.clone(),

@@ -1,24 +1,50 @@
 //! `label`: pick grasps labelled valid by proximity (a place grasp corresponds to them) or by
 //! feasibility (the robot can pick the part with them and place it).
 
+use std::path::Path;
+
 use anyhow::{Result, bail};
 use parry3d_f64::math::Pose3;
-use serde::Serialize;
-use serde_json::{Value as Json, json};
+use serde::{Deserialize, Serialize};
+use serde_json::Value as Json;
 
-use super::artifact::read_json;
-use super::sample::SAMPLE_OUTPUT;
-use super::{PartSpec, params_of};
+use super::sample::SampleOutput;
+use super::{PartParams, PartSpec, to_params};
+use crate::artifact::Record;
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::correspond::{Tolerance, dedupe, label, nearest_pairs};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::{GraspRecord, LabelCounts, Labels, SceneGrasps};
-use crate::robot::task::{RobotSpec, TaskCheck, TaskOutcome};
+use crate::robot::pick_place::{
+    Failure, OutcomeRecord, PickPlaceCheck, PickPlaceOutcome, PickPlaceStep, RobotSpec,
+};
 use crate::scene::SceneSpec;
 
-pub const LABEL_OUTPUT: &str = "labels.json";
-/// With `method: feasibility`: each kept pick grasp with the task check's outcome.
-pub const FEASIBILITY_OUTPUT: &str = "feasibility.json";
+/// The label stage's output folder: `labels.json`, and with `method: feasibility`
+/// `feasibility.json`.
+pub struct LabelOutput<'a> {
+    dir: &'a Path,
+}
+
+impl<'a> LabelOutput<'a> {
+    const LABELS: Record<Labels> = Record::new("labels.json", "a labels file of the label stage");
+    const FEASIBILITY: Record<Vec<CheckedGrasp>> =
+        Record::new("feasibility.json", "a feasibility file of the label stage");
+
+    pub fn at(dir: &'a Path) -> Self {
+        LabelOutput { dir }
+    }
+
+    /// The kept pick grasps, valid and not, in the object frame.
+    pub fn labels(&self) -> Result<Labels> {
+        Self::LABELS.read(self.dir)
+    }
+
+    /// With `method: feasibility`: each kept pick grasp with the robot check's outcome.
+    pub fn feasibility(&self) -> Result<Vec<CheckedGrasp>> {
+        Self::FEASIBILITY.read(self.dir)
+    }
+}
 
 pub struct LabelStage {
     pub tolerance: Tolerance,
@@ -29,8 +55,25 @@ pub struct LabelStage {
     pub place_task: String,
 }
 
+/// What a label stage's key covers.
+#[derive(Serialize)]
+struct Params<'a> {
+    tolerance: &'a Tolerance,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    feasibility: Option<FeasibilityParams<'a>>,
+}
+
+#[derive(Serialize)]
+struct FeasibilityParams<'a> {
+    part: PartParams<'a>,
+    gripper: &'a Gripper,
+    pick: &'a SceneSpec,
+    place: &'a SceneSpec,
+    robot: &'a RobotSpec,
+}
+
 /// What the robot check needs: the part, the hand, both scenes and the robot.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug)]
 pub struct Feasibility {
     pub part: PartSpec,
     pub gripper: Gripper,
@@ -40,9 +83,9 @@ pub struct Feasibility {
 }
 
 impl Feasibility {
-    pub fn task_check(&self) -> Result<TaskCheck> {
+    pub fn pick_place_check(&self) -> Result<PickPlaceCheck> {
         let solid = self.part.solid()?;
-        TaskCheck::new(
+        PickPlaceCheck::new(
             &self.robot,
             &self.gripper,
             &solid,
@@ -90,20 +133,19 @@ fn no_corresponding_grasp(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) ->
 }
 
 /// Why feasibility labelled no pick grasp valid: the failing steps, counted.
-fn no_feasible_grasp(outcomes: &[TaskOutcome]) -> String {
-    let mut by_step = std::collections::BTreeMap::<String, usize>::new();
-    for o in outcomes {
-        let step = o.failed_stage.map_or_else(
-            || "unknown".to_string(),
-            |s| format!("{s:?}").to_lowercase(),
-        );
-        *by_step.entry(step).or_default() += 1;
+fn no_feasible_grasp(outcomes: &[PickPlaceOutcome]) -> String {
+    let failures: Vec<&Failure> = outcomes.iter().filter_map(|o| o.failure()).collect();
+    let mut by_step = std::collections::BTreeMap::<PickPlaceStep, usize>::new();
+    for f in &failures {
+        *by_step.entry(f.step).or_default() += 1;
     }
-    let steps: Vec<String> = by_step.iter().map(|(s, n)| format!("{s}: {n}")).collect();
-    let example = outcomes
+    let steps: Vec<String> = by_step
         .iter()
-        .find_map(|o| o.reason.as_deref())
-        .unwrap_or("no reason given");
+        .map(|(s, n)| format!("{}: {n}", format!("{s:?}").to_lowercase()))
+        .collect();
+    let example = failures
+        .first()
+        .map_or_else(|| "no reason given".to_string(), |f| f.to_string());
     format!(
         "no pick grasp is valid: the robot task failed for all {} pick grasps (after dropping \
          near-duplicates), by step: {} (for example: {example}; the stage's log has every \
@@ -114,17 +156,15 @@ fn no_feasible_grasp(outcomes: &[TaskOutcome]) -> String {
     )
 }
 
-#[derive(Serialize)]
-struct Checked<'a> {
-    grasp: &'a GraspRecord,
-    outcome: &'a TaskOutcome,
+/// A pick grasp and what the robot check made of it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CheckedGrasp {
+    pub grasp: GraspRecord,
+    pub outcome: OutcomeRecord,
 }
 
 fn read_grasps(ctx: &Context, role: &str) -> Result<SceneGrasps> {
-    read_json(
-        &ctx.input(role)?.join(SAMPLE_OUTPUT),
-        "a grasps file of the sample stage",
-    )
+    SampleOutput::at(ctx.input(role)?).grasps()
 }
 
 impl Stage for LabelStage {
@@ -135,10 +175,16 @@ impl Stage for LabelStage {
         1
     }
     fn params(&self) -> Json {
-        match &self.feasibility {
-            None => json!({ "tolerance": self.tolerance }),
-            Some(f) => json!({ "tolerance": self.tolerance, "feasibility": params_of(f) }),
-        }
+        to_params(&Params {
+            tolerance: &self.tolerance,
+            feasibility: self.feasibility.as_ref().map(|f| FeasibilityParams {
+                part: f.part.params(),
+                gripper: &f.gripper,
+                pick: &f.pick,
+                place: &f.place,
+                robot: &f.robot,
+            }),
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         match &self.feasibility {
@@ -152,9 +198,9 @@ impl Stage for LabelStage {
         }
     }
     fn outputs(&self) -> Vec<String> {
-        let mut out = vec![LABEL_OUTPUT.to_string()];
+        let mut out = vec![LabelOutput::LABELS.declared()];
         if self.feasibility.is_some() {
-            out.push(FEASIBILITY_OUTPUT.to_string());
+            out.push(LabelOutput::FEASIBILITY.declared());
         }
         out
     }
@@ -179,35 +225,31 @@ impl Stage for LabelStage {
                 (valid, places.len())
             }
             Some(f) => {
-                let check = f.task_check()?;
-                let outcomes: Vec<TaskOutcome> = kept
+                let check = f.pick_place_check()?;
+                let outcomes: Vec<PickPlaceOutcome> = kept
                     .iter()
                     .zip(&kept_poses)
                     .map(|(&i, t_object_tcp)| check.check(t_object_tcp, picks[i].width))
                     .collect();
-                let checked: Vec<Checked> = kept
+                let checked: Vec<CheckedGrasp> = kept
                     .iter()
                     .zip(&outcomes)
-                    .map(|(&i, outcome)| Checked {
-                        grasp: &picks[i],
-                        outcome,
+                    .map(|(&i, outcome)| CheckedGrasp {
+                        grasp: picks[i].clone(),
+                        outcome: outcome.into(),
                     })
                     .collect();
-                std::fs::write(
-                    ctx.out_dir().join(FEASIBILITY_OUTPUT),
-                    serde_json::to_vec_pretty(&checked)?,
-                )?;
-                if !outcomes.iter().any(|o| o.success) {
-                    for (i, o) in outcomes.iter().enumerate() {
-                        ctx.log(format!(
-                            "pick grasp {i}: {:?}: {}",
-                            o.failed_stage,
-                            o.reason.as_deref().unwrap_or("")
-                        ));
+                LabelOutput::FEASIBILITY.write(ctx.out_dir(), &checked)?;
+                if !outcomes.iter().any(PickPlaceOutcome::is_placed) {
+                    for (i, f) in outcomes.iter().filter_map(|o| o.failure()).enumerate() {
+                        ctx.log(format!("pick grasp {i}: {:?}: {f}", f.step));
                     }
                     bail!(no_feasible_grasp(&outcomes));
                 }
-                (outcomes.iter().map(|o| o.success).collect(), 0)
+                (
+                    outcomes.iter().map(PickPlaceOutcome::is_placed).collect(),
+                    0,
+                )
             }
         };
         let (mut yes, mut no) = (Vec::new(), Vec::new());
@@ -231,10 +273,6 @@ impl Stage for LabelStage {
             invalid: no,
             counts,
         };
-        std::fs::write(
-            ctx.out_dir().join(LABEL_OUTPUT),
-            serde_json::to_vec_pretty(&labels)?,
-        )?;
-        Ok(())
+        LabelOutput::LABELS.write(ctx.out_dir(), &labels)
     }
 }

@@ -6,7 +6,6 @@
 //! `policy.<model>.<set>` (the worker again) and `evaluate.<model>.<set>`, gathered by
 //! `report`.
 
-mod artifact;
 mod build;
 mod checks;
 mod corpus;
@@ -31,20 +30,20 @@ use crate::grasp::sampler::SamplerConfig;
 use crate::render::camera::{ExtrinsicsSpec, IntrinsicsSpec};
 use crate::render::frames::{CameraJitter, Placement};
 use crate::render::noise::NoiseSpec;
-use crate::robot::task::RobotSpec;
+use crate::robot::pick_place::RobotSpec;
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
-pub use build::{BUILD_OUTPUT, BuildRecord, BuildSpec, BuildStage, DATASET_DIR};
-pub use corpus::{CORPUS_OUTPUT, CorpusRecord, CorpusStage};
+pub use build::{BuildOutput, BuildRecord, BuildSpec, BuildStage};
+pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
 pub use evaluate::{
-    EVALUATION_OUTPUT, EvalSet, EvaluateSpec, EvaluateStage, EvaluationRecord, ModelSource,
-    ModelVariant, PolicyStage, ReportStage, SUMMARY_OUTPUT, TABLES_CSV, TABLES_MD,
+    EvalSet, EvaluateSpec, EvaluateStage, EvaluationOutput, EvaluationRecord, ModelSource,
+    ModelVariant, PolicyStage, ReportStage,
 };
 pub use finetune::{FinetuneSpec, FinetuneStage};
-pub use label::{FEASIBILITY_OUTPUT, Feasibility, LABEL_OUTPUT, LabelStage};
+pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage};
 pub use render::{FramesRecord, RenderOutput, RenderStage};
-pub use sample::{SAMPLE_OUTPUT, SampleStage};
+pub use sample::{SampleOutput, SampleStage};
 pub use train::{PretrainSpec, TrainStage};
 pub use wiring::{Paper, names};
 pub use worker::{WORKER, WORKER_ENV};
@@ -96,19 +95,19 @@ pub struct Experiment {
     pub evaluate: Option<EvaluateSpec>,
 }
 
-/// The task an experiment describes: the part, and where it is picked and placed.
+/// The assembly step an experiment describes: the part, and where it is picked and placed.
 #[derive(Clone, Copy)]
-pub struct Task<'a> {
+pub struct Assembly<'a> {
     pub part: &'a PartSpec,
     pub pick: &'a PickSpec,
     pub place: &'a PlaceSpec,
 }
 
 impl Experiment {
-    /// The task, or `None` for a pretraining-only experiment; half a task is an error.
-    pub fn task(&self) -> Result<Option<Task<'_>>> {
+    /// The assembly step, or `None` for a pretraining-only experiment; half of one is an error.
+    pub fn assembly(&self) -> Result<Option<Assembly<'_>>> {
         match (&self.part, &self.pick, &self.place) {
-            (Some(part), Some(pick), Some(place)) => Ok(Some(Task { part, pick, place })),
+            (Some(part), Some(pick), Some(place)) => Ok(Some(Assembly { part, pick, place })),
             (None, None, None) => Ok(None),
             (part, pick, place) => {
                 let missing: Vec<&str> = [
@@ -127,16 +126,16 @@ impl Experiment {
         }
     }
 
-    /// The robot task of this experiment, as the feasibility check sees it.
+    /// What the pick-and-place check of this experiment needs.
     pub fn feasibility(&self) -> Result<Feasibility> {
-        let task = self.task()?.ok_or_else(|| {
+        let assembly = self.assembly()?.ok_or_else(|| {
             anyhow::anyhow!("the experiment has no task (`part`, `pick`, `place`)")
         })?;
-        Ok(task.feasibility(self))
+        Ok(assembly.feasibility(self))
     }
 }
 
-impl Task<'_> {
+impl Assembly<'_> {
     pub fn pick_scene(&self) -> SceneSpec {
         SceneSpec::Pick {
             resting: self.pick.resting.clone(),
@@ -202,6 +201,13 @@ impl PartSpec {
         }
     }
 
+    fn params(&self) -> PartParams<'_> {
+        match self {
+            PartSpec::Parts(parts) => PartParams::Parts(parts),
+            PartSpec::Mesh(m) => PartParams::Mesh(m.into()),
+        }
+    }
+
     /// The mesh file as an input: it enters the stages that read it by content.
     pub fn mesh_input(&self) -> Option<Input> {
         match self {
@@ -211,17 +217,30 @@ impl PartSpec {
     }
 }
 
-/// A stage's parameters as its serialized self, less where a mesh lies: the mesh enters by
-/// content, as an input, so moving the file reruns nothing.
-fn params_of(stage: &impl Serialize) -> serde_json::Value {
-    let mut params = serde_json::to_value(stage).expect("plain data serializes");
-    if let Some(mesh) = params
-        .pointer_mut("/part/mesh")
-        .and_then(serde_json::Value::as_object_mut)
-    {
-        mesh.remove("file");
+/// A stage kind's parameters struct as the JSON its key covers.
+fn to_params(params: &impl Serialize) -> serde_json::Value {
+    serde_json::to_value(params).expect("parameters are plain data")
+}
+
+/// The part as it enters a key: primitives as written, a mesh by its unit only. The mesh's
+/// contents enter as an input, so moving the file reruns nothing.
+#[derive(Serialize)]
+#[serde(rename_all = "snake_case")]
+enum PartParams<'a> {
+    Parts(&'a [Part]),
+    Mesh(MeshParams),
+}
+
+/// A mesh as it enters a key: everything but where the file lies.
+#[derive(Serialize)]
+struct MeshParams {
+    unit: mesh::Unit,
+}
+
+impl From<&MeshSpec> for MeshParams {
+    fn from(m: &MeshSpec) -> Self {
+        MeshParams { unit: m.unit }
     }
-    params
 }
 
 /// How many grasps to look for in a scene.

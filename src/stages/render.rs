@@ -8,12 +8,12 @@ use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
-use super::artifact::{read_json, write_json};
-use super::label::LABEL_OUTPUT;
-use super::{CameraSpec, PartSpec, params_of};
+use super::label::LabelOutput;
+use super::{CameraSpec, PartParams, PartSpec, to_params};
+use crate::artifact::{Record, write_json};
 use crate::dataset::npz::{read_npz, write_npz};
 use crate::engine::{Context, Input, Stage};
-use crate::grasp::record::{Labels, PoseRecord};
+use crate::grasp::record::PoseRecord;
 use crate::render::camera::Intrinsics;
 use crate::render::depth::{Drawable, render};
 use crate::render::frames::{
@@ -33,7 +33,8 @@ pub struct RenderOutput<'a> {
 }
 
 impl<'a> RenderOutput<'a> {
-    const RECORD: &'static str = "frames.json";
+    const RECORD: Record<FramesRecord> =
+        Record::new("frames.json", "a frames file of the render stage");
 
     pub fn at(dir: &'a Path) -> Self {
         RenderOutput { dir }
@@ -41,19 +42,16 @@ impl<'a> RenderOutput<'a> {
 
     /// The files the stage declares; the per-frame ones depend on what is in view.
     fn declared() -> Vec<String> {
-        vec![Self::RECORD.to_string()]
+        vec![Self::RECORD.declared()]
     }
 
     /// `frames.json`: the camera and every frame in view.
     pub fn record(&self) -> Result<FramesRecord> {
-        read_json(
-            &self.dir.join(Self::RECORD),
-            "a frames file of the render stage",
-        )
+        Self::RECORD.read(self.dir)
     }
 
     fn write_record(&self, record: &FramesRecord) -> Result<()> {
-        write_json(&self.dir.join(Self::RECORD), record)
+        Self::RECORD.write(self.dir, record)
     }
 
     pub fn depth_path(&self, index: u64) -> PathBuf {
@@ -83,7 +81,7 @@ impl<'a> RenderOutput<'a> {
     }
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug)]
 pub struct RenderStage {
     pub part: PartSpec,
     pub resting: Resting,
@@ -95,8 +93,24 @@ pub struct RenderStage {
     pub noise: NoiseSpec,
     /// The label stage instance whose grasps are carried into the frames (training), or none
     /// for the part alone (evaluation).
-    #[serde(skip)]
     pub labels_task: Option<String>,
+}
+
+/// What a render stage's key covers.
+#[derive(Serialize)]
+struct Params<'a> {
+    part: PartParams<'a>,
+    resting: &'a Resting,
+    camera: &'a CameraSpec,
+    first_frame: u64,
+    frames: u64,
+    placement: &'a Placement,
+    camera_jitter: &'a Option<CameraJitter>,
+    noise: &'a NoiseSpec,
+    /// `false` for unlabelled frames and absent for labelled ones, so that training frames
+    /// keep the keys they had before evaluation frames existed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    labelled: Option<bool>,
 }
 
 /// `frames.json`: the camera, each frame's part pose and grasp count, and what was dropped.
@@ -126,13 +140,17 @@ impl Stage for RenderStage {
         3
     }
     fn params(&self) -> Json {
-        let mut params = params_of(self);
-        // Only unlabelled frames say so, so that training frames keep the keys they had before
-        // evaluation frames existed.
-        if self.labels_task.is_none() {
-            params["labelled"] = Json::Bool(false);
-        }
-        params
+        to_params(&Params {
+            part: self.part.params(),
+            resting: &self.resting,
+            camera: &self.camera,
+            first_frame: self.first_frame,
+            frames: self.frames,
+            placement: &self.placement,
+            camera_jitter: &self.camera_jitter,
+            noise: &self.noise,
+            labelled: self.labels_task.is_none().then_some(false),
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = Vec::new();
@@ -295,10 +313,7 @@ impl Stage for RenderStage {
 
 /// The label stage's grasps, valid and not, in the object frame.
 fn read_labelled(ctx: &Context) -> Result<Vec<LabelledGrasp>> {
-    let labels: Labels = read_json(
-        &ctx.input("labels")?.join(LABEL_OUTPUT),
-        "a labels file of the label stage",
-    )?;
+    let labels = LabelOutput::at(ctx.input("labels")?).labels()?;
     Ok(labels
         .valid
         .iter()

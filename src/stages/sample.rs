@@ -1,19 +1,39 @@
 //! `sample`: antipodal grasps on the part in one scene (pick or place).
 
+use std::path::Path;
+
 use anyhow::{Context as _, Result};
 use serde::Serialize;
 use serde_json::Value as Json;
 
-use super::{PartSpec, Sampling, params_of};
+use super::{PartParams, PartSpec, Sampling, to_params};
+use crate::artifact::Record;
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::SceneGrasps;
 use crate::grasp::sampler::{Sampler, SamplerConfig, sample_runs};
 use crate::scene::SceneSpec;
 
-pub const SAMPLE_OUTPUT: &str = "grasps.json";
+/// The sample stage's output folder: `grasps.json`.
+pub struct SampleOutput<'a> {
+    dir: &'a Path,
+}
 
-#[derive(Clone, Debug, Serialize)]
+impl<'a> SampleOutput<'a> {
+    const GRASPS: Record<SceneGrasps> =
+        Record::new("grasps.json", "a grasps file of the sample stage");
+
+    pub fn at(dir: &'a Path) -> Self {
+        SampleOutput { dir }
+    }
+
+    /// The scene and its grasps, in the world frame.
+    pub fn grasps(&self) -> Result<SceneGrasps> {
+        Self::GRASPS.read(self.dir)
+    }
+}
+
+#[derive(Clone, Debug)]
 pub struct SampleStage {
     pub seed: u64,
     pub part: PartSpec,
@@ -21,6 +41,17 @@ pub struct SampleStage {
     pub sampler: SamplerConfig,
     pub sampling: Sampling,
     pub scene: SceneSpec,
+}
+
+/// What a sample stage's key covers.
+#[derive(Serialize)]
+struct Params<'a> {
+    seed: u64,
+    part: PartParams<'a>,
+    gripper: &'a Gripper,
+    sampler: &'a SamplerConfig,
+    sampling: &'a Sampling,
+    scene: &'a SceneSpec,
 }
 
 impl SampleStage {
@@ -45,13 +76,20 @@ impl Stage for SampleStage {
         1
     }
     fn params(&self) -> Json {
-        params_of(self)
+        to_params(&Params {
+            seed: self.seed,
+            part: self.part.params(),
+            gripper: &self.gripper,
+            sampler: &self.sampler,
+            sampling: &self.sampling,
+            scene: &self.scene,
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         self.part.mesh_input().into_iter().collect()
     }
     fn outputs(&self) -> Vec<String> {
-        vec![SAMPLE_OUTPUT.to_string()]
+        vec![SampleOutput::GRASPS.declared()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         self.gripper.validate()?;
@@ -76,10 +114,6 @@ impl Stage for SampleStage {
             ));
         }
         let record = SceneGrasps::new(&scene.name, &scene.t_world_object, &grasps, stats);
-        std::fs::write(
-            ctx.out_dir().join(SAMPLE_OUTPUT),
-            serde_json::to_vec_pretty(&record)?,
-        )?;
-        Ok(())
+        SampleOutput::GRASPS.write(ctx.out_dir(), &record)
     }
 }

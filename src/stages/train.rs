@@ -4,11 +4,12 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
-use super::build::DATASET_DIR;
+use super::to_params;
 use super::worker::run_job;
+use crate::artifact::DatasetFolder;
 use crate::dataset::corpus::CorpusSpec;
 use crate::engine::{Context, Input, Stage};
-use crate::model::job::{self, TrainJob};
+use crate::model::job::{TrainJob, TrainedOutput};
 use crate::model::{Architecture, TrainConfig};
 
 /// `pretrain:`: the corpus and how the base model is trained on it.
@@ -20,6 +21,14 @@ pub struct PretrainSpec {
     #[serde(default)]
     pub architecture: Architecture,
     pub train: TrainConfig,
+}
+
+/// What a pretrain stage's key covers; the corpus enters as an input.
+#[derive(Serialize)]
+struct Params<'a> {
+    seed: u64,
+    architecture: &'a Architecture,
+    train: &'a TrainConfig,
 }
 
 pub struct TrainStage {
@@ -39,17 +48,21 @@ impl Stage for TrainStage {
         2
     }
     fn params(&self) -> Json {
-        json!({ "seed": self.seed, "architecture": self.architecture, "train": self.train })
+        to_params(&Params {
+            seed: self.seed,
+            architecture: &self.architecture,
+            train: &self.train,
+        })
     }
     fn inputs(&self) -> Vec<Input> {
         vec![Input::task("dataset", &self.dataset_task)]
     }
     fn outputs(&self) -> Vec<String> {
-        job::outputs()
+        TrainedOutput::declared()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let job = TrainJob {
-            dataset: ctx.input("dataset")?.join(DATASET_DIR),
+            dataset: DatasetFolder::at(ctx.input("dataset")?),
             architecture: self.architecture.clone(),
             train: self.train.clone(),
             seed: self.seed,

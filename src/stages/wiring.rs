@@ -5,9 +5,9 @@ use anyhow::{Context as _, Result, bail};
 
 use super::evaluate::{self, PolicyModel};
 use super::{
-    BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment, FinetuneStage,
-    LabelMethod, LabelStage, ModelSource, PolicyStage, RenderStage, ReportStage, SampleStage,
-    Sampling, Task, TrainStage,
+    Assembly, BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment,
+    FinetuneStage, LabelMethod, LabelStage, ModelSource, PolicyStage, RenderStage, ReportStage,
+    SampleStage, Sampling, TrainStage,
 };
 use crate::engine::{Named, Pipeline};
 use crate::scene::SceneSpec;
@@ -66,11 +66,11 @@ impl Pipeline for Paper {
                 },
             ));
         }
-        match e.task()? {
-            Some(task) => stages.extend(task_stages(e, task)?),
+        match e.assembly()? {
+            Some(assembly) => stages.extend(assembly_stages(e, assembly)?),
             None if e.pretrain.is_some() => {}
             None => bail!(
-                "the experiment has nothing to run: describe a task (`part`, `pick`, `place`) or `pretrain`"
+                "the experiment has nothing to run: describe an assembly step (`part`, `pick`, `place`) or `pretrain`"
             ),
         }
         Ok(stages)
@@ -78,10 +78,10 @@ impl Pipeline for Paper {
 }
 
 /// sample, label, and with `render` render, build and finetune.
-fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
+fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
     let sample = |scene: SceneSpec, sampling: &Sampling| SampleStage {
         seed: e.seed,
-        part: task.part.clone(),
+        part: assembly.part.clone(),
         gripper: e.gripper.clone(),
         sampler: e.sampler.clone(),
         sampling: sampling.clone(),
@@ -89,18 +89,18 @@ fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
     };
     let mut stages = vec![Named::new(
         names::SAMPLE_PICK,
-        sample(task.pick_scene(), &task.pick.sampling),
+        sample(assembly.pick_scene(), &assembly.pick.sampling),
     )];
     let feasibility = match e.label.method {
         // Place grasps are what proximity compares with; the robot check needs none.
         LabelMethod::Proximity => {
             stages.push(Named::new(
                 names::SAMPLE_PLACE,
-                sample(task.place_scene(), &task.place.sampling),
+                sample(assembly.place_scene(), &assembly.place.sampling),
             ));
             None
         }
-        LabelMethod::Feasibility => Some(task.feasibility(e)),
+        LabelMethod::Feasibility => Some(assembly.feasibility(e)),
     };
     stages.push(Named::new(
         names::LABEL,
@@ -116,8 +116,8 @@ fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
         stages.push(Named::new(
             names::RENDER,
             RenderStage {
-                part: task.part.clone(),
-                resting: task.pick.resting.clone(),
+                part: assembly.part.clone(),
+                resting: assembly.pick.resting.clone(),
                 camera: camera.clone(),
                 first_frame: r.first_frame,
                 frames: r.frames,
@@ -149,7 +149,7 @@ fn task_stages(e: &Experiment, task: Task) -> Result<Vec<Named>> {
         bail!("finetune: needs `render` (and `build`) to make its dataset");
     }
     if let Some(ev) = &e.evaluate {
-        stages.extend(evaluate_stages(e, task, ev)?);
+        stages.extend(evaluate_stages(e, assembly, ev)?);
     }
     Ok(stages)
 }
@@ -170,7 +170,7 @@ fn camera<'a>(e: &'a Experiment, name: &str) -> Result<&'a CameraSpec> {
 
 /// Per set `render.<set>`; per model and set `policy.<model>.<set>` and
 /// `evaluate.<model>.<set>`; and the `report` over all of them.
-fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<Named>> {
+fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Result<Vec<Named>> {
     if ev.models.is_empty() || ev.sets.is_empty() {
         bail!("evaluate: needs at least one entry in `models` and one in `sets`");
     }
@@ -204,8 +204,8 @@ fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<
         stages.push(Named::new(
             frames_task.clone(),
             RenderStage {
-                part: task.part.clone(),
-                resting: task.pick.resting.clone(),
+                part: assembly.part.clone(),
+                resting: assembly.pick.resting.clone(),
                 camera: camera.clone(),
                 first_frame: set.first_frame,
                 frames: set.frames,
@@ -252,10 +252,10 @@ fn evaluate_stages(e: &Experiment, task: Task, ev: &EvaluateSpec) -> Result<Vec<
             stages.push(Named::new(
                 names::evaluate(&m.name, &set.name),
                 EvaluateStage {
-                    part: task.part.clone(),
+                    part: assembly.part.clone(),
                     gripper: e.gripper.clone(),
                     sampler: e.sampler.clone(),
-                    place: task.place_scene(),
+                    place: assembly.place_scene(),
                     robot: e.robot.clone(),
                     frames_task: frames_task.clone(),
                     policy_task,

@@ -3,6 +3,9 @@
 
 use std::path::Path;
 
+mod scratch;
+pub use scratch::scratch;
+
 use orchestrate::cli;
 use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
 use orchestrate::stages::{Experiment, Paper};
@@ -39,19 +42,6 @@ pub fn out_dir(cache: &Path, dag: &engine::Dag, label: &str) -> std::path::PathB
     Store::open(cache).unwrap().out_dir(&task.key)
 }
 
-/// A JSON output file of the stage instance `label` (`variant/stage`).
-#[allow(dead_code)] // Not every test binary that includes this module uses it.
-pub fn output<T: serde::de::DeserializeOwned>(
-    cache: &Path,
-    dag: &engine::Dag,
-    label: &str,
-    file: &str,
-) -> T {
-    let path = out_dir(cache, dag, label).join(file);
-    serde_json::from_slice(&std::fs::read(&path).unwrap())
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
-
 /// A closed 40 mm cube as an OBJ file in millimetres.
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub const CUBE_MM: &str = "v 0 0 0\nv 40 0 0\nv 40 40 0\nv 0 40 0\nv 0 0 40\nv 40 0 40\nv 40 40 40\nv 0 40 40\n\
@@ -70,16 +60,6 @@ pub fn peg() -> Experiment {
 pub fn median(mut xs: Vec<f64>) -> f64 {
     xs.sort_by(f64::total_cmp);
     xs[xs.len() / 2]
-}
-
-/// An empty scratch folder for one test, `orchestrate-<name>-<pid>` under the temp folder. A
-/// test removes it when it passes, so that a failing one leaves its files to look at.
-#[allow(dead_code)] // Not every test binary that includes this module uses it.
-pub fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("orchestrate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// Runs `tests/numpy_checks/<script>` on `dir` with the project's Python (`.venv`, which has

@@ -12,6 +12,10 @@
 //! that a killed run leaves something half-written behind in staging.
 #![allow(dead_code)]
 
+#[path = "../common/scratch.rs"]
+mod scratch;
+pub use scratch::{scratch, scratch_in};
+
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -137,18 +141,6 @@ impl Stage for Step {
         ctx.log(format!("wrote {value}"));
         Ok(())
     }
-}
-
-/// A fresh folder under the system's temp dir.
-pub fn scratch(name: &str) -> PathBuf {
-    scratch_in(&std::env::temp_dir(), name)
-}
-
-pub fn scratch_in(root: &Path, name: &str) -> PathBuf {
-    let dir = root.join(format!("orchestrate-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// A scratch folder with `exp.yaml` holding `text`, and where its cache goes.

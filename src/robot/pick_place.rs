@@ -3,8 +3,9 @@
 //! retreat along -hand z. Cartesian moves are checked every `step` with bounded joint jumps;
 //! the free-space "connect" motions between them are not planned.
 //!
-//! The result is success, or the first failing stage with its reason, as the Task Constructor
-//! reports it ("eef in collision", "Collision between ...", "no IK found").
+//! The result is the part placed, or the first failing step with its reason, typed (no IK, a
+//! joint jump, a colliding pair) and written as the Task Constructor reports it ("eef in
+//! collision", "Collision between ...", "no IK found").
 
 use anyhow::{Result, bail};
 use parry3d_f64::math::{Pose3, Vector};
@@ -107,10 +108,10 @@ impl Default for Motions {
     }
 }
 
-/// The stages of the task, in order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// The steps of the pick and the place, in order (the Task Constructor's stages).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum TaskStage {
+pub enum PickPlaceStep {
     Grasp,
     Approach,
     Lift,
@@ -119,27 +120,171 @@ pub enum TaskStage {
     Retreat,
 }
 
+impl PickPlaceStep {
+    /// Steps up to the lift pick the part; the rest place it.
+    pub fn is_pick(self) -> bool {
+        self <= PickPlaceStep::Lift
+    }
+}
+
+/// The body of the robot in a collision.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RobotBody {
+    /// A box of the hand (a finger, the palm), by name.
+    Hand(String),
+    /// A link capsule of the arm, by name.
+    Link(String),
+    /// The part, carried in the hand.
+    Part,
+}
+
+/// What stopped a step.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Reason {
+    /// No IK solution at the step's target pose.
+    NoIk,
+    /// Along a Cartesian move, no IK solution within `max_rad` of the previous step's joints.
+    JointJump { max_rad: f64 },
+    /// A body of the robot meets a body of the scene.
+    Collision { body: RobotBody, obstacle: String },
+}
+
+/// The first step that failed, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Failure {
+    pub step: PickPlaceStep,
+    pub reason: Reason,
+    /// How far along the step's Cartesian move (m); none at its target pose.
+    pub at_m: Option<f64>,
+    /// Opening the hand at the place pose, before the retreat.
+    pub opening: bool,
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.opening {
+            write!(f, "opening the hand: ")?;
+        }
+        match &self.reason {
+            Reason::NoIk => write!(f, "no IK found")?,
+            Reason::JointJump { max_rad } => {
+                write!(f, "no IK within {max_rad} rad of the previous step")?
+            }
+            Reason::Collision { body, obstacle } => match body {
+                RobotBody::Hand(name) => write!(f, "eef in collision: {name} - {obstacle}")?,
+                RobotBody::Link(name) => write!(f, "Collision between {name} and {obstacle}")?,
+                RobotBody::Part => write!(f, "Collision between part and {obstacle}")?,
+            },
+        }
+        match self.at_m {
+            Some(at) => write!(f, " at {at:.3} m"),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Whether the robot picks the part with a grasp and places it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PickPlaceOutcome {
+    Placed {
+        pick_joints: Joints,
+        place_joints: Joints,
+    },
+    Failed {
+        failure: Failure,
+        /// The grasp's joints when the pick succeeded and the place failed.
+        pick_joints: Option<Joints>,
+    },
+}
+
+impl PickPlaceOutcome {
+    pub fn is_placed(&self) -> bool {
+        matches!(self, PickPlaceOutcome::Placed { .. })
+    }
+
+    pub fn failure(&self) -> Option<&Failure> {
+        match self {
+            PickPlaceOutcome::Placed { .. } => None,
+            PickPlaceOutcome::Failed { failure, .. } => Some(failure),
+        }
+    }
+
+    /// Whether the pick (grasp, approach, lift) succeeded, whatever became of the place.
+    pub fn is_picked(&self) -> bool {
+        self.failure().is_none_or(|f| !f.step.is_pick())
+    }
+}
+
+/// An outcome as the label stage writes it (`feasibility.json`): the reason as text.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TaskOutcome {
+pub struct OutcomeRecord {
     pub success: bool,
-    /// The first stage that failed, and why.
-    pub failed_stage: Option<TaskStage>,
+    pub failed_stage: Option<PickPlaceStep>,
     pub reason: Option<String>,
     pub pick_joints: Option<Joints>,
     pub place_joints: Option<Joints>,
 }
 
-struct Failure {
-    stage: TaskStage,
-    reason: String,
+impl From<&PickPlaceOutcome> for OutcomeRecord {
+    fn from(o: &PickPlaceOutcome) -> Self {
+        match o {
+            PickPlaceOutcome::Placed {
+                pick_joints,
+                place_joints,
+            } => OutcomeRecord {
+                success: true,
+                failed_stage: None,
+                reason: None,
+                pick_joints: Some(*pick_joints),
+                place_joints: Some(*place_joints),
+            },
+            PickPlaceOutcome::Failed {
+                failure,
+                pick_joints,
+            } => OutcomeRecord {
+                success: false,
+                failed_stage: Some(failure.step),
+                reason: Some(failure.to_string()),
+                pick_joints: *pick_joints,
+                place_joints: None,
+            },
+        }
+    }
 }
 
-fn fail<T>(stage: TaskStage, reason: String) -> std::result::Result<T, Failure> {
-    Err(Failure { stage, reason })
+/// Why a move or a pose is blocked, before it is known which step it was.
+struct Blocked {
+    reason: Reason,
+    at_m: Option<f64>,
 }
 
-/// The check for one task: the robot, the hand, the part, and both scenes as collision worlds.
-pub struct TaskCheck {
+impl From<Reason> for Blocked {
+    fn from(reason: Reason) -> Self {
+        Blocked { reason, at_m: None }
+    }
+}
+
+impl Blocked {
+    fn in_step(self, step: PickPlaceStep) -> Failure {
+        Failure {
+            step,
+            reason: self.reason,
+            at_m: self.at_m,
+            opening: false,
+        }
+    }
+}
+
+fn collision(body: RobotBody, obstacle: &str) -> Reason {
+    Reason::Collision {
+        body,
+        obstacle: obstacle.to_string(),
+    }
+}
+
+/// The pick-and-place check of one assembly step: the robot, the hand, the part, and both
+/// scenes as collision worlds.
+pub struct PickPlaceCheck {
     arm: Arm,
     gripper: Gripper,
     part: Vec<(Pose3, SharedShape)>,
@@ -156,14 +301,14 @@ pub struct TaskCheck {
     motions: Motions,
 }
 
-impl TaskCheck {
+impl PickPlaceCheck {
     pub fn new(
         spec: &RobotSpec,
         gripper: &Gripper,
         solid: &Solid,
         pick: &Scene,
         place: &Scene,
-    ) -> Result<TaskCheck> {
+    ) -> Result<PickPlaceCheck> {
         let t_world_base = spec.base.to_pose();
         let shoulder = t_world_base.transform_point(Vector::new(0.0, 0.0, SHOULDER_HEIGHT));
         let reach = reach();
@@ -215,7 +360,7 @@ impl TaskCheck {
         {
             bail!("robot.base: the robot's base stands inside `{hit}`");
         }
-        Ok(TaskCheck {
+        Ok(PickPlaceCheck {
             arm,
             gripper: gripper.clone(),
             part: solid.shapes().to_vec(),
@@ -233,31 +378,38 @@ impl TaskCheck {
 
     /// Whether the robot can pick the part with the grasp T_object_tcp (fingers closing to
     /// `width`) and place it.
-    pub fn check(&self, t_object_tcp: &Pose3, width: f64) -> TaskOutcome {
-        let pick = self.pick(t_object_tcp, width);
-        let place = pick.as_ref().ok().map(|_| self.place(t_object_tcp, width));
-        let failure = match (&pick, &place) {
-            (Err(f), _) | (_, Some(Err(f))) => Some(f),
-            _ => None,
+    pub fn check(&self, t_object_tcp: &Pose3, width: f64) -> PickPlaceOutcome {
+        let pick_joints = match self.pick(t_object_tcp, width) {
+            Ok(q) => q,
+            Err(failure) => {
+                return PickPlaceOutcome::Failed {
+                    failure,
+                    pick_joints: None,
+                };
+            }
         };
-        TaskOutcome {
-            success: failure.is_none(),
-            failed_stage: failure.map(|f| f.stage),
-            reason: failure.map(|f| f.reason.clone()),
-            pick_joints: pick.as_ref().ok().copied(),
-            place_joints: place.and_then(|p| p.ok()),
+        match self.place(t_object_tcp, width) {
+            Ok(place_joints) => PickPlaceOutcome::Placed {
+                pick_joints,
+                place_joints,
+            },
+            Err(failure) => PickPlaceOutcome::Failed {
+                failure,
+                pick_joints: Some(pick_joints),
+            },
         }
     }
 
     fn pick(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
+        use PickPlaceStep::*;
         let t_world_tcp = self.t_world_object_pick * *t_object_tcp;
         let open = self.gripper.opening;
         // The sampler already checked the open hand against the part itself.
         self.eef_free(&self.pick_world, &t_world_tcp, open, |b| b == PART)
-            .or_else(|r| fail(TaskStage::Grasp, r))?;
+            .map_err(|r| Blocked::from(r).in_step(Grasp))?;
         let solutions = self
             .free_solutions(&t_world_tcp, &self.pick_world)
-            .or_else(|r| fail(TaskStage::Grasp, r))?;
+            .map_err(|r| Blocked::from(r).in_step(Grasp))?;
         let t_tcp_object = t_object_tcp.inverse();
         first_that_moves(solutions, |q| {
             self.path(
@@ -267,7 +419,7 @@ impl TaskCheck {
                 Along::HandZBack,
                 |q, t| self.robot_free(&self.pick_world, q, t, open, None, |b| b == PART),
             )
-            .or_else(|r| fail(TaskStage::Approach, r))
+            .map_err(|b| b.in_step(Approach))
             .and_then(|()| {
                 self.path(
                     q,
@@ -279,19 +431,20 @@ impl TaskCheck {
                         self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
                     },
                 )
-                .or_else(|r| fail(TaskStage::Lift, r))
+                .map_err(|b| b.in_step(Lift))
             })
         })
     }
 
     fn place(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
+        use PickPlaceStep::*;
         let t_world_tcp = self.t_world_object_place * *t_object_tcp;
         let t_tcp_object = t_object_tcp.inverse();
         self.eef_free(&self.place_world, &t_world_tcp, width, |_| false)
-            .or_else(|r| fail(TaskStage::Place, r))?;
+            .map_err(|r| Blocked::from(r).in_step(Place))?;
         let solutions = self
             .free_solutions(&t_world_tcp, &self.place_world)
-            .or_else(|r| fail(TaskStage::Place, r))?;
+            .map_err(|r| Blocked::from(r).in_step(Place))?;
         let open = self.gripper.opening;
         first_that_moves(solutions, |q| {
             self.path(
@@ -304,22 +457,23 @@ impl TaskCheck {
                     self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
                 },
             )
-            .or_else(|r| fail(TaskStage::Lower, r))
+            .map_err(|b| b.in_step(Lower))
             .and_then(|()| {
                 // Opening the hand at the place pose, then backing out of the placed part.
                 let world = &self.place_world_placed;
                 self.eef_free(world, &t_world_tcp, open, |_| false)
-                    .map_err(|r| format!("opening the hand: {r}"))
-                    .and_then(|()| {
-                        self.path(
-                            q,
-                            &t_world_tcp,
-                            self.motions.retreat,
-                            Along::HandZBack,
-                            |q, t| self.robot_free(world, q, t, open, None, |_| false),
-                        )
-                    })
-                    .or_else(|r| fail(TaskStage::Retreat, r))
+                    .map_err(|r| Failure {
+                        opening: true,
+                        ..Blocked::from(r).in_step(Retreat)
+                    })?;
+                self.path(
+                    q,
+                    &t_world_tcp,
+                    self.motions.retreat,
+                    Along::HandZBack,
+                    |q, t| self.robot_free(world, q, t, open, None, |_| false),
+                )
+                .map_err(|b| b.in_step(Retreat))
             })
         })
     }
@@ -331,11 +485,11 @@ impl TaskCheck {
         t_world_tcp: &Pose3,
         opening: f64,
         skip: impl Fn(&str) -> bool,
-    ) -> std::result::Result<(), String> {
+    ) -> std::result::Result<(), Reason> {
         for b in self.gripper.boxes(opening.min(self.gripper.opening)) {
             let pose = *t_world_tcp * b.t_grasp_box;
             if let Some(hit) = world.hit(&pose, &b.shape, &skip) {
-                return Err(format!("eef in collision: {} - {hit}", b.name));
+                return Err(collision(RobotBody::Hand(b.name.to_string()), hit));
             }
         }
         Ok(())
@@ -346,14 +500,14 @@ impl TaskCheck {
         &self,
         t_world_tcp: &Pose3,
         world: &World,
-    ) -> std::result::Result<Vec<Joints>, String> {
+    ) -> std::result::Result<Vec<Joints>, Reason> {
         let t_base_tcp = self.arm.t_world_base.inverse() * *t_world_tcp;
         let mut all = Vec::new();
         for &q7 in &self.q7s {
             all.extend(solve(&t_base_tcp, q7, 0.0));
         }
         if all.is_empty() {
-            return Err("no IK found".to_string());
+            return Err(Reason::NoIk);
         }
         let mut first_collision = None;
         let mut free: Vec<Joints> = all
@@ -373,11 +527,11 @@ impl TaskCheck {
         Ok(free)
     }
 
-    fn arm_free(&self, world: &World, q: &Joints) -> std::result::Result<(), String> {
+    fn arm_free(&self, world: &World, q: &Joints) -> std::result::Result<(), Reason> {
         let (capsules, _) = self.arm.posed(q);
         for (name, pose, shape) in &capsules {
             if let Some(hit) = world.hit(pose, *shape, |b| b == TABLE && mounted(name)) {
-                return Err(format!("Collision between {name} and {hit}"));
+                return Err(collision(RobotBody::Link(name.to_string()), hit));
             }
         }
         Ok(())
@@ -393,7 +547,7 @@ impl TaskCheck {
         opening: f64,
         t_tcp_object: Option<&Pose3>,
         hand_skip: impl Fn(&str) -> bool,
-    ) -> std::result::Result<(), String> {
+    ) -> std::result::Result<(), Reason> {
         self.arm_free(world, q)?;
         self.eef_free(world, t_world_tcp, opening, hand_skip)?;
         if let Some(t_tcp_object) = t_tcp_object {
@@ -401,7 +555,7 @@ impl TaskCheck {
             for (t_object_shape, shape) in &self.part {
                 let pose = t_world_object * *t_object_shape;
                 if let Some(hit) = world.hit(&pose, shape.as_ref() as &dyn Shape, |_| false) {
-                    return Err(format!("Collision between part and {hit}"));
+                    return Err(collision(RobotBody::Part, hit));
                 }
             }
         }
@@ -416,8 +570,8 @@ impl TaskCheck {
         start: &Pose3,
         distance: f64,
         along: Along,
-        free: impl Fn(&Joints, &Pose3) -> std::result::Result<(), String>,
-    ) -> std::result::Result<(), String> {
+        free: impl Fn(&Joints, &Pose3) -> std::result::Result<(), Reason>,
+    ) -> std::result::Result<(), Blocked> {
         let steps = (distance / self.motions.step).ceil().max(1.0) as usize;
         let direction = match along {
             Along::HandZBack => start.rotation * Vector::new(0.0, 0.0, -1.0),
@@ -432,12 +586,17 @@ impl TaskCheck {
             let Some(next) =
                 nearest_solution(&t_base_tcp, &q).filter(|n| max_jump(n, &q) <= self.max_jump)
             else {
-                return Err(format!(
-                    "no IK within {} rad of the previous step at {travelled:.3} m",
-                    self.max_jump
-                ));
+                return Err(Blocked {
+                    reason: Reason::JointJump {
+                        max_rad: self.max_jump,
+                    },
+                    at_m: Some(travelled),
+                });
             };
-            free(&next, &pose).map_err(|r| format!("{r} at {travelled:.3} m"))?;
+            free(&next, &pose).map_err(|reason| Blocked {
+                reason,
+                at_m: Some(travelled),
+            })?;
             q = next;
         }
         Ok(())
