@@ -71,7 +71,7 @@ fn main() {
             })
             .collect();
         per_grasp.push(median(times));
-        successes += usize::from(check.check(&pose, g.width).success);
+        successes += usize::from(check.check(&pose, g.width).is_placed());
     }
     let worst = per_grasp.iter().copied().fold(0.0, f64::max);
     println!(

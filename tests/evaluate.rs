@@ -48,20 +48,20 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
 
     let (dag, report) = common::run_file(Path::new("experiments/peg.yaml"), &TINY, &cache);
     assert!(report.ok() && report.built() == 0, "{:?}", report.outcomes);
-    let record = EvaluationOutput::at(&common::out_dir(&cache, &dag, "peg/evaluate.base.tiny"))
-        .record()
-        .unwrap();
+    let evaluation_dir = common::out_dir(&cache, &dag, "peg/evaluate.base.tiny");
+    let record = EvaluationOutput::at(&evaluation_dir).record().unwrap();
     assert_eq!(record.trials.len(), 2);
-    let again = summarise(&record.trials);
-    let s = &record.summary;
-    assert_eq!(
-        (s.task, s.pick, s.place),
-        (again.task, again.pick, again.place)
-    );
-    assert_eq!(s.failures, again.failures);
+    assert_eq!(record.summary, summarise(&record.trials));
     for t in &record.trials {
         assert!((1000..1002).contains(&t.frame));
-        match t.failed {
+        // The physical criterion asks more: it never passes where the geometric one fails.
+        for (physical, geometric) in [
+            (t.physical.pick, t.geometric.pick),
+            (t.physical.place, t.geometric.place),
+        ] {
+            assert!(!physical || geometric, "{t:?}");
+        }
+        match t.geometric.failed {
             Some(Step::PLAN) => assert!(t.grasp.is_none()),
             failed => {
                 let tcp = t.t_world_tcp.as_ref().expect("a planned grasp has a pose");
@@ -70,23 +70,32 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
                 let p = Vector::from(tcp.position);
                 assert!(p.x > 0.35 && p.x < 0.65 && p.y.abs() < 0.15, "{p:?}");
                 assert!(p.z > 0.0 && p.z < 0.05, "{p:?}");
-                assert_eq!(t.pick, failed.is_none_or(|s| !s.is_pick()));
-                assert_eq!(t.place, failed.is_none());
+                assert_eq!(t.geometric.pick, failed.is_none_or(|s| !s.is_pick()));
+                assert_eq!(t.geometric.place, failed.is_none());
+                let picture = EvaluationOutput::at(&evaluation_dir).trial_picture(t.frame);
+                assert!(picture.is_file(), "{}", picture.display());
                 assert!(t.quality.is_some_and(|q| (0.0..=1.0).contains(&q)));
             }
         }
     }
     let tables = std::fs::read_to_string(reports.join("peg/tables.md")).unwrap();
     assert!(tables.contains("### Two frames"), "{tables}");
+    let (g, p) = (&record.summary.geometric, &record.summary.physical);
     assert!(
         tables.contains(&format!(
             "| Shipped base | {:.2} ({}/2)",
-            record.summary.task.rate, record.summary.task.successes
-        )),
+            g.task.rate, g.task.successes
+        )) && tables.contains(&format!("| {:.2} ({}/2)", p.task.rate, p.task.successes)),
         "{tables}"
     );
+    // The contact sheet is published beside the tables, which show it.
+    assert!(
+        tables.contains("![Shipped base](sheets/base.tiny.png)"),
+        "{tables}"
+    );
+    assert!(reports.join("peg/sheets/base.tiny.png").is_file());
     let csv = std::fs::read_to_string(reports.join("peg/tables.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 3);
+    assert_eq!(csv.lines().count(), 1 + 2 * 3);
 
     // A safety margin on the arm changes the check, not the plans.
     let mut margin = TINY.to_vec();

@@ -4,7 +4,9 @@
 use std::path::Path;
 
 use orchestrate::engine;
+use orchestrate::evaluate::{Evaluator, Step, Verdict};
 use orchestrate::grasp::record::GraspRecord;
+use orchestrate::grasp::sampler::SamplerConfig;
 use orchestrate::robot::pick_place::{PickPlaceOutcome, PickPlaceStep, Reason};
 use orchestrate::stages::LabelOutput;
 use parry3d_f64::math::Pose3;
@@ -62,6 +64,90 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
             // Some thin-part grasps cannot even be picked; none gets past the place.
             assert!(failure.step.is_pick(), "{o:?}");
         }
+    }
+    let _ = std::fs::remove_dir_all(&cache);
+}
+
+/// The peg's pick grasps judged by the evaluation's two criteria, with friction `friction`
+/// for the hold: (grasp, geometric, physical).
+fn judged(labels: &[&GraspRecord], friction: f64) -> Vec<(GraspRecord, Verdict, Verdict)> {
+    let e = common::peg();
+    let assembly = e.assembly().unwrap().unwrap();
+    let solid = assembly.part.solid().unwrap();
+    let pick = assembly.pick_scene().build(&solid).unwrap();
+    let place = assembly.place_scene().build(&solid).unwrap();
+    let sampler = SamplerConfig {
+        friction,
+        ..e.sampler.clone()
+    };
+    let evaluator = Evaluator {
+        solid: &solid,
+        gripper: &e.gripper,
+        sampler: &sampler,
+        robot: &e.robot,
+        place: &place,
+    };
+    labels
+        .iter()
+        .map(|g| {
+            let j = evaluator
+                .judge(pick.t_world_object, &Pose3::from(&g.pose))
+                .unwrap();
+            ((*g).clone(), j.geometric, j.physical)
+        })
+        .collect()
+}
+
+#[test]
+fn a_grasp_that_does_not_hold_fails_only_the_physical_criterion() {
+    let cache = common::scratch("robot-criteria");
+    let (dag, report) = run(&cache, &["render=null", "finetune=null", "evaluate=null"]);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let labels = LabelOutput::at(&out_dir(&cache, &dag, "peg/label"))
+        .labels()
+        .unwrap();
+    let valid: Vec<&GraspRecord> = labels.valid.iter().collect();
+    // At the task's friction some valid grasps pass both criteria.
+    let at_task = judged(&valid, 0.5);
+    let held_and_placed: Vec<&GraspRecord> = at_task
+        .iter()
+        .filter(|(_, g, p)| g.place && p.place)
+        .map(|(grasp, ..)| grasp)
+        .collect();
+    assert!(!held_and_placed.is_empty(), "{at_task:#?}");
+    // Without friction two contacts never hold the part: the same grasps fail the physical
+    // criterion at the close, and the geometric one, which asks nothing of the hold, still
+    // places them.
+    for (grasp, geometric, physical) in judged(&held_and_placed, 0.0) {
+        assert!(geometric.place, "{grasp:?}: {geometric:?}");
+        assert_eq!(
+            physical.failed,
+            Some(Step::CLOSE),
+            "{grasp:?}: {physical:?}"
+        );
+        assert_eq!(physical.cause.as_deref(), Some("no force closure"));
+        assert!(!physical.pick && !physical.place);
+    }
+
+    // A thin-end grasp that the hand holds and lifts fails both criteria at the place: the
+    // fingers meet the fixture.
+    let thin: Vec<&GraspRecord> = labels
+        .invalid
+        .iter()
+        .filter(|g| g.pose.position[0] < THICK_PART_X)
+        .collect();
+    let at_the_place: Vec<_> = judged(&thin, 0.5)
+        .into_iter()
+        .filter(|(_, g, p)| g.pick && p.pick)
+        .collect();
+    assert!(!at_the_place.is_empty(), "no thin-end grasp is picked");
+    for (grasp, geometric, physical) in &at_the_place {
+        let place = Some(Step::Robot(PickPlaceStep::Place));
+        assert!(
+            geometric.failed == place && physical.failed == place,
+            "{grasp:?}: {geometric:?}"
+        );
+        assert_eq!(geometric, physical);
     }
     let _ = std::fs::remove_dir_all(&cache);
 }

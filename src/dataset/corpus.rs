@@ -15,13 +15,11 @@ use super::dexnet::Datapoint;
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::render::camera::{Intrinsics, look_at};
-use crate::render::depth::{Drawable, render};
+use crate::render::depth::{PART_ID, render_part};
 use crate::render::frames::{LabelledGrasp, project_grasps};
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::procedural::{ObjectSpec, random_parts};
 use crate::scene::{Scene, Solid, stable_poses};
-
-const PART_ID: u8 = 1;
 
 /// Dex-Net 2.0's rendering distribution.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -227,15 +225,7 @@ pub fn object_datapoints(
         for image in 0..spec.images_per_pose {
             let (k, t_world_camera, t_world_object) =
                 random_view(&spec.camera, &pose.t_table_object, &mut rng)?;
-            let triangles = solid.surface_triangles(&t_world_object);
-            let frame = render(
-                &k,
-                &t_world_camera,
-                &[Drawable {
-                    id: PART_ID,
-                    triangles: &triangles,
-                }],
-            );
+            let frame = render_part(&k, &t_world_camera, &solid, &t_world_object);
             record.images += 1;
             let depth = DepthImage {
                 width: frame.width,

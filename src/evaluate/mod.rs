@@ -1,6 +1,12 @@
-//! Whether a planned grasp does the task: carried from the camera to the part, closed on it
-//! (both pads touch it, force closure, nothing hit), then the robot's pick-and-place check.
-//! And the rates over an evaluation set, with Wilson intervals.
+//! Whether a planned grasp does the assembly step, judged twice:
+//!
+//! - **geometric**, the paper's criterion (MoveIt Task Constructor on geometry alone): the
+//!   pick-and-place check with the part attached where the pads stop, the hand allowed to
+//!   touch the part at the grasp; no holding test;
+//! - **physical**: the same, after the hand, closed at the grasp, holds the part (its approach
+//!   clear of the part and the table, both pads on the part, force closure at the friction).
+//!
+//! And the rates over an evaluation set, with Wilson intervals, per criterion.
 
 use std::collections::BTreeMap;
 
@@ -13,7 +19,7 @@ use crate::grasp::record::PoseRecord;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::policy::ImageGrasp;
 use crate::policy::cem::Plan;
-use crate::robot::pick_place::{PickPlaceCheck, PickPlaceStep, RobotSpec};
+use crate::robot::pick_place::{PickPlaceCheck, PickPlaceOutcome, PickPlaceStep, RobotSpec};
 use crate::scene::{Scene, Solid};
 
 /// Where a trial failed: before the robot (planning, closing the hand), or at a step of the
@@ -46,6 +52,69 @@ impl Step {
             Step::Robot(s) => s.is_pick(),
         }
     }
+
+    pub fn name(self) -> String {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .expect("steps serialize as their names")
+    }
+}
+
+/// The two criteria a trial is judged by.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Criterion {
+    /// The paper's: collisions and reachability only.
+    Geometric,
+    /// The geometric criterion after the closed hand holds the part.
+    Physical,
+}
+
+impl Criterion {
+    pub const ALL: [Criterion; 2] = [Criterion::Geometric, Criterion::Physical];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Criterion::Geometric => "geometric",
+            Criterion::Physical => "physical",
+        }
+    }
+}
+
+/// A trial under one criterion: whether the part was picked and placed, and where and why
+/// not.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Verdict {
+    pub pick: bool,
+    pub place: bool,
+    pub failed: Option<Step>,
+    /// The failure without its numbers, for counting alike ones ("left finger - block").
+    pub cause: Option<String>,
+    pub reason: Option<String>,
+}
+
+impl Verdict {
+    fn failed(step: Step, cause: String, reason: String) -> Verdict {
+        Verdict {
+            pick: false,
+            place: false,
+            failed: Some(step),
+            cause: Some(cause),
+            reason: Some(reason),
+        }
+    }
+
+    fn of(outcome: &PickPlaceOutcome) -> Verdict {
+        let failure = outcome.failure();
+        Verdict {
+            pick: outcome.is_picked(),
+            place: outcome.is_placed(),
+            failed: failure.map(|f| Step::Robot(f.step)),
+            cause: failure.map(|f| f.cause()),
+            reason: failure.map(ToString::to_string),
+        }
+    }
 }
 
 /// One frame's trial.
@@ -55,12 +124,19 @@ pub struct Trial {
     pub grasp: Option<ImageGrasp>,
     pub quality: Option<f32>,
     pub t_world_tcp: Option<PoseRecord>,
-    /// The closed hand's width on the part (m).
+    /// Where the pads stop on the part (m): the width the part is attached at.
     pub width: Option<f64>,
-    pub pick: bool,
-    pub place: bool,
-    pub failed: Option<Step>,
-    pub reason: Option<String>,
+    pub geometric: Verdict,
+    pub physical: Verdict,
+}
+
+impl Trial {
+    pub fn verdict(&self, criterion: Criterion) -> &Verdict {
+        match criterion {
+            Criterion::Geometric => &self.geometric,
+            Criterion::Physical => &self.physical,
+        }
+    }
 }
 
 /// The part, the hand and the robot, and the place scene; the pick scene is each frame's.
@@ -81,47 +157,68 @@ pub struct Frame<'a> {
     pub plan: Option<(&'a Plan, Pose3)>,
 }
 
+/// A grasp judged by both criteria, and the width the part is attached at.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Judged {
+    pub width: f64,
+    pub geometric: Verdict,
+    pub physical: Verdict,
+}
+
 impl Evaluator<'_> {
-    pub fn trial(&self, frame: &Frame) -> Result<Trial> {
-        let mut trial = Trial {
-            frame: frame.index,
-            grasp: None,
-            quality: None,
-            t_world_tcp: None,
-            width: None,
-            pick: false,
-            place: false,
-            failed: Some(Step::PLAN),
-            reason: Some("no antipodal grasp in the image".to_string()),
+    /// The grasp T_object_tcp on the part lying at T_world_object, under both criteria.
+    pub fn judge(&self, t_world_object: Pose3, t_object_tcp: &Pose3) -> Result<Judged> {
+        let pick = Scene::new("pick", t_world_object, &[])?;
+        let com: Vector = self.solid.mass_properties().com;
+        let sampler = Sampler::new(self.solid, com, &pick, self.gripper, self.sampler);
+        let width = sampler.jaw_width(t_object_tcp);
+        let check = PickPlaceCheck::new(self.robot, self.gripper, self.solid, &pick, self.place)?;
+        let geometric = Verdict::of(&check.check(t_object_tcp, width));
+        let physical = match sampler.close(t_object_tcp) {
+            // Held: the pads stop where `jaw_width` found them, so the robot check is the same.
+            Ok(_) => geometric.clone(),
+            Err(failure) => Verdict::failed(Step::CLOSE, failure.cause(), failure.to_string()),
         };
+        Ok(Judged {
+            width,
+            geometric,
+            physical,
+        })
+    }
+
+    pub fn trial(&self, frame: &Frame) -> Result<Trial> {
         let Some((plan, t_camera_grasp)) = frame.plan else {
-            return Ok(trial);
+            let none = Verdict::failed(
+                Step::PLAN,
+                "no grasp planned".to_string(),
+                "no antipodal grasp in the image".to_string(),
+            );
+            return Ok(Trial {
+                frame: frame.index,
+                grasp: None,
+                quality: None,
+                t_world_tcp: None,
+                width: None,
+                geometric: none.clone(),
+                physical: none,
+            });
         };
         let t_world_tcp = frame.t_world_camera * t_camera_grasp;
-        trial.grasp = Some(plan.grasp);
-        trial.quality = Some(plan.quality);
-        trial.t_world_tcp = Some((&t_world_tcp).into());
         let t_object_tcp = frame.t_world_object.inverse() * t_world_tcp;
-        let pick = Scene::new("pick", frame.t_world_object, &[])?;
-        let com: Vector = self.solid.mass_properties().com;
-        let closure = match Sampler::new(self.solid, com, &pick, self.gripper, self.sampler)
-            .close(&t_object_tcp)
-        {
-            Ok(c) => c,
-            Err(failure) => {
-                trial.failed = Some(Step::CLOSE);
-                trial.reason = Some(failure.to_string());
-                return Ok(trial);
-            }
-        };
-        trial.width = Some(closure.width);
-        let check = PickPlaceCheck::new(self.robot, self.gripper, self.solid, &pick, self.place)?;
-        let outcome = check.check(&t_object_tcp, closure.width);
-        trial.pick = outcome.is_picked();
-        trial.place = outcome.is_placed();
-        trial.failed = outcome.failure().map(|f| Step::Robot(f.step));
-        trial.reason = outcome.failure().map(ToString::to_string);
-        Ok(trial)
+        let Judged {
+            width,
+            geometric,
+            physical,
+        } = self.judge(frame.t_world_object, &t_object_tcp)?;
+        Ok(Trial {
+            frame: frame.index,
+            grasp: Some(plan.grasp),
+            quality: Some(plan.quality),
+            t_world_tcp: Some((&t_world_tcp).into()),
+            width: Some(width),
+            geometric,
+            physical,
+        })
     }
 }
 
@@ -162,36 +259,69 @@ pub fn wilson(k: usize, n: usize, z: f64) -> [f64; 2] {
     [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
-/// An evaluation set's rates: the task (pick and place), the pick, and the place among the
-/// frames whose pick succeeded.
+/// An evaluation set's rates under one criterion: the task (pick and place), the pick, and
+/// the place among the frames whose pick succeeded; the failures by step and by cause.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    pub frames: usize,
+pub struct Rates {
     pub task: Rate,
     pub pick: Rate,
     pub place: Rate,
-    /// Failed trials by the step that failed.
     pub failures: BTreeMap<Step, usize>,
+    /// Failed trials by step and cause: `"place: left finger - block"`.
+    pub causes: BTreeMap<String, usize>,
+}
+
+/// An evaluation set's rates under both criteria.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub frames: usize,
+    pub geometric: Rates,
+    pub physical: Rates,
     pub mean_quality: Option<f64>,
 }
 
-pub fn summarise(trials: &[Trial]) -> Summary {
-    let count = |f: fn(&Trial) -> bool| trials.iter().filter(|t| f(t)).count();
-    let picked = count(|t| t.pick);
-    let mut failures = BTreeMap::new();
-    for step in trials.iter().filter_map(|t| t.failed) {
-        *failures.entry(step).or_insert(0) += 1;
+impl Summary {
+    pub fn rates(&self, criterion: Criterion) -> &Rates {
+        match criterion {
+            Criterion::Geometric => &self.geometric,
+            Criterion::Physical => &self.physical,
+        }
     }
+}
+
+fn rates<'a>(verdicts: impl Iterator<Item = &'a Verdict> + Clone) -> Rates {
+    let n = verdicts.clone().count();
+    let picked = verdicts.clone().filter(|v| v.pick).count();
+    let placed = verdicts.clone().filter(|v| v.place).count();
+    let mut failures = BTreeMap::new();
+    let mut causes = BTreeMap::new();
+    for v in verdicts {
+        if let Some(step) = v.failed {
+            *failures.entry(step).or_insert(0) += 1;
+            let cause = v.cause.as_deref().unwrap_or("unknown");
+            *causes
+                .entry(format!("{}: {cause}", step.name()))
+                .or_insert(0) += 1;
+        }
+    }
+    Rates {
+        task: Rate::new(placed, n),
+        pick: Rate::new(picked, n),
+        place: Rate::new(placed, picked),
+        failures,
+        causes,
+    }
+}
+
+pub fn summarise(trials: &[Trial]) -> Summary {
     let qualities: Vec<f64> = trials
         .iter()
         .filter_map(|t| t.quality.map(f64::from))
         .collect();
     Summary {
         frames: trials.len(),
-        task: Rate::new(count(|t| t.place), trials.len()),
-        pick: Rate::new(picked, trials.len()),
-        place: Rate::new(count(|t| t.place), picked),
-        failures,
+        geometric: rates(trials.iter().map(|t| &t.geometric)),
+        physical: rates(trials.iter().map(|t| &t.physical)),
         mean_quality: (!qualities.is_empty())
             .then(|| qualities.iter().sum::<f64>() / qualities.len() as f64),
     }
@@ -218,35 +348,64 @@ mod tests {
         assert_eq!(wilson(0, 0, 1.96), [0.0, 1.0]);
     }
 
-    fn trial(pick: bool, place: bool, failed: Option<Step>) -> Trial {
+    fn verdict(pick: bool, place: bool, failed: Option<Step>) -> Verdict {
+        Verdict {
+            pick,
+            place,
+            failed,
+            cause: failed.map(|_| "a cause".to_string()),
+            reason: None,
+        }
+    }
+
+    fn trial(geometric: Verdict, physical: Verdict) -> Trial {
         Trial {
             frame: 0,
             grasp: None,
             quality: Some(0.5),
             t_world_tcp: None,
             width: None,
-            pick,
-            place,
-            failed,
-            reason: None,
+            geometric,
+            physical,
         }
     }
 
     #[test]
-    fn place_counts_among_the_picked_frames() {
+    fn place_counts_among_the_picked_frames_per_criterion() {
+        let place = Some(Step::Robot(PickPlaceStep::Place));
+        let ok = verdict(true, true, None);
         let trials = [
-            trial(true, true, None),
-            trial(true, false, Some(Step::Robot(PickPlaceStep::Place))),
-            trial(false, false, Some(Step::CLOSE)),
-            trial(true, true, None),
+            trial(ok.clone(), ok.clone()),
+            trial(verdict(true, false, place), verdict(true, false, place)),
+            trial(ok.clone(), verdict(false, false, Some(Step::CLOSE))),
+            trial(ok.clone(), ok.clone()),
         ];
         let s = summarise(&trials);
-        assert_eq!((s.task.successes, s.task.trials), (2, 4));
-        assert_eq!((s.pick.successes, s.pick.trials), (3, 4));
-        assert_eq!((s.place.successes, s.place.trials), (2, 3));
-        assert_eq!(s.failures[&Step::Robot(PickPlaceStep::Place)], 1);
-        assert_eq!(s.failures[&Step::CLOSE], 1);
+        let g = &s.geometric;
+        assert_eq!((g.task.successes, g.task.trials), (3, 4));
+        assert_eq!((g.pick.successes, g.pick.trials), (4, 4));
+        assert_eq!((g.place.successes, g.place.trials), (3, 4));
+        let p = &s.physical;
+        assert_eq!((p.task.successes, p.pick.successes), (2, 3));
+        assert_eq!((p.place.successes, p.place.trials), (2, 3));
+        assert_eq!(p.failures[&Step::CLOSE], 1);
+        assert_eq!(p.causes["close: a cause"], 1);
+        assert_eq!(g.causes["place: a cause"], 1);
         assert!(Step::Robot(PickPlaceStep::Lift).is_pick());
         assert!(!Step::Robot(PickPlaceStep::Place).is_pick());
+    }
+
+    #[test]
+    fn steps_are_written_by_name_and_read_back() {
+        let steps = [Step::PLAN, Step::CLOSE, Step::Robot(PickPlaceStep::Retreat)];
+        let json = serde_json::to_string(&steps).unwrap();
+        assert_eq!(json, r#"["plan","close","retreat"]"#);
+        assert_eq!(serde_json::from_str::<Vec<Step>>(&json).unwrap(), steps);
+        let by_step: BTreeMap<Step, usize> = steps.iter().map(|&s| (s, 1)).collect();
+        let json = serde_json::to_string(&by_step).unwrap();
+        assert_eq!(
+            serde_json::from_str::<BTreeMap<Step, usize>>(&json).unwrap(),
+            by_step
+        );
     }
 }

@@ -78,11 +78,9 @@ pub struct Closure {
 /// Why the hand, closed at a grasp, does not hold the part.
 #[derive(Clone, Debug, PartialEq)]
 pub enum CloseFailure {
-    /// The open hand at the grasp meets the part or the scene: a box of the hand, and what.
-    OpenHandCollision {
-        hand: &'static str,
-        obstacle: String,
-    },
+    /// The open hand, swept along its approach to the grasp, meets the part or the scene:
+    /// every box of the hand that does, with the first body it meets.
+    OpenHandCollision { hits: Vec<HandHit> },
     /// A finger pad closes without touching the part.
     PadMisses { finger: &'static str },
     /// The pads close to less than the contact distance: nothing between them.
@@ -93,11 +91,41 @@ pub enum CloseFailure {
     ClosingHitsScene,
 }
 
+impl CloseFailure {
+    /// The failure without its numbers, to count alike failures by: "open hand hits table",
+    /// "no force closure", ...
+    pub fn cause(&self) -> String {
+        match self {
+            CloseFailure::OpenHandCollision { hits } => {
+                let mut obstacles: Vec<&str> = hits.iter().map(|h| h.obstacle.as_str()).collect();
+                obstacles.sort_unstable();
+                obstacles.dedup();
+                format!("open hand hits {}", obstacles.join(" and "))
+            }
+            CloseFailure::PadMisses { .. } => "a pad misses the part".to_string(),
+            CloseFailure::NothingBetween { .. } => "nothing between the pads".to_string(),
+            CloseFailure::NoForceClosure { .. } => "no force closure".to_string(),
+            CloseFailure::ClosingHitsScene => "closing fingers hit the scene".to_string(),
+        }
+    }
+}
+
+/// A box of the open hand and the first body it meets.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandHit {
+    pub hand: &'static str,
+    pub obstacle: String,
+}
+
 impl std::fmt::Display for CloseFailure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            CloseFailure::OpenHandCollision { hand, obstacle } => {
-                write!(f, "open hand in collision: {hand} - {obstacle}")
+            CloseFailure::OpenHandCollision { hits } => {
+                let pairs: Vec<String> = hits
+                    .iter()
+                    .map(|h| format!("{} - {}", h.hand, h.obstacle))
+                    .collect();
+                write!(f, "open hand in collision: {}", pairs.join(", "))
             }
             CloseFailure::PadMisses { finger } => {
                 write!(f, "the {finger} pad closes without touching the part")
@@ -302,72 +330,67 @@ impl<'a> Sampler<'a> {
 
     /// Whether the open hand, anywhere along its approach, overlaps the part or the scene.
     fn hand_collides(&self, t_object_grasp: &Pose3) -> bool {
-        self.hand_collision(t_object_grasp).is_some()
+        self.swept
+            .iter()
+            .any(|b| self.box_hit(t_object_grasp, b).is_some())
     }
 
-    /// The first hand box that overlaps the part or the scene anywhere along the approach, and
-    /// what it hits.
-    /// The first box of the open hand that meets the scene or the part, and what it meets.
-    fn hand_collision(&self, t_object_grasp: &Pose3) -> Option<(&'static str, String)> {
-        let t_world_grasp = self.scene.t_world_object * *t_object_grasp;
-        self.swept.iter().find_map(|b| {
-            let t_world_box = t_world_grasp * b.t_grasp_box;
-            if let Some(hit) = self.scene.collision(&t_world_box, &b.shape) {
-                return Some((b.name, hit.to_string()));
-            }
-            let t_object_box = *t_object_grasp * b.t_grasp_box;
-            self.solid
-                .shapes()
-                .iter()
-                .any(|(t_object_shape, shape)| {
-                    matches!(contact(&t_object_box, &b.shape, t_object_shape, shape.as_ref(), 0.0), Ok(Some(c)) if c.dist < -1e-4)
-                })
-                .then(|| (b.name, "part".to_string()))
-        })
+    /// Every box of the open hand that meets the scene or the part along the approach. All of
+    /// them, not the first: which finger hits is what a check of the hand's sides counts.
+    fn hand_collisions(&self, t_object_grasp: &Pose3) -> Vec<HandHit> {
+        self.swept
+            .iter()
+            .filter_map(|b| self.box_hit(t_object_grasp, b))
+            .collect()
+    }
+
+    /// What the swept box `b` meets first: the scene, then the part.
+    fn box_hit(&self, t_object_grasp: &Pose3, b: &HandBox) -> Option<HandHit> {
+        let hit = |obstacle: &str| HandHit {
+            hand: b.name,
+            obstacle: obstacle.to_string(),
+        };
+        let t_world_box = self.scene.t_world_object * *t_object_grasp * b.t_grasp_box;
+        if let Some(obstacle) = self.scene.collision(&t_world_box, &b.shape) {
+            return Some(hit(obstacle));
+        }
+        let t_object_box = *t_object_grasp * b.t_grasp_box;
+        self.solid
+            .shapes()
+            .iter()
+            .any(|(t_object_shape, shape)| {
+                matches!(contact(&t_object_box, &b.shape, t_object_shape, shape.as_ref(), 0.0), Ok(Some(c)) if c.dist < -1e-4)
+            })
+            .then(|| hit("part"))
     }
 
     /// Closing the hand at a grasp planned elsewhere (a policy's), checked as the sampler
     /// checks its own: the open hand's approach clear of the part and the scene, both finger
     /// pads meeting the part, the two contacts in force closure, the closing fingers clear of
-    /// the scene. Each pad stops where the first of its points meets the part; the contact is
-    /// the patch within half a millimetre of that.
+    /// the scene. Each pad stops where the first of its points meets the part, which sets the
+    /// width. The contacts are where the jaws' line of action (the closing axis through the
+    /// TCP) meets the part, as in Dex-Net's `close_fingers` and in this sampler's own
+    /// `antipodal_pair`; where that line misses the part, the first-touch patch of the pad.
+    /// (The patch alone put the two contacts at opposite ends of slightly tilted faces, so
+    /// that 71% of this sampler's own force-closure grasps failed the hold:
+    /// `cargo bench --bench hold`.)
     pub fn close(&self, t_object_grasp: &Pose3) -> Result<Closure, CloseFailure> {
-        if let Some((hand, obstacle)) = self.hand_collision(t_object_grasp) {
-            return Err(CloseFailure::OpenHandCollision { hand, obstacle });
+        let hits = self.hand_collisions(t_object_grasp);
+        if !hits.is_empty() {
+            return Err(CloseFailure::OpenHandCollision { hits });
         }
-        let y = t_object_grasp.rotation * Vector::Y;
-        let pad = |side: f64, finger: &'static str| -> Result<(Contact, f64), CloseFailure> {
-            let dir = -side * y;
-            let hits: Vec<(f64, Vector, Vector)> = Gripper::pad_points(self.opening, side, 3, 7)
-                .into_iter()
-                .filter_map(|p| {
-                    let from = t_object_grasp.transform_point(p);
-                    let (toi, normal_out) = self.solid.cast_ray(from, dir, self.opening)?;
-                    Some((toi, from + dir * toi, normal_out))
-                })
-                .collect();
-            let first = hits
-                .iter()
-                .map(|h| h.0)
-                .reduce(f64::min)
-                .ok_or(CloseFailure::PadMisses { finger })?;
-            let patch: Vec<_> = hits.iter().filter(|h| h.0 <= first + 5e-4).collect();
-            let point = patch.iter().map(|h| h.1).sum::<Vector>() / patch.len() as f64;
-            let normal_out = patch.iter().map(|h| h.2).sum::<Vector>().normalize();
-            Ok((
-                Contact {
-                    point,
-                    normal_in: -normal_out,
-                },
-                first,
-            ))
+        let pad = |side: f64, finger: &'static str| {
+            self.pad_contact(t_object_grasp, side)
+                .ok_or(CloseFailure::PadMisses { finger })
         };
-        let (a, travel_a) = pad(1.0, "left")?;
-        let (b, travel_b) = pad(-1.0, "right")?;
+        let (patch_a, travel_a) = pad(1.0, "left")?;
+        let (patch_b, travel_b) = pad(-1.0, "right")?;
         let width = (self.opening - travel_a - travel_b).max(0.0);
         if width < self.config.min_contact_distance {
             return Err(CloseFailure::NothingBetween { width_m: width });
         }
+        let a = self.line_contact(t_object_grasp, 1.0).unwrap_or(patch_a);
+        let b = self.line_contact(t_object_grasp, -1.0).unwrap_or(patch_b);
         if !force_closure(&a, &b, self.config.friction) {
             return Err(CloseFailure::NoForceClosure {
                 friction: self.config.friction,
@@ -384,6 +407,50 @@ impl<'a> Sampler<'a> {
             width,
             quality: ferrari_canny_l1(&[a, b], self.com, &model),
         })
+    }
+
+    /// Where the jaw on `side` (+1 the left, at +y), closing from the open hand along the
+    /// line of action through the TCP, first meets the part.
+    pub fn line_contact(&self, t_object_grasp: &Pose3, side: f64) -> Option<Contact> {
+        let y = t_object_grasp.rotation * Vector::Y;
+        let from = t_object_grasp.translation + y * (side * self.opening / 2.0);
+        self.jaw_contact(from, -side * y, self.opening)
+    }
+
+    /// The contact where the pad on `side` (+1 the left finger, at +y) stops as the hand
+    /// closes, and how far it travelled; none when it closes past the part. The contact is
+    /// the mean of the pad's points within half a millimetre of the first, with their mean
+    /// normal.
+    pub fn pad_contact(&self, t_object_grasp: &Pose3, side: f64) -> Option<(Contact, f64)> {
+        let dir = -side * (t_object_grasp.rotation * Vector::Y);
+        let hits: Vec<(f64, Vector, Vector)> = Gripper::pad_points(self.opening, side, 3, 7)
+            .into_iter()
+            .filter_map(|p| {
+                let from = t_object_grasp.transform_point(p);
+                let (toi, normal_out) = self.solid.cast_ray(from, dir, self.opening)?;
+                Some((toi, from + dir * toi, normal_out))
+            })
+            .collect();
+        let first = hits.iter().map(|h| h.0).reduce(f64::min)?;
+        let patch: Vec<_> = hits.iter().filter(|h| h.0 <= first + 5e-4).collect();
+        let point = patch.iter().map(|h| h.1).sum::<Vector>() / patch.len() as f64;
+        let normal_out = patch.iter().map(|h| h.2).sum::<Vector>().normalize();
+        let contact = Contact {
+            point,
+            normal_in: -normal_out,
+        };
+        Some((contact, first))
+    }
+
+    /// The width the closed hand holds the part at, asking nothing of the hold: where the pads
+    /// stop on it, a pad that misses closing to the middle. The geometric criterion attaches
+    /// the part at this width, as the Task Constructor attaches it whatever the contacts.
+    pub fn jaw_width(&self, t_object_grasp: &Pose3) -> f64 {
+        let travel = |side| {
+            self.pad_contact(t_object_grasp, side)
+                .map_or(self.opening / 2.0, |(_, t)| t.min(self.opening / 2.0))
+        };
+        (self.opening - travel(1.0) - travel(-1.0)).max(0.0)
     }
 
     /// Whether the fingers, closing onto the part, pass through the table or a fixture. (Against
@@ -587,14 +654,44 @@ mod tests {
         // Off-centre by 3 cm along the jaw: the right finger starts inside the cube.
         assert!(matches!(
             sampler.close(&at(0.03, 0.0)),
-            Err(CloseFailure::OpenHandCollision { obstacle, .. }) if obstacle == "part"
+            Err(CloseFailure::OpenHandCollision { hits })
+                if hits.iter().any(|h| h.hand == "right finger" && h.obstacle == "part")
         ));
         // Too low: the fingertips go through the table.
         let err = sampler.close(&at(0.0, -0.015)).unwrap_err();
         assert!(
-            matches!(&err, CloseFailure::OpenHandCollision { obstacle, .. } if obstacle == "table"),
+            matches!(&err, CloseFailure::OpenHandCollision { hits } if hits.iter().any(|h| h.obstacle == "table")),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_slightly_tilted_box_is_held_across_its_faces() {
+        // The cube turned 4 degrees about the approach's perpendicular (x): its faces meet
+        // each pad first at opposite ends, yet the line of action crosses them 4 degrees off
+        // their normals, well inside the friction cone.
+        let solid = Solid::new(&[Part {
+            shape: Primitive::Box { size: [0.04; 3] },
+            pose: PoseSpec::default(),
+        }])
+        .unwrap();
+        let tilt = Rot3::from_rotation_x(4f64.to_radians());
+        let t_world_object = Pose3::from_parts(Vector::new(0.5, 0.0, 0.03), tilt);
+        let scene = Scene::new("pick", t_world_object, &[]).unwrap();
+        let (config, gripper) = (SamplerConfig::default(), Gripper::default());
+        let sampler = Sampler::new(&solid, Vector::ZERO, &scene, &gripper, &config);
+        // Top-down in the world, closing along the world's y, at the cube's centre height.
+        let down = Rot3::from_mat3(&Mat3::from_cols(Vector::NEG_X, Vector::Y, Vector::NEG_Z));
+        let t_object_grasp =
+            t_world_object.inverse() * Pose3::from_parts(t_world_object.translation, down);
+        let (a, _) = sampler.pad_contact(&t_object_grasp, 1.0).unwrap();
+        let (b, _) = sampler.pad_contact(&t_object_grasp, -1.0).unwrap();
+        assert!(
+            !force_closure(&a, &b, config.friction),
+            "the first-touch patches alone are not in force closure"
+        );
+        let held = sampler.close(&t_object_grasp).unwrap();
+        assert!(held.quality > 0.0, "{held:?}");
     }
 
     #[test]

@@ -11,6 +11,8 @@ use super::camera::Intrinsics;
 
 /// Mask value of pixels that see the table (or nothing).
 pub const TABLE_ID: u8 = 0;
+/// Mask value of the part, in frames with one part.
+pub const PART_ID: u8 = 1;
 /// Surfaces nearer than this (m) to the camera are not drawn.
 const NEAR: f64 = 0.01;
 
@@ -31,6 +33,25 @@ pub struct Frame {
 pub struct Drawable<'a> {
     pub id: u8,
     pub triangles: &'a [[Vector; 3]],
+}
+
+/// One part alone on the table, its pixels marked `PART_ID`: the frames of the render stage,
+/// the corpus's images and the analyses all take this view.
+pub fn render_part(
+    k: &Intrinsics,
+    t_world_camera: &Pose3,
+    solid: &crate::scene::Solid,
+    t_world_object: &Pose3,
+) -> Frame {
+    let triangles = solid.surface_triangles(t_world_object);
+    render(
+        k,
+        t_world_camera,
+        &[Drawable {
+            id: PART_ID,
+            triangles: &triangles,
+        }],
+    )
 }
 
 pub fn render(k: &Intrinsics, t_world_camera: &Pose3, parts: &[Drawable]) -> Frame {

@@ -133,6 +133,10 @@ pub fn write_gray_png(path: &Path, width: usize, height: usize, data: &[u8]) -> 
     write_png(path, width, height, png::ColorType::Grayscale, data)
 }
 
+pub fn write_rgb_png(path: &Path, width: usize, height: usize, rgb: &[u8]) -> Result<()> {
+    write_png(path, width, height, png::ColorType::Rgb, rgb)
+}
+
 /// A grey PNG's pixels and its [height, width].
 pub fn read_gray_png(path: &Path) -> Result<(Vec<u8>, Vec<usize>)> {
     let file =
@@ -178,7 +182,7 @@ pub fn write_preview(path: &Path, frame: &Frame, grasps: &[Grasp2d]) -> Result<(
             }
         }
     }
-    write_png(path, frame.width, frame.height, png::ColorType::Rgb, &rgb)
+    write_rgb_png(path, frame.width, frame.height, &rgb)
 }
 
 fn write_png(

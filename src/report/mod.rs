@@ -1,14 +1,36 @@
 //! The comparison tables in the paper's form (Model, Success Rate Task, Pick, Place), one per
 //! evaluation set, as Markdown for people and CSV for plots.
 
+pub mod figure;
+
 use std::fmt::Write as _;
 
-use crate::evaluate::{Rate, Summary};
+use serde::{Deserialize, Serialize};
+
+use crate::evaluate::{Criterion, Rate, Summary};
+
+/// Rates a paper reports for a model on a set, printed beside ours.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reference {
+    pub task: f64,
+    pub pick: f64,
+    pub place: f64,
+}
+
+/// One row: a model's summary on the set, the paper's rates when it gave some, and the
+/// contact sheet of its trials (a path relative to the tables).
+pub struct Row<'a> {
+    pub model: &'a str,
+    pub summary: &'a Summary,
+    pub paper: Option<&'a Reference>,
+    pub sheet: Option<String>,
+}
 
 /// One evaluation set's table: a row per model.
 pub struct Table<'a> {
     pub title: &'a str,
-    pub rows: Vec<(&'a str, &'a Summary)>,
+    pub rows: Vec<Row<'a>>,
 }
 
 fn cell(r: &Rate) -> String {
@@ -18,48 +40,115 @@ fn cell(r: &Rate) -> String {
     )
 }
 
+/// The paper's tables (Task, Pick, Place under its geometric criterion) with the physical
+/// criterion's task rate and the paper's numbers beside; then per set why the trials failed,
+/// and the contact sheets.
 pub fn markdown(tables: &[Table]) -> String {
     let mut out = String::new();
     for t in tables {
-        let _ = writeln!(out, "### {}\n", t.title);
-        out.push_str(
-            "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) |\n\
-             |---|---|---|---|\n",
+        let _ = writeln!(
+            out,
+            "### {}
+",
+            t.title
         );
-        for (model, s) in &t.rows {
+        out.push_str(
+            "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) | \
+             Task, physical | Paper: Task / Pick / Place |\n\
+             |---|---|---|---|---|---|\n",
+        );
+        for row in &t.rows {
+            let g = &row.summary.geometric;
+            let paper = row.paper.map_or_else(
+                || "-".to_string(),
+                |p| format!("{:.2} / {:.2} / {:.2}", p.task, p.pick, p.place),
+            );
             let _ = writeln!(
                 out,
-                "| {model} | {} | {} | {} |",
-                cell(&s.task),
-                cell(&s.pick),
-                cell(&s.place)
+                "| {} | {} | {} | {} | {} | {paper} |",
+                row.model,
+                cell(&g.task),
+                cell(&g.pick),
+                cell(&g.place),
+                cell(&row.summary.physical.task),
             );
+        }
+        out.push_str("\nWhy the trials failed (trials per step and cause):\n\n");
+        out.push_str("| Model | Criterion | Failures |\n|---|---|---|\n");
+        for row in &t.rows {
+            for criterion in Criterion::ALL {
+                let _ = writeln!(
+                    out,
+                    "| {} | {} | {} |",
+                    row.model,
+                    criterion.name(),
+                    causes(row.summary, criterion)
+                );
+            }
+        }
+        let sheets: Vec<String> = t
+            .rows
+            .iter()
+            .filter_map(|r| r.sheet.as_ref().map(|s| format!("![{}]({s})", r.model)))
+            .collect();
+        if !sheets.is_empty() {
+            let _ = writeln!(out, "\n{}", sheets.join("\n"));
         }
         out.push('\n');
     }
     out.push_str(
-        "Rates with successes/trials and 95% Wilson intervals. Place counts among the frames \
-         whose pick succeeded; Task is pick and place.\n",
+        "Rates with successes/trials and 95% Wilson intervals. The first three columns are the \
+         paper's criterion (geometric: collisions and reachability, the part attached where \
+         the pads stop); Task, physical also asks that the closed hand holds the part (both \
+         pads on it, force closure). Place counts among the frames whose pick succeeded; Task \
+         is pick and place. In the contact sheets the jaw is green where both criteria pass, \
+         amber where only the geometric one does, red where neither.\n",
     );
     out
 }
 
+/// A criterion's failures, most frequent cause first: `place: left finger - block 3, ...`.
+fn causes(summary: &Summary, criterion: Criterion) -> String {
+    let mut causes: Vec<(&String, &usize)> = summary.rates(criterion).causes.iter().collect();
+    if causes.is_empty() {
+        return "none".to_string();
+    }
+    causes.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+    let parts: Vec<String> = causes.iter().map(|(c, n)| format!("{c} {n}")).collect();
+    parts.join(", ")
+}
+
 pub fn csv(tables: &[Table]) -> String {
-    let mut out = String::from("set,model,measure,successes,trials,rate,ci95_low,ci95_high\n");
+    let mut out =
+        String::from("set,model,criterion,measure,successes,trials,rate,ci95_low,ci95_high\n");
     for t in tables {
-        for (model, s) in &t.rows {
-            for (measure, r) in [("task", &s.task), ("pick", &s.pick), ("place", &s.place)] {
-                let _ = writeln!(
-                    out,
-                    "{},{},{measure},{},{},{:.4},{:.4},{:.4}",
-                    quote(t.title),
-                    quote(model),
-                    r.successes,
-                    r.trials,
-                    r.rate,
-                    r.ci95[0],
-                    r.ci95[1]
-                );
+        for row in &t.rows {
+            for criterion in Criterion::ALL {
+                let r = row.summary.rates(criterion);
+                for (measure, r) in [("task", &r.task), ("pick", &r.pick), ("place", &r.place)] {
+                    let _ = writeln!(
+                        out,
+                        "{},{},{},{measure},{},{},{:.4},{:.4},{:.4}",
+                        quote(t.title),
+                        quote(row.model),
+                        criterion.name(),
+                        r.successes,
+                        r.trials,
+                        r.rate,
+                        r.ci95[0],
+                        r.ci95[1]
+                    );
+                }
+            }
+            if let Some(p) = row.paper {
+                for (measure, rate) in [("task", p.task), ("pick", p.pick), ("place", p.place)] {
+                    let _ = writeln!(
+                        out,
+                        "{},{},paper,{measure},,,{rate:.4},,",
+                        quote(t.title),
+                        quote(row.model)
+                    );
+                }
             }
         }
     }
@@ -78,44 +167,112 @@ fn quote(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::evaluate::{Trial, summarise};
+    use crate::evaluate::{Step, Trial, Verdict, summarise};
+    use crate::robot::pick_place::PickPlaceStep;
 
-    fn summary(picked: usize, placed: usize, n: usize) -> Summary {
+    /// `n` trials: the first `placed` pass both criteria; of the rest, the first `held_only`
+    /// fail at the place under both, the others fail the hold (physical) and pass geometric.
+    fn summary(placed: usize, held_only: usize, n: usize) -> Summary {
+        let ok = Verdict {
+            pick: true,
+            place: true,
+            failed: None,
+            cause: None,
+            reason: None,
+        };
+        let at_place = Verdict {
+            place: false,
+            failed: Some(Step::Robot(PickPlaceStep::Place)),
+            cause: Some("left finger - block".to_string()),
+            ..ok.clone()
+        };
+        let not_held = Verdict {
+            pick: false,
+            place: false,
+            failed: Some(Step::CLOSE),
+            cause: Some("no force closure".to_string()),
+            reason: None,
+        };
         let trials: Vec<Trial> = (0..n)
-            .map(|i| Trial {
-                frame: i as u64,
-                grasp: None,
-                quality: None,
-                t_world_tcp: None,
-                width: None,
-                pick: i < picked,
-                place: i < placed,
-                failed: None,
-                reason: None,
+            .map(|i| {
+                let (geometric, physical) = if i < placed {
+                    (ok.clone(), ok.clone())
+                } else if i < placed + held_only {
+                    (at_place.clone(), at_place.clone())
+                } else {
+                    (ok.clone(), not_held.clone())
+                };
+                Trial {
+                    frame: i as u64,
+                    grasp: None,
+                    quality: None,
+                    t_world_tcp: None,
+                    width: None,
+                    geometric,
+                    physical,
+                }
             })
             .collect();
         summarise(&trials)
     }
 
     #[test]
-    fn tables_have_the_papers_columns_and_one_row_per_model() {
-        let (a, b) = (summary(20, 13, 20), summary(20, 18, 20));
+    fn tables_have_the_papers_columns_both_criteria_and_the_papers_numbers() {
+        let (a, b) = (summary(10, 7, 20), summary(18, 2, 20));
+        let paper = Reference {
+            task: 0.65,
+            pick: 1.0,
+            place: 0.65,
+        };
         let tables = [Table {
             title: "Same camera",
-            rows: vec![("base", &a), ("fine-tuned, peg", &b)],
+            rows: vec![
+                Row {
+                    model: "base",
+                    summary: &a,
+                    paper: Some(&paper),
+                    sheet: Some("sheets/base.same.png".to_string()),
+                },
+                Row {
+                    model: "fine-tuned, peg",
+                    summary: &b,
+                    paper: None,
+                    sheet: None,
+                },
+            ],
         }];
         let md = markdown(&tables);
         assert!(md.contains(
-            "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) |"
+            "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) | \
+             Task, physical | Paper: Task / Pick / Place |"
         ));
+        // Geometric: 13 placed (10 + 3 not held), 20 picked; physical: 10 placed.
         assert!(
-            md.contains("| base | 0.65 (13/20) [0.43, 0.82] | 1.00 (20/20)"),
+            md.contains(
+                "| base | 0.65 (13/20) [0.43, 0.82] | 1.00 (20/20) [0.84, 1.00] | 0.65 (13/20) \
+                 [0.43, 0.82] | 0.50 (10/20) [0.30, 0.70] | 0.65 / 1.00 / 0.65 |"
+            ),
             "{md}"
         );
-        let csv = csv(&tables);
-        assert_eq!(csv.lines().count(), 1 + 2 * 3);
         assert!(
-            csv.contains("Same camera,\"fine-tuned, peg\",task,18,20,0.9000"),
+            md.contains(
+                "| base | physical | place: left finger - block 7, close: no force closure 3 |"
+            ),
+            "{md}"
+        );
+        assert!(
+            md.contains("| fine-tuned, peg | geometric | place: left finger - block 2 |"),
+            "{md}"
+        );
+        assert!(md.contains("![base](sheets/base.same.png)"), "{md}");
+        let csv = csv(&tables);
+        assert_eq!(csv.lines().count(), 1 + 2 * 2 * 3 + 3);
+        assert!(
+            csv.contains("Same camera,\"fine-tuned, peg\",geometric,task,18,20,0.9000"),
+            "{csv}"
+        );
+        assert!(
+            csv.contains("Same camera,base,paper,task,,,0.6500,,"),
             "{csv}"
         );
     }

@@ -160,6 +160,29 @@ pub struct Failure {
     pub opening: bool,
 }
 
+impl Failure {
+    /// The failure without its numbers, to count alike failures by: "no IK", "joint jump",
+    /// or the colliding pair ("left finger - block", "part - table").
+    pub fn cause(&self) -> String {
+        let what = match &self.reason {
+            Reason::NoIk => "no IK".to_string(),
+            Reason::JointJump { .. } => "joint jump".to_string(),
+            Reason::Collision { body, obstacle } => {
+                let body = match body {
+                    RobotBody::Hand(name) | RobotBody::Link(name) => name.as_str(),
+                    RobotBody::Part => "part",
+                };
+                format!("{body} - {obstacle}")
+            }
+        };
+        if self.opening {
+            format!("opening the hand: {what}")
+        } else {
+            what
+        }
+    }
+}
+
 impl std::fmt::Display for Failure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         if self.opening {

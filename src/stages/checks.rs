@@ -121,6 +121,25 @@ impl Experiment {
                 if let Some(n) = &set.noise {
                     n.validate().map_err(|e| e.within(&format!("{at}.noise")))?;
                 }
+                for (model, r) in &set.paper {
+                    let path = format!("{at}.paper.{model}");
+                    // A model left out (an override of `models`, say) keeps its paper numbers
+                    // unprinted; a misspelt one is an error.
+                    let names = ev.models.iter().map(|m| m.name.as_str());
+                    if !ev.models.iter().any(|m| &m.name == model)
+                        && let Some(near) = crate::spec::did_you_mean(model, names)
+                    {
+                        return Err(Invalid::new(
+                            &path,
+                            format!(
+                                "`{model}` is not a model of `evaluate.models` (did you mean `{near}`?)"
+                            ),
+                        ));
+                    }
+                    for (key, rate) in [("task", r.task), ("pick", r.pick), ("place", r.place)] {
+                        within(&format!("{path}.{key}"), rate, 0.0, 1.0)?;
+                    }
+                }
                 let Some(c) = self.cameras.get(&set.camera) else {
                     continue;
                 };

@@ -2,7 +2,8 @@
 //! unseen frame (in the libtorch worker), `evaluate` runs the robot check on it, and `report`
 //! writes the paper's tables from all of them.
 
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result, bail};
 use parry3d_f64::math::Pose3;
@@ -14,20 +15,22 @@ use super::worker::run_job;
 use super::{PartParams, PartSpec, to_params};
 use crate::artifact::{Record, write_json};
 use crate::engine::{Context, Input, Stage};
-use crate::evaluate::{Evaluator, Frame, Summary, Trial, summarise};
+use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, Verdict, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::policy::cem::PolicySpec;
-use crate::render::frames::Placement;
+use crate::render::frames::{Placement, read_gray_png};
 use crate::render::noise::NoiseSpec;
-use crate::report::{self, Table};
+use crate::report::figure::{Canvas, DepthFrame, contact_sheet, trial_tile};
+use crate::report::{self, Reference, Row, Table};
 use crate::robot::pick_place::RobotSpec;
 use crate::scene::SceneSpec;
 use crate::spec::FilePath;
 
-/// The evaluate stage's output folder: `evaluation.json`.
+/// The evaluate stage's output folder: `evaluation.json`, a picture of each trial
+/// (`trials/frame_NNNNN.png`) and their contact sheet (`sheet.png`).
 pub struct EvaluationOutput<'a> {
     dir: &'a Path,
 }
@@ -37,25 +40,59 @@ impl<'a> EvaluationOutput<'a> {
         "evaluation.json",
         "an evaluation file of the evaluate stage",
     );
+    const TRIALS: &'static str = "trials";
+    const SHEET: &'static str = "sheet.png";
+    /// Tiles per row of the contact sheet: two rows for the paper's 20 frames.
+    const SHEET_COLUMNS: usize = 10;
 
     pub fn at(dir: &'a Path) -> Self {
         EvaluationOutput { dir }
+    }
+
+    fn declared() -> Vec<String> {
+        vec![Self::RECORD.declared(), Self::SHEET.to_string()]
     }
 
     /// The set's rates and every frame's trial.
     pub fn record(&self) -> Result<EvaluationRecord> {
         Self::RECORD.read(self.dir)
     }
+
+    /// The contact sheet of the set's trials.
+    pub fn sheet(&self) -> PathBuf {
+        self.dir.join(Self::SHEET)
+    }
+
+    pub fn trial_picture(&self, frame: u64) -> PathBuf {
+        self.dir
+            .join(Self::TRIALS)
+            .join(format!("frame_{frame:05}.png"))
+    }
+
+    fn write(&self, record: &EvaluationRecord, tiles: &[Canvas]) -> Result<()> {
+        std::fs::create_dir_all(self.dir.join(Self::TRIALS))?;
+        for (trial, tile) in record.trials.iter().zip(tiles) {
+            tile.write_png(&self.trial_picture(trial.frame))?;
+        }
+        contact_sheet(tiles, Self::SHEET_COLUMNS).write_png(&self.sheet())?;
+        Self::RECORD.write(self.dir, record)
+    }
 }
 
 /// The report's output folder, which the CLI copies to `reports/<experiment>/` as it is:
-/// `tables.md`, `tables.csv` and `summary.json`.
+/// `tables.md`, `tables.csv`, `summary.json`, and each set's contact sheets under `sheets/`.
 struct ReportOutput;
 
 impl ReportOutput {
     const TABLES_MD: &'static str = "tables.md";
     const TABLES_CSV: &'static str = "tables.csv";
     const SUMMARY: &'static str = "summary.json";
+    const SHEETS: &'static str = "sheets";
+
+    /// A contact sheet's path relative to the tables.
+    fn sheet(model: &str, set: &str) -> String {
+        format!("{}/{model}.{set}.png", Self::SHEETS)
+    }
 }
 
 /// `evaluate:` in the experiment: the policy, the model variants and the evaluation sets.
@@ -128,6 +165,9 @@ pub struct EvalSet {
     /// [default: `render.noise`]
     #[serde(default)]
     pub noise: Option<NoiseSpec>,
+    /// The paper's rates on this set by model name, printed beside ours.
+    #[serde(default)]
+    pub paper: BTreeMap<String, Reference>,
 }
 
 /// A name that can sit between the dots of a stage name.
@@ -255,7 +295,8 @@ impl Stage for EvaluateStage {
         "evaluate"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: two criteria (geometric, physical) per trial with causes; trial pictures.
+        2
     }
     fn params(&self) -> Json {
         to_params(&EvaluateParams {
@@ -275,10 +316,12 @@ impl Stage for EvaluateStage {
         inputs
     }
     fn outputs(&self) -> Vec<String> {
-        vec![EvaluationOutput::RECORD.declared()]
+        EvaluationOutput::declared()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let record = RenderOutput::at(ctx.input("frames")?).record()?;
+        let frames_dir = ctx.input("frames")?.to_path_buf();
+        let frames = RenderOutput::at(&frames_dir);
+        let record = frames.record()?;
         let plans = PlansOutput::at(ctx.input("plans")?).plans()?;
         let solid = self.part.solid().context("part")?;
         let place = self.place.build(&solid).context("place scene")?;
@@ -290,6 +333,7 @@ impl Stage for EvaluateStage {
             place: &place,
         };
         let mut trials = Vec::with_capacity(record.frames.len());
+        let mut tiles = Vec::with_capacity(record.frames.len());
         for (done, f) in record.frames.iter().enumerate() {
             let planned = plans
                 .frames
@@ -306,27 +350,44 @@ impl Stage for EvaluateStage {
                 t_world_object: Pose3::from(&f.object_pose),
                 plan,
             })?;
+            let verdict = |v: &Verdict| {
+                v.reason
+                    .as_ref()
+                    .map_or_else(|| "placed".to_string(), |r| format!("failed: {r}"))
+            };
             ctx.log(format!(
-                "frame {}: pick {} place {} {}",
+                "frame {}: geometric {}; physical {}",
                 f.index,
-                trial.pick,
-                trial.place,
-                trial.reason.as_deref().unwrap_or("")
+                verdict(&trial.geometric),
+                verdict(&trial.physical)
             ));
+            let (depth, shape) = frames.depth(f.index)?;
+            let (mask, _) = read_gray_png(&frames.mask_path(f.index))?;
+            let frame = DepthFrame {
+                depth: &depth,
+                shape,
+                mask: &mask,
+                intrinsics: &record.intrinsics,
+            };
+            tiles.push(trial_tile(&frame, &trial, self.gripper.opening));
             trials.push(trial);
             ctx.progress(done as u64 + 1, record.frames.len() as u64);
         }
         let summary = summarise(&trials);
-        ctx.log(format!(
-            "task {}/{}, pick {}/{}, place {}/{}",
-            summary.task.successes,
-            summary.task.trials,
-            summary.pick.successes,
-            summary.pick.trials,
-            summary.place.successes,
-            summary.place.trials
-        ));
-        EvaluationOutput::RECORD.write(ctx.out_dir(), &EvaluationRecord { summary, trials })
+        for criterion in Criterion::ALL {
+            let r = summary.rates(criterion);
+            ctx.log(format!(
+                "{}: task {}/{}, pick {}/{}, place {}/{}",
+                criterion.name(),
+                r.task.successes,
+                r.task.trials,
+                r.pick.successes,
+                r.pick.trials,
+                r.place.successes,
+                r.place.trials
+            ));
+        }
+        EvaluationOutput::at(ctx.out_dir()).write(&EvaluationRecord { summary, trials }, &tiles)
     }
 }
 
@@ -337,12 +398,22 @@ pub struct Titled {
     pub title: String,
 }
 
+/// A table of the report: its set, and the paper's rates by model name.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReportSet {
+    #[serde(flatten)]
+    pub set: Titled,
+    /// Left out when empty, as it was before the paper's numbers were printed.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub paper: BTreeMap<String, Reference>,
+}
+
 /// `report`: the tables, one per evaluation set with a row per model; the CLI copies them to
 /// `reports/<experiment>/`.
 #[derive(Clone, Debug)]
 pub struct ReportStage {
     pub models: Vec<Titled>,
-    pub sets: Vec<Titled>,
+    pub sets: Vec<ReportSet>,
     /// The evaluate stage instance of a model and a set.
     pub evaluation_task: fn(model: &str, set: &str) -> String,
 }
@@ -351,7 +422,7 @@ pub struct ReportStage {
 #[derive(Serialize)]
 struct ReportParams<'a> {
     models: &'a [Titled],
-    sets: &'a [Titled],
+    sets: &'a [ReportSet],
 }
 
 impl ReportStage {
@@ -365,7 +436,8 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        1
+        // 2: both criteria, the paper's numbers, the failures by cause, the contact sheets.
+        2
     }
     fn params(&self) -> Json {
         to_params(&ReportParams {
@@ -379,49 +451,63 @@ impl Stage for ReportStage {
             .flat_map(|s| {
                 self.models.iter().map(move |m| {
                     Input::task(
-                        &Self::role(&m.name, &s.name),
-                        &(self.evaluation_task)(&m.name, &s.name),
+                        &Self::role(&m.name, &s.set.name),
+                        &(self.evaluation_task)(&m.name, &s.set.name),
                     )
                 })
             })
             .collect()
     }
     fn outputs(&self) -> Vec<String> {
-        [
+        let tables = [
             ReportOutput::TABLES_MD,
             ReportOutput::TABLES_CSV,
             ReportOutput::SUMMARY,
         ]
-        .map(String::from)
-        .to_vec()
+        .map(String::from);
+        let sheets = self.sets.iter().flat_map(|s| {
+            self.models
+                .iter()
+                .map(|m| ReportOutput::sheet(&m.name, &s.set.name))
+        });
+        tables.into_iter().chain(sheets).collect()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
+        let out = ctx.out_dir().to_path_buf();
+        std::fs::create_dir_all(out.join(ReportOutput::SHEETS))?;
         let mut summaries = Vec::new();
         for s in &self.sets {
             for m in &self.models {
-                let dir = ctx.input(&Self::role(&m.name, &s.name))?;
-                let record = EvaluationOutput::at(dir).record()?;
-                summaries.push((s, m, record.summary));
+                let evaluation =
+                    EvaluationOutput::at(ctx.input(&Self::role(&m.name, &s.set.name))?);
+                let sheet = ReportOutput::sheet(&m.name, &s.set.name);
+                std::fs::copy(evaluation.sheet(), out.join(&sheet))
+                    .with_context(|| format!("copying {}", evaluation.sheet().display()))?;
+                summaries.push((s, m, evaluation.record()?.summary, sheet));
             }
         }
         let tables: Vec<Table> = self
             .sets
             .iter()
             .map(|s| Table {
-                title: &s.title,
+                title: &s.set.title,
                 rows: summaries
                     .iter()
-                    .filter(|(set, _, _)| set.name == s.name)
-                    .map(|(_, m, summary)| (m.title.as_str(), summary))
+                    .filter(|(set, ..)| set.set.name == s.set.name)
+                    .map(|(_, m, summary, sheet)| Row {
+                        model: &m.title,
+                        summary,
+                        paper: s.paper.get(&m.name),
+                        sheet: Some(sheet.clone()),
+                    })
                     .collect(),
             })
             .collect();
-        let out = ctx.out_dir();
         std::fs::write(out.join(ReportOutput::TABLES_MD), report::markdown(&tables))?;
         std::fs::write(out.join(ReportOutput::TABLES_CSV), report::csv(&tables))?;
         let json: Vec<Json> = summaries
             .iter()
-            .map(|(s, m, summary)| json!({ "set": s.name, "model": m.name, "summary": summary }))
+            .map(|(s, m, summary, _)| json!({ "set": s.set.name, "model": m.name, "summary": summary }))
             .collect();
         write_json(&out.join(ReportOutput::SUMMARY), &json)
     }

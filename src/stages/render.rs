@@ -15,15 +15,13 @@ use crate::dataset::npz::{read_npz, write_npz};
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::record::PoseRecord;
 use crate::render::camera::Intrinsics;
-use crate::render::depth::{Drawable, render};
+use crate::render::depth::{PART_ID, render_part};
 use crate::render::frames::{
     CameraJitter, Grasp2d, LabelledGrasp, Placement, ProjectionCounts, frame_pose, frame_rng,
     project_grasps, write_gray_png, write_preview,
 };
 use crate::render::noise::{self, NoiseSpec};
 use crate::scene::{Resting, rest_on_table};
-
-const PART_ID: u8 = 1;
 
 /// The render stage's output folder: `frames.json`, and per frame in view `depth_NNNNN.npz`
 /// (float32 metres along the optical axis), `mask_NNNNN.png` (one id per object),
@@ -197,15 +195,7 @@ impl Stage for RenderStage {
                     .resolve()
                     .with_context(|| format!("frame {index}: the jittered camera"))?,
             };
-            let triangles = solid.surface_triangles(&t_world_object);
-            let mut frame = render(
-                &k,
-                &t_world_camera,
-                &[Drawable {
-                    id: PART_ID,
-                    triangles: &triangles,
-                }],
-            );
+            let mut frame = render_part(&k, &t_world_camera, &solid, &t_world_object);
             if !frame.mask.contains(&PART_ID) {
                 return Ok(None);
             }

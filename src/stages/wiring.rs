@@ -276,7 +276,14 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                     .iter()
                     .map(|m| titled(&m.name, &m.title))
                     .collect(),
-                sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
+                sets: ev
+                    .sets
+                    .iter()
+                    .map(|s| evaluate::ReportSet {
+                        set: titled(&s.name, &s.title),
+                        paper: s.paper.clone(),
+                    })
+                    .collect(),
                 evaluation_task: names::evaluate,
             },
         )

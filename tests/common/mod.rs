@@ -4,6 +4,7 @@
 use std::path::Path;
 
 mod scratch;
+#[allow(unused_imports)] // Not every binary that includes this module makes scratch folders.
 pub use scratch::scratch;
 
 use orchestrate::cli;

@@ -14,6 +14,7 @@
 
 #[path = "../common/scratch.rs"]
 mod scratch;
+#[allow(unused_imports)] // `scratch_in` is the benchmark's.
 pub use scratch::{scratch, scratch_in};
 
 use std::collections::BTreeMap;
