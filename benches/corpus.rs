@@ -22,7 +22,7 @@ fn main() {
     let mut last = (0, 0, 0);
     for _ in 0..3 {
         let start = Instant::now();
-        let (points, records) = corpus(&spec, exp.seed, 2, &|_| {}).unwrap();
+        let (points, records) = corpus(&spec, exp.seed, &|_| {}).unwrap();
         rates.push(points.len() as f64 / start.elapsed().as_secs_f64());
         let positives = points.iter().filter(|p| p.label > 0.002).count();
         let grasps: usize = records.iter().map(|r| r.grasps).sum();

@@ -31,6 +31,7 @@ fn run(file: &Path, cache: &Path, sets: &[&str]) -> engine::Report {
         &Options {
             jobs: 2,
             keep_going: false,
+            order: Default::default(),
         },
         &Silent,
     )
@@ -152,6 +153,7 @@ fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
     let opts = Options {
         jobs: 1,
         keep_going: true,
+        order: Default::default(),
     };
     let report = engine::scheduler::run(&graph, &store, &opts, &Silent);
     let outcome = |label: &str| {
@@ -186,6 +188,7 @@ fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
         &Options {
             jobs: 1,
             keep_going: false,
+            order: Default::default(),
         },
         &Silent,
     );
@@ -347,4 +350,124 @@ mod bad_input {
             "{e}"
         );
     }
+}
+
+/// Each built stage instance's (start, finish) in seconds since the first start, by name.
+fn intervals(dag: &Dag, cache: &Path) -> std::collections::BTreeMap<String, (f64, f64)> {
+    let store = Store::open(cache).unwrap();
+    let time = |s: &str| {
+        humantime::parse_rfc3339(s)
+            .unwrap()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64()
+    };
+    let spans: Vec<(String, f64, f64)> = dag
+        .graph
+        .node_weights()
+        .map(|t| {
+            let m = store.manifest(&t.key).unwrap();
+            let name = t.label().rsplit('/').next().unwrap().to_string();
+            (name, time(&m.started), time(&m.finished))
+        })
+        .collect();
+    let first = spans.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
+    spans
+        .into_iter()
+        .map(|(n, a, b)| (n, (a - first, b - first)))
+        .collect()
+}
+
+fn run_ordered(file: &Path, cache: &Path, order: engine::scheduler::Order) -> Dag {
+    let dag = dag(file, cache, &[]).unwrap();
+    let store = Store::open(cache).unwrap();
+    let opts = Options {
+        jobs: 2,
+        keep_going: false,
+        order,
+    };
+    assert!(engine::scheduler::run(&dag, &store, &opts, &Silent).ok());
+    dag
+}
+
+/// Four short stages, and a chain of two long ones behind an instant one: first come, first
+/// served queues the chain behind the short stages that were ready before it and ends after
+/// 900 ms on 2 threads; the critical path first starts the chain as soon as it is ready and
+/// fills the other thread with the short ones (600 ms).
+const SHORTS_AND_A_CHAIN: &str = "stages:
+  a1: {work_ms: 150}
+  a2: {work_ms: 150}
+  a3: {work_ms: 150}
+  a4: {work_ms: 150}
+  y0: {work_ms: 0}
+  z1: {after: [y0], work_ms: 300}
+  z2: {after: [z1], work_ms: 300}
+";
+
+#[test]
+fn the_critical_path_starts_first_and_the_run_ends_sooner() {
+    let Fixture { dir, file, .. } = fixture("critical", SHORTS_AND_A_CHAIN);
+    use engine::scheduler::Order;
+    let spans = |order, name: &str| {
+        let cache = dir.join(name);
+        intervals(&run_ordered(&file, &cache, order), &cache)
+    };
+    let (fifo, cp) = (spans(Order::Fifo, "fifo"), spans(Order::CriticalPath, "cp"));
+    // Without a trace the durations are the stages' estimates (work_ms): the chain leads.
+    assert!(cp["z1"].0 < 0.1, "critical path: {cp:?}");
+    assert!(fifo["z1"].0 > 0.25, "fifo: {fifo:?}");
+    // The orders differ by 300 ms of sleeping: the chain waits for two rounds of shorts.
+    let end = |spans: &std::collections::BTreeMap<String, (f64, f64)>| {
+        spans.values().map(|s| s.1).fold(0.0, f64::max)
+    };
+    assert!(
+        end(&cp) + 0.2 < end(&fifo),
+        "critical path {cp:?}, fifo {fifo:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_stage_granted_the_whole_budget_runs_alone() {
+    let Fixture { dir, file, cache } = fixture(
+        "budget",
+        "stages:
+  a: {work_ms: 60}
+  b: {work_ms: 60}
+  both: {work_ms: 150, threads: 2}
+  c: {work_ms: 60}
+  d: {work_ms: 60}
+  wide: {work_ms: 100, threads: 8}
+",
+    );
+    let dag = run_ordered(&file, &cache, engine::scheduler::Order::CriticalPath);
+    let spans = intervals(&dag, &cache);
+    for wide in ["both", "wide"] {
+        let (a, b) = spans[wide];
+        for (name, &(c, d)) in &spans {
+            // Manifest times are to the millisecond.
+            let overlap = c.max(a) < d.min(b) - 0.002;
+            assert!(
+                name == wide || !overlap,
+                "{wide} {:?} beside {name} {:?}",
+                (a, b),
+                (c, d)
+            );
+        }
+    }
+    // The grant is recorded: at most the budget.
+    let store = Store::open(&cache).unwrap();
+    let threads = |name: &str| {
+        let t = dag
+            .graph
+            .node_weights()
+            .find(|t| t.label().ends_with(name))
+            .unwrap();
+        store.manifest(&t.key).unwrap().threads
+    };
+    assert_eq!(
+        (threads("both"), threads("wide"), threads("a")),
+        (Some(2), Some(2), Some(1))
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

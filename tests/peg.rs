@@ -274,6 +274,24 @@ fn the_finetune_stage_trains_in_the_worker_and_reruns_when_the_base_model_change
 
     let out = out_dir(&cache, &dag, "exp/finetune");
     let trained = TrainedOutput::at(&out);
+    // The worker was granted the run's whole budget (two threads) and told libtorch so.
+    let task = dag
+        .graph
+        .node_weights()
+        .find(|t| t.label() == "exp/finetune")
+        .unwrap();
+    let store = orchestrate::engine::Store::open(&cache).unwrap();
+    let log = std::fs::read_to_string(
+        store
+            .artifact_dir(&task.key)
+            .join(orchestrate::engine::store::LOG),
+    )
+    .unwrap();
+    assert!(
+        log.contains("libtorch threads: 2 intra-op, 1 inter-op"),
+        "{log}"
+    );
+    assert_eq!(store.manifest(&task.key).unwrap().threads, Some(2));
     let (tuned, meta) = Gqcnn::load(&trained.model()).unwrap();
     assert_eq!(meta.architecture, arch);
     assert_eq!(meta.provenance["base_provenance"]["seed"], 1);

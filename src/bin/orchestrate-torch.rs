@@ -12,7 +12,7 @@ use anyhow::{Context, Result, bail};
 use orchestrate::model::job::{FinetuneJob, PlanJob, TrainJob};
 use orchestrate::model::train::Progress;
 
-const USAGE: &str = "usage: orchestrate-torch finetune|train|plan JOB.json";
+const USAGE: &str = "usage: orchestrate-torch finetune|train|plan JOB.json [--threads N]";
 
 fn main() -> ExitCode {
     match run(std::env::args().skip(1).collect()) {
@@ -25,9 +25,28 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Vec<String>) -> Result<()> {
-    let [command, job_path] = args.as_slice() else {
-        bail!("{USAGE}");
+    let (command, job_path, threads) = match args.as_slice() {
+        [command, job_path] => (command, job_path, None),
+        [command, job_path, flag, n] if flag == "--threads" => {
+            let n: i32 =
+                n.parse().ok().filter(|&n| n > 0).with_context(|| {
+                    format!("--threads {n}: expected a positive count; {USAGE}")
+                })?;
+            (command, job_path, Some(n))
+        }
+        _ => bail!("{USAGE}"),
     };
+    // The scheduler's grant: libtorch's intra-op pool gets it all; inter-op parallelism, which
+    // eager single-stream work does not use, one thread.
+    if let Some(n) = threads {
+        tch::set_num_threads(n);
+        tch::set_num_interop_threads(1);
+    }
+    eprintln!(
+        "libtorch threads: {} intra-op, {} inter-op",
+        tch::get_num_threads(),
+        tch::get_num_interop_threads()
+    );
     let text = std::fs::read(job_path).with_context(|| format!("cannot read {job_path}"))?;
     let mut events = Events::default();
     let curves = match command.as_str() {

@@ -43,12 +43,17 @@ enum Command {
     /// Run every stage of an experiment that is not cached
     Run {
         file: PathBuf,
-        /// Stages run at once [default: the number of cores]
+        /// Threads the stages may use at once [default: the number of cores]
         #[arg(short, long)]
         jobs: Option<usize>,
         /// After a failure, still run what does not depend on it
         #[arg(long)]
         keep_going: bool,
+        /// Which ready stage starts first: the longest expected path to the end, within the
+        /// thread budget; `fifo`, first come first served, `jobs` stages at a time whatever
+        /// their threads (the old scheduler, to measure against); `serial`, one at a time
+        #[arg(long, value_enum, default_value_t = Schedule::CriticalPath)]
+        schedule: Schedule,
         /// Print the result as JSON on stdout
         #[arg(long)]
         json: bool,
@@ -84,9 +89,31 @@ enum Command {
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
+enum Schedule {
+    CriticalPath,
+    Fifo,
+    Serial,
+}
+
+impl From<Schedule> for engine::scheduler::Order {
+    fn from(s: Schedule) -> Self {
+        match s {
+            Schedule::CriticalPath => engine::scheduler::Order::CriticalPath,
+            Schedule::Fifo => engine::scheduler::Order::Fifo,
+            Schedule::Serial => engine::scheduler::Order::Serial,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
 enum GraphFormat {
     Dot,
     Mermaid,
+}
+
+/// The default thread budget.
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// Parses `args` and runs the command with `pipeline`'s stages.
@@ -143,6 +170,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             file,
             jobs,
             keep_going,
+            schedule,
             json,
         } => {
             let store = Store::open(&cache)?;
@@ -150,9 +178,9 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             let (_, dag) = load(pipeline, file, &sets, &files)?;
             files.save()?;
             let opts = engine::Options {
-                jobs: jobs
-                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+                jobs: jobs.unwrap_or_else(cores),
                 keep_going: *keep_going,
+                order: (*schedule).into(),
             };
             let reporter = progress::for_terminal(*json);
             let report = engine::scheduler::run(&dag, &store, &opts, reporter.as_ref());
@@ -313,9 +341,24 @@ fn print_plan(dag: &Dag, store: &Store, json: bool) -> Result<()> {
             .iter()
             .filter(|(_, d)| matches!(d, Decision::Run(_)))
             .count();
-        return print_json(
-            &json!({ "tasks": tasks, "to_run": to_run, "cached": plan.len() - to_run }),
-        );
+        let expected = expected_run(dag, store, &plan);
+        let path: Vec<&str> = expected
+            .critical_path
+            .iter()
+            .map(|&i| dag.task(i).label())
+            .collect();
+        return print_json(&json!({
+            "tasks": tasks,
+            "to_run": to_run,
+            "cached": plan.len() - to_run,
+            "expected": {
+                "threads": cores(),
+                "wall_seconds": expected.wall_seconds,
+                "critical_path": path,
+                "critical_path_seconds": expected.critical_seconds,
+                "work_thread_seconds": expected.work_seconds,
+            },
+        }));
     }
     let mut out = std::io::stdout().lock();
     let mut to_run = 0;
@@ -342,7 +385,39 @@ fn print_plan(dag: &Dag, store: &Store, json: bool) -> Result<()> {
         }
     }
     writeln!(out, "{to_run} to run, {} cached", plan.len() - to_run)?;
+    if to_run > 0 {
+        let expected = expected_run(dag, store, &plan);
+        let path: Vec<&str> = expected
+            .critical_path
+            .iter()
+            .map(|&i| dag.task(i).label())
+            .collect();
+        writeln!(
+            out,
+            "expected: {:.0} s on {} threads (critical path {:.0} s: {}; work {:.0} \
+             thread-seconds); from the last builds' times, else the stages' estimates",
+            expected.wall_seconds,
+            cores(),
+            expected.critical_seconds,
+            path.join(" -> "),
+            expected.work_seconds
+        )?;
+    }
     Ok(())
+}
+
+/// What running the tasks that `plan` would run is expected to take on this machine's cores.
+fn expected_run(
+    dag: &Dag,
+    store: &Store,
+    plan: &[(petgraph::graph::NodeIndex, Decision)],
+) -> engine::critical::Expected {
+    let mut runs = vec![false; dag.len()];
+    for (i, d) in plan {
+        runs[i.index()] = matches!(d, Decision::Run(_));
+    }
+    let durations = engine::critical::durations(dag, store, &runs);
+    engine::critical::expected(dag, &durations, &runs, cores())
 }
 
 fn run_json(dag: &Dag, report: &engine::Report) -> serde_json::Value {

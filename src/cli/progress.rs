@@ -69,8 +69,10 @@ impl Reporter for Lines {
             eprintln!("        {}: {text}", task.label());
         }
     }
-    fn begin(&self, to_run: usize, cached: usize) {
-        eprintln!("{to_run} stages to run, {cached} cached");
+    fn begin(&self, to_run: usize, cached: usize, expected_seconds: f64) {
+        eprintln!(
+            "{to_run} stages to run, {cached} cached; about {expected_seconds:.0} s expected"
+        );
     }
     fn started(&self, task: &Task) {
         eprintln!("start   {} ({})", task.label(), task.stage.kind());
@@ -91,6 +93,8 @@ impl RunReporter for Lines {
 struct Bars {
     multi: MultiProgress,
     overall: Mutex<Option<ProgressBar>>,
+    /// Cached stages, the expected wall time and when the run began: the overall bar's ETA.
+    plan: Mutex<(usize, f64, Instant)>,
     running: Mutex<HashMap<Key, Running>>,
 }
 
@@ -115,20 +119,31 @@ impl Bars {
         Bars {
             multi: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()),
             overall: Mutex::new(None),
+            plan: Mutex::new((0, 0.0, Instant::now())),
             running: Mutex::new(HashMap::new()),
         }
     }
 }
 
+impl Bars {
+    /// "(3 cached, about 120 s left)": the expected wall time less what has passed.
+    fn eta(&self) -> String {
+        let (cached, expected, began) = *self.plan.lock().unwrap();
+        let left = (expected - began.elapsed().as_secs_f64()).max(0.0);
+        format!("({cached} cached, about {left:.0} s left)")
+    }
+}
+
 impl Reporter for Bars {
-    fn begin(&self, to_run: usize, cached: usize) {
+    fn begin(&self, to_run: usize, cached: usize, expected_seconds: f64) {
+        *self.plan.lock().unwrap() = (cached, expected_seconds, Instant::now());
         let bar = self.multi.add(ProgressBar::new(to_run as u64));
         bar.set_style(
             ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} stages {msg}")
                 .expect("valid template")
                 .progress_chars("=> "),
         );
-        bar.set_message(format!("({cached} cached)"));
+        bar.set_message(self.eta());
         bar.enable_steady_tick(Duration::from_millis(250));
         *self.overall.lock().unwrap() = Some(bar);
     }
@@ -170,6 +185,7 @@ impl Reporter for Bars {
         }
         if let Some(overall) = &*self.overall.lock().unwrap() {
             overall.inc(1);
+            overall.set_message(self.eta());
         }
     }
 }

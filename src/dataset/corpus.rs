@@ -8,6 +8,7 @@ use anyhow::{Context, Result, ensure};
 use parry3d_f64::math::{Pose3, Rot3, Vector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::crop::{DepthImage, check_crop, grasp_crop};
@@ -309,39 +310,24 @@ fn random_view(
     Ok((k, t_world_camera, t_world_object))
 }
 
-/// Every object's datapoints on `threads` threads, in object order, with a callback per
-/// finished object.
+/// Every object's datapoints, in parallel on the current rayon pool, in object order, with a
+/// callback per finished object.
 pub fn corpus(
     spec: &CorpusSpec,
     seed: u64,
-    threads: usize,
     on_object: &(dyn Fn(usize) + Sync),
 ) -> Result<(Vec<Datapoint>, Vec<ObjectRecord>)> {
     spec.validate()?;
-    let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let mut results: Vec<(u32, Result<(Vec<Datapoint>, ObjectRecord)>)> = std::thread::scope(|s| {
-        let workers: Vec<_> = (0..threads.max(1))
-            .map(|_| {
-                s.spawn(|| {
-                    let mut mine = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= spec.total_objects() {
-                            break;
-                        }
-                        mine.push((i as u32, object_datapoints(spec, seed, i as u32)));
-                        on_object(done.fetch_add(1, Ordering::Relaxed) + 1);
-                    }
-                    mine
-                })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .flat_map(|w| w.join().expect("a corpus worker panicked"))
-            .collect()
-    });
+    let mut results: Vec<(u32, Result<(Vec<Datapoint>, ObjectRecord)>)> = (0..spec.total_objects()
+        as u32)
+        .into_par_iter()
+        .map(|i| {
+            let r = object_datapoints(spec, seed, i);
+            on_object(done.fetch_add(1, Ordering::Relaxed) + 1);
+            (i, r)
+        })
+        .collect();
     results.sort_by_key(|(i, _)| *i);
     let mut points = Vec::new();
     let mut records = Vec::new();
@@ -380,8 +366,14 @@ mod tests {
     #[test]
     fn a_corpus_is_the_same_for_the_same_seed_and_labels_follow_the_threshold() {
         let spec = tiny();
-        let (a, records) = corpus(&spec, 5, 2, &|_| {}).unwrap();
-        let (b, _) = corpus(&spec, 5, 1, &|_| {}).unwrap();
+        let on = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| corpus(&spec, 5, &|_| {}).unwrap())
+        };
+        let ((a, records), (b, _)) = (on(2), on(1));
         assert!(!a.is_empty());
         assert_eq!(a.len(), b.len());
         assert!(

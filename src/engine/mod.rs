@@ -13,6 +13,7 @@
 //! The engine knows nothing of grasps or cameras: stages are adapters supplied by a
 //! [`stage::Pipeline`].
 
+pub mod critical;
 pub mod dag;
 pub mod files;
 pub mod key;

@@ -1,5 +1,9 @@
 //! The scheduler: runs the tasks the rebuilder says are out of date, in dependency order,
-//! independent ones in parallel on `jobs` worker threads (a stage may use rayon inside).
+//! independent ones in parallel within a budget of `jobs` threads. Each task is granted the
+//! threads its stage declares, at most the budget, and starts only when its grant fits; among
+//! the ready tasks the one with the longest expected path to the end of the DAG (its critical
+//! path, `critical`) starts first, and smaller ones fill the threads left. A stage that declares
+//! more than one thread runs on a rayon pool of its grant, so its parallel work stays inside.
 //!
 //! Fail fast by default: after a failure nothing new starts, running tasks finish. With
 //! `keep_going`, only what depends on the failure is skipped.
@@ -9,7 +13,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
-use std::sync::{Arc, Mutex};
+
 use std::time::{Instant, SystemTime};
 
 use anyhow::{Context as _, Result, anyhow};
@@ -17,6 +21,7 @@ use petgraph::Direction;
 use petgraph::graph::NodeIndex;
 use serde::Serialize;
 
+use super::critical;
 use super::dag::{Dag, InputFrom, Task};
 use super::stage::{Context, ProgressSink};
 use super::store::{LOG, Store};
@@ -24,8 +29,23 @@ use super::trace::{InputTrace, Manifest, hostname};
 
 #[derive(Clone, Debug)]
 pub struct Options {
+    /// The thread budget.
     pub jobs: usize,
     pub keep_going: bool,
+    pub order: Order,
+}
+
+/// Which ready task starts next.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Order {
+    /// The longest expected path to the end first, within the thread budget.
+    #[default]
+    CriticalPath,
+    /// First come, first served, `jobs` tasks at a time whatever threads they use: the
+    /// scheduler as it was, kept to measure against.
+    Fifo,
+    /// One task at a time with its grant: each stage's standalone time, for measuring.
+    Serial,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -55,7 +75,9 @@ impl Outcome {
 
 /// What a run tells the person watching it. Called from worker threads.
 pub trait Reporter: Sync {
-    fn begin(&self, _to_run: usize, _cached: usize) {}
+    /// Before anything runs: how many tasks run and how many are cached, and the wall time the
+    /// run is expected to take (`critical::expected`).
+    fn begin(&self, _to_run: usize, _cached: usize, _expected_seconds: f64) {}
     fn started(&self, _task: &Task) {}
     fn progress(&self, _task: &Task, _done: u64, _total: u64) {}
     fn status(&self, _task: &Task, _text: &str) {}
@@ -105,56 +127,88 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
         })
         .collect();
     let to_run = outcomes.iter().filter(|o| o.is_none()).count();
-    reporter.begin(to_run, n - to_run);
     if to_run == 0 {
+        reporter.begin(0, n, 0.0);
         return Report {
             outcomes: outcomes.into_iter().map(Option::unwrap).collect(),
         };
     }
+    let budget = opts.jobs.max(1);
+    let runs: Vec<bool> = outcomes.iter().map(Option::is_none).collect();
+    let durations = critical::durations(dag, store, &runs);
+    let levels = critical::bottom_levels(dag, &durations, &runs);
+    let expected = critical::expected(dag, &durations, &runs, budget);
+    reporter.begin(to_run, n - to_run, expected.wall_seconds);
 
-    let jobs = opts.jobs.max(1).min(to_run);
-    // Read by workers too: jobs already queued when a failure stops the run must not start.
+    let grant = |i: NodeIndex| dag.task(i).stage.threads().clamp(1, budget);
+    // Read by running tasks too: one that fails stops the run before the main thread hears.
     let stopped = AtomicBool::new(false);
     std::thread::scope(|scope| {
-        let (job_tx, job_rx) = mpsc::channel::<NodeIndex>();
-        let job_rx = Arc::new(Mutex::new(job_rx));
-        let (done_tx, done_rx) = mpsc::channel::<(NodeIndex, Outcome)>();
-        for _ in 0..jobs {
-            let job_rx = Arc::clone(&job_rx);
+        let (done_tx, done_rx) = mpsc::channel::<(NodeIndex, usize, Outcome)>();
+        let spawn = |i: NodeIndex, threads: usize| {
             let done_tx = done_tx.clone();
             let stopped = &stopped;
             scope.spawn(move || {
-                loop {
-                    let next = job_rx.lock().unwrap().recv();
-                    let Ok(i) = next else { break };
-                    let outcome = if stopped.load(Ordering::SeqCst) {
-                        stopped_outcome()
-                    } else {
-                        execute(dag, store, i, reporter)
-                    };
-                    // Set here, not when the main thread reads the result: this worker's next
-                    // job must already see it.
-                    if outcome.is_failure() && !opts.keep_going {
-                        stopped.store(true, Ordering::SeqCst);
+                let outcome = if stopped.load(Ordering::SeqCst) {
+                    stopped_outcome()
+                } else {
+                    execute(dag, store, i, threads, reporter)
+                };
+                if outcome.is_failure() && !opts.keep_going {
+                    stopped.store(true, Ordering::SeqCst);
+                }
+                // The main thread waits for every task it started.
+                let _ = done_tx.send((i, threads, outcome));
+            });
+        };
+        let mut ready: Vec<NodeIndex> = (0..n)
+            .filter(|&i| outcomes[i].is_none() && pending[i] == 0)
+            .map(NodeIndex::new)
+            .collect();
+        let (mut running, mut used) = (0usize, 0usize);
+        loop {
+            if !stopped.load(Ordering::SeqCst) {
+                match opts.order {
+                    Order::Fifo | Order::Serial => {
+                        let slots = if opts.order == Order::Serial {
+                            1
+                        } else {
+                            budget
+                        };
+                        while running < slots && !ready.is_empty() {
+                            let i = ready.remove(0);
+                            spawn(i, grant(i));
+                            running += 1;
+                        }
                     }
-                    if done_tx.send((i, outcome)).is_err() {
-                        break;
+                    Order::CriticalPath => {
+                        ready.sort_by(|a, b| {
+                            levels[b.index()]
+                                .total_cmp(&levels[a.index()])
+                                .then(a.cmp(b))
+                        });
+                        let mut k = 0;
+                        while k < ready.len() {
+                            let threads = grant(ready[k]);
+                            if used + threads <= budget {
+                                spawn(ready.remove(k), threads);
+                                running += 1;
+                                used += threads;
+                            } else {
+                                k += 1;
+                            }
+                        }
                     }
                 }
-            });
-        }
-        drop(done_tx);
-
-        let mut running = 0usize;
-        for i in 0..n {
-            if outcomes[i].is_none() && pending[i] == 0 {
-                job_tx.send(NodeIndex::new(i)).expect("workers are alive");
-                running += 1;
             }
-        }
-        while running > 0 {
-            let (i, outcome) = done_rx.recv().expect("a worker reports every job it takes");
+            if running == 0 {
+                break;
+            }
+            let (i, threads, outcome) = done_rx.recv().expect("a started task always reports");
             running -= 1;
+            if opts.order == Order::CriticalPath {
+                used -= threads;
+            }
             reporter.finished(dag.task(i), &outcome);
             let failed = outcome.is_failure();
             outcomes[i.index()] = Some(outcome);
@@ -169,13 +223,11 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
             for next in dag.graph.neighbors_directed(i, Direction::Outgoing) {
                 let j = next.index();
                 pending[j] -= 1;
-                if pending[j] == 0 && outcomes[j].is_none() && !stopped.load(Ordering::SeqCst) {
-                    job_tx.send(next).expect("workers are alive");
-                    running += 1;
+                if pending[j] == 0 && outcomes[j].is_none() {
+                    ready.push(next);
                 }
             }
         }
-        drop(job_tx);
     });
 
     let outcomes = outcomes
@@ -226,10 +278,16 @@ impl ProgressSink for TaskProgress<'_> {
     }
 }
 
-fn execute(dag: &Dag, store: &Store, i: NodeIndex, reporter: &dyn Reporter) -> Outcome {
+fn execute(
+    dag: &Dag,
+    store: &Store,
+    i: NodeIndex,
+    threads: usize,
+    reporter: &dyn Reporter,
+) -> Outcome {
     let task = dag.task(i);
     reporter.started(task);
-    match build(dag, store, task, reporter) {
+    match build(dag, store, task, threads, reporter) {
         Ok(outcome) => outcome,
         Err(e) => Outcome::Failed {
             error: format!("{e:#}"),
@@ -238,7 +296,13 @@ fn execute(dag: &Dag, store: &Store, i: NodeIndex, reporter: &dyn Reporter) -> O
     }
 }
 
-fn build(dag: &Dag, store: &Store, task: &Task, reporter: &dyn Reporter) -> Result<Outcome> {
+fn build(
+    dag: &Dag,
+    store: &Store,
+    task: &Task,
+    threads: usize,
+    reporter: &dyn Reporter,
+) -> Result<Outcome> {
     let lock = store.lock(&task.key)?;
     if store.contains(&task.key) {
         return Ok(Outcome::BuiltElsewhere);
@@ -266,20 +330,47 @@ fn build(dag: &Dag, store: &Store, task: &Task, reporter: &dyn Reporter) -> Resu
     }
     let sink = TaskProgress { task, reporter };
     let log_path = staging.log_path();
-    let mut ctx = Context::new(task.key, inputs, staging.out_dir(), &log_path, &sink)?;
+    let mut ctx = Context::new(
+        task.key,
+        inputs,
+        staging.out_dir(),
+        &log_path,
+        &sink,
+        threads,
+    )?;
     ctx.log(format!(
-        "{} v{} for {} (key {})",
+        "{} v{} for {} (key {}), {threads} thread{}",
         task.stage.kind(),
         task.stage.version(),
         task.labels.join(", "),
-        task.key
+        task.key,
+        if threads == 1 { "" } else { "s" }
     ));
     let started = SystemTime::now();
     let clock = Instant::now();
-    let result = catch_unwind(AssertUnwindSafe(|| task.stage.run(&mut ctx)))
-        .unwrap_or_else(|panic| Err(anyhow!("the stage panicked: {}", panic_message(&panic))))
-        .and_then(|()| check_outputs(task, &staging.out_dir()));
+    let run = |ctx: &mut Context| {
+        catch_unwind(AssertUnwindSafe(|| task.stage.run(ctx)))
+            .unwrap_or_else(|panic| Err(anyhow!("the stage panicked: {}", panic_message(&panic))))
+    };
+    let (result, own_cpu) = if task.stage.threads() > 1 {
+        // A pool per run, of its grant: the stage's rayon work cannot spill past its threads,
+        // and the pool's threads are the stage's alone, so their CPU clocks are its CPU time.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("stage-{i}"))
+            .build()
+            .context("cannot start the stage's threads")?;
+        let result = pool.install(|| run(&mut ctx));
+        let cpu: f64 = pool.broadcast(|_| thread_cpu_seconds()).into_iter().sum();
+        (result, cpu)
+    } else {
+        let before = thread_cpu_seconds();
+        let result = run(&mut ctx);
+        (result, thread_cpu_seconds() - before)
+    };
+    let result = result.and_then(|()| check_outputs(task, &staging.out_dir()));
     let seconds = clock.elapsed().as_secs_f64();
+    let cpu_seconds = own_cpu + ctx.child_cpu_seconds();
     if let Err(e) = result {
         ctx.log(format!("failed after {seconds:.3} s: {e:#}"));
         return Ok(Outcome::Failed {
@@ -287,7 +378,9 @@ fn build(dag: &Dag, store: &Store, task: &Task, reporter: &dyn Reporter) -> Resu
             log: Some(log_path),
         });
     }
-    ctx.log(format!("finished in {seconds:.3} s"));
+    ctx.log(format!(
+        "finished in {seconds:.3} s, {cpu_seconds:.3} CPU seconds"
+    ));
     drop(ctx);
     let manifest = Manifest {
         key: task.key,
@@ -301,6 +394,8 @@ fn build(dag: &Dag, store: &Store, task: &Task, reporter: &dyn Reporter) -> Resu
         started: humantime::format_rfc3339_millis(started).to_string(),
         finished: humantime::format_rfc3339_millis(SystemTime::now()).to_string(),
         seconds,
+        threads: Some(threads),
+        cpu_seconds: Some(cpu_seconds),
         host: hostname(),
         log: LOG.to_string(),
     };
@@ -308,6 +403,21 @@ fn build(dag: &Dag, store: &Store, task: &Task, reporter: &dyn Reporter) -> Resu
         .commit(staging, &manifest, &lock)
         .with_context(|| format!("cannot store the result of {}", task.label()))?;
     Ok(Outcome::Built { seconds })
+}
+
+/// The CPU time (user and system) the calling thread has used.
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec for the call to fill; the clock id is a constant.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc == 0 {
+        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    } else {
+        0.0
+    }
 }
 
 fn check_outputs(task: &Task, out_dir: &std::path::Path) -> Result<()> {

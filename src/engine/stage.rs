@@ -26,8 +26,23 @@ pub trait Stage: Send + Sync {
     fn inputs(&self) -> Vec<Input>;
     /// File names, relative to the output folder, that a successful run must have written.
     fn outputs(&self) -> Vec<String>;
+    /// The most threads the stage puts to work: 1, a number, or [`ALL_THREADS`]. The scheduler
+    /// grants at most its thread budget (`-j`) and starts the stage only when the grant fits;
+    /// the stage reads it from [`Context::threads`] and runs its rayon work on a pool of that
+    /// size (a worker process is told the number).
+    fn threads(&self) -> usize {
+        1
+    }
+    /// How long a run is expected to take alone with its threads (s), for the scheduler's
+    /// priorities until a trace of an earlier run says better.
+    fn expected_seconds(&self) -> f64 {
+        1.0
+    }
     fn run(&self, ctx: &mut Context) -> Result<()>;
 }
+
+/// A stage that can use every thread it is given.
+pub const ALL_THREADS: usize = usize::MAX;
 
 /// One input of a stage: a role name and what fills it.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -75,6 +90,9 @@ pub struct Context<'a> {
     // One write per line: whole lines for a reader tailing the log, few syscalls.
     log: LineWriter<File>,
     progress: &'a dyn ProgressSink,
+    threads: usize,
+    /// CPU seconds of the processes the stage ran and waited for (a worker), reported by it.
+    child_cpu_seconds: f64,
 }
 
 impl<'a> Context<'a> {
@@ -84,6 +102,7 @@ impl<'a> Context<'a> {
         out_dir: PathBuf,
         log_path: &Path,
         progress: &'a dyn ProgressSink,
+        threads: usize,
     ) -> Result<Self> {
         let log = File::create(log_path)
             .with_context(|| format!("cannot create the log {}", log_path.display()))?;
@@ -93,7 +112,24 @@ impl<'a> Context<'a> {
             out_dir,
             log: LineWriter::new(log),
             progress,
+            threads,
+            child_cpu_seconds: 0.0,
         })
+    }
+
+    /// The threads the scheduler granted this run: the size of the pool its rayon work runs
+    /// on, and what it tells a worker process to use.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// Counts a finished child process's CPU time (user and system) as the stage's.
+    pub fn add_child_cpu_seconds(&mut self, seconds: f64) {
+        self.child_cpu_seconds += seconds;
+    }
+
+    pub(crate) fn child_cpu_seconds(&self) -> f64 {
+        self.child_cpu_seconds
     }
 
     pub fn key(&self) -> Key {

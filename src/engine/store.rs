@@ -171,6 +171,7 @@ impl Store {
             let trace = LabelTrace {
                 label: label.clone(),
                 key: staging.key,
+                seconds: Some(manifest.seconds),
             };
             write_atomically(&self.trace_path(label), &serde_json::to_vec(&trace)?)?;
         }
@@ -199,9 +200,18 @@ impl Store {
 
     /// The key last built for a stage instance label, if any.
     pub fn last_key(&self, label: &str) -> Option<Key> {
+        self.trace(label).map(|t| t.key)
+    }
+
+    /// How long the last build of a stage instance label took, if it was recorded.
+    pub fn last_seconds(&self, label: &str) -> Option<f64> {
+        self.trace(label).and_then(|t| t.seconds)
+    }
+
+    fn trace(&self, label: &str) -> Option<LabelTrace> {
         let bytes = fs::read(self.trace_path(label)).ok()?;
         let trace: LabelTrace = serde_json::from_slice(&bytes).ok()?;
-        (trace.label == label).then_some(trace.key)
+        (trace.label == label).then_some(trace)
     }
 
     /// Every finished artifact's key.

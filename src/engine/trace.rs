@@ -20,6 +20,12 @@ pub struct Manifest {
     pub started: String,
     pub finished: String,
     pub seconds: f64,
+    /// The threads the scheduler granted, and the CPU seconds the stage used (its threads and
+    /// the processes it ran); absent in manifests written before they were recorded.
+    #[serde(default)]
+    pub threads: Option<usize>,
+    #[serde(default)]
+    pub cpu_seconds: Option<f64>,
     pub host: String,
     /// The stage's log, relative to the artifact folder.
     pub log: String,
@@ -38,6 +44,9 @@ pub struct InputTrace {
 pub struct LabelTrace {
     pub label: String,
     pub key: Key,
+    /// How long that build took, for the scheduler's estimates even after `gc`.
+    #[serde(default)]
+    pub seconds: Option<f64>,
 }
 
 /// This machine's name, asked once per process.

@@ -11,6 +11,7 @@ use parry3d_f64::query::contact;
 use parry3d_f64::shape::Cuboid;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::gripper::{Gripper, HandBox};
@@ -503,23 +504,17 @@ pub struct RunGrasp {
     pub grasp: Grasp,
 }
 
-/// One sampling run per seed, in parallel; all grasps best first (highest robust quality,
+/// One sampling run per seed, in parallel on the current rayon pool; all grasps best first (highest robust quality,
 /// ties by run), with each run's statistics.
 pub fn sample_runs(
     sampler: &Sampler,
     seeds: &[u64],
     per_run: usize,
 ) -> (Vec<RunGrasp>, Vec<SampleStats>) {
-    let results: Vec<(Vec<Grasp>, SampleStats)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = seeds
-            .iter()
-            .map(|&seed| scope.spawn(move || sampler.run(seed, per_run)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("a sampling run panicked"))
-            .collect()
-    });
+    let results: Vec<(Vec<Grasp>, SampleStats)> = seeds
+        .par_iter()
+        .map(|&seed| sampler.run(seed, per_run))
+        .collect();
     let mut grasps: Vec<RunGrasp> = Vec::new();
     let mut stats = Vec::new();
     for (run, (found, s)) in results.into_iter().enumerate() {

@@ -91,6 +91,9 @@ impl Stage for BuildStage {
     fn kind(&self) -> &'static str {
         "build"
     }
+    fn expected_seconds(&self) -> f64 {
+        1.0
+    }
     fn version(&self) -> u32 {
         // 2: obj_labels and pose_labels written.
         2

@@ -11,6 +11,7 @@ use super::{MeshParams, to_params};
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::corpus::{CorpusSpec, ObjectRecord, corpus};
 use crate::dataset::dexnet::{DatasetStats, ROBUST_FERRARI_CANNY, SplitBy, write_dataset};
+use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 
 /// The corpus stage's output folder: `corpus.json` and the dataset folder.
@@ -70,6 +71,13 @@ impl Stage for CorpusStage {
     fn kind(&self) -> &'static str {
         "corpus"
     }
+    fn threads(&self) -> usize {
+        ALL_THREADS
+    }
+    fn expected_seconds(&self) -> f64 {
+        // About 6 s per object and 12 images per pose on one core of this machine.
+        6.0 * self.spec.total_objects() as f64
+    }
     fn version(&self) -> u32 {
         1
     }
@@ -96,7 +104,7 @@ impl Stage for CorpusStage {
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let total = self.spec.total_objects() as u64;
         let progress = &*ctx;
-        let (points, objects) = corpus(&self.spec, self.seed, 2, &|done| {
+        let (points, objects) = corpus(&self.spec, self.seed, &|done| {
             progress.progress(done as u64, total)
         })?;
         let dataset = write_dataset(

@@ -14,6 +14,7 @@ use super::render::RenderOutput;
 use super::worker::run_job;
 use super::{PartParams, PartSpec, to_params};
 use crate::artifact::{Record, write_json};
+use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, Verdict, summarise};
 use crate::grasp::gripper::Gripper;
@@ -197,11 +198,21 @@ pub struct PolicyStage {
     pub crop_size: usize,
     pub model: PolicyModel,
     pub frames_task: String,
+    /// How many frames the set has, for the scheduler's estimate (not a parameter: the
+    /// frames come in as the input).
+    pub frames: u64,
 }
 
 impl Stage for PolicyStage {
     fn kind(&self) -> &'static str {
         "policy"
+    }
+    fn threads(&self) -> usize {
+        ALL_THREADS
+    }
+    fn expected_seconds(&self) -> f64 {
+        // About 2.5 s per frame with the peg's search on 2 cores.
+        2.5 * self.frames as f64
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution; mixture fallbacks, counted in plans.json.
@@ -293,6 +304,9 @@ struct EvaluateParams<'a> {
 impl Stage for EvaluateStage {
     fn kind(&self) -> &'static str {
         "evaluate"
+    }
+    fn expected_seconds(&self) -> f64 {
+        0.5
     }
     fn version(&self) -> u32 {
         // 2: two criteria (geometric, physical) per trial with causes; trial pictures.
@@ -434,6 +448,9 @@ impl ReportStage {
 impl Stage for ReportStage {
     fn kind(&self) -> &'static str {
         "report"
+    }
+    fn expected_seconds(&self) -> f64 {
+        0.1
     }
     fn version(&self) -> u32 {
         // 2: both criteria, the paper's numbers, the failures by cause, the contact sheets.

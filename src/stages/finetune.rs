@@ -7,6 +7,7 @@ use serde_json::{Value as Json, json};
 use super::to_params;
 use super::worker::run_job;
 use crate::artifact::DatasetFolder;
+use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::model::TrainConfig;
 use crate::model::job::{FinetuneJob, TrainedOutput};
@@ -59,6 +60,13 @@ pub struct FinetuneStage {
 impl Stage for FinetuneStage {
     fn kind(&self) -> &'static str {
         "finetune"
+    }
+    fn threads(&self) -> usize {
+        ALL_THREADS
+    }
+    fn expected_seconds(&self) -> f64 {
+        // The peg's 5720 datapoints, frozen convolutions: about 3.5 s per epoch on 2 cores.
+        3.5 * self.spec.train.epochs as f64
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).

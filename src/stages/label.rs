@@ -171,6 +171,14 @@ impl Stage for LabelStage {
     fn kind(&self) -> &'static str {
         "label"
     }
+    fn expected_seconds(&self) -> f64 {
+        // The robot check is about 10 ms a grasp; proximity is instant.
+        if self.feasibility.is_some() {
+            1.0
+        } else {
+            0.01
+        }
+    }
     fn version(&self) -> u32 {
         1
     }

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result};
 use parry3d_f64::math::Pose3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
@@ -12,6 +13,7 @@ use super::label::LabelOutput;
 use super::{CameraSpec, PartParams, PartSpec, to_params};
 use crate::artifact::{Record, write_json};
 use crate::dataset::npz::{read_npz, write_npz};
+use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::record::PoseRecord;
 use crate::render::camera::Intrinsics;
@@ -134,6 +136,12 @@ impl Stage for RenderStage {
     fn kind(&self) -> &'static str {
         "render"
     }
+    fn threads(&self) -> usize {
+        ALL_THREADS
+    }
+    fn expected_seconds(&self) -> f64 {
+        0.015 * self.frames as f64
+    }
     fn version(&self) -> u32 {
         3
     }
@@ -235,38 +243,16 @@ impl Stage for RenderStage {
             write_json(&out.grasps_path(index), &record)?;
             Ok(Some((record, counts)))
         };
-        // Frames are independent: two workers, interleaved; the record keeps frame order.
-        let results: Vec<(u64, Result<Option<(FrameRecord, ProjectionCounts)>>)> =
-            std::thread::scope(|s| {
-                let workers: Vec<_> = (0..2)
-                    .map(|w| {
-                        let indices = &indices;
-                        let one = &one;
-                        let finished = &finished;
-                        s.spawn(move || {
-                            indices
-                                .iter()
-                                .skip(w)
-                                .step_by(2)
-                                .map(|&i| {
-                                    let result = one(i);
-                                    let done = finished
-                                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
-                                        + 1;
-                                    progress.progress(done, self.frames);
-                                    (i, result)
-                                })
-                                .collect::<Vec<_>>()
-                        })
-                    })
-                    .collect();
-                let mut all: Vec<_> = workers
-                    .into_iter()
-                    .flat_map(|h| h.join().expect("a render worker panicked"))
-                    .collect();
-                all.sort_by_key(|(i, _)| *i);
-                all
-            });
+        // Frames are independent: on the stage's threads, the record in frame order.
+        let results: Vec<(u64, Result<Option<(FrameRecord, ProjectionCounts)>>)> = indices
+            .par_iter()
+            .map(|&i| {
+                let result = one(i);
+                let done = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                progress.progress(done, self.frames);
+                (i, result)
+            })
+            .collect();
         let mut record = FramesRecord {
             intrinsics: k,
             t_world_camera: (&t_world_camera).into(),

@@ -72,6 +72,13 @@ impl Stage for SampleStage {
     fn kind(&self) -> &'static str {
         "sample"
     }
+    fn threads(&self) -> usize {
+        // One sampling run per thread.
+        self.sampling.runs
+    }
+    fn expected_seconds(&self) -> f64 {
+        0.002 * (self.sampling.runs * self.sampling.grasps_per_run) as f64
+    }
     fn version(&self) -> u32 {
         1
     }

@@ -8,6 +8,7 @@ use super::to_params;
 use super::worker::run_job;
 use crate::artifact::DatasetFolder;
 use crate::dataset::corpus::CorpusSpec;
+use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::model::job::{TrainJob, TrainedOutput};
 use crate::model::{Architecture, TrainConfig};
@@ -42,6 +43,13 @@ pub struct TrainStage {
 impl Stage for TrainStage {
     fn kind(&self) -> &'static str {
         "train"
+    }
+    fn threads(&self) -> usize {
+        ALL_THREADS
+    }
+    fn expected_seconds(&self) -> f64 {
+        // About 100 samples/s on 2 cores, some 100,000 per epoch of the shipped recipe.
+        1000.0 * self.train.epochs as f64
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).

@@ -247,6 +247,7 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                         ModelSource::Folder(dir) => PolicyModel::Folder(dir.clone()),
                     },
                     frames_task: frames_task.clone(),
+                    frames: set.frames,
                 },
             ));
             stages.push(Named::new(

@@ -50,6 +50,8 @@ pub fn run_job(ctx: &mut Context, command: &str, job: &impl Serialize) -> Result
     let mut child = Command::new(&worker)
         .arg(command)
         .arg(&job_path)
+        .arg("--threads")
+        .arg(ctx.threads().to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -78,7 +80,8 @@ pub fn run_job(ctx: &mut Context, command: &str, job: &impl Serialize) -> Result
             ctx.status(status);
         }
     }
-    let status = child.wait()?;
+    let (status, cpu_seconds) = wait_with_cpu(&mut child)?;
+    ctx.add_child_cpu_seconds(cpu_seconds);
     let lines = log_lines.join().unwrap_or_default();
     for line in &lines {
         ctx.log(format!("worker: {line}"));
@@ -92,4 +95,30 @@ pub fn run_job(ctx: &mut Context, command: &str, job: &impl Serialize) -> Result
         bail!("{WORKER} {command} failed ({status}): {error}");
     }
     Ok(())
+}
+
+/// Waits for `child` and returns its exit status and the CPU seconds (user and system) it
+/// used, which `std` does not report.
+fn wait_with_cpu(child: &mut std::process::Child) -> Result<(std::process::ExitStatus, f64)> {
+    use std::os::unix::process::ExitStatusExt as _;
+    let pid = child.id() as libc::pid_t;
+    let mut status: libc::c_int = 0;
+    // SAFETY: zeroed is a valid rusage for wait4 to fill.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    loop {
+        // SAFETY: `status` and `usage` are valid for writes; `pid` is our unreaped child.
+        let rc = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+        if rc == pid {
+            break;
+        }
+        let err = std::io::Error::last_os_error();
+        if err.kind() != std::io::ErrorKind::Interrupted {
+            return Err(err).context("waiting for the worker");
+        }
+    }
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Ok((
+        std::process::ExitStatus::from_raw(status),
+        seconds(usage.ru_utime) + seconds(usage.ru_stime),
+    ))
 }

@@ -27,6 +27,7 @@ pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engin
     let opts = Options {
         jobs: 2,
         keep_going: false,
+        order: Default::default(),
     };
     let report = engine::scheduler::run(&dag, &store, &opts, &Silent);
     (dag, report)

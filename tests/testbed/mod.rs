@@ -49,6 +49,14 @@ pub struct TestStage {
     pub work_ms: u64,
     #[serde(default)]
     pub fail: bool,
+    /// The threads it declares to the scheduler (not a parameter: a count of threads must not
+    /// change a result).
+    #[serde(default = "one")]
+    pub threads: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 pub struct Testbed;
@@ -104,6 +112,12 @@ impl Stage for Step {
     }
     fn outputs(&self) -> Vec<String> {
         vec![VALUE.to_string()]
+    }
+    fn threads(&self) -> usize {
+        self.spec.threads
+    }
+    fn expected_seconds(&self) -> f64 {
+        self.spec.work_ms as f64 / 1000.0
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         if let Some(log) = &self.runlog {
