@@ -8,11 +8,12 @@
 //! Fail fast by default: after a failure nothing new starts, running tasks finish. With
 //! `keep_going`, only what depends on the failure is skipped.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BinaryHeap, VecDeque};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
 
 use std::time::{Instant, SystemTime};
 
@@ -143,62 +144,63 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
     let grant = |i: NodeIndex| dag.task(i).stage.threads().clamp(1, budget);
     // Read by running tasks too: one that fails stops the run before the main thread hears.
     let stopped = AtomicBool::new(false);
+    // At most `budget` tasks run at once (each is granted a thread or more), so that many
+    // workers, started once: a thread per task would cost more than the engine's own work.
+    let workers = budget.min(to_run);
     std::thread::scope(|scope| {
+        let (job_tx, job_rx) = mpsc::channel::<(NodeIndex, usize)>();
+        let job_rx = Arc::new(Mutex::new(job_rx));
         let (done_tx, done_rx) = mpsc::channel::<(NodeIndex, usize, Outcome)>();
-        let spawn = |i: NodeIndex, threads: usize| {
-            let done_tx = done_tx.clone();
-            let stopped = &stopped;
+        for _ in 0..workers {
+            let (job_rx, done_tx, stopped) = (Arc::clone(&job_rx), done_tx.clone(), &stopped);
             scope.spawn(move || {
-                let outcome = if stopped.load(Ordering::SeqCst) {
-                    stopped_outcome()
-                } else {
-                    execute(dag, store, i, threads, reporter)
-                };
-                if outcome.is_failure() && !opts.keep_going {
-                    stopped.store(true, Ordering::SeqCst);
+                loop {
+                    let next = job_rx.lock().unwrap().recv();
+                    let Ok((i, threads)) = next else { break };
+                    let outcome = if stopped.load(Ordering::SeqCst) {
+                        stopped_outcome()
+                    } else {
+                        execute(dag, store, i, threads, reporter)
+                    };
+                    if outcome.is_failure() && !opts.keep_going {
+                        stopped.store(true, Ordering::SeqCst);
+                    }
+                    if done_tx.send((i, threads, outcome)).is_err() {
+                        break;
+                    }
                 }
-                // The main thread waits for every task it started.
-                let _ = done_tx.send((i, threads, outcome));
             });
-        };
-        let mut ready: Vec<NodeIndex> = (0..n)
-            .filter(|&i| outcomes[i].is_none() && pending[i] == 0)
-            .map(NodeIndex::new)
-            .collect();
+        }
+        drop(done_tx);
+        let mut ready = Ready::new(opts.order, &levels);
+        for i in (0..n).filter(|&i| outcomes[i].is_none() && pending[i] == 0) {
+            ready.push(NodeIndex::new(i));
+        }
         let (mut running, mut used) = (0usize, 0usize);
         loop {
             if !stopped.load(Ordering::SeqCst) {
-                match opts.order {
-                    Order::Fifo | Order::Serial => {
-                        let slots = if opts.order == Order::Serial {
-                            1
+                let slots = match opts.order {
+                    Order::Serial => 1,
+                    Order::Fifo | Order::CriticalPath => budget,
+                };
+                // Fifo counts tasks, the critical path order threads.
+                let budgeted = opts.order == Order::CriticalPath;
+                for (i, threads) in ready.take(
+                    |threads| {
+                        if budgeted {
+                            (used + threads <= budget)
+                                .then(|| used += threads)
+                                .is_some()
                         } else {
-                            budget
-                        };
-                        while running < slots && !ready.is_empty() {
-                            let i = ready.remove(0);
-                            spawn(i, grant(i));
-                            running += 1;
+                            (running < slots).then(|| running += 1).is_some()
                         }
+                    },
+                    grant,
+                ) {
+                    if budgeted {
+                        running += 1;
                     }
-                    Order::CriticalPath => {
-                        ready.sort_by(|a, b| {
-                            levels[b.index()]
-                                .total_cmp(&levels[a.index()])
-                                .then(a.cmp(b))
-                        });
-                        let mut k = 0;
-                        while k < ready.len() {
-                            let threads = grant(ready[k]);
-                            if used + threads <= budget {
-                                spawn(ready.remove(k), threads);
-                                running += 1;
-                                used += threads;
-                            } else {
-                                k += 1;
-                            }
-                        }
-                    }
+                    job_tx.send((i, threads)).expect("workers are alive");
                 }
             }
             if running == 0 {
@@ -228,6 +230,7 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
                 }
             }
         }
+        drop(job_tx);
     });
 
     let outcomes = outcomes
@@ -235,6 +238,90 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
         .map(|o| o.unwrap_or_else(stopped_outcome))
         .collect();
     Report { outcomes }
+}
+
+/// The ready tasks: in arrival order (fifo, serial), or highest bottom level first, ties by
+/// index (the critical path).
+struct Ready<'a> {
+    order: Order,
+    levels: &'a [f64],
+    fifo: VecDeque<NodeIndex>,
+    heap: BinaryHeap<ByLevel>,
+}
+
+/// A ready task ordered by its bottom level, then the lower index first.
+#[derive(PartialEq)]
+struct ByLevel(f64, NodeIndex);
+
+impl Eq for ByLevel {}
+
+impl Ord for ByLevel {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0).then(other.1.cmp(&self.1))
+    }
+}
+
+impl PartialOrd for ByLevel {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl<'a> Ready<'a> {
+    fn new(order: Order, levels: &'a [f64]) -> Self {
+        Ready {
+            order,
+            levels,
+            fifo: VecDeque::new(),
+            heap: BinaryHeap::new(),
+        }
+    }
+
+    fn push(&mut self, i: NodeIndex) {
+        match self.order {
+            Order::CriticalPath => self.heap.push(ByLevel(self.levels[i.index()], i)),
+            Order::Fifo | Order::Serial => self.fifo.push_back(i),
+        }
+    }
+
+    /// The tasks to start now with their grants, in order, each while `admit(grant)` says it
+    /// fits. First come, first served stops at the first that does not; the critical path
+    /// order lets the smaller ones behind it fill the threads left.
+    fn take(
+        &mut self,
+        mut admit: impl FnMut(usize) -> bool,
+        grant: impl Fn(NodeIndex) -> usize,
+    ) -> Vec<(NodeIndex, usize)> {
+        let mut started = Vec::new();
+        match self.order {
+            Order::Fifo | Order::Serial => {
+                while let Some(&i) = self.fifo.front() {
+                    if !admit(grant(i)) {
+                        break;
+                    }
+                    self.fifo.pop_front();
+                    started.push((i, grant(i)));
+                }
+            }
+            Order::CriticalPath => {
+                let mut waiting = Vec::new();
+                while let Some(top) = self.heap.pop() {
+                    let threads = grant(top.1);
+                    if admit(threads) {
+                        started.push((top.1, threads));
+                    } else {
+                        waiting.push(top);
+                        // Not even one thread is left: nothing behind it fits either.
+                        if threads == 1 {
+                            break;
+                        }
+                    }
+                }
+                self.heap.extend(waiting);
+            }
+        }
+        started
+    }
 }
 
 fn stopped_outcome() -> Outcome {
