@@ -341,12 +341,7 @@ fn print_plan(dag: &Dag, store: &Store, json: bool) -> Result<()> {
             .iter()
             .filter(|(_, d)| matches!(d, Decision::Run(_)))
             .count();
-        let expected = expected_run(dag, store, &plan);
-        let path: Vec<&str> = expected
-            .critical_path
-            .iter()
-            .map(|&i| dag.task(i).label())
-            .collect();
+        let (expected, path) = expected_run(dag, store, &plan);
         return print_json(&json!({
             "tasks": tasks,
             "to_run": to_run,
@@ -386,12 +381,7 @@ fn print_plan(dag: &Dag, store: &Store, json: bool) -> Result<()> {
     }
     writeln!(out, "{to_run} to run, {} cached", plan.len() - to_run)?;
     if to_run > 0 {
-        let expected = expected_run(dag, store, &plan);
-        let path: Vec<&str> = expected
-            .critical_path
-            .iter()
-            .map(|&i| dag.task(i).label())
-            .collect();
+        let (expected, path) = expected_run(dag, store, &plan);
         writeln!(
             out,
             "expected: {:.0} s on {} threads (critical path {:.0} s: {}; work {:.0} \
@@ -406,18 +396,25 @@ fn print_plan(dag: &Dag, store: &Store, json: bool) -> Result<()> {
     Ok(())
 }
 
-/// What running the tasks that `plan` would run is expected to take on this machine's cores.
-fn expected_run(
-    dag: &Dag,
+/// What running the tasks that `plan` would run is expected to take on this machine's cores,
+/// and the labels along its critical path.
+fn expected_run<'d>(
+    dag: &'d Dag,
     store: &Store,
     plan: &[(petgraph::graph::NodeIndex, Decision)],
-) -> engine::critical::Expected {
+) -> (engine::critical::Expected, Vec<&'d str>) {
     let mut runs = vec![false; dag.len()];
     for (i, d) in plan {
         runs[i.index()] = matches!(d, Decision::Run(_));
     }
     let durations = engine::critical::durations(dag, store, &runs);
-    engine::critical::expected(dag, &durations, &runs, cores())
+    let expected = engine::critical::expected(dag, &durations, &runs, cores());
+    let path = expected
+        .critical_path
+        .iter()
+        .map(|&i| dag.task(i).label())
+        .collect();
+    (expected, path)
 }
 
 fn run_json(dag: &Dag, report: &engine::Report) -> serde_json::Value {
