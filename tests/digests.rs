@@ -82,7 +82,8 @@ impl Canon {
     }
 }
 
-/// A safetensors file with every F32 rounded: its header (names, shapes) and the values.
+/// A safetensors file with every F32 rounded: its header (names, shapes) and the values;
+/// tensors of other types (an optimiser's step count) as they are.
 fn canonical_safetensors(canon: &Canon, bytes: &[u8]) -> Vec<u8> {
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let header: Json = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
@@ -90,8 +91,12 @@ fn canonical_safetensors(canon: &Canon, bytes: &[u8]) -> Vec<u8> {
     let mut out = serde_json::to_vec(&canon.json(&header)).unwrap();
     let tensors = header.as_object().unwrap();
     for (name, t) in tensors.iter().filter(|(k, _)| *k != "__metadata__") {
-        assert_eq!(t["dtype"], "F32", "{name}");
         let [a, b] = [0, 1].map(|i| t["data_offsets"][i].as_u64().unwrap() as usize);
+        if t["dtype"] != "F32" {
+            out.extend_from_slice(name.as_bytes());
+            out.extend_from_slice(&data[a..b]);
+            continue;
+        }
         for chunk in data[a..b].chunks_exact(4) {
             let x = f32::from_le_bytes(chunk.try_into().unwrap()) as f64;
             out.extend_from_slice(&(round(x, 3) as f32).to_le_bytes());

@@ -66,3 +66,38 @@ fn the_shipped_experiments_keep_their_keys() {
         moved.join("\n")
     );
 }
+
+/// Every stage instance's key, by label, of `file` with `sets`.
+fn keys_of(file: &str, sets: &[&str], files: &FileHasher) -> BTreeMap<String, String> {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
+    let (_, dag) = orchestrate::cli::load(&Paper, Path::new(file), &sets, files).unwrap();
+    dag.graph
+        .node_weights()
+        .flat_map(|t| t.labels.iter().map(|l| (l.clone(), t.key.hex())))
+        .collect()
+}
+
+#[test]
+fn the_training_device_is_not_part_of_any_key() {
+    let cache = common::scratch("device-keys");
+    let files = FileHasher::open(cache.join("files.json"));
+    for (file, setting) in [
+        ("experiments/pretrain.yaml", "pretrain.train.device"),
+        ("experiments/peg.yaml", "finetune.train.device"),
+    ] {
+        let auto = keys_of(file, &[], &files);
+        for device in ["cpu", "cuda"] {
+            let set = format!("{setting}={device}");
+            assert_eq!(keys_of(file, &[&set], &files), auto, "{file} with {set}");
+        }
+    }
+    // A setting that is part of the recipe does move them.
+    let lr = keys_of(
+        "experiments/pretrain.yaml",
+        &["pretrain.train.base_lr=0.02"],
+        &files,
+    );
+    assert_ne!(lr, keys_of("experiments/pretrain.yaml", &[], &files));
+    let _ = std::fs::remove_dir_all(&cache);
+}

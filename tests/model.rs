@@ -8,7 +8,10 @@ use orchestrate::dataset::dexnet::{
     Datapoint, GraspDataset, SplitBy, TASK_LABELS, read_dataset, write_dataset,
 };
 use orchestrate::model::arch::LAYERS;
-use orchestrate::model::train::{TrainConfig, finetune, normalisation, train};
+use orchestrate::model::optim::{Optimizer, OptimizerState};
+use orchestrate::model::train::{
+    Batches, Checkpoint, CurveSpec, TrainConfig, finetune, normalisation, train,
+};
 use orchestrate::model::{Architecture, Gqcnn};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -79,7 +82,9 @@ fn a_label_that_is_a_function_of_the_image_is_learned() {
     let mut config = TrainConfig::new(6);
     config.decay.every_epochs = 1.0;
     let mut calls = 0;
-    let curves = train(&mut net, &data, &config, 0, 1, &mut |_| calls += 1).unwrap();
+    let curves = train(&mut net, &data, &config, 0, 1, None, &mut |_| calls += 1)
+        .unwrap()
+        .curves;
     let last = curves.epochs.last().unwrap().val;
     assert!(
         last.accuracy >= 0.95 && last.balanced_accuracy >= 0.95,
@@ -103,6 +108,7 @@ fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisatio
         &TrainConfig::new(1),
         0,
         2,
+        None,
         &mut |_| {},
     )
     .unwrap();
@@ -181,9 +187,17 @@ fn mismatched_data_and_settings_are_refused_with_the_reason() {
         1,
     )
     .unwrap();
-    let err = train(&mut net, &data, &TrainConfig::new(1), 0, 1, &mut |_| {})
-        .unwrap_err()
-        .to_string();
+    let err = train(
+        &mut net,
+        &data,
+        &TrainConfig::new(1),
+        0,
+        1,
+        None,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
     assert!(
         err.contains(
             "the crops are 32 x 32 px, the model (GQCNN-2.0-24px-f16-fc64-p16) takes 24 x 24"
@@ -208,7 +222,7 @@ fn mismatched_data_and_settings_are_refused_with_the_reason() {
 
     let mut bad = TrainConfig::new(1);
     bad.momentum = 1.5;
-    let err = train(&mut net, &data, &bad, 0, 1, &mut |_| {})
+    let err = train(&mut net, &data, &bad, 0, 1, None, &mut |_| {})
         .unwrap_err()
         .to_string();
     assert!(
@@ -216,4 +230,176 @@ fn mismatched_data_and_settings_are_refused_with_the_reason() {
         "{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Trains `epochs` epochs, in pieces of `pieces` epochs, each resumed from the last one's
+/// checkpoint and weights on disk; returns the weights' bits and the curves.
+fn train_in_pieces(
+    data: &GraspDataset,
+    config: &TrainConfig,
+    epochs: usize,
+    pieces: usize,
+    dir: &Path,
+) -> (Vec<u32>, orchestrate::model::Curves) {
+    let mut net = Gqcnn::new(small(), 7).unwrap();
+    let mut start = None;
+    let mut done = 0;
+    while done < epochs {
+        let mut piece = config.clone();
+        piece.epochs = pieces.min(epochs - done);
+        let Checkpoint { curves, optimizer } =
+            train(&mut net, data, &piece, 0, 7, start.take(), &mut |_| {}).unwrap();
+        done += piece.epochs;
+        // Through the files, as the worker of the next chunk reads them.
+        net.save(&dir.join("net"), serde_json::Value::Null).unwrap();
+        optimizer.save(&dir.join("optimizer.safetensors")).unwrap();
+        net = Gqcnn::load(&dir.join("net")).unwrap().0;
+        let optimizer = OptimizerState::load(
+            &dir.join("optimizer.safetensors"),
+            config.optimizer,
+            config.momentum,
+            config.weight_decay,
+            tch::Device::Cpu,
+        )
+        .unwrap();
+        start = Some(Checkpoint { curves, optimizer });
+    }
+    let curves = start.unwrap().curves;
+    let bits = LAYERS
+        .iter()
+        .flat_map(|l| [format!("{l}.weight"), format!("{l}.bias")])
+        .filter(|n| net.named_parameters().any(|(p, _)| p == n))
+        .flat_map(|n| bits(&net, &n))
+        .collect();
+    (bits, curves)
+}
+
+#[test]
+fn a_training_resumed_at_every_epoch_equals_an_unbroken_one_for_each_optimiser() {
+    let dir = common::scratch("resume");
+    let data = block_dataset(&dir.join("data"), 300, 0.7, 6);
+    for (optimizer, batches) in [
+        (Optimizer::Sgd, Batches::Shuffled),
+        (Optimizer::Adam, Batches::Balanced),
+    ] {
+        let mut config = TrainConfig::new(3);
+        config.optimizer = optimizer;
+        config.batches = batches;
+        config.base_lr = if optimizer == Optimizer::Adam {
+            1e-3
+        } else {
+            0.01
+        };
+        let (whole, whole_curves) = train_in_pieces(&data, &config, 3, 3, &dir.join("whole"));
+        let (pieces, piece_curves) = train_in_pieces(&data, &config, 3, 1, &dir.join("pieces"));
+        assert!(whole == pieces, "{optimizer:?}: the resumed weights differ");
+        let losses = |c: &orchestrate::model::Curves| -> Vec<f64> {
+            c.epochs.iter().map(|e| e.train_loss).collect()
+        };
+        assert_eq!(losses(&whole_curves), losses(&piece_curves));
+        assert_eq!(
+            whole_curves
+                .epochs
+                .iter()
+                .map(|e| e.samples_seen)
+                .collect::<Vec<_>>(),
+            [1, 2, 3].map(|e| e * data.train.len())
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_budget_stops_mid_epoch_and_the_curve_has_a_point_per_interval() {
+    let dir = common::scratch("budget");
+    let data = block_dataset(&dir, 300, 0.7, 8);
+    let mut config = TrainConfig::new(5);
+    config.max_samples = Some(300);
+    config.curve = Some(CurveSpec {
+        every_samples: 100,
+        val_datapoints: Some(20),
+    });
+    let mut net = Gqcnn::new(small(), 1).unwrap();
+    let curves = train(&mut net, &data, &config, 0, 1, None, &mut |_| {})
+        .unwrap()
+        .curves;
+    // 240 training datapoints: one whole epoch and 60 samples of the next.
+    assert_eq!(data.train.len(), 240);
+    assert_eq!(
+        curves
+            .epochs
+            .iter()
+            .map(|e| e.samples_seen)
+            .collect::<Vec<_>>(),
+        [240, 300]
+    );
+    // The start, then every 100 samples (batches of 64 cross 100 at 128, 200 at 240, 300).
+    let at: Vec<usize> = curves.points.iter().map(|p| p.samples_seen).collect();
+    assert_eq!(at, [0, 128, 240, 300]);
+    assert!(curves.points.iter().all(|p| p.val.count == 20));
+    assert_eq!(curves.points[0].train_loss, None);
+    assert_eq!(curves.epochs[0].val.count, data.val.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_shipped_base_loads_its_manifest_agrees_and_it_scores_crops() {
+    let dir = Path::new("models/gqcnn-2.0-base");
+    let (net, meta) = Gqcnn::load(dir).unwrap();
+    assert_eq!(net.arch, Architecture::default(), "the published widths");
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    for key in ["train_key", "corpus_key"] {
+        let hex = manifest[key].as_str().unwrap();
+        assert!(
+            hex.len() == 64 && hex.chars().all(|c| c.is_ascii_hexdigit()),
+            "{key}"
+        );
+    }
+    assert_eq!(manifest["experiment"], "experiments/pretrain.yaml");
+    let val = &manifest["validation_on_held_out_objects"];
+    // The manifest's figures are the model's own, recorded when it was trained.
+    assert_eq!(val, &meta.provenance["validation"]);
+    assert_eq!(manifest["threshold"], val["best_threshold"]);
+    let training = &manifest["training"];
+    assert_eq!(
+        training["samples_seen"].as_u64().unwrap(),
+        meta.provenance["samples_seen"].as_u64().unwrap()
+    );
+    assert!(
+        training["samples_seen"].as_u64().unwrap() >= manifest["corpus"]["train"].as_u64().unwrap()
+    );
+    let auc = val["roc_auc"].as_f64().unwrap();
+    let balanced = val["best_balanced_accuracy"].as_f64().unwrap();
+    let targets = &manifest["targets"];
+    assert_eq!(
+        targets["met"].as_bool().unwrap(),
+        auc >= targets["roc_auc"].as_f64().unwrap()
+            && balanced
+                >= targets["balanced_accuracy_at_best_threshold"]
+                    .as_f64()
+                    .unwrap()
+    );
+    // Well above chance on objects it never saw.
+    assert!(auc > 0.75, "held-out ROC AUC {auc}");
+
+    // A forward pass: a table 0.7 m away with a block at the centre, at several depths.
+    let mut images = Vec::new();
+    let mut depths = Vec::new();
+    for k in 0..8 {
+        let mut image = vec![0.7f32; 32 * 32];
+        for r in 12..20 {
+            for c in 10..22 {
+                image[r * 32 + c] = 0.67;
+            }
+        }
+        images.extend(image);
+        depths.push(0.66 + 0.005 * k as f32);
+    }
+    let q = net.predict(&images, &depths, 4);
+    assert_eq!(q.len(), 8);
+    assert!(
+        q.iter().all(|q| q.is_finite() && (0.0..=1.0).contains(q)),
+        "{q:?}"
+    );
 }

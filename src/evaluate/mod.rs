@@ -277,7 +277,26 @@ pub struct Summary {
     pub frames: usize,
     pub geometric: Rates,
     pub physical: Rates,
-    pub mean_quality: Option<f64>,
+    /// The network's quality of the grasps it chose, over the frames it planned on: a ranking
+    /// network spreads it, one that learned only the class prior does not.
+    pub quality: Option<Spread>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Spread {
+    pub mean: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    pub fn of(values: &[f64]) -> Option<Spread> {
+        (!values.is_empty()).then(|| Spread {
+            mean: values.iter().sum::<f64>() / values.len() as f64,
+            min: values.iter().copied().fold(f64::INFINITY, f64::min),
+            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        })
+    }
 }
 
 impl Summary {
@@ -322,8 +341,7 @@ pub fn summarise(trials: &[Trial]) -> Summary {
         frames: trials.len(),
         geometric: rates(trials.iter().map(|t| &t.geometric)),
         physical: rates(trials.iter().map(|t| &t.physical)),
-        mean_quality: (!qualities.is_empty())
-            .then(|| qualities.iter().sum::<f64>() / qualities.len() as f64),
+        quality: Spread::of(&qualities),
     }
 }
 

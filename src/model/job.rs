@@ -9,8 +9,10 @@ use serde::{Deserialize, Serialize};
 use rand::SeedableRng as _;
 
 use super::arch::Architecture;
+use super::device::describe;
 use super::net::{Gqcnn, META_FILE, WEIGHTS_FILE};
-use super::train::{Curves, Progress, TrainConfig, finetune, train};
+use super::optim::OptimizerState;
+use super::train::{Checkpoint, Curves, Progress, TrainConfig, finetune, train};
 use crate::artifact::Record;
 use crate::dataset::crop::{DepthImage, grasp_crop};
 use crate::dataset::dexnet::read_dataset;
@@ -27,7 +29,9 @@ use crate::render::frames::{frame_rng, read_gray_png};
 pub const SCORING_BATCH: usize = 32;
 
 /// The output folder of a training job (finetune, pretrain): the model folder `model/` and the
-/// learning curves `curves.json`. The only code that knows those names.
+/// learning curves `curves.json`; a pretraining adds the optimiser's state
+/// `optimizer.safetensors`, from which the next one resumes. The only code that knows those
+/// names.
 pub struct TrainedOutput<'a> {
     dir: &'a Path,
 }
@@ -35,6 +39,7 @@ pub struct TrainedOutput<'a> {
 impl<'a> TrainedOutput<'a> {
     const MODEL: &'static str = "model";
     const CURVES: Record<Curves> = Record::new("curves.json", "the curves of a training job");
+    const OPTIMIZER: &'static str = "optimizer.safetensors";
 
     pub fn at(dir: &'a Path) -> Self {
         TrainedOutput { dir }
@@ -47,6 +52,17 @@ impl<'a> TrainedOutput<'a> {
             format!("{}/{WEIGHTS_FILE}", Self::MODEL),
             Self::CURVES.declared(),
         ]
+    }
+
+    /// What a pretraining writes: the above and the optimiser's state.
+    pub fn declared_resumable() -> Vec<String> {
+        let mut files = Self::declared();
+        files.push(Self::OPTIMIZER.to_string());
+        files
+    }
+
+    fn optimizer(&self) -> PathBuf {
+        self.dir.join(Self::OPTIMIZER)
     }
 
     /// The model folder, as `Gqcnn::load` takes it.
@@ -116,14 +132,37 @@ pub struct TrainJob {
     pub seed: u64,
     pub out: PathBuf,
     pub provenance: serde_json::Value,
+    /// The output folder of the training this one continues (its model, curves and
+    /// optimiser state); none to start from gqcnn's initialisation.
+    #[serde(default)]
+    pub resume: Option<PathBuf>,
 }
 
 impl TrainJob {
     pub fn run(&self, on_progress: &mut dyn FnMut(&Progress)) -> Result<Curves> {
         let data = read_dataset(&self.dataset, self.train.split.as_deref())?;
-        let mut net = Gqcnn::new(self.architecture.clone(), self.seed)?;
-        let curves = train(&mut net, &data, &self.train, 0, self.seed, on_progress)?;
-        let recipe = serde_json::json!({ "recipe": "train" });
+        let device = self.train.device.resolve()?;
+        let (mut net, start) = match &self.resume {
+            None => (Gqcnn::new(self.architecture.clone(), self.seed)?, None),
+            Some(dir) => self.checkpoint(dir, device)?,
+        };
+        net.to_device(device);
+        let Checkpoint { curves, optimizer } = train(
+            &mut net,
+            &data,
+            &self.train,
+            0,
+            self.seed,
+            start,
+            on_progress,
+        )?;
+        optimizer.save(&TrainedOutput::at(&self.out).optimizer())?;
+        let recipe = serde_json::json!({
+            "recipe": "train",
+            "device": describe(device),
+            "epochs": curves.epochs.len(),
+            "samples_seen": curves.samples_seen(),
+        });
         save(
             &net,
             curves,
@@ -133,6 +172,31 @@ impl TrainJob {
             self.seed,
             &self.provenance,
         )
+    }
+}
+
+impl TrainJob {
+    /// The network, curves and optimiser state a previous training left in `dir`.
+    fn checkpoint(&self, dir: &Path, device: tch::Device) -> Result<(Gqcnn, Option<Checkpoint>)> {
+        let previous = TrainedOutput::at(dir);
+        let (net, _) = Gqcnn::load(&previous.model())
+            .with_context(|| format!("the training to resume in {}", dir.display()))?;
+        anyhow::ensure!(
+            net.arch == self.architecture,
+            "{}: the training to resume is a {}, this recipe trains a {}",
+            dir.display(),
+            net.arch.name(),
+            self.architecture.name()
+        );
+        let optimizer = OptimizerState::load(
+            &previous.optimizer(),
+            self.train.optimizer,
+            self.train.momentum,
+            self.train.weight_decay,
+            device,
+        )?;
+        let curves = previous.curves()?;
+        Ok((net, Some(Checkpoint { curves, optimizer })))
     }
 }
 
@@ -157,8 +221,10 @@ fn save(
 
 impl FinetuneJob {
     pub fn run(&self, on_progress: &mut dyn FnMut(&Progress)) -> Result<Curves> {
+        let device = self.train.device.resolve()?;
         let (mut net, base_meta) = Gqcnn::load(&self.base_model)
             .with_context(|| format!("base model {}", self.base_model.display()))?;
+        net.to_device(device);
         let data = read_dataset(&self.dataset, self.train.split.as_deref())?;
         let curves = finetune(
             &mut net,
@@ -171,6 +237,7 @@ impl FinetuneJob {
         )?;
         let recipe = serde_json::json!({
             "recipe": "finetune",
+            "device": describe(device),
             "base_model": base_meta.name,
             "base_provenance": base_meta.provenance,
             "base_layer": self.base_layer,

@@ -14,6 +14,13 @@ pub struct Metrics {
     pub f1: f64,
     /// Area under the ROC curve; `None` when only one class is present.
     pub roc_auc: Option<f64>,
+    /// The highest balanced accuracy of any threshold on the quality, and that threshold (a
+    /// datapoint is called positive when its quality is at least it): what the ranking is worth
+    /// once the operating point is chosen, whatever the class prior the network learned.
+    #[serde(default)]
+    pub best_balanced_accuracy: f64,
+    #[serde(default)]
+    pub best_threshold: f64,
     pub positives: usize,
     pub count: usize,
 }
@@ -35,6 +42,7 @@ pub fn classification(scores: &[f32], labels: &[bool], loss: f64) -> Metrics {
     let precision = ratio(tp, tp + fp);
     let recall = ratio(tp, tp + fn_);
     let specificity = ratio(tn, tn + fp);
+    let best = best_threshold(scores, labels);
     Metrics {
         loss,
         accuracy: ratio(tp + tn, scores.len()),
@@ -47,9 +55,47 @@ pub fn classification(scores: &[f32], labels: &[bool], loss: f64) -> Metrics {
             2.0 * precision * recall / (precision + recall)
         },
         roc_auc: roc_auc(scores, labels),
+        best_balanced_accuracy: best.0,
+        best_threshold: best.1,
         positives: tp + fn_,
         count: scores.len(),
     }
+}
+
+/// `(balanced accuracy, threshold)` of the threshold that maximises the balanced accuracy of
+/// "positive when the score is at least the threshold"; with one class only, (0.5, 0.5).
+pub fn best_threshold(scores: &[f32], labels: &[bool]) -> (f64, f64) {
+    let positives = labels.iter().filter(|&&l| l).count();
+    let negatives = labels.len() - positives;
+    if positives == 0 || negatives == 0 {
+        return (0.5, 0.5);
+    }
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    // Highest score first: lowering the threshold past a group of tied scores calls them all
+    // positive at once.
+    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
+    let (mut tp, mut fp) = (0usize, 0usize);
+    // Calling nothing positive: balanced accuracy 1/2.
+    let mut best = (0.5, f64::from(scores[order[0]]) + 1.0);
+    let mut i = 0;
+    while i < order.len() {
+        let threshold = scores[order[i]];
+        while i < order.len() && scores[order[i]] == threshold {
+            if labels[order[i]] {
+                tp += 1;
+            } else {
+                fp += 1;
+            }
+            i += 1;
+        }
+        let tpr = tp as f64 / positives as f64;
+        let tnr = 1.0 - fp as f64 / negatives as f64;
+        let balanced = (tpr + tnr) / 2.0;
+        if balanced > best.0 {
+            best = (balanced, f64::from(threshold));
+        }
+    }
+    best
 }
 
 /// The probability that a random positive scores above a random negative, ties counting half
@@ -104,6 +150,21 @@ mod tests {
         // Pairs (p, n): (0.5, 0.5) tie, (0.5, 0.1) win, (0.3, 0.5) loss, (0.3, 0.1) win.
         assert_eq!(roc_auc(&[0.5, 0.5, 0.3, 0.1], &labels), Some(2.5 / 4.0));
         assert_eq!(roc_auc(&[0.5, 0.5], &[false, false]), None);
+    }
+
+    #[test]
+    fn the_best_threshold_separates_what_it_can() {
+        let labels = [true, false, true, false, false];
+        // Perfectly ranked, however small the scores: the threshold is the lowest positive's.
+        let (b, t) = best_threshold(&[0.03, 0.01, 0.02, 0.0, 0.01], &labels);
+        assert_eq!(b, 1.0);
+        assert_eq!(t, f64::from(0.02f32));
+        // One positive ranked below a negative: 0.9 calls 1 of 2 positives and no negative,
+        // (1/2 + 1) / 2; 0.4 calls both positives and 1 of 3 negatives, (1 + 2/3) / 2, better.
+        let (b, t) = best_threshold(&[0.9, 0.5, 0.4, 0.1, 0.2], &labels);
+        assert!((b - 5.0 / 6.0).abs() < 1e-12, "{b}");
+        assert_eq!(t, f64::from(0.4f32));
+        assert_eq!(best_threshold(&[0.3, 0.2], &[true, true]), (0.5, 0.5));
     }
 
     #[test]

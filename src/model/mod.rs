@@ -5,9 +5,11 @@
 //! libtorch costs a process about 0.3 s, which the orchestrator's no-op runs cannot afford.
 
 pub mod arch;
+pub mod device;
 pub mod job;
 pub mod metrics;
 pub mod net;
+pub mod optim;
 pub mod train;
 
 pub use arch::Architecture;
@@ -32,7 +34,8 @@ pub fn local_response_norm(x: &Tensor, radius: i64, alpha: f64, beta: f64, bias:
         .collect();
     let band = Tensor::from_slice(&band)
         .reshape([channels, channels, 1, 1])
-        .to_kind(x.kind());
+        .to_kind(x.kind())
+        .to_device(x.device());
     let sum = x
         .square()
         .conv2d(&band, None::<Tensor>, [1, 1], [0, 0], [1, 1], 1);

@@ -217,12 +217,23 @@ impl Gqcnn {
         &self.vs
     }
 
+    /// Where the parameters live (the CPU unless moved).
+    pub fn device(&self) -> Device {
+        self.vs.device()
+    }
+
+    /// Moves every parameter to `device`; inputs follow them in [`Gqcnn::input`].
+    pub fn to_device(&mut self, device: Device) {
+        self.vs.set_device(device);
+    }
+
     /// Normalised inputs: `images` is `[N, 1, H, W]` depth (m), `depths` `[N, 1]` (m).
     pub fn input(&self, images: &Tensor, depths: &Tensor) -> Activations {
         let n = &self.norm;
+        let device = self.device();
         Activations::Streams {
-            image: (images - n.im_mean as f64) / n.im_std as f64,
-            pose: (depths - n.pose_mean as f64) / n.pose_std as f64,
+            image: (images.to_device(device) - n.im_mean as f64) / n.im_std as f64,
+            pose: (depths.to_device(device) - n.pose_mean as f64) / n.pose_std as f64,
         }
     }
 
@@ -295,7 +306,7 @@ impl Gqcnn {
                 let im = Tensor::from_slice(ims).reshape([n, 1, side as i64, side as i64]);
                 let d = Tensor::from_slice(ds).reshape([n, 1]);
                 let q = self.logits(&im, &d).softmax(1, Kind::Float).select(1, 1);
-                out.extend(Vec::<f32>::try_from(q).expect("float tensor"));
+                out.extend(Vec::<f32>::try_from(q.to_device(Device::Cpu)).expect("float tensor"));
             }
         });
         out
@@ -314,7 +325,11 @@ impl Gqcnn {
     /// Writes `dir/weights.safetensors` and `dir/model.json`.
     pub fn save(&self, dir: &Path, provenance: serde_json::Value) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let named: Vec<(&str, &Tensor)> = self.named_parameters().collect();
+        let on_cpu: Vec<(&str, Tensor)> = self
+            .named_parameters()
+            .map(|(n, t)| (n, t.to_device(Device::Cpu)))
+            .collect();
+        let named: Vec<(&str, &Tensor)> = on_cpu.iter().map(|(n, t)| (*n, t)).collect();
         Tensor::write_safetensors(&named, dir.join(WEIGHTS_FILE))
             .with_context(|| format!("cannot write {}", dir.join(WEIGHTS_FILE).display()))?;
         let meta = serde_json::to_vec_pretty(&self.meta(provenance))?;

@@ -1,6 +1,8 @@
 //! Training and fine-tuning as gqcnn does them: softmax cross-entropy, SGD with momentum and
 //! L2 weight decay, a staircase exponential learning-rate decay, gqcnn's augmentation, and
-//! validation metrics after every epoch.
+//! validation metrics after every epoch; with Adam, balanced batches, a budget of samples and
+//! learning-curve points as the alternatives the learning curves compare. A training resumes
+//! from a [`Checkpoint`] at an epoch boundary and gives what an unbroken one gives.
 //!
 //! Fine-tuning with frozen base layers computes those layers' outputs once (one copy per
 //! symmetry of the crops) and trains the rest on them: on this CPU the convolutions cost far
@@ -13,12 +15,13 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use tch::nn::OptimizerConfig;
-use tch::{Kind, Reduction, Tensor, nn};
+use tch::{Kind, Reduction, Tensor};
 
 use super::arch::{LAYERS, layer_index};
+use super::device::DeviceSetting;
 use super::metrics::{Metrics, classification};
 use super::net::{Activations, Gqcnn, Normalisation};
+use super::optim::{Optimizer, OptimizerState};
 use crate::dataset::dexnet::GraspDataset;
 use crate::render::noise::{self, Correlated, NoiseSpec};
 use crate::spec::invalid::{Checked, at_least, expect, non_negative, positive};
@@ -102,6 +105,48 @@ pub struct TrainConfig {
     /// The split folder of the dataset (the only one when absent).
     #[serde(default)]
     pub split: Option<String>,
+    // The settings below are left out of the key while they keep their defaults, so that the
+    // recipes written before them keep their keys.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub optimizer: Optimizer,
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub batches: Batches,
+    /// Stop after this many training samples in all, mid-epoch if need be: a fixed budget, as
+    /// the learning curves compare recipes on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_samples: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub curve: Option<CurveSpec>,
+    /// Where the worker trains; not part of the recipe (see [`TrainConfig::recipe`]).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub device: DeviceSetting,
+}
+
+fn is_default<T: Default + PartialEq>(value: &T) -> bool {
+    *value == T::default()
+}
+
+/// How the datapoints of an epoch are drawn.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Batches {
+    /// Every training datapoint once, in a fresh random order (gqcnn's).
+    #[default]
+    Shuffled,
+    /// Negatives and positives in turn, each class in its own random order and the rarer one
+    /// repeated, so that every batch is half positive; an epoch is still as many samples as
+    /// the split has.
+    Balanced,
+}
+
+/// Held-out metrics every `every_samples` training samples (and before the first), on at most
+/// `val_datapoints` of the validation split taken evenly through it: the learning curve.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CurveSpec {
+    pub every_samples: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub val_datapoints: Option<usize>,
 }
 
 fn default_batch() -> usize {
@@ -132,6 +177,20 @@ impl TrainConfig {
             positive_weight: default_positive_weight(),
             augment: Augmentation::default(),
             split: None,
+            optimizer: Optimizer::default(),
+            batches: Batches::default(),
+            max_samples: None,
+            curve: None,
+            device: DeviceSetting::default(),
+        }
+    }
+
+    /// What a stage's key covers: everything but the device, since the same recipe on another
+    /// device is the same training.
+    pub fn recipe(&self) -> TrainConfig {
+        TrainConfig {
+            device: DeviceSetting::default(),
+            ..self.clone()
         }
     }
 
@@ -168,6 +227,15 @@ impl TrainConfig {
         if let Some(c) = &self.augment.correlated {
             c.validate().map_err(|e| e.within("augment.correlated"))?;
         }
+        if let Some(m) = self.max_samples {
+            at_least("max_samples", m as u64, 1)?;
+        }
+        if let Some(c) = &self.curve {
+            at_least("curve.every_samples", c.every_samples as u64, 1)?;
+            if let Some(v) = c.val_datapoints {
+                at_least("curve.val_datapoints", v as u64, 1)?;
+            }
+        }
         Ok(())
     }
 }
@@ -189,6 +257,18 @@ pub struct EpochRecord {
     pub learning_rate: f64,
     pub train_loss: f64,
     pub samples_per_s: f64,
+    /// Training samples seen since the start, this epoch's included.
+    #[serde(default)]
+    pub samples_seen: usize,
+    pub val: Metrics,
+}
+
+/// A point of the learning curve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurvePoint {
+    pub samples_seen: usize,
+    /// Mean training loss since the previous point (none at the start).
+    pub train_loss: Option<f64>,
     pub val: Metrics,
 }
 
@@ -201,6 +281,22 @@ pub struct Curves {
     /// Seconds spent computing the frozen layers' outputs once.
     pub frozen_seconds: f64,
     pub epochs: Vec<EpochRecord>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub points: Vec<CurvePoint>,
+}
+
+impl Curves {
+    pub fn samples_seen(&self) -> usize {
+        self.epochs.last().map_or(0, |e| e.samples_seen)
+    }
+}
+
+/// Where a training stands after a completed epoch: its curves (whose epochs say how far it
+/// got) and the optimiser's state; the network's weights travel separately, as a model.
+#[derive(Debug)]
+pub struct Checkpoint {
+    pub curves: Curves,
+    pub optimizer: OptimizerState,
 }
 
 /// The four symmetries of a square crop: identity, left-right, up-down, half-turn.
@@ -249,15 +345,19 @@ enum Feed {
 }
 
 /// Trains `net` on `data`; layers before `frozen` (an index into [`LAYERS`]) keep their weights.
-/// The input normalisation is recomputed on the training split.
+/// The input normalisation is recomputed on the training split. With `start`, the training
+/// continues after the checkpoint's last epoch (`net` holding the weights it ended with) for
+/// `config.epochs` more; every epoch's order and draws come from `seed` and the epoch's
+/// number, so resumed and unbroken trainings take the same steps.
 pub fn train(
     net: &mut Gqcnn,
     data: &GraspDataset,
     config: &TrainConfig,
     frozen: usize,
     seed: u64,
+    start: Option<Checkpoint>,
     on_progress: &mut dyn FnMut(&Progress),
-) -> Result<Curves> {
+) -> Result<Checkpoint> {
     config.validate()?;
     if data.image_size != net.arch.image_size {
         bail!(
@@ -275,9 +375,10 @@ pub fn train(
         data.train.len(),
         data.val.len()
     );
-    let positives = data.train.iter().filter(|&&i| data.labels[i]).count();
+    let (positive_rows, negative_rows): (Vec<usize>, Vec<usize>) =
+        (0..data.train.len()).partition(|&r| data.labels[data.train[r]]);
     ensure!(
-        positives > 0,
+        !positive_rows.is_empty(),
         "{}: the training split has no positive among its {} datapoints, so a network trained on \
          it learns only to say no; label some grasps valid first (the label stage's message says \
          how far the nearest pick and place grasps were)",
@@ -298,13 +399,34 @@ pub fn train(
     net.norm = normalisation(data, &data.train);
 
     let side = net.arch.image_size;
-    let mut curves = Curves {
-        train_size: data.train.len(),
-        val_size: data.val.len(),
-        frozen_layers: LAYERS[..frozen].iter().map(|s| s.to_string()).collect(),
-        ..Curves::default()
-    };
     let started = Instant::now();
+    let Checkpoint {
+        mut curves,
+        optimizer: mut opt,
+    } = match start {
+        Some(c) => {
+            ensure!(
+                c.curves.train_size == data.train.len()
+                    && c.optimizer.optimizer == config.optimizer,
+                "the checkpoint was trained on {} datapoints with {:?}, this training has {} \
+                 with {:?}: a training resumes only on its own dataset and recipe",
+                c.curves.train_size,
+                c.optimizer.optimizer,
+                data.train.len(),
+                config.optimizer
+            );
+            c
+        }
+        None => Checkpoint {
+            curves: Curves {
+                train_size: data.train.len(),
+                val_size: data.val.len(),
+                frozen_layers: LAYERS[..frozen].iter().map(|s| s.to_string()).collect(),
+                ..Curves::default()
+            },
+            optimizer: OptimizerState::new(config.optimizer, config.momentum, config.weight_decay),
+        },
+    };
     let variants: u8 = if config.augment.symmetrize { 4 } else { 1 };
     let (train_feed, val_feed) = if frozen == 0 {
         (Feed::Raw, Feed::Raw)
@@ -330,29 +452,47 @@ pub fn train(
         };
         (prefix(&data.train, variants)?, prefix(&data.val, 1)?)
     };
-    curves.frozen_seconds = started.elapsed().as_secs_f64();
+    curves.frozen_seconds += started.elapsed().as_secs_f64();
 
-    let mut opt = nn::Sgd {
-        momentum: config.momentum,
-        dampening: 0.0,
-        wd: config.weight_decay,
-        nesterov: false,
+    let all_val: Vec<usize> = (0..data.val.len()).collect();
+    let curve_val: Vec<usize> = config.curve.as_ref().map_or_else(Vec::new, |c| {
+        evenly(data.val.len(), c.val_datapoints.unwrap_or(data.val.len()))
+    });
+    let mut samples_seen = curves.samples_seen();
+    let budget = config.max_samples.unwrap_or(usize::MAX);
+    let mut point_loss = (0.0, 0usize);
+    if config.curve.is_some() && curves.points.is_empty() {
+        curves.points.push(CurvePoint {
+            samples_seen,
+            train_loss: None,
+            val: evaluate(net, data, &curve_val, &val_feed, frozen),
+        });
     }
-    .build(net.var_store(), config.base_lr)?;
-    let class_weights = Tensor::from_slice(&[1.0f32, config.positive_weight as f32]);
+    let device = net.device();
+    let class_weights =
+        Tensor::from_slice(&[1.0f32, config.positive_weight as f32]).to_device(device);
     let steps = data.train.len().div_ceil(config.batch_size);
-    let mut samples_seen = 0;
-    let mut order: Vec<usize> = (0..data.train.len()).collect();
-    for epoch in 0..config.epochs {
+    let first_epoch = curves.epochs.len();
+    for epoch in first_epoch..first_epoch + config.epochs {
+        if samples_seen >= budget {
+            break;
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(epoch as u64);
-        order.shuffle(&mut rng);
+        let order = epoch_order(config.batches, &positive_rows, &negative_rows, &mut rng);
         let epoch_start = Instant::now();
-        let mut loss_sum = 0.0;
+        // Time spent on learning-curve points, which the training rate leaves out.
+        let mut curve_seconds = 0.0;
+        let training_seconds =
+            |curve_seconds: f64| (epoch_start.elapsed().as_secs_f64() - curve_seconds).max(1e-9);
+        let (mut loss_sum, mut epoch_samples) = (0.0, 0usize);
         let mut learning_rate = config.base_lr;
         for (step, rows) in order.chunks(config.batch_size).enumerate() {
+            let rows = &rows[..rows.len().min(budget - samples_seen)];
+            if rows.is_empty() {
+                break;
+            }
             learning_rate = config.learning_rate(samples_seen, data.train.len());
-            opt.set_lr(learning_rate);
             let acts = match &train_feed {
                 Feed::Raw => {
                     let mut images = Vec::with_capacity(rows.len() * side * side);
@@ -376,10 +516,11 @@ pub fn train(
                         .iter()
                         .map(|&row| (rng.random_range(0..*variants) * n + row) as i64)
                         .collect();
-                    acts.select(&Tensor::from_slice(&index))
+                    acts.select(&Tensor::from_slice(&index).to_device(device))
                 }
             };
-            let targets = labels_tensor(rows.iter().map(|&r| data.labels[data.train[r]]));
+            let targets =
+                labels_tensor(rows.iter().map(|&r| data.labels[data.train[r]])).to_device(device);
             let logits = logits_from(net, frozen, acts);
             let loss = logits.cross_entropy_loss(
                 &targets,
@@ -388,7 +529,8 @@ pub fn train(
                 -100,
                 0.0,
             );
-            opt.backward_step(&loss);
+            loss.backward();
+            opt.step(net.named_parameters(), learning_rate);
             let loss = loss.double_value(&[]);
             if !loss.is_finite() {
                 bail!(
@@ -397,27 +539,93 @@ pub fn train(
                 );
             }
             loss_sum += loss * rows.len() as f64;
+            epoch_samples += rows.len();
+            point_loss = (
+                point_loss.0 + loss * rows.len() as f64,
+                point_loss.1 + rows.len(),
+            );
+            let before = samples_seen;
             samples_seen += rows.len();
+            if let Some(c) = &config.curve
+                && samples_seen / c.every_samples > before / c.every_samples
+            {
+                let at = Instant::now();
+                curves.points.push(CurvePoint {
+                    samples_seen,
+                    train_loss: Some(point_loss.0 / point_loss.1 as f64),
+                    val: evaluate(net, data, &curve_val, &val_feed, frozen),
+                });
+                curve_seconds += at.elapsed().as_secs_f64();
+                point_loss = (0.0, 0);
+            }
             on_progress(&Progress {
                 epoch: epoch + 1,
-                epochs: config.epochs,
+                epochs: first_epoch + config.epochs,
                 step: step + 1,
                 steps,
                 loss,
-                samples_per_s: (step * config.batch_size + rows.len()) as f64
-                    / epoch_start.elapsed().as_secs_f64().max(1e-9),
+                samples_per_s: epoch_samples as f64 / training_seconds(curve_seconds),
             });
         }
-        let samples_per_s = data.train.len() as f64 / epoch_start.elapsed().as_secs_f64().max(1e-9);
         curves.epochs.push(EpochRecord {
             epoch: epoch + 1,
             learning_rate,
-            train_loss: loss_sum / data.train.len() as f64,
-            samples_per_s,
-            val: evaluate(net, data, &data.val, &val_feed, frozen),
+            train_loss: loss_sum / epoch_samples as f64,
+            samples_per_s: epoch_samples as f64 / training_seconds(curve_seconds),
+            samples_seen,
+            val: evaluate(net, data, &all_val, &val_feed, frozen),
         });
     }
-    Ok(curves)
+    Ok(Checkpoint {
+        curves,
+        optimizer: opt,
+    })
+}
+
+/// The training rows of one epoch, in the order they are fed.
+fn epoch_order(
+    batches: Batches,
+    positive_rows: &[usize],
+    negative_rows: &[usize],
+    rng: &mut ChaCha8Rng,
+) -> Vec<usize> {
+    match batches {
+        Batches::Shuffled => {
+            let mut order: Vec<usize> =
+                positive_rows.iter().chain(negative_rows).copied().collect();
+            order.sort_unstable();
+            order.shuffle(rng);
+            order
+        }
+        Batches::Balanced => {
+            let mut positives = positive_rows.to_vec();
+            let mut negatives = negative_rows.to_vec();
+            positives.shuffle(rng);
+            negatives.shuffle(rng);
+            let total = positives.len() + negatives.len();
+            let classes = [&negatives, &positives];
+            (0..total)
+                .map(|i| {
+                    // A split of one class only falls back to that class.
+                    let class = classes[i % 2];
+                    let class = if class.is_empty() {
+                        classes[1 - i % 2]
+                    } else {
+                        class
+                    };
+                    class[(i / 2) % class.len()]
+                })
+                .collect()
+        }
+    }
+}
+
+/// `count` of the positions `0..len`, spread evenly (all of them when `count >= len`).
+fn evenly(len: usize, count: usize) -> Vec<usize> {
+    if count >= len {
+        return (0..len).collect();
+    }
+    (0..count).map(|i| i * len / count).collect()
 }
 
 /// Keeps the layers up to and including `base_layer`, re-initialises the rest (with `seed`)
@@ -434,50 +642,49 @@ pub fn finetune(
     let kept = layer_index(base_layer)? + 1;
     net.reinitialise(&LAYERS[kept..], seed);
     let frozen = if optimize_base_layers { 0 } else { kept };
-    train(net, data, config, frozen, seed, on_progress)
+    Ok(train(net, data, config, frozen, seed, None, on_progress)?.curves)
 }
 
-/// Quality and the mean unweighted loss of `net` on the datapoints `indices`.
+/// Quality and the mean unweighted loss of `net` on the validation datapoints at `rows`
+/// (positions in the validation split).
 fn evaluate(
     net: &Gqcnn,
     data: &GraspDataset,
-    indices: &[usize],
+    rows: &[usize],
     feed: &Feed,
     frozen: usize,
 ) -> Metrics {
     const BATCH: usize = 256;
-    let mut scores = Vec::with_capacity(indices.len());
+    let mut scores = Vec::with_capacity(rows.len());
     let mut loss_sum = 0.0;
     tch::no_grad(|| {
-        for (chunk_index, chunk) in indices.chunks(BATCH).enumerate() {
+        for chunk in rows.chunks(BATCH) {
             let acts = match feed {
                 Feed::Raw => {
                     let images: Vec<f32> = chunk
                         .iter()
-                        .flat_map(|&i| data.image(i).iter().copied())
+                        .flat_map(|&r| data.image(data.val[r]).iter().copied())
                         .collect();
-                    raw_inputs(net, data, &images, chunk.iter().copied())
+                    raw_inputs(net, data, &images, chunk.iter().map(|&r| data.val[r]))
                 }
                 Feed::Frozen { acts, .. } => {
-                    let start = (chunk_index * BATCH) as i64;
-                    acts.select(&Tensor::arange_start(
-                        start,
-                        start + chunk.len() as i64,
-                        (Kind::Int64, tch::Device::Cpu),
-                    ))
+                    let index: Vec<i64> = chunk.iter().map(|&r| r as i64).collect();
+                    acts.select(&Tensor::from_slice(&index).to_device(net.device()))
                 }
             };
             let logits = logits_from(net, frozen, acts);
-            let targets = labels_tensor(chunk.iter().map(|&i| data.labels[i]));
+            let targets = labels_tensor(chunk.iter().map(|&r| data.labels[data.val[r]]))
+                .to_device(net.device());
             loss_sum += logits
                 .cross_entropy_loss::<Tensor>(&targets, None, Reduction::Sum, -100, 0.0)
                 .double_value(&[]);
             let q = logits.softmax(1, Kind::Float).select(1, 1);
-            scores.extend(Vec::<f32>::try_from(q).expect("float tensor"));
+            scores
+                .extend(Vec::<f32>::try_from(q.to_device(tch::Device::Cpu)).expect("float tensor"));
         }
     });
-    let labels: Vec<bool> = indices.iter().map(|&i| data.labels[i]).collect();
-    classification(&scores, &labels, loss_sum / indices.len().max(1) as f64)
+    let labels: Vec<bool> = rows.iter().map(|&r| data.labels[data.val[r]]).collect();
+    classification(&scores, &labels, loss_sum / rows.len().max(1) as f64)
 }
 
 /// The frozen prefix's outputs for `indices`, with symmetry `which` applied to the crops.
@@ -553,6 +760,36 @@ mod tests {
             symmetry(&im, 3, 3),
             (0..9).rev().map(|i| i as f32).collect::<Vec<_>>()
         );
+    }
+
+    #[test]
+    fn balanced_epochs_alternate_the_classes_and_shuffled_ones_are_permutations() {
+        let positives = [1, 5];
+        let negatives = [0, 2, 3, 4, 6, 7];
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let order = epoch_order(Batches::Balanced, &positives, &negatives, &mut rng);
+        assert_eq!(order.len(), 8);
+        for (i, row) in order.iter().enumerate() {
+            assert_eq!(positives.contains(row), i % 2 == 1, "{order:?}");
+        }
+        // Four distinct negatives, each positive twice.
+        let mut negs: Vec<usize> = order.iter().step_by(2).copied().collect();
+        negs.sort();
+        negs.dedup();
+        assert_eq!(negs.len(), 4);
+        assert_eq!(order.iter().filter(|&&r| r == 1).count(), 2);
+        let mut order = epoch_order(Batches::Shuffled, &positives, &negatives, &mut rng);
+        order.sort();
+        assert_eq!(order, (0..8).collect::<Vec<_>>());
+        // One class only: that class throughout.
+        let order = epoch_order(Batches::Balanced, &[], &negatives, &mut rng);
+        assert_eq!(order.len(), 6);
+    }
+
+    #[test]
+    fn evenly_spreads_the_positions() {
+        assert_eq!(evenly(10, 4), [0, 2, 5, 7]);
+        assert_eq!(evenly(3, 5), [0, 1, 2]);
     }
 
     #[test]

@@ -86,6 +86,17 @@ pub fn markdown(tables: &[Table]) -> String {
                 );
             }
         }
+        out.push_str(
+            "\nThe quality the network gave the grasps it chose (mean, min - max):\n\n\
+             | Model | Quality |\n|---|---|\n",
+        );
+        for row in &t.rows {
+            let quality = row.summary.quality.map_or_else(
+                || "no plan".to_string(),
+                |q| format!("{:.3} ({:.3} - {:.3})", q.mean, q.min, q.max),
+            );
+            let _ = writeln!(out, "| {} | {quality} |", row.model);
+        }
         let sheets: Vec<String> = t
             .rows
             .iter()
@@ -205,7 +216,7 @@ mod tests {
                 Trial {
                     frame: i as u64,
                     grasp: None,
-                    quality: None,
+                    quality: Some(0.25 + 0.5 * i as f32 / n as f32),
                     t_world_tcp: None,
                     width: None,
                     geometric,
@@ -265,6 +276,8 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("![base](sheets/base.same.png)"), "{md}");
+        // Qualities 0.25 + i / 40 for i in 0..20: mean 0.4875, from 0.25 to 0.725.
+        assert!(md.contains("| base | 0.487 (0.250 - 0.725) |"), "{md}");
         let csv = csv(&tables);
         assert_eq!(csv.lines().count(), 1 + 2 * 2 * 3 + 3);
         assert!(

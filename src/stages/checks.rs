@@ -100,6 +100,7 @@ impl Experiment {
                 .validate()
                 .map_err(|e| Invalid::new("pretrain.corpus", format!("{e:#}")))?;
             p.train.validate().map_err(|e| e.within("pretrain.train"))?;
+            at_least("pretrain.chunk_epochs", p.chunk_epochs as u64, 1)?;
         }
         if let Some(ev) = &self.evaluate {
             for (i, set) in ev.sets.iter().enumerate() {

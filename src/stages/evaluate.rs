@@ -216,7 +216,9 @@ impl Stage for PolicyStage {
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution; mixture fallbacks, counted in plans.json.
-        2
+        // 3: the same code; bumped with finetune 3, whose models it plans with, so that
+        //    tests/digests.rs sees every changed output under a new version.
+        3
     }
     fn params(&self) -> Json {
         to_params(&PolicyParams {
@@ -310,7 +312,8 @@ impl Stage for EvaluateStage {
     }
     fn version(&self) -> u32 {
         // 2: two criteria (geometric, physical) per trial with causes; trial pictures.
-        2
+        // 3: the chosen grasps' quality as mean, min and max.
+        3
     }
     fn params(&self) -> Json {
         to_params(&EvaluateParams {
@@ -454,7 +457,8 @@ impl Stage for ReportStage {
     }
     fn version(&self) -> u32 {
         // 2: both criteria, the paper's numbers, the failures by cause, the contact sheets.
-        2
+        // 3: the chosen grasps' quality per model.
+        3
     }
     fn params(&self) -> Json {
         to_params(&ReportParams {

@@ -47,7 +47,8 @@ struct Params<'a> {
     seed: u64,
     base_layer: &'a str,
     optimize_base_layers: bool,
-    train: &'a TrainConfig,
+    /// The recipe: the device is not part of it.
+    train: TrainConfig,
 }
 
 pub struct FinetuneStage {
@@ -70,14 +71,15 @@ impl Stage for FinetuneStage {
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).
-        2
+        // 3: the optimiser's own code, a fresh order each epoch, more in the curves.
+        3
     }
     fn params(&self) -> Json {
         to_params(&Params {
             seed: self.seed,
             base_layer: &self.spec.base_layer,
             optimize_base_layers: self.spec.optimize_base_layers,
-            train: &self.spec.train,
+            train: self.spec.train.recipe(),
         })
     }
     fn inputs(&self) -> Vec<Input> {

@@ -1,4 +1,7 @@
-//! `pretrain`: a GQCNN trained from scratch on the corpus, in the libtorch worker.
+//! `pretrain`: a GQCNN trained from scratch on the corpus, in the libtorch worker, as a chain of
+//! epoch chunks: each chunk resumes from the one before (its weights, curves and optimiser
+//! state), so that a killed pretraining keeps its finished chunks and `train.epochs: 8` after
+//! a run of 4 trains only the last 4.
 
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
@@ -21,23 +24,48 @@ pub struct PretrainSpec {
     /// GQCNN-2.0's widths unless given.
     #[serde(default)]
     pub architecture: Architecture,
+    /// `epochs` is the length of the whole chain.
     pub train: TrainConfig,
+    /// Epochs per stage of the chain (the last may be shorter).
+    #[serde(default = "one")]
+    pub chunk_epochs: usize,
 }
 
-/// What a pretrain stage's key covers; the corpus enters as an input.
+fn one() -> usize {
+    1
+}
+
+impl PretrainSpec {
+    /// The chain's chunks as `(first epoch, epochs)`, in order.
+    pub fn chunks(&self) -> Vec<(usize, usize)> {
+        let step = self.chunk_epochs.max(1);
+        (0..self.train.epochs)
+            .step_by(step)
+            .map(|first| (first, step.min(self.train.epochs - first)))
+            .collect()
+    }
+}
+
+/// What a pretrain stage's key covers: its chunk's recipe (`train.epochs` is the chunk's
+/// length); the corpus and the chunk it resumes enter as inputs, so a chunk's key covers the
+/// whole chain before it.
 #[derive(Serialize)]
 struct Params<'a> {
     seed: u64,
     architecture: &'a Architecture,
-    train: &'a TrainConfig,
+    /// The recipe: the device is not part of it.
+    train: TrainConfig,
 }
 
 pub struct TrainStage {
     pub seed: u64,
     pub architecture: Architecture,
+    /// This chunk's recipe: `epochs` are its own.
     pub train: TrainConfig,
     /// The corpus stage instance whose dataset it trains on.
     pub dataset_task: String,
+    /// The chunk it resumes, none for the first.
+    pub resume_task: Option<String>,
 }
 
 impl Stage for TrainStage {
@@ -49,24 +77,33 @@ impl Stage for TrainStage {
     }
     fn expected_seconds(&self) -> f64 {
         // About 100 samples/s on 2 cores, some 100,000 per epoch of the shipped recipe.
-        1000.0 * self.train.epochs as f64
+        let samples = 100_000.0 * self.train.epochs as f64;
+        let samples = self
+            .train
+            .max_samples
+            .map_or(samples, |budget| samples.min(budget as f64));
+        samples / 100.0
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).
-        2
+        // 3: the optimiser's own code and state (resumable), a fresh order each epoch, the
+        //    samples seen and the best threshold in the curves.
+        3
     }
     fn params(&self) -> Json {
         to_params(&Params {
             seed: self.seed,
             architecture: &self.architecture,
-            train: &self.train,
+            train: self.train.recipe(),
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        vec![Input::task("dataset", &self.dataset_task)]
+        let mut inputs = vec![Input::task("dataset", &self.dataset_task)];
+        inputs.extend(self.resume_task.iter().map(|t| Input::task("resume", t)));
+        inputs
     }
     fn outputs(&self) -> Vec<String> {
-        TrainedOutput::declared()
+        TrainedOutput::declared_resumable()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let job = TrainJob {
@@ -79,6 +116,10 @@ impl Stage for TrainStage {
                 "dataset_key": ctx.input_key("dataset")?.hex(),
                 "stage_key": ctx.key().hex(),
             }),
+            resume: match &self.resume_task {
+                Some(_) => Some(ctx.input("resume")?.to_path_buf()),
+                None => None,
+            },
         };
         run_job(ctx, "train", &job)
     }

@@ -24,6 +24,11 @@ pub mod names {
     pub const PRETRAIN: &str = "pretrain";
     pub const REPORT: &str = "report";
 
+    /// A chunk of the pretraining chain that ends at `epoch`; the last chunk is `PRETRAIN`.
+    pub fn pretrain_chunk(epoch: usize) -> String {
+        format!("{PRETRAIN}.epoch-{epoch}")
+    }
+
     /// The unlabelled frames of an evaluation set.
     pub fn render_set(set: &str) -> String {
         format!("render.{set}")
@@ -56,15 +61,27 @@ impl Pipeline for Paper {
                     spec: p.corpus.clone(),
                 },
             ));
-            stages.push(Named::new(
-                names::PRETRAIN,
-                TrainStage {
-                    seed: e.seed,
-                    architecture: p.architecture.clone(),
-                    train: p.train.clone(),
-                    dataset_task: names::CORPUS.into(),
-                },
-            ));
+            let chunks = p.chunks();
+            let mut resume_task = None;
+            for (i, &(first, epochs)) in chunks.iter().enumerate() {
+                let name = if i + 1 == chunks.len() {
+                    names::PRETRAIN.to_string()
+                } else {
+                    names::pretrain_chunk(first + epochs)
+                };
+                let mut train = p.train.clone();
+                train.epochs = epochs;
+                stages.push(Named::new(
+                    name.clone(),
+                    TrainStage {
+                        seed: e.seed,
+                        architecture: p.architecture.clone(),
+                        train,
+                        dataset_task: names::CORPUS.into(),
+                        resume_task: resume_task.replace(name),
+                    },
+                ));
+            }
         }
         match e.assembly()? {
             Some(assembly) => stages.extend(assembly_stages(e, assembly)?),

@@ -1,0 +1,257 @@
+//! The optimisers, written out rather than taken from `tch::nn`, because a pretraining that
+//! resumes must carry their state (momentum, Adam's moments, the step count) across processes
+//! and tch's optimisers do not expose it. The update rules are PyTorch's (`torch.optim.SGD`
+//! without dampening, `torch.optim.Adam`), L2 weight decay added to the gradient.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+/// Which update rule trains the network.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Optimizer {
+    /// gqcnn's: SGD with momentum (`momentum`).
+    #[default]
+    Sgd,
+    /// Adam with PyTorch's betas (0.9, 0.999) and epsilon 1e-8.
+    Adam,
+}
+
+const BETA1: f64 = 0.9;
+const BETA2: f64 = 0.999;
+const EPSILON: f64 = 1e-8;
+
+/// The state an optimiser carries from one step to the next, by parameter name.
+#[derive(Debug)]
+pub struct OptimizerState {
+    pub optimizer: Optimizer,
+    momentum: f64,
+    weight_decay: f64,
+    /// Updates made so far (Adam's bias correction needs it).
+    steps: u64,
+    /// SGD: `name.momentum`; Adam: `name.exp_avg` and `name.exp_avg_sq`.
+    buffers: BTreeMap<String, Tensor>,
+}
+
+const STEPS: &str = "steps";
+
+impl OptimizerState {
+    pub fn new(optimizer: Optimizer, momentum: f64, weight_decay: f64) -> Self {
+        OptimizerState {
+            optimizer,
+            momentum,
+            weight_decay,
+            steps: 0,
+            buffers: BTreeMap::new(),
+        }
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// One update of every parameter that has a gradient, at learning rate `lr`; the
+    /// gradients are zeroed after.
+    pub fn step<'a>(&mut self, params: impl Iterator<Item = (&'a str, &'a Tensor)>, lr: f64) {
+        self.steps += 1;
+        tch::no_grad(|| {
+            for (name, p) in params {
+                let mut p = p.shallow_clone();
+                let grad = p.grad();
+                if !grad.defined() {
+                    continue;
+                }
+                let grad = if self.weight_decay != 0.0 {
+                    &grad + &p * self.weight_decay
+                } else {
+                    grad.shallow_clone()
+                };
+                let update = match self.optimizer {
+                    Optimizer::Sgd => self.sgd(name, grad),
+                    Optimizer::Adam => self.adam(name, grad),
+                };
+                let _ = p
+                    .f_sub_(&(update * lr))
+                    .expect("a parameter and its update agree");
+                p.zero_grad();
+            }
+        });
+    }
+
+    fn sgd(&mut self, name: &str, grad: Tensor) -> Tensor {
+        if self.momentum == 0.0 {
+            return grad;
+        }
+        let key = format!("{name}.momentum");
+        let buf = match self.buffers.remove(&key) {
+            // PyTorch starts the buffer at the first gradient, not at zero; a copy, since the
+            // gradient's storage is zeroed after the step.
+            None => grad.copy(),
+            Some(buf) => buf * self.momentum + grad,
+        };
+        self.buffers.insert(key, buf.shallow_clone());
+        buf
+    }
+
+    /// The step divided by the learning rate, so that `step` scales every rule alike.
+    fn adam(&mut self, name: &str, grad: Tensor) -> Tensor {
+        let moment = |buffers: &mut BTreeMap<String, Tensor>, key: String, beta: f64, x: Tensor| {
+            let m = match buffers.remove(&key) {
+                None => x * (1.0 - beta),
+                Some(m) => m * beta + x * (1.0 - beta),
+            };
+            buffers.insert(key, m.shallow_clone());
+            m
+        };
+        let m = moment(
+            &mut self.buffers,
+            format!("{name}.exp_avg"),
+            BETA1,
+            grad.shallow_clone(),
+        );
+        let v = moment(
+            &mut self.buffers,
+            format!("{name}.exp_avg_sq"),
+            BETA2,
+            grad.square(),
+        );
+        let t = self.steps as i32;
+        let bias1 = 1.0 - BETA1.powi(t);
+        let bias2 = 1.0 - BETA2.powi(t);
+        m / ((v.sqrt() / bias2.sqrt() + EPSILON) * bias1)
+    }
+
+    /// Writes the buffers and the step count to one safetensors file.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let mut on_cpu: Vec<(&str, Tensor)> = self
+            .buffers
+            .iter()
+            .map(|(n, t)| (n.as_str(), t.to_device(tch::Device::Cpu)))
+            .collect();
+        on_cpu.push((STEPS, Tensor::from_slice(&[self.steps as i64])));
+        let named: Vec<(&str, &Tensor)> = on_cpu.iter().map(|(n, t)| (*n, t)).collect();
+        Tensor::write_safetensors(&named, path)
+            .with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    /// Reads what [`OptimizerState::save`] wrote, onto `device`; the settings come from the
+    /// recipe, which the resumed training shares.
+    pub fn load(
+        path: &Path,
+        optimizer: Optimizer,
+        momentum: f64,
+        weight_decay: f64,
+        device: tch::Device,
+    ) -> Result<Self> {
+        let mut buffers: BTreeMap<String, Tensor> = Tensor::read_safetensors(path)
+            .with_context(|| format!("cannot read the optimiser state {}", path.display()))?
+            .into_iter()
+            .collect();
+        let Some(steps) = buffers.remove(STEPS) else {
+            bail!(
+                "{}: no `{STEPS}` tensor; not an optimiser state",
+                path.display()
+            );
+        };
+        if steps.kind() != Kind::Int64 || steps.numel() != 1 {
+            bail!("{}: `{STEPS}` is not one int64", path.display());
+        }
+        let expected = match optimizer {
+            Optimizer::Sgd => ".momentum",
+            Optimizer::Adam => ".exp_avg",
+        };
+        if let Some(odd) = buffers.keys().find(|k| {
+            !k.ends_with(expected) && !(optimizer == Optimizer::Adam && k.ends_with(".exp_avg_sq"))
+        }) {
+            bail!(
+                "{}: buffer `{odd}` does not belong to {optimizer:?}; the recipe changed its optimiser",
+                path.display()
+            );
+        }
+        Ok(OptimizerState {
+            optimizer,
+            momentum,
+            weight_decay,
+            steps: steps.int64_value(&[0]) as u64,
+            buffers: buffers
+                .into_iter()
+                .map(|(n, t)| (n, t.to_device(device)))
+                .collect(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::Device;
+
+    /// Minimises `sum((p - 3)^2)` from p = 0 and returns p after `steps` updates.
+    fn descend(optimizer: Optimizer, lr: f64, steps: usize) -> f64 {
+        let p = Tensor::zeros([1], (Kind::Double, Device::Cpu)).set_requires_grad(true);
+        let mut state = OptimizerState::new(optimizer, 0.9, 0.0);
+        for _ in 0..steps {
+            let loss = (&p - 3.0).square().sum(Kind::Double);
+            loss.backward();
+            state.step(std::iter::once(("p", &p)), lr);
+        }
+        p.double_value(&[0])
+    }
+
+    #[test]
+    fn sgd_with_momentum_follows_pytorchs_rule_by_hand() {
+        // g = 2 (p - 3); buf_1 = g_1, buf_k = 0.9 buf + g; p -= 0.1 buf.
+        let (mut p, mut buf) = (0.0f64, None::<f64>);
+        for _ in 0..3 {
+            let g = 2.0 * (p - 3.0);
+            let b = buf.map_or(g, |b| 0.9 * b + g);
+            buf = Some(b);
+            p -= 0.1 * b;
+        }
+        assert!((descend(Optimizer::Sgd, 0.1, 3) - p).abs() < 1e-12);
+    }
+
+    #[test]
+    fn adams_first_step_is_the_learning_rate_against_the_gradient() {
+        // Bias-corrected m / sqrt(v) is sign(g) on the first step.
+        assert!((descend(Optimizer::Adam, 0.01, 1) - 0.01).abs() < 1e-9);
+        assert!((descend(Optimizer::Adam, 0.1, 200) - 3.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn a_saved_state_resumes_where_it_stopped() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-optim-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("state.safetensors");
+        for optimizer in [Optimizer::Sgd, Optimizer::Adam] {
+            let run = |split: Option<usize>| {
+                let p = Tensor::zeros([2], (Kind::Float, Device::Cpu)).set_requires_grad(true);
+                let mut state = OptimizerState::new(optimizer, 0.9, 0.01);
+                for i in 0..6 {
+                    if split == Some(i) {
+                        state.save(&path).unwrap();
+                        state =
+                            OptimizerState::load(&path, optimizer, 0.9, 0.01, Device::Cpu).unwrap();
+                    }
+                    let loss = (&p - 3.0).square().sum(Kind::Float);
+                    loss.backward();
+                    state.step(std::iter::once(("p", &p)), 0.05);
+                }
+                (Vec::<f32>::try_from(p.detach()).unwrap(), state.steps())
+            };
+            assert_eq!(run(None), run(Some(3)), "{optimizer:?}");
+        }
+        let wrong = OptimizerState::load(&path, Optimizer::Sgd, 0.9, 0.0, Device::Cpu)
+            .err()
+            .unwrap();
+        assert!(
+            format!("{wrong:#}").contains("changed its optimiser"),
+            "{wrong:#}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
