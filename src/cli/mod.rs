@@ -14,6 +14,7 @@ use anyhow::{Context as _, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
 
+use crate::engine::stage::SweepVariant;
 use crate::engine::{self, Dag, Decision, FileHasher, Named, Pipeline, Store};
 use crate::spec::{self, BASE_VARIANT, Override};
 
@@ -86,6 +87,10 @@ enum Command {
     },
     /// Validate an experiment without running anything
     Check { file: PathBuf },
+    /// Rebuild an experiment's reports from the cache, running no other stage: a report whose
+    /// inputs are all built is built, a sweep's report is written with the variants that are,
+    /// and what is still missing is listed (exit status 1 when something is)
+    Report { file: PathBuf },
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -218,6 +223,31 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             status(pipeline, &store, file.as_deref(), &sets)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Report { file } => {
+            let store = Store::open(&cache)?;
+            let files = FileHasher::open(store.file_memo_path());
+            let (_, dag) = load(pipeline, file, &sets, &files)?;
+            files.save()?;
+            let reports = cli
+                .reports
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("reports"));
+            let missing = rebuild_reports(&dag, &store, &reports)?;
+            for path in publish(&dag, &store, &reports)? {
+                eprintln!("report: {}", path.display());
+            }
+            if missing.is_empty() {
+                return Ok(ExitCode::SUCCESS);
+            }
+            eprintln!(
+                "still missing (`orchestrate run {}` builds them):",
+                file.display()
+            );
+            for line in &missing {
+                eprintln!("  {line}");
+            }
+            Ok(ExitCode::from(1))
+        }
         Command::Show { key } => {
             let store = Store::open(&cache)?;
             let key = store.resolve_prefix(key)?;
@@ -279,12 +309,113 @@ pub fn load<P: Pipeline>(
             Ok((prefix, stages))
         })
         .collect::<Result<_>>()?;
-    let dag = Dag::build(&staged, files).with_context(|| format!("{}", file.display()))?;
+    let aggregates = if variants.len() > 1 {
+        let sweep: Vec<SweepVariant<'_, P::Experiment>> = variants
+            .iter()
+            .zip(&staged)
+            .map(|(v, (label, stages))| SweepVariant {
+                label,
+                assignments: &v.assignments,
+                experiment: &v.experiment,
+                stages,
+            })
+            .collect();
+        let stages = pipeline
+            .aggregates(&sweep)
+            .with_context(|| format!("{}: the sweep's aggregates", file.display()))?;
+        (!stages.is_empty()).then_some((stem, stages))
+    } else {
+        None
+    };
+    let dag = Dag::build(&staged, aggregates.as_ref(), files)
+        .with_context(|| format!("{}", file.display()))?;
     Ok((variants.len(), dag))
 }
 
-/// Copies the outputs of every published task that is in the store to
-/// `<reports>/<variant>/`, rewriting only files whose bytes changed; returns the paths.
+/// Builds each published task that is not in the store but whose inputs are, one at a time;
+/// writes the partial form of one that takes missing inputs (a sweep's report) straight into
+/// the reports folder. Returns a line per report still missing or partial, naming what it
+/// lacks.
+fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<String>> {
+    struct Silent;
+    impl engine::Reporter for Silent {}
+    let mut missing = Vec::new();
+    for i in dag.order() {
+        let task = dag.task(i);
+        if task.published.is_empty() || store.contains(&task.key) {
+            continue;
+        }
+        let absent: Vec<&str> = task
+            .inputs
+            .iter()
+            .filter_map(|input| match input.from {
+                engine::dag::InputFrom::Task(g) if !store.contains(&dag.task(g).key) => {
+                    Some(dag.task(g).label())
+                }
+                _ => None,
+            })
+            .collect();
+        if absent.is_empty() {
+            if let engine::Outcome::Failed { error, .. } =
+                engine::scheduler::build_one(dag, store, i, &Silent)
+            {
+                bail!("{}: {error}", task.label());
+            }
+            eprintln!("built   {}", task.label());
+        } else if task.stage.partial() {
+            for variant in &task.published {
+                let dir = reports.join(variant);
+                let staging = dir.join(".partial");
+                let _ = std::fs::remove_dir_all(&staging);
+                engine::scheduler::run_partial(dag, store, i, &staging)
+                    .with_context(|| format!("the partial {}", task.label()))?;
+                copy_tree(&staging, &dir)?;
+                std::fs::remove_dir_all(&staging)?;
+            }
+            missing.push(format!(
+                "{} is partial, without: {}",
+                task.label(),
+                absent.join(", ")
+            ));
+        } else {
+            missing.push(format!(
+                "{} is not written, it needs: {}",
+                task.label(),
+                absent.join(", ")
+            ));
+        }
+    }
+    Ok(missing)
+}
+
+/// Copies every file under `from` to the same place under `to`, rewriting only files whose
+/// bytes changed; returns the paths written.
+fn copy_tree(from: &Path, to: &Path) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    if from.is_dir() {
+        std::fs::create_dir_all(to).with_context(|| format!("cannot create {}", to.display()))?;
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(from)
+            .with_context(|| format!("cannot read {}", from.display()))?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<std::io::Result<_>>()?;
+        entries.sort();
+        for entry in entries {
+            let name = entry.file_name().expect("a directory entry has a name");
+            written.extend(copy_tree(&entry, &to.join(name))?);
+        }
+    } else {
+        let bytes =
+            std::fs::read(from).with_context(|| format!("cannot read {}", from.display()))?;
+        if std::fs::read(to).ok().as_deref() != Some(bytes.as_slice()) {
+            engine::store::write_atomically(to, &bytes)?;
+        }
+        written.push(to.to_path_buf());
+    }
+    Ok(written)
+}
+
+/// Copies the outputs (files, or folders whole) of every published task that is in the store
+/// to `<reports>/<variant>/`, rewriting only files whose bytes changed; returns the paths.
 fn publish(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     for task in dag.graph.node_weights() {
@@ -296,14 +427,10 @@ fn publish(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<PathBuf>> {
             std::fs::create_dir_all(&dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;
             for file in task.stage.outputs() {
-                let from = store.out_dir(&task.key).join(&file);
-                let bytes = std::fs::read(&from)
-                    .with_context(|| format!("cannot read {}", from.display()))?;
-                let to = dir.join(&file);
-                if std::fs::read(&to).ok().as_deref() != Some(bytes.as_slice()) {
-                    engine::store::write_atomically(&to, &bytes)?;
-                }
-                written.push(to);
+                written.extend(copy_tree(
+                    &store.out_dir(&task.key).join(&file),
+                    &dir.join(&file),
+                )?);
             }
         }
     }

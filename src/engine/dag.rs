@@ -1,7 +1,7 @@
 //! The task graph: every variant's stage instances, keyed and deduplicated.
 //!
 //! A pipeline names its stages per variant; their inputs refer to other stages of the same
-//! variant by name. Keys are computed in dependency order (a key needs its inputs' keys), and
+//! variant by name, and an aggregate's (a sweep's report) to any variant's by label. Keys are computed in dependency order (a key needs its inputs' keys), and
 //! instances with equal keys in several variants become one task: a sweep over a late stage's
 //! parameter shares all its early stages.
 
@@ -52,6 +52,7 @@ pub enum InputFrom {
 pub struct Dag {
     pub graph: DiGraph<Task, ()>,
     by_key: HashMap<Key, NodeIndex>,
+    by_label: HashMap<String, NodeIndex>,
 }
 
 impl Dag {
@@ -76,13 +77,24 @@ impl Dag {
         toposort(&self.graph, None).expect("the DAG was checked for cycles when built")
     }
 
-    /// Builds the graph from each variant's stage instances.
-    pub fn build(variants: &[(String, Vec<Named>)], files: &FileHasher) -> Result<Dag> {
+    /// The task that stands for the instance `label` (`variant/name`).
+    pub fn by_label(&self, label: &str) -> Option<NodeIndex> {
+        self.by_label.get(label).copied()
+    }
+
+    /// Builds the graph from each variant's stage instances, then the aggregates' (a group
+    /// like a variant, after all of them, whose inputs may name any variant's instances).
+    pub fn build(
+        variants: &[(String, Vec<Named>)],
+        aggregates: Option<&(String, Vec<Named>)>,
+        files: &FileHasher,
+    ) -> Result<Dag> {
         let mut dag = Dag {
             graph: DiGraph::new(),
             by_key: HashMap::new(),
+            by_label: HashMap::new(),
         };
-        for (variant, stages) in variants {
+        for (variant, stages) in variants.iter().chain(aggregates) {
             dag.add_variant(variant, stages, files)?;
         }
         Ok(dag)
@@ -140,6 +152,16 @@ impl Dag {
                     Source::Task(name) => {
                         let g = global[by_name[name.as_str()].index()]
                             .expect("inputs come first in topological order");
+                        (self.graph[g].key, InputFrom::Task(g))
+                    }
+                    Source::Label(name) => {
+                        let Some(&g) = self.by_label.get(name) else {
+                            bail!(
+                                "stage `{}` takes its input `{}` from `{name}`, which no variant defines",
+                                label(&stages[i].name),
+                                input.role
+                            );
+                        };
                         (self.graph[g].key, InputFrom::Task(g))
                     }
                     Source::File(path) => {
@@ -204,6 +226,7 @@ impl Dag {
                 }
             };
             global[i] = Some(node);
+            self.by_label.insert(label(&stages[i].name), node);
         }
         Ok(())
     }

@@ -10,7 +10,7 @@
 
 use std::collections::{BTreeMap, BinaryHeap, VecDeque};
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
@@ -363,6 +363,55 @@ impl ProgressSink for TaskProgress<'_> {
     fn status(&self, text: &str) {
         self.reporter.status(self.task, text);
     }
+}
+
+/// Builds task `i` alone, on one thread, when its inputs are in the store: what
+/// `orchestrate report` does for a report that is not built yet.
+pub fn build_one(dag: &Dag, store: &Store, i: NodeIndex, reporter: &dyn Reporter) -> Outcome {
+    execute(dag, store, i, 1, reporter)
+}
+
+struct Quiet;
+impl ProgressSink for Quiet {
+    fn progress(&self, _: u64, _: u64) {}
+    fn status(&self, _: &str) {}
+}
+
+/// Runs task `i`'s stage with only those of its inputs that are in the store, writing into
+/// `out_dir` and never into the store (its key covers inputs it did not read): a partial
+/// report of a sweep not fully built. Only stages that take missing inputs
+/// ([`super::Stage::partial`]) may be run so. Returns the roles that were missing.
+pub fn run_partial(dag: &Dag, store: &Store, i: NodeIndex, out_dir: &Path) -> Result<Vec<String>> {
+    let task = dag.task(i);
+    anyhow::ensure!(
+        task.stage.partial(),
+        "{} cannot run without all its inputs",
+        task.label()
+    );
+    let mut inputs = BTreeMap::new();
+    let mut missing = Vec::new();
+    for input in &task.inputs {
+        match &input.from {
+            InputFrom::Task(g) if store.contains(&dag.task(*g).key) => {
+                inputs.insert(
+                    input.role.clone(),
+                    (store.out_dir(&dag.task(*g).key), input.key),
+                );
+            }
+            InputFrom::Task(_) => missing.push(input.role.clone()),
+            InputFrom::File(p) => {
+                inputs.insert(input.role.clone(), (p.clone(), input.key));
+            }
+        }
+    }
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("cannot create {}", out_dir.display()))?;
+    let log = out_dir.join(LOG);
+    let mut ctx = Context::new(task.key, inputs, out_dir.to_path_buf(), &log, &Quiet, 1)?;
+    task.stage.run(&mut ctx)?;
+    drop(ctx);
+    let _ = std::fs::remove_file(&log);
+    Ok(missing)
 }
 
 fn execute(

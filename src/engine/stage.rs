@@ -39,6 +39,12 @@ pub trait Stage: Send + Sync {
         1.0
     }
     fn run(&self, ctx: &mut Context) -> Result<()>;
+
+    /// Whether the stage can run with some of its stage inputs missing ([`Context::try_input`]
+    /// gives none for them): an aggregate's partial report. Such a run never enters the store.
+    fn partial(&self) -> bool {
+        false
+    }
 }
 
 /// A stage that can use every thread it is given.
@@ -59,6 +65,15 @@ impl Input {
         }
     }
 
+    /// The output folder of stage instance `task` of another variant, by the variant's label
+    /// (`experiment[crop_size=64]`): how an aggregate stage reads every variant of a sweep.
+    pub fn of_variant(role: &str, variant: &str, task: &str) -> Self {
+        Input {
+            role: role.to_string(),
+            source: Source::Label(format!("{variant}/{task}")),
+        }
+    }
+
     pub fn file(role: &str, path: impl Into<PathBuf>) -> Self {
         Input {
             role: role.to_string(),
@@ -73,6 +88,8 @@ pub enum Source {
     Task(String),
     /// A file that enters by content (a mesh, a base model).
     File(PathBuf),
+    /// The output folder of a stage instance of any variant, by its label (`variant/name`).
+    Label(String),
 }
 
 /// Receives a running stage's own progress.
@@ -139,6 +156,13 @@ impl<'a> Context<'a> {
     /// The output folder of an input stage, or the path of an input file.
     pub fn input(&self, role: &str) -> Result<&Path> {
         self.input_entry(role).map(|(path, _)| path.as_path())
+    }
+
+    /// The output folder of an input stage, or none where the run goes on without it: only an
+    /// aggregate's partial report (`orchestrate report` on a sweep not fully built) runs with
+    /// inputs missing, and writes to the reports folder, never to the store.
+    pub fn try_input(&self, role: &str) -> Option<&Path> {
+        self.inputs.get(role).map(|(path, _)| path.as_path())
     }
 
     /// The key of an input: the stage instance's, or the file's content key.
@@ -208,4 +232,21 @@ impl Named {
 pub trait Pipeline: Sync {
     type Experiment: serde::de::DeserializeOwned;
     fn stages(&self, experiment: &Self::Experiment) -> Result<Vec<Named>>;
+
+    /// Stages over every variant of a sweep (its report), read through
+    /// [`Input::of_variant`]; asked only when the experiment has more than one variant.
+    fn aggregates(&self, _sweep: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Named>> {
+        Ok(Vec::new())
+    }
+}
+
+/// One variant of a sweep, as an aggregate stage sees it.
+pub struct SweepVariant<'a, E> {
+    /// The prefix of its stage instances' labels: `experiment[crop_size=64]`.
+    pub label: &'a str,
+    /// The swept keys as written and this variant's values.
+    pub assignments: &'a [(String, serde_json::Value)],
+    pub experiment: &'a E,
+    /// Its stage instances, by the names the pipeline gave them.
+    pub stages: &'a [Named],
 }

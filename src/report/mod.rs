@@ -2,6 +2,8 @@
 //! evaluation set, as Markdown for people and CSV for plots.
 
 pub mod figure;
+pub mod plot;
+pub mod sweep;
 
 use std::fmt::Write as _;
 

@@ -31,6 +31,8 @@ pub struct Variant<T> {
     pub name: String,
     pub experiment: T,
     pub tree: Node,
+    /// The swept keys and this variant's values (none without a sweep).
+    pub assignments: Vec<(String, serde_json::Value)>,
 }
 
 /// Parses every `--set` argument up front, so a malformed one fails before any file is read.
@@ -60,10 +62,16 @@ pub fn load<T: DeserializeOwned>(
                     e.with_note(format!("in sweep variant `{}`", v.name))
                 }
             })?;
+            let assignments = v
+                .assignments
+                .iter()
+                .map(|(key, value)| Ok((key.clone(), de::from_node(value)?)))
+                .collect::<Result<_, SpecError>>()?;
             Ok(Variant {
                 name: v.name,
                 experiment,
                 tree: v.tree,
+                assignments,
             })
         })
         .collect()

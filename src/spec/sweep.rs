@@ -23,6 +23,9 @@ pub const BASE_VARIANT: &str = "base";
 pub struct Variant {
     pub name: String,
     pub tree: Node,
+    /// The swept keys as written (`build.crop_size`) and this variant's values, in the
+    /// sweep's order: the columns of a sweep's report.
+    pub assignments: Vec<(String, Node)>,
 }
 
 /// One swept key: its path and its values.
@@ -38,6 +41,7 @@ pub fn expand(mut tree: Node) -> Result<Vec<Variant>, SpecError> {
         return Ok(vec![Variant {
             name: BASE_VARIANT.to_string(),
             tree,
+            assignments: Vec::new(),
         }]);
     };
     let entries = sweep.value.entries().ok_or_else(|| {
@@ -117,6 +121,10 @@ pub fn expand(mut tree: Node) -> Result<Vec<Variant>, SpecError> {
         variants.push(Variant {
             name: variant_name(combo),
             tree: variant,
+            assignments: combo
+                .iter()
+                .map(|(axis, i)| (axis.key.key.clone(), axis.values[*i].clone()))
+                .collect(),
         });
     }
     make_names_unique(&mut variants);

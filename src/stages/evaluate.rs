@@ -8,12 +8,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context as _, Result, bail};
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
-use serde_json::{Value as Json, json};
+use serde_json::Value as Json;
 
 use super::render::RenderOutput;
 use super::worker::run_job;
 use super::{PartParams, PartSpec, to_params};
-use crate::artifact::{Record, write_json};
+use crate::artifact::Record;
 use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, Verdict, summarise};
@@ -82,13 +82,41 @@ impl<'a> EvaluationOutput<'a> {
 
 /// The report's output folder, which the CLI copies to `reports/<experiment>/` as it is:
 /// `tables.md`, `tables.csv`, `summary.json`, and each set's contact sheets under `sheets/`.
-struct ReportOutput;
+/// The report stage's output folder: the tables, `summary.json` and the contact sheets.
+pub struct ReportOutput<'a> {
+    dir: &'a Path,
+}
 
-impl ReportOutput {
+/// One table row of `summary.json`: a model on a set.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SummaryEntry {
+    pub model: String,
+    pub model_title: String,
+    pub set: String,
+    pub set_title: String,
+    pub summary: Summary,
+}
+
+impl<'a> ReportOutput<'a> {
     const TABLES_MD: &'static str = "tables.md";
     const TABLES_CSV: &'static str = "tables.csv";
-    const SUMMARY: &'static str = "summary.json";
+    const SUMMARY: Record<Vec<SummaryEntry>> =
+        Record::new("summary.json", "the summary of a report stage");
     const SHEETS: &'static str = "sheets";
+
+    pub fn at(dir: &'a Path) -> Self {
+        ReportOutput { dir }
+    }
+
+    /// Every model's summary on every set, in the tables' order.
+    pub fn summaries(&self) -> Result<Vec<SummaryEntry>> {
+        Self::SUMMARY.read(self.dir)
+    }
+
+    /// The contact sheet of a model on a set.
+    pub fn sheet_file(&self, model: &str, set: &str) -> PathBuf {
+        self.dir.join(Self::sheet(model, set))
+    }
 
     /// A contact sheet's path relative to the tables.
     fn sheet(model: &str, set: &str) -> String {
@@ -481,11 +509,10 @@ impl Stage for ReportStage {
     }
     fn outputs(&self) -> Vec<String> {
         let tables = [
-            ReportOutput::TABLES_MD,
-            ReportOutput::TABLES_CSV,
-            ReportOutput::SUMMARY,
-        ]
-        .map(String::from);
+            ReportOutput::TABLES_MD.to_string(),
+            ReportOutput::TABLES_CSV.to_string(),
+            ReportOutput::SUMMARY.declared(),
+        ];
         let sheets = self.sets.iter().flat_map(|s| {
             self.models
                 .iter()
@@ -526,10 +553,16 @@ impl Stage for ReportStage {
             .collect();
         std::fs::write(out.join(ReportOutput::TABLES_MD), report::markdown(&tables))?;
         std::fs::write(out.join(ReportOutput::TABLES_CSV), report::csv(&tables))?;
-        let json: Vec<Json> = summaries
-            .iter()
-            .map(|(s, m, summary, _)| json!({ "set": s.set.name, "model": m.name, "summary": summary }))
+        let entries: Vec<SummaryEntry> = summaries
+            .into_iter()
+            .map(|(s, m, summary, _)| SummaryEntry {
+                model: m.name.clone(),
+                model_title: m.title.clone(),
+                set: s.set.name.clone(),
+                set_title: s.set.title.clone(),
+                summary,
+            })
             .collect();
-        write_json(&out.join(ReportOutput::SUMMARY), &json)
+        ReportOutput::SUMMARY.write(&out, &entries)
     }
 }

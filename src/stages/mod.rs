@@ -14,6 +14,7 @@ mod finetune;
 mod label;
 mod render;
 mod sample;
+mod sweep;
 mod train;
 mod wiring;
 mod worker;
@@ -38,12 +39,13 @@ pub use build::{BuildOutput, BuildRecord, BuildSpec, BuildStage};
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
 pub use evaluate::{
     EvalSet, EvaluateSpec, EvaluateStage, EvaluationOutput, EvaluationRecord, ModelSource,
-    ModelVariant, PolicyStage, ReportStage,
+    ModelVariant, PolicyStage, ReportOutput, ReportStage, SummaryEntry,
 };
 pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage};
 pub use render::{FramesRecord, RenderOutput, RenderStage};
 pub use sample::{SampleOutput, SampleStage};
+pub use sweep::{SweepMember, SweepReportStage};
 pub use train::{PretrainSpec, TrainStage};
 pub use wiring::{Paper, names};
 pub use worker::{WORKER, WORKER_ENV};

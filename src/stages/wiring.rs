@@ -7,8 +7,9 @@ use super::evaluate::{self, PolicyModel};
 use super::{
     Assembly, BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment,
     FinetuneStage, LabelMethod, LabelStage, ModelSource, PolicyStage, RenderStage, ReportStage,
-    SampleStage, Sampling, TrainStage,
+    SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
 };
+use crate::engine::stage::SweepVariant;
 use crate::engine::{Named, Pipeline};
 use crate::scene::SceneSpec;
 
@@ -23,6 +24,8 @@ pub mod names {
     pub const CORPUS: &str = "corpus";
     pub const PRETRAIN: &str = "pretrain";
     pub const REPORT: &str = "report";
+    /// The report over every variant of a sweep.
+    pub const SWEEP_REPORT: &str = "sweep-report";
 
     /// A chunk of the pretraining chain that ends at `epoch`; the last chunk is `PRETRAIN`.
     pub fn pretrain_chunk(epoch: usize) -> String {
@@ -91,6 +94,44 @@ impl Pipeline for Paper {
             ),
         }
         Ok(stages)
+    }
+
+    /// A sweep's report over every variant that has a report.
+    fn aggregates(&self, sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<Named>> {
+        let has = |v: &SweepVariant<'_, Experiment>, name: &str| {
+            v.stages
+                .iter()
+                .any(|s| s.name == name)
+                .then(|| name.to_string())
+        };
+        let members: Vec<SweepMember> = sweep
+            .iter()
+            .map(|v| SweepMember {
+                label: v.label.to_string(),
+                assignments: v.assignments.to_vec(),
+                report_task: has(v, names::REPORT),
+                finetune_task: has(v, names::FINETUNE),
+            })
+            .collect();
+        if members.iter().all(|m| m.report_task.is_none()) {
+            return Ok(Vec::new());
+        }
+        let experiment = sweep[0]
+            .label
+            .split('[')
+            .next()
+            .unwrap_or(sweep[0].label)
+            .to_string();
+        Ok(vec![
+            Named::new(
+                names::SWEEP_REPORT,
+                SweepReportStage {
+                    experiment,
+                    members,
+                },
+            )
+            .published(),
+        ])
     }
 }
 

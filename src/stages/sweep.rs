@@ -1,0 +1,132 @@
+//! `sweep-report`: one report over every variant of a sweep, an aggregate stage whose inputs
+//! are each variant's `report` (and `finetune`, for its curves); published to
+//! `reports/<experiment>/`.
+
+use anyhow::Result;
+use serde::Serialize;
+use serde_json::Value as Json;
+
+use super::evaluate::ReportOutput;
+use super::to_params;
+use crate::engine::{Context, Input, Stage};
+use crate::model::job::TrainedOutput;
+use crate::report::sweep::{self, Built, Row, VariantResult};
+
+/// A variant as the sweep report reads it.
+#[derive(Clone, Debug)]
+pub struct SweepMember {
+    /// The label prefix of its stage instances: `experiment[crop_size=64]`.
+    pub label: String,
+    pub assignments: Vec<(String, Json)>,
+    /// Its report and finetune instances, where it has them.
+    pub report_task: Option<String>,
+    pub finetune_task: Option<String>,
+}
+
+pub struct SweepReportStage {
+    /// The experiment's name (its file's stem): the page's title.
+    pub experiment: String,
+    pub members: Vec<SweepMember>,
+}
+
+/// What a sweep report's key covers; the variants' reports enter as inputs, in order.
+#[derive(Serialize)]
+struct Params<'a> {
+    experiment: &'a str,
+    /// Each variant's label and swept values.
+    members: Vec<(&'a str, &'a [(String, Json)])>,
+}
+
+fn report_role(i: usize) -> String {
+    format!("report.{i}")
+}
+
+fn finetune_role(i: usize) -> String {
+    format!("finetune.{i}")
+}
+
+impl Stage for SweepReportStage {
+    fn kind(&self) -> &'static str {
+        "sweep-report"
+    }
+    fn expected_seconds(&self) -> f64 {
+        1.0
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        to_params(&Params {
+            experiment: &self.experiment,
+            members: self
+                .members
+                .iter()
+                .map(|m| (m.label.as_str(), m.assignments.as_slice()))
+                .collect(),
+        })
+    }
+    fn inputs(&self) -> Vec<Input> {
+        let mut inputs = Vec::new();
+        for (i, m) in self.members.iter().enumerate() {
+            if let Some(t) = &m.report_task {
+                inputs.push(Input::of_variant(&report_role(i), &m.label, t));
+            }
+            if let Some(t) = &m.finetune_task {
+                inputs.push(Input::of_variant(&finetune_role(i), &m.label, t));
+            }
+        }
+        inputs
+    }
+    fn outputs(&self) -> Vec<String> {
+        [sweep::MARKDOWN, sweep::CSV, sweep::HTML, sweep::PLOTS]
+            .map(String::from)
+            .to_vec()
+    }
+    fn partial(&self) -> bool {
+        true
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let mut variants = Vec::with_capacity(self.members.len());
+        for (i, m) in self.members.iter().enumerate() {
+            let built = match ctx.try_input(&report_role(i)) {
+                None => None,
+                Some(dir) => {
+                    let report = ReportOutput::at(dir);
+                    let rows = report
+                        .summaries()?
+                        .into_iter()
+                        .map(|e| Row {
+                            sheet: Some(report.sheet_file(&e.model, &e.set)),
+                            set: e.set_title,
+                            model: e.model_title,
+                            summary: e.summary,
+                        })
+                        .collect();
+                    let curve = match ctx.try_input(&finetune_role(i)) {
+                        None => None,
+                        Some(dir) => Some(
+                            TrainedOutput::at(dir)
+                                .curves()?
+                                .epochs
+                                .iter()
+                                .map(|e| (e.epoch as f64, e.val.loss, e.val.balanced_accuracy))
+                                .collect(),
+                        ),
+                    };
+                    Some(Built { rows, curve })
+                }
+            };
+            variants.push(VariantResult {
+                label: m.label.clone(),
+                assignments: m.assignments.clone(),
+                built,
+            });
+        }
+        let missing = sweep::missing(&variants);
+        if !missing.is_empty() {
+            ctx.log(format!("not built yet: {}", missing.join(", ")));
+        }
+        sweep::write(ctx.out_dir(), &self.experiment, &variants)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,219 @@
+//! A sweep's report end to end: two variants of the tiny peg evaluation, the aggregate report
+//! against the variants' own summaries, its page opened in headless Chromium, and
+//! `orchestrate report` on a sweep built in part.
+
+use std::ffi::OsString;
+use std::path::Path;
+use std::process::{Command, ExitCode};
+
+use orchestrate::stages::{Paper, ReportOutput};
+
+mod common;
+
+/// The shipped base on 2 frames with a small search; the sweep varies the search's rounds.
+const TINY: [&str; 6] = [
+    "finetune=null",
+    "evaluate.models=[{name: base, title: Shipped base, model: {folder: models/gqcnn-2.0-base}, crop_size: 96}]",
+    "evaluate.sets=[{name: tiny, title: Two frames, camera: train, frames: 2, first_frame: 1000}]",
+    "evaluate.policy.seed_samples=60",
+    "evaluate.policy.samples_per_iteration=20",
+    "evaluate.policy.iterations=2",
+];
+
+fn cli(cache: &Path, reports: &Path, sweep: &str, command: &str) -> ExitCode {
+    let mut args: Vec<OsString> = vec!["orchestrate".into()];
+    args.extend([
+        "--cache".into(),
+        cache.into(),
+        "--reports".into(),
+        reports.into(),
+    ]);
+    for s in TINY.iter().copied().chain([sweep]) {
+        args.extend(["--set".into(), OsString::from(s)]);
+    }
+    args.extend([command.into(), "experiments/peg.yaml".into()]);
+    orchestrate::cli::main_with(&Paper, args)
+}
+
+const BOTH: &str = "sweep={grid: {evaluate.policy.iterations: [1, 2]}}";
+const FIRST: &str = "sweep={grid: {evaluate.policy.iterations: [1]}}";
+
+/// `(variant, set, model, criterion, measure) -> (successes, trials)` from a sweep's CSV.
+fn csv_counts(text: &str) -> Vec<(String, String, String, String, String, u64, u64)> {
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            // variant, iterations, set, model, criterion, measure, successes, trials, ...
+            (
+                f[0].into(),
+                f[2].into(),
+                f[3].into(),
+                f[4].into(),
+                f[5].into(),
+                f[6].parse().unwrap(),
+                f[7].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
+    let (cache, reports) = (
+        common::scratch("sweep-cache"),
+        common::scratch("sweep-reports"),
+    );
+    assert_eq!(cli(&cache, &reports, BOTH, "run"), ExitCode::SUCCESS);
+    let page_dir = reports.join("peg");
+    for f in ["sweep.md", "sweep.csv", "index.html"] {
+        assert!(page_dir.join(f).is_file(), "{f}");
+    }
+    for criterion in ["geometric", "physical"] {
+        for ext in ["svg", "png"] {
+            let plot = page_dir.join(format!(
+                "plots/rate-evaluate-policy-iterations-{criterion}.{ext}"
+            ));
+            assert!(plot.is_file(), "{}", plot.display());
+        }
+    }
+
+    // Every row of the sweep's table is its variant's own summary.
+    let sets: Vec<String> = TINY
+        .iter()
+        .map(|s| s.to_string())
+        .chain([BOTH.into()])
+        .collect();
+    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
+    let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
+    let (_, dag) =
+        orchestrate::cli::load(&Paper, Path::new("experiments/peg.yaml"), &sets, &files).unwrap();
+    let counts = csv_counts(&std::fs::read_to_string(page_dir.join("sweep.csv")).unwrap());
+    assert_eq!(
+        counts.len(),
+        2 * 2 * 3,
+        "2 variants x 2 criteria x 3 measures"
+    );
+    for iterations in [1, 2] {
+        let variant = format!("peg[iterations={iterations}]");
+        let out = common::out_dir(&cache, &dag, &format!("{variant}/report"));
+        let entries = ReportOutput::at(&out).summaries().unwrap();
+        assert_eq!(entries.len(), 1);
+        let e = &entries[0];
+        for (criterion, rates) in [
+            ("geometric", &e.summary.geometric),
+            ("physical", &e.summary.physical),
+        ] {
+            for (measure, rate) in [
+                ("task", &rates.task),
+                ("pick", &rates.pick),
+                ("place", &rates.place),
+            ] {
+                let row = counts
+                    .iter()
+                    .find(|c| c.0 == variant && c.3 == criterion && c.4 == measure)
+                    .unwrap_or_else(|| panic!("{variant} {criterion} {measure}"));
+                assert_eq!((&row.1, &row.2), (&e.set_title, &e.model_title));
+                assert_eq!((row.5, row.6), (rate.successes as u64, rate.trials as u64));
+            }
+        }
+    }
+
+    // The page in a browser: it renders, its images decode, and it asks for nothing. A control
+    // page with one outside image shows that such a request would be seen.
+    let control = reports.join("control.html");
+    std::fs::write(
+        &control,
+        "<html><body><img src=\"http://127.0.0.1:9/x.png\"></body></html>",
+    )
+    .unwrap();
+    let (_, control_requests) = open_in_chromium(&control, &reports.join("control.json"));
+    assert_eq!(control_requests, ["http://127.0.0.1:9/x.png"]);
+    let (dom, requests) = open_in_chromium(&page_dir.join("index.html"), &reports.join("net.json"));
+    assert!(
+        dom.contains("data-images=\"2\""),
+        "two contact sheets: {dom:.400}"
+    );
+    assert!(dom.contains("data-broken-images=\"0\""), "{dom:.400}");
+    assert!(dom.contains("<svg"), "the plots are inlined");
+    assert!(
+        requests.is_empty(),
+        "requests that leave the file: {requests:?}"
+    );
+    let _ = std::fs::remove_dir_all(&cache);
+    let _ = std::fs::remove_dir_all(&reports);
+}
+
+/// Loads `page` in headless Chromium; returns the DOM after load and the URLs the page asked
+/// for (from Chromium's net log: requests made for a `file://` top frame, not the browser's
+/// own background ones).
+fn open_in_chromium(page: &Path, net_log: &Path) -> (String, Vec<String>) {
+    let chromium = ["chromium", "chromium-browser"]
+        .into_iter()
+        .find(|c| {
+            Command::new(c)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+        .expect("Chromium is installed by scripts/setup");
+    let page = page.canonicalize().unwrap();
+    let out = Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+        ])
+        .arg(format!("--log-net-log={}", net_log.display()))
+        .args(["--virtual-time-budget=5000", "--dump-dom"])
+        .arg(format!("file://{}", page.display()))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(net_log).unwrap()).unwrap();
+    let mut urls: Vec<String> = log["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|e| {
+            let p = &e["params"];
+            let for_the_page = p["network_isolation_key"]
+                .as_str()
+                .is_some_and(|k| k.starts_with("file://"));
+            p["url"].as_str().filter(|_| for_the_page).map(String::from)
+        })
+        .collect();
+    urls.sort();
+    urls.dedup();
+    (String::from_utf8_lossy(&out.stdout).into_owned(), urls)
+}
+
+#[test]
+fn report_on_a_sweep_built_in_part_names_what_is_missing_and_writes_what_exists() {
+    let (cache, reports) = (
+        common::scratch("partial-cache"),
+        common::scratch("partial-reports"),
+    );
+    // One variant of the two, under the label the full sweep gives it.
+    assert_eq!(cli(&cache, &reports, FIRST, "run"), ExitCode::SUCCESS);
+    let _ = std::fs::remove_dir_all(&reports);
+    let store = orchestrate::engine::Store::open(&cache).unwrap();
+    let before = store.keys().unwrap().len();
+    assert_eq!(cli(&cache, &reports, BOTH, "report"), ExitCode::from(1));
+    let md = std::fs::read_to_string(reports.join("peg/sweep.md")).unwrap();
+    assert!(md.contains("2 variants, 1 built"), "{md}");
+    assert!(md.contains("Not built yet: peg[iterations=2]."), "{md}");
+    assert!(md.contains("| 1 | Two frames | Shipped base |"), "{md}");
+    // The built variant's own tables are published; nothing else ran.
+    assert!(reports.join("peg[iterations=1]/tables.md").is_file());
+    assert!(!reports.join("peg[iterations=2]").exists());
+    assert_eq!(store.keys().unwrap().len(), before, "report runs no stage");
+    let _ = std::fs::remove_dir_all(&cache);
+    let _ = std::fs::remove_dir_all(&reports);
+}
