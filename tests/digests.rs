@@ -166,9 +166,23 @@ fn every_stage_kind_writes_what_its_version_recorded() {
     ];
     roots.sort_by_key(|(dir, _)| std::cmp::Reverse(dir.len()));
 
+    // The same fixture as a sweep of two search sizes, for the kinds only a sweep has (its
+    // report); the other kinds' labels would change, so they are digested from the first run.
+    let mut swept = FIXTURE.to_vec();
+    swept.push("sweep={grid: {evaluate.policy.iterations: [1, 2]}}");
+    let (sweep_dag, report) =
+        common::run_file(Path::new("tests/fixtures/digests.yaml"), &swept, &cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+
     // Per kind: the digests of its instances, by label.
     let mut by_kind: BTreeMap<String, (u32, blake3::Hasher)> = BTreeMap::new();
     let mut tasks: Vec<_> = dag.graph.node_weights().collect();
+    tasks.extend(
+        sweep_dag
+            .graph
+            .node_weights()
+            .filter(|t| t.stage.kind() == "sweep-report"),
+    );
     tasks.sort_by_key(|t| t.label().to_string());
     for t in tasks {
         let kind = t.stage.kind();

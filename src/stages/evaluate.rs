@@ -486,7 +486,8 @@ impl Stage for ReportStage {
     fn version(&self) -> u32 {
         // 2: both criteria, the paper's numbers, the failures by cause, the contact sheets.
         // 3: the chosen grasps' quality per model.
-        3
+        // 4: the titles of models and sets in summary.json, for the sweep report.
+        4
     }
     fn params(&self) -> Json {
         to_params(&ReportParams {
