@@ -2,7 +2,6 @@
 //! saw, the shipped base GQCNN-2.0 planning on them in the worker, the robot check, and the
 //! tables published to the reports folder; then what a change reruns, and the errors.
 
-use std::ffi::OsString;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -13,29 +12,10 @@ use parry3d_f64::math::Vector;
 
 mod common;
 
-/// The shipped base on 2 frames, with a small search (60 seeds, 2 rounds of 20).
-const TINY: [&str; 6] = [
-    "finetune=null",
-    "evaluate.models=[{name: base, title: Shipped base, model: {folder: models/gqcnn-2.0-base}, crop_size: 96}]",
-    "evaluate.sets=[{name: tiny, title: Two frames, camera: train, frames: 2, first_frame: 1000}]",
-    "evaluate.policy.seed_samples=60",
-    "evaluate.policy.samples_per_iteration=20",
-    "evaluate.policy.iterations=2",
-];
+use common::TINY_EVALUATION as TINY;
 
 fn cli(cache: &Path, reports: &Path, sets: &[&str], command: &str) -> ExitCode {
-    let mut args: Vec<OsString> = vec!["orchestrate".into()];
-    args.extend([
-        "--cache".into(),
-        cache.into(),
-        "--reports".into(),
-        reports.into(),
-    ]);
-    for s in sets {
-        args.extend(["--set".into(), OsString::from(s)]);
-    }
-    args.extend([command.into(), "experiments/peg.yaml".into()]);
-    orchestrate::cli::main_with(&Paper, args)
+    common::peg_cli(cache, reports, sets, command)
 }
 
 #[test]

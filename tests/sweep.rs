@@ -2,37 +2,18 @@
 //! against the variants' own summaries, its page opened in headless Chromium, and
 //! `orchestrate report` on a sweep built in part.
 
-use std::ffi::OsString;
 use std::path::Path;
 use std::process::{Command, ExitCode};
 
 use orchestrate::stages::{Paper, ReportOutput};
 
 mod common;
+use common::TINY_EVALUATION;
 
-/// The shipped base on 2 frames with a small search; the sweep varies the search's rounds.
-const TINY: [&str; 6] = [
-    "finetune=null",
-    "evaluate.models=[{name: base, title: Shipped base, model: {folder: models/gqcnn-2.0-base}, crop_size: 96}]",
-    "evaluate.sets=[{name: tiny, title: Two frames, camera: train, frames: 2, first_frame: 1000}]",
-    "evaluate.policy.seed_samples=60",
-    "evaluate.policy.samples_per_iteration=20",
-    "evaluate.policy.iterations=2",
-];
-
+/// The tiny evaluation with `sweep`.
 fn cli(cache: &Path, reports: &Path, sweep: &str, command: &str) -> ExitCode {
-    let mut args: Vec<OsString> = vec!["orchestrate".into()];
-    args.extend([
-        "--cache".into(),
-        cache.into(),
-        "--reports".into(),
-        reports.into(),
-    ]);
-    for s in TINY.iter().copied().chain([sweep]) {
-        args.extend(["--set".into(), OsString::from(s)]);
-    }
-    args.extend([command.into(), "experiments/peg.yaml".into()]);
-    orchestrate::cli::main_with(&Paper, args)
+    let sets: Vec<&str> = TINY_EVALUATION.iter().copied().chain([sweep]).collect();
+    common::peg_cli(cache, reports, &sets, command)
 }
 
 const BOTH: &str = "sweep={grid: {evaluate.policy.iterations: [1, 2]}}";
@@ -79,7 +60,7 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     }
 
     // Every row of the sweep's table is its variant's own summary.
-    let sets: Vec<String> = TINY
+    let sets: Vec<String> = TINY_EVALUATION
         .iter()
         .map(|s| s.to_string())
         .chain([BOTH.into()])

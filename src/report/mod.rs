@@ -35,7 +35,8 @@ pub struct Table<'a> {
     pub rows: Vec<Row<'a>>,
 }
 
-fn cell(r: &Rate) -> String {
+/// A rate as the tables print it: `0.90 (18/20) [0.70, 0.97]`.
+pub(crate) fn cell(r: &Rate) -> String {
     format!(
         "{:.2} ({}/{}) [{:.2}, {:.2}]",
         r.rate, r.successes, r.trials, r.ci95[0], r.ci95[1]
@@ -169,7 +170,7 @@ pub fn csv(tables: &[Table]) -> String {
 }
 
 /// A CSV field, quoted when it needs to be.
-fn quote(s: &str) -> String {
+pub(crate) fn quote(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
@@ -185,7 +186,7 @@ mod tests {
 
     /// `n` trials: the first `placed` pass both criteria; of the rest, the first `held_only`
     /// fail at the place under both, the others fail the hold (physical) and pass geometric.
-    fn summary(placed: usize, held_only: usize, n: usize) -> Summary {
+    pub(crate) fn summary(placed: usize, held_only: usize, n: usize) -> Summary {
         let ok = Verdict {
             pick: true,
             place: true,

@@ -10,7 +10,8 @@ use base64::Engine as _;
 use serde_json::Value as Json;
 
 use super::plot::{Chart, Series};
-use crate::evaluate::{Criterion, Rate, Summary};
+use super::{cell, quote};
+use crate::evaluate::{Criterion, Summary};
 
 /// One variant of the sweep and, when it is built, what it gave.
 pub struct VariantResult {
@@ -49,13 +50,6 @@ fn value_text(v: &Json) -> String {
         Json::String(s) => s.clone(),
         other => other.to_string(),
     }
-}
-
-fn cell(r: &Rate) -> String {
-    format!(
-        "{:.2} ({}/{}) [{:.2}, {:.2}]",
-        r.rate, r.successes, r.trials, r.ci95[0], r.ci95[1]
-    )
 }
 
 /// The variants not built yet, by label.
@@ -162,14 +156,6 @@ pub fn csv(variants: &[VariantResult]) -> String {
         }
     }
     out
-}
-
-fn quote(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
 }
 
 /// The plots of a sweep: for each swept number and criterion the task rate of every set and
@@ -520,40 +506,7 @@ pub const PLOTS: &str = "plots";
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::evaluate::{Trial, Verdict, summarise};
-
-    fn summary(placed: usize, n: usize) -> Summary {
-        let ok = Verdict {
-            pick: true,
-            place: true,
-            failed: None,
-            cause: None,
-            reason: None,
-        };
-        let bad = Verdict {
-            place: false,
-            failed: Some(crate::evaluate::Step::Robot(
-                crate::robot::pick_place::PickPlaceStep::Place,
-            )),
-            cause: Some("hand - block".into()),
-            ..ok.clone()
-        };
-        let trials: Vec<Trial> = (0..n)
-            .map(|i| {
-                let v = if i < placed { ok.clone() } else { bad.clone() };
-                Trial {
-                    frame: i as u64,
-                    grasp: None,
-                    quality: None,
-                    t_world_tcp: None,
-                    width: None,
-                    geometric: v.clone(),
-                    physical: v,
-                }
-            })
-            .collect();
-        summarise(&trials)
-    }
+    use crate::report::tests::summary;
 
     fn variant(crop: i64, placed: Option<usize>) -> VariantResult {
         VariantResult {
@@ -563,7 +516,7 @@ mod tests {
                 rows: vec![Row {
                     set: "Same camera".into(),
                     model: "Fine-tuned".into(),
-                    summary: summary(p, 20),
+                    summary: summary(p, 20 - p, 20),
                     sheet: None,
                 }],
                 curve: Some(vec![(1.0, 0.6, 0.5), (2.0, 0.4, 0.7)]),

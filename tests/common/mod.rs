@@ -33,6 +33,40 @@ pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engin
     (dag, report)
 }
 
+/// The shipped base on 2 frames of the peg, with a small search (60 seeds, 2 rounds of 20).
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub const TINY_EVALUATION: [&str; 6] = [
+    "finetune=null",
+    "evaluate.models=[{name: base, title: Shipped base, model: {folder: models/gqcnn-2.0-base}, crop_size: 96}]",
+    "evaluate.sets=[{name: tiny, title: Two frames, camera: train, frames: 2, first_frame: 1000}]",
+    "evaluate.policy.seed_samples=60",
+    "evaluate.policy.samples_per_iteration=20",
+    "evaluate.policy.iterations=2",
+];
+
+/// The command line in process on `experiments/peg.yaml`: `--cache`, `--reports`, the
+/// `--set`s, then `command`.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn peg_cli(
+    cache: &Path,
+    reports: &Path,
+    sets: &[&str],
+    command: &str,
+) -> std::process::ExitCode {
+    let mut args: Vec<std::ffi::OsString> = vec!["orchestrate".into()];
+    args.extend([
+        "--cache".into(),
+        cache.into(),
+        "--reports".into(),
+        reports.into(),
+    ]);
+    for s in sets {
+        args.extend(["--set".into(), std::ffi::OsString::from(s)]);
+    }
+    args.extend([command.into(), "experiments/peg.yaml".into()]);
+    cli::main_with(&Paper, args)
+}
+
 /// The output folder of the stage instance `label` (`variant/stage`).
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn out_dir(cache: &Path, dag: &engine::Dag, label: &str) -> std::path::PathBuf {
