@@ -9,6 +9,7 @@ use common::{CUBE_MM, out_dir, run_file};
 use orchestrate::dataset::npz::read_npz;
 use orchestrate::model::Gqcnn;
 use orchestrate::model::job::TrainedOutput;
+use orchestrate::model::train::normalisation;
 use orchestrate::stages::CorpusOutput;
 
 const TINY: &str = "seed: 3
@@ -65,6 +66,10 @@ fn a_tiny_corpus_trains_a_base_model_and_is_reproducible() {
     let (model, meta) = Gqcnn::load(&pretrained.model()).unwrap();
     assert_eq!(meta.provenance["recipe"], "train");
     assert!(model.norm.im_mean > 0.5);
+    // The model carries its corpus's training-split statistics, which the policy's crops are
+    // normalised with (Gqcnn::input, the one place inputs are normalised).
+    let dataset = orchestrate::dataset::dexnet::read_dataset(&data, None).unwrap();
+    assert_eq!(model.norm, normalisation(&dataset, &dataset.train));
     let curves = pretrained.curves().unwrap();
     assert_eq!(curves.epochs.len(), 1);
 
