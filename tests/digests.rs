@@ -31,11 +31,14 @@ const VOLATILE: [&str; 3] = ["samples_per_s", "seconds", "frozen_seconds"];
 const LIBTORCH: [&str; 3] = ["finetune", "train", "policy"];
 
 /// The peg of `tests/fixtures/digests.yaml` on little work: 3 training frames, 1 epoch, one
-/// evaluation frame with a small search.
-const FIXTURE: [&str; 7] = [
+/// evaluation frame with a small search. The base model is a narrow GQCNN kept with the
+/// fixture (the fixture's own pretraining, once), not the shipped one, so that shipping a new
+/// base moves no digest.
+const FIXTURE: [&str; 8] = [
     "render.frames=3",
     "finetune.train.epochs=1",
-    "evaluate.models=[{name: base, model: {folder: models/gqcnn-2.0-base}, crop_size: 96}, {name: tuned, model: finetuned}]",
+    "finetune.base_model=tests/fixtures/tiny-gqcnn",
+    "evaluate.models=[{name: base, model: {folder: tests/fixtures/tiny-gqcnn}, crop_size: 64}, {name: tuned, model: finetuned}]",
     "evaluate.sets=[{name: tiny, camera: train, frames: 1, first_frame: 1000}]",
     "evaluate.policy.seed_samples=40",
     "evaluate.policy.samples_per_iteration=10",
