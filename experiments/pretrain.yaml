@@ -5,8 +5,9 @@
 # of 64, L2 5e-4, symmetrised crops) but for two changes the learning curves chose
 # (experiments/pretrain-curves.yaml, README): batches half positive, and no Gamma or correlated
 # noise on the crops (the noise shifts a crop's depth by about 2 cm but not the grasp's, the
-# relation the label depends on). A chain of one-epoch stages, so a longer training reuses the
-# epochs built. models/gqcnn-2.0-base/ is its result (scripts/ship-base-model).
+# relation the label depends on). Two epochs (about 28 minutes here) as a chain of one-epoch
+# stages, so a longer training reuses the epochs built. models/gqcnn-2.0-base/ is its result
+# (scripts/ship-base-model).
 description: >-
   Pretraining a task-agnostic base GQCNN-2.0 on procedural objects (no peg in the corpus).
 seed: 20170707
@@ -31,7 +32,7 @@ pretrain:
     crop_size: 96
     val_fraction: 0.2
   train:
-    epochs: 3
+    epochs: 2
     batch_size: 64
     base_lr: 0.01
     momentum: 0.9
