@@ -31,7 +31,11 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
     let evaluation_dir = common::out_dir(&cache, &dag, "peg/evaluate.base.tiny");
     let record = EvaluationOutput::at(&evaluation_dir).record().unwrap();
     assert_eq!(record.trials.len(), 2);
-    assert_eq!(record.summary, summarise(&record.trials));
+    // Through the same JSON text as the record: serde_json's default float parsing is not
+    // always correctly rounded (a Wilson bound of 1 in 2 comes back one ulp off).
+    let summarised: orchestrate::evaluate::Summary =
+        serde_json::from_str(&serde_json::to_string(&summarise(&record.trials)).unwrap()).unwrap();
+    assert_eq!(record.summary, summarised);
     for t in &record.trials {
         assert!((1000..1002).contains(&t.frame));
         // The physical criterion asks more: it never passes where the geometric one fails.
