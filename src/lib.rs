@@ -10,6 +10,7 @@ pub mod grasp;
 pub mod model;
 pub mod policy;
 pub mod random;
+pub mod recording;
 pub mod render;
 pub mod report;
 pub mod robot;

@@ -7,7 +7,8 @@ use orchestrate::engine;
 use orchestrate::evaluate::{Evaluator, Step, Verdict};
 use orchestrate::grasp::record::GraspRecord;
 use orchestrate::grasp::sampler::SamplerConfig;
-use orchestrate::robot::pick_place::{PickPlaceOutcome, PickPlaceStep, Reason};
+use orchestrate::robot::kinematics::tcp;
+use orchestrate::robot::pick_place::{PickPlaceCheck, PickPlaceOutcome, PickPlaceStep, Reason};
 use orchestrate::stages::LabelOutput;
 use parry3d_f64::math::Pose3;
 
@@ -40,6 +41,9 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
         thick.iter().any(PickPlaceOutcome::is_placed),
         "no thick-part grasp was placed: {thick:#?}"
     );
+    for g in labels.valid.iter().chain(&labels.invalid) {
+        motion_is_the_checked_one(&check, g);
+    }
     let thin: Vec<&GraspRecord> = labels
         .invalid
         .iter()
@@ -66,6 +70,51 @@ fn thick_part_grasps_are_placed_and_thin_part_grasps_hit_the_fixture() {
         }
     }
     let _ = std::fs::remove_dir_all(&cache);
+}
+
+/// The motion beside a check's outcome: the same outcome; the arm's TCP at every waypoint;
+/// a placed grasp's poses in the robot's order of travel, the part resting, carried at the
+/// grasp, then placed; a failed one ending where its collision stopped it.
+fn motion_is_the_checked_one(check: &PickPlaceCheck, g: &GraspRecord) {
+    use PickPlaceStep::*;
+    let t_object_tcp = Pose3::from(&g.pose);
+    let (outcome, motion) = check.check_with_motion(&t_object_tcp, g.width);
+    assert_eq!(outcome, check.check(&t_object_tcp, g.width));
+    let arm = check.arm();
+    for w in &motion.waypoints {
+        let fk = arm.t_world_base * tcp(&w.q);
+        assert!(
+            (fk.translation - w.t_world_tcp.translation).length() < 1e-6,
+            "{w:?}"
+        );
+        if matches!(w.step, Lift | Lower | Place) {
+            let carried = w.t_world_tcp * t_object_tcp.inverse();
+            assert!((carried.translation - w.t_world_object.translation).length() < 1e-9);
+        }
+    }
+    match outcome.failure() {
+        None => {
+            let steps: Vec<PickPlaceStep> = motion.waypoints.iter().map(|w| w.step).collect();
+            let mut expected = vec![Approach; 10];
+            expected.extend([Grasp, Lift, Lower, Lower, Lower, Place]);
+            expected.extend([Retreat; 13]);
+            assert_eq!(steps, expected);
+            let w = &motion.waypoints;
+            let grasp = w[10].t_world_tcp.translation;
+            assert!(((w[0].t_world_tcp.translation - grasp).length() - 0.10).abs() < 1e-9);
+            assert!(((w[9].t_world_tcp.translation - grasp).length() - 0.01).abs() < 1e-9);
+            assert!((w[15].t_world_tcp.translation - w[12].t_world_tcp.translation).z < 0.0);
+            assert!(motion.collision.is_none() && motion.hand_alone.is_none());
+        }
+        Some(failure) => {
+            assert_eq!(motion.collision, failure.collision(), "{failure}");
+            // A collision is shown where it happened: the hand alone, or the last waypoint.
+            if motion.collision.is_some() && motion.hand_alone.is_none() {
+                let last = motion.waypoints.last().expect("a colliding pose");
+                assert_eq!(last.step, failure.step, "{failure}");
+            }
+        }
+    }
 }
 
 /// The peg's pick grasps judged by the evaluation's two criteria, with friction `friction`

@@ -259,6 +259,9 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
                 "log:      {}",
                 store.artifact_dir(&key).join(&manifest.log).display()
             );
+            for recording in recordings(&store.out_dir(&key))? {
+                println!("recording: {} (open it in Foxglove)", recording.display());
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Gc {
@@ -412,6 +415,21 @@ fn copy_tree(from: &Path, to: &Path) -> Result<Vec<PathBuf>> {
         written.push(to.to_path_buf());
     }
     Ok(written)
+}
+
+/// The MCAP recordings among an artifact's outputs, at any depth, sorted.
+fn recordings(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))? {
+        let path = entry?.path();
+        if path.is_dir() {
+            found.extend(recordings(&path)?);
+        } else if path.extension().is_some_and(|e| e == "mcap") {
+            found.push(path);
+        }
+    }
+    found.sort();
+    Ok(found)
 }
 
 /// Copies the outputs (files, or folders whole) of every published task that is in the store

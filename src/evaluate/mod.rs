@@ -19,7 +19,9 @@ use crate::grasp::record::PoseRecord;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::policy::ImageGrasp;
 use crate::policy::cem::Plan;
-use crate::robot::pick_place::{PickPlaceCheck, PickPlaceOutcome, PickPlaceStep, RobotSpec};
+use crate::robot::pick_place::{
+    Motion, PickPlaceCheck, PickPlaceOutcome, PickPlaceStep, RobotSpec,
+};
 use crate::scene::{Scene, Solid};
 
 /// Where a trial failed: before the robot (planning, closing the hand), or at a step of the
@@ -130,12 +132,46 @@ pub struct Trial {
     pub physical: Verdict,
 }
 
+/// How a trial stands under the two criteria (the physical one implies the geometric).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Standing {
+    Both,
+    GeometricOnly,
+    Neither,
+}
+
 impl Trial {
     pub fn verdict(&self, criterion: Criterion) -> &Verdict {
         match criterion {
             Criterion::Geometric => &self.geometric,
             Criterion::Physical => &self.physical,
         }
+    }
+
+    pub fn standing(&self) -> Standing {
+        match (self.physical.place, self.geometric.place) {
+            (true, _) => Standing::Both,
+            (false, true) => Standing::GeometricOnly,
+            (false, false) => Standing::Neither,
+        }
+    }
+
+    /// Both verdicts in a line: "geometric placed; physical failed at close: ...".
+    pub fn describe(&self) -> String {
+        let verdict = |c: Criterion| {
+            let v = self.verdict(c);
+            match (&v.failed, &v.reason) {
+                (Some(step), Some(reason)) => {
+                    format!("{} failed at {}: {reason}", c.name(), step.name())
+                }
+                _ => format!("{} placed", c.name()),
+            }
+        };
+        format!(
+            "{}; {}",
+            verdict(Criterion::Geometric),
+            verdict(Criterion::Physical)
+        )
     }
 }
 
@@ -157,12 +193,14 @@ pub struct Frame<'a> {
     pub plan: Option<(&'a Plan, Pose3)>,
 }
 
-/// A grasp judged by both criteria, and the width the part is attached at.
+/// A grasp judged by both criteria, the width the part is attached at, and the robot's
+/// motion the geometric check visited.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Judged {
     pub width: f64,
     pub geometric: Verdict,
     pub physical: Verdict,
+    pub motion: Motion,
 }
 
 impl Evaluator<'_> {
@@ -173,7 +211,8 @@ impl Evaluator<'_> {
         let sampler = Sampler::new(self.solid, com, &pick, self.gripper, self.sampler);
         let width = sampler.jaw_width(t_object_tcp);
         let check = PickPlaceCheck::new(self.robot, self.gripper, self.solid, &pick, self.place)?;
-        let geometric = Verdict::of(&check.check(t_object_tcp, width));
+        let (outcome, motion) = check.check_with_motion(t_object_tcp, width);
+        let geometric = Verdict::of(&outcome);
         let physical = match sampler.close(t_object_tcp) {
             // Held: the pads stop where `jaw_width` found them, so the robot check is the same.
             Ok(_) => geometric.clone(),
@@ -183,17 +222,19 @@ impl Evaluator<'_> {
             width,
             geometric,
             physical,
+            motion,
         })
     }
 
-    pub fn trial(&self, frame: &Frame) -> Result<Trial> {
+    /// The frame's trial, and the motion of its robot check (none without a plan).
+    pub fn trial(&self, frame: &Frame) -> Result<(Trial, Motion)> {
         let Some((plan, t_camera_grasp)) = frame.plan else {
             let none = Verdict::failed(
                 Step::PLAN,
                 "no grasp planned".to_string(),
                 "no antipodal grasp in the image".to_string(),
             );
-            return Ok(Trial {
+            let trial = Trial {
                 frame: frame.index,
                 grasp: None,
                 quality: None,
@@ -201,7 +242,8 @@ impl Evaluator<'_> {
                 width: None,
                 geometric: none.clone(),
                 physical: none,
-            });
+            };
+            return Ok((trial, Motion::default()));
         };
         let t_world_tcp = frame.t_world_camera * t_camera_grasp;
         let t_object_tcp = frame.t_world_object.inverse() * t_world_tcp;
@@ -209,8 +251,9 @@ impl Evaluator<'_> {
             width,
             geometric,
             physical,
+            motion,
         } = self.judge(frame.t_world_object, &t_object_tcp)?;
-        Ok(Trial {
+        let trial = Trial {
             frame: frame.index,
             grasp: Some(plan.grasp),
             quality: Some(plan.quality),
@@ -218,7 +261,8 @@ impl Evaluator<'_> {
             width: Some(width),
             geometric,
             physical,
-        })
+        };
+        Ok((trial, motion))
     }
 }
 

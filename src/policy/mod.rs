@@ -54,6 +54,16 @@ impl ImageGrasp {
         }
     }
 
+    /// The pixel `along_m` metres from the centre along the jaw axis, at the grasp's depth
+    /// in a camera of focal length `fx` (px).
+    pub fn jaw_pixel(&self, fx: f64, along_m: f64) -> (f64, f64) {
+        let px = along_m * fx / self.depth;
+        (
+            self.u + px * self.angle.cos(),
+            self.v + px * self.angle.sin(),
+        )
+    }
+
     /// T_camera_grasp: the TCP at the back-projected centre, z the approach, y the jaw axis
     /// (the image axis made orthogonal to the approach), x = y cross z.
     pub fn t_camera_grasp(&self, k: &Intrinsics, approach: Approach) -> Pose3 {

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use crate::evaluate::{Trial, Verdict};
+use crate::evaluate::{Standing, Trial, Verdict};
 use crate::render::camera::Intrinsics;
 use crate::render::depth::PART_ID;
 
@@ -202,16 +202,18 @@ pub fn trial_tile(frame: &DepthFrame, trial: &Trial, opening: f64) -> Canvas {
             }
         }
     }
-    let colour = match (trial.physical.place, trial.geometric.place) {
-        (true, _) => GREEN,
-        (false, true) => AMBER,
-        (false, false) => RED,
+    let colour = match trial.standing() {
+        Standing::Both => GREEN,
+        Standing::GeometricOnly => AMBER,
+        Standing::Neither => RED,
     };
     if let Some(g) = trial.grasp {
-        let px_per_m = frame.intrinsics.fx / g.depth;
         let (c, s) = (g.angle.cos(), g.angle.sin());
         let (u, v) = (g.u - x0 as f64, g.v - y0 as f64);
-        let along = |m: f64| (u + m * px_per_m * c, v + m * px_per_m * s);
+        let along = |m: f64| {
+            let (pu, pv) = g.jaw_pixel(frame.intrinsics.fx, m);
+            (pu - x0 as f64, pv - y0 as f64)
+        };
         tile.line(along(-opening / 2.0), along(opening / 2.0), 2, colour);
         if let Some(width) = trial.width {
             for side in [-1.0, 1.0] {

@@ -86,6 +86,11 @@ impl Arm {
         }
     }
 
+    /// Each capsule's link (0 the base, 7 the last), name and shape in the link's frame.
+    pub fn capsules(&self) -> &[(usize, &'static str, Capsule)] {
+        &self.capsules
+    }
+
     /// Each capsule's link name, world pose and shape at `q`, with T_world_flange.
     pub fn posed(&self, q: &Joints) -> (Vec<(&'static str, Pose3, &Capsule)>, Pose3) {
         let frames = link_frames(q);

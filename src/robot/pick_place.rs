@@ -161,6 +161,14 @@ pub struct Failure {
 }
 
 impl Failure {
+    /// The colliding pair, when a collision stopped the step.
+    pub fn collision(&self) -> Option<(RobotBody, String)> {
+        match &self.reason {
+            Reason::Collision { body, obstacle } => Some((body.clone(), obstacle.clone())),
+            Reason::NoIk | Reason::JointJump { .. } => None,
+        }
+    }
+
     /// The failure without its numbers, to count alike failures by: "no IK", "joint jump",
     /// or the colliding pair ("left finger - block", "part - table").
     pub fn cause(&self) -> String {
@@ -399,105 +407,152 @@ impl PickPlaceCheck {
         })
     }
 
+    pub fn arm(&self) -> &Arm {
+        &self.arm
+    }
+
     /// Whether the robot can pick the part with the grasp T_object_tcp (fingers closing to
     /// `width`) and place it.
     pub fn check(&self, t_object_tcp: &Pose3, width: f64) -> PickPlaceOutcome {
-        let pick_joints = match self.pick(t_object_tcp, width) {
-            Ok(q) => q,
-            Err(failure) => {
-                return PickPlaceOutcome::Failed {
+        self.check_with_motion(t_object_tcp, width).0
+    }
+
+    /// The check and the motion it checked, in the robot's order of travel (see [`Motion`]).
+    pub fn check_with_motion(
+        &self,
+        t_object_tcp: &Pose3,
+        width: f64,
+    ) -> (PickPlaceOutcome, Motion) {
+        let (pick_joints, mut motion) = match self.pick(t_object_tcp, width) {
+            Ok(moved) => moved,
+            Err((failure, mut motion)) => {
+                motion.collision = failure.collision();
+                let outcome = PickPlaceOutcome::Failed {
                     failure,
                     pick_joints: None,
                 };
+                return (outcome, motion);
             }
         };
-        match self.place(t_object_tcp, width) {
-            Ok(place_joints) => PickPlaceOutcome::Placed {
-                pick_joints,
-                place_joints,
-            },
-            Err(failure) => PickPlaceOutcome::Failed {
-                failure,
-                pick_joints: Some(pick_joints),
-            },
-        }
+        let outcome = match self.place(t_object_tcp, width) {
+            Ok((place_joints, place)) => {
+                motion.waypoints.extend(place.waypoints);
+                PickPlaceOutcome::Placed {
+                    pick_joints,
+                    place_joints,
+                }
+            }
+            Err((failure, place)) => {
+                motion.waypoints.extend(place.waypoints);
+                motion.hand_alone = place.hand_alone;
+                motion.collision = failure.collision();
+                PickPlaceOutcome::Failed {
+                    failure,
+                    pick_joints: Some(pick_joints),
+                }
+            }
+        };
+        (outcome, motion)
     }
 
-    fn pick(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
+    fn pick(&self, t_object_tcp: &Pose3, width: f64) -> Checked {
         use PickPlaceStep::*;
         let t_world_tcp = self.t_world_object_pick * *t_object_tcp;
         let open = self.gripper.opening;
         // The sampler already checked the open hand against the part itself.
         self.eef_free(&self.pick_world, &t_world_tcp, open, |b| b == PART)
-            .map_err(|r| Blocked::from(r).in_step(Grasp))?;
+            .map_err(|r| hand_blocked(Grasp, r, &t_world_tcp, open))?;
+        let t_tcp_object = t_object_tcp.inverse();
+        let resting = |_: &Pose3| self.t_world_object_pick;
         let solutions = self
             .free_solutions(&t_world_tcp, &self.pick_world)
-            .map_err(|r| Blocked::from(r).in_step(Grasp))?;
-        let t_tcp_object = t_object_tcp.inverse();
+            .map_err(|(r, q)| arm_blocked(Grasp, r, q, &t_world_tcp, open, &resting))?;
+        let carried = |t: &Pose3| *t * t_tcp_object;
         first_that_moves(solutions, |q| {
-            self.path(
-                q,
-                &t_world_tcp,
+            let mut motion = Motion::default();
+            let approach = self.path(
+                &Leg::new(Approach, q, &t_world_tcp, open, &resting),
                 self.motions.approach,
                 Along::HandZBack,
                 |q, t| self.robot_free(&self.pick_world, q, t, open, None, |b| b == PART),
-            )
-            .map_err(|b| b.in_step(Approach))
-            .and_then(|()| {
-                self.path(
-                    q,
-                    &t_world_tcp,
-                    self.motions.lift,
-                    Along::WorldUp,
-                    |q, t| {
-                        let world = &self.pick_world_empty;
-                        self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
-                    },
-                )
-                .map_err(|b| b.in_step(Lift))
-            })
+            );
+            motion.travelled_back(approach.visited);
+            if let Some(blocked) = approach.blocked {
+                return Err((blocked.in_step(Approach), motion));
+            }
+            motion
+                .waypoints
+                .push(Waypoint::at(Grasp, q, &t_world_tcp, width, &resting));
+            let lift = self.path(
+                &Leg::new(Lift, q, &t_world_tcp, width, &carried),
+                self.motions.lift,
+                Along::WorldUp,
+                |q, t| {
+                    let world = &self.pick_world_empty;
+                    self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
+                },
+            );
+            motion.waypoints.extend(lift.visited);
+            match lift.blocked {
+                Some(blocked) => Err((blocked.in_step(Lift), motion)),
+                None => Ok(motion),
+            }
         })
     }
 
-    fn place(&self, t_object_tcp: &Pose3, width: f64) -> std::result::Result<Joints, Failure> {
+    fn place(&self, t_object_tcp: &Pose3, width: f64) -> Checked {
         use PickPlaceStep::*;
         let t_world_tcp = self.t_world_object_place * *t_object_tcp;
         let t_tcp_object = t_object_tcp.inverse();
         self.eef_free(&self.place_world, &t_world_tcp, width, |_| false)
-            .map_err(|r| Blocked::from(r).in_step(Place))?;
+            .map_err(|r| hand_blocked(Place, r, &t_world_tcp, width))?;
+        let open = self.gripper.opening;
+        let carried = |t: &Pose3| *t * t_tcp_object;
         let solutions = self
             .free_solutions(&t_world_tcp, &self.place_world)
-            .map_err(|r| Blocked::from(r).in_step(Place))?;
-        let open = self.gripper.opening;
+            .map_err(|(r, q)| arm_blocked(Place, r, q, &t_world_tcp, width, &carried))?;
+        let placed = |_: &Pose3| self.t_world_object_place;
         first_that_moves(solutions, |q| {
-            self.path(
-                q,
-                &t_world_tcp,
+            let mut motion = Motion::default();
+            let lower = self.path(
+                &Leg::new(Lower, q, &t_world_tcp, width, &carried),
                 self.motions.lower,
                 Along::WorldUp,
                 |q, t| {
                     let world = &self.place_world;
                     self.robot_free(world, q, t, width, Some(&t_tcp_object), |_| false)
                 },
-            )
-            .map_err(|b| b.in_step(Lower))
-            .and_then(|()| {
-                // Opening the hand at the place pose, then backing out of the placed part.
-                let world = &self.place_world_placed;
-                self.eef_free(world, &t_world_tcp, open, |_| false)
-                    .map_err(|r| Failure {
-                        opening: true,
-                        ..Blocked::from(r).in_step(Retreat)
-                    })?;
-                self.path(
-                    q,
-                    &t_world_tcp,
-                    self.motions.retreat,
-                    Along::HandZBack,
-                    |q, t| self.robot_free(world, q, t, open, None, |_| false),
-                )
-                .map_err(|b| b.in_step(Retreat))
-            })
+            );
+            motion.travelled_back(lower.visited);
+            if let Some(blocked) = lower.blocked {
+                return Err((blocked.in_step(Lower), motion));
+            }
+            motion
+                .waypoints
+                .push(Waypoint::at(Place, q, &t_world_tcp, width, &carried));
+            // Opening the hand at the place pose, then backing out of the placed part.
+            let world = &self.place_world_placed;
+            motion
+                .waypoints
+                .push(Waypoint::at(Retreat, q, &t_world_tcp, open, &placed));
+            if let Err(r) = self.eef_free(world, &t_world_tcp, open, |_| false) {
+                let failure = Failure {
+                    opening: true,
+                    ..Blocked::from(r).in_step(Retreat)
+                };
+                return Err((failure, motion));
+            }
+            let retreat = self.path(
+                &Leg::new(Retreat, q, &t_world_tcp, open, &placed),
+                self.motions.retreat,
+                Along::HandZBack,
+                |q, t| self.robot_free(world, q, t, open, None, |_| false),
+            );
+            motion.waypoints.extend(retreat.visited);
+            match retreat.blocked {
+                Some(blocked) => Err((blocked.in_step(Retreat), motion)),
+                None => Ok(motion),
+            }
         })
     }
 
@@ -518,19 +573,20 @@ impl PickPlaceCheck {
         Ok(())
     }
 
-    /// Collision-free IK solutions at the target over the q7 samples, nearest to `ready` first.
+    /// Collision-free IK solutions at the target over the q7 samples, nearest to `ready` first;
+    /// or why there are none, with the first colliding solution.
     fn free_solutions(
         &self,
         t_world_tcp: &Pose3,
         world: &World,
-    ) -> std::result::Result<Vec<Joints>, Reason> {
+    ) -> std::result::Result<Vec<Joints>, (Reason, Option<Joints>)> {
         let t_base_tcp = self.arm.t_world_base.inverse() * *t_world_tcp;
         let mut all = Vec::new();
         for &q7 in &self.q7s {
             all.extend(solve(&t_base_tcp, q7, 0.0));
         }
         if all.is_empty() {
-            return Err(Reason::NoIk);
+            return Err((Reason::NoIk, None));
         }
         let mut first_collision = None;
         let mut free: Vec<Joints> = all
@@ -538,7 +594,7 @@ impl PickPlaceCheck {
             .filter(|q| match self.arm_free(world, q) {
                 Ok(()) => true,
                 Err(r) => {
-                    first_collision.get_or_insert(r);
+                    first_collision.get_or_insert((r, Some(*q)));
                     false
                 }
             })
@@ -585,44 +641,189 @@ impl PickPlaceCheck {
         Ok(())
     }
 
-    /// A Cartesian move from the TCP pose `start` (joints `q_start`) over `distance`, checked
-    /// every `step` with IK continuity (same q7, bounded joint jumps) and `free` at each step.
+    /// A Cartesian move from the leg's start over `distance`, checked every `step` with IK
+    /// continuity (same q7, bounded joint jumps) and `free` at each step: the poses it visited
+    /// (a colliding one last) and what blocked it.
     fn path(
         &self,
-        q_start: &Joints,
-        start: &Pose3,
+        leg: &Leg,
         distance: f64,
         along: Along,
         free: impl Fn(&Joints, &Pose3) -> std::result::Result<(), Reason>,
-    ) -> std::result::Result<(), Blocked> {
+    ) -> Path {
         let steps = (distance / self.motions.step).ceil().max(1.0) as usize;
         let direction = match along {
-            Along::HandZBack => start.rotation * Vector::new(0.0, 0.0, -1.0),
+            Along::HandZBack => leg.start.rotation * Vector::new(0.0, 0.0, -1.0),
             Along::WorldUp => Vector::new(0.0, 0.0, 1.0),
         };
-        let mut q = *q_start;
+        let mut q = *leg.q_start;
+        let mut visited = Vec::with_capacity(steps);
         for k in 1..=steps {
             let travelled = distance * k as f64 / steps as f64;
-            let mut pose = *start;
+            let mut pose = *leg.start;
             pose.translation += direction * travelled;
             let t_base_tcp = self.arm.t_world_base.inverse() * pose;
             let Some(next) =
                 nearest_solution(&t_base_tcp, &q).filter(|n| max_jump(n, &q) <= self.max_jump)
             else {
-                return Err(Blocked {
-                    reason: Reason::JointJump {
-                        max_rad: self.max_jump,
-                    },
-                    at_m: Some(travelled),
-                });
+                let reason = Reason::JointJump {
+                    max_rad: self.max_jump,
+                };
+                return Path::blocked(visited, reason, travelled);
             };
-            free(&next, &pose).map_err(|reason| Blocked {
-                reason,
-                at_m: Some(travelled),
-            })?;
+            visited.push(Waypoint::at(
+                leg.step,
+                &next,
+                &pose,
+                leg.opening,
+                leg.object,
+            ));
+            if let Err(reason) = free(&next, &pose) {
+                return Path::blocked(visited, reason, travelled);
+            }
             q = next;
         }
-        Ok(())
+        Path {
+            visited,
+            blocked: None,
+        }
+    }
+}
+
+/// A pick or a place: the joints it ends with and the motion, or the failure and the motion
+/// up to it.
+type Checked = std::result::Result<(Joints, Motion), (Failure, Motion)>;
+
+/// The hand alone blocked at a target pose, before any IK.
+fn hand_blocked(
+    step: PickPlaceStep,
+    reason: Reason,
+    t_world_tcp: &Pose3,
+    opening: f64,
+) -> (Failure, Motion) {
+    let motion = Motion {
+        hand_alone: Some((*t_world_tcp, opening)),
+        ..Motion::default()
+    };
+    (Blocked::from(reason).in_step(step), motion)
+}
+
+/// No IK solution at a target pose, or none free: the first colliding one is the pose shown.
+fn arm_blocked(
+    step: PickPlaceStep,
+    reason: Reason,
+    q: Option<Joints>,
+    t_world_tcp: &Pose3,
+    opening: f64,
+    object: &dyn Fn(&Pose3) -> Pose3,
+) -> (Failure, Motion) {
+    let motion = Motion {
+        waypoints: q
+            .iter()
+            .map(|q| Waypoint::at(step, q, t_world_tcp, opening, object))
+            .collect(),
+        ..Motion::default()
+    };
+    (Blocked::from(reason).in_step(step), motion)
+}
+
+/// A pose of the robot along the checked motion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Waypoint {
+    pub step: PickPlaceStep,
+    pub q: Joints,
+    pub t_world_tcp: Pose3,
+    /// How far apart the fingers are (m).
+    pub opening: f64,
+    /// Where the part is: resting, carried in the hand, or placed.
+    pub t_world_object: Pose3,
+}
+
+impl Waypoint {
+    fn at(
+        step: PickPlaceStep,
+        q: &Joints,
+        t_world_tcp: &Pose3,
+        opening: f64,
+        object: &dyn Fn(&Pose3) -> Pose3,
+    ) -> Waypoint {
+        Waypoint {
+            step,
+            q: *q,
+            t_world_tcp: *t_world_tcp,
+            opening,
+            t_world_object: object(t_world_tcp),
+        }
+    }
+}
+
+/// The poses the check visited, in the robot's order of travel: approach (pre-grasp to
+/// grasp), grasp (the hand closed), lift, lower (from above the place pose), place, then the
+/// hand opening and the retreat. A move that failed ends at the pose that stopped it: the
+/// check plans the approach and the lower outwards from their IK pose, so a failed one plays
+/// in that order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Motion {
+    pub waypoints: Vec<Waypoint>,
+    /// The robot's body and the obstacle that met where a failed motion stopped: at its last
+    /// waypoint, or at `hand_alone`.
+    pub collision: Option<(RobotBody, String)>,
+    /// The hand checked alone at a target pose (T_world_tcp, its opening) and blocked there,
+    /// before the arm had a pose to show.
+    pub hand_alone: Option<(Pose3, f64)>,
+}
+
+impl Motion {
+    /// Appends a move the check planned backwards from where the robot arrives.
+    fn travelled_back(&mut self, mut visited: Vec<Waypoint>) {
+        visited.reverse();
+        self.waypoints.extend(visited);
+    }
+}
+
+/// A Cartesian move's start: its step, the joints and TCP pose it starts from, the fingers'
+/// opening along it, and where the part is at each of its TCP poses.
+struct Leg<'a> {
+    step: PickPlaceStep,
+    q_start: &'a Joints,
+    start: &'a Pose3,
+    opening: f64,
+    object: &'a dyn Fn(&Pose3) -> Pose3,
+}
+
+impl<'a> Leg<'a> {
+    fn new(
+        step: PickPlaceStep,
+        q_start: &'a Joints,
+        start: &'a Pose3,
+        opening: f64,
+        object: &'a dyn Fn(&Pose3) -> Pose3,
+    ) -> Leg<'a> {
+        Leg {
+            step,
+            q_start,
+            start,
+            opening,
+            object,
+        }
+    }
+}
+
+/// A checked Cartesian move.
+struct Path {
+    visited: Vec<Waypoint>,
+    blocked: Option<Blocked>,
+}
+
+impl Path {
+    fn blocked(visited: Vec<Waypoint>, reason: Reason, at_m: f64) -> Path {
+        Path {
+            visited,
+            blocked: Some(Blocked {
+                reason,
+                at_m: Some(at_m),
+            }),
+        }
     }
 }
 
@@ -633,15 +834,16 @@ enum Along {
     WorldUp,
 }
 
-/// The first IK solution from which `moves` succeeds, or the first solution's failure.
+/// The first IK solution from which `moves` succeeds with its motion, or the first
+/// solution's failure with its motion.
 fn first_that_moves(
     solutions: Vec<Joints>,
-    moves: impl Fn(&Joints) -> std::result::Result<(), Failure>,
-) -> std::result::Result<Joints, Failure> {
+    moves: impl Fn(&Joints) -> std::result::Result<Motion, (Failure, Motion)>,
+) -> Checked {
     let mut first_failure = None;
     for q in solutions {
         match moves(&q) {
-            Ok(()) => return Ok(q),
+            Ok(motion) => return Ok((q, motion)),
             Err(f) => {
                 first_failure.get_or_insert(f);
             }

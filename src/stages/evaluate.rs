@@ -6,7 +6,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result, bail};
-use parry3d_f64::math::Pose3;
+use parry3d_f64::math::{Pose3, Vector};
+use parry3d_f64::shape::Cuboid;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
@@ -16,22 +17,25 @@ use super::{PartParams, PartSpec, to_params};
 use crate::artifact::Record;
 use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
-use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, Verdict, summarise};
+use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::policy::cem::PolicySpec;
+use crate::recording::{Recorder, Setup, TrialView, WorldBox};
 use crate::render::frames::{Placement, read_gray_png};
 use crate::render::noise::NoiseSpec;
 use crate::report::figure::{Canvas, DepthFrame, contact_sheet, trial_tile};
 use crate::report::{self, Reference, Row, Table};
+use crate::robot::collision::Arm;
 use crate::robot::pick_place::RobotSpec;
-use crate::scene::SceneSpec;
+use crate::scene::{Scene, SceneSpec};
 use crate::spec::FilePath;
 
 /// The evaluate stage's output folder: `evaluation.json`, a picture of each trial
-/// (`trials/frame_NNNNN.png`) and their contact sheet (`sheet.png`).
+/// (`trials/frame_NNNNN.png`), their contact sheet (`sheet.png`) and their recording
+/// (`trials.mcap`).
 pub struct EvaluationOutput<'a> {
     dir: &'a Path,
 }
@@ -43,6 +47,7 @@ impl<'a> EvaluationOutput<'a> {
     );
     const TRIALS: &'static str = "trials";
     const SHEET: &'static str = "sheet.png";
+    const RECORDING: &'static str = "trials.mcap";
     /// Tiles per row of the contact sheet: two rows for the paper's 20 frames.
     const SHEET_COLUMNS: usize = 10;
 
@@ -51,7 +56,16 @@ impl<'a> EvaluationOutput<'a> {
     }
 
     fn declared() -> Vec<String> {
-        vec![Self::RECORD.declared(), Self::SHEET.to_string()]
+        vec![
+            Self::RECORD.declared(),
+            Self::SHEET.to_string(),
+            Self::RECORDING.to_string(),
+        ]
+    }
+
+    /// The trials' MCAP recording.
+    pub fn recording(&self) -> PathBuf {
+        self.dir.join(Self::RECORDING)
     }
 
     /// The set's rates and every frame's trial.
@@ -81,8 +95,8 @@ impl<'a> EvaluationOutput<'a> {
 }
 
 /// The report's output folder, which the CLI copies to `reports/<experiment>/` as it is:
-/// `tables.md`, `tables.csv`, `summary.json`, and each set's contact sheets under `sheets/`.
-/// The report stage's output folder: the tables, `summary.json` and the contact sheets.
+/// `tables.md`, `tables.csv`, `summary.json`, each set's contact sheets under `sheets/` and
+/// its recordings under `recordings/`.
 pub struct ReportOutput<'a> {
     dir: &'a Path,
 }
@@ -103,6 +117,7 @@ impl<'a> ReportOutput<'a> {
     const SUMMARY: Record<Vec<SummaryEntry>> =
         Record::new("summary.json", "the summary of a report stage");
     const SHEETS: &'static str = "sheets";
+    const RECORDINGS: &'static str = "recordings";
 
     pub fn at(dir: &'a Path) -> Self {
         ReportOutput { dir }
@@ -121,6 +136,15 @@ impl<'a> ReportOutput<'a> {
     /// A contact sheet's path relative to the tables.
     fn sheet(model: &str, set: &str) -> String {
         format!("{}/{model}.{set}.png", Self::SHEETS)
+    }
+
+    /// The recording of a model's trials on a set.
+    pub fn recording_file(&self, model: &str, set: &str) -> PathBuf {
+        self.dir.join(Self::recording(model, set))
+    }
+
+    fn recording(model: &str, set: &str) -> String {
+        format!("{}/{model}.{set}.mcap", Self::RECORDINGS)
     }
 }
 
@@ -341,7 +365,8 @@ impl Stage for EvaluateStage {
     fn version(&self) -> u32 {
         // 2: two criteria (geometric, physical) per trial with causes; trial pictures.
         // 3: the chosen grasps' quality as mean, min and max.
-        3
+        // 4: the trials' recording, trials.mcap.
+        4
     }
     fn params(&self) -> Json {
         to_params(&EvaluateParams {
@@ -377,6 +402,20 @@ impl Stage for EvaluateStage {
             robot: &self.robot,
             place: &place,
         };
+        let arm = Arm::new(self.robot.base.to_pose(), self.robot.margin);
+        let out_dir = ctx.out_dir().to_path_buf();
+        let out = EvaluationOutput::at(&out_dir);
+        let mut recorder = Recorder::create(
+            &out.recording(),
+            Setup {
+                intrinsics: &record.intrinsics,
+                solid: &solid,
+                gripper: &self.gripper,
+                arm: &arm,
+                boxes: scene_boxes(&place, &self.robot),
+            },
+        )?;
+        let mut recording_time = std::time::Duration::ZERO;
         let mut trials = Vec::with_capacity(record.frames.len());
         let mut tiles = Vec::with_capacity(record.frames.len());
         for (done, f) in record.frames.iter().enumerate() {
@@ -389,35 +428,46 @@ impl Stage for EvaluateStage {
                 (Some(p), Some(t)) => Some((p, Pose3::from(t))),
                 _ => None,
             };
-            let trial = evaluator.trial(&Frame {
+            let frame = Frame {
                 index: f.index,
                 t_world_camera: Pose3::from(&f.camera_pose),
                 t_world_object: Pose3::from(&f.object_pose),
                 plan,
-            })?;
-            let verdict = |v: &Verdict| {
-                v.reason
-                    .as_ref()
-                    .map_or_else(|| "placed".to_string(), |r| format!("failed: {r}"))
             };
-            ctx.log(format!(
-                "frame {}: geometric {}; physical {}",
-                f.index,
-                verdict(&trial.geometric),
-                verdict(&trial.physical)
-            ));
+            let (trial, motion) = evaluator.trial(&frame)?;
+            ctx.log(format!("frame {}: {}", f.index, trial.describe()));
             let (depth, shape) = frames.depth(f.index)?;
             let (mask, _) = read_gray_png(&frames.mask_path(f.index))?;
-            let frame = DepthFrame {
+            let depth_frame = DepthFrame {
                 depth: &depth,
                 shape,
                 mask: &mask,
                 intrinsics: &record.intrinsics,
             };
-            tiles.push(trial_tile(&frame, &trial, self.gripper.opening));
+            tiles.push(trial_tile(&depth_frame, &trial, self.gripper.opening));
+            let started = std::time::Instant::now();
+            recorder.record(&TrialView {
+                trial: &trial,
+                motion: &motion,
+                depth: &depth,
+                shape,
+                t_world_camera: frame.t_world_camera,
+                t_world_object: frame.t_world_object,
+            })?;
+            recording_time += started.elapsed();
             trials.push(trial);
             ctx.progress(done as u64 + 1, record.frames.len() as u64);
         }
+        let started = std::time::Instant::now();
+        recorder.finish()?;
+        recording_time += started.elapsed();
+        let bytes = std::fs::metadata(out.recording())?.len();
+        ctx.log(format!(
+            "recording: {} trials, {:.1} MB, written in {:.2} s",
+            trials.len(),
+            bytes as f64 / 1e6,
+            recording_time.as_secs_f64()
+        ));
         let summary = summarise(&trials);
         for criterion in Criterion::ALL {
             let r = summary.rates(criterion);
@@ -432,8 +482,33 @@ impl Stage for EvaluateStage {
                 r.place.trials
             ));
         }
-        EvaluationOutput::at(ctx.out_dir()).write(&EvaluationRecord { summary, trials }, &tiles)
+        out.write(&EvaluationRecord { summary, trials }, &tiles)
     }
+}
+
+/// A stored file under a second name: a hard link, since the store never changes a file in
+/// place (recordings run to megabytes); a copy across file systems.
+fn link_or_copy(from: &Path, to: &Path) -> Result<()> {
+    if std::fs::hard_link(from, to).is_err() {
+        std::fs::copy(from, to).with_context(|| format!("copying {}", from.display()))?;
+    }
+    Ok(())
+}
+
+/// The boxes a recording draws: the place scene's (the table, the platform, the fixture)
+/// and the robot's obstacles, such as the camera's body.
+fn scene_boxes(place: &Scene, robot: &RobotSpec) -> Vec<WorldBox> {
+    let scene = place.obstacles.iter().map(|o| WorldBox {
+        name: o.name.clone(),
+        t_world_box: o.t_world_obstacle,
+        shape: o.shape,
+    });
+    let robot = robot.obstacles.iter().map(|b| WorldBox {
+        name: b.name.clone(),
+        t_world_box: b.pose.to_pose(),
+        shape: Cuboid::new(Vector::from(b.size) / 2.0),
+    });
+    scene.chain(robot).collect()
 }
 
 /// A row or a table: its stage-name part and its title.
@@ -487,7 +562,8 @@ impl Stage for ReportStage {
         // 2: both criteria, the paper's numbers, the failures by cause, the contact sheets.
         // 3: the chosen grasps' quality per model.
         // 4: the titles of models and sets in summary.json, for the sweep report.
-        4
+        // 5: the evaluations' recordings.
+        5
     }
     fn params(&self) -> Json {
         to_params(&ReportParams {
@@ -514,16 +590,20 @@ impl Stage for ReportStage {
             ReportOutput::TABLES_CSV.to_string(),
             ReportOutput::SUMMARY.declared(),
         ];
-        let sheets = self.sets.iter().flat_map(|s| {
-            self.models
-                .iter()
-                .map(|m| ReportOutput::sheet(&m.name, &s.set.name))
+        let per_evaluation = self.sets.iter().flat_map(|s| {
+            self.models.iter().flat_map(|m| {
+                [
+                    ReportOutput::sheet(&m.name, &s.set.name),
+                    ReportOutput::recording(&m.name, &s.set.name),
+                ]
+            })
         });
-        tables.into_iter().chain(sheets).collect()
+        tables.into_iter().chain(per_evaluation).collect()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let out = ctx.out_dir().to_path_buf();
         std::fs::create_dir_all(out.join(ReportOutput::SHEETS))?;
+        std::fs::create_dir_all(out.join(ReportOutput::RECORDINGS))?;
         let mut summaries = Vec::new();
         for s in &self.sets {
             for m in &self.models {
@@ -532,6 +612,8 @@ impl Stage for ReportStage {
                 let sheet = ReportOutput::sheet(&m.name, &s.set.name);
                 std::fs::copy(evaluation.sheet(), out.join(&sheet))
                     .with_context(|| format!("copying {}", evaluation.sheet().display()))?;
+                let recording = out.join(ReportOutput::recording(&m.name, &s.set.name));
+                link_or_copy(&evaluation.recording(), &recording)?;
                 summaries.push((s, m, evaluation.record()?.summary, sheet));
             }
         }
