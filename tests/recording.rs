@@ -7,7 +7,7 @@ use std::process::{Command, ExitCode};
 
 use orchestrate::evaluate::{Step, Trial, Verdict};
 use orchestrate::grasp::gripper::Gripper;
-use orchestrate::recording::{Recorder, Setup, TrialView, WorldBox};
+use orchestrate::recording::{Recorder, Setup, TrialView, WorldBox, topic};
 use orchestrate::render::camera::Intrinsics;
 use orchestrate::robot::collision::Arm;
 use orchestrate::robot::pick_place::{Motion, Motions};
@@ -32,8 +32,15 @@ fn check(file: &Path) -> Value {
     });
     assert!(out.status.success(), "{found:#}");
     assert_eq!(found["problems"], serde_json::json!([]));
-    let topics = found["topics"].as_object().unwrap();
-    assert_eq!(topics.len(), 7, "{topics:?}");
+    let topics: Vec<&str> = found["topics"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    let mut expected = topic::ALL.to_vec();
+    expected.sort();
+    assert_eq!(topics, expected);
     found
 }
 
@@ -94,6 +101,18 @@ fn the_tiny_evaluation_is_recorded_trial_by_trial_and_reads_back() {
         counts["/camera/depth"].as_u64().unwrap(),
         trials.len() as u64
     );
+
+    // A no-op run leaves the published copy alone; one edited in place is copied again.
+    let modified = || std::fs::metadata(&published).unwrap().modified().unwrap();
+    let before = modified();
+    let code = common::peg_cli(&cache, &reports, &TINY_EVALUATION, "run");
+    assert_eq!(code, ExitCode::SUCCESS);
+    assert_eq!(modified(), before);
+    let stored = std::fs::read(evaluation.recording()).unwrap();
+    std::fs::write(&published, vec![0u8; stored.len()]).unwrap();
+    let code = common::peg_cli(&cache, &reports, &TINY_EVALUATION, "run");
+    assert_eq!(code, ExitCode::SUCCESS);
+    assert_eq!(std::fs::read(&published).unwrap(), stored);
 
     // `orchestrate show` names the recording.
     let task = dag
@@ -207,4 +226,51 @@ fn an_empty_set_and_a_trial_without_a_plan_record_validly() {
             .starts_with("frame 7: geometric failed at plan")
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The shipped Foxglove layout shows the recordings' topics, and only those.
+#[test]
+fn the_layout_names_the_recordings_topics() {
+    let text = std::fs::read_to_string("docs/foxglove-layout.json").unwrap();
+    let layout: Value = serde_json::from_str(&text).unwrap();
+    let panels = layout["configById"].as_object().unwrap();
+    let mut named: Vec<String> = Vec::new();
+    for (id, config) in panels {
+        let keys = |v: &Value| -> Vec<String> {
+            v.as_object()
+                .map_or_else(Vec::new, |o| o.keys().cloned().collect())
+        };
+        named.extend(keys(&config["topics"]));
+        if id.starts_with("Image!") {
+            let mode = &config["imageMode"];
+            named.extend(keys(&mode["annotations"]));
+            for t in ["imageTopic", "calibrationTopic"] {
+                named.push(mode[t].as_str().unwrap().to_string());
+            }
+        }
+        if let Some(t) = config["topicToRender"].as_str() {
+            named.push(t.to_string());
+        }
+        // Panels sit in the layout tree.
+        assert!(
+            text.matches(&format!("\"{id}\"")).count() >= 2,
+            "{id} is not laid out"
+        );
+    }
+    for t in &named {
+        assert!(
+            topic::ALL.contains(&t.as_str()),
+            "{t} is not a recording's topic"
+        );
+    }
+    for t in [
+        topic::DEPTH,
+        topic::ANNOTATIONS,
+        topic::SCENE,
+        topic::POINTS,
+        topic::LOG,
+    ] {
+        assert!(named.iter().any(|n| n == t), "the layout does not show {t}");
+    }
+    assert_eq!(panels["3D!orchestrate"]["followTf"], "world");
 }

@@ -372,7 +372,7 @@ fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<Strin
                 let _ = std::fs::remove_dir_all(&staging);
                 engine::scheduler::run_partial(dag, store, i, &staging)
                     .with_context(|| format!("the partial {}", task.label()))?;
-                copy_tree(&staging, &dir)?;
+                copy_tree(&staging, &dir, &mut Published::default())?;
                 std::fs::remove_dir_all(&staging)?;
             }
             missing.push(format!(
@@ -391,9 +391,61 @@ fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<Strin
     Ok(missing)
 }
 
+/// What publishing last copied, by destination: the source's and the copy's size and
+/// modification time. A file whose source and copy both still match is neither read nor
+/// written again, so a no-op run does not read megabytes of recordings.
+#[derive(Default, serde::Serialize, serde::Deserialize)]
+struct Published {
+    files: std::collections::BTreeMap<String, [(u64, u128); 2]>,
+    #[serde(skip)]
+    changed: bool,
+}
+
+impl Published {
+    const FILE: &'static str = ".published.json";
+
+    /// The record under `reports`; none (everything compared again) when it is unreadable.
+    fn load(reports: &Path) -> Published {
+        std::fs::read(reports.join(Self::FILE))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_default()
+    }
+
+    fn save(&self, reports: &Path) -> Result<()> {
+        std::fs::create_dir_all(reports)?;
+        engine::store::write_atomically(&reports.join(Self::FILE), &serde_json::to_vec(self)?)
+    }
+
+    fn fingerprint(path: &Path) -> Option<(u64, u128)> {
+        let meta = std::fs::metadata(path).ok()?;
+        let mtime = meta
+            .modified()
+            .ok()?
+            .duration_since(std::time::UNIX_EPOCH)
+            .ok()?;
+        Some((meta.len(), mtime.as_nanos()))
+    }
+
+    fn unchanged(&self, from: &Path, to: &Path) -> bool {
+        let now = [Self::fingerprint(from), Self::fingerprint(to)];
+        match (self.files.get(&to.to_string_lossy().into_owned()), now) {
+            (Some(&[a, b]), [Some(x), Some(y)]) => a == x && b == y,
+            _ => false,
+        }
+    }
+
+    fn copied(&mut self, from: &Path, to: &Path) {
+        if let (Some(a), Some(b)) = (Self::fingerprint(from), Self::fingerprint(to)) {
+            self.files.insert(to.to_string_lossy().into_owned(), [a, b]);
+            self.changed = true;
+        }
+    }
+}
+
 /// Copies every file under `from` to the same place under `to`, rewriting only files whose
 /// bytes changed; returns the paths written.
-fn copy_tree(from: &Path, to: &Path) -> Result<Vec<PathBuf>> {
+fn copy_tree(from: &Path, to: &Path, published: &mut Published) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     if from.is_dir() {
         std::fs::create_dir_all(to).with_context(|| format!("cannot create {}", to.display()))?;
@@ -404,13 +456,16 @@ fn copy_tree(from: &Path, to: &Path) -> Result<Vec<PathBuf>> {
         entries.sort();
         for entry in entries {
             let name = entry.file_name().expect("a directory entry has a name");
-            written.extend(copy_tree(&entry, &to.join(name))?);
+            written.extend(copy_tree(&entry, &to.join(name), published)?);
         }
     } else {
-        let bytes =
-            std::fs::read(from).with_context(|| format!("cannot read {}", from.display()))?;
-        if std::fs::read(to).ok().as_deref() != Some(bytes.as_slice()) {
-            engine::store::write_atomically(to, &bytes)?;
+        if !published.unchanged(from, to) {
+            let bytes =
+                std::fs::read(from).with_context(|| format!("cannot read {}", from.display()))?;
+            if std::fs::read(to).ok().as_deref() != Some(bytes.as_slice()) {
+                engine::store::write_atomically(to, &bytes)?;
+            }
+            published.copied(from, to);
         }
         written.push(to.to_path_buf());
     }
@@ -436,6 +491,7 @@ fn recordings(dir: &Path) -> Result<Vec<PathBuf>> {
 /// to `<reports>/<variant>/`, rewriting only files whose bytes changed; returns the paths.
 fn publish(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
+    let mut published = Published::load(reports);
     for task in dag.graph.node_weights() {
         if task.published.is_empty() || !store.contains(&task.key) {
             continue;
@@ -448,9 +504,13 @@ fn publish(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<PathBuf>> {
                 written.extend(copy_tree(
                     &store.out_dir(&task.key).join(&file),
                     &dir.join(&file),
+                    &mut published,
                 )?);
             }
         }
+    }
+    if published.changed {
+        published.save(reports)?;
     }
     Ok(written)
 }

@@ -45,6 +45,7 @@ pub mod topic {
     pub const TF: &str = "/tf";
     pub const SCENE: &str = "/scene";
     pub const LOG: &str = "/log";
+    pub const ALL: [&str; 7] = [DEPTH, CALIBRATION, POINTS, ANNOTATIONS, TF, SCENE, LOG];
 }
 
 /// Log time between a trial's start (its image and scene) and its first step, and after its
