@@ -9,11 +9,13 @@ use std::ffi::OsString;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex};
 
 use anyhow::{Context as _, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
 
+use crate::engine::slurm::Slurm;
 use crate::engine::stage::SweepVariant;
 use crate::engine::{self, Dag, Decision, FileHasher, Named, Pipeline, Store};
 use crate::spec::{self, BASE_VARIANT, Override};
@@ -58,6 +60,20 @@ enum Command {
         /// Print the result as JSON on stdout
         #[arg(long)]
         json: bool,
+        /// Where the stages run: in this process, or each as a Slurm job (`sbatch`) into the
+        /// same cache, which must then be on a filesystem the nodes share; with `slurm`,
+        /// `-j` is the number of jobs in flight [default: 256]
+        #[arg(long, value_enum, default_value_t = ExecutorKind::Local)]
+        executor: ExecutorKind,
+    },
+    /// Build one stage instance, by its key, into the cache: what a Slurm job runs
+    #[command(hide = true)]
+    BuildKey {
+        file: PathBuf,
+        key: String,
+        /// Threads the stage may use
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
     },
     /// List every stage instance as cached or to run, and why it would run
     Plan {
@@ -91,6 +107,13 @@ enum Command {
     /// inputs are all built is built, a sweep's report is written with the variants that are,
     /// and what is still missing is listed (exit status 1 when something is)
     Report { file: PathBuf },
+}
+
+/// Where `run` runs the stages.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum ExecutorKind {
+    Local,
+    Slurm,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -177,18 +200,28 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             keep_going,
             schedule,
             json,
+            executor,
         } => {
             let store = Store::open(&cache)?;
             let files = FileHasher::open(store.file_memo_path());
             let (_, dag) = load(pipeline, file, &sets, &files)?;
             files.save()?;
-            let opts = engine::Options {
+            let reporter = progress::for_terminal(*json);
+            let mut opts = engine::Options {
                 jobs: jobs.unwrap_or_else(cores),
                 keep_going: *keep_going,
                 order: (*schedule).into(),
             };
-            let reporter = progress::for_terminal(*json);
-            let report = engine::scheduler::run(&dag, &store, &opts, reporter.as_ref());
+            let report = match executor {
+                ExecutorKind::Local => {
+                    engine::scheduler::run(&dag, &store, &opts, reporter.as_ref())
+                }
+                ExecutorKind::Slurm => {
+                    opts.jobs = jobs.unwrap_or(256);
+                    let slurm = slurm_executor(pipeline, file, &cli.sets, &sets, &cache)?;
+                    engine::scheduler::run_on(&dag, &store, &opts, reporter.as_ref(), &*slurm)
+                }
+            };
             reporter.finish(&dag, &report);
             let reports = cli
                 .reports
@@ -247,6 +280,47 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
                 eprintln!("  {line}");
             }
             Ok(ExitCode::from(1))
+        }
+        Command::BuildKey { file, key, threads } => {
+            let store = Store::open(&cache)?;
+            let files = FileHasher::open(store.file_memo_path());
+            let (_, dag) = load(pipeline, file, &sets, &files)?;
+            files.save()?;
+            let i = dag
+                .graph
+                .node_indices()
+                .find(|&i| dag.task(i).key.hex() == *key)
+                .with_context(|| {
+                    format!(
+                        "{}: no stage instance has the key {key} (did the experiment, its \
+                         files or the --set options change since the job was submitted?)",
+                        file.display()
+                    )
+                })?;
+            let task = dag.task(i);
+            let absent = absent_inputs(&dag, &store, i);
+            if !absent.is_empty() {
+                bail!(
+                    "{}: its inputs {} are not built",
+                    task.label(),
+                    absent.join(", ")
+                );
+            }
+            struct Silent;
+            impl engine::Reporter for Silent {}
+            match engine::scheduler::build_one(&dag, &store, i, *threads, &Silent) {
+                engine::Outcome::Failed { error, log } => {
+                    eprintln!("failed  {}: {error}", task.label());
+                    if let Some(log) = log {
+                        eprintln!("log:    {}", log.display());
+                    }
+                    Ok(ExitCode::from(1))
+                }
+                _ => {
+                    eprintln!("built   {} ({})", task.label(), task.key);
+                    Ok(ExitCode::SUCCESS)
+                }
+            }
         }
         Command::Show { key } => {
             let store = Store::open(&cache)?;
@@ -360,7 +434,7 @@ fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<Strin
             .collect();
         if absent.is_empty() {
             if let engine::Outcome::Failed { error, .. } =
-                engine::scheduler::build_one(dag, store, i, &Silent)
+                engine::scheduler::build_one(dag, store, i, 1, &Silent)
             {
                 bail!("{}: {error}", task.label());
             }
@@ -471,6 +545,80 @@ fn copy_tree(from: &Path, to: &Path, published: &mut Published) -> Result<Vec<Pa
     }
     Ok(written)
 }
+
+/// The labels of task `i`'s inputs that are not in the store.
+fn absent_inputs<'d>(dag: &'d Dag, store: &Store, i: petgraph::graph::NodeIndex) -> Vec<&'d str> {
+    dag.task(i)
+        .inputs
+        .iter()
+        .filter_map(|input| match input.from {
+            engine::dag::InputFrom::Task(g) if !store.contains(&dag.task(g).key) => {
+                Some(dag.task(g).label())
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// The run's Slurm executor: each job runs this binary's `build-key` on the same experiment,
+/// `--set`s and cache. Ctrl-C or SIGTERM cancels the jobs it submitted before exiting.
+fn slurm_executor<P: Pipeline>(
+    pipeline: &P,
+    file: &Path,
+    set_args: &[String],
+    sets: &[Override],
+    cache: &Path,
+) -> Result<Arc<Slurm>> {
+    let variants = spec::load::<P::Experiment>(file, sets)?;
+    let spec = pipeline.slurm(&variants[0].experiment);
+    let started = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_secs();
+    let run = format!("orchestrate-{}-{started}", std::process::id());
+    let exe = std::env::current_exe().context("cannot find this program's path")?;
+    let absolute = |p: &Path| {
+        std::fs::canonicalize(p).with_context(|| format!("cannot resolve {}", p.display()))
+    };
+    let (file, cache) = (absolute(file)?, absolute(cache)?);
+    let logs = cache.join("slurm").join(&run);
+    let set_args = set_args.to_vec();
+    let command = Box::new(move |key: &engine::Key, cpus: usize| {
+        let mut words = vec![
+            exe.display().to_string(),
+            "--cache".to_string(),
+            cache.display().to_string(),
+        ];
+        for s in &set_args {
+            words.extend(["--set".to_string(), s.clone()]);
+        }
+        words.extend([
+            "build-key".to_string(),
+            file.display().to_string(),
+            key.hex(),
+            format!("--threads={cpus}"),
+        ]);
+        words
+    });
+    let slurm = Slurm::new(spec, run, logs, command)?;
+    *CANCEL_ON_SIGNAL.lock().unwrap() = Some(Arc::clone(&slurm));
+    static HANDLER: std::sync::Once = std::sync::Once::new();
+    let mut installed = Ok(());
+    HANDLER.call_once(|| {
+        installed = ctrlc::set_handler(|| {
+            if let Some(slurm) = CANCEL_ON_SIGNAL.lock().unwrap().take() {
+                eprintln!("cancelling the run's Slurm jobs");
+                slurm.cancel_all();
+            }
+            std::process::exit(130);
+        });
+    });
+    installed.context("cannot install the signal handler that cancels the Slurm jobs")?;
+    Ok(slurm)
+}
+
+/// The Slurm executor of the run in progress, whose jobs a signal cancels.
+static CANCEL_ON_SIGNAL: Mutex<Option<Arc<Slurm>>> = Mutex::new(None);
 
 /// The MCAP recordings among an artifact's outputs, at any depth, sorted.
 fn recordings(dir: &Path) -> Result<Vec<PathBuf>> {

@@ -7,7 +7,8 @@
 //!   the keys of its inputs (other tasks' keys, input files' content hashes);
 //! - the *store* ([`store::Store`]) maps keys to finished artifacts in the cache folder;
 //! - the *rebuilder* ([`rebuild`]) decides per task: stored under its key, or to run (and why);
-//! - the *scheduler* ([`scheduler`]) runs what is out of date, in parallel, in dependency order;
+//! - the *scheduler* ([`scheduler`]) runs what is out of date, in parallel, in dependency order,
+//!   through an executor: in this process, or as Slurm jobs ([`slurm`]);
 //! - the *trace* ([`trace::Manifest`]) records how each artifact was made.
 //!
 //! The engine knows nothing of grasps or cameras: stages are adapters supplied by a
@@ -19,6 +20,7 @@ pub mod files;
 pub mod key;
 pub mod rebuild;
 pub mod scheduler;
+pub mod slurm;
 pub mod stage;
 pub mod store;
 pub mod trace;
@@ -27,7 +29,7 @@ pub use dag::{Dag, Task};
 pub use files::FileHasher;
 pub use key::Key;
 pub use rebuild::{Decision, Reason};
-pub use scheduler::{Options, Outcome, Report, Reporter};
+pub use scheduler::{Executor, Local, Options, Outcome, Report, Reporter};
 pub use stage::{Context, Input, Named, Pipeline, Source, Stage};
 pub use store::Store;
 

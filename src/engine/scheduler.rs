@@ -110,7 +110,55 @@ impl Report {
     }
 }
 
+/// Where a task's stage runs: in this process ([`Local`]), or elsewhere
+/// ([`super::slurm::Slurm`]).
+pub trait Executor: Sync {
+    /// The share of the thread budget a task whose stage declares `threads` takes.
+    fn grant(&self, threads: usize, budget: usize) -> usize;
+    /// Builds task `i` into the store, its inputs being there.
+    fn execute(
+        &self,
+        dag: &Dag,
+        store: &Store,
+        i: NodeIndex,
+        threads: usize,
+        reporter: &dyn Reporter,
+    ) -> Outcome;
+    /// A failure stopped the run (fail-fast): end what runs elsewhere.
+    fn stop(&self) {}
+}
+
+/// Stages run in this process, on the scheduler's worker threads.
+pub struct Local;
+
+impl Executor for Local {
+    fn grant(&self, threads: usize, budget: usize) -> usize {
+        threads.clamp(1, budget)
+    }
+    fn execute(
+        &self,
+        dag: &Dag,
+        store: &Store,
+        i: NodeIndex,
+        threads: usize,
+        reporter: &dyn Reporter,
+    ) -> Outcome {
+        execute(dag, store, i, threads, reporter)
+    }
+}
+
 pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) -> Report {
+    run_on(dag, store, opts, reporter, &Local)
+}
+
+/// [`run`] with the stages run by `executor`.
+pub fn run_on(
+    dag: &Dag,
+    store: &Store,
+    opts: &Options,
+    reporter: &dyn Reporter,
+    executor: &dyn Executor,
+) -> Report {
     let n = dag.len();
     let mut outcomes: Vec<Option<Outcome>> = (0..n)
         .map(|i| {
@@ -141,7 +189,7 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
     let expected = critical::expected(dag, &durations, &runs, budget);
     reporter.begin(to_run, n - to_run, expected.wall_seconds);
 
-    let grant = |i: NodeIndex| dag.task(i).stage.threads().clamp(1, budget);
+    let grant = |i: NodeIndex| executor.grant(dag.task(i).stage.threads(), budget);
     // Read by running tasks too: one that fails stops the run before the main thread hears.
     let stopped = AtomicBool::new(false);
     // At most `budget` tasks run at once (each is granted a thread or more), so that many
@@ -160,10 +208,13 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
                     let outcome = if stopped.load(Ordering::SeqCst) {
                         stopped_outcome()
                     } else {
-                        execute(dag, store, i, threads, reporter)
+                        executor.execute(dag, store, i, threads, reporter)
                     };
-                    if outcome.is_failure() && !opts.keep_going {
-                        stopped.store(true, Ordering::SeqCst);
+                    if outcome.is_failure()
+                        && !opts.keep_going
+                        && !stopped.swap(true, Ordering::SeqCst)
+                    {
+                        executor.stop();
                     }
                     if done_tx.send((i, threads, outcome)).is_err() {
                         break;
@@ -217,8 +268,8 @@ pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) ->
             if failed {
                 if opts.keep_going {
                     skip_dependents(dag, i, &mut outcomes, reporter);
-                } else {
-                    stopped.store(true, Ordering::SeqCst);
+                } else if !stopped.swap(true, Ordering::SeqCst) {
+                    executor.stop();
                 }
                 continue;
             }
@@ -365,10 +416,16 @@ impl ProgressSink for TaskProgress<'_> {
     }
 }
 
-/// Builds task `i` alone, on one thread, when its inputs are in the store: what
-/// `orchestrate report` does for a report that is not built yet.
-pub fn build_one(dag: &Dag, store: &Store, i: NodeIndex, reporter: &dyn Reporter) -> Outcome {
-    execute(dag, store, i, 1, reporter)
+/// Builds task `i` alone on `threads` threads when its inputs are in the store: what
+/// `orchestrate report` does for a report that is not built yet, and a Slurm job.
+pub fn build_one(
+    dag: &Dag,
+    store: &Store,
+    i: NodeIndex,
+    threads: usize,
+    reporter: &dyn Reporter,
+) -> Outcome {
+    execute(dag, store, i, threads, reporter)
 }
 
 struct Quiet;

@@ -238,6 +238,11 @@ pub trait Pipeline: Sync {
     fn aggregates(&self, _sweep: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Named>> {
         Ok(Vec::new())
     }
+
+    /// How the experiment's stages are submitted to Slurm (`--executor slurm`).
+    fn slurm(&self, _experiment: &Self::Experiment) -> super::slurm::SlurmSpec {
+        super::slurm::SlurmSpec::default()
+    }
 }
 
 /// One variant of a sweep, as an aggregate stage sees it.

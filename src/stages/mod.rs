@@ -92,6 +92,10 @@ pub struct Experiment {
     /// A task-agnostic corpus and a base GQCNN trained on it.
     #[serde(default)]
     pub pretrain: Option<PretrainSpec>,
+    /// How `run --executor slurm` submits the stages (partition, account, resources); no
+    /// part of any key.
+    #[serde(default)]
+    pub executor: crate::engine::slurm::SlurmSpec,
     /// Model variants planning grasps on unseen frames, checked on the robot task.
     #[serde(default)]
     pub evaluate: Option<EvaluateSpec>,

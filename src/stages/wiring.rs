@@ -53,6 +53,10 @@ pub struct Paper;
 impl Pipeline for Paper {
     type Experiment = Experiment;
 
+    fn slurm(&self, e: &Experiment) -> crate::engine::slurm::SlurmSpec {
+        e.executor.clone()
+    }
+
     fn stages(&self, e: &Experiment) -> Result<Vec<Named>> {
         e.validate()?;
         let mut stages = Vec::new();

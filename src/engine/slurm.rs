@@ -1,0 +1,548 @@
+//! The Slurm executor: the scheduler stays here with its DAG (as Snakemake's executor does)
+//! and each task that must run becomes one `sbatch` job, submitted when its inputs are built.
+//! The job runs the caller's command (`orchestrate build-key FILE KEY`), which rebuilds that
+//! one task into the shared store under its key's lock, with the local staging rules: a job
+//! killed halfway leaves a dead staging folder, never half an artifact.
+//!
+//! One `squeue` call per poll interval answers for every job of the run. A job not in the
+//! answer yet, right after submission, is pending; one gone from it is judged by the store
+//! (Slurm without accounting forgets finished jobs): built if its key is there.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result, bail};
+use petgraph::graph::NodeIndex;
+use serde::{Deserialize, Serialize};
+
+use super::dag::{Dag, Task};
+use super::key::Key;
+use super::scheduler::{Executor, Outcome, Reporter};
+use super::stage::ALL_THREADS;
+use super::store::Store;
+
+/// `executor:` in an experiment: how its stages are submitted to Slurm.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlurmSpec {
+    #[serde(default)]
+    pub partition: Option<String>,
+    #[serde(default)]
+    pub account: Option<String>,
+    /// Further `sbatch` options as written, such as `--qos=short` or `--gres=gpu:1`.
+    #[serde(default)]
+    pub sbatch: Vec<String>,
+    /// CPUs for a stage that uses all it is given (libtorch, render, the corpus); a stage
+    /// that declares fewer threads asks for those.
+    #[serde(default = "default_cpus")]
+    pub cpus: usize,
+    /// `mem` and `time` by stage kind (`finetune`, `policy`, ...) or `default`, over the
+    /// built-in defaults.
+    #[serde(default)]
+    pub resources: BTreeMap<String, Resources>,
+    /// Seconds between two `squeue` calls.
+    #[serde(default = "default_poll")]
+    pub poll_seconds: f64,
+}
+
+fn default_cpus() -> usize {
+    4
+}
+fn default_poll() -> f64 {
+    2.0
+}
+
+impl Default for SlurmSpec {
+    fn default() -> Self {
+        SlurmSpec {
+            partition: None,
+            account: None,
+            sbatch: Vec::new(),
+            cpus: default_cpus(),
+            resources: BTreeMap::new(),
+            poll_seconds: default_poll(),
+        }
+    }
+}
+
+/// A job's memory (`sbatch --mem`, such as `4G`) and time limit (`--time`, such as `2:00:00`).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Resources {
+    #[serde(default)]
+    pub mem: Option<String>,
+    #[serde(default)]
+    pub time: Option<String>,
+}
+
+impl SlurmSpec {
+    pub fn validate(&self) -> Result<()> {
+        if self.cpus == 0 {
+            bail!("executor.cpus: a job needs at least one CPU");
+        }
+        if !(self.poll_seconds.is_finite() && self.poll_seconds > 0.0) {
+            bail!(
+                "executor.poll_seconds: {} is not a positive number of seconds",
+                self.poll_seconds
+            );
+        }
+        Ok(())
+    }
+
+    /// The CPUs a stage kind's job asks for, given the threads the stage declares.
+    pub fn cpus_for(&self, threads: usize) -> usize {
+        if threads == ALL_THREADS {
+            self.cpus
+        } else {
+            threads.clamp(1, self.cpus)
+        }
+    }
+
+    /// `mem` and `time` for a stage kind: the experiment's for the kind, else its `default`,
+    /// else the built-in ones (training a day and 8 GB, planning 2 hours and 4 GB, the rest an
+    /// hour and 2 GB).
+    pub fn resources_for(&self, kind: &str) -> (String, String) {
+        let (mem, time) = match kind {
+            "train" | "finetune" => ("8G", "24:00:00"),
+            "policy" | "corpus" => ("4G", "2:00:00"),
+            _ => ("2G", "1:00:00"),
+        };
+        let pick = |f: fn(&Resources) -> &Option<String>, builtin: &str| {
+            [self.resources.get(kind), self.resources.get("default")]
+                .into_iter()
+                .flatten()
+                .find_map(|r| f(r).clone())
+                .unwrap_or_else(|| builtin.to_string())
+        };
+        (pick(|r| &r.mem, mem), pick(|r| &r.time, time))
+    }
+}
+
+/// Where a job stands, from `squeue`'s state names.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum JobState {
+    /// Not in `squeue`'s answer: right after submission (pending), or finished and forgotten.
+    Unknown,
+    Active(String),
+    Completed,
+    Failed(String),
+}
+
+impl JobState {
+    pub fn parse(state: &str) -> JobState {
+        match state {
+            "COMPLETED" => JobState::Completed,
+            "PENDING" | "CONFIGURING" | "RUNNING" | "COMPLETING" | "SUSPENDED" | "REQUEUED"
+            | "RESIZING" | "SIGNALING" | "STAGE_OUT" | "REQUEUE_HOLD" | "REQUEUE_FED"
+            | "RESV_DEL_HOLD" | "STOPPED" => JobState::Active(state.to_string()),
+            other => JobState::Failed(other.to_string()),
+        }
+    }
+}
+
+/// `squeue -o '%i|%T'` lines as job ids and states; other lines are ignored.
+pub fn parse_squeue(text: &str) -> BTreeMap<u64, JobState> {
+    text.lines()
+        .filter_map(|line| {
+            let (id, state) = line.trim().split_once('|')?;
+            Some((id.trim().parse().ok()?, JobState::parse(state.trim())))
+        })
+        .collect()
+}
+
+/// `sbatch --parsable`'s answer: `ID` or `ID;CLUSTER`.
+pub fn parse_job_id(text: &str) -> Result<u64> {
+    let first = text.trim().split(';').next().unwrap_or("");
+    first
+        .parse()
+        .with_context(|| format!("sbatch answered `{}`, not a job id", text.trim()))
+}
+
+/// A word for `sh`, quoted only when it must be.
+pub fn shell_word(word: &str) -> String {
+    let plain = !word.is_empty()
+        && word
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c));
+    if plain {
+        word.to_string()
+    } else {
+        format!("'{}'", word.replace('\'', r"'\''"))
+    }
+}
+
+/// A job name from the run and a task label, in characters every Slurm accepts.
+pub fn job_name(run: &str, label: &str) -> String {
+    let label: String = label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.=[]".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    format!("{run}:{label}")
+}
+
+/// Builds the job's command line for a key and the CPUs it is given.
+pub type JobCommand = dyn Fn(&Key, usize) -> Vec<String> + Send + Sync;
+
+/// A job this run submitted, and what the last poll said of it.
+struct Job {
+    state: JobState,
+    submitted: Instant,
+    /// Whether a poll has listed it: until then, absence means pending.
+    seen: bool,
+}
+
+#[derive(Default)]
+struct Jobs {
+    by_id: BTreeMap<u64, Job>,
+    /// Set once the run is being cancelled: no new submissions.
+    cancelled: bool,
+}
+
+/// How long a job may be absent from `squeue` after its submission and still count as
+/// pending.
+const SUBMISSION_GRACE: Duration = Duration::from_secs(30);
+
+pub struct Slurm {
+    spec: SlurmSpec,
+    run: String,
+    logs: PathBuf,
+    command: Box<JobCommand>,
+    jobs: Mutex<Jobs>,
+    polled: Condvar,
+}
+
+impl Slurm {
+    /// An executor for one run, named `run` in its jobs' names; job logs go under `logs`.
+    pub fn new(
+        spec: SlurmSpec,
+        run: String,
+        logs: PathBuf,
+        command: Box<JobCommand>,
+    ) -> Result<Arc<Slurm>> {
+        spec.validate()?;
+        std::fs::create_dir_all(&logs)
+            .with_context(|| format!("cannot create {}", logs.display()))?;
+        let slurm = Arc::new(Slurm {
+            spec,
+            run,
+            logs,
+            command,
+            jobs: Mutex::new(Jobs::default()),
+            polled: Condvar::new(),
+        });
+        let poller = Arc::downgrade(&slurm);
+        std::thread::spawn(move || {
+            while let Some(slurm) = poller.upgrade() {
+                let interval = Duration::from_secs_f64(slurm.spec.poll_seconds);
+                slurm.poll();
+                drop(slurm);
+                std::thread::sleep(interval);
+            }
+        });
+        Ok(slurm)
+    }
+
+    /// The ids of the jobs this run submitted that have not finished.
+    pub fn outstanding(&self) -> Vec<u64> {
+        let jobs = self.jobs.lock().unwrap();
+        jobs.by_id
+            .iter()
+            .filter(|(_, j)| matches!(j.state, JobState::Active(_) | JobState::Unknown))
+            .map(|(id, _)| *id)
+            .collect()
+    }
+
+    /// Cancels every job of the run that has not finished, and submits no more.
+    pub fn cancel_all(&self) {
+        let ids = {
+            let mut jobs = self.jobs.lock().unwrap();
+            jobs.cancelled = true;
+            drop(jobs);
+            self.outstanding()
+        };
+        if !ids.is_empty() {
+            let _ = Command::new("scancel")
+                .args(ids.iter().map(u64::to_string))
+                .status();
+        }
+        self.polled.notify_all();
+    }
+
+    /// One `squeue` call for every job of the run.
+    fn poll(&self) {
+        if self.jobs.lock().unwrap().by_id.is_empty() {
+            return;
+        }
+        let out = Command::new("squeue")
+            .args(["--noheader", "--states=all", "--format=%i|%T"])
+            .arg(format!("--user={}", current_user()))
+            .output();
+        let Ok(out) = out else { return };
+        if !out.status.success() {
+            return;
+        }
+        let states = parse_squeue(&String::from_utf8_lossy(&out.stdout));
+        let mut jobs = self.jobs.lock().unwrap();
+        for (id, job) in jobs.by_id.iter_mut() {
+            match states.get(id) {
+                Some(state) => {
+                    job.state = state.clone();
+                    job.seen = true;
+                }
+                None if job.seen || job.submitted.elapsed() > SUBMISSION_GRACE => {
+                    // Forgotten by the controller: finished; the store says how.
+                    if matches!(job.state, JobState::Active(_) | JobState::Unknown) {
+                        job.state = JobState::Completed;
+                    }
+                }
+                None => {}
+            }
+        }
+        drop(jobs);
+        self.polled.notify_all();
+    }
+
+    fn submit(&self, task: &Task, log: &Path) -> Result<u64> {
+        let cpus = self.spec.cpus_for(task.stage.threads());
+        let (mem, time) = self.spec.resources_for(task.stage.kind());
+        let command: Vec<String> = (self.command)(&task.key, cpus);
+        let wrap = command
+            .iter()
+            .map(|w| shell_word(w))
+            .collect::<Vec<_>>()
+            .join(" ");
+        let mut sbatch = Command::new("sbatch");
+        sbatch
+            .arg("--parsable")
+            .arg(format!("--job-name={}", job_name(&self.run, task.label())))
+            .arg(format!("--cpus-per-task={cpus}"))
+            .arg(format!("--mem={mem}"))
+            .arg(format!("--time={time}"))
+            .arg(format!("--output={}", log.display()))
+            .arg("--export=ALL")
+            .arg(format!("--chdir={}", std::env::current_dir()?.display()));
+        if let Some(p) = &self.spec.partition {
+            sbatch.arg(format!("--partition={p}"));
+        }
+        if let Some(a) = &self.spec.account {
+            sbatch.arg(format!("--account={a}"));
+        }
+        sbatch.args(&self.spec.sbatch).arg(format!("--wrap={wrap}"));
+        let out = sbatch
+            .output()
+            .context("cannot run sbatch (is Slurm's client on PATH?)")?;
+        if !out.status.success() {
+            bail!(
+                "sbatch refused the job: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            );
+        }
+        parse_job_id(&String::from_utf8_lossy(&out.stdout))
+    }
+
+    /// Waits for the job's end, telling the reporter its state as it changes.
+    fn wait(&self, id: u64, task: &Task, reporter: &dyn Reporter) -> JobState {
+        let mut shown = None;
+        let mut jobs = self.jobs.lock().unwrap();
+        loop {
+            let job = &jobs.by_id[&id];
+            match &job.state {
+                JobState::Completed | JobState::Failed(_) => return job.state.clone(),
+                state => {
+                    let text = match state {
+                        JobState::Active(s) => s.clone(),
+                        _ => "PENDING".to_string(),
+                    };
+                    if shown.as_ref() != Some(&text) {
+                        reporter.status(task, &format!("slurm job {id} {text}"));
+                        shown = Some(text);
+                    }
+                }
+            }
+            if jobs.cancelled {
+                return JobState::Failed("CANCELLED".to_string());
+            }
+            jobs = self.polled.wait(jobs).unwrap();
+        }
+    }
+}
+
+fn current_user() -> String {
+    std::env::var("USER")
+        .ok()
+        .filter(|u| !u.is_empty())
+        .unwrap_or_else(|| {
+            // SAFETY: getuid has no preconditions.
+            unsafe { libc::getuid() }.to_string()
+        })
+}
+
+/// The last `lines` lines of a file, or a note that it cannot be read.
+fn tail(path: &Path, lines: usize) -> String {
+    match std::fs::read_to_string(path) {
+        Ok(text) => {
+            let all: Vec<&str> = text.lines().collect();
+            all[all.len().saturating_sub(lines)..].join("\n")
+        }
+        Err(e) => format!("(no log at {}: {e})", path.display()),
+    }
+}
+
+impl Executor for Slurm {
+    fn grant(&self, _threads: usize, _budget: usize) -> usize {
+        // Each job brings its own CPUs: the budget counts jobs in flight.
+        1
+    }
+
+    fn execute(
+        &self,
+        dag: &Dag,
+        store: &Store,
+        i: NodeIndex,
+        _threads: usize,
+        reporter: &dyn Reporter,
+    ) -> Outcome {
+        let task = dag.task(i);
+        if store.contains(&task.key) {
+            return Outcome::BuiltElsewhere;
+        }
+        if self.jobs.lock().unwrap().cancelled {
+            return cancelled();
+        }
+        reporter.started(task);
+        let log = self.logs.join(format!("{}.log", task.key));
+        let clock = Instant::now();
+        let id = match self.submit(task, &log) {
+            Ok(id) => id,
+            Err(e) => {
+                return Outcome::Failed {
+                    error: format!("{e:#}"),
+                    log: None,
+                };
+            }
+        };
+        self.jobs.lock().unwrap().by_id.insert(
+            id,
+            Job {
+                state: JobState::Unknown,
+                submitted: Instant::now(),
+                seen: false,
+            },
+        );
+        let state = self.wait(id, task, reporter);
+        if store.contains(&task.key) {
+            return Outcome::Built {
+                seconds: clock.elapsed().as_secs_f64(),
+            };
+        }
+        if self.jobs.lock().unwrap().cancelled {
+            return cancelled();
+        }
+        let how = match state {
+            JobState::Failed(s) => format!("slurm job {id} ended {s}"),
+            _ => format!("slurm job {id} ended without storing {}", task.key),
+        };
+        Outcome::Failed {
+            error: format!("{how}; the end of its log:\n{}", tail(&log, 20)),
+            log: Some(log),
+        }
+    }
+
+    fn stop(&self) {
+        self.cancel_all();
+    }
+}
+
+fn cancelled() -> Outcome {
+    Outcome::Skipped {
+        because: "the run was stopped, its Slurm jobs cancelled".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn squeue_lines_become_states_and_other_lines_are_ignored() {
+        let states =
+            parse_squeue("12|RUNNING\n13|COMPLETED\n  14|PENDING \n15|FAILED\n16|TIMEOUT\nnoise\n");
+        assert_eq!(states[&12], JobState::Active("RUNNING".into()));
+        assert_eq!(states[&13], JobState::Completed);
+        assert_eq!(states[&14], JobState::Active("PENDING".into()));
+        assert_eq!(states[&15], JobState::Failed("FAILED".into()));
+        assert_eq!(states[&16], JobState::Failed("TIMEOUT".into()));
+        assert_eq!(states.len(), 5);
+    }
+
+    #[test]
+    fn sbatch_answers_with_an_id_and_maybe_a_cluster() {
+        assert_eq!(parse_job_id("42\n").unwrap(), 42);
+        assert_eq!(parse_job_id("42;local").unwrap(), 42);
+        assert!(parse_job_id("sbatch: error").is_err());
+    }
+
+    #[test]
+    fn words_are_quoted_only_when_the_shell_would_split_or_expand_them() {
+        assert_eq!(shell_word("/a/b-c.yaml"), "/a/b-c.yaml");
+        assert_eq!(shell_word("render.frames=2"), "render.frames=2");
+        assert_eq!(shell_word("sweep={grid: [1, 2]}"), "'sweep={grid: [1, 2]}'");
+        assert_eq!(shell_word("it's"), r"'it'\''s'");
+        assert_eq!(shell_word(""), "''");
+    }
+
+    #[test]
+    fn a_job_name_carries_the_run_and_the_label() {
+        assert_eq!(
+            job_name("orchestrate-7", "peg[angle_deg=10]/sample.pick"),
+            "orchestrate-7:peg[angle_deg=10]_sample.pick"
+        );
+    }
+
+    #[test]
+    fn resources_come_from_the_kind_then_the_default_then_the_builtins() {
+        let mut spec = SlurmSpec::default();
+        assert_eq!(
+            spec.resources_for("finetune"),
+            ("8G".into(), "24:00:00".into())
+        );
+        assert_eq!(
+            spec.resources_for("sample"),
+            ("2G".into(), "1:00:00".into())
+        );
+        spec.resources.insert(
+            "default".into(),
+            Resources {
+                mem: Some("1G".into()),
+                time: None,
+            },
+        );
+        spec.resources.insert(
+            "finetune".into(),
+            Resources {
+                mem: None,
+                time: Some("4:00:00".into()),
+            },
+        );
+        assert_eq!(
+            spec.resources_for("finetune"),
+            ("1G".into(), "4:00:00".into())
+        );
+        assert_eq!(
+            spec.resources_for("sample"),
+            ("1G".into(), "1:00:00".into())
+        );
+        assert_eq!(spec.cpus_for(ALL_THREADS), 4);
+        assert_eq!(spec.cpus_for(1), 1);
+        assert_eq!(spec.cpus_for(16), 4);
+    }
+}

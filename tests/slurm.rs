@@ -1,0 +1,240 @@
+//! The Slurm executor on a real one-node cluster that the test starts and stops itself
+//! (`scripts/local-slurm`: Debian's slurm-wlm and munge, installed when missing): the
+//! tolerance sweep's sample, label, render and build stages as Slurm jobs give a local run's
+//! keys and outputs; an orchestrator stopped halfway cancels its jobs, and a rerun submits
+//! only what is missing.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+
+const SWEEP: &str = "experiments/peg-tolerance-sweep.yaml";
+const SETS: [&str; 4] = [
+    "finetune=null",
+    "evaluate=null",
+    "render.frames=2",
+    "executor={poll_seconds: 0.3, cpus: 1, resources: {default: {mem: 500M, time: '0:10:00'}}}",
+];
+
+/// The local cluster, stopped when dropped.
+struct Cluster {
+    dir: PathBuf,
+    conf: String,
+}
+
+impl Cluster {
+    fn start() -> Cluster {
+        let dir = common::scratch("slurm-cluster");
+        let out = Command::new("scripts/local-slurm")
+            .arg("start")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "the local cluster did not start: {stdout}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let conf = stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("SLURM_CONF="))
+            .expect("local-slurm prints SLURM_CONF")
+            .to_string();
+        Cluster { dir, conf }
+    }
+
+    /// This binary with the cluster's configuration, on the tolerance sweep.
+    fn orchestrate(&self, cache: &Path, args: &[&str]) -> Command {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_orchestrate"));
+        cmd.env("SLURM_CONF", &self.conf)
+            .arg("--cache")
+            .arg(cache)
+            .arg("--reports")
+            .arg(cache.join("reports"));
+        for s in SETS {
+            cmd.args(["--set", s]);
+        }
+        cmd.args(args);
+        cmd
+    }
+
+    /// `(job name, state)` of every job the controller knows.
+    fn jobs(&self) -> Vec<(String, String)> {
+        let out = Command::new("squeue")
+            .env("SLURM_CONF", &self.conf)
+            .args(["--noheader", "--states=all", "--format=%j|%T"])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter_map(|l| l.split_once('|'))
+            .map(|(n, s)| (n.to_string(), s.to_string()))
+            .collect()
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        let _ = Command::new("scripts/local-slurm")
+            .arg("stop")
+            .arg(&self.dir)
+            .status();
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Every stored artifact's output files by key, as bytes.
+fn outputs(cache: &Path) -> BTreeMap<String, BTreeMap<String, Vec<u8>>> {
+    fn walk(dir: &Path, prefix: &str, files: &mut BTreeMap<String, Vec<u8>>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = format!("{prefix}{}", path.file_name().unwrap().to_string_lossy());
+            if path.is_dir() {
+                walk(&path, &format!("{name}/"), files);
+            } else {
+                files.insert(name, std::fs::read(&path).unwrap());
+            }
+        }
+    }
+    let mut stored = BTreeMap::new();
+    for shard in std::fs::read_dir(cache.join("objects")).unwrap() {
+        for artifact in std::fs::read_dir(shard.unwrap().path()).unwrap() {
+            let dir = artifact.unwrap().path();
+            assert!(
+                dir.join("manifest.json").is_file(),
+                "half an artifact: {}",
+                dir.display()
+            );
+            let mut files = BTreeMap::new();
+            walk(&dir.join("out"), "", &mut files);
+            stored.insert(
+                dir.file_name().unwrap().to_string_lossy().into_owned(),
+                files,
+            );
+        }
+    }
+    stored
+}
+
+fn wait_for(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(start.elapsed() < limit, "the orchestrator did not end");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs() {
+    let cluster = Cluster::start();
+    let (local, remote, stopped) = (
+        common::scratch("slurm-local"),
+        common::scratch("slurm-remote"),
+        common::scratch("slurm-stopped"),
+    );
+
+    let status = cluster
+        .orchestrate(&local, &["run", SWEEP])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = cluster
+        .orchestrate(&remote, &["run", SWEEP, "--executor", "slurm", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let expected = outputs(&local);
+    assert_eq!(expected.len(), 11, "{:?}", expected.keys());
+    assert_eq!(outputs(&remote), expected);
+    // Each stage instance was a job of the run, named after it, and ended COMPLETED.
+    let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ours: Vec<(String, String)> = cluster
+        .jobs()
+        .into_iter()
+        .filter(|(name, _)| name.contains(":peg-tolerance-sweep"))
+        .collect();
+    assert_eq!(ours.len(), expected.len(), "{ours:?} for {run}");
+    assert!(
+        ours.iter().all(|(_, state)| state == "COMPLETED"),
+        "{ours:?}"
+    );
+    let logs = std::fs::read_dir(remote.join("slurm")).unwrap().count();
+    assert_eq!(logs, 1, "one folder of job logs per run");
+
+    // Stopped once its first job is known to Slurm: its jobs are cancelled, the store holds
+    // only whole artifacts, and a rerun submits the rest.
+    let mut child = cluster
+        .orchestrate(&stopped, &["run", SWEEP, "--executor", "slurm"])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = format!("orchestrate-{}-", child.id());
+    let start = Instant::now();
+    while !cluster.jobs().iter().any(|(n, _)| n.starts_with(&prefix)) {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no job was submitted"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: kill with a valid pid and signal.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let status = wait_for(&mut child, Duration::from_secs(30));
+    assert_eq!(status.code(), Some(130));
+    let active = |cluster: &Cluster| {
+        cluster
+            .jobs()
+            .into_iter()
+            .filter(|(n, s)| {
+                n.starts_with(&prefix) && !["CANCELLED", "COMPLETED"].contains(&s.as_str())
+            })
+            .collect::<Vec<_>>()
+    };
+    let start = Instant::now();
+    while !active(&cluster).is_empty() {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "jobs left: {:?}",
+            active(&cluster)
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let jobs = cluster.jobs();
+    assert!(
+        jobs.iter()
+            .any(|(n, s)| n.starts_with(&prefix) && s == "CANCELLED"),
+        "{jobs:?}"
+    );
+    let built_before = outputs(&stopped);
+    assert!(built_before.len() < expected.len());
+    let out = cluster
+        .orchestrate(&stopped, &["run", SWEEP, "--executor", "slurm", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rerun: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        rerun["built"],
+        (expected.len() - built_before.len()) as u64,
+        "{rerun}"
+    );
+    assert_eq!(outputs(&stopped), expected);
+    for dir in [local, remote, stopped] {
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
