@@ -22,29 +22,16 @@ const SETS: [&str; 4] = [
 /// The local cluster, stopped when dropped.
 struct Cluster {
     dir: PathBuf,
+    slurm: common::LocalSlurm,
     conf: String,
 }
 
 impl Cluster {
     fn start() -> Cluster {
         let dir = common::scratch("slurm-cluster");
-        let out = Command::new("scripts/local-slurm")
-            .arg("start")
-            .arg(&dir)
-            .output()
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(
-            out.status.success(),
-            "the local cluster did not start: {stdout}{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let conf = stdout
-            .lines()
-            .find_map(|l| l.strip_prefix("SLURM_CONF="))
-            .expect("local-slurm prints SLURM_CONF")
-            .to_string();
-        Cluster { dir, conf }
+        let slurm = common::LocalSlurm::start(&dir);
+        let conf = slurm.conf.clone();
+        Cluster { dir, slurm, conf }
     }
 
     /// This binary with the cluster's configuration, on the tolerance sweep.
@@ -79,10 +66,7 @@ impl Cluster {
 
 impl Drop for Cluster {
     fn drop(&mut self) {
-        let _ = Command::new("scripts/local-slurm")
-            .arg("stop")
-            .arg(&self.dir)
-            .status();
+        self.slurm.stop();
         let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
@@ -234,7 +218,41 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
         "{rerun}"
     );
     assert_eq!(outputs(&stopped), expected);
-    for dir in [local, remote, stopped] {
+
+    // A stage that fails in its job fails the run with its log's end; fail-fast skips the rest.
+    let failing = common::scratch("slurm-failing");
+    let out = cluster
+        .orchestrate(
+            &failing,
+            &[
+                "--set",
+                "label.tolerance.position_m=0.000001",
+                "run",
+                SWEEP,
+                "--executor",
+                "slurm",
+                "--json",
+            ],
+        )
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let failed: Vec<&serde_json::Value> = run["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["result"]["outcome"] == "failed")
+        .collect();
+    assert!(!failed.is_empty(), "{run}");
+    for t in &failed {
+        assert_eq!(t["stage"], "label", "{t}");
+        let error = t["result"]["error"].as_str().unwrap();
+        assert!(error.starts_with("slurm job "), "{error}");
+        assert!(error.contains("no pick grasp is valid"), "{error}");
+    }
+    assert!(run["skipped"].as_u64().unwrap() > 0, "{run}");
+    for dir in [local, remote, stopped, failing] {
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -115,3 +115,50 @@ pub fn numpy_check(script: &str, dir: &Path) {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// A one-node Slurm cluster on this machine (`scripts/local-slurm`), stopped when dropped.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub struct LocalSlurm {
+    dir: std::path::PathBuf,
+    /// The `SLURM_CONF` its commands need.
+    pub conf: String,
+}
+
+#[allow(dead_code)]
+impl LocalSlurm {
+    pub fn start(dir: &Path) -> LocalSlurm {
+        let out = std::process::Command::new("scripts/local-slurm")
+            .arg("start")
+            .arg(dir)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "the local cluster did not start: {stdout}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let conf = stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("SLURM_CONF="))
+            .expect("local-slurm prints SLURM_CONF")
+            .to_string();
+        LocalSlurm {
+            dir: dir.to_path_buf(),
+            conf,
+        }
+    }
+
+    pub fn stop(&self) {
+        let _ = std::process::Command::new("scripts/local-slurm")
+            .arg("stop")
+            .arg(&self.dir)
+            .status();
+    }
+}
+
+impl Drop for LocalSlurm {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
