@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::process::{Command, ExitCode};
 
-use orchestrate::evaluate::{Step, Trial, Verdict};
+use orchestrate::evaluate::Trial;
 use orchestrate::grasp::gripper::Gripper;
 use orchestrate::recording::{Recorder, Setup, TrialView, WorldBox, topic};
 use orchestrate::render::camera::Intrinsics;
@@ -185,22 +185,7 @@ fn an_empty_set_and_a_trial_without_a_plan_record_validly() {
     assert_eq!(found["trials"], serde_json::json!([]));
 
     let unplanned = dir.join("unplanned.mcap");
-    let none = Verdict {
-        pick: false,
-        place: false,
-        failed: Some(Step::PLAN),
-        cause: Some("no grasp planned".into()),
-        reason: Some("no antipodal grasp in the image".into()),
-    };
-    let trial = Trial {
-        frame: 7,
-        grasp: None,
-        quality: None,
-        t_world_tcp: None,
-        width: None,
-        geometric: none.clone(),
-        physical: none,
-    };
+    let trial = Trial::unplanned(7);
     let mut recorder = Recorder::create(&unplanned, setup(&k, &solid, &gripper, &arm)).unwrap();
     let depth = vec![0.7f32; 48];
     recorder

@@ -49,6 +49,17 @@ impl Cluster {
         cmd
     }
 
+    /// A successful run of the sweep as Slurm jobs: its `--json` answer.
+    fn on_slurm(&self, cache: &Path) -> serde_json::Value {
+        let out = self
+            .orchestrate(cache, &["run", SWEEP, "--executor", "slurm", "--json"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{stderr}");
+        serde_json::from_slice(&out.stdout).unwrap()
+    }
+
     /// `(job name, state)` of every job the controller knows.
     fn jobs(&self) -> Vec<(String, String)> {
         let out = Command::new("squeue")
@@ -129,20 +140,11 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
         .status()
         .unwrap();
     assert!(status.success());
-    let out = cluster
-        .orchestrate(&remote, &["run", SWEEP, "--executor", "slurm", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let run = cluster.on_slurm(&remote);
     let expected = outputs(&local);
     assert_eq!(expected.len(), 11, "{:?}", expected.keys());
     assert_eq!(outputs(&remote), expected);
     // Each stage instance was a job of the run, named after it, and ended COMPLETED.
-    let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let ours: Vec<(String, String)> = cluster
         .jobs()
         .into_iter()
@@ -202,16 +204,7 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
     );
     let built_before = outputs(&stopped);
     assert!(built_before.len() < expected.len());
-    let out = cluster
-        .orchestrate(&stopped, &["run", SWEEP, "--executor", "slurm", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let rerun: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rerun = cluster.on_slurm(&stopped);
     assert_eq!(
         rerun["built"],
         (expected.len() - built_before.len()) as u64,

@@ -187,10 +187,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Plan { file, json } => {
-            let store = Store::open(&cache)?;
-            let files = FileHasher::open(store.file_memo_path());
-            let (_, dag) = load(pipeline, file, &sets, &files)?;
-            files.save()?;
+            let (store, dag) = open(pipeline, &cache, file, &sets)?;
             print_plan(&dag, &store, *json)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -202,10 +199,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             json,
             executor,
         } => {
-            let store = Store::open(&cache)?;
-            let files = FileHasher::open(store.file_memo_path());
-            let (_, dag) = load(pipeline, file, &sets, &files)?;
-            files.save()?;
+            let (store, dag) = open(pipeline, &cache, file, &sets)?;
             let reporter = progress::for_terminal(*json);
             let mut opts = engine::Options {
                 jobs: jobs.unwrap_or_else(cores),
@@ -257,10 +251,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Report { file } => {
-            let store = Store::open(&cache)?;
-            let files = FileHasher::open(store.file_memo_path());
-            let (_, dag) = load(pipeline, file, &sets, &files)?;
-            files.save()?;
+            let (store, dag) = open(pipeline, &cache, file, &sets)?;
             let reports = cli
                 .reports
                 .clone()
@@ -282,10 +273,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             Ok(ExitCode::from(1))
         }
         Command::BuildKey { file, key, threads } => {
-            let store = Store::open(&cache)?;
-            let files = FileHasher::open(store.file_memo_path());
-            let (_, dag) = load(pipeline, file, &sets, &files)?;
-            files.save()?;
+            let (store, dag) = open(pipeline, &cache, file, &sets)?;
             let i = dag
                 .graph
                 .node_indices()
@@ -347,6 +335,20 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// The store, and the experiment's DAG with its files' content keys memoised there.
+fn open<P: Pipeline>(
+    pipeline: &P,
+    cache: &Path,
+    file: &Path,
+    sets: &[Override],
+) -> Result<(Store, Dag)> {
+    let store = Store::open(cache)?;
+    let files = FileHasher::open(store.file_memo_path());
+    let (_, dag) = load(pipeline, file, sets, &files)?;
+    files.save()?;
+    Ok((store, dag))
 }
 
 /// Reads an experiment, expands it and builds its DAG. Returns the number of variants too.

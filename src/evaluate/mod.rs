@@ -148,6 +148,24 @@ impl Trial {
         }
     }
 
+    /// A frame on which the policy found no grasp: both criteria fail at `plan`.
+    pub fn unplanned(frame: u64) -> Trial {
+        let none = Verdict::failed(
+            Step::PLAN,
+            "no grasp planned".to_string(),
+            "no antipodal grasp in the image".to_string(),
+        );
+        Trial {
+            frame,
+            grasp: None,
+            quality: None,
+            t_world_tcp: None,
+            width: None,
+            geometric: none.clone(),
+            physical: none,
+        }
+    }
+
     pub fn standing(&self) -> Standing {
         match (self.physical.place, self.geometric.place) {
             (true, _) => Standing::Both,
@@ -229,21 +247,7 @@ impl Evaluator<'_> {
     /// The frame's trial, and the motion of its robot check (none without a plan).
     pub fn trial(&self, frame: &Frame) -> Result<(Trial, Motion)> {
         let Some((plan, t_camera_grasp)) = frame.plan else {
-            let none = Verdict::failed(
-                Step::PLAN,
-                "no grasp planned".to_string(),
-                "no antipodal grasp in the image".to_string(),
-            );
-            let trial = Trial {
-                frame: frame.index,
-                grasp: None,
-                quality: None,
-                t_world_tcp: None,
-                width: None,
-                geometric: none.clone(),
-                physical: none,
-            };
-            return Ok((trial, Motion::default()));
+            return Ok((Trial::unplanned(frame.index), Motion::default()));
         };
         let t_world_tcp = frame.t_world_camera * t_camera_grasp;
         let t_object_tcp = frame.t_world_object.inverse() * t_world_tcp;
