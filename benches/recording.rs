@@ -100,6 +100,7 @@ fn main() {
             gripper: &e.gripper,
             arm: &arm,
             boxes: boxes.clone(),
+            source: "a label-stage grasp on peg/render".to_string(),
         };
         let start = Instant::now();
         let mut out = Cursor::new(Vec::new());

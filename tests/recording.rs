@@ -74,7 +74,8 @@ fn the_tiny_evaluation_is_recorded_trial_by_trial_and_reads_back() {
     assert_eq!(recorded.len(), trials.len());
     for (trial, r) in trials.iter().zip(recorded) {
         let log = r["log"].as_str().unwrap();
-        assert!(log.starts_with(&format!("frame {}", trial.frame)), "{log}");
+        let start = format!("base on tiny, frame {}", trial.frame);
+        assert!(log.starts_with(&start), "{log}");
         assert!(log.contains(&trial.describe()), "{log}");
         // foxglove.Log's levels: 2 info, 3 warning.
         assert_eq!(r["level"], if trial.geometric.place { 2 } else { 3 });
@@ -152,6 +153,7 @@ fn setup<'a>(k: &'a Intrinsics, solid: &'a Solid, gripper: &'a Gripper, arm: &'a
             t_world_box: table.t_world_obstacle,
             shape: table.shape,
         }],
+        source: "test on bad cases".to_string(),
     }
 }
 
@@ -208,7 +210,7 @@ fn an_empty_set_and_a_trial_without_a_plan_record_validly() {
         r["log"]
             .as_str()
             .unwrap()
-            .starts_with("frame 7: geometric failed at plan")
+            .starts_with("test on bad cases, frame 7: geometric failed at plan")
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

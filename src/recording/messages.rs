@@ -447,8 +447,9 @@ pub fn in_world(t_world_tcp: &Pose3) -> (&'static str, &Pose3) {
     (WORLD, t_world_tcp)
 }
 
-/// The trial's outcome: info when the geometric check placed the part, a warning otherwise.
-pub fn log_line(trial: &Trial, stamp: Timestamp) -> Log {
+/// The trial's outcome after `source` (the model and the set): info when the geometric
+/// check placed the part, a warning otherwise.
+pub fn log_line(source: &str, trial: &Trial, stamp: Timestamp) -> Log {
     let level = if trial.geometric.place {
         log::Level::Info
     } else {
@@ -460,7 +461,11 @@ pub fn log_line(trial: &Trial, stamp: Timestamp) -> Log {
     Log {
         timestamp: Some(stamp),
         level: level as i32,
-        message: format!("frame {}{quality}: {}", trial.frame, trial.describe()),
+        message: format!(
+            "{source}, frame {}{quality}: {}",
+            trial.frame,
+            trial.describe()
+        ),
         name: "orchestrate evaluate".to_string(),
         file: String::new(),
         line: 0,

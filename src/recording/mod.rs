@@ -61,13 +61,14 @@ pub struct WorldBox {
 }
 
 /// What every trial of a recording shares: the camera, the part, the hand, the robot and
-/// the scene's boxes.
+/// the scene's boxes; `source` (the model and the set) starts each log line.
 pub struct Setup<'a> {
     pub intrinsics: &'a Intrinsics,
     pub solid: &'a Solid,
     pub gripper: &'a Gripper,
     pub arm: &'a Arm,
     pub boxes: Vec<WorldBox>,
+    pub source: String,
 }
 
 /// One trial to record: its verdicts, the motion its robot check visited, the depth image
@@ -178,7 +179,8 @@ impl<'a, W: Write + Seek> Recorder<'a, W> {
         let gripper = self.setup.gripper;
         let scene = messages::trial_scene(&self.statics, gripper, view.trial, stamp);
         self.write(ch.scene, start, &scene)?;
-        self.write(ch.log, start, &messages::log_line(view.trial, stamp))?;
+        let log = messages::log_line(&self.setup.source, view.trial, stamp);
+        self.write(ch.log, start, &log)?;
         if let Some(annotations) = messages::annotations(view.trial, k, gripper, stamp) {
             self.write(ch.annotations, start, &annotations)?;
         }

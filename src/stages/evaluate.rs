@@ -336,6 +336,9 @@ pub struct EvaluationRecord {
 /// `evaluate.<model>.<set>`: the robot check on every planned grasp.
 #[derive(Clone, Debug)]
 pub struct EvaluateStage {
+    /// The model variant and the set, by name: the recording's log lines say them.
+    pub model: String,
+    pub set: String,
     pub part: PartSpec,
     pub gripper: Gripper,
     pub sampler: SamplerConfig,
@@ -348,6 +351,8 @@ pub struct EvaluateStage {
 /// What an evaluate stage's key covers.
 #[derive(Serialize)]
 struct EvaluateParams<'a> {
+    model: &'a str,
+    set: &'a str,
     part: PartParams<'a>,
     gripper: &'a Gripper,
     sampler: &'a SamplerConfig,
@@ -365,11 +370,14 @@ impl Stage for EvaluateStage {
     fn version(&self) -> u32 {
         // 2: two criteria (geometric, physical) per trial with causes; trial pictures.
         // 3: the chosen grasps' quality as mean, min and max.
-        // 4: the trials' recording, trials.mcap.
+        // 4: the trials' recording, trials.mcap (its log lines name the model and the set,
+        //    which the key therefore covers).
         4
     }
     fn params(&self) -> Json {
         to_params(&EvaluateParams {
+            model: &self.model,
+            set: &self.set,
             part: self.part.params(),
             gripper: &self.gripper,
             sampler: &self.sampler,
@@ -413,6 +421,7 @@ impl Stage for EvaluateStage {
                 gripper: &self.gripper,
                 arm: &arm,
                 boxes: scene_boxes(&place, &self.robot),
+                source: format!("{} on {}", self.model, self.set),
             },
         )?;
         let mut recording_time = std::time::Duration::ZERO;

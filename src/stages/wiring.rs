@@ -315,6 +315,8 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
             stages.push(Named::new(
                 names::evaluate(&m.name, &set.name),
                 EvaluateStage {
+                    model: m.name.clone(),
+                    set: set.name.clone(),
                     part: assembly.part.clone(),
                     gripper: e.gripper.clone(),
                     sampler: e.sampler.clone(),
