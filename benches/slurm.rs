@@ -31,8 +31,6 @@ fn run(
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_orchestrate"));
     cmd.env("SLURM_CONF", conf).arg("--cache").arg(cache);
     cmd.arg("--reports").arg(cache.join("reports"));
-    // Every --set before the subcommand: clap lets a global option given after it replace
-    // those before.
     for s in ["finetune=null", "evaluate=null", "render.frames=2"]
         .into_iter()
         .chain(executor)

@@ -146,8 +146,12 @@ fn cores() -> usize {
 
 /// Parses `args` and runs the command with `pipeline`'s stages.
 pub fn main_with<P: Pipeline>(pipeline: &P, args: impl IntoIterator<Item = OsString>) -> ExitCode {
-    let cli = match Cli::try_parse_from(args) {
-        Ok(cli) => cli,
+    let args: Vec<OsString> = args.into_iter().collect();
+    let cli = match Cli::try_parse_from(&args) {
+        Ok(mut cli) => {
+            cli.sets = every_set(&args);
+            cli
+        }
         Err(e) => {
             let _ = e.print();
             return if e.use_stderr() {
@@ -164,6 +168,24 @@ pub fn main_with<P: Pipeline>(pipeline: &P, args: impl IntoIterator<Item = OsStr
             ExitCode::from(2)
         }
     }
+}
+
+/// Every `--set` on the command line, in order, before the subcommand and after it: clap
+/// lets a global option's occurrences after the subcommand replace those before.
+fn every_set(args: &[OsString]) -> Vec<String> {
+    let mut sets = Vec::new();
+    let mut words = args.iter().skip(1).map(|a| a.to_string_lossy());
+    while let Some(word) = words.next() {
+        if word == "--" {
+            break;
+        }
+        if word == "--set" {
+            sets.extend(words.next().map(|v| v.into_owned()));
+        } else if let Some(value) = word.strip_prefix("--set=") {
+            sets.push(value.to_string());
+        }
+    }
+    sets
 }
 
 fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
@@ -942,4 +964,30 @@ fn gc<P: Pipeline>(
         freed as f64 / 1e6
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sets_before_and_after_the_subcommand_all_count_in_order() {
+        let args: Vec<OsString> = [
+            "orchestrate",
+            "--set",
+            "finetune=null",
+            "plan",
+            "experiments/peg.yaml",
+            "--set=evaluate=null",
+            "--set",
+            "seed=3",
+        ]
+        .iter()
+        .map(OsString::from)
+        .collect();
+        assert_eq!(
+            every_set(&args),
+            vec!["finetune=null", "evaluate=null", "seed=3"]
+        );
+    }
 }
