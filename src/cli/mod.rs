@@ -235,7 +235,11 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
                 ExecutorKind::Slurm => {
                     opts.jobs = jobs.unwrap_or(256);
                     let slurm = slurm_executor(pipeline, file, &cli.sets, &sets, &cache)?;
-                    engine::scheduler::run_on(&dag, &store, &opts, reporter.as_ref(), &*slurm)
+                    let report =
+                        engine::scheduler::run_on(&dag, &store, &opts, reporter.as_ref(), &*slurm);
+                    // Its jobs have ended: a signal from here on has nothing to cancel.
+                    CANCEL_ON_SIGNAL.lock().unwrap().take();
+                    report
                 }
             };
             reporter.finish(&dag, &report);
@@ -316,8 +320,6 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
                     absent.join(", ")
                 );
             }
-            struct Silent;
-            impl engine::Reporter for Silent {}
             match engine::scheduler::build_one(&dag, &store, i, *threads, &Silent) {
                 engine::Outcome::Failed { error, log } => {
                     eprintln!("failed  {}: {error}", task.label());
@@ -438,24 +440,13 @@ pub fn load<P: Pipeline>(
 /// the reports folder. Returns a line per report still missing or partial, naming what it
 /// lacks.
 fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<String>> {
-    struct Silent;
-    impl engine::Reporter for Silent {}
     let mut missing = Vec::new();
     for i in dag.order() {
         let task = dag.task(i);
         if task.published.is_empty() || store.contains(&task.key) {
             continue;
         }
-        let absent: Vec<&str> = task
-            .inputs
-            .iter()
-            .filter_map(|input| match input.from {
-                engine::dag::InputFrom::Task(g) if !store.contains(&dag.task(g).key) => {
-                    Some(dag.task(g).label())
-                }
-                _ => None,
-            })
-            .collect();
+        let absent = absent_inputs(dag, store, i);
         if absent.is_empty() {
             if let engine::Outcome::Failed { error, .. } =
                 engine::scheduler::build_one(dag, store, i, 1, &Silent)
@@ -569,6 +560,10 @@ fn copy_tree(from: &Path, to: &Path, published: &mut Published) -> Result<Vec<Pa
     }
     Ok(written)
 }
+
+/// A reporter that reports nothing: for single tasks built outside `run`.
+struct Silent;
+impl engine::Reporter for Silent {}
 
 /// The labels of task `i`'s inputs that are not in the store.
 fn absent_inputs<'d>(dag: &'d Dag, store: &Store, i: petgraph::graph::NodeIndex) -> Vec<&'d str> {
