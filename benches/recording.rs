@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use orchestrate::evaluate::{Evaluator, Trial};
 use orchestrate::policy::ImageGrasp;
-use orchestrate::recording::{Recorder, Setup, TrialView, WorldBox};
+use orchestrate::recording::{Recorder, Setup, TrialView};
 use orchestrate::robot::collision::Arm;
 use orchestrate::spec;
 use orchestrate::stages::{Experiment, LabelOutput, RenderOutput};
@@ -79,15 +79,7 @@ fn main() {
         (trial, judged.motion, t_world_camera, t_world_object)
     };
     let arm = Arm::new(e.robot.base.to_pose(), e.robot.margin);
-    let boxes: Vec<WorldBox> = place
-        .obstacles
-        .iter()
-        .map(|o| WorldBox {
-            name: o.name.clone(),
-            t_world_box: o.t_world_obstacle,
-            shape: o.shape,
-        })
-        .collect();
+    let boxes = place.obstacles.clone();
     let n = record.frames.len();
     let (mut judging, mut recording, mut bytes, mut waypoints) = (Vec::new(), Vec::new(), 0, 0);
     for _ in 0..5 {

@@ -7,7 +7,7 @@ use std::process::{Command, ExitCode};
 
 use orchestrate::evaluate::Trial;
 use orchestrate::grasp::gripper::Gripper;
-use orchestrate::recording::{Recorder, Setup, TrialView, WorldBox, topic};
+use orchestrate::recording::{Recorder, Setup, TrialView, topic};
 use orchestrate::render::camera::Intrinsics;
 use orchestrate::robot::collision::Arm;
 use orchestrate::robot::pick_place::{Motion, Motions};
@@ -148,11 +148,7 @@ fn setup<'a>(k: &'a Intrinsics, solid: &'a Solid, gripper: &'a Gripper, arm: &'a
         solid,
         gripper,
         arm,
-        boxes: vec![WorldBox {
-            name: table.name.clone(),
-            t_world_box: table.t_world_obstacle,
-            shape: table.shape,
-        }],
+        boxes: vec![table.clone()],
         source: "test on bad cases".to_string(),
     }
 }

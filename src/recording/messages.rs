@@ -294,7 +294,7 @@ pub fn static_entities(setup: &Setup, stamp: Timestamp) -> Vec<SceneEntity> {
                 BOX_COLOUR
             };
             let mut e = entity(&b.name, WORLD, stamp);
-            e.cubes.push(cube(&b.t_world_box, &b.shape, colour));
+            e.cubes.push(cube(&b.t_world_obstacle, &b.shape, colour));
             e
         })
         .collect();

@@ -25,14 +25,13 @@ use foxglove::messages::{
 };
 use mcap::records::MessageHeader;
 use parry3d_f64::math::Pose3;
-use parry3d_f64::shape::Cuboid;
 
 use crate::evaluate::Trial;
 use crate::grasp::gripper::Gripper;
 use crate::render::camera::Intrinsics;
 use crate::robot::collision::Arm;
 use crate::robot::pick_place::Motion;
-use crate::scene::Solid;
+use crate::scene::{Obstacle, Solid};
 
 pub use messages::{LINK_FRAMES, POINT_STRIDE_PX};
 
@@ -52,14 +51,6 @@ pub mod topic {
 /// last step.
 const SECOND_NS: u64 = 1_000_000_000;
 
-/// A box of the scene in the world frame, by name.
-#[derive(Clone, Debug)]
-pub struct WorldBox {
-    pub name: String,
-    pub t_world_box: Pose3,
-    pub shape: Cuboid,
-}
-
 /// What every trial of a recording shares: the camera, the part, the hand, the robot and
 /// the scene's boxes; `source` (the model and the set) starts each log line.
 pub struct Setup<'a> {
@@ -67,7 +58,8 @@ pub struct Setup<'a> {
     pub solid: &'a Solid,
     pub gripper: &'a Gripper,
     pub arm: &'a Arm,
-    pub boxes: Vec<WorldBox>,
+    /// The scene's boxes in the world frame, by name.
+    pub boxes: Vec<Obstacle>,
     pub source: String,
 }
 

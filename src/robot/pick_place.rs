@@ -9,14 +9,14 @@
 
 use anyhow::{Result, bail};
 use parry3d_f64::math::{Pose3, Vector};
-use parry3d_f64::shape::{Cuboid, Shape, SharedShape};
+use parry3d_f64::shape::{Shape, SharedShape};
 use serde::{Deserialize, Serialize};
 
 use super::collision::{Arm, World, mounted};
 use super::ik::{SHOULDER_HEIGHT, q7_samples, reach, solve};
 use super::kinematics::{Joints, Q_MAX, Q_MIN, READY};
 use crate::grasp::gripper::Gripper;
-use crate::scene::{BoxSpec, PoseSpec, Scene, Solid};
+use crate::scene::{BoxSpec, Obstacle, PoseSpec, Scene, Solid};
 
 const PART: &str = "part";
 const TABLE: &str = "table";
@@ -355,24 +355,14 @@ impl PickPlaceCheck {
                 );
             }
         }
-        let extra: Vec<(String, Pose3, SharedShape)> = spec
-            .obstacles
-            .iter()
-            .map(|b| {
-                (
-                    b.name.clone(),
-                    b.pose.to_pose(),
-                    SharedShape::new(Cuboid::new(Vector::from(b.size) / 2.0)),
-                )
-            })
-            .collect();
+        let extra: Vec<Obstacle> = spec.obstacles.iter().map(BoxSpec::obstacle).collect();
         let world = |scene: &Scene, with_part: bool| {
             let mut w = World::default();
             for o in &scene.obstacles {
                 w.add(&o.name, o.t_world_obstacle, SharedShape::new(o.shape));
             }
-            for (name, pose, shape) in &extra {
-                w.add(name, *pose, shape.clone());
+            for o in &extra {
+                w.add(&o.name, o.t_world_obstacle, SharedShape::new(o.shape));
             }
             if with_part {
                 for (t_object_shape, shape) in solid.shapes() {

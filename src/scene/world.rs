@@ -99,6 +99,17 @@ pub struct Scene {
 /// Penetration (m) beyond which two bodies count as overlapping rather than touching.
 const TOUCH: f64 = 1e-4;
 
+impl BoxSpec {
+    /// The box as an obstacle, its pose taken as T_world_box.
+    pub fn obstacle(&self) -> Obstacle {
+        Obstacle {
+            name: self.name.clone(),
+            t_world_obstacle: self.pose.to_pose(),
+            shape: Cuboid::new(Vector::from(self.size) / 2.0),
+        }
+    }
+}
+
 impl Scene {
     /// The table (1.5 m square, 5 cm thick, top at z = 0) and the given boxes.
     pub fn new(name: &str, t_world_object: Pose3, boxes: &[BoxSpec]) -> Result<Scene> {
@@ -115,11 +126,7 @@ impl Scene {
                     b.size
                 );
             }
-            obstacles.push(Obstacle {
-                name: b.name.clone(),
-                t_world_obstacle: b.pose.to_pose(),
-                shape: Cuboid::new(Vector::from(b.size) / 2.0),
-            });
+            obstacles.push(b.obstacle());
         }
         Ok(Scene {
             name: name.to_string(),

@@ -6,8 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result, bail};
-use parry3d_f64::math::{Pose3, Vector};
-use parry3d_f64::shape::Cuboid;
+use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
@@ -23,14 +22,14 @@ use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::policy::cem::PolicySpec;
-use crate::recording::{Recorder, Setup, TrialView, WorldBox};
+use crate::recording::{Recorder, Setup, TrialView};
 use crate::render::frames::{Placement, read_gray_png};
 use crate::render::noise::NoiseSpec;
 use crate::report::figure::{Canvas, DepthFrame, contact_sheet, trial_tile};
 use crate::report::{self, Reference, Row, Table};
 use crate::robot::collision::Arm;
 use crate::robot::pick_place::RobotSpec;
-use crate::scene::{Scene, SceneSpec};
+use crate::scene::{BoxSpec, Obstacle, Scene, SceneSpec};
 use crate::spec::FilePath;
 
 /// The evaluate stage's output folder: `evaluation.json`, a picture of each trial
@@ -506,18 +505,9 @@ fn link_or_copy(from: &Path, to: &Path) -> Result<()> {
 
 /// The boxes a recording draws: the place scene's (the table, the platform, the fixture)
 /// and the robot's obstacles, such as the camera's body.
-fn scene_boxes(place: &Scene, robot: &RobotSpec) -> Vec<WorldBox> {
-    let scene = place.obstacles.iter().map(|o| WorldBox {
-        name: o.name.clone(),
-        t_world_box: o.t_world_obstacle,
-        shape: o.shape,
-    });
-    let robot = robot.obstacles.iter().map(|b| WorldBox {
-        name: b.name.clone(),
-        t_world_box: b.pose.to_pose(),
-        shape: Cuboid::new(Vector::from(b.size) / 2.0),
-    });
-    scene.chain(robot).collect()
+fn scene_boxes(place: &Scene, robot: &RobotSpec) -> Vec<Obstacle> {
+    let robot = robot.obstacles.iter().map(BoxSpec::obstacle);
+    place.obstacles.iter().cloned().chain(robot).collect()
 }
 
 /// A row or a table: its stage-name part and its title.
