@@ -1,4 +1,6 @@
-//! `cargo bench --bench model [-- train|infer|finetune]`: GQCNN-2.0 on this machine's CPU.
+//! `cargo bench --bench model [-- train|infer|finetune]`: GQCNN-2.0 on this machine's CPU, in
+//! exact numerics and then in fast (`support/modes.rs`); the PyTorch side runs in the same pinned
+//! environment.
 //!
 //! - train: samples per second of a full training step (batch 64, SGD with momentum) in tch,
 //!   side by side with the same network in PyTorch eager (benches/gqcnn_pytorch.py, the
@@ -21,11 +23,17 @@ use tch::{Kind, Reduction, Tensor, nn};
 
 const ROUNDS: usize = 3;
 
+#[path = "support/modes.rs"]
+mod modes;
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    if !args.iter().any(|a| a == "--bench") {
+    if !std::env::args().any(|a| a == "--bench") {
         return;
     }
+    let (Some(numerics), args) = modes::per_mode() else {
+        return;
+    };
+    let conv_kind = numerics.conv_kind();
     let only: Vec<&str> = args[1..]
         .iter()
         .map(String::as_str)
@@ -34,13 +42,13 @@ fn main() {
     let wanted = |name: &str| only.is_empty() || only.contains(&name);
     println!("libtorch threads: {}", tch::get_num_threads());
     if wanted("train") {
-        side_by_side("train", 64, 10);
+        side_by_side("train", 64, 10, conv_kind);
     }
     if wanted("infer") {
-        side_by_side("infer", 256, 5);
+        side_by_side("infer", 256, 5, conv_kind);
     }
     if wanted("finetune") {
-        finetune_paper_sized();
+        finetune_paper_sized(conv_kind);
     }
 }
 
@@ -49,10 +57,10 @@ fn median(mut xs: Vec<f64>) -> f64 {
     xs[xs.len() / 2]
 }
 
-fn side_by_side(mode: &str, batch: usize, steps: usize) {
+fn side_by_side(mode: &str, batch: usize, steps: usize, conv_kind: Kind) {
     let (mut ours, mut theirs) = (Vec::new(), Vec::new());
     for _ in 0..ROUNDS {
-        ours.push(tch_rate(mode, batch, steps));
+        ours.push(tch_rate(mode, batch, steps, conv_kind));
         theirs.push(pytorch_rate(mode, batch, steps));
     }
     let (a, b) = (median(ours.clone()), median(theirs.clone()));
@@ -64,8 +72,9 @@ fn side_by_side(mode: &str, batch: usize, steps: usize) {
 }
 
 /// Median samples per second over `steps` steps after 3 warm-up steps.
-fn tch_rate(mode: &str, batch: usize, steps: usize) -> f64 {
-    let net = Gqcnn::new(Architecture::default(), 0).unwrap();
+fn tch_rate(mode: &str, batch: usize, steps: usize, conv_kind: Kind) -> f64 {
+    let mut net = Gqcnn::new(Architecture::default(), 0).unwrap();
+    net.conv_kind = conv_kind;
     let n = batch as i64;
     let images = Tensor::rand([n, 1, 32, 32], (Kind::Float, tch::Device::Cpu));
     let depths = Tensor::rand([n, 1], (Kind::Float, tch::Device::Cpu));
@@ -126,7 +135,7 @@ fn pytorch_rate(mode: &str, batch: usize, steps: usize) -> f64 {
     line["samples_per_s"].as_f64().unwrap()
 }
 
-fn finetune_paper_sized() {
+fn finetune_paper_sized(conv_kind: Kind) {
     const N: usize = 6357;
     let dir =
         std::env::temp_dir().join(format!("orchestrate-bench-finetune-{}", std::process::id()));
@@ -155,6 +164,7 @@ fn finetune_paper_sized() {
     .unwrap();
     let data = read_dataset(&dir.join("data"), None).unwrap();
     let mut net = Gqcnn::new(Architecture::default(), 1).unwrap();
+    net.conv_kind = conv_kind;
     let start = Instant::now();
     let curves = finetune(
         &mut net,

@@ -2,7 +2,10 @@
 //! the shipped GQCNN-2.0 (models/gqcnn-2.0-base) and the peg experiment's policy: the whole
 //! plan (sampler, 3 rounds of mixture refits, 400 crops scored), and its parts, the antipodal
 //! sampler alone and one batch of 400 crops through the network. Medians over 10 frames, the
-//! part at a new pose in each, in this process (libtorch's threads: all cores).
+//! part at a new pose in each, in this process, in exact numerics and then in fast
+//! (`support/modes.rs`). Last, the ranking that bfloat16 convolutions keep: Spearman's correlation of
+//! the last frame's crops' qualities in bf16 and fp32 (whatever the CPU; where it lacks bf16
+//! kernels that pass is slow).
 
 use std::path::Path;
 use std::time::Instant;
@@ -27,10 +30,16 @@ use common::median;
 const FRAMES: u64 = 10;
 const BATCHES: [usize; 4] = [16, 32, 64, 128];
 
+#[path = "support/modes.rs"]
+mod modes;
+
 fn main() {
     if !std::env::args().any(|a| a == "--bench") {
         return;
     }
+    let (Some(numerics), _) = modes::per_mode() else {
+        return;
+    };
     let exp = &common::peg();
     let assembly = exp
         .assembly()
@@ -43,7 +52,8 @@ fn main() {
     let t_world_camera = camera.extrinsics.resolve().unwrap();
     let solid = assembly.part.solid().unwrap();
     let t_table_object = rest_on_table(&solid, &assembly.pick.resting, [0.0, 0.0]).unwrap();
-    let (net, _) = Gqcnn::load(Path::new("models/gqcnn-2.0-base")).unwrap();
+    let (mut net, _) = Gqcnn::load(Path::new("models/gqcnn-2.0-base")).unwrap();
+    net.conv_kind = numerics.conv_kind();
     let crop_size = 96;
     println!(
         "libtorch threads: {}; {} x {} frames, crops {crop_size} px",
@@ -54,6 +64,7 @@ fn main() {
     let (mut whole, mut sampling, mut scoring) = (Vec::new(), Vec::new(), Vec::new());
     let mut scored = 0;
     let mut by_batch = vec![Vec::new(); BATCHES.len()];
+    let mut last_crops = (Vec::new(), Vec::new());
     for i in 0..FRAMES {
         let t_world_object = frame_pose(&t_table_object, &render_spec.placement, 5000 + i);
         let triangles = solid.surface_triangles(&t_world_object);
@@ -118,6 +129,13 @@ fn main() {
             std::hint::black_box(quality_in(&batch, *b));
             by_batch[j].push(start.elapsed().as_secs_f64());
         }
+        last_crops = (
+            batch
+                .iter()
+                .flat_map(|g| grasp_crop(&image, g.u, g.v, g.angle, crop_size))
+                .collect(),
+            batch.iter().map(|g| g.depth as f32).collect(),
+        );
     }
     println!(
         "plan: median {:.3} s per frame ({scored} candidates scored; target 1 s)",
@@ -135,4 +153,54 @@ fn main() {
             median(times)
         );
     }
+    if numerics.mode == orchestrate::model::numerics::Mode::Fast {
+        let (crops, depths) = &last_crops;
+        let mut qualities = Vec::new();
+        for kind in [tch::Kind::Float, tch::Kind::BFloat16] {
+            net.conv_kind = kind;
+            qualities.push(net.predict(crops, depths, SCORING_BATCH));
+        }
+        let worst = qualities[0]
+            .iter()
+            .zip(&qualities[1])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        println!(
+            "bf16 convolutions against fp32 on the last frame's {} crops: Spearman {:.4}, \
+             largest quality difference {worst:.4}",
+            depths.len(),
+            spearman(&qualities[0], &qualities[1])
+        );
+    }
+}
+
+/// Spearman's rank correlation (ties take their mean rank).
+fn spearman(a: &[f32], b: &[f32]) -> f64 {
+    let ranks = |x: &[f32]| {
+        let mut order: Vec<usize> = (0..x.len()).collect();
+        order.sort_by(|&i, &j| x[i].total_cmp(&x[j]));
+        let mut r = vec![0.0; x.len()];
+        let mut i = 0;
+        while i < order.len() {
+            let mut j = i;
+            while j + 1 < order.len() && x[order[j + 1]] == x[order[i]] {
+                j += 1;
+            }
+            for &k in &order[i..=j] {
+                r[k] = (i + j) as f64 / 2.0;
+            }
+            i = j + 1;
+        }
+        r
+    };
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len() as f64;
+    let mean = (n - 1.0) / 2.0;
+    let cov: f64 = ra
+        .iter()
+        .zip(&rb)
+        .map(|(x, y)| (x - mean) * (y - mean))
+        .sum();
+    let var = |r: &[f64]| r.iter().map(|x| (x - mean).powi(2)).sum::<f64>();
+    cov / (var(&ra) * var(&rb)).sqrt()
 }

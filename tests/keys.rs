@@ -67,6 +67,16 @@ fn the_shipped_experiments_keep_their_keys() {
     );
 }
 
+/// Why `file` with `sets` does not load.
+fn load_error(file: &str, sets: &[&str], files: &FileHasher) -> String {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
+    match orchestrate::cli::load(&Paper, Path::new(file), &sets, files) {
+        Ok(_) => panic!("{file} loaded"),
+        Err(e) => format!("{e:#}"),
+    }
+}
+
 /// Every stage instance's key, by label, of `file` with `sets`.
 fn keys_of(file: &str, sets: &[&str], files: &FileHasher) -> BTreeMap<String, String> {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -79,18 +89,25 @@ fn keys_of(file: &str, sets: &[&str], files: &FileHasher) -> BTreeMap<String, St
 }
 
 #[test]
-fn the_training_device_is_not_part_of_any_key() {
+fn the_device_enters_a_key_only_through_the_numerics_class() {
     let cache = common::scratch("device-keys");
     let files = FileHasher::open(cache.join("files.json"));
     for (file, setting) in [
-        ("experiments/pretrain.yaml", "pretrain.train.device"),
-        ("experiments/peg.yaml", "finetune.train.device"),
+        ("experiments/pretrain.yaml", "pretrain.train"),
+        ("experiments/peg.yaml", "finetune.train"),
     ] {
+        // Exact numerics run on the CPU whatever the device says, and refuse a GPU.
         let auto = keys_of(file, &[], &files);
-        for device in ["cpu", "cuda"] {
-            let set = format!("{setting}={device}");
-            assert_eq!(keys_of(file, &[&set], &files), auto, "{file} with {set}");
-        }
+        let cpu = format!("{setting}.device=cpu");
+        assert_eq!(keys_of(file, &[&cpu], &files), auto, "{file} with {cpu}");
+        let cuda = format!("{setting}.device=cuda");
+        let err = load_error(file, &[&cuda], &files);
+        assert!(err.contains("numerics: fast"), "{file} with {cuda}: {err}");
+        // Fast numerics name the device: a GPU's key is not a CPU's.
+        let fast = format!("{setting}.numerics=fast");
+        let fast_cpu = keys_of(file, &[&fast, &cpu], &files);
+        assert_ne!(fast_cpu, auto, "{file} with {fast}");
+        assert_ne!(keys_of(file, &[&fast, &cuda], &files), fast_cpu);
     }
     // A setting that is part of the recipe does move them.
     let lr = keys_of(

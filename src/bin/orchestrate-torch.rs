@@ -10,9 +10,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use orchestrate::model::job::{FinetuneJob, PlanJob, TrainJob};
+use orchestrate::model::numerics::Numerics;
 use orchestrate::model::train::Progress;
 
-const USAGE: &str = "usage: orchestrate-torch finetune|train|plan JOB.json [--threads N]";
+const USAGE: &str = "usage: orchestrate-torch finetune|train|plan JOB.json";
 
 fn main() -> ExitCode {
     match run(std::env::args().skip(1).collect()) {
@@ -24,30 +25,31 @@ fn main() -> ExitCode {
     }
 }
 
+/// What every job says besides its own fields: the numerics class it runs under.
+#[derive(serde::Deserialize)]
+struct Header {
+    numerics: Numerics,
+}
+
 fn run(args: Vec<String>) -> Result<()> {
-    let (command, job_path, threads) = match args.as_slice() {
-        [command, job_path] => (command, job_path, None),
-        [command, job_path, flag, n] if flag == "--threads" => {
-            let n: i32 =
-                n.parse().ok().filter(|&n| n > 0).with_context(|| {
-                    format!("--threads {n}: expected a positive count; {USAGE}")
-                })?;
-            (command, job_path, Some(n))
-        }
-        _ => bail!("{USAGE}"),
+    let [command, job_path] = args.as_slice() else {
+        bail!("{USAGE}");
     };
-    // The scheduler's grant: libtorch's intra-op pool gets it all; inter-op parallelism, which
-    // eager single-stream work does not use, one thread.
-    if let Some(n) = threads {
-        tch::set_num_threads(n);
-        tch::set_num_interop_threads(1);
-    }
+    let text = std::fs::read(job_path).with_context(|| format!("cannot read {job_path}"))?;
+    let numerics = serde_json::from_slice::<Header>(&text)
+        .with_context(|| format!("{job_path}: a job names its `numerics` class"))?
+        .numerics;
+    // Before libtorch runs anything: this may execute the worker again in a pinned environment.
+    numerics.enter()?;
+    tch::set_num_threads(numerics.threads as i32);
+    // Inter-op parallelism, which eager single-stream work does not use: one thread.
+    tch::set_num_interop_threads(1);
+    eprintln!("{}", numerics.describe());
     eprintln!(
         "libtorch threads: {} intra-op, {} inter-op",
         tch::get_num_threads(),
         tch::get_num_interop_threads()
     );
-    let text = std::fs::read(job_path).with_context(|| format!("cannot read {job_path}"))?;
     let mut events = Events::default();
     let curves = match command.as_str() {
         "finetune" => serde_json::from_slice::<FinetuneJob>(&text)

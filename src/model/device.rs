@@ -12,8 +12,10 @@ use std::sync::OnceLock;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-/// The `device` of the training settings. It is not part of a stage's key: the recipe is the
-/// same on every device (the last bits of the sums are not, as between machines).
+use super::numerics::Device;
+
+/// The `device` of the training settings. It enters a stage's key through the numerics class
+/// it resolves to (`model::numerics`): exact numerics run on the CPU whatever it says.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DeviceSetting {
@@ -25,7 +27,7 @@ pub enum DeviceSetting {
 }
 
 /// A GPU driver is loaded: the first condition for CUDA, checked without loading CUDA.
-fn driver_present() -> bool {
+pub(crate) fn driver_present() -> bool {
     Path::new("/proc/driver/nvidia/version").exists() || Path::new("/dev/nvidia0").exists()
 }
 
@@ -58,36 +60,27 @@ fn load_cuda_backend() -> Result<(), String> {
         .clone()
 }
 
-impl DeviceSetting {
-    /// The libtorch device to train on.
-    pub fn resolve(self) -> Result<tch::Device> {
-        match self {
-            DeviceSetting::Cpu => Ok(tch::Device::Cpu),
-            DeviceSetting::Auto => {
-                if driver_present() && load_cuda_backend().is_ok() && tch::Cuda::is_available() {
-                    Ok(tch::Device::Cuda(0))
-                } else {
-                    Ok(tch::Device::Cpu)
-                }
+/// The libtorch device a numerics class runs on.
+pub fn resolve(device: Device) -> Result<tch::Device> {
+    match device {
+        Device::Cpu => Ok(tch::Device::Cpu),
+        Device::Cuda => {
+            if !driver_present() {
+                bail!(
+                    "a fast key made for a GPU (device: cuda, or auto where the key was made), \
+                     but this machine has no NVIDIA driver (/proc/driver/nvidia/version)"
+                );
             }
-            DeviceSetting::Cuda => {
-                if !driver_present() {
-                    bail!(
-                        "device: cuda, but this machine has no NVIDIA driver \
-                         (/proc/driver/nvidia/version); use `device: auto` or `cpu`"
-                    );
-                }
-                if let Err(e) = load_cuda_backend() {
-                    bail!(
-                        "device: cuda, but libtorch's CUDA backend did not load ({e}); the \
-                         libtorch the worker runs with must be a CUDA build"
-                    );
-                }
-                if !tch::Cuda::is_available() {
-                    bail!("device: cuda, but libtorch sees no CUDA device");
-                }
-                Ok(tch::Device::Cuda(0))
+            if let Err(e) = load_cuda_backend() {
+                bail!(
+                    "device: cuda, but libtorch's CUDA backend did not load ({e}); the \
+                     libtorch the worker runs with must be a CUDA build"
+                );
             }
+            if !tch::Cuda::is_available() {
+                bail!("device: cuda, but libtorch sees no CUDA device");
+            }
+            Ok(tch::Device::Cuda(0))
         }
     }
 }
@@ -105,11 +98,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_cpu_is_the_cpu_and_auto_falls_back_to_it_without_a_gpu() {
-        assert_eq!(DeviceSetting::Cpu.resolve().unwrap(), tch::Device::Cpu);
+    fn the_cpu_is_the_cpu_and_cuda_needs_a_driver() {
+        assert_eq!(resolve(Device::Cpu).unwrap(), tch::Device::Cpu);
         if !driver_present() {
-            assert_eq!(DeviceSetting::Auto.resolve().unwrap(), tch::Device::Cpu);
-            let err = DeviceSetting::Cuda.resolve().unwrap_err().to_string();
+            let err = resolve(Device::Cuda).unwrap_err().to_string();
             assert!(err.contains("no NVIDIA driver"), "{err}");
         }
     }

@@ -9,8 +9,9 @@ use serde::{Deserialize, Serialize};
 use rand::SeedableRng as _;
 
 use super::arch::Architecture;
-use super::device::describe;
+use super::device::{describe, resolve};
 use super::net::{Gqcnn, META_FILE, WEIGHTS_FILE};
+use super::numerics::Numerics;
 use super::optim::OptimizerState;
 use super::train::{Checkpoint, Curves, Progress, TrainConfig, finetune, train};
 use crate::artifact::Record;
@@ -115,6 +116,7 @@ pub struct FinetuneJob {
     pub base_layer: String,
     pub optimize_base_layers: bool,
     pub train: TrainConfig,
+    pub numerics: Numerics,
     pub seed: u64,
     pub out: PathBuf,
     /// Recorded in the model's `model.json` (the dataset's key, say).
@@ -129,6 +131,7 @@ pub struct TrainJob {
     pub dataset: PathBuf,
     pub architecture: Architecture,
     pub train: TrainConfig,
+    pub numerics: Numerics,
     pub seed: u64,
     pub out: PathBuf,
     pub provenance: serde_json::Value,
@@ -141,12 +144,13 @@ pub struct TrainJob {
 impl TrainJob {
     pub fn run(&self, on_progress: &mut dyn FnMut(&Progress)) -> Result<Curves> {
         let data = read_dataset(&self.dataset, self.train.split.as_deref())?;
-        let device = self.train.device.resolve()?;
+        let device = resolve(self.numerics.device)?;
         let (mut net, start) = match &self.resume {
             None => (Gqcnn::new(self.architecture.clone(), self.seed)?, None),
             Some(dir) => self.checkpoint(dir, device)?,
         };
         net.to_device(device);
+        net.conv_kind = self.numerics.conv_kind();
         let Checkpoint { curves, optimizer } = train(
             &mut net,
             &data,
@@ -160,6 +164,7 @@ impl TrainJob {
         let recipe = serde_json::json!({
             "recipe": "train",
             "device": describe(device),
+            "numerics": self.numerics,
             "epochs": curves.epochs.len(),
             "samples_seen": curves.samples_seen(),
         });
@@ -221,10 +226,11 @@ fn save(
 
 impl FinetuneJob {
     pub fn run(&self, on_progress: &mut dyn FnMut(&Progress)) -> Result<Curves> {
-        let device = self.train.device.resolve()?;
+        let device = resolve(self.numerics.device)?;
         let (mut net, base_meta) = Gqcnn::load(&self.base_model)
             .with_context(|| format!("base model {}", self.base_model.display()))?;
         net.to_device(device);
+        net.conv_kind = self.numerics.conv_kind();
         let data = read_dataset(&self.dataset, self.train.split.as_deref())?;
         let curves = finetune(
             &mut net,
@@ -238,6 +244,7 @@ impl FinetuneJob {
         let recipe = serde_json::json!({
             "recipe": "finetune",
             "device": describe(device),
+            "numerics": self.numerics,
             "base_model": base_meta.name,
             "base_provenance": base_meta.provenance,
             "base_layer": self.base_layer,
@@ -265,6 +272,8 @@ pub struct PlanJob {
     /// The crop, in image pixels, the model's training crops were cut at.
     pub crop_size: usize,
     pub policy: PolicySpec,
+    /// Always on the CPU: the policy scores a few hundred crops a frame.
+    pub numerics: Numerics,
     pub seed: u64,
     pub out: PathBuf,
 }
@@ -313,8 +322,9 @@ impl PlanJob {
         &self,
         on_frame: &mut dyn FnMut(&FramePlan, usize, usize, f64),
     ) -> Result<PlansRecord> {
-        let (net, _) =
+        let (mut net, _) =
             Gqcnn::load(&self.model).with_context(|| format!("model {}", self.model.display()))?;
+        net.conv_kind = self.numerics.conv_kind();
         let mut plans = Vec::with_capacity(self.frames.len());
         for (done, f) in self.frames.iter().enumerate() {
             let start = std::time::Instant::now();

@@ -9,6 +9,7 @@ pub mod device;
 pub mod job;
 pub mod metrics;
 pub mod net;
+pub mod numerics;
 pub mod optim;
 pub mod train;
 

@@ -111,6 +111,9 @@ impl Activations {
 pub struct Gqcnn {
     pub arch: Architecture,
     pub norm: Normalisation,
+    /// The element type the convolutions run in (fp32, or bfloat16 under fast numerics);
+    /// parameters and every other layer stay fp32.
+    pub conv_kind: Kind,
     vs: nn::VarStore,
     params: BTreeMap<String, Tensor>,
 }
@@ -144,6 +147,7 @@ impl Gqcnn {
         Ok(Gqcnn {
             arch,
             norm,
+            conv_kind: Kind::Float,
             vs,
             params,
         })
@@ -244,9 +248,25 @@ impl Gqcnn {
             (0..=3, Activations::Streams { image, pose }) => {
                 let conv = CONVS[index];
                 let pad = (conv.filter as i64 - 1) / 2;
-                let mut y = image
-                    .conv2d(p("weight"), Some(p("bias")), [1, 1], [pad, pad], [1, 1], 1)
-                    .relu();
+                let k = self.conv_kind;
+                let mut y = if k == Kind::Float {
+                    image.conv2d(p("weight"), Some(p("bias")), [1, 1], [pad, pad], [1, 1], 1)
+                } else {
+                    // Only the convolution itself: LRN's small correction to 1 vanishes in
+                    // bfloat16's 8 bits.
+                    image
+                        .to_kind(k)
+                        .conv2d(
+                            &p("weight").to_kind(k),
+                            Some(p("bias").to_kind(k)),
+                            [1, 1],
+                            [pad, pad],
+                            [1, 1],
+                            1,
+                        )
+                        .to_kind(Kind::Float)
+                }
+                .relu();
                 if conv.norm {
                     let l = self.arch.lrn;
                     y = local_response_norm(&y, l.radius, l.alpha, l.beta, l.bias);

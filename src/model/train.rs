@@ -21,6 +21,7 @@ use super::arch::{LAYERS, layer_index};
 use super::device::DeviceSetting;
 use super::metrics::{Metrics, classification};
 use super::net::{Activations, Gqcnn, Normalisation};
+use super::numerics::{Mode, Numerics};
 use super::optim::{Optimizer, OptimizerState};
 use crate::dataset::dexnet::GraspDataset;
 use crate::render::noise::{self, Correlated, NoiseSpec};
@@ -117,9 +118,14 @@ pub struct TrainConfig {
     pub max_samples: Option<usize>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub curve: Option<CurveSpec>,
-    /// Where the worker trains; not part of the recipe (see [`TrainConfig::recipe`]).
+    /// Where the worker trains; not part of the recipe (see [`TrainConfig::recipe`]): the
+    /// stage's numerics class says where it ran.
     #[serde(default, skip_serializing_if = "is_default")]
     pub device: DeviceSetting,
+    /// Exact (bit for bit the same weights on any machine, the default) or fast; the stage's
+    /// key covers the class it resolves to (`model::numerics`).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub numerics: Mode,
 }
 
 fn is_default<T: Default + PartialEq>(value: &T) -> bool {
@@ -182,7 +188,13 @@ impl TrainConfig {
             max_samples: None,
             curve: None,
             device: DeviceSetting::default(),
+            numerics: Mode::default(),
         }
+    }
+
+    /// The numerics class this training runs under on this machine.
+    pub fn numerics(&self) -> Result<Numerics> {
+        Numerics::resolve(self.numerics, self.device)
     }
 
     /// What a stage's key covers: everything but the device, since the same recipe on another
@@ -230,6 +242,15 @@ impl TrainConfig {
         if let Some(m) = self.max_samples {
             at_least("max_samples", m as u64, 1)?;
         }
+        expect(
+            "device",
+            !(self.device == DeviceSetting::Cuda && self.numerics == Mode::Exact),
+            || {
+                "cuda needs `numerics: fast`: exact numerics run on the CPU, since a GPU's sums \
+                 are not a CPU's to the last bit"
+                    .to_string()
+            },
+        )?;
         if let Some(c) = &self.curve {
             at_least("curve.every_samples", c.every_samples as u64, 1)?;
             if let Some(v) = c.val_datapoints {

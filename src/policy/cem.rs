@@ -26,6 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use super::sampler::{self, DepthView, SamplerSpec};
 use super::{Approach, ImageGrasp};
+use crate::model::numerics::Mode;
 use crate::random::gaussian;
 use crate::render::camera::Intrinsics;
 
@@ -52,6 +53,15 @@ pub struct PolicySpec {
     /// How the hand approaches the planar grasp in 3D.
     pub approach: Approach,
     pub sampler: SamplerSpec,
+    /// How the network's qualities are computed: exact (the same plans on any machine) or
+    /// fast (the machine's best, bfloat16 where the CPU has it); left out of the key's text
+    /// while exact, the stage's numerics class covers it.
+    #[serde(skip_serializing_if = "is_exact")]
+    pub numerics: Mode,
+}
+
+fn is_exact(mode: &Mode) -> bool {
+    *mode == Mode::Exact
 }
 
 impl Default for PolicySpec {
@@ -67,6 +77,7 @@ impl Default for PolicySpec {
             segmask: true,
             approach: Approach::OpticalAxis,
             sampler: SamplerSpec::default(),
+            numerics: Mode::Exact,
         }
     }
 }

@@ -14,13 +14,13 @@ use super::render::RenderOutput;
 use super::worker::run_job;
 use super::{PartParams, PartSpec, to_params};
 use crate::artifact::Record;
-use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
+use crate::model::numerics::Numerics;
 use crate::policy::cem::PolicySpec;
 use crate::recording::{Recorder, Setup, TrialView};
 use crate::render::frames::{Placement, read_gray_png};
@@ -240,12 +240,14 @@ struct PolicyParams<'a> {
     seed: u64,
     policy: &'a PolicySpec,
     crop_size: usize,
+    numerics: Numerics,
 }
 
 /// `policy.<model>.<set>`: a grasp planned on every frame of the set by the model.
 pub struct PolicyStage {
     pub seed: u64,
     pub policy: PolicySpec,
+    pub numerics: Numerics,
     pub crop_size: usize,
     pub model: PolicyModel,
     pub frames_task: String,
@@ -259,7 +261,7 @@ impl Stage for PolicyStage {
         "policy"
     }
     fn threads(&self) -> usize {
-        ALL_THREADS
+        self.numerics.threads
     }
     fn expected_seconds(&self) -> f64 {
         // About 2.5 s per frame with the peg's search on 2 cores.
@@ -269,13 +271,15 @@ impl Stage for PolicyStage {
         // 2: LRN as a banded 1x1 convolution; mixture fallbacks, counted in plans.json.
         // 3: the same code; bumped with finetune 3, whose models it plans with, so that
         //    tests/digests.rs sees every changed output under a new version.
-        3
+        // 4: exact numerics (ISAs, MKL's compatible branch and the threads pinned).
+        4
     }
     fn params(&self) -> Json {
         to_params(&PolicyParams {
             seed: self.seed,
             policy: &self.policy,
             crop_size: self.crop_size,
+            numerics: self.numerics,
         })
     }
     fn inputs(&self) -> Vec<Input> {
@@ -318,6 +322,7 @@ impl Stage for PolicyStage {
                 .collect(),
             crop_size: self.crop_size,
             policy: self.policy.clone(),
+            numerics: self.numerics,
             seed: self.seed,
             out: ctx.out_dir().to_path_buf(),
         };
@@ -371,7 +376,8 @@ impl Stage for EvaluateStage {
         // 3: the chosen grasps' quality as mean, min and max.
         // 4: the trials' recording, trials.mcap (its log lines name the model and the set,
         //    which the key therefore covers).
-        4
+        // 5: the plans of exact numerics.
+        5
     }
     fn params(&self) -> Json {
         to_params(&EvaluateParams {
@@ -562,7 +568,8 @@ impl Stage for ReportStage {
         // 3: the chosen grasps' quality per model.
         // 4: the titles of models and sets in summary.json, for the sweep report.
         // 5: the evaluations' recordings.
-        5
+        // 6: the rates of exact numerics.
+        6
     }
     fn params(&self) -> Json {
         to_params(&ReportParams {

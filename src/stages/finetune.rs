@@ -7,11 +7,11 @@ use serde_json::{Value as Json, json};
 use super::to_params;
 use super::worker::run_job;
 use crate::artifact::DatasetFolder;
-use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::model::TrainConfig;
 use crate::model::job::{FinetuneJob, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
+use crate::model::numerics::Numerics;
 use crate::spec::FilePath;
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -47,12 +47,14 @@ struct Params<'a> {
     seed: u64,
     base_layer: &'a str,
     optimize_base_layers: bool,
-    /// The recipe: the device is not part of it.
+    /// The recipe: the device is not part of it, the numerics class says where it ran.
     train: TrainConfig,
+    numerics: Numerics,
 }
 
 pub struct FinetuneStage {
     pub seed: u64,
+    pub numerics: Numerics,
     pub spec: FinetuneSpec,
     /// The build stage instance whose dataset it trains on.
     pub dataset_task: String,
@@ -63,7 +65,7 @@ impl Stage for FinetuneStage {
         "finetune"
     }
     fn threads(&self) -> usize {
-        ALL_THREADS
+        self.numerics.threads
     }
     fn expected_seconds(&self) -> f64 {
         // The peg's 5720 datapoints, frozen convolutions: about 3.5 s per epoch on 2 cores.
@@ -72,7 +74,9 @@ impl Stage for FinetuneStage {
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).
         // 3: the optimiser's own code, a fresh order each epoch, more in the curves.
-        3
+        // 4: exact numerics: ISAs, MKL's compatible branch and 2 threads pinned, the class
+        //    in the key and in model.json.
+        4
     }
     fn params(&self) -> Json {
         to_params(&Params {
@@ -80,6 +84,7 @@ impl Stage for FinetuneStage {
             base_layer: &self.spec.base_layer,
             optimize_base_layers: self.spec.optimize_base_layers,
             train: self.spec.train.recipe(),
+            numerics: self.numerics,
         })
     }
     fn inputs(&self) -> Vec<Input> {
@@ -100,6 +105,7 @@ impl Stage for FinetuneStage {
             base_layer: self.spec.base_layer.clone(),
             optimize_base_layers: self.spec.optimize_base_layers,
             train: self.spec.train.clone(),
+            numerics: self.numerics,
             seed: self.seed,
             out: ctx.out_dir().to_path_buf(),
             provenance: json!({

@@ -11,9 +11,9 @@ use super::to_params;
 use super::worker::run_job;
 use crate::artifact::DatasetFolder;
 use crate::dataset::corpus::CorpusSpec;
-use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::model::job::{TrainJob, TrainedOutput};
+use crate::model::numerics::Numerics;
 use crate::model::{Architecture, TrainConfig};
 
 /// `pretrain:`: the corpus and how the base model is trained on it.
@@ -53,13 +53,15 @@ impl PretrainSpec {
 struct Params<'a> {
     seed: u64,
     architecture: &'a Architecture,
-    /// The recipe: the device is not part of it.
+    /// The recipe: the device is not part of it, the numerics class says where it ran.
     train: TrainConfig,
+    numerics: Numerics,
 }
 
 pub struct TrainStage {
     pub seed: u64,
     pub architecture: Architecture,
+    pub numerics: Numerics,
     /// This chunk's recipe: `epochs` are its own.
     pub train: TrainConfig,
     /// The corpus stage instance whose dataset it trains on.
@@ -73,7 +75,7 @@ impl Stage for TrainStage {
         "train"
     }
     fn threads(&self) -> usize {
-        ALL_THREADS
+        self.numerics.threads
     }
     fn expected_seconds(&self) -> f64 {
         // About 100 samples/s on 2 cores, some 100,000 per epoch of the shipped recipe.
@@ -88,13 +90,16 @@ impl Stage for TrainStage {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).
         // 3: the optimiser's own code and state (resumable), a fresh order each epoch, the
         //    samples seen and the best threshold in the curves.
-        3
+        // 4: exact numerics: ISAs, MKL's compatible branch and 2 threads pinned, the class
+        //    in the key and in model.json.
+        4
     }
     fn params(&self) -> Json {
         to_params(&Params {
             seed: self.seed,
             architecture: &self.architecture,
             train: self.train.recipe(),
+            numerics: self.numerics,
         })
     }
     fn inputs(&self) -> Vec<Input> {
@@ -110,6 +115,7 @@ impl Stage for TrainStage {
             dataset: DatasetFolder::at(ctx.input("dataset")?),
             architecture: self.architecture.clone(),
             train: self.train.clone(),
+            numerics: self.numerics,
             seed: self.seed,
             out: ctx.out_dir().to_path_buf(),
             provenance: json!({

@@ -3,6 +3,9 @@
 
 use anyhow::{Context as _, Result, bail};
 
+use crate::model::device::DeviceSetting;
+use crate::model::numerics::Numerics;
+
 use super::evaluate::{self, PolicyModel};
 use super::{
     Assembly, BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment,
@@ -83,6 +86,7 @@ impl Pipeline for Paper {
                     TrainStage {
                         seed: e.seed,
                         architecture: p.architecture.clone(),
+                        numerics: train.numerics().context("pretrain.train")?,
                         train,
                         dataset_task: names::CORPUS.into(),
                         resume_task: resume_task.replace(name),
@@ -202,6 +206,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                 names::FINETUNE,
                 FinetuneStage {
                     seed: e.seed,
+                    numerics: f.train.numerics().context("finetune.train")?,
                     spec: f.clone(),
                     dataset_task: names::BUILD.into(),
                 },
@@ -233,6 +238,8 @@ fn camera<'a>(e: &'a Experiment, name: &str) -> Result<&'a CameraSpec> {
 /// Per set `render.<set>`; per model and set `policy.<model>.<set>` and
 /// `evaluate.<model>.<set>`; and the `report` over all of them.
 fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Result<Vec<Named>> {
+    // The policy scores on the CPU.
+    let numerics = Numerics::resolve(ev.policy.numerics, DeviceSetting::Cpu)?;
     if ev.models.is_empty() || ev.sets.is_empty() {
         bail!("evaluate: needs at least one entry in `models` and one in `sets`");
     }
@@ -303,6 +310,7 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                 PolicyStage {
                     seed: e.seed,
                     policy: ev.policy.clone(),
+                    numerics,
                     crop_size,
                     model: match &m.model {
                         ModelSource::Finetuned => PolicyModel::Task(names::FINETUNE.into()),

@@ -37,7 +37,8 @@ fn worker_path() -> Result<PathBuf> {
         })
 }
 
-/// Runs `orchestrate-torch <command> <job.json>` and waits for it.
+/// Runs `orchestrate-torch <command> <job.json>` and waits for it. The job's numerics class,
+/// not the scheduler's grant, sets the worker's threads: they are part of the key.
 pub fn run_job(ctx: &mut Context, command: &str, job: &impl Serialize) -> Result<()> {
     let job_path = ctx.out_dir().join(format!("{command}-job.json"));
     std::fs::write(&job_path, serde_json::to_vec_pretty(job)?)?;
@@ -50,8 +51,6 @@ pub fn run_job(ctx: &mut Context, command: &str, job: &impl Serialize) -> Result
     let mut child = Command::new(&worker)
         .arg(command)
         .arg(&job_path)
-        .arg("--threads")
-        .arg(ctx.threads().to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

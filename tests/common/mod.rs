@@ -3,6 +3,8 @@
 
 use std::path::Path;
 
+#[allow(dead_code)] // Only the tests that compare bytes use it.
+pub mod digest;
 mod scratch;
 #[allow(unused_imports)] // Not every binary that includes this module makes scratch folders.
 pub use scratch::scratch;
@@ -18,6 +20,17 @@ impl Reporter for Silent {}
 /// Runs `file` with `--set`s into the cache folder `cache`, two stages at a time.
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engine::Report) {
+    run_file_jobs(file, sets, cache, 2)
+}
+
+/// The same with a budget of `jobs` threads (`-j`).
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn run_file_jobs(
+    file: &Path,
+    sets: &[&str],
+    cache: &Path,
+    jobs: usize,
+) -> (engine::Dag, engine::Report) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let files = FileHasher::open(cache.join("files.json"));
@@ -25,7 +38,7 @@ pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engin
     files.save().unwrap();
     let store = Store::open(cache).unwrap();
     let opts = Options {
-        jobs: 2,
+        jobs,
         keep_going: false,
         order: Default::default(),
     };
