@@ -14,6 +14,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use orchestrate::dataset::dexnet::{Datapoint, SplitBy, TASK_LABELS, read_dataset, write_dataset};
+use orchestrate::model::numerics::Numerics;
 use orchestrate::model::train::{TrainConfig, finetune};
 use orchestrate::model::{Architecture, Gqcnn};
 use rand::{Rng, SeedableRng};
@@ -33,7 +34,6 @@ fn main() {
     let (Some(numerics), args) = modes::per_mode() else {
         return;
     };
-    let conv_kind = numerics.conv_kind();
     let only: Vec<&str> = args[1..]
         .iter()
         .map(String::as_str)
@@ -42,13 +42,13 @@ fn main() {
     let wanted = |name: &str| only.is_empty() || only.contains(&name);
     println!("libtorch threads: {}", tch::get_num_threads());
     if wanted("train") {
-        side_by_side("train", 64, 10, conv_kind);
+        side_by_side("train", 64, 10, &numerics);
     }
     if wanted("infer") {
-        side_by_side("infer", 256, 5, conv_kind);
+        side_by_side("infer", 256, 5, &numerics);
     }
     if wanted("finetune") {
-        finetune_paper_sized(conv_kind);
+        finetune_paper_sized(&numerics);
     }
 }
 
@@ -57,10 +57,10 @@ fn median(mut xs: Vec<f64>) -> f64 {
     xs[xs.len() / 2]
 }
 
-fn side_by_side(mode: &str, batch: usize, steps: usize, conv_kind: Kind) {
+fn side_by_side(mode: &str, batch: usize, steps: usize, numerics: &Numerics) {
     let (mut ours, mut theirs) = (Vec::new(), Vec::new());
     for _ in 0..ROUNDS {
-        ours.push(tch_rate(mode, batch, steps, conv_kind));
+        ours.push(tch_rate(mode, batch, steps, numerics));
         theirs.push(pytorch_rate(mode, batch, steps));
     }
     let (a, b) = (median(ours.clone()), median(theirs.clone()));
@@ -72,9 +72,9 @@ fn side_by_side(mode: &str, batch: usize, steps: usize, conv_kind: Kind) {
 }
 
 /// Median samples per second over `steps` steps after 3 warm-up steps.
-fn tch_rate(mode: &str, batch: usize, steps: usize, conv_kind: Kind) -> f64 {
+fn tch_rate(mode: &str, batch: usize, steps: usize, numerics: &Numerics) -> f64 {
     let mut net = Gqcnn::new(Architecture::default(), 0).unwrap();
-    net.conv_kind = conv_kind;
+    net.set_numerics(numerics);
     let n = batch as i64;
     let images = Tensor::rand([n, 1, 32, 32], (Kind::Float, tch::Device::Cpu));
     let depths = Tensor::rand([n, 1], (Kind::Float, tch::Device::Cpu));
@@ -135,7 +135,7 @@ fn pytorch_rate(mode: &str, batch: usize, steps: usize) -> f64 {
     line["samples_per_s"].as_f64().unwrap()
 }
 
-fn finetune_paper_sized(conv_kind: Kind) {
+fn finetune_paper_sized(numerics: &Numerics) {
     const N: usize = 6357;
     let dir =
         std::env::temp_dir().join(format!("orchestrate-bench-finetune-{}", std::process::id()));
@@ -164,7 +164,7 @@ fn finetune_paper_sized(conv_kind: Kind) {
     .unwrap();
     let data = read_dataset(&dir.join("data"), None).unwrap();
     let mut net = Gqcnn::new(Architecture::default(), 1).unwrap();
-    net.conv_kind = conv_kind;
+    net.set_numerics(numerics);
     let start = Instant::now();
     let curves = finetune(
         &mut net,

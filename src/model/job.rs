@@ -150,7 +150,7 @@ impl TrainJob {
             Some(dir) => self.checkpoint(dir, device)?,
         };
         net.to_device(device);
-        net.conv_kind = self.numerics.conv_kind();
+        net.set_numerics(&self.numerics);
         let Checkpoint { curves, optimizer } = train(
             &mut net,
             &data,
@@ -230,7 +230,7 @@ impl FinetuneJob {
         let (mut net, base_meta) = Gqcnn::load(&self.base_model)
             .with_context(|| format!("base model {}", self.base_model.display()))?;
         net.to_device(device);
-        net.conv_kind = self.numerics.conv_kind();
+        net.set_numerics(&self.numerics);
         let data = read_dataset(&self.dataset, self.train.split.as_deref())?;
         let curves = finetune(
             &mut net,
@@ -324,7 +324,7 @@ impl PlanJob {
     ) -> Result<PlansRecord> {
         let (mut net, _) =
             Gqcnn::load(&self.model).with_context(|| format!("model {}", self.model.display()))?;
-        net.conv_kind = self.numerics.conv_kind();
+        net.set_numerics(&self.numerics);
         let mut plans = Vec::with_capacity(self.frames.len());
         for (done, f) in self.frames.iter().enumerate() {
             let start = std::time::Instant::now();

@@ -13,6 +13,7 @@ use tch::{Device, Kind, Tensor, nn};
 
 use super::arch::{Architecture, CONVS, LAYERS};
 use super::local_response_norm;
+use super::numerics::{Mode, Numerics};
 use crate::random::gaussian;
 
 pub const WEIGHTS_FILE: &str = "weights.safetensors";
@@ -114,6 +115,9 @@ pub struct Gqcnn {
     /// The element type the convolutions run in (fp32, or bfloat16 under fast numerics);
     /// parameters and every other layer stay fp32.
     pub conv_kind: Kind,
+    /// The fully connected layers through oneDNN's inner product rather than MKL's GEMM (exact
+    /// numerics): see [`Gqcnn::linear`].
+    pub onednn_linear: bool,
     vs: nn::VarStore,
     params: BTreeMap<String, Tensor>,
 }
@@ -148,6 +152,7 @@ impl Gqcnn {
             arch,
             norm,
             conv_kind: Kind::Float,
+            onednn_linear: false,
             vs,
             params,
         })
@@ -241,6 +246,28 @@ impl Gqcnn {
         }
     }
 
+    /// Runs the layers as `numerics` says: bfloat16 convolutions where its class has them, the
+    /// fully connected layers through oneDNN in exact numerics.
+    pub fn set_numerics(&mut self, numerics: &Numerics) {
+        self.conv_kind = numerics.conv_kind();
+        self.onednn_linear = numerics.mode == Mode::Exact;
+    }
+
+    /// `x W^T + b`. In exact numerics through oneDNN's inner product, whose JIT kernels follow
+    /// the pinned ISA on every CPU vendor and whose sums do not depend on the thread count:
+    /// MKL's GEMM runs one code path on Intel and AMD only on its `COMPATIBLE` branch, which
+    /// made the peg's fine-tune (fully connected layers on frozen features) 1.7x slower.
+    fn linear(&self, x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Tensor {
+        if self.onednn_linear {
+            x.contiguous()
+                .to_mkldnn()
+                .mkldnn_linear(w, b)
+                .to_dense(None, false)
+        } else {
+            x.linear(w, b)
+        }
+    }
+
     /// Layer `index` of [`LAYERS`] applied to activations that have passed every layer before it.
     pub fn apply(&self, index: usize, acts: Activations) -> Activations {
         let p = |field: &str| &self.params[&format!("{}.{field}", LAYERS[index])];
@@ -279,23 +306,22 @@ impl Gqcnn {
                 Activations::Streams { image: y, pose }
             }
             (4, Activations::Streams { image, pose }) => Activations::Streams {
-                image: image
-                    .flatten(1, -1)
-                    .linear(p("weight"), Some(p("bias")))
+                image: self
+                    .linear(&image.flatten(1, -1), p("weight"), Some(p("bias")))
                     .relu(),
                 pose,
             },
             (5, Activations::Streams { image, pose }) => Activations::Streams {
                 image,
-                pose: pose.linear(p("weight"), Some(p("bias"))).relu(),
+                pose: self.linear(&pose, p("weight"), Some(p("bias"))).relu(),
             },
             (6, Activations::Streams { image, pose }) => Activations::Merged(
-                (image.linear::<&Tensor>(p("weight_image"), None)
-                    + pose.linear(p("weight_pose"), Some(p("bias"))))
+                (self.linear(&image, p("weight_image"), None)
+                    + self.linear(&pose, p("weight_pose"), Some(p("bias"))))
                 .relu(),
             ),
             (7, Activations::Merged(x)) => {
-                Activations::Merged(x.linear(p("weight"), Some(p("bias"))))
+                Activations::Merged(self.linear(&x, p("weight"), Some(p("bias"))))
             }
             (i, _) => unreachable!("layer {i} applied out of order"),
         }

@@ -14,8 +14,10 @@
 //! - all of them split work over the intra-op threads.
 //!
 //! [`Mode::Exact`] (the default) pins every one of them to what every x86-64 CPU of the
-//! project has (AVX2 with FMA) and the thread count to [`EXACT_THREADS`], so that its bytes
-//! depend on the key alone. [`Mode::Fast`] lets the machine do its best (its widest ISA,
+//! project has (AVX2 with FMA) and the thread count to [`EXACT_THREADS`], and runs the fully
+//! connected layers through oneDNN's inner product instead of MKL (`Gqcnn::linear`: MKL's
+//! `COMPATIBLE` branch stays pinned for whatever else calls MKL, but is too slow for the
+//! fine-tune's GEMMs), so that its bytes depend on the key alone. [`Mode::Fast`] lets the machine do its best (its widest ISA,
 //! bfloat16 convolutions where the CPU has them, a GPU, all cores) and puts that class into the
 //! key instead, so that two machines' different bytes never share one.
 

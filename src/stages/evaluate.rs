@@ -271,7 +271,7 @@ impl Stage for PolicyStage {
         // 2: LRN as a banded 1x1 convolution; mixture fallbacks, counted in plans.json.
         // 3: the same code; bumped with finetune 3, whose models it plans with, so that
         //    tests/digests.rs sees every changed output under a new version.
-        // 4: exact numerics (ISAs, MKL's compatible branch and the threads pinned).
+        // 4: exact numerics (ISAs and threads pinned, oneDNN's fully connected layers).
         4
     }
     fn params(&self) -> Json {

@@ -74,7 +74,7 @@ impl Stage for FinetuneStage {
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).
         // 3: the optimiser's own code, a fresh order each epoch, more in the curves.
-        // 4: exact numerics: ISAs, MKL's compatible branch and 2 threads pinned, the class
+        // 4: exact numerics: ISAs and 2 threads pinned, oneDNN's fully connected layers, the class
         //    in the key and in model.json.
         4
     }

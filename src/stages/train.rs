@@ -90,7 +90,7 @@ impl Stage for TrainStage {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).
         // 3: the optimiser's own code and state (resumable), a fresh order each epoch, the
         //    samples seen and the best threshold in the curves.
-        // 4: exact numerics: ISAs, MKL's compatible branch and 2 threads pinned, the class
+        // 4: exact numerics: ISAs and 2 threads pinned, oneDNN's fully connected layers, the class
         //    in the key and in model.json.
         4
     }
