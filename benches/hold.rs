@@ -12,7 +12,7 @@ use orchestrate::grasp::gripper::Gripper;
 use orchestrate::grasp::sampler::{CloseFailure, Sampler};
 use orchestrate::policy::sampler::{DepthView, sample};
 use orchestrate::render::depth::{TABLE_ID, render_part};
-use orchestrate::render::frames::frame_pose;
+use orchestrate::render::frames::{POSE, frame_pose, frame_rng};
 use orchestrate::scene::{Scene, rest_on_table};
 use parry3d_f64::math::Vector;
 use rand::SeedableRng;
@@ -123,7 +123,8 @@ fn main() {
         let (mut left, mut right) = (0, 0);
         let (mut fc_failures, mut fc_off_faces) = (0, 0);
         for i in 0..FRAMES {
-            let t_world_object = frame_pose(&t_table_object, placement, 7000 + i);
+            let t_world_object =
+                frame_pose(&t_table_object, placement, &mut frame_rng(POSE, 7000 + i));
             let frame = render_part(&k, &t_world_camera, &solid, &t_world_object);
             let mask: Vec<bool> = frame.mask.iter().map(|&m| m != TABLE_ID).collect();
             let view = DepthView {

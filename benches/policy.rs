@@ -17,7 +17,7 @@ use orchestrate::policy::ImageGrasp;
 use orchestrate::policy::cem::plan;
 use orchestrate::policy::sampler::{DepthView, sample};
 use orchestrate::render::depth::{Drawable, TABLE_ID, render};
-use orchestrate::render::frames::frame_pose;
+use orchestrate::render::frames::{POSE, frame_pose, frame_rng};
 use orchestrate::scene::rest_on_table;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -53,7 +53,7 @@ fn main() {
     let solid = assembly.part.solid().unwrap();
     let t_table_object = rest_on_table(&solid, &assembly.pick.resting, [0.0, 0.0]).unwrap();
     let (mut net, _) = Gqcnn::load(Path::new("models/gqcnn-2.0-base")).unwrap();
-    net.conv_kind = numerics.conv_kind();
+    net.set_numerics(&numerics);
     let crop_size = 96;
     println!(
         "libtorch threads: {}; {} x {} frames, crops {crop_size} px",
@@ -66,7 +66,11 @@ fn main() {
     let mut by_batch = vec![Vec::new(); BATCHES.len()];
     let mut last_crops = (Vec::new(), Vec::new());
     for i in 0..FRAMES {
-        let t_world_object = frame_pose(&t_table_object, &render_spec.placement, 5000 + i);
+        let t_world_object = frame_pose(
+            &t_table_object,
+            &render_spec.placement,
+            &mut frame_rng(POSE, 5000 + i),
+        );
         let triangles = solid.surface_triangles(&t_world_object);
         let frame = render(
             &k,

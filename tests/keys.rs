@@ -118,3 +118,28 @@ fn the_device_enters_a_key_only_through_the_numerics_class() {
     assert_ne!(lr, keys_of("experiments/pretrain.yaml", &[], &files));
     let _ = std::fs::remove_dir_all(&cache);
 }
+
+#[test]
+fn a_replicate_retrains_and_keeps_the_grasps_and_the_evaluation_frames() {
+    let cache = common::scratch("replicate-keys");
+    let files = FileHasher::open(cache.join("files.json"));
+    let first = keys_of("experiments/peg.yaml", &[], &files);
+    assert_eq!(
+        keys_of("experiments/peg.yaml", &["replicate=0"], &files),
+        first,
+        "replicate 0 is the experiment as it was"
+    );
+    let second = keys_of("experiments/peg.yaml", &["replicate=1"], &files);
+    let third = keys_of("experiments/peg.yaml", &["replicate=2"], &files);
+    for (label, key) in &first {
+        let stage = label.trim_start_matches("peg/");
+        let shared = stage.starts_with("sample.")
+            || stage == "label"
+            || stage.starts_with("render.")
+            || stage.starts_with("policy.base.")
+            || stage.starts_with("evaluate.base.");
+        assert_eq!(&second[label] == key, shared, "{label}");
+        assert_eq!(second[label] == third[label], shared, "{label}");
+    }
+    let _ = std::fs::remove_dir_all(&cache);
+}

@@ -20,20 +20,30 @@ pub struct Placement {
     pub y_range: [f64; 2],
 }
 
-/// T_world_object of frame `k`: seeded by the frame index alone, so frame k is the same in
-/// every run and every experiment with the same placement.
-pub fn frame_pose(t_table_object: &Pose3, placement: &Placement, k: u64) -> Pose3 {
-    let mut rng = ChaCha8Rng::seed_from_u64(u64::from_le_bytes(
-        blake3::hash(format!("frame/{k}").as_bytes()).as_bytes()[..8]
-            .try_into()
-            .expect("8 bytes"),
-    ));
+/// T_world_object of a frame drawn from its pose stream (`frame_rng(POSE, k)`, seeded by the
+/// frame index alone, so frame k is the same in every run and every experiment with the same
+/// placement).
+pub fn frame_pose(t_table_object: &Pose3, placement: &Placement, rng: &mut ChaCha8Rng) -> Pose3 {
     let mut within = |[lo, hi]: [f64; 2]| lo + (hi - lo) * rng.random::<f64>();
     let x = within(placement.x_range);
     let y = within(placement.y_range);
     let yaw = within([0.0, std::f64::consts::TAU]);
     // Yaw about the vertical through the centre of mass, which the resting pose puts at x = y = 0.
     Pose3::from_parts(Vector::new(x, y, 0.0), Rot3::from_rotation_z(yaw)) * *t_table_object
+}
+
+/// The part pose's purpose among a frame's streams ([`frame_rng`]).
+pub const POSE: &str = "frame";
+
+/// A purpose's name in training replicate `replicate`: the purpose itself in replicate 0, so
+/// that every frame stays what it was, else a stream of its own, so that a replicate trains
+/// on other frames (`replicate:` of the experiment).
+pub fn in_replicate(purpose: &str, replicate: u64) -> String {
+    if replicate == 0 {
+        purpose.to_string()
+    } else {
+        format!("{purpose}@replicate-{replicate}")
+    }
 }
 
 /// The random stream of frame `k` for one purpose (part pose, camera jitter, noise): each
@@ -243,11 +253,23 @@ mod tests {
             x_range: [0.4, 0.6],
             y_range: [-0.1, 0.1],
         };
-        let a = frame_pose(&Pose3::IDENTITY, &placement, 7);
-        assert_eq!(a, frame_pose(&Pose3::IDENTITY, &placement, 7));
-        assert_ne!(a, frame_pose(&Pose3::IDENTITY, &placement, 8));
+        let pose =
+            |purpose: &str, k| frame_pose(&Pose3::IDENTITY, &placement, &mut frame_rng(purpose, k));
+        let a = pose(POSE, 7);
+        assert_eq!(a, pose(POSE, 7));
+        assert_ne!(a, pose(POSE, 8));
+        assert_eq!(
+            pose(&in_replicate(POSE, 0), 7),
+            a,
+            "replicate 0 is every frame as it was"
+        );
+        assert_ne!(pose(&in_replicate(POSE, 1), 7), a);
+        assert_ne!(
+            pose(&in_replicate(POSE, 1), 7),
+            pose(&in_replicate(POSE, 2), 7)
+        );
         for k in 0..50 {
-            let t = frame_pose(&Pose3::IDENTITY, &placement, k).translation;
+            let t = pose(POSE, k).translation;
             assert!((0.4..=0.6).contains(&t.x) && (-0.1..=0.1).contains(&t.y));
         }
     }

@@ -11,7 +11,11 @@ use serde_json::Value as Json;
 
 use super::plot::{Chart, Series};
 use super::{cell, quote};
-use crate::evaluate::{Criterion, Summary};
+use crate::evaluate::{Criterion, Rate, Summary};
+
+/// The swept key whose variants are replicates of one setting (the experiment's `replicate`):
+/// the report pools them.
+pub const REPLICATE: &str = "replicate";
 
 /// One variant of the sweep and, when it is built, what it gave.
 pub struct VariantResult {
@@ -61,6 +65,100 @@ pub fn missing(variants: &[VariantResult]) -> Vec<&str> {
         .collect()
 }
 
+/// One setting's task rate pooled over its built replicates.
+pub struct Pooled {
+    /// The other swept keys and their values.
+    pub setting: Vec<(String, Json)>,
+    pub set: String,
+    pub model: String,
+    pub replicates: usize,
+    /// Per criterion, in [`Criterion::ALL`]'s order: the task rate over every replicate's
+    /// trials, and the lowest and highest replicate's rate.
+    pub task: Vec<(Rate, [f64; 2])>,
+}
+
+/// The settings of a sweep over `replicate`, each pooled over its replicates, in the order the
+/// variants first show them; none when `replicate` is not swept.
+pub fn pooled(variants: &[VariantResult]) -> Vec<Pooled> {
+    if !axes(variants).contains(&REPLICATE) {
+        return Vec::new();
+    }
+    let mut groups: Vec<(Vec<(String, Json)>, &Row, Vec<&Row>)> = Vec::new();
+    for v in variants {
+        let Some(b) = &v.built else { continue };
+        let setting: Vec<(String, Json)> = v
+            .assignments
+            .iter()
+            .filter(|(k, _)| k != REPLICATE)
+            .cloned()
+            .collect();
+        for r in &b.rows {
+            match groups
+                .iter_mut()
+                .find(|(s, first, _)| *s == setting && first.set == r.set && first.model == r.model)
+            {
+                Some((_, _, rows)) => rows.push(r),
+                None => groups.push((setting.clone(), r, vec![r])),
+            }
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(setting, first, rows)| Pooled {
+            setting,
+            set: first.set.clone(),
+            model: first.model.clone(),
+            replicates: rows.len(),
+            task: Criterion::ALL
+                .iter()
+                .map(|&c| {
+                    let each: Vec<&Rate> = rows.iter().map(|r| &r.summary.rates(c).task).collect();
+                    let pooled = Rate::new(
+                        each.iter().map(|r| r.successes).sum(),
+                        each.iter().map(|r| r.trials).sum(),
+                    );
+                    let lo = each.iter().map(|r| r.rate).fold(f64::INFINITY, f64::min);
+                    let hi = each
+                        .iter()
+                        .map(|r| r.rate)
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    (pooled, [lo, hi])
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// The pooled table's header and rows, as text cells.
+fn pooled_table(pooled: &[Pooled]) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut header: Vec<String> = pooled
+        .first()
+        .map(|p| p.setting.iter().map(|(k, _)| k.clone()).collect())
+        .unwrap_or_default();
+    header.extend(["Set", "Model", "Replicates"].map(String::from));
+    for c in Criterion::ALL {
+        header.push(format!("Task, {}, pooled", c.name()));
+        header.push(format!("Replicates' {} range", c.name()));
+    }
+    let rows = pooled
+        .iter()
+        .map(|p| {
+            let mut row: Vec<String> = p.setting.iter().map(|(_, x)| value_text(x)).collect();
+            row.extend([p.set.clone(), p.model.clone(), p.replicates.to_string()]);
+            for (rate, [lo, hi]) in &p.task {
+                row.push(cell(rate));
+                row.push(format!("{lo:.2} - {hi:.2}"));
+            }
+            row
+        })
+        .collect();
+    (header, rows)
+}
+
+const POOLED_NOTE: &str = "Pooled: the successes and trials of every replicate of a setting \
+     (the same evaluation frames, other training frames and fine-tune seeds), with the 95% \
+     Wilson interval of the pool; the range is the lowest and the highest replicate's rate.";
+
 pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
     let axes = axes(variants);
     let mut out = format!(
@@ -68,6 +166,17 @@ pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
         variants.len(),
         variants.len() - missing(variants).len()
     );
+    let pooled = pooled(variants);
+    if !pooled.is_empty() {
+        let (header, rows) = pooled_table(&pooled);
+        let _ = writeln!(out, "### Pooled over replicates\n");
+        let _ = writeln!(out, "| {} |", header.join(" | "));
+        let _ = writeln!(out, "|{}", "---|".repeat(header.len()));
+        for row in rows {
+            let _ = writeln!(out, "| {} |", row.join(" | "));
+        }
+        let _ = writeln!(out, "\n{POOLED_NOTE}\n\n### Every variant\n");
+    }
     let _ = writeln!(
         out,
         "| {} | Set | Model | Task, geometric | Task, physical | Pick, geometric | Place, geometric |",
@@ -180,7 +289,7 @@ pub fn charts(variants: &[VariantResult]) -> Vec<(String, Chart)> {
     let numeric =
         |axis: usize, v: &VariantResult| v.assignments.get(axis).and_then(|a| a.1.as_f64());
     for (a, axis) in axes.iter().enumerate() {
-        if !variants.iter().all(|v| numeric(a, v).is_some()) {
+        if *axis == REPLICATE || !variants.iter().all(|v| numeric(a, v).is_some()) {
             continue;
         }
         for criterion in Criterion::ALL {
@@ -234,7 +343,7 @@ pub fn charts(variants: &[VariantResult]) -> Vec<(String, Chart)> {
             ));
         }
     }
-    if axes.len() == 2 {
+    if axes.len() == 2 && !axes.contains(&REPLICATE) {
         let distinct = |i: usize| {
             let mut values: Vec<String> = Vec::new();
             for v in variants {
@@ -408,6 +517,27 @@ pub fn html(
             )
         }
     );
+    let pooled = pooled(variants);
+    if !pooled.is_empty() {
+        let (header, rows) = pooled_table(&pooled);
+        out.push_str("<h2>Pooled over replicates</h2>\n<table><tr>");
+        for h in &header {
+            let _ = write!(out, "<th>{}</th>", escape(h));
+        }
+        out.push_str("</tr>\n");
+        for row in rows {
+            let cells: String = row
+                .iter()
+                .map(|c| format!("<td>{}</td>", escape(c)))
+                .collect();
+            let _ = writeln!(out, "<tr>{cells}</tr>");
+        }
+        let _ = writeln!(
+            out,
+            "</table>\n<p>{}</p>\n<h2>Every variant</h2>",
+            escape(POOLED_NOTE)
+        );
+    }
     out.push_str("<table><tr>");
     for a in &axes {
         let _ = write!(out, "<th>{}</th>", escape(a));
@@ -568,6 +698,51 @@ mod tests {
         assert_eq!(series.len(), 1);
         assert_eq!(series[0].points[1].0, 128.0);
         assert_eq!(series[0].points[1].1, 0.9);
+    }
+
+    fn replicate(crop: i64, r: i64, placed: usize) -> VariantResult {
+        let mut v = variant(crop, Some(placed));
+        v.assignments.push((REPLICATE.into(), Json::from(r)));
+        v
+    }
+
+    #[test]
+    fn replicates_of_a_setting_are_pooled_with_their_range() {
+        let variants = [
+            replicate(64, 0, 10),
+            replicate(64, 1, 14),
+            replicate(64, 2, 12),
+            replicate(128, 0, 18),
+            replicate(128, 1, 16),
+        ];
+        let p = pooled(&variants);
+        assert_eq!(p.len(), 2);
+        assert_eq!(
+            p[0].setting,
+            vec![("build.crop_size".to_string(), Json::from(64))]
+        );
+        assert_eq!(p[0].replicates, 3);
+        let (rate, range) = &p[0].task[0];
+        assert_eq!((rate.successes, rate.trials), (36, 60));
+        assert_eq!(*range, [0.5, 0.7]);
+        assert_eq!(rate.ci95, crate::evaluate::Rate::new(36, 60).ci95);
+        assert_eq!((p[1].task[0].0.successes, p[1].task[0].0.trials), (34, 40));
+        let md = markdown("e", &variants);
+        assert!(md.contains("### Pooled over replicates"), "{md}");
+        assert!(
+            md.contains(
+                "| 64 | Same camera | Fine-tuned | 3 | 0.60 (36/60) [0.47, 0.71] | 0.50 - 0.70 |"
+            ),
+            "{md}"
+        );
+        // No chart against the replicate number; one against the crop size.
+        let names: Vec<String> = charts(&variants).into_iter().map(|(n, _)| n).collect();
+        assert!(names.iter().all(|n| !n.contains("replicate")), "{names:?}");
+        assert!(names.contains(&"rate-build-crop-size-geometric".to_string()));
+        assert!(
+            pooled(&[variant(64, Some(10))]).is_empty(),
+            "no replicates, no pooling"
+        );
     }
 
     #[test]

@@ -59,6 +59,13 @@ pub struct Experiment {
     pub description: Option<String>,
     /// Every random choice of every stage is derived from this seed.
     pub seed: u64,
+    /// A replicate of the training: another number renders other training frames (every
+    /// frame's streams drawn anew) and fine-tunes from another seed, while the grasps, the
+    /// evaluation frames and the base model's plans stay; 0, the default, is the experiment as
+    /// it always was. `sweep: {grid: {replicate: [0, 1, 2]}}` trains three times, and the
+    /// sweep report pools the replicates of each setting.
+    #[serde(default)]
+    pub replicate: u64,
     /// The part to grasp, in its object frame. `part`, `pick` and `place` make the task; an
     /// experiment without them only pretrains.
     #[serde(default)]
@@ -111,6 +118,15 @@ pub struct Assembly<'a> {
 
 impl Experiment {
     /// The assembly step, or `None` for a pretraining-only experiment; half of one is an error.
+    /// The fine-tune's seed: the experiment's in replicate 0, else one of its own.
+    pub fn training_seed(&self) -> u64 {
+        if self.replicate == 0 {
+            return self.seed;
+        }
+        let h = blake3::hash(format!("{}/replicate/{}", self.seed, self.replicate).as_bytes());
+        u64::from_le_bytes(h.as_bytes()[..8].try_into().expect("8 bytes"))
+    }
+
     pub fn assembly(&self) -> Result<Option<Assembly<'_>>> {
         match (&self.part, &self.pick, &self.place) {
             (Some(part), Some(pick), Some(place)) => Ok(Some(Assembly { part, pick, place })),

@@ -19,8 +19,8 @@ use crate::grasp::record::PoseRecord;
 use crate::render::camera::Intrinsics;
 use crate::render::depth::{PART_ID, render_part};
 use crate::render::frames::{
-    CameraJitter, Grasp2d, LabelledGrasp, Placement, ProjectionCounts, frame_pose, frame_rng,
-    project_grasps, write_gray_png, write_preview,
+    CameraJitter, Grasp2d, LabelledGrasp, POSE, Placement, ProjectionCounts, frame_pose, frame_rng,
+    in_replicate, project_grasps, write_gray_png, write_preview,
 };
 use crate::render::noise::{self, NoiseSpec};
 use crate::scene::{Resting, rest_on_table};
@@ -94,6 +94,9 @@ pub struct RenderStage {
     /// The label stage instance whose grasps are carried into the frames (training), or none
     /// for the part alone (evaluation).
     pub labels_task: Option<String>,
+    /// The training replicate: 0 renders every frame as it always was, another number draws
+    /// each frame's streams anew (`render::frames::in_replicate`).
+    pub replicate: u64,
 }
 
 /// What a render stage's key covers.
@@ -107,6 +110,9 @@ struct Params<'a> {
     placement: &'a Placement,
     camera_jitter: &'a Option<CameraJitter>,
     noise: &'a NoiseSpec,
+    /// Absent in replicate 0, so that its keys are those from before replicates.
+    #[serde(skip_serializing_if = "is_zero")]
+    replicate: u64,
     /// `false` for unlabelled frames and absent for labelled ones, so that training frames
     /// keep the keys they had before evaluation frames existed.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -155,6 +161,7 @@ impl Stage for RenderStage {
             placement: &self.placement,
             camera_jitter: &self.camera_jitter,
             noise: &self.noise,
+            replicate: self.replicate,
             labelled: self.labels_task.is_none().then_some(false),
         })
     }
@@ -193,13 +200,14 @@ impl Stage for RenderStage {
         let finished = std::sync::atomic::AtomicU64::new(0);
         let progress = &*ctx;
         let one = |index: u64| -> Result<Option<(FrameRecord, ProjectionCounts)>> {
-            let t_world_object = frame_pose(&t_table_object, &self.placement, index);
+            let stream = |purpose: &str| frame_rng(&in_replicate(purpose, self.replicate), index);
+            let t_world_object = frame_pose(&t_table_object, &self.placement, &mut stream(POSE));
             let t_world_camera = match &self.camera_jitter {
                 None => t_world_camera,
                 Some(j) => self
                     .camera
                     .extrinsics
-                    .jittered(j.position_m, j.target_m, &mut frame_rng("camera", index))
+                    .jittered(j.position_m, j.target_m, &mut stream("camera"))
                     .resolve()
                     .with_context(|| format!("frame {index}: the jittered camera"))?,
             };
@@ -219,7 +227,7 @@ impl Stage for RenderStage {
                 frame.width,
                 frame.height,
                 &self.noise,
-                &mut frame_rng("noise", index),
+                &mut stream("noise"),
             );
             write_npz(
                 &out.depth_path(index),
@@ -301,4 +309,8 @@ fn read_labelled(ctx: &Context) -> Result<Vec<LabelledGrasp>> {
             valid,
         })
         .collect())
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }

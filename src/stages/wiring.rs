@@ -191,6 +191,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                 camera_jitter: r.camera_jitter.clone(),
                 noise: r.noise.clone(),
                 labels_task: Some(names::LABEL.into()),
+                replicate: e.replicate,
             },
         ));
         stages.push(Named::new(
@@ -205,7 +206,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
             stages.push(Named::new(
                 names::FINETUNE,
                 FinetuneStage {
-                    seed: e.seed,
+                    seed: e.training_seed(),
                     numerics: f.train.numerics().context("finetune.train")?,
                     spec: f.clone(),
                     dataset_task: names::BUILD.into(),
@@ -286,6 +287,8 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                     .or_else(|| e.render.as_ref().map(|r| r.noise.clone()))
                     .unwrap_or_default(),
                 labels_task: None,
+                // The evaluation frames are the same for every replicate.
+                replicate: 0,
             },
         ));
         for m in &ev.models {
