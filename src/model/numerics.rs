@@ -268,21 +268,21 @@ impl Numerics {
 
     /// One line for the log: the mode and what it pinned.
     pub fn describe(&self) -> String {
+        let word = |v: serde_json::Value| v.as_str().unwrap_or_default().to_string();
         let env: Vec<String> = self
             .environment()
             .into_iter()
             .map(|(k, v)| format!("{k}={}", v.as_deref().unwrap_or("(unset)")))
             .collect();
         format!(
-            "{:?} numerics: {:?} {:?} {:?}, {} intra-op threads ({})",
-            self.mode,
-            self.device,
-            self.isa,
-            self.precision,
+            "{} numerics: {} {} {}, {} intra-op threads ({})",
+            word(serde_json::json!(self.mode)),
+            word(serde_json::json!(self.device)),
+            word(serde_json::json!(self.isa)),
+            word(serde_json::json!(self.precision)),
             self.threads,
             env.join(" ")
         )
-        .to_lowercase()
     }
 
     /// The libtorch element type of the convolutions.
@@ -379,6 +379,24 @@ mod tests {
                 "MKL_CBWR"
             ]
         );
+    }
+
+    #[test]
+    fn the_log_line_names_the_class_and_every_pin() {
+        let line = Numerics::EXACT.describe();
+        assert!(
+            line.starts_with(
+                "exact numerics: cpu avx2 fp32, 2 intra-op threads (ATEN_CPU_CAPABILITY=avx2 "
+            ),
+            "{line}"
+        );
+        assert!(line.contains("MKL_CBWR=COMPATIBLE"), "{line}");
+        let fast = Numerics::fast_here(false, Isa::Avx512Bf16, 8).describe();
+        assert!(
+            fast.starts_with("fast numerics: cpu avx512_bf16 bf16, 8 intra-op"),
+            "{fast}"
+        );
+        assert!(fast.contains("ONEDNN_MAX_CPU_ISA=(unset)"), "{fast}");
     }
 
     #[test]
