@@ -3,9 +3,9 @@
 //! `-j 2`, with `-j 1`, and with every library capped below this machine's ISA in the
 //! environment the worker inherits; their outputs must be equal to the bit (without the pins,
 //! each of those settings moves them: the README's "Numerics" table). As a control, a fast
-//! fine-tune, whose class differs from exact here in MKL's branch alone on a 2-core AVX2
-//! machine, writes other bytes: the pins reach libtorch. Fast keys differ from exact ones and
-//! name the thread count.
+//! fine-tune, which on a 2-core AVX2 machine differs from exact only in the library of its fully
+//! connected layers (MKL's native branch instead of oneDNN), writes other bytes. Fast keys
+//! differ from exact ones and name the thread count.
 
 use std::collections::BTreeMap;
 use std::path::Path;
