@@ -50,13 +50,9 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     for f in ["sweep.md", "sweep.csv", "index.html"] {
         assert!(page_dir.join(f).is_file(), "{f}");
     }
-    for criterion in ["geometric", "physical"] {
-        for ext in ["svg", "png"] {
-            let plot = page_dir.join(format!(
-                "plots/rate-evaluate-policy-iterations-{criterion}.{ext}"
-            ));
-            assert!(plot.is_file(), "{}", plot.display());
-        }
+    for ext in ["svg", "png"] {
+        let plot = page_dir.join(format!("plots/rate-evaluate-policy-iterations.{ext}"));
+        assert!(plot.is_file(), "{}", plot.display());
     }
 
     // Every row of the sweep's table is its variant's own summary.
@@ -125,11 +121,126 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     let _ = std::fs::remove_dir_all(&reports);
 }
 
-/// Loads `page` in headless Chromium; returns the DOM after load and the URLs the page asked
-/// for (from Chromium's net log: requests made for a `file://` top frame, not the browser's
-/// own background ones).
-fn open_in_chromium(page: &Path, net_log: &Path) -> (String, Vec<String>) {
-    let chromium = ["chromium", "chromium-browser"]
+/// The page of a 2 x 2 sweep of the peg as users see it: crop 64 and 128 times camera
+/// randomisation off and on, both evaluation sets under their long titles, physical rates
+/// below 0.4, a base shared by every variant. Opened at 1400 px in headless Chromium: every
+/// plot is there, no text runs outside its image, none covers a data point (the legends sit
+/// below the panels), and the screenshot is taken.
+#[test]
+fn a_two_by_two_sweep_page_reads_at_1400_px() {
+    use orchestrate::evaluate::{Rate, Rates, Summary};
+    use orchestrate::report::sweep::{self, Built, Row, VariantResult};
+    use serde_json::json;
+
+    let rates = |k: usize, n: usize| Rates {
+        task: Rate::new(k, n),
+        pick: Rate::new(k, n),
+        place: Rate::new(k, k),
+        failures: Default::default(),
+        causes: Default::default(),
+    };
+    let summary = |geometric: usize, physical: usize, n: usize| Summary {
+        frames: n,
+        geometric: rates(geometric, n),
+        physical: rates(physical, n),
+        quality: None,
+    };
+    let sets = [
+        (
+            "same-camera",
+            "Table 1: the training camera's extrinsics (20 frames)",
+            20,
+        ),
+        (
+            "other-camera",
+            "Table 2: a different camera's extrinsics (40 frames)",
+            40,
+        ),
+    ];
+    let mut variants = Vec::new();
+    for (i, crop) in [64, 128].into_iter().enumerate() {
+        for (j, jitter) in [json!(null), json!({"position_m": 0.15, "target_m": 0.05})]
+            .into_iter()
+            .enumerate()
+        {
+            let mut rows = Vec::new();
+            for (s, (name, title, n)) in sets.iter().enumerate() {
+                for (model, model_title, g, p) in [
+                    (
+                        "finetuned",
+                        "Fine-tuned GQCNN (peg)",
+                        10 + 3 * i + 2 * j + s,
+                        1 + i + j + 2 * s,
+                    ),
+                    (
+                        "base",
+                        "Pre-trained GQCNN-2.0 (shipped base)",
+                        12 + s,
+                        3 + s,
+                    ),
+                ] {
+                    rows.push(Row {
+                        set_name: name.to_string(),
+                        model_name: model.into(),
+                        set: title.to_string(),
+                        model: model_title.into(),
+                        summary: summary(g.min(*n), p, *n),
+                        sheet: None,
+                    });
+                }
+            }
+            variants.push(VariantResult {
+                label: format!("peg[crop_size={crop},camera_jitter={j}]"),
+                assignments: vec![
+                    ("build.crop_size".into(), json!(crop)),
+                    ("render.camera_jitter".into(), jitter),
+                ],
+                built: Some(Built {
+                    rows,
+                    curve: Some(
+                        (1..=60)
+                            .map(|e| (e as f64, 0.5 / e as f64, 0.5 + 0.008 * e as f64))
+                            .collect(),
+                    ),
+                }),
+            });
+        }
+    }
+    let dir = common::scratch("sweep-page");
+    let files = sweep::write(&dir, "peg-2x2", &variants).unwrap();
+    let plots = files.iter().filter(|f| f.ends_with(".svg")).count();
+    assert_eq!(
+        plots, 4,
+        "rate against each key, the fine-tune's heat map, curves: {files:?}"
+    );
+    let (dom, _) = open_in_chromium(&dir.join("index.html"), &dir.join("net.json"));
+    let faults = dom
+        .split("data-layout-faults=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .unwrap_or("(no layout check ran)");
+    assert!(
+        dom.contains(&format!("data-plots=\"{plots}\"")),
+        "{dom:.600}"
+    );
+    assert!(
+        dom.contains("data-text-outside=\"0\""),
+        "text outside its image: {faults}"
+    );
+    assert!(
+        dom.contains("data-text-over-points=\"0\""),
+        "text over a data point: {faults}"
+    );
+    let shot = dir.join("page.png");
+    screenshot_in_chromium(&dir.join("index.html"), &shot, 1400, 3000);
+    let png = std::fs::read(&shot).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 1400);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn chromium() -> &'static str {
+    ["chromium", "chromium-browser"]
         .into_iter()
         .find(|c| {
             Command::new(c)
@@ -137,15 +248,40 @@ fn open_in_chromium(page: &Path, net_log: &Path) -> (String, Vec<String>) {
                 .output()
                 .is_ok_and(|o| o.status.success())
         })
-        .expect("Chromium is installed by scripts/setup");
+        .expect("Chromium is installed by scripts/setup")
+}
+
+const HEADLESS: [&str; 4] = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--no-first-run",
+];
+
+/// A `width` x `height` screenshot of `page`, after its scripts ran.
+fn screenshot_in_chromium(page: &Path, png: &Path, width: u32, height: u32) {
+    let out = Command::new(chromium())
+        .args(HEADLESS)
+        .arg(format!("--window-size={width},{height}"))
+        .arg("--hide-scrollbars")
+        .arg(format!("--screenshot={}", png.display()))
+        .arg(format!("file://{}", page.canonicalize().unwrap().display()))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Loads `page` in headless Chromium; returns the DOM after load and the URLs the page asked
+/// for (from Chromium's net log: requests made for a `file://` top frame, not the browser's
+/// own background ones).
+fn open_in_chromium(page: &Path, net_log: &Path) -> (String, Vec<String>) {
     let page = page.canonicalize().unwrap();
-    let out = Command::new(chromium)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--no-first-run",
-        ])
+    let out = Command::new(chromium())
+        .args(HEADLESS)
         .arg(format!("--log-net-log={}", net_log.display()))
         .args(["--virtual-time-budget=5000", "--dump-dom"])
         .arg(format!("file://{}", page.display()))

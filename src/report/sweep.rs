@@ -9,7 +9,7 @@ use anyhow::Result;
 use base64::Engine as _;
 use serde_json::Value as Json;
 
-use super::plot::{Chart, Series};
+use super::plot::{Figure, Panel, PanelKind, Series};
 use super::{cell, quote};
 use crate::evaluate::{Criterion, Rate, Summary};
 
@@ -34,6 +34,11 @@ pub struct Built {
 }
 
 pub struct Row {
+    /// The set's and the model's names in the experiment (`same-camera`, `finetuned`): the
+    /// figures' short labels.
+    pub set_name: String,
+    pub model_name: String,
+    /// Their titles, for the tables.
     pub set: String,
     pub model: String,
     pub summary: Summary,
@@ -267,191 +272,333 @@ pub fn csv(variants: &[VariantResult]) -> String {
     out
 }
 
-/// The plots of a sweep: for each swept number and criterion the task rate of every set and
-/// model against it; for a 2-D grid a heat map per set, model and criterion; the fine-tunes'
-/// held-out curves. As `(file stem, chart)`.
-pub fn charts(variants: &[VariantResult]) -> Vec<(String, Chart)> {
-    let axes = axes(variants);
-    let mut charts = Vec::new();
-    let built: Vec<(&VariantResult, &Built)> = variants
-        .iter()
-        .filter_map(|v| v.built.as_ref().map(|b| (v, b)))
+/// How a swept value reads on an axis or in a legend: `off` for null and false, `on` for true
+/// and for the one value of an axis that otherwise has only null (a setting switched on),
+/// a number's or a string's text, a mapping's `key=value` pairs.
+fn value_label(variants: &[VariantResult], axis: usize, value: &Json) -> String {
+    let others: Vec<&Json> = distinct_values(variants, axis)
+        .into_iter()
+        .filter(|v| !v.is_null())
         .collect();
-    let pairs: Vec<(String, String)> = {
-        let mut pairs: Vec<(String, String)> = built
-            .iter()
-            .flat_map(|(_, b)| b.rows.iter().map(|r| (r.set.clone(), r.model.clone())))
-            .collect();
-        pairs.sort();
-        pairs.dedup();
-        pairs
-    };
-    let numeric =
-        |axis: usize, v: &VariantResult| v.assignments.get(axis).and_then(|a| a.1.as_f64());
-    for (a, axis) in axes.iter().enumerate() {
-        if *axis == REPLICATE || !variants.iter().all(|v| numeric(a, v).is_some()) {
-            continue;
+    match value {
+        Json::Null | Json::Bool(false) => "off".into(),
+        Json::Bool(true) => "on".into(),
+        Json::Object(_) | Json::Array(_)
+            if others.len() == 1 && others.len() < distinct_values(variants, axis).len() =>
+        {
+            "on".into()
         }
-        for criterion in Criterion::ALL {
-            let mut series = Vec::new();
-            for (set, model) in &pairs {
-                // The other axes' values split the line, so that a grid gives one per setting.
-                let mut by_rest: Vec<(String, Series)> = Vec::new();
-                for (v, b) in &built {
-                    let Some(r) = b.rows.iter().find(|r| &r.set == set && &r.model == model) else {
-                        continue;
-                    };
-                    let rest: Vec<String> = v
-                        .assignments
-                        .iter()
-                        .enumerate()
-                        .filter(|(i, _)| *i != a)
-                        .map(|(_, (k, x))| format!("{k}={}", value_text(x)))
-                        .collect();
-                    let name = if rest.is_empty() {
-                        format!("{model}, {set}")
-                    } else {
-                        format!("{model}, {set}, {}", rest.join(", "))
-                    };
-                    let rate = &r.summary.rates(criterion).task;
-                    let point = (numeric(a, v).unwrap(), rate.rate, Some(rate.ci95));
-                    match by_rest.iter_mut().find(|(n, _)| *n == name) {
-                        Some((_, s)) => s.points.push(point),
-                        None => by_rest.push((
-                            name.clone(),
-                            Series {
-                                name,
-                                points: vec![point],
-                            },
-                        )),
-                    }
-                }
-                series.extend(by_rest.into_iter().map(|(_, mut s)| {
-                    s.points.sort_by(|p, q| p.0.total_cmp(&q.0));
-                    s
-                }));
-            }
-            charts.push((
-                format!("rate-{}-{}", slug(axis), criterion.name()),
-                Chart::Lines {
-                    title: format!("Task success ({}) against {axis}", criterion.name()),
-                    x_label: axis.to_string(),
-                    y_label: "task success rate".into(),
-                    y_range: [0.0, 1.0],
-                    series,
-                },
-            ));
+        Json::Object(m) => m
+            .iter()
+            .map(|(k, v)| format!("{k}={}", value_text(v)))
+            .collect::<Vec<_>>()
+            .join(" "),
+        other => value_text(other),
+    }
+}
+
+/// An axis's values in the order the variants first show them.
+fn distinct_values(variants: &[VariantResult], axis: usize) -> Vec<&Json> {
+    let mut values: Vec<&Json> = Vec::new();
+    for v in variants {
+        if let Some((_, x)) = v.assignments.get(axis)
+            && !values.contains(&x)
+        {
+            values.push(x);
         }
     }
-    if axes.len() == 2 && !axes.contains(&REPLICATE) {
-        let distinct = |i: usize| {
-            let mut values: Vec<String> = Vec::new();
-            for v in variants {
-                let t = value_text(&v.assignments[i].1);
-                if !values.contains(&t) {
-                    values.push(t);
+    values
+}
+
+/// A swept key's last part: `crop_size` for `build.crop_size`.
+fn short_key(key: &str) -> &str {
+    key.rsplit('.').next().unwrap_or(key)
+}
+
+/// A model's task rate on one set under one setting (replicates pooled): what a figure plots.
+struct Measured<'a> {
+    /// The variant's swept values, the replicate left out.
+    setting: Vec<(usize, &'a Json)>,
+    set: &'a str,
+    model: &'a str,
+    /// In [`Criterion::ALL`]'s order.
+    task: Vec<Rate>,
+}
+
+fn measured(variants: &[VariantResult]) -> Vec<Measured<'_>> {
+    let axes = axes(variants);
+    let replicate = axes.iter().position(|a| *a == REPLICATE);
+    let mut out: Vec<Measured> = Vec::new();
+    for v in variants {
+        let Some(b) = &v.built else { continue };
+        let setting: Vec<(usize, &Json)> = v
+            .assignments
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| Some(*i) != replicate)
+            .map(|(i, (_, x))| (i, x))
+            .collect();
+        for r in &b.rows {
+            let task: Vec<Rate> = Criterion::ALL
+                .iter()
+                .map(|&c| r.summary.rates(c).task)
+                .collect();
+            let same = out
+                .iter_mut()
+                .find(|m| m.setting == setting && m.set == r.set_name && m.model == r.model_name);
+            match same {
+                // Another replicate of a setting: its trials join the pool.
+                Some(m) => {
+                    for (pooled, t) in m.task.iter_mut().zip(&task) {
+                        *pooled =
+                            Rate::new(pooled.successes + t.successes, pooled.trials + t.trials);
+                    }
+                }
+                None => out.push(Measured {
+                    setting: setting.clone(),
+                    set: &r.set_name,
+                    model: &r.model_name,
+                    task,
+                }),
+            }
+        }
+    }
+    out
+}
+
+fn distinct<'a>(items: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
+    let mut out: Vec<&str> = Vec::new();
+    for i in items {
+        if !out.contains(&i) {
+            out.push(i);
+        }
+    }
+    out
+}
+
+/// The figures of a sweep, as `(file stem, figure)`: per swept key (the replicate aside) the
+/// task rate of every model against the key's values, a panel per evaluation set and
+/// criterion, a line per model and setting of the other keys (one per model where the other
+/// keys do not change it: a shared base); for a 2-D grid a heat map per model whose rates
+/// vary, in the same panels; the fine-tunes' held-out curves. Replicates are pooled.
+pub fn charts(variants: &[VariantResult]) -> Vec<(String, Figure)> {
+    let axes = axes(variants);
+    let data = measured(variants);
+    let sets = distinct(data.iter().map(|m| m.set));
+    let models = distinct(data.iter().map(|m| m.model));
+    let label = |axis: usize, x: &Json| value_label(variants, axis, x);
+    let mut figures = Vec::new();
+    for (a, axis) in axes.iter().enumerate() {
+        let values = distinct_values(variants, a);
+        if *axis == REPLICATE || values.len() < 2 {
+            continue;
+        }
+        let categories: Vec<String> = values.iter().map(|x| label(a, x)).collect();
+        // (model, the other keys' values) -> per (set, criterion) its points.
+        type Points = Vec<(f64, f64, Option<[f64; 2]>)>;
+        let mut lines: Vec<(&str, String, Vec<Points>)> = Vec::new();
+        let panel = |s: usize, c: usize| c * sets.len() + s;
+        for m in &data {
+            let Some(&(_, x)) = m.setting.iter().find(|(i, _)| *i == a) else {
+                continue;
+            };
+            let rest: Vec<String> = m
+                .setting
+                .iter()
+                .filter(|(i, _)| *i != a)
+                .map(|&(i, x)| format!("{}={}", short_key(axes[i]), label(i, x)))
+                .collect();
+            let rest = rest.join(", ");
+            let at = values.iter().position(|v| *v == x).unwrap_or(0) as f64;
+            let s = sets.iter().position(|s| *s == m.set).unwrap_or(0);
+            let line = match lines
+                .iter()
+                .position(|(mm, r, _)| *mm == m.model && *r == rest)
+            {
+                Some(i) => i,
+                None => {
+                    lines.push((
+                        m.model,
+                        rest,
+                        vec![Vec::new(); sets.len() * Criterion::ALL.len()],
+                    ));
+                    lines.len() - 1
+                }
+            };
+            for (c, rate) in m.task.iter().enumerate() {
+                lines[line].2[panel(s, c)].push((at, rate.rate, Some(rate.ci95)));
+            }
+        }
+        for (_, _, points) in &mut lines {
+            for p in points {
+                p.sort_by(|p, q| p.0.total_cmp(&q.0));
+            }
+        }
+        // A model the other keys leave unchanged is one line.
+        let mut legend: Vec<String> = Vec::new();
+        let mut kept: Vec<(usize, &Vec<Points>)> = Vec::new();
+        for model in &models {
+            let own: Vec<&(&str, String, Vec<Points>)> =
+                lines.iter().filter(|(m, _, _)| m == model).collect();
+            if own.is_empty() {
+                continue;
+            }
+            if own.iter().all(|(_, _, p)| *p == own[0].2) {
+                legend.push(model.to_string());
+                kept.push((legend.len() - 1, &own[0].2));
+            } else {
+                for (m, rest, p) in own {
+                    legend.push(if rest.is_empty() {
+                        m.to_string()
+                    } else {
+                        format!("{m}, {rest}")
+                    });
+                    kept.push((legend.len() - 1, p));
                 }
             }
-            values
-        };
-        let (columns, rows) = (distinct(0), distinct(1));
-        if columns.len() > 1 && rows.len() > 1 {
-            for (set, model) in &pairs {
-                for criterion in Criterion::ALL {
-                    let values = rows
-                        .iter()
-                        .map(|y| {
-                            columns
-                                .iter()
-                                .map(|x| {
-                                    built.iter().find_map(|(v, b)| {
-                                        (value_text(&v.assignments[0].1) == *x
-                                            && value_text(&v.assignments[1].1) == *y)
-                                            .then(|| {
-                                                b.rows
-                                                    .iter()
-                                                    .find(|r| &r.set == set && &r.model == model)
-                                                    .map(|r| r.summary.rates(criterion).task.rate)
-                                            })
-                                            .flatten()
-                                    })
-                                })
-                                .collect()
+        }
+        let mut panels = Vec::new();
+        for (c, criterion) in Criterion::ALL.iter().enumerate() {
+            for (s, set) in sets.iter().enumerate() {
+                panels.push(Panel {
+                    title: format!("{set}, {}", criterion.name()),
+                    x_label: axis.to_string(),
+                    y_label: "task success rate".into(),
+                    kind: PanelKind::Categories {
+                        categories: categories.clone(),
+                        y_range: [0.0, 1.0],
+                        series: kept
+                            .iter()
+                            .map(|(legend, points)| Series {
+                                legend: *legend,
+                                points: points[panel(s, c)].clone(),
+                            })
+                            .filter(|s| !s.points.is_empty())
+                            .collect(),
+                    },
+                });
+            }
+        }
+        figures.push((
+            format!("rate-{}", slug(axis)),
+            Figure {
+                title: format!("Task success against {axis} (95% Wilson intervals)"),
+                columns: sets.len(),
+                panels,
+                legend,
+            },
+        ));
+    }
+    if axes.len() == 2 && !axes.contains(&REPLICATE) {
+        let (xs, ys) = (distinct_values(variants, 0), distinct_values(variants, 1));
+        if xs.len() > 1 && ys.len() > 1 {
+            for model in &models {
+                let cell = |s: &str, c: usize, x: &Json, y: &Json| {
+                    data.iter()
+                        .find(|m| {
+                            m.model == *model
+                                && m.set == s
+                                && m.setting.iter().any(|&(i, v)| i == 0 && v == x)
+                                && m.setting.iter().any(|&(i, v)| i == 1 && v == y)
                         })
-                        .collect();
-                    charts.push((
-                        format!("grid-{}-{}-{}", slug(model), slug(set), criterion.name()),
-                        Chart::HeatMap {
-                            title: format!("{model}, {set}: task success ({})", criterion.name()),
+                        .map(|m| m.task[c].rate)
+                };
+                let mut panels = Vec::new();
+                for (c, criterion) in Criterion::ALL.iter().enumerate() {
+                    for set in &sets {
+                        panels.push(Panel {
+                            title: format!("{set}, {}", criterion.name()),
                             x_label: axes[0].to_string(),
                             y_label: axes[1].to_string(),
-                            columns: columns.clone(),
-                            rows: rows.clone(),
-                            values,
+                            kind: PanelKind::HeatMap {
+                                columns: xs.iter().map(|x| label(0, x)).collect(),
+                                rows: ys.iter().map(|y| label(1, y)).collect(),
+                                values: ys
+                                    .iter()
+                                    .map(|y| xs.iter().map(|x| cell(*set, c, x, y)).collect())
+                                    .collect(),
+                            },
+                        });
+                    }
+                }
+                let varies = panels.iter().any(|p| match &p.kind {
+                    PanelKind::HeatMap { values, .. } => {
+                        values.iter().flatten().any(|v| *v != values[0][0])
+                    }
+                    _ => false,
+                });
+                if varies {
+                    figures.push((
+                        format!("grid-{}", slug(model)),
+                        Figure {
+                            title: format!("{model}: task success"),
+                            columns: sets.len(),
+                            panels,
+                            legend: Vec::new(),
                         },
                     ));
                 }
             }
         }
     }
-    let curves: Vec<(&VariantResult, &Vec<(f64, f64, f64)>)> = built
+    let curves: Vec<(&VariantResult, &Vec<(f64, f64, f64)>)> = variants
         .iter()
-        .filter_map(|(v, b)| b.curve.as_ref().map(|c| (*v, c)))
+        .filter_map(|v| v.built.as_ref()?.curve.as_ref().map(|c| (v, c)))
         .collect();
     if !curves.is_empty() {
-        for (stem, title, pick) in [
-            ("training-loss", "Fine-tune: held-out loss", 1usize),
-            (
-                "training-balanced-accuracy",
-                "Fine-tune: held-out balanced accuracy",
-                2,
-            ),
-        ] {
-            let series: Vec<Series> = curves
-                .iter()
-                .map(|(v, c)| Series {
-                    name: short_name(v),
-                    points: c
-                        .iter()
-                        .map(|p| (p.0, if pick == 1 { p.1 } else { p.2 }, None))
-                        .collect(),
-                })
-                .collect();
-            let top = series
-                .iter()
-                .flat_map(|s| s.points.iter().map(|p| p.1))
-                .fold(0.0f64, f64::max);
-            charts.push((
-                stem.to_string(),
-                Chart::Lines {
-                    title: title.into(),
-                    x_label: "epoch".into(),
-                    y_label: if pick == 1 {
-                        "loss (nats)"
-                    } else {
-                        "balanced accuracy"
-                    }
-                    .into(),
-                    y_range: if pick == 1 {
-                        [0.0, (top * 1.1).max(0.1)]
-                    } else {
-                        [0.0, 1.0]
-                    },
-                    series,
-                },
-            ));
-        }
+        let top = curves
+            .iter()
+            .flat_map(|(_, c)| c.iter().map(|p| p.1))
+            .fold(0.0f64, f64::max);
+        let panel = |title: &str,
+                     y_label: &str,
+                     y_range: [f64; 2],
+                     pick: fn(&(f64, f64, f64)) -> f64| Panel {
+            title: title.into(),
+            x_label: "epoch".into(),
+            y_label: y_label.into(),
+            kind: PanelKind::Curves {
+                y_range,
+                series: curves
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (_, c))| Series {
+                        legend: i,
+                        points: c.iter().map(|p| (p.0, pick(p), None)).collect(),
+                    })
+                    .collect(),
+            },
+        };
+        figures.push((
+            "training".to_string(),
+            Figure {
+                title: "Fine-tune: held-out curves".into(),
+                columns: 2,
+                panels: vec![
+                    panel("loss", "loss (nats)", [0.0, (top * 1.1).max(0.1)], |p| p.1),
+                    panel("balanced accuracy", "balanced accuracy", [0.0, 1.0], |p| {
+                        p.2
+                    }),
+                ],
+                legend: curves
+                    .iter()
+                    .map(|(v, _)| short_name(variants, v))
+                    .collect(),
+            },
+        ));
     }
-    charts
+    figures
 }
 
-fn short_name(v: &VariantResult) -> String {
+/// A variant by its swept values: `crop_size=64, camera_jitter=on`.
+fn short_name(variants: &[VariantResult], v: &VariantResult) -> String {
     if v.assignments.is_empty() {
         v.label.clone()
     } else {
         v.assignments
             .iter()
-            .map(|(k, x)| format!("{}={}", k.rsplit('.').next().unwrap_or(k), value_text(x)))
+            .enumerate()
+            .map(|(i, (k, x))| format!("{}={}", short_key(k), value_label(variants, i, x)))
             .collect::<Vec<_>>()
             .join(", ")
     }
@@ -482,8 +629,9 @@ fn escape(s: &str) -> String {
 }
 
 /// `index.html`: the table, the plots (their SVG inlined) and every variant's contact sheets
-/// as data URIs. A small script records on the body how many images failed to decode, for
-/// the test that opens the page in a headless browser.
+/// as data URIs. A small script records on the body how many images failed to decode, how
+/// many plots there are, how many of their texts run outside their image and how many cover a
+/// data point, for the test that opens the page in a headless browser.
 pub fn html(
     experiment: &str,
     variants: &[VariantResult],
@@ -580,7 +728,11 @@ pub fn html(
     if !plots.is_empty() {
         out.push_str("<h2>Plots</h2>\n");
         for (name, svg) in plots {
-            let _ = writeln!(out, "<figure id=\"{}\">{svg}</figure>", escape(name));
+            let _ = writeln!(
+                out,
+                "<figure class=\"plot\" id=\"{}\">{svg}</figure>",
+                escape(name)
+            );
         }
     }
     out.push_str("<h2>Trials</h2>\n");
@@ -593,7 +745,7 @@ pub fn html(
                 out,
                 "<figure><figcaption>{}: {}, {}</figcaption><img class=\"sheet\" alt=\"trials\" \
                  src=\"data:image/png;base64,{}\"></figure>",
-                escape(&short_name(v)),
+                escape(&short_name(variants, v)),
                 escape(&r.model),
                 escape(&r.set),
                 base64::engine::general_purpose::STANDARD.encode(&bytes)
@@ -604,7 +756,18 @@ pub fn html(
         "<script>window.addEventListener('load',function(){var bad=0;\
          document.querySelectorAll('img').forEach(function(i){if(!i.complete||i.naturalWidth===0)bad++;});\
          document.body.setAttribute('data-images',document.images.length);\
-         document.body.setAttribute('data-broken-images',bad);});</script>\n</body></html>\n",
+         document.body.setAttribute('data-broken-images',bad);\
+         var plots=0,outside=[],over=[];\
+         document.querySelectorAll('figure.plot svg').forEach(function(svg){plots++;\
+         var f=svg.getBoundingClientRect();\
+         var dots=[].map.call(svg.querySelectorAll('circle'),function(c){return c.getBoundingClientRect();});\
+         svg.querySelectorAll('text').forEach(function(t){var b=t.getBoundingClientRect(),n=svg.parentNode.id+': '+t.textContent;\
+         if(b.left<f.left||b.top<f.top||b.right>f.right||b.bottom>f.bottom)outside.push(n);\
+         dots.forEach(function(d){if(b.left<d.right&&d.left<b.right&&b.top<d.bottom&&d.top<b.bottom)over.push(n);});});});\
+         document.body.setAttribute('data-plots',plots);\
+         document.body.setAttribute('data-text-outside',outside.length);\
+         document.body.setAttribute('data-text-over-points',over.length);\
+         document.body.setAttribute('data-layout-faults',outside.concat(over).join(' | '));});</script>\n</body></html>\n"
     );
     Ok(out)
 }
@@ -644,6 +807,8 @@ mod tests {
             assignments: vec![("build.crop_size".into(), Json::from(crop))],
             built: placed.map(|p| Built {
                 rows: vec![Row {
+                    set_name: "same-camera".into(),
+                    model_name: "finetuned".into(),
                     set: "Same camera".into(),
                     model: "Fine-tuned".into(),
                     summary: summary(p, 20 - p, 20),
@@ -679,25 +844,117 @@ mod tests {
     }
 
     #[test]
-    fn a_numeric_sweep_plots_rate_against_it_and_the_training_curves() {
+    fn a_sweep_plots_rate_against_its_values_per_set_and_criterion_and_the_curves() {
         let variants = [variant(64, Some(10)), variant(128, Some(18))];
         let charts = charts(&variants);
+        let names: Vec<&str> = charts.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["rate-build-crop-size", "training"]);
+        let figure = &charts[0].1;
+        assert_eq!(figure.legend, ["finetuned"]);
+        let titles: Vec<&str> = figure.panels.iter().map(|p| p.title.as_str()).collect();
+        assert_eq!(titles, ["same-camera, geometric", "same-camera, physical"]);
+        let PanelKind::Categories {
+            categories, series, ..
+        } = &figure.panels[0].kind
+        else {
+            panic!("categories")
+        };
+        assert_eq!(categories, &["64", "128"]);
+        assert_eq!(series.len(), 1);
+        assert_eq!(series[0].points[1].0, 1.0, "the second category");
+        assert_eq!(series[0].points[1].1, 0.9);
+        assert_eq!(charts[1].1.legend, ["crop_size=64", "crop_size=128"]);
+    }
+
+    /// A 2 x 2 grid over crop size and a mapping switched on or off, a fine-tuned model that
+    /// the grid changes and a base that it does not.
+    fn grid() -> Vec<VariantResult> {
+        let jitter = serde_json::json!({"position_m": 0.15, "target_m": 0.05});
+        let mut out = Vec::new();
+        for (i, crop) in [64, 128].into_iter().enumerate() {
+            for (j, jit) in [Json::Null, jitter.clone()].into_iter().enumerate() {
+                let mut v = variant(crop, Some(4 + 3 * i + 5 * j));
+                v.assignments.push(("render.camera_jitter".into(), jit));
+                let b = v.built.as_mut().unwrap();
+                b.rows.push(Row {
+                    set_name: "same-camera".into(),
+                    model_name: "base".into(),
+                    set: "Same camera".into(),
+                    model: "Base".into(),
+                    summary: summary(7, 0, 20),
+                    sheet: None,
+                });
+                out.push(v);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn swept_values_read_as_short_labels() {
+        let variants = grid();
+        assert_eq!(value_label(&variants, 1, &Json::Null), "off");
+        assert_eq!(
+            value_label(&variants, 1, &variants[1].assignments[1].1),
+            "on"
+        );
+        assert_eq!(value_label(&variants, 0, &Json::from(64)), "64");
+        let two = [
+            ("a", serde_json::json!({"position_m": 0.1})),
+            ("b", serde_json::json!({"position_m": 0.2})),
+        ]
+        .map(|(l, x)| VariantResult {
+            label: l.into(),
+            assignments: vec![("render.camera_jitter".into(), x)],
+            built: None,
+        });
+        assert_eq!(
+            value_label(&two, 0, &two[1].assignments[0].1),
+            "position_m=0.2"
+        );
+        assert_eq!(
+            short_name(&variants, &variants[1]),
+            "crop_size=64, camera_jitter=on"
+        );
+    }
+
+    #[test]
+    fn a_grid_gives_a_line_per_setting_one_for_a_shared_model_and_a_heat_map_per_varying_model() {
+        let charts = charts(&grid());
         let names: Vec<&str> = charts.iter().map(|(n, _)| n.as_str()).collect();
         assert_eq!(
             names,
             [
-                "rate-build-crop-size-geometric",
-                "rate-build-crop-size-physical",
-                "training-loss",
-                "training-balanced-accuracy"
+                "rate-build-crop-size",
+                "rate-render-camera-jitter",
+                "grid-finetuned",
+                "training"
             ]
         );
-        let Chart::Lines { series, .. } = &charts[0].1 else {
-            panic!("a line chart")
+        assert_eq!(
+            charts[0].1.legend,
+            [
+                "finetuned, camera_jitter=off",
+                "finetuned, camera_jitter=on",
+                "base"
+            ]
+        );
+        let PanelKind::HeatMap {
+            columns,
+            rows,
+            values,
+        } = &charts[2].1.panels[0].kind
+        else {
+            panic!("a heat map")
         };
-        assert_eq!(series.len(), 1);
-        assert_eq!(series[0].points[1].0, 128.0);
-        assert_eq!(series[0].points[1].1, 0.9);
+        assert_eq!(
+            (columns.as_slice(), rows.as_slice()),
+            (
+                &["64".to_string(), "128".into()][..],
+                &["off".to_string(), "on".into()][..]
+            )
+        );
+        assert_eq!(values[1][0], Some(0.45), "crop 64, jitter on: 9 of 20");
     }
 
     fn replicate(crop: i64, r: i64, placed: usize) -> VariantResult {
@@ -736,9 +993,14 @@ mod tests {
             "{md}"
         );
         // No chart against the replicate number; one against the crop size.
-        let names: Vec<String> = charts(&variants).into_iter().map(|(n, _)| n).collect();
-        assert!(names.iter().all(|n| !n.contains("replicate")), "{names:?}");
-        assert!(names.contains(&"rate-build-crop-size-geometric".to_string()));
+        let charts = charts(&variants);
+        let names: Vec<&str> = charts.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["rate-build-crop-size", "training"]);
+        let PanelKind::Categories { series, .. } = &charts[0].1.panels[0].kind else {
+            panic!("categories")
+        };
+        assert_eq!(series.len(), 1, "the replicates pooled into one line");
+        assert_eq!(series[0].points[0].1, 0.6, "36 of 60");
         assert!(
             pooled(&[variant(64, Some(10))]).is_empty(),
             "no replicates, no pooling"
@@ -749,7 +1011,7 @@ mod tests {
     fn the_page_is_self_contained() {
         let variants = [variant(64, Some(10)), variant(128, None)];
         let page = html("e", &variants, &[("p".into(), "<svg></svg>".into())]).unwrap();
-        assert!(page.contains("<figure id=\"p\"><svg></svg></figure>"));
+        assert!(page.contains("<figure class=\"plot\" id=\"p\"><svg></svg></figure>"));
         assert!(page.contains("Not built yet: e[crop_size=128]."));
         assert!(
             !page.contains("http://") && !page.contains("https://") && !page.contains("src=\"/")

@@ -53,7 +53,9 @@ impl Stage for SweepReportStage {
         1.0
     }
     fn version(&self) -> u32 {
-        1
+        // 2: figures of small multiples (a panel per set and criterion) over categorical axes,
+        //    legends below the panels, short labels; the page checks its plots' layout.
+        2
     }
     fn params(&self) -> Json {
         to_params(&Params {
@@ -97,6 +99,8 @@ impl Stage for SweepReportStage {
                         .into_iter()
                         .map(|e| Row {
                             sheet: Some(report.sheet_file(&e.model, &e.set)),
+                            set_name: e.set.clone(),
+                            model_name: e.model.clone(),
                             set: e.set_title,
                             model: e.model_title,
                             summary: e.summary,
