@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use orchestrate::engine::Outcome;
 use orchestrate::evaluate::{Step, summarise};
 use orchestrate::stages::{EvaluationOutput, Paper};
-use parry3d_f64::math::Vector;
+use parry3d_f64::math::{Pose3, Vector};
 
 mod common;
 
@@ -94,6 +94,27 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         .collect();
     assert_eq!(rebuilt.len(), 2, "{rebuilt:?}");
     assert!(rebuilt.contains(&"peg/evaluate.base.tiny") && rebuilt.contains(&"peg/report"));
+
+    // The table-normal approach: every hand straight down, whatever the camera,
+    // with its jaw in the table plane, the plans and the check run again.
+    let mut down = TINY.to_vec();
+    down.push("evaluate.policy.approach=table_normal");
+    let (dag, report) = common::run_file(Path::new("experiments/peg.yaml"), &down, &cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let record = EvaluationOutput::at(&common::out_dir(&cache, &dag, "peg/evaluate.base.tiny"))
+        .record()
+        .unwrap();
+    let poses: Vec<Pose3> = record
+        .trials
+        .iter()
+        .filter_map(|t| t.t_world_tcp.as_ref().map(Pose3::from))
+        .collect();
+    assert!(!poses.is_empty(), "{:?}", record.trials);
+    for t in poses {
+        let (y, z) = (t.rotation * Vector::Y, t.rotation * Vector::Z);
+        assert!((z - Vector::new(0.0, 0.0, -1.0)).length() < 1e-9, "{z}");
+        assert!(y.z.abs() < 1e-9, "{y}");
+    }
     std::fs::remove_dir_all(&cache).unwrap();
     std::fs::remove_dir_all(&reports).unwrap();
 }

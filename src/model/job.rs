@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use parry3d_f64::math::{Pose3, Vector};
 use serde::{Deserialize, Serialize};
 
 use rand::SeedableRng as _;
@@ -20,7 +21,8 @@ use crate::dataset::dexnet::read_dataset;
 use crate::dataset::npz::read_npz;
 use crate::grasp::record::PoseRecord;
 use crate::policy::cem::{Plan, PolicySpec, plan};
-use crate::policy::sampler::DepthView;
+use crate::policy::sampler::{self, DepthView};
+use crate::policy::{Approach, Table};
 use crate::render::camera::Intrinsics;
 use crate::render::depth::TABLE_ID;
 use crate::render::frames::{frame_rng, read_gray_png};
@@ -278,13 +280,18 @@ pub struct PlanJob {
     pub out: PathBuf,
 }
 
-/// A rendered frame: its depth image (`.npz`) and the part's mask (PNG, part = 1).
+/// A rendered frame: its depth image (`.npz`), the part's mask (PNG, part = 1) and, for the
+/// table-normal approach (which needs the table's normal), where the camera was.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FrameFiles {
     pub index: u64,
     pub depth: PathBuf,
     pub mask: PathBuf,
+    /// Only where the approach needs it, so that the other approaches' jobs (written into the
+    /// stage's output) stay as they were.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_world_camera: Option<PoseRecord>,
 }
 
 /// `plans.json`: every frame's plan, and how many of the policy's mixture fits fell back.
@@ -369,11 +376,33 @@ impl PlanJob {
                 &mut quality,
             )
             .with_context(|| format!("frame {}", f.index))?;
+            // The table's normal in the camera frame; the other approaches do not read it.
+            let up = match (&f.t_world_camera, self.policy.approach) {
+                (Some(t), _) => Pose3::from(t).rotation.inverse() * Vector::Z,
+                (None, Approach::TableNormal) => anyhow::bail!(
+                    "frame {}: the table-normal approach needs the camera's pose, and the job \
+                     has none",
+                    f.index
+                ),
+                (None, _) => -Vector::Z,
+            };
             let t_camera_grasp = plan.as_ref().map(|p| {
-                PoseRecord::from(
-                    &p.grasp
-                        .t_camera_grasp(&self.intrinsics, self.policy.approach),
-                )
+                let width_px = sampler::max_width_px(
+                    &view,
+                    &self.intrinsics,
+                    self.policy.sampler.gripper_width_m,
+                );
+                let table = Table {
+                    up,
+                    // A planned grasp's depth is admissible, so its jaw line has a surface.
+                    nearest_depth: sampler::nearest_depth_on_jaw(&view, &p.grasp, width_px)
+                        .unwrap_or(p.grasp.depth),
+                };
+                PoseRecord::from(&p.grasp.t_camera_grasp(
+                    &self.intrinsics,
+                    self.policy.approach,
+                    &table,
+                ))
             });
             let planned = FramePlan {
                 frame: f.index,

@@ -36,6 +36,20 @@ pub enum Approach {
     OpticalAxis,
     /// Along the camera ray through the grasp centre, as the paper describes.
     CameraRay,
+    /// Down the table's normal, as a cell that knows its table executes a planar grasp: the
+    /// jaw axis is the image's projected onto the table plane and the TCP lies the sampled
+    /// offset under the nearest surface along the normal, so a tilted camera tilts neither.
+    TableNormal,
+}
+
+/// What the table-normal approach takes from a frame, in the camera frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Table {
+    /// The table's upward normal.
+    pub up: Vector,
+    /// The depth (along the optical axis) of the nearest surface on the grasp's jaw line, the
+    /// one the sampler's offsets are measured from.
+    pub nearest_depth: f64,
 }
 
 /// Half a turn folded away: the same jaw axis, angle in [-pi/2, pi/2).
@@ -64,13 +78,21 @@ impl ImageGrasp {
         )
     }
 
-    /// T_camera_grasp: the TCP at the back-projected centre, z the approach, y the jaw axis
-    /// (the image axis made orthogonal to the approach), x = y cross z.
-    pub fn t_camera_grasp(&self, k: &Intrinsics, approach: Approach) -> Pose3 {
-        let centre = k.back_project(self.u, self.v, self.depth);
-        let z = match approach {
-            Approach::OpticalAxis => Vector::Z,
-            Approach::CameraRay => centre.normalize(),
+    /// T_camera_grasp: the TCP at the back-projected centre (for the table normal: the
+    /// centre's ray at the nearest surface, then the offset below it down the normal), z the
+    /// approach, y the jaw axis (the image axis made orthogonal to the approach), x = y cross z.
+    pub fn t_camera_grasp(&self, k: &Intrinsics, approach: Approach, table: &Table) -> Pose3 {
+        let (centre, z) = match approach {
+            Approach::OpticalAxis => (k.back_project(self.u, self.v, self.depth), Vector::Z),
+            Approach::CameraRay => {
+                let centre = k.back_project(self.u, self.v, self.depth);
+                (centre, centre.normalize())
+            }
+            Approach::TableNormal => {
+                let down = -table.up.normalize();
+                let surface = k.back_project(self.u, self.v, table.nearest_depth);
+                (surface + down * (self.depth - table.nearest_depth), down)
+            }
         };
         let in_image = Vector::new(self.angle.cos(), self.angle.sin(), 0.0);
         let y = (in_image - z * in_image.dot(z)).normalize();
@@ -137,8 +159,12 @@ mod tests {
     fn a_centred_grasp_approaches_along_the_optical_axis_either_way() {
         let k = IntrinsicsSpec::Primesense.resolve().unwrap();
         let g = ImageGrasp::new(k.cx, k.cy, 0.0, 0.7);
-        for approach in [Approach::OpticalAxis, Approach::CameraRay] {
-            let t = g.t_camera_grasp(&k, approach);
+        for approach in [
+            Approach::OpticalAxis,
+            Approach::CameraRay,
+            Approach::TableNormal,
+        ] {
+            let t = g.t_camera_grasp(&k, approach, &looking_down(0.7));
             assert!((t.translation - Vector::new(0.0, 0.0, 0.7)).length() < 1e-12);
             assert!((t.rotation * Vector::Z - Vector::Z).length() < 1e-12);
             assert!((t.rotation * Vector::Y - Vector::X).length() < 1e-12);
@@ -149,7 +175,7 @@ mod tests {
     fn off_centre_the_camera_ray_tilts_the_approach_and_keeps_a_right_handed_frame() {
         let k = IntrinsicsSpec::Primesense.resolve().unwrap();
         let g = ImageGrasp::new(k.cx + 200.0, k.cy - 100.0, 0.7, 0.6);
-        let ray = g.t_camera_grasp(&k, Approach::CameraRay);
+        let ray = g.t_camera_grasp(&k, Approach::CameraRay, &looking_down(0.59));
         let z = ray.rotation * Vector::Z;
         assert!((z - ray.translation.normalize()).length() < 1e-12);
         let (x, y) = (ray.rotation * Vector::X, ray.rotation * Vector::Y);
@@ -159,7 +185,57 @@ mod tests {
         let (u2, v2, _) = k.project(ray.translation + y * 0.01);
         let (u, v, _) = k.project(ray.translation);
         assert!((fold_angle((v2 - v).atan2(u2 - u)) - g.angle).abs() < 1e-3);
-        let optical = g.t_camera_grasp(&k, Approach::OpticalAxis);
+        let optical = g.t_camera_grasp(&k, Approach::OpticalAxis, &looking_down(0.59));
         assert!((optical.rotation * Vector::Z - Vector::Z).length() < 1e-12);
+    }
+
+    /// A camera looking straight down at a surface `nearest_depth` away.
+    fn looking_down(nearest_depth: f64) -> Table {
+        Table {
+            up: Vector::new(0.0, 0.0, -1.0),
+            nearest_depth,
+        }
+    }
+
+    #[test]
+    fn under_a_tilted_camera_the_table_normal_approach_is_vertical_with_the_jaw_in_the_table_plane()
+    {
+        let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+        // The peg's other camera: 16 cm off, 13 degrees off vertical.
+        let t_world_camera = crate::render::camera::look_at(
+            Vector::new(0.66, 0.0, 0.68),
+            Vector::new(0.5, 0.0, 0.0),
+        )
+        .unwrap();
+        let up = t_world_camera.rotation.inverse() * Vector::Z;
+        let (nearest, offset) = (0.66, 0.002);
+        let g = ImageGrasp::new(k.cx + 60.0, k.cy - 30.0, 0.5, nearest + offset);
+        let table = Table {
+            up,
+            nearest_depth: nearest,
+        };
+        let t_world_tcp = t_world_camera * g.t_camera_grasp(&k, Approach::TableNormal, &table);
+        let (x, y, z) = (
+            t_world_tcp.rotation * Vector::X,
+            t_world_tcp.rotation * Vector::Y,
+            t_world_tcp.rotation * Vector::Z,
+        );
+        assert!((z - Vector::new(0.0, 0.0, -1.0)).length() < 1e-12, "{z}");
+        assert!(
+            y.z.abs() < 1e-12,
+            "the jaw axis lies in the table plane: {y}"
+        );
+        assert!((x.cross(y) - z).length() < 1e-12);
+        // The TCP: the offset straight down from where the centre's ray meets the surface.
+        let surface = t_world_camera * k.back_project(g.u, g.v, nearest);
+        assert!((t_world_tcp.translation - (surface - Vector::Z * offset)).length() < 1e-12);
+        // The camera ray would have tilted it by the camera's angle.
+        let ray = t_world_camera * g.t_camera_grasp(&k, Approach::CameraRay, &table);
+        assert!((ray.rotation * Vector::Z).z > -0.99);
+        // The jaw still runs along the image angle, seen from the camera.
+        let t_camera = g.t_camera_grasp(&k, Approach::TableNormal, &table);
+        let (u, v, _) = k.project(t_camera.translation);
+        let (u2, v2, _) = k.project(t_camera.translation + t_camera.rotation * Vector::Y * 0.01);
+        assert!((fold_angle((v2 - v).atan2(u2 - u)) - g.angle).abs() < 0.05);
     }
 }

@@ -208,10 +208,16 @@ pub fn depth_admissible(
     width_px: f64,
     spec: &SamplerSpec,
 ) -> bool {
-    let f = g.features(width_px);
     let [lo, hi] = spec.depth_offsets_m;
-    nearest_depth_along(view, [f[0], f[1]], [f[2], f[3]])
+    nearest_depth_on_jaw(view, g, width_px)
         .is_some_and(|n| g.depth >= n + lo - 1e-9 && g.depth <= n + hi + 1e-9)
+}
+
+/// The nearest surface's depth on a grasp's jaw line (`width_px` long): what its depth offset
+/// is measured from.
+pub fn nearest_depth_on_jaw(view: &DepthView, g: &ImageGrasp, width_px: f64) -> Option<f64> {
+    let f = g.features(width_px);
+    nearest_depth_along(view, [f[0], f[1]], [f[2], f[3]])
 }
 
 fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {

@@ -82,6 +82,13 @@ pub struct Pooled {
     pub task: Vec<(Rate, [f64; 2])>,
 }
 
+/// Whether two rows are one evaluation's trials (a shared artifact): equal summaries, down to
+/// the spread of the chosen grasps' predicted qualities, which independent trainings do not
+/// repeat.
+fn same_trials(a: &Row, b: &Row) -> bool {
+    a.summary == b.summary
+}
+
 /// The settings of a sweep over `replicate`, each pooled over its replicates, in the order the
 /// variants first show them; none when `replicate` is not swept.
 pub fn pooled(variants: &[VariantResult]) -> Vec<Pooled> {
@@ -102,6 +109,9 @@ pub fn pooled(variants: &[VariantResult]) -> Vec<Pooled> {
                 .iter_mut()
                 .find(|(s, first, _)| *s == setting && first.set == r.set && first.model == r.model)
             {
+                // A model the replicate does not change (the base) gives every replicate the
+                // same trials: they count once.
+                Some((_, _, rows)) if rows.iter().any(|x| same_trials(x, r)) => {}
                 Some((_, _, rows)) => rows.push(r),
                 None => groups.push((setting.clone(), r, vec![r])),
             }
@@ -162,7 +172,9 @@ fn pooled_table(pooled: &[Pooled]) -> (Vec<String>, Vec<Vec<String>>) {
 
 const POOLED_NOTE: &str = "Pooled: the successes and trials of every replicate of a setting \
      (the same evaluation frames, other training frames and fine-tune seeds), with the 95% \
-     Wilson interval of the pool; the range is the lowest and the highest replicate's rate.";
+     Wilson interval of the pool; the range is the lowest and the highest replicate's rate. A \
+     model the replicate does not change (the base: one evaluation shared by every replicate) \
+     counts its trials once, as one replicate.";
 
 pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
     let axes = axes(variants);
@@ -323,6 +335,8 @@ struct Measured<'a> {
     model: &'a str,
     /// In [`Criterion::ALL`]'s order.
     task: Vec<Rate>,
+    /// The rows pooled, so that a shared evaluation counts once.
+    rows: Vec<&'a Row>,
 }
 
 fn measured(variants: &[VariantResult]) -> Vec<Measured<'_>> {
@@ -347,8 +361,10 @@ fn measured(variants: &[VariantResult]) -> Vec<Measured<'_>> {
                 .iter_mut()
                 .find(|m| m.setting == setting && m.set == r.set_name && m.model == r.model_name);
             match same {
+                Some(m) if m.rows.iter().any(|x| same_trials(x, r)) => {}
                 // Another replicate of a setting: its trials join the pool.
                 Some(m) => {
+                    m.rows.push(r);
                     for (pooled, t) in m.task.iter_mut().zip(&task) {
                         *pooled =
                             Rate::new(pooled.successes + t.successes, pooled.trials + t.trials);
@@ -359,6 +375,7 @@ fn measured(variants: &[VariantResult]) -> Vec<Measured<'_>> {
                     set: &r.set_name,
                     model: &r.model_name,
                     task,
+                    rows: vec![r],
                 }),
             }
         }
@@ -1004,6 +1021,41 @@ mod tests {
         assert!(
             pooled(&[variant(64, Some(10))]).is_empty(),
             "no replicates, no pooling"
+        );
+    }
+
+    #[test]
+    fn a_model_shared_by_the_replicates_counts_its_trials_once() {
+        let mut variants = [
+            replicate(64, 0, 10),
+            replicate(64, 1, 14),
+            replicate(128, 0, 18),
+        ];
+        for v in &mut variants {
+            v.built.as_mut().unwrap().rows.push(Row {
+                set_name: "same-camera".into(),
+                model_name: "base".into(),
+                set: "Same camera".into(),
+                model: "Base".into(),
+                summary: summary(7, 13, 20),
+                sheet: None,
+            });
+        }
+        let p = pooled(&variants);
+        let base = p.iter().find(|p| p.model == "Base").unwrap();
+        assert_eq!(p.len(), 4, "two settings, two models");
+        assert_eq!(base.replicates, 1);
+        assert_eq!((base.task[0].0.successes, base.task[0].0.trials), (7, 20));
+        let tuned = p.iter().find(|p| p.model == "Fine-tuned").unwrap();
+        assert_eq!((tuned.replicates, tuned.task[0].0.trials), (2, 40));
+        let charts = charts(&variants);
+        let PanelKind::Categories { series, .. } = &charts[0].1.panels[0].kind else {
+            panic!("categories")
+        };
+        let base_line = &series[charts[0].1.legend.iter().position(|l| l == "base").unwrap()];
+        assert_eq!(
+            base_line.points[0].2,
+            Some(crate::evaluate::Rate::new(7, 20).ci95)
         );
     }
 

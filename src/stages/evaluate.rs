@@ -21,6 +21,7 @@ use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
+use crate::policy::Approach;
 use crate::policy::cem::PolicySpec;
 use crate::recording::{Recorder, Setup, TrialView};
 use crate::render::frames::{Placement, read_gray_png};
@@ -318,6 +319,8 @@ impl Stage for PolicyStage {
                     index: f.index,
                     depth: frames.depth_path(f.index),
                     mask: frames.mask_path(f.index),
+                    t_world_camera: (self.policy.approach == Approach::TableNormal)
+                        .then(|| f.camera_pose.clone()),
                 })
                 .collect(),
             crop_size: self.crop_size,
