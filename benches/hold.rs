@@ -10,7 +10,8 @@ use std::collections::BTreeMap;
 
 use orchestrate::grasp::gripper::Gripper;
 use orchestrate::grasp::sampler::{CloseFailure, Sampler};
-use orchestrate::policy::sampler::{DepthView, sample};
+use orchestrate::policy::Table;
+use orchestrate::policy::sampler::{DepthView, max_width_px, sample};
 use orchestrate::render::depth::{TABLE_ID, render_part};
 use orchestrate::render::frames::{POSE, frame_pose, frame_rng};
 use orchestrate::scene::{Scene, rest_on_table};
@@ -142,8 +143,10 @@ fn main() {
                 .map(|p| p.z)
                 .fold(f64::MIN, f64::max);
             let mut rng = ChaCha8Rng::seed_from_u64(i);
+            let width_px = max_width_px(&view, &k, policy.sampler.gripper_width_m);
             for g in sample(&view, &k, &policy.sampler, CANDIDATES, &mut rng) {
-                let t_world_tcp = t_world_camera * g.t_camera_grasp(&k, policy.approach);
+                let table = Table::under(&t_world_camera, &view, &g, width_px);
+                let t_world_tcp = t_world_camera * g.t_camera_grasp(&k, policy.approach, &table);
                 let t_object_tcp = t_world_object.inverse() * t_world_tcp;
                 let closed = sampler.close(&t_object_tcp);
                 let held = closed.is_ok();

@@ -7,7 +7,11 @@ use std::process::ExitCode;
 
 use orchestrate::engine::Outcome;
 use orchestrate::evaluate::{Step, summarise};
-use orchestrate::stages::{EvaluationOutput, Paper};
+use orchestrate::policy::ImageGrasp;
+use orchestrate::policy::sampler::{DepthView, depth_offsets};
+use orchestrate::render::depth::TABLE_ID;
+use orchestrate::render::frames::read_gray_png;
+use orchestrate::stages::{EvaluationOutput, Paper, RenderOutput};
 use parry3d_f64::math::{Pose3, Vector};
 
 mod common;
@@ -114,6 +118,49 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         let (y, z) = (t.rotation * Vector::Y, t.rotation * Vector::Z);
         assert!((z - Vector::new(0.0, 0.0, -1.0)).length() < 1e-9, "{z}");
         assert!(y.z.abs() < 1e-9, "{y}");
+    }
+
+    // depth_range: training: the search's depths are the training frames' valid grasps'.
+    let mut from_data = TINY.to_vec();
+    from_data.push("evaluate.policy.depth_range=training");
+    let (dag, report) = common::run_file(Path::new("experiments/peg.yaml"), &from_data, &cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let training = common::out_dir(&cache, &dag, "peg/render");
+    let training = RenderOutput::at(&training);
+    let record = training.record().unwrap();
+    let mut offsets = Vec::new();
+    for f in &record.frames {
+        let (depth, [height, width]) = training.depth(f.index).unwrap();
+        let (mask, _) = read_gray_png(&training.mask_path(f.index)).unwrap();
+        let mask: Vec<bool> = mask.iter().map(|&m| m != TABLE_ID).collect();
+        let view = DepthView {
+            width,
+            height,
+            depth: &depth,
+            mask: Some(&mask),
+        };
+        let valid: Vec<ImageGrasp> = f
+            .grasps
+            .iter()
+            .filter(|g| g.valid)
+            .map(|g| ImageGrasp::new(g.u, g.v, g.angle, g.depth))
+            .collect();
+        offsets.extend(depth_offsets(&view, &record.intrinsics, 0.05, &valid));
+    }
+    assert!(!offsets.is_empty());
+    let lo = offsets.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = offsets.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let job: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(common::out_dir(&cache, &dag, "peg/policy.base.tiny").join("plan-job.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    // To the last bits but one: serde_json's default float parsing is not always correctly
+    // rounded.
+    let range = &job["policy"]["sampler"]["depth_offsets_m"];
+    for (i, want) in [lo, hi].into_iter().enumerate() {
+        let got = range[i].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-15, "{range} against {lo} {hi}");
     }
     std::fs::remove_dir_all(&cache).unwrap();
     std::fs::remove_dir_all(&reports).unwrap();

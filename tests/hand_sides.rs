@@ -6,7 +6,7 @@
 
 use orchestrate::grasp::gripper::Gripper;
 use orchestrate::grasp::sampler::{CloseFailure, Sampler, SamplerConfig};
-use orchestrate::policy::{Approach, ImageGrasp};
+use orchestrate::policy::{Approach, ImageGrasp, Table};
 use orchestrate::render::camera::{IntrinsicsSpec, look_at};
 use orchestrate::scene::{Part, PoseSpec, Primitive, Scene, Solid};
 use parry3d_f64::math::{Pose3, Vector};
@@ -39,7 +39,11 @@ fn finger_hits(eye: Vector, approach: Approach, grasps: usize) -> (usize, usize)
             rng.random_range(-std::f64::consts::FRAC_PI_2..std::f64::consts::FRAC_PI_2),
             top + rng.random_range(-0.01..0.03),
         );
-        let t_world_tcp = t_world_camera * g.t_camera_grasp(&k, approach);
+        let table = Table {
+            up: t_world_camera.rotation.inverse() * Vector::Z,
+            nearest_depth: top,
+        };
+        let t_world_tcp = t_world_camera * g.t_camera_grasp(&k, approach, &table);
         let t_object_tcp = t_world_object.inverse() * t_world_tcp;
         if let Err(CloseFailure::OpenHandCollision { hits }) = sampler.close(&t_object_tcp) {
             left += hits.iter().filter(|h| h.hand == "left finger").count();

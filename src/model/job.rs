@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use parry3d_f64::math::{Pose3, Vector};
+use parry3d_f64::math::{Pose3, Rot3};
 use serde::{Deserialize, Serialize};
 
 use rand::SeedableRng as _;
@@ -376,15 +376,15 @@ impl PlanJob {
                 &mut quality,
             )
             .with_context(|| format!("frame {}", f.index))?;
-            // The table's normal in the camera frame; the other approaches do not read it.
-            let up = match (&f.t_world_camera, self.policy.approach) {
-                (Some(t), _) => Pose3::from(t).rotation.inverse() * Vector::Z,
+            let t_world_camera = match (&f.t_world_camera, self.policy.approach) {
+                (Some(t), _) => Pose3::from(t),
                 (None, Approach::TableNormal) => anyhow::bail!(
                     "frame {}: the table-normal approach needs the camera's pose, and the job \
                      has none",
                     f.index
                 ),
-                (None, _) => -Vector::Z,
+                // The other approaches do not read the table.
+                (None, _) => Pose3::from_rotation(Rot3::from_rotation_x(std::f64::consts::PI)),
             };
             let t_camera_grasp = plan.as_ref().map(|p| {
                 let width_px = sampler::max_width_px(
@@ -392,12 +392,7 @@ impl PlanJob {
                     &self.intrinsics,
                     self.policy.sampler.gripper_width_m,
                 );
-                let table = Table {
-                    up,
-                    // A planned grasp's depth is admissible, so its jaw line has a surface.
-                    nearest_depth: sampler::nearest_depth_on_jaw(&view, &p.grasp, width_px)
-                        .unwrap_or(p.grasp.depth),
-                };
+                let table = Table::under(&t_world_camera, &view, &p.grasp, width_px);
                 PoseRecord::from(&p.grasp.t_camera_grasp(
                     &self.intrinsics,
                     self.policy.approach,

@@ -53,11 +53,33 @@ pub struct PolicySpec {
     /// How the hand approaches the planar grasp in 3D.
     pub approach: Approach,
     pub sampler: SamplerSpec,
+    /// Where the TCP depths the search proposes come from; left out of the key's text at its
+    /// default, so that keys made before it stay.
+    #[serde(default, skip_serializing_if = "DepthRange::is_sampler")]
+    pub depth_range: DepthRange,
     /// How the network's qualities are computed: exact (the same plans on any machine) or
     /// fast (the machine's best, bfloat16 where the CPU has it); left out of the key's text
     /// while exact, the stage's numerics class covers it.
     #[serde(skip_serializing_if = "is_exact")]
     pub numerics: Mode,
+}
+
+/// The TCP depths under the nearest surface on the jaw line that the search proposes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthRange {
+    /// The sampler's `depth_offsets_m`.
+    #[default]
+    Sampler,
+    /// The offsets of the training frames' valid grasps, lowest to highest: the depths the
+    /// fine-tuned network was shown as good, instead of a range set by hand.
+    Training,
+}
+
+impl DepthRange {
+    fn is_sampler(&self) -> bool {
+        *self == DepthRange::Sampler
+    }
 }
 
 fn is_exact(mode: &Mode) -> bool {
@@ -77,6 +99,7 @@ impl Default for PolicySpec {
             segmask: true,
             approach: Approach::OpticalAxis,
             sampler: SamplerSpec::default(),
+            depth_range: DepthRange::Sampler,
             numerics: Mode::Exact,
         }
     }

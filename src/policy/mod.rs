@@ -52,6 +52,23 @@ pub struct Table {
     pub nearest_depth: f64,
 }
 
+impl Table {
+    /// The table (z up in the world) seen by a camera at `t_world_camera`, for grasp `g` in
+    /// `view` with a jaw `width_px` long; a jaw line that shows no surface (never one the
+    /// sampler proposed) measures from the grasp itself.
+    pub fn under(
+        t_world_camera: &Pose3,
+        view: &sampler::DepthView,
+        g: &ImageGrasp,
+        width_px: f64,
+    ) -> Table {
+        Table {
+            up: t_world_camera.rotation.inverse() * Vector::Z,
+            nearest_depth: sampler::nearest_depth_on_jaw(view, g, width_px).unwrap_or(g.depth),
+        }
+    }
+}
+
 /// Half a turn folded away: the same jaw axis, angle in [-pi/2, pi/2).
 pub fn fold_angle(angle: f64) -> f64 {
     use std::f64::consts::PI;

@@ -213,6 +213,29 @@ pub fn depth_admissible(
         .is_some_and(|n| g.depth >= n + lo - 1e-9 && g.depth <= n + hi + 1e-9)
 }
 
+/// Each grasp's TCP depth under the nearest surface on its jaw line (the policy's jaw: the
+/// gripper's widest opening at the part's nearest depth), as the sampler's offsets measure
+/// it; grasps whose jaw line shows no surface are left out.
+pub fn depth_offsets(
+    view: &DepthView,
+    k: &Intrinsics,
+    gripper_width_m: f64,
+    grasps: &[ImageGrasp],
+) -> Vec<f64> {
+    let width_px = max_width_px(view, k, gripper_width_m);
+    grasps
+        .iter()
+        .filter_map(|g| nearest_depth_on_jaw(view, g, width_px).map(|n| g.depth - n))
+        .collect()
+}
+
+/// The lowest and highest of `offsets`, none for none.
+pub fn offset_range(offsets: &[f64]) -> Option<[f64; 2]> {
+    let lo = offsets.iter().copied().reduce(f64::min)?;
+    let hi = offsets.iter().copied().reduce(f64::max)?;
+    Some([lo, hi])
+}
+
 /// The nearest surface's depth on a grasp's jaw line (`width_px` long): what its depth offset
 /// is measured from.
 pub fn nearest_depth_on_jaw(view: &DepthView, g: &ImageGrasp, width_px: f64) -> Option<f64> {
@@ -389,6 +412,33 @@ mod tests {
         assert!(depth_admissible(&view, &at(0.69), 38.0, &spec));
         assert!(!depth_admissible(&view, &at(0.68), 38.0, &spec));
         assert!(!depth_admissible(&view, &at(0.73), 38.0, &spec));
+    }
+
+    #[test]
+    fn training_offsets_are_measured_as_the_sampler_measures_them() {
+        let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+        let (depth, mask) = bar_image(10);
+        let view = vga_view(&depth, Some(&mask));
+        // Across the bar top (0.68 m), 1 and 3 mm under it.
+        let grasps = [
+            ImageGrasp::new(320.0, 240.0, 0.0, 0.681),
+            ImageGrasp::new(320.0, 220.0, 0.1, 0.683),
+        ];
+        let offsets = depth_offsets(&view, &k, 0.05, &grasps);
+        assert_eq!(offsets.len(), 2);
+        assert!((offsets[0] - 0.001).abs() < 1e-6 && (offsets[1] - 0.003).abs() < 1e-6);
+        let range = offset_range(&offsets).unwrap();
+        assert!((range[0] - 0.001).abs() < 1e-6 && (range[1] - 0.003).abs() < 1e-6);
+        // The sampler then proposes exactly these depths.
+        let spec = SamplerSpec {
+            depth_offsets_m: range,
+            ..SamplerSpec::default()
+        };
+        let width_px = max_width_px(&view, &k, 0.05);
+        for g in &grasps {
+            assert!(depth_admissible(&view, g, width_px, &spec));
+        }
+        assert_eq!(offset_range(&[]), None);
     }
 
     #[test]

@@ -21,9 +21,11 @@ use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
-use crate::policy::Approach;
 use crate::policy::cem::PolicySpec;
+use crate::policy::sampler::{self, DepthView};
+use crate::policy::{Approach, ImageGrasp};
 use crate::recording::{Recorder, Setup, TrialView};
+use crate::render::depth::TABLE_ID;
 use crate::render::frames::{Placement, read_gray_png};
 use crate::render::noise::NoiseSpec;
 use crate::report::figure::{Canvas, DepthFrame, contact_sheet, trial_tile};
@@ -255,6 +257,9 @@ pub struct PolicyStage {
     /// How many frames the set has, for the scheduler's estimate (not a parameter: the
     /// frames come in as the input).
     pub frames: u64,
+    /// The training frames, whose valid grasps set the search's depths (`depth_range:
+    /// training`).
+    pub training_task: Option<String>,
 }
 
 impl Stage for PolicyStage {
@@ -293,12 +298,29 @@ impl Stage for PolicyStage {
                 Input::file("model.weights", dir.as_path().join(WEIGHTS_FILE)),
             ]),
         }
+        if let Some(t) = &self.training_task {
+            inputs.push(Input::task("training", t));
+        }
         inputs
     }
     fn outputs(&self) -> Vec<String> {
         PlansOutput::declared()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
+        let mut policy = self.policy.clone();
+        if self.training_task.is_some() {
+            let range = training_depth_offsets(
+                &RenderOutput::at(ctx.input("training")?),
+                policy.sampler.gripper_width_m,
+            )?;
+            ctx.log(format!(
+                "depth_range: training: TCP {:.1} to {:.1} mm under the nearest surface on the \
+                 jaw line, from the training frames' valid grasps",
+                range[0] * 1e3,
+                range[1] * 1e3
+            ));
+            policy.sampler.depth_offsets_m = range;
+        }
         let frames = RenderOutput::at(ctx.input("frames")?);
         let record = frames.record()?;
         let model = match &self.model {
@@ -324,13 +346,50 @@ impl Stage for PolicyStage {
                 })
                 .collect(),
             crop_size: self.crop_size,
-            policy: self.policy.clone(),
+            policy,
             numerics: self.numerics,
             seed: self.seed,
             out: ctx.out_dir().to_path_buf(),
         };
         run_job(ctx, "plan", &job)
     }
+}
+
+/// The lowest and highest TCP offset under the nearest surface that the training frames'
+/// valid grasps show, measured as the policy's sampler measures its own.
+fn training_depth_offsets(training: &RenderOutput, gripper_width_m: f64) -> Result<[f64; 2]> {
+    let record = training.record()?;
+    let mut offsets = Vec::new();
+    for f in &record.frames {
+        let grasps: Vec<ImageGrasp> = f
+            .grasps
+            .iter()
+            .filter(|g| g.valid)
+            .map(|g| ImageGrasp::new(g.u, g.v, g.angle, g.depth))
+            .collect();
+        if grasps.is_empty() {
+            continue;
+        }
+        let (depth, [height, width]) = training.depth(f.index)?;
+        let (mask, _) = read_gray_png(&training.mask_path(f.index))?;
+        let mask: Vec<bool> = mask.iter().map(|&m| m != TABLE_ID).collect();
+        let view = DepthView {
+            width,
+            height,
+            depth: &depth,
+            mask: Some(&mask),
+        };
+        offsets.extend(sampler::depth_offsets(
+            &view,
+            &record.intrinsics,
+            gripper_width_m,
+            &grasps,
+        ));
+    }
+    sampler::offset_range(&offsets).context(
+        "evaluate.policy.depth_range: training: the training frames show no valid grasp to \
+         take the depths from; label some grasps valid, or use `depth_range: sampler`",
+    )
 }
 
 /// `evaluation.json`: the set's rates and every frame's trial.

@@ -14,6 +14,7 @@ use super::{
 };
 use crate::engine::stage::SweepVariant;
 use crate::engine::{Named, Pipeline};
+use crate::policy::cem::DepthRange;
 use crate::scene::SceneSpec;
 
 /// The stage instance names of the paper's pipeline.
@@ -308,6 +309,14 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                 );
             }
             let policy_task = names::policy(&m.name, &set.name);
+            let training_task = match (ev.policy.depth_range, &e.render) {
+                (DepthRange::Sampler, _) => None,
+                (DepthRange::Training, Some(_)) => Some(names::RENDER.to_string()),
+                (DepthRange::Training, None) => bail!(
+                    "evaluate.policy.depth_range: `training` takes the depths from the training \
+                     frames, but the experiment has no `render`; use `sampler`"
+                ),
+            };
             stages.push(Named::new(
                 policy_task.clone(),
                 PolicyStage {
@@ -321,6 +330,7 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                     },
                     frames_task: frames_task.clone(),
                     frames: set.frames,
+                    training_task,
                 },
             ));
             stages.push(Named::new(
