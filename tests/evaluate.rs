@@ -7,11 +7,7 @@ use std::process::ExitCode;
 
 use orchestrate::engine::Outcome;
 use orchestrate::evaluate::{Step, summarise};
-use orchestrate::policy::ImageGrasp;
-use orchestrate::policy::sampler::{DepthView, depth_offsets};
-use orchestrate::render::depth::TABLE_ID;
-use orchestrate::render::frames::read_gray_png;
-use orchestrate::stages::{EvaluationOutput, Paper, RenderOutput};
+use orchestrate::stages::{EvaluationOutput, Paper, RenderOutput, training_depth_offsets};
 use parry3d_f64::math::{Pose3, Vector};
 
 mod common;
@@ -126,30 +122,11 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
     let (dag, report) = common::run_file(Path::new("experiments/peg.yaml"), &from_data, &cache);
     assert!(report.ok(), "{:?}", report.outcomes);
     let training = common::out_dir(&cache, &dag, "peg/render");
-    let training = RenderOutput::at(&training);
-    let record = training.record().unwrap();
-    let mut offsets = Vec::new();
-    for f in &record.frames {
-        let (depth, [height, width]) = training.depth(f.index).unwrap();
-        let (mask, _) = read_gray_png(&training.mask_path(f.index)).unwrap();
-        let mask: Vec<bool> = mask.iter().map(|&m| m != TABLE_ID).collect();
-        let view = DepthView {
-            width,
-            height,
-            depth: &depth,
-            mask: Some(&mask),
-        };
-        let valid: Vec<ImageGrasp> = f
-            .grasps
-            .iter()
-            .filter(|g| g.valid)
-            .map(|g| ImageGrasp::new(g.u, g.v, g.angle, g.depth))
-            .collect();
-        offsets.extend(depth_offsets(&view, &record.intrinsics, 0.05, &valid));
-    }
-    assert!(!offsets.is_empty());
-    let lo = offsets.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = offsets.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let [lo, hi] = training_depth_offsets(&RenderOutput::at(&training), 0.05).unwrap();
+    assert!(
+        hi > 0.002,
+        "deeper than the 0-2 mm the peg sets by hand: {lo} {hi}"
+    );
     let job: serde_json::Value = serde_json::from_slice(
         &std::fs::read(common::out_dir(&cache, &dag, "peg/policy.base.tiny").join("plan-job.json"))
             .unwrap(),

@@ -251,20 +251,28 @@ fn chromium() -> &'static str {
         .expect("Chromium is installed by scripts/setup")
 }
 
-const HEADLESS: [&str; 4] = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--no-first-run",
-];
-
 /// A `width` x `height` screenshot of `page`, after its scripts ran.
 fn screenshot_in_chromium(page: &Path, png: &Path, width: u32, height: u32) {
+    in_chromium(
+        page,
+        &[
+            format!("--window-size={width},{height}"),
+            "--hide-scrollbars".into(),
+            format!("--screenshot={}", png.display()),
+        ],
+    );
+}
+
+/// Runs headless Chromium on `page` with `args`; returns what it printed.
+fn in_chromium(page: &Path, args: &[String]) -> Vec<u8> {
     let out = Command::new(chromium())
-        .args(HEADLESS)
-        .arg(format!("--window-size={width},{height}"))
-        .arg("--hide-scrollbars")
-        .arg(format!("--screenshot={}", png.display()))
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+        ])
+        .args(args)
         .arg(format!("file://{}", page.canonicalize().unwrap().display()))
         .output()
         .unwrap();
@@ -273,24 +281,20 @@ fn screenshot_in_chromium(page: &Path, png: &Path, width: u32, height: u32) {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    out.stdout
 }
 
 /// Loads `page` in headless Chromium; returns the DOM after load and the URLs the page asked
 /// for (from Chromium's net log: requests made for a `file://` top frame, not the browser's
 /// own background ones).
 fn open_in_chromium(page: &Path, net_log: &Path) -> (String, Vec<String>) {
-    let page = page.canonicalize().unwrap();
-    let out = Command::new(chromium())
-        .args(HEADLESS)
-        .arg(format!("--log-net-log={}", net_log.display()))
-        .args(["--virtual-time-budget=5000", "--dump-dom"])
-        .arg(format!("file://{}", page.display()))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let dom = in_chromium(
+        page,
+        &[
+            format!("--log-net-log={}", net_log.display()),
+            "--virtual-time-budget=5000".into(),
+            "--dump-dom".into(),
+        ],
     );
     let log: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(net_log).unwrap()).unwrap();
@@ -308,7 +312,7 @@ fn open_in_chromium(page: &Path, net_log: &Path) -> (String, Vec<String>) {
         .collect();
     urls.sort();
     urls.dedup();
-    (String::from_utf8_lossy(&out.stdout).into_owned(), urls)
+    (String::from_utf8_lossy(&dom).into_owned(), urls)
 }
 
 #[test]

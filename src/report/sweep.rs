@@ -26,11 +26,13 @@ pub struct VariantResult {
     pub built: Option<Built>,
 }
 
+/// A fine-tune's held-out curve: `(epoch, loss, balanced accuracy)`.
+pub type Curve = Vec<(f64, f64, f64)>;
+
 pub struct Built {
     /// A row per evaluation set and model, in the variant's table order.
     pub rows: Vec<Row>,
-    /// The fine-tune's held-out curve: `(epoch, loss, balanced accuracy)`.
-    pub curve: Option<Vec<(f64, f64, f64)>>,
+    pub curve: Option<Curve>,
 }
 
 pub struct Row {
@@ -532,7 +534,7 @@ pub fn charts(variants: &[VariantResult]) -> Vec<(String, Figure)> {
                                 rows: ys.iter().map(|y| label(1, y)).collect(),
                                 values: ys
                                     .iter()
-                                    .map(|y| xs.iter().map(|x| cell(*set, c, x, y)).collect())
+                                    .map(|y| xs.iter().map(|x| cell(set, c, x, y)).collect())
                                     .collect(),
                             },
                         });
@@ -558,7 +560,7 @@ pub fn charts(variants: &[VariantResult]) -> Vec<(String, Figure)> {
             }
         }
     }
-    let curves: Vec<(&VariantResult, &Vec<(f64, f64, f64)>)> = variants
+    let curves: Vec<(&VariantResult, &Curve)> = variants
         .iter()
         .filter_map(|v| v.built.as_ref()?.curve.as_ref().map(|c| (v, c)))
         .collect();

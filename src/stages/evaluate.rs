@@ -342,7 +342,7 @@ impl Stage for PolicyStage {
                     depth: frames.depth_path(f.index),
                     mask: frames.mask_path(f.index),
                     t_world_camera: (self.policy.approach == Approach::TableNormal)
-                        .then(|| f.camera_pose.clone()),
+                        .then_some(f.camera_pose),
                 })
                 .collect(),
             crop_size: self.crop_size,
@@ -357,7 +357,7 @@ impl Stage for PolicyStage {
 
 /// The lowest and highest TCP offset under the nearest surface that the training frames'
 /// valid grasps show, measured as the policy's sampler measures its own.
-fn training_depth_offsets(training: &RenderOutput, gripper_width_m: f64) -> Result<[f64; 2]> {
+pub fn training_depth_offsets(training: &RenderOutput, gripper_width_m: f64) -> Result<[f64; 2]> {
     let record = training.record()?;
     let mut offsets = Vec::new();
     for f in &record.frames {

@@ -39,7 +39,7 @@ pub use build::{BuildOutput, BuildRecord, BuildSpec, BuildStage};
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
 pub use evaluate::{
     EvalSet, EvaluateSpec, EvaluateStage, EvaluationOutput, EvaluationRecord, ModelSource,
-    ModelVariant, PolicyStage, ReportOutput, ReportStage, SummaryEntry,
+    ModelVariant, PolicyStage, ReportOutput, ReportStage, SummaryEntry, training_depth_offsets,
 };
 pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage};
