@@ -2,9 +2,15 @@
 
 use std::path::Path;
 
+use orchestrate::dataset::dexnet::read_dataset;
 use orchestrate::engine;
+use orchestrate::grasp::sampler::Sampler;
 use orchestrate::model::job::TrainedOutput;
-use orchestrate::stages::{BuildOutput, LabelOutput, RenderOutput, SampleOutput};
+use orchestrate::policy::sampler::{DepthView, max_width_px};
+use orchestrate::policy::{Approach, ImageGrasp, Table};
+use orchestrate::scene::Scene;
+use orchestrate::stages::{BuildOutput, Experiment, LabelOutput, RenderOutput, SampleOutput};
+use parry3d_f64::math::Pose3;
 
 mod common;
 use common::{CUBE_MM, out_dir};
@@ -112,6 +118,72 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     // Nothing changed: nothing runs.
     let (_, again) = run(&cache);
     assert_eq!(again.built(), 0);
+
+    // Depth datapoints: each grasp once more at each offset, labelled by the hold check there
+    // (without an evaluation, along the optical axis) together with its task label; only the
+    // build reruns.
+    let offsets = [0.0, 0.004, 0.012];
+    let (dag, deeper) = common::run_file(
+        Path::new("experiments/peg.yaml"),
+        &[
+            "finetune=null",
+            "evaluate=null",
+            "build.depths={offsets_m: [0.0, 0.004, 0.012]}",
+        ],
+        &cache,
+    );
+    assert!(deeper.ok(), "{:?}", deeper.outcomes);
+    assert_eq!(deeper.built(), 1, "{:?}", deeper.outcomes);
+    let build_dir = out_dir(&cache, &dag, "peg/build");
+    let with_depths = BuildOutput::at(&build_dir).record().unwrap();
+    let counts = with_depths.depths.clone().unwrap();
+    assert_eq!(counts.datapoints, 3 * build.grasps);
+    assert_eq!(with_depths.dataset.datapoints, 16 * build.grasps);
+    assert!(counts.positives <= counts.held && counts.positives <= 3 * valid_in_frames);
+    assert!(
+        counts.held > 0 && counts.held < counts.datapoints,
+        "{counts:?}"
+    );
+    let dataset = read_dataset(&BuildOutput::at(&build_dir).dataset(), None).unwrap();
+    // The first frame's first grasp: its three depth rows come first, then its own crop.
+    let frame = &frames.frames[0];
+    let g = &frame.grasps[0];
+    let peg = &orchestrate::spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[])
+        .unwrap()[0]
+        .experiment;
+    let solid = peg.part.as_ref().unwrap().solid().unwrap();
+    let t_world_object = Pose3::from(&frame.object_pose);
+    let t_world_camera = Pose3::from(&frame.camera_pose);
+    let scene = Scene::new("pick", t_world_object, &[]).unwrap();
+    let com = solid.mass_properties().com;
+    let hand = Sampler::new(&solid, com, &scene, &peg.gripper, &peg.sampler);
+    let render_dir = out_dir(&cache, &dag, "peg/render");
+    let renders = RenderOutput::at(&render_dir);
+    let (depth, [height, width]) = renders.depth(frame.index).unwrap();
+    let mask = renders.part_mask(frame.index).unwrap();
+    let view = DepthView {
+        width,
+        height,
+        depth: &depth,
+        mask: Some(&mask),
+    };
+    let planar = ImageGrasp::new(g.u, g.v, g.angle, g.depth);
+    let table = Table::under(
+        &t_world_camera,
+        &view,
+        &planar,
+        max_width_px(&view, &frames.intrinsics, 0.05),
+    );
+    for (row, offset) in offsets.iter().enumerate() {
+        let at = ImageGrasp::new(g.u, g.v, g.angle, table.nearest_depth + offset);
+        assert!((f64::from(dataset.depths[row]) - at.depth).abs() < 1e-6);
+        let t_world_tcp =
+            t_world_camera * at.t_camera_grasp(&frames.intrinsics, Approach::OpticalAxis, &table);
+        let held = hand
+            .close(&(t_world_object.inverse() * t_world_tcp))
+            .is_ok();
+        assert_eq!(dataset.labels[row], held && g.valid, "offset {offset}");
+    }
     let _ = std::fs::remove_dir_all(&cache);
 }
 

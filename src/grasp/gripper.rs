@@ -149,6 +149,10 @@ impl Gripper {
 /// Finger extents in the hand frame: from the finger joint to the tip along z, 17.5 mm wide
 /// along x, 15.2 mm thick behind the pad surface.
 const FINGER_Z: (f64, f64) = (0.0584, 0.1122);
+
+/// How far under the nearest surface the TCP can sit (m): from the fingertips, 8.8 mm past the
+/// TCP, just reaching it, to the fingers' whole length in it (their base 45 mm behind the TCP).
+pub const TCP_DEPTH_REACH: [f64; 2] = [TCP_OFFSET - FINGER_Z.1, TCP_OFFSET - FINGER_Z.0];
 const FINGER_HALF_WIDTH: f64 = 0.00875;
 const FINGER_THICKNESS: f64 = 0.0152;
 

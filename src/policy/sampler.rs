@@ -7,6 +7,7 @@ use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use super::ImageGrasp;
+use crate::grasp::gripper::TCP_DEPTH_REACH;
 use crate::render::camera::Intrinsics;
 
 /// The sampler's settings; the defaults are Dex-Net 2.0's policy configuration.
@@ -66,6 +67,12 @@ impl SamplerSpec {
             (
                 lo <= hi,
                 "depth_offsets_m must be [low, high] with low <= high",
+            ),
+            (
+                lo >= TCP_DEPTH_REACH[0] && hi <= TCP_DEPTH_REACH[1],
+                "depth_offsets_m must lie within the hand's reach, -0.0088 to 0.045 m under the \
+                 nearest surface (the fingertips end 8.8 mm past the TCP, the fingers are 53.8 mm \
+                 long)",
             ),
             (
                 self.gripper_width_m > 0.0,

@@ -1,5 +1,6 @@
 //! `build`: the Dex-Net 2.0 dataset from the rendered frames: a grasp-aligned crop per grasp
-//! plus 12 turned negatives.
+//! plus 12 turned negatives, and optionally the same grasp at other TCP depths, labelled by
+//! whether the closed hand holds the part there.
 
 use std::path::{Path, PathBuf};
 
@@ -7,13 +8,19 @@ use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
-use super::to_params;
+use parry3d_f64::math::Pose3;
 
 use super::render::RenderOutput;
+use super::{PartParams, PartSpec, to_params};
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
 use crate::dataset::dexnet::{Datapoint, DatasetStats, SplitBy, TASK_LABELS, write_dataset};
 use crate::engine::{Context, Input, Stage};
+use crate::grasp::gripper::Gripper;
+use crate::grasp::sampler::{Sampler, SamplerConfig};
+use crate::policy::sampler::{DepthView, max_width_px};
+use crate::policy::{Approach, ImageGrasp, Table};
+use crate::scene::Scene;
 
 /// The build stage's output folder: `build.json` and the dataset folder.
 pub struct BuildOutput<'a> {
@@ -46,6 +53,20 @@ pub struct BuildSpec {
     pub crop_size: usize,
     #[serde(default = "default_val")]
     pub val_fraction: f64,
+    /// Datapoints that teach depth; none by default (left out of the key's text then).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depths: Option<DepthSpec>,
+}
+
+/// Every labelled grasp once more at each TCP offset under the nearest surface on its jaw
+/// line, executed as the policy executes an image grasp (its approach), labelled valid where
+/// the grasp serves the task and the closed hand holds the part at that depth: the negatives
+/// the turned crops never give, the same grasp too shallow or too deep.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepthSpec {
+    /// The offsets (m): 0 puts the TCP on the nearest surface, positive values under it.
+    pub offsets_m: Vec<f64>,
 }
 
 fn default_crop() -> usize {
@@ -61,6 +82,7 @@ impl Default for BuildSpec {
         BuildSpec {
             crop_size: default_crop(),
             val_fraction: default_val(),
+            depths: None,
         }
     }
 }
@@ -70,6 +92,30 @@ impl Default for BuildSpec {
 struct Params<'a> {
     seed: u64,
     spec: &'a BuildSpec,
+    /// Only with `depths`, so that keys without it stay.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    hold: Option<HoldParams<'a>>,
+}
+
+#[derive(Serialize)]
+struct HoldParams<'a> {
+    part: PartParams<'a>,
+    gripper: &'a Gripper,
+    sampler: &'a SamplerConfig,
+    approach: Approach,
+    gripper_width_m: f64,
+}
+
+/// What the depth datapoints' hold check needs: the part, the hand, the friction it holds
+/// with, and how the policy turns an image grasp into a TCP pose.
+#[derive(Clone, Debug)]
+pub struct HoldCheck {
+    pub part: PartSpec,
+    pub gripper: Gripper,
+    pub sampler: SamplerConfig,
+    pub approach: Approach,
+    /// The policy's widest jaw (m), which sets the jaw line the nearest surface is taken on.
+    pub gripper_width_m: f64,
 }
 
 pub struct BuildStage {
@@ -77,6 +123,8 @@ pub struct BuildStage {
     pub spec: BuildSpec,
     /// The render stage instance whose frames it crops.
     pub frames_task: String,
+    /// Set exactly when `spec.depths` is.
+    pub hold: Option<HoldCheck>,
 }
 
 /// `build.json`: what went into the dataset.
@@ -85,6 +133,16 @@ pub struct BuildRecord {
     pub frames: usize,
     pub grasps: usize,
     pub dataset: DatasetStats,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depths: Option<DepthCounts>,
+}
+
+/// The depth datapoints: how many, how many the hand holds, how many are labelled valid.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DepthCounts {
+    pub datapoints: usize,
+    pub held: usize,
+    pub positives: usize,
 }
 
 impl Stage for BuildStage {
@@ -102,10 +160,19 @@ impl Stage for BuildStage {
         to_params(&Params {
             seed: self.seed,
             spec: &self.spec,
+            hold: self.hold.as_ref().map(|h| HoldParams {
+                part: h.part.params(),
+                gripper: &h.gripper,
+                sampler: &h.sampler,
+                approach: h.approach,
+                gripper_width_m: h.gripper_width_m,
+            }),
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        vec![Input::task("frames", &self.frames_task)]
+        let mut inputs = vec![Input::task("frames", &self.frames_task)];
+        inputs.extend(self.hold.as_ref().and_then(|h| h.part.mesh_input()));
+        inputs
     }
     fn outputs(&self) -> Vec<String> {
         vec![BuildOutput::RECORD.declared(), DatasetFolder::declared()]
@@ -118,6 +185,11 @@ impl Stage for BuildStage {
             .context("build.crop_size")?;
         let mut points = Vec::new();
         let mut grasps = 0;
+        let hold = match (&self.hold, &self.spec.depths) {
+            (Some(h), Some(d)) => Some((h, d, h.part.solid().context("part")?)),
+            _ => None,
+        };
+        let mut depth_counts = DepthCounts::default();
         for (done, frame) in record.frames.iter().enumerate() {
             let (depth, [height, width]) = frames.depth(frame.index)?;
             let image = DepthImage {
@@ -125,21 +197,69 @@ impl Stage for BuildStage {
                 height,
                 depth: &depth,
             };
+            let mask = match hold {
+                Some(_) => frames.part_mask(frame.index)?,
+                None => Vec::new(),
+            };
+            let view = DepthView {
+                width,
+                height,
+                depth: &depth,
+                mask: Some(&mask),
+            };
+            let t_world_camera = Pose3::from(&frame.camera_pose);
+            let t_world_object = Pose3::from(&frame.object_pose);
+            let scene = Scene::new("pick", t_world_object, &[])?;
+            let hand = hold.as_ref().map(|(h, d, solid)| {
+                let com = solid.mass_properties().com;
+                (
+                    *h,
+                    *d,
+                    Sampler::new(solid, com, &scene, &h.gripper, &h.sampler),
+                    max_width_px(&view, &k, h.gripper_width_m),
+                )
+            });
             for g in &frame.grasps {
                 grasps += 1;
-                let pose = |angle: f64| {
+                let pose_at = |angle: f64, depth: f64| {
                     [
                         g.v as f32,
                         g.u as f32,
-                        g.depth as f32,
+                        depth as f32,
                         angle as f32,
                         (g.v - k.cy) as f32,
                         (g.u - k.cx) as f32,
                         g.width_px as f32,
                     ]
                 };
+                let pose = |angle: f64| pose_at(angle, g.depth);
+                let crop = grasp_crop(&image, g.u, g.v, g.angle, self.spec.crop_size);
+                if let Some((h, d, sampler, width_px)) = &hand {
+                    let planar = ImageGrasp::new(g.u, g.v, g.angle, g.depth);
+                    let table = Table::under(&t_world_camera, &view, &planar, *width_px);
+                    for &offset in &d.offsets_m {
+                        let at = ImageGrasp::new(g.u, g.v, g.angle, table.nearest_depth + offset);
+                        let t_world_tcp =
+                            t_world_camera * at.t_camera_grasp(&k, h.approach, &table);
+                        let held = sampler
+                            .close(&(t_world_object.inverse() * t_world_tcp))
+                            .is_ok();
+                        let valid = held && g.valid;
+                        depth_counts.datapoints += 1;
+                        depth_counts.held += usize::from(held);
+                        depth_counts.positives += usize::from(valid);
+                        points.push(Datapoint {
+                            image: crop.clone(),
+                            hand_pose: pose_at(g.angle, at.depth),
+                            label: if valid { 1.0 } else { 0.0 },
+                            frame: frame.index,
+                            object: 0,
+                            pose: 0,
+                        });
+                    }
+                }
                 points.push(Datapoint {
-                    image: grasp_crop(&image, g.u, g.v, g.angle, self.spec.crop_size),
+                    image: crop,
                     hand_pose: pose(g.angle),
                     label: if g.valid { 1.0 } else { 0.0 },
                     frame: frame.index,
@@ -182,6 +302,7 @@ impl Stage for BuildStage {
             frames: record.frames.len(),
             grasps,
             dataset,
+            depths: hold.map(|_| depth_counts),
         };
         ctx.log(format!("{summary:?}"));
         BuildOutput::RECORD.write(ctx.out_dir(), &summary)

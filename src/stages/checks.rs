@@ -7,6 +7,7 @@
 use super::{CameraSpec, Experiment, RenderSpec, Sampling};
 use crate::dataset::crop::check_crop;
 use crate::grasp::correspond::Tolerance;
+use crate::grasp::gripper::TCP_DEPTH_REACH;
 use crate::grasp::sampler::SamplerConfig;
 use crate::render::frames::{CameraJitter, Placement};
 use crate::robot::pick_place::RobotSpec;
@@ -42,6 +43,25 @@ impl Experiment {
                 )
             },
         )?;
+        if let Some(d) = &self.build.depths {
+            expect("build.depths.offsets_m", !d.offsets_m.is_empty(), || {
+                "needs at least one TCP offset (m under the nearest surface)".to_string()
+            })?;
+            let [lo, hi] = TCP_DEPTH_REACH;
+            for &offset in &d.offsets_m {
+                expect(
+                    "build.depths.offsets_m",
+                    (lo..=hi).contains(&offset),
+                    || {
+                        format!(
+                            "{offset} m is beyond the hand's reach: the TCP can sit {lo:.4} to \
+                         {hi:.4} m under the nearest surface (the fingertips end 8.8 mm past it, \
+                         the fingers are 53.8 mm long)"
+                        )
+                    },
+                )?;
+            }
+        }
         if let Some(r) = &self.render {
             render(r).map_err(|e| e.within("render"))?;
             if let Some(c) = self.cameras.get(&r.camera) {

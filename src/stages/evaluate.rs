@@ -25,7 +25,6 @@ use crate::policy::cem::PolicySpec;
 use crate::policy::sampler::{self, DepthView};
 use crate::policy::{Approach, ImageGrasp};
 use crate::recording::{Recorder, Setup, TrialView};
-use crate::render::depth::TABLE_ID;
 use crate::render::frames::{Placement, read_gray_png};
 use crate::render::noise::NoiseSpec;
 use crate::report::figure::{Canvas, DepthFrame, contact_sheet, trial_tile};
@@ -371,8 +370,7 @@ pub fn training_depth_offsets(training: &RenderOutput, gripper_width_m: f64) -> 
             continue;
         }
         let (depth, [height, width]) = training.depth(f.index)?;
-        let (mask, _) = read_gray_png(&training.mask_path(f.index))?;
-        let mask: Vec<bool> = mask.iter().map(|&m| m != TABLE_ID).collect();
+        let mask = training.part_mask(f.index)?;
         let view = DepthView {
             width,
             height,

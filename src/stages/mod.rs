@@ -35,7 +35,9 @@ use crate::robot::pick_place::RobotSpec;
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 
-pub use build::{BuildOutput, BuildRecord, BuildSpec, BuildStage};
+pub use build::{
+    BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck,
+};
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
 pub use evaluate::{
     EvalSet, EvaluateSpec, EvaluateStage, EvaluationOutput, EvaluationRecord, ModelSource,

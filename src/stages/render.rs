@@ -17,10 +17,10 @@ use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::record::PoseRecord;
 use crate::render::camera::Intrinsics;
-use crate::render::depth::{PART_ID, render_part};
+use crate::render::depth::{PART_ID, TABLE_ID, render_part};
 use crate::render::frames::{
     CameraJitter, Grasp2d, LabelledGrasp, POSE, Placement, ProjectionCounts, frame_pose, frame_rng,
-    in_replicate, project_grasps, write_gray_png, write_preview,
+    in_replicate, project_grasps, read_gray_png, write_gray_png, write_preview,
 };
 use crate::render::noise::{self, NoiseSpec};
 use crate::scene::{Resting, rest_on_table};
@@ -78,6 +78,12 @@ impl<'a> RenderOutput<'a> {
             [rows, cols] => Ok((depth, [rows, cols])),
             _ => anyhow::bail!("{}: a depth image of shape {shape:?}", path.display()),
         }
+    }
+
+    /// Frame `index`'s pixels that see the part (its mask, the table left out).
+    pub fn part_mask(&self, index: u64) -> Result<Vec<bool>> {
+        let (mask, _) = read_gray_png(&self.mask_path(index))?;
+        Ok(mask.iter().map(|&m| m != TABLE_ID).collect())
     }
 }
 

@@ -9,12 +9,12 @@ use crate::model::numerics::Numerics;
 use super::evaluate::{self, PolicyModel};
 use super::{
     Assembly, BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment,
-    FinetuneStage, LabelMethod, LabelStage, ModelSource, PolicyStage, RenderStage, ReportStage,
-    SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
+    FinetuneStage, HoldCheck, LabelMethod, LabelStage, ModelSource, PolicyStage, RenderStage,
+    ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
 };
 use crate::engine::stage::SweepVariant;
 use crate::engine::{Named, Pipeline};
-use crate::policy::cem::DepthRange;
+use crate::policy::cem::{DepthRange, PolicySpec};
 use crate::scene::SceneSpec;
 
 /// The stage instance names of the paper's pipeline.
@@ -201,6 +201,21 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                 seed: e.seed,
                 spec: e.build.clone(),
                 frames_task: names::RENDER.into(),
+                hold: e.build.depths.as_ref().map(|_| {
+                    // The depth datapoints are executed as the evaluation's policy executes
+                    // its grasps.
+                    let policy = e.evaluate.as_ref().map(|ev| &ev.policy);
+                    HoldCheck {
+                        part: assembly.part.clone(),
+                        gripper: e.gripper.clone(),
+                        sampler: e.sampler.clone(),
+                        approach: policy.map(|p| p.approach).unwrap_or_default(),
+                        gripper_width_m: policy.map_or_else(
+                            || PolicySpec::default().sampler.gripper_width_m,
+                            |p| p.sampler.gripper_width_m,
+                        ),
+                    }
+                }),
             },
         ));
         if let Some(f) = &e.finetune {
