@@ -60,12 +60,16 @@ fn every_bad_file_is_refused_at_its_value_with_its_message() {
 fn the_shipped_experiments_pass() {
     let cache = common::scratch("check-ok");
     let hasher = FileHasher::open(cache.join("files.json"));
-    for file in [
-        "experiments/peg.yaml",
-        "experiments/pretrain.yaml",
-        "experiments/peg-tolerance-sweep.yaml",
-    ] {
-        assert_eq!(check_error(Path::new(file), &hasher), None, "{file}");
+    // Every file, so that an experiment the README points to cannot rot unseen.
+    let mut files: Vec<_> = std::fs::read_dir("experiments")
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "yaml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 10, "{files:?}");
+    for file in &files {
+        assert_eq!(check_error(file, &hasher), None, "{}", file.display());
     }
     let _ = std::fs::remove_dir_all(&cache);
 }
