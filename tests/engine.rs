@@ -119,6 +119,78 @@ fn a_sweep_shares_its_upstream_stages() {
     assert_eq!(runs(&dir.join("runs.log")).len(), 6);
 }
 
+fn selected(dag: &Dag, targets: &[&str]) -> Vec<String> {
+    let targets: Vec<String> = targets.iter().map(|t| t.to_string()).collect();
+    let mut labels: Vec<String> = dag
+        .select(&targets)
+        .unwrap()
+        .graph
+        .node_weights()
+        .flat_map(|t| t.labels.clone())
+        .collect();
+    labels.sort();
+    labels
+}
+
+#[test]
+fn a_target_builds_only_what_it_needs() {
+    let Fixture { dir, file, cache } = fixture("targets", CHAIN);
+    let dag = dag(&file, &cache, &[]).unwrap();
+    let label = dag.select(&["exp/label".to_string()]).unwrap();
+    assert_eq!(selected(&dag, &["exp/label"]), ["exp/label", "exp/sample"]);
+    let store = Store::open(&cache).unwrap();
+    let opts = Options {
+        jobs: 2,
+        keep_going: false,
+        order: Default::default(),
+    };
+    let report = engine::scheduler::run(&label, &store, &opts, &Silent);
+    assert_eq!((report.built(), report.cached()), (2, 0));
+    let ran: Vec<String> = runs(&dir.join("runs.log"))
+        .iter()
+        .map(|l| l.split(' ').next().unwrap().to_string())
+        .collect();
+    assert_eq!(ran, ["sample", "label"]);
+    // The rest of the experiment finds them cached.
+    let report = run(&file, &cache, &[]);
+    assert_eq!((report.built(), report.cached()), (2, 2));
+}
+
+#[test]
+fn targets_name_instances_kinds_variants_and_patterns() {
+    let Fixture { file, cache, .. } = fixture(
+        "target-kinds",
+        &format!("{CHAIN}sweep:\n  grid:\n    stages.build.params.crop: [32, 64]\n"),
+    );
+    let dag = dag(&file, &cache, &[]).unwrap();
+    let variant = "exp[crop=32]";
+    // An instance name selects it in every variant; the shared upstream stages come once.
+    assert_eq!(
+        selected(&dag, &["render"]),
+        [
+            "exp[crop=32]/render",
+            "exp[crop=32]/sample",
+            "exp[crop=64]/render",
+            "exp[crop=64]/sample"
+        ]
+    );
+    assert_eq!(selected(&dag, &[variant]).len(), 4 + 3);
+    assert_eq!(selected(&dag, &["*crop=64]/build"]).len(), 4 + 3);
+    assert_eq!(
+        selected(&dag, &["step"]).len(),
+        selected(&dag, &["*"]).len()
+    );
+    let err = dag
+        .select(&["exp[crop=32]/biuld".to_string()])
+        .err()
+        .unwrap();
+    assert!(
+        err.to_string()
+            .contains("did you mean `exp[crop=32]/build`?"),
+        "{err}"
+    );
+}
+
 #[test]
 fn an_input_file_enters_by_content() {
     let dir = scratch("files");

@@ -46,6 +46,10 @@ enum Command {
     /// Run every stage of an experiment that is not cached
     Run {
         file: PathBuf,
+        /// Build only these and what they need: an instance label (`peg/build`), an instance
+        /// name in every variant (`build`), a stage kind (`sample`), a variant, or a pattern
+        /// with `*` and `?` (`*/label`); quote patterns so the shell leaves them alone
+        targets: Vec<String>,
         /// Threads the stages may use at once [default: the number of cores]
         #[arg(short, long)]
         jobs: Option<usize>,
@@ -78,6 +82,8 @@ enum Command {
     /// List every stage instance as cached or to run, and why it would run
     Plan {
         file: PathBuf,
+        /// Plan only these and what they need (as for `run`)
+        targets: Vec<String>,
         #[arg(long)]
         json: bool,
     },
@@ -208,20 +214,25 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Plan { file, json } => {
-            let (store, dag) = open(pipeline, &cache, file, &sets)?;
+        Command::Plan {
+            file,
+            targets,
+            json,
+        } => {
+            let (store, dag) = open(pipeline, &cache, file, &sets, targets)?;
             print_plan(&dag, &store, *json)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Run {
             file,
+            targets,
             jobs,
             keep_going,
             schedule,
             json,
             executor,
         } => {
-            let (store, dag) = open(pipeline, &cache, file, &sets)?;
+            let (store, dag) = open(pipeline, &cache, file, &sets, targets)?;
             let reporter = progress::for_terminal(*json);
             let mut opts = engine::Options {
                 jobs: jobs.unwrap_or_else(cores),
@@ -277,7 +288,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Report { file } => {
-            let (store, dag) = open(pipeline, &cache, file, &sets)?;
+            let (store, dag) = open(pipeline, &cache, file, &sets, &[])?;
             let reports = cli
                 .reports
                 .clone()
@@ -299,7 +310,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             Ok(ExitCode::from(1))
         }
         Command::BuildKey { file, key, threads } => {
-            let (store, dag) = open(pipeline, &cache, file, &sets)?;
+            let (store, dag) = open(pipeline, &cache, file, &sets, &[])?;
             let i = dag
                 .graph
                 .node_indices()
@@ -367,11 +378,18 @@ fn open<P: Pipeline>(
     cache: &Path,
     file: &Path,
     sets: &[Override],
+    targets: &[String],
 ) -> Result<(Store, Dag)> {
     let store = Store::open(cache)?;
     let files = FileHasher::open(store.file_memo_path());
     let (_, dag) = load(pipeline, file, sets, &files)?;
     files.save()?;
+    if targets.is_empty() {
+        return Ok((store, dag));
+    }
+    let dag = dag
+        .select(targets)
+        .with_context(|| format!("{}", file.display()))?;
     Ok((store, dag))
 }
 

@@ -5,7 +5,7 @@
 //! instances with equal keys in several variants become one task: a sweep over a late stage's
 //! parameter shares all its early stages.
 
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -37,12 +37,14 @@ impl Task {
     }
 }
 
+#[derive(Clone)]
 pub struct TaskInput {
     pub role: String,
     pub key: Key,
     pub from: InputFrom,
 }
 
+#[derive(Clone)]
 pub enum InputFrom {
     Task(NodeIndex),
     File(PathBuf),
@@ -80,6 +82,114 @@ impl Dag {
     /// The task that stands for the instance `label` (`variant/name`).
     pub fn by_label(&self, label: &str) -> Option<NodeIndex> {
         self.by_label.get(label).copied()
+    }
+
+    /// The targets and every task they need, as a graph of its own: what `run` and `plan` do
+    /// when told what to build. A target names an instance (`peg/build`), an instance in
+    /// every variant (`build`, `policy.base.same-camera`), a stage kind (`sample`), a variant
+    /// (`peg-crop-sweep[crop=64]`), or is a pattern over instance labels with `*` and `?`
+    /// (`*/build`).
+    pub fn select(&self, targets: &[String]) -> Result<Dag> {
+        let mut wanted = BTreeSet::new();
+        for target in targets {
+            let matched: Vec<NodeIndex> = self
+                .graph
+                .node_indices()
+                .filter(|&i| matches_target(&self.graph[i], target))
+                .collect();
+            if matched.is_empty() {
+                bail!("{}", self.unknown_target(target));
+            }
+            wanted.extend(matched);
+        }
+        let mut keep = BTreeSet::new();
+        let mut stack: Vec<NodeIndex> = wanted.into_iter().collect();
+        while let Some(i) = stack.pop() {
+            if keep.insert(i) {
+                stack.extend(
+                    self.graph
+                        .neighbors_directed(i, petgraph::Direction::Incoming),
+                );
+            }
+        }
+        Ok(self.subgraph(&keep))
+    }
+
+    fn unknown_target(&self, target: &str) -> String {
+        let mut names: Vec<String> = Vec::new();
+        for task in self.graph.node_weights() {
+            names.push(task.stage.kind().to_string());
+            for label in &task.labels {
+                names.push(label.clone());
+                if let Some((variant, name)) = label.split_once('/') {
+                    names.push(variant.to_string());
+                    names.push(name.to_string());
+                }
+            }
+        }
+        names.sort();
+        names.dedup();
+        let mut msg = format!(
+            "no stage instance matches the target `{target}`: a target is an instance label (`{}`), an instance name, a stage kind, a variant, or a pattern with `*` and `?`",
+            self.graph
+                .node_weights()
+                .last()
+                .map(|t| t.label())
+                .unwrap_or("variant/name")
+        );
+        if let Some(best) = crate::spec::did_you_mean(target, names.iter().map(String::as_str)) {
+            msg.push_str(&format!(" (did you mean `{best}`?)"));
+        }
+        msg
+    }
+
+    /// The tasks in `keep` with the edges between them; `keep` must hold every input of each.
+    fn subgraph(&self, keep: &BTreeSet<NodeIndex>) -> Dag {
+        let mut dag = Dag {
+            graph: DiGraph::new(),
+            by_key: HashMap::new(),
+            by_label: HashMap::new(),
+        };
+        let mut moved: HashMap<NodeIndex, NodeIndex> = HashMap::new();
+        for old in self.order().into_iter().filter(|i| keep.contains(i)) {
+            let task = &self.graph[old];
+            let inputs: Vec<TaskInput> = task
+                .inputs
+                .iter()
+                .map(|input| TaskInput {
+                    from: match &input.from {
+                        InputFrom::Task(g) => InputFrom::Task(moved[g]),
+                        file => file.clone(),
+                    },
+                    ..input.clone()
+                })
+                .collect();
+            let new = dag.graph.add_node(Task {
+                key: task.key,
+                stage: Arc::clone(&task.stage),
+                params: task.params.clone(),
+                inputs,
+                labels: task.labels.clone(),
+                published: task.published.clone(),
+            });
+            for source in dag.graph[new]
+                .inputs
+                .iter()
+                .filter_map(|t| match t.from {
+                    InputFrom::Task(g) => Some(g),
+                    InputFrom::File(_) => None,
+                })
+                .collect::<Vec<_>>()
+            {
+                dag.graph.update_edge(source, new, ());
+            }
+            dag.by_key.insert(task.key, new);
+            for label in &task.labels {
+                dag.by_label.insert(label.clone(), new);
+            }
+            moved.insert(old, new);
+        }
+        dag
     }
 
     /// Builds the graph from each variant's stage instances, then the aggregates' (a group
@@ -230,6 +340,17 @@ impl Dag {
         }
         Ok(())
     }
+}
+
+fn matches_target(task: &Task, target: &str) -> bool {
+    if task.stage.kind() == target {
+        return true;
+    }
+    let pattern = wildmatch::WildMatch::new(target);
+    task.labels.iter().any(|label| {
+        let (variant, name) = label.split_once('/').unwrap_or(("", label));
+        label == target || variant == target || name == target || pattern.matches(label)
+    })
 }
 
 fn describe_cycle(
