@@ -423,6 +423,35 @@ fn failure(report: &engine::Report) -> String {
 }
 
 #[test]
+fn a_scene_that_keeps_no_grasp_fails_its_sample_stage_with_the_counts() {
+    let cache = common::scratch("no-grasp");
+    // Approaches within a thousandth of a degree of vertical: none of the eight directions
+    // tried about a jaw axis comes that near.
+    let (dag, report) = common::run_file(
+        Path::new("experiments/peg.yaml"),
+        &[
+            "pick.sampling.max_approach_angle_deg=0.001",
+            "finetune=null",
+            "evaluate=null",
+        ],
+        &cache,
+    );
+    let error = failure(&report);
+    for part in [
+        "scene `pick` kept no grasp: of ",
+        "0 of those an approach clear of the table and the obstacles",
+        "(`pick.sampling.max_approach_angle_deg`: 0.001 deg)",
+    ] {
+        assert!(error.contains(part), "{part:?} in {error}");
+    }
+    // Nothing of it is in the cache: a rerun tries again.
+    let pick = dag.by_label("peg/sample.pick").unwrap();
+    let store = engine::Store::open(&cache).unwrap();
+    assert!(!store.contains(&dag.task(pick).key));
+    let _ = std::fs::remove_dir_all(&cache);
+}
+
+#[test]
 fn a_task_without_a_valid_grasp_fails_label_saying_how_near_it_came() {
     let cache = common::scratch("no-valid");
     // A tolerance no two sampled grasps meet.

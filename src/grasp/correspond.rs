@@ -99,6 +99,25 @@ pub fn nearest_pairs(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) -> Vec<
     pairs
 }
 
+/// How near the two sets come on each measure alone: the least distance of any pick grasp to
+/// any place grasp, and the least angle between a pair within the position tolerance (none
+/// when no pair is). Whether more grasps can help depends on which of the two misses.
+pub fn closest_apart(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) -> (f64, Option<f64>) {
+    let mut distance = f64::INFINITY;
+    let mut angle: Option<f64> = None;
+    for p in picks {
+        for q in places {
+            let d = (p.translation - q.translation).length();
+            distance = distance.min(d);
+            if d <= tol.position_m {
+                let a = grasp_angle(p.rotation, q.rotation).to_degrees();
+                angle = Some(angle.map_or(a, |best| best.min(a)));
+            }
+        }
+    }
+    (distance, angle)
+}
+
 #[cfg(test)]
 mod tests {
     use parry3d_f64::math::Vector;
@@ -110,6 +129,17 @@ mod tests {
             Vector::new(x, 0.0, 0.0),
             Rot3::from_rotation_x(0.3) * Rot3::from_rotation_z(yaw_deg.to_radians()),
         )
+    }
+
+    #[test]
+    fn closest_apart_measures_position_and_angle_each_alone() {
+        let tol = Tolerance::default();
+        let picks = [pose(0.0, 0.0)];
+        let (d, a) = closest_apart(&picks, &[pose(0.003, 40.0), pose(0.02, 1.0)], &tol);
+        assert!((d - 0.003).abs() < 1e-9, "{d}");
+        assert!((a.unwrap() - 40.0).abs() < 1e-6, "{a:?}");
+        let (d, a) = closest_apart(&picks, &[pose(0.02, 0.0)], &tol);
+        assert!((d - 0.02).abs() < 1e-9 && a.is_none());
     }
 
     #[test]

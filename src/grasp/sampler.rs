@@ -530,6 +530,51 @@ pub fn sample_runs(
     (grasps, stats)
 }
 
+/// Why a scene's runs kept no grasp, with what can change it: the filter that removed the
+/// last candidates says which settings loosen it. `approach` is where the largest approach
+/// angle is set for this scene, if it is.
+pub fn nothing_kept(
+    scene: &str,
+    runs: &[SampleStats],
+    config: &SamplerConfig,
+    opening: f64,
+    approach: Option<&str>,
+) -> String {
+    let sum = |f: fn(&SampleStats) -> usize| runs.iter().map(f).sum::<usize>();
+    let (candidates, antipodal) = (sum(|s| s.candidates), sum(|s| s.antipodal));
+    let counts = format!(
+        "scene `{scene}` kept no grasp: of {candidates} candidates ({} runs, at most {} each), \
+         {antipodal} had two contacts in force closure at friction {} within the hand's {} mm \
+         opening, {} of those an approach clear of the table and the obstacles",
+        runs.len(),
+        config.max_candidates,
+        config.friction,
+        opening * 1e3,
+        sum(|s| s.collision_free),
+    );
+    let help = if antipodal == 0 {
+        "the part is wider than the hand opens wherever it was touched, or its faces meet at \
+         angles the friction cone cannot span: a wider `gripper.opening` or a higher \
+         `sampler.friction`"
+            .to_string()
+    } else {
+        let steeper = approach
+            .map(|key| {
+                format!(
+                    ", or allow approaches further from vertical (`{key}`: {} deg)",
+                    config.max_approach_angle_deg.unwrap_or(180.0)
+                )
+            })
+            .unwrap_or_default();
+        format!(
+            "every approach to the antipodal pairs put the hand or its closing fingers into the \
+             table or an obstacle: give the hand room (the part's pose in the scene, the \
+             obstacles){steeper}"
+        )
+    };
+    format!("{counts}. Change: {help}")
+}
+
 /// A box swept along -z of its frame by `distance` is a box again, longer by that much.
 fn sweep(boxes: Vec<HandBox>, distance: f64) -> Vec<HandBox> {
     boxes
@@ -564,6 +609,36 @@ fn unit_vector(rng: &mut ChaCha8Rng) -> Vector {
 mod tests {
     use super::*;
     use crate::scene::{Part, PoseSpec, Primitive};
+
+    #[test]
+    fn an_empty_sample_names_the_filter_that_emptied_it() {
+        let config = SamplerConfig {
+            max_approach_angle_deg: Some(20.0),
+            ..SamplerConfig::default()
+        };
+        let run = |antipodal| SampleStats {
+            candidates: 20000,
+            antipodal,
+            collision_free: 0,
+            kept: 0,
+        };
+        let blocked = nothing_kept(
+            "pick",
+            &[run(1568)],
+            &config,
+            0.08,
+            Some("pick.sampling.max_approach_angle_deg"),
+        );
+        assert!(blocked.contains("of 20000 candidates"), "{blocked}");
+        assert!(blocked.contains("1568 had two contacts"), "{blocked}");
+        assert!(
+            blocked.contains("`pick.sampling.max_approach_angle_deg`: 20 deg"),
+            "{blocked}"
+        );
+        let wide = nothing_kept("place", &[run(0), run(0)], &config, 0.08, None);
+        assert!(wide.contains("`gripper.opening`"), "{wide}");
+        assert!(!wide.contains("further from vertical"), "{wide}");
+    }
 
     fn cube_on_table() -> (Solid, Scene) {
         let solid = Solid::new(&[Part {

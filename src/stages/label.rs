@@ -12,7 +12,7 @@ use super::sample::SampleOutput;
 use super::{PartParams, PartSpec, to_params};
 use crate::artifact::Record;
 use crate::engine::{Context, Input, Stage};
-use crate::grasp::correspond::{Tolerance, dedupe, label, nearest_pairs};
+use crate::grasp::correspond::{Tolerance, closest_apart, dedupe, label, nearest_pairs};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::{GraspRecord, LabelCounts, Labels, SceneGrasps};
 use crate::robot::pick_place::{
@@ -96,10 +96,15 @@ impl Feasibility {
 }
 
 const WHAT_TO_CHANGE: &str = "change the part's resting pose (`pick.resting`), its place \
-pose (`place.part_pose`) or the fixtures (`place.obstacles`), or sample more grasps \
-(`pick.sampling`, `place.sampling`)";
+pose (`place.part_pose`) or the fixtures (`place.obstacles`)";
 
-/// Why proximity labelled no pick grasp valid: the counts and the nearest pairs.
+/// Within this many tolerances the nearest pair is a matter of sampling density: more grasps
+/// on both sides put one nearer. Beyond it the scenes' grasps are on other parts of the part
+/// or come from other directions, and more of them will not meet.
+const NEAR_MISS: f64 = 2.0;
+
+/// Why proximity labelled no pick grasp valid: the counts, the nearest pairs, and what can
+/// help given how they miss.
 fn no_corresponding_grasp(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) -> String {
     let pairs = nearest_pairs(picks, places, tol);
     let nearest: Vec<String> = pairs
@@ -115,11 +120,38 @@ fn no_corresponding_grasp(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) ->
             )
         })
         .collect();
+    let (distance, angle) = closest_apart(picks, places, tol);
+    let near = pairs.first().is_some_and(|n| {
+        n.distance_m <= NEAR_MISS * tol.position_m && n.angle_deg <= NEAR_MISS * tol.angle_deg
+    });
+    let help = if near {
+        format!(
+            "the nearest pair misses by less than {NEAR_MISS} tolerances, so more grasps can \
+             close it: sample more in both scenes (`pick.sampling`, `place.sampling`; {} and {} \
+             now), or {WHAT_TO_CHANGE}",
+            picks.len(),
+            places.len()
+        )
+    } else if let Some(angle) = angle {
+        format!(
+            "pick and place grasps meet the part at the same places but at least {angle:.0} deg \
+             apart in direction, which more grasps will not close: the pick scene's approaches \
+             (the resting pose, `pick.sampling.max_approach_angle_deg`) are not the ones the \
+             place leaves free; {WHAT_TO_CHANGE}"
+        )
+    } else {
+        format!(
+            "no place grasp comes within {:.1} mm of a pick grasp, so the place scene leaves \
+             free other parts of the part than the pick scene reaches, and more grasps will not \
+             meet; {WHAT_TO_CHANGE}",
+            distance * 1e3
+        )
+    };
     format!(
         "no pick grasp is valid: none of the {} pick grasps (after dropping near-duplicates) has \
          a place grasp among {} within {} mm and {} deg{}. A fine-tune on a dataset without a \
-         positive would learn nothing; {WHAT_TO_CHANGE}, or set `label.method: feasibility` to \
-         see which step of the robot task fails",
+         positive would learn nothing. {}; `label.method: feasibility` shows which step of the \
+         robot task fails",
         picks.len(),
         places.len(),
         tol.position_m * 1e3,
@@ -128,8 +160,17 @@ fn no_corresponding_grasp(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) ->
             String::new()
         } else {
             format!("; the nearest pairs: {}", nearest.join("; "))
-        }
+        },
+        upper_first(&help)
     )
+}
+
+fn upper_first(s: &str) -> String {
+    let mut chars = s.chars();
+    chars
+        .next()
+        .map(|c| c.to_uppercase().chain(chars).collect())
+        .unwrap_or_default()
 }
 
 /// Why feasibility labelled no pick grasp valid: the failing steps, counted.
@@ -150,7 +191,7 @@ fn no_feasible_grasp(outcomes: &[PickPlaceOutcome]) -> String {
         "no pick grasp is valid: the robot task failed for all {} pick grasps (after dropping \
          near-duplicates), by step: {} (for example: {example}; the stage's log has every \
          outcome). A fine-tune on a dataset without a positive would learn nothing; \
-         {WHAT_TO_CHANGE}",
+         {WHAT_TO_CHANGE}, or sample more pick grasps (`pick.sampling`)",
         outcomes.len(),
         steps.join(", "),
     )
@@ -282,5 +323,33 @@ impl Stage for LabelStage {
             counts,
         };
         LabelOutput::LABELS.write(ctx.out_dir(), &labels)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use parry3d_f64::math::{Rot3, Vector};
+
+    use super::*;
+
+    fn pose(x: f64, yaw_deg: f64) -> Pose3 {
+        Pose3::from_parts(
+            Vector::new(x, 0.0, 0.0),
+            Rot3::from_rotation_z(yaw_deg.to_radians()),
+        )
+    }
+
+    #[test]
+    fn a_near_miss_suggests_more_grasps_and_a_far_one_does_not() {
+        let tol = Tolerance::default();
+        let picks = [pose(0.0, 0.0)];
+        let near = no_corresponding_grasp(&picks, &[pose(0.007, 0.0)], &tol);
+        assert!(near.contains("more grasps can close it"), "{near}");
+        let turned = no_corresponding_grasp(&picks, &[pose(0.001, 60.0)], &tol);
+        assert!(turned.contains("at least 60 deg apart"), "{turned}");
+        assert!(!turned.contains("sample more"), "{turned}");
+        let elsewhere = no_corresponding_grasp(&picks, &[pose(0.05, 0.0)], &tol);
+        assert!(elsewhere.contains("within 50.0 mm"), "{elsewhere}");
+        assert!(!elsewhere.contains("sample more"), "{elsewhere}");
     }
 }

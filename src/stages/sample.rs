@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
 use serde_json::Value as Json;
 
@@ -11,7 +11,7 @@ use crate::artifact::Record;
 use crate::engine::{Context, Input, Stage};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::SceneGrasps;
-use crate::grasp::sampler::{Sampler, SamplerConfig, sample_runs};
+use crate::grasp::sampler::{Sampler, SamplerConfig, nothing_kept, sample_runs};
 use crate::scene::SceneSpec;
 
 /// The sample stage's output folder: `grasps.json`.
@@ -118,6 +118,18 @@ impl Stage for SampleStage {
             ctx.log(format!(
                 "run {run}: {} candidates, {} antipodal, {} collision-free, {} kept",
                 s.candidates, s.antipodal, s.collision_free, s.kept
+            ));
+        }
+        if grasps.is_empty() {
+            // An empty grasp set would be built and cached, and fail two stages later
+            // without saying which scene came up empty or why.
+            let key = format!("{}.sampling.max_approach_angle_deg", scene.name);
+            bail!(nothing_kept(
+                &scene.name,
+                &stats,
+                &config,
+                self.gripper.opening,
+                config.max_approach_angle_deg.map(|_| key.as_str()),
             ));
         }
         let record = SceneGrasps::new(&scene.name, &scene.t_world_object, &grasps, stats);
