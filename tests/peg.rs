@@ -221,22 +221,13 @@ fn a_mesh_part_enters_by_content_and_a_broken_one_is_reported() {
         "an edited mesh reruns its stages"
     );
 
+    // A broken mesh is refused before anything runs, at the key that names it.
     std::fs::write(dir.join("cube.obj"), CUBE_MM.replace("f 5 6 7 8\n", "")).unwrap();
-    let (_, broken) = run_file(&file, &cache);
-    let errors: Vec<String> = broken
-        .outcomes
-        .iter()
-        .filter_map(|o| match o {
-            engine::Outcome::Failed { error, .. } => Some(error.clone()),
-            _ => None,
-        })
-        .collect();
+    let error = load_error(&file, &cache);
     assert!(
-        !errors.is_empty()
-            && errors
-                .iter()
-                .all(|e| e.contains("cube.obj") && e.contains("not closed")),
-        "{errors:?}"
+        error.contains("exp.yaml:2:21: part.mesh.file: mesh ")
+            && error.contains("cube.obj: not closed"),
+        "{error}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -287,7 +278,7 @@ fn the_binary_checks_the_peg_experiment_and_reports_bad_values_where_they_are() 
 }
 
 #[test]
-fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
+fn a_placement_region_out_of_the_cameras_view_is_refused_by_check() {
     let dir = common::scratch("invisible");
     std::fs::write(dir.join("cube.obj"), CUBE_MM).unwrap();
     let text = format!(
@@ -296,20 +287,10 @@ fn frames_where_the_part_is_out_of_view_are_reported_not_kept() {
     );
     let file = dir.join("exp.yaml");
     std::fs::write(&file, text).unwrap();
-    let (dag, report) = run_file(&file, &dir.join("cache"));
-    let frames = RenderOutput::at(&out_dir(&dir.join("cache"), &dag, "exp/render"))
-        .record()
-        .unwrap();
-    assert_eq!(
-        (frames.frames.len(), frames.invisible_frames.clone()),
-        (0, vec![0, 1, 2])
-    );
-    // A dataset without a positive is refused, saying why.
-    let error = failure(&report);
+    // Refused before anything runs, where the region is written.
+    let error = load_error(&file, &dir.join("cache"));
     assert!(
-        error.starts_with(
-            "the dataset would have no positive: 0 frames show the part (3 out of view)"
-        ),
+        error.contains("render.placement: the part at (2, 0), a corner of the placement region, is outside camera `top`'s 640 x 480 image"),
         "{error}"
     );
     let _ = std::fs::remove_dir_all(&dir);
@@ -406,6 +387,15 @@ fn a_misspelt_base_layer_is_reported_where_it_is_written() {
             && err.contains("did you mean `conv2_"),
         "{err}"
     );
+}
+
+/// What loading (`check`) says about an experiment it refuses.
+fn load_error(file: &Path, cache: &Path) -> String {
+    let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
+    match orchestrate::cli::load(&orchestrate::stages::Paper, file, &[], &files) {
+        Ok(_) => panic!("{} was accepted", file.display()),
+        Err(e) => format!("{e:#}"),
+    }
 }
 
 /// The error of the one failed stage instance of a run.

@@ -30,6 +30,15 @@ pub enum Unit {
 }
 
 impl Unit {
+    fn symbol(self) -> &'static str {
+        match self {
+            Unit::M => "m",
+            Unit::Cm => "cm",
+            Unit::Mm => "mm",
+            Unit::Inch => "in",
+        }
+    }
+
     fn metres(self) -> f64 {
         match self {
             Unit::M => 1.0,
@@ -64,7 +73,7 @@ pub fn load(path: &Path, unit: Unit) -> Result<TriangleMesh> {
     .with_context(|| format!("mesh {}", path.display()))?;
     let scale = unit.metres();
     let mut mesh = weld(&soup, scale);
-    check_closed(&mesh).with_context(|| format!("mesh {}", path.display()))?;
+    check_closed(&mesh, unit).with_context(|| format!("mesh {}", path.display()))?;
     let (volume, _) = volume_and_centroid(&mesh);
     if volume.abs() < 1e-15 {
         bail!(
@@ -196,8 +205,13 @@ fn weld(soup: &Soup, scale: f64) -> TriangleMesh {
 }
 
 /// A closed, consistently wound surface uses each directed edge exactly once and its reverse
-/// exactly once.
-pub fn check_closed(mesh: &TriangleMesh) -> Result<()> {
+/// exactly once. Vertices in the errors are in the file's `unit`, as its author reads them.
+pub fn check_closed(mesh: &TriangleMesh, unit: Unit) -> Result<()> {
+    let written = |v: Vector| {
+        // Rounded, so that 10 mm reads 10, not 10.000000000000002.
+        let v = (v / unit.metres() * 1e4).round() / 1e4;
+        format!("({}, {}, {}) {}", v.x, v.y, v.z, unit.symbol())
+    };
     let mut directed: HashMap<(u32, u32), usize> = HashMap::new();
     for t in &mesh.triangles {
         for k in 0..3 {
@@ -208,24 +222,26 @@ pub fn check_closed(mesh: &TriangleMesh) -> Result<()> {
         .keys()
         .filter(|(a, b)| !directed.contains_key(&(*b, *a)))
         .collect();
-    if let Some((a, _)) = open.first() {
+    // The lowest, so that the message is the same in every run.
+    if let Some((a, _)) = open.iter().min() {
         let v = mesh.vertices[*a as usize];
         bail!(
-            "not closed: {} edges belong to one triangle only (one at vertex ({:.4}, {:.4}, {:.4})); \
-             grasping needs a watertight surface",
+            "not closed: {} edges belong to one triangle only (one at vertex {}); grasping \
+             needs a watertight surface",
             open.len(),
-            v.x,
-            v.y,
-            v.z
+            written(v)
         );
     }
-    if let Some(((a, _), _)) = directed.iter().find(|(_, n)| **n > 1) {
+    if let Some((a, _)) = directed
+        .iter()
+        .filter(|(_, n)| **n > 1)
+        .map(|(e, _)| e)
+        .min()
+    {
         let v = mesh.vertices[*a as usize];
         bail!(
-            "not a consistently oriented surface: an edge at vertex ({:.4}, {:.4}, {:.4}) is used twice in one direction",
-            v.x,
-            v.y,
-            v.z
+            "not a consistently oriented surface: an edge at vertex {} is used twice in one direction",
+            written(v)
         );
     }
     Ok(())
@@ -308,6 +324,16 @@ mod tests {
         let err = load(&write("open.stl", text.as_bytes()), Unit::M).unwrap_err();
         assert!(
             format!("{err:#}").contains("not closed: 3 edges"),
+            "{err:#}"
+        );
+        // In the file's own unit, as its author reads its coordinates.
+        let err = load(
+            &write("open-mm.stl", text.replace(" 1 ", " 10 ").as_bytes()),
+            Unit::Mm,
+        )
+        .unwrap_err();
+        assert!(
+            format!("{err:#}").contains(" mm);") && !format!("{err:#}").contains("0.01"),
             "{err:#}"
         );
     }

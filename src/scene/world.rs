@@ -2,7 +2,7 @@
 
 use anyhow::{Result, bail};
 use parry3d_f64::math::{Pose3, Vector};
-use parry3d_f64::query::contact;
+use parry3d_f64::query::{contact, distance};
 use parry3d_f64::shape::{Cuboid, Shape};
 use serde::{Deserialize, Serialize};
 
@@ -157,6 +157,27 @@ impl Scene {
         }
         Ok(())
     }
+
+    /// The obstacle nearest the part and how far the part is from it (0 when touching): a
+    /// part placed near nothing would fall when the hand lets go.
+    pub fn nearest_obstacle(&self, solid: &Solid) -> Option<(&str, f64)> {
+        self.obstacles
+            .iter()
+            .map(|o| {
+                let gap = solid
+                    .shapes()
+                    .iter()
+                    .filter_map(|(t_object_shape, shape)| {
+                        let pose = self.t_world_object * *t_object_shape;
+                        distance(&pose, shape.as_ref(), &o.t_world_obstacle, &o.shape)
+                            .ok()
+                            .map(|d| d.distance)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                (o.name.as_str(), gap)
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
 }
 
 fn penetrates(p1: &Pose3, s1: &dyn Shape, p2: &Pose3, s2: &dyn Shape) -> bool {
@@ -213,5 +234,18 @@ mod tests {
         .unwrap();
         let err = scene.check_part_is_free(&cube()).unwrap_err();
         assert!(err.to_string().contains("overlaps `fixture`"), "{err}");
+    }
+
+    #[test]
+    fn the_nearest_obstacle_of_a_floating_part_is_its_gap_away() {
+        let floating = Scene::new(
+            "place",
+            Pose3::from_translation(Vector::new(0.0, 0.0, 0.1)),
+            &[],
+        )
+        .unwrap();
+        let (name, gap) = floating.nearest_obstacle(&cube()).unwrap();
+        assert_eq!(name, TABLE);
+        assert!((gap - 0.08).abs() < 1e-9, "{gap}");
     }
 }

@@ -106,10 +106,18 @@ impl<'de> de::Deserializer<'de> for NodeDe<'_> {
     ) -> Result<V::Value, SpecError> {
         let result = match &self.node.value {
             Value::Str(s) => visitor.visit_enum(s.as_str().into_deserializer()),
-            Value::Map(entries) if entries.len() == 1 => visitor.visit_enum(EnumDe {
-                entry: &entries[0],
-                path: &self.path,
-            }),
+            Value::Map(entries) if entries.len() == 1 || overrides_its_include(entries) => visitor
+                .visit_enum(EnumDe {
+                    entry: entries.last().expect("a non-empty mapping"),
+                    path: &self.path,
+                }),
+            Value::Map(entries) if entries.len() > 1 => {
+                let keys: Vec<String> = entries.iter().map(|e| format!("`{}`", e.key)).collect();
+                Err(SpecError::new(format!(
+                    "expected a name or a mapping with one key (one of them), found {}",
+                    keys.join(", ")
+                )))
+            }
             other => Err(SpecError::new(format!(
                 "expected a name or a mapping with one key, found {}",
                 other.kind()
@@ -256,6 +264,18 @@ impl<'de> MapAccess<'de> for MapDe<'_, '_> {
     fn size_hint(&self) -> Option<usize> {
         Some(self.entries.len())
     }
+}
+
+/// Whether a mapping that names one of several alternatives holds a second only because an
+/// including file (or `--set`) chose another than its include did: the merge kept the
+/// include's key and appended the override's, which must win as every override does. Two
+/// keys written in one file are a mistake, not an override.
+fn overrides_its_include(entries: &[Entry]) -> bool {
+    let (last, rest) = entries.split_last().expect("a non-empty mapping");
+    !rest.is_empty()
+        && rest
+            .iter()
+            .all(|e| e.key_origin.source != last.key_origin.source)
 }
 
 struct EnumDe<'a, 'p> {

@@ -183,4 +183,39 @@ mod tests {
         );
         assert_eq!(&*err.origin.unwrap().source, "--set #1");
     }
+
+    #[derive(Deserialize, Debug, PartialEq)]
+    #[serde(rename_all = "snake_case", deny_unknown_fields)]
+    enum Shape {
+        Box { size: f64 },
+        Ball { radius: f64 },
+    }
+
+    #[derive(Deserialize, Debug)]
+    #[serde(deny_unknown_fields)]
+    struct Shaped {
+        shape: Shape,
+    }
+
+    #[test]
+    fn an_including_file_chooses_another_alternative_than_its_include() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-spec3-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("base.yaml"), "shape: {box: {size: 1}}\n").unwrap();
+        std::fs::write(
+            dir.join("exp.yaml"),
+            "include: base.yaml\nshape: {ball: {radius: 2}}\n",
+        )
+        .unwrap();
+        let v: Vec<Variant<Shaped>> = load(&dir.join("exp.yaml"), &[]).unwrap();
+        assert_eq!(v[0].experiment.shape, Shape::Ball { radius: 2.0 });
+        // Both written in one file: which was meant is not known.
+        std::fs::write(
+            dir.join("both.yaml"),
+            "shape: {box: {size: 1}, ball: {radius: 2}}\n",
+        )
+        .unwrap();
+        let err = load::<Shaped>(&dir.join("both.yaml"), &[]).unwrap_err();
+        assert!(err.to_string().contains("found `box`, `ball`"), "{err}");
+    }
 }

@@ -4,7 +4,11 @@
 //! file (`spec::locate`). The stages and domain modules keep their own checks as a second line,
 //! for experiments built in code.
 
-use super::{CameraSpec, Experiment, RenderSpec, Sampling};
+use std::collections::BTreeMap;
+
+use parry3d_f64::math::Vector;
+
+use super::{CameraSpec, Experiment, PartSpec, RenderSpec, Sampling};
 use crate::dataset::crop::check_crop;
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::TCP_DEPTH_REACH;
@@ -122,6 +126,7 @@ impl Experiment {
             p.train.validate().map_err(|e| e.within("pretrain.train"))?;
             at_least("pretrain.chunk_epochs", p.chunk_epochs as u64, 1)?;
         }
+        self.task_geometry()?;
         if let Some(ev) = &self.evaluate {
             for (i, set) in ev.sets.iter().enumerate() {
                 let at = format!("evaluate.sets[{i}]");
@@ -176,6 +181,123 @@ impl Experiment {
         }
         Ok(())
     }
+}
+
+/// A placed part this far (m) from every obstacle rests on nothing.
+const SUPPORT_GAP: f64 = 0.005;
+
+impl Experiment {
+    /// The part, both scenes and the frames' region as the first stages will meet them: a
+    /// hull, a few distance queries and some projections, so that `check` finds at their
+    /// lines what `sample` and `render` would reject once a run has started.
+    fn task_geometry(&self) -> Checked {
+        let Ok(Some(task)) = self.assembly() else {
+            return Ok(());
+        };
+        let solid = task.part.solid().map_err(|e| {
+            let at = match task.part {
+                PartSpec::Mesh(_) => "part.mesh.file",
+                PartSpec::Parts(_) => "part.parts",
+            };
+            Invalid::new(at, format!("{e:#}"))
+        })?;
+        if let Some(name) = &task.place.relative_to {
+            let names = task.place.obstacles.iter().map(|o| o.name.as_str());
+            if !task.place.obstacles.iter().any(|o| &o.name == name) {
+                let listed: Vec<&str> = names.clone().collect();
+                let near = crate::spec::did_you_mean(name, names)
+                    .map(|n| format!(" (did you mean `{n}`?)"))
+                    .unwrap_or_default();
+                return Err(Invalid::new(
+                    "place.relative_to",
+                    format!(
+                        "`{name}` is not an obstacle of `place.obstacles`{near}; there are: {}",
+                        listed.join(", ")
+                    ),
+                ));
+            }
+        }
+        let pick = task
+            .pick_scene()
+            .build(&solid)
+            .map_err(|e| Invalid::new("pick.resting", format!("{e:#}")))?;
+        let place = task
+            .place_scene()
+            .build(&solid)
+            .map_err(|e| Invalid::new("place.part_pose", format!("{e:#}")))?;
+        if let Some((name, gap)) = place.nearest_obstacle(&solid)
+            && gap > SUPPORT_GAP
+        {
+            return Err(Invalid::new(
+                "place.part_pose",
+                format!(
+                    "the part touches nothing in its place pose: the nearest obstacle, \
+                     `{name}`, is {:.1} mm away, so the part would fall when the hand lets go; \
+                     set it on its support (at most {:.0} mm above)",
+                    gap * 1e3,
+                    SUPPORT_GAP * 1e3
+                ),
+            ));
+        }
+        // Frames put the part's resting pose anywhere in the placement region.
+        let com_height = (pick.t_world_object * solid.mass_properties().com).z;
+        if let Some(r) = &self.render {
+            in_view(&self.cameras, &r.camera, &r.placement, com_height)
+                .map_err(|m| Invalid::new("render.placement", m))?;
+        }
+        for (i, set) in self
+            .evaluate
+            .iter()
+            .flat_map(|ev| ev.sets.iter().enumerate())
+        {
+            // At the set's own region if it has one, else at the camera that misses the
+            // render's region.
+            let (placement, at) = match (&set.placement, &self.render) {
+                (Some(p), _) => (p, format!("evaluate.sets[{i}].placement")),
+                (None, Some(r)) => (&r.placement, format!("cameras.{}.extrinsics", set.camera)),
+                (None, None) => continue,
+            };
+            in_view(&self.cameras, &set.camera, placement, com_height)
+                .map_err(|m| Invalid::new(at, m))?;
+        }
+        Ok(())
+    }
+}
+
+/// Whether the part's centre of mass at every corner of the placement region is in the
+/// image of camera `name` (unknown or unresolvable cameras are other checks' to report).
+fn in_view(
+    cameras: &BTreeMap<String, CameraSpec>,
+    name: &str,
+    placement: &Placement,
+    height: f64,
+) -> Result<(), String> {
+    let Some(c) = cameras.get(name) else {
+        return Ok(());
+    };
+    let (Ok(k), Ok(t_world_camera)) = (c.intrinsics.resolve(), c.extrinsics.resolve()) else {
+        return Ok(());
+    };
+    for x in placement.x_range {
+        for y in placement.y_range {
+            let p_camera = t_world_camera.inverse() * Vector::new(x, y, height);
+            let (u, v, z) = k.project(p_camera);
+            let inside = z > 0.0
+                && (0.0..k.width as f64).contains(&u)
+                && (0.0..k.height as f64).contains(&v);
+            if !inside {
+                return Err(format!(
+                    "the part at ({x}, {y}), a corner of the placement region, is outside \
+                     camera `{name}`'s {} x {} image (at pixel ({u:.0}, {v:.0}){}): frames \
+                     there would not show it; shrink the region or aim the camera at it",
+                    k.width,
+                    k.height,
+                    if z > 0.0 { "" } else { ", behind the camera" }
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn finite(path: &str, xs: &[f64]) -> Checked {
