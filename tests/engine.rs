@@ -192,6 +192,19 @@ fn targets_name_instances_kinds_variants_and_patterns() {
 }
 
 #[test]
+fn nothing_to_run_expects_zero_work_not_minus_zero() {
+    let Fixture { file, cache, .. } = fixture("zero-work", CHAIN);
+    let dag = dag(&file, &cache, &[]).unwrap();
+    let none = vec![false; dag.len()];
+    let expected = engine::critical::expected(&dag, &vec![1.0; dag.len()], &none, 2);
+    assert!(
+        expected.work_seconds == 0.0 && expected.work_seconds.is_sign_positive(),
+        "{}",
+        expected.work_seconds
+    );
+}
+
+#[test]
 fn an_input_file_enters_by_content() {
     let dir = scratch("files");
     write(&dir, "part.stl", "solid peg");

@@ -424,7 +424,8 @@ pub fn load<P: Pipeline>(
                             located.with_note(format!("in sweep variant `{}`", v.name))
                         })
                     }
-                    Err(e) => e.context(format!("{}: variant `{}`", file.display(), v.name)),
+                    Err(e) if v.name == BASE_VARIANT => e.context(file.display().to_string()),
+                    Err(e) => e.context(format!("{}: sweep variant `{}`", file.display(), v.name)),
                 }
             })?;
             Ok((prefix, stages))
@@ -904,7 +905,7 @@ fn status<P: Pipeline>(
     let abandoned = store.abandoned_staging()?;
     if !abandoned.is_empty() {
         println!(
-            "{} staging folders left by interrupted runs (gc removes them)",
+            "{} staging folders of stages that failed or were interrupted, with their logs (gc removes them)",
             abandoned.len()
         );
     }

@@ -73,7 +73,9 @@ pub fn expected(dag: &Dag, durations: &[f64], runs: &[bool], threads: usize) -> 
     let work_seconds: f64 = (0..dag.len())
         .filter(|&i| runs[i])
         .map(|i| durations[i] * dag.task(NodeIndex::new(i)).stage.threads().min(threads) as f64)
-        .sum();
+        .sum::<f64>()
+        // An empty f64 sum is -0.0, which `plan --json` would print.
+        + 0.0;
     Expected {
         critical_path: path,
         critical_seconds,

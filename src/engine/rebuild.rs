@@ -139,6 +139,13 @@ pub fn diff_params(path: &str, old: &Json, new: &Json, out: &mut Vec<Reason>) {
                 );
             }
         }
+        // Lists of equal length differ where their items do (`part.parts[1].pose.position[2]`),
+        // so the reason shows the value that changed, not a prefix both share.
+        (Json::Array(a), Json::Array(b)) if a.len() == b.len() => {
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                diff_params(&format!("{path}[{i}]"), x, y, out);
+            }
+        }
         (a, b) if a != b => out.push(Reason::Param {
             path: if path.is_empty() {
                 "(all)".into()
@@ -176,5 +183,20 @@ mod tests {
             .collect();
         assert_eq!(paths, ["cam.y", "crop", "gone"]);
         assert_eq!(out[1].to_string(), "param crop: 128 -> 64");
+    }
+
+    #[test]
+    fn a_list_of_equal_length_differs_at_its_items() {
+        let part = |z: f64| json!({"parts": [{"size": [0.1, 0.01]}, {"pose": {"position": [0.035, 0.0, z]}}]});
+        let mut out = Vec::new();
+        diff_params("part", &part(0.0), &part(0.002), &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(
+            out[0].to_string(),
+            "param part.parts[1].pose.position[2]: 0.0 -> 0.002"
+        );
+        let mut out = Vec::new();
+        diff_params("xs", &json!([1, 2]), &json!([1, 2, 3]), &mut out);
+        assert_eq!(out[0].to_string(), "param xs: [1,2] -> [1,2,3]");
     }
 }
