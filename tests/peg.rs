@@ -74,6 +74,25 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     }
     // Some pick grasps are on the thin part, and those are never valid.
     assert!(labels.invalid.iter().any(|g| g.pose.position[0] < 0.02));
+    // What `show` prints of it: the counts as a sentence.
+    let found = orchestrate::engine::Pipeline::findings(
+        &orchestrate::stages::Paper,
+        "label",
+        &out_dir(&cache, &dag, "peg/label"),
+    )
+    .unwrap();
+    assert_eq!(
+        found,
+        [format!(
+            "30 pick grasps ({} near-duplicates dropped), 200 place grasps; {} of the {} kept \
+             pick grasps valid ({:.0}%)",
+            labels.counts.pick_duplicates_dropped,
+            labels.counts.valid,
+            30 - labels.counts.pick_duplicates_dropped,
+            100.0 * labels.counts.valid as f64
+                / (30 - labels.counts.pick_duplicates_dropped) as f64
+        )]
+    );
     assert_eq!(
         labels.counts.valid + labels.counts.invalid + labels.counts.pick_duplicates_dropped,
         30

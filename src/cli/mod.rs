@@ -349,7 +349,20 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             let store = Store::open(&cache)?;
             let key = store.resolve_prefix(key)?;
             let manifest = store.manifest(&key)?;
-            println!("{}", serde_json::to_string_pretty(&manifest)?);
+            println!(
+                "{} ({} v{}), built in {:.1} s",
+                manifest.labels.join(", "),
+                manifest.stage,
+                manifest.version,
+                manifest.seconds
+            );
+            let found = pipeline
+                .findings(&manifest.stage, &store.out_dir(&key))
+                .with_context(|| format!("the outputs of {}", key.hex()))?;
+            for line in &found {
+                println!("  {line}");
+            }
+            println!("manifest: {}", serde_json::to_string_pretty(&manifest)?);
             println!("artifact: {}", store.artifact_dir(&key).display());
             println!("outputs:  {}", store.out_dir(&key).display());
             println!(

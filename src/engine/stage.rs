@@ -243,6 +243,12 @@ pub trait Pipeline: Sync {
     fn slurm(&self, _experiment: &Self::Experiment) -> super::slurm::SlurmSpec {
         super::slurm::SlurmSpec::default()
     }
+
+    /// What an artifact of stage kind `kind` found, as sentences for `show`, from its output
+    /// folder.
+    fn findings(&self, _kind: &str, _out: &std::path::Path) -> Result<Vec<String>> {
+        Ok(Vec::new())
+    }
 }
 
 /// One variant of a sweep, as an aggregate stage sees it.

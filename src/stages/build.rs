@@ -304,7 +304,9 @@ impl Stage for BuildStage {
             dataset,
             depths: hold.map(|_| depth_counts),
         };
-        ctx.log(format!("{summary:?}"));
+        for line in super::findings::built(&summary) {
+            ctx.log(line);
+        }
         BuildOutput::RECORD.write(ctx.out_dir(), &summary)
     }
 }

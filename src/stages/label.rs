@@ -316,7 +316,7 @@ impl Stage for LabelStage {
             valid: yes.len(),
             invalid: no.len(),
         };
-        ctx.log(format!("{counts:?}"));
+        ctx.log(super::findings::labelled(&counts));
         let labels = Labels {
             valid: yes,
             invalid: no,

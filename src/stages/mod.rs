@@ -10,6 +10,7 @@ mod build;
 mod checks;
 mod corpus;
 mod evaluate;
+mod findings;
 mod finetune;
 mod label;
 mod render;

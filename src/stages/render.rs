@@ -290,12 +290,7 @@ impl Stage for RenderStage {
                 }
             }
         }
-        ctx.log(format!(
-            "{} frames, {} invisible; grasps {:?}",
-            record.frames.len(),
-            record.invisible_frames.len(),
-            record.grasps
-        ));
+        ctx.log(super::findings::rendered(&record));
         out.write_record(&record)?;
         Ok(())
     }

@@ -61,6 +61,10 @@ impl Pipeline for Paper {
         e.executor.clone()
     }
 
+    fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {
+        super::findings::findings(kind, out)
+    }
+
     fn stages(&self, e: &Experiment) -> Result<Vec<Named>> {
         e.validate()?;
         let mut stages = Vec::new();
