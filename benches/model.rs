@@ -121,6 +121,12 @@ fn tch_rate(mode: &str, batch: usize, steps: usize, numerics: &Numerics) -> f64 
 
 fn pytorch_rate(mode: &str, batch: usize, steps: usize) -> f64 {
     let root = env!("CARGO_MANIFEST_DIR");
+    // The setup installs only libtorch's libraries; Python's torch needs the whole wheel.
+    let setup = Command::new(Path::new(root).join("scripts/setup"))
+        .arg("--python-torch")
+        .status()
+        .expect("scripts/setup runs");
+    assert!(setup.success(), "scripts/setup --python-torch failed");
     let out = Command::new(Path::new(root).join(".venv/bin/python"))
         .arg(Path::new(root).join("benches/gqcnn_pytorch.py"))
         .args([mode, &batch.to_string(), &steps.to_string()])
