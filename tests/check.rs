@@ -73,3 +73,27 @@ fn the_shipped_experiments_pass() {
     }
     let _ = std::fs::remove_dir_all(&cache);
 }
+
+const SCHEMA_PAGE: &str = "docs/schema.md";
+
+#[test]
+fn the_schema_page_is_what_orchestrate_schema_prints() {
+    let generated = orchestrate::engine::Pipeline::reference(&Paper);
+    assert!(generated.lines().count() > 150, "{generated}");
+    let page = std::fs::read_to_string(SCHEMA_PAGE).unwrap();
+    let (begin, end) = ("<!-- schema:begin -->\n", "<!-- schema:end -->");
+    let (head, rest) = page
+        .split_once(begin)
+        .expect("the page has its begin marker");
+    let (_, tail) = rest.split_once(end).expect("the page has its end marker");
+    let written = format!("{head}{begin}{generated}{end}{tail}");
+    if std::env::var_os("ORCHESTRATE_RECORD_SCHEMA").is_some() {
+        std::fs::write(SCHEMA_PAGE, written).unwrap();
+        return;
+    }
+    assert!(
+        page == written,
+        "{SCHEMA_PAGE} differs from `orchestrate schema`; write it again with \
+         ORCHESTRATE_RECORD_SCHEMA=1 cargo test --test check"
+    );
+}

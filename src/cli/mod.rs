@@ -109,6 +109,9 @@ enum Command {
     },
     /// Validate an experiment without running anything
     Check { file: PathBuf },
+    /// Print every key an experiment file may hold: its type, default and meaning (Markdown;
+    /// docs/schema.md is this output)
+    Schema,
     /// Rebuild an experiment's reports from the cache, running no other stage: a report whose
     /// inputs are all built is built, a sweep's report is written with the variants that are,
     /// and what is still missing is listed (exit status 1 when something is)
@@ -212,6 +215,10 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
                     .sum::<usize>(),
                 dag.len()
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Schema => {
+            print!("{}", pipeline.reference());
             Ok(ExitCode::SUCCESS)
         }
         Command::Plan {

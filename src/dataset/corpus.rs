@@ -23,7 +23,7 @@ use crate::scene::procedural::{ObjectSpec, random_parts};
 use crate::scene::{Scene, Solid, stable_poses};
 
 /// Dex-Net 2.0's rendering distribution.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CameraDistribution {
     pub distance_m: [f64; 2],
@@ -49,7 +49,7 @@ impl Default for CameraDistribution {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CorpusSpec {
     /// Procedural objects.

@@ -25,7 +25,7 @@ use super::stage::ALL_THREADS;
 use super::store::Store;
 
 /// `executor:` in an experiment: how its stages are submitted to Slurm.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SlurmSpec {
     #[serde(default)]
@@ -69,7 +69,7 @@ impl Default for SlurmSpec {
 }
 
 /// A job's memory (`sbatch --mem`, such as `4G`) and time limit (`--time`, such as `2:00:00`).
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Resources {
     #[serde(default)]

@@ -244,6 +244,11 @@ pub trait Pipeline: Sync {
         super::slurm::SlurmSpec::default()
     }
 
+    /// Every key an experiment file may hold, as a Markdown table (`orchestrate schema`).
+    fn reference(&self) -> String {
+        String::new()
+    }
+
     /// What an artifact of stage kind `kind` found, as sentences for `show`, from its output
     /// folder.
     fn findings(&self, _kind: &str, _out: &std::path::Path) -> Result<Vec<String>> {

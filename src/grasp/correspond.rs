@@ -9,7 +9,7 @@ use std::f64::consts::PI;
 use parry3d_f64::math::{Pose3, Rot3};
 use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Tolerance {
     pub position_m: f64,

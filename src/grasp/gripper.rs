@@ -15,7 +15,7 @@ pub const TCP_OFFSET: f64 = 0.1034;
 /// The fingers' full stroke: each slides 0 to 0.04 m.
 pub const MAX_OPENING: f64 = 0.08;
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Gripper {
     /// How far the fingers are opened for the approach (m), at most 0.08.

@@ -19,7 +19,7 @@ use super::quality::{Contact, ContactModel, ferrari_canny_l1, force_closure};
 use crate::random::gaussian;
 use crate::scene::{Scene, Solid};
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SamplerConfig {
     /// Coulomb friction for sampling, force closure and quality.

@@ -49,7 +49,7 @@ pub const CONVS: [Conv; 4] = [
 ];
 
 /// TensorFlow's local response normalisation parameters.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Lrn {
     pub radius: i64,
@@ -70,7 +70,7 @@ impl Default for Lrn {
 }
 
 /// The widths of a GQCNN; the topology is fixed.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Architecture {
     /// Side of the square input crop (px).

@@ -16,7 +16,9 @@ use super::numerics::Device;
 
 /// The `device` of the training settings. It enters a stage's key through the numerics class
 /// it resolves to (`model::numerics`): exact numerics run on the CPU whatever it says.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum DeviceSetting {
     Cpu,

@@ -29,7 +29,9 @@ use serde::{Deserialize, Serialize};
 use super::device::{DeviceSetting, driver_present};
 
 /// The `numerics` setting of a training (`train.numerics`) or a policy (`policy.numerics`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
     /// Bit for bit the same bytes on every x86-64 machine with AVX2 and at any `-j`.

@@ -28,7 +28,7 @@ use crate::render::noise::{self, Correlated, NoiseSpec};
 use crate::spec::invalid::{Checked, at_least, expect, non_negative, positive};
 
 /// gqcnn's learning rate: `base_lr * rate ^ floor(samples seen / (every_epochs * train size))`.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Decay {
     pub rate: f64,
@@ -45,7 +45,7 @@ impl Default for Decay {
 }
 
 /// gqcnn's distortions of the training crops; each can be switched off.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Augmentation {
     /// With probability 1/2 each: a half-turn, a left-right flip, an up-down flip.
@@ -83,7 +83,7 @@ impl Augmentation {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
     pub epochs: usize,
@@ -133,7 +133,9 @@ fn is_default<T: Default + PartialEq>(value: &T) -> bool {
 }
 
 /// How the datapoints of an epoch are drawn.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Batches {
     /// Every training datapoint once, in a fresh random order (gqcnn's).
@@ -147,7 +149,7 @@ pub enum Batches {
 
 /// Held-out metrics every `every_samples` training samples (and before the first), on at most
 /// `val_datapoints` of the validation split taken evenly through it: the learning curve.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CurveSpec {
     pub every_samples: usize,

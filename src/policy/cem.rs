@@ -31,7 +31,7 @@ use crate::random::gaussian;
 use crate::render::camera::Intrinsics;
 
 /// The policy's settings; the defaults are Dex-Net 2.0's.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PolicySpec {
     /// Antipodal grasps the first round scores.
@@ -65,7 +65,9 @@ pub struct PolicySpec {
 }
 
 /// The TCP depths under the nearest surface on the jaw line that the search proposes.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum DepthRange {
     /// The sampler's `depth_offsets_m`.

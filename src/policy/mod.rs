@@ -28,7 +28,9 @@ pub struct ImageGrasp {
 }
 
 /// Which way the hand approaches a planar grasp.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Approach {
     /// Along the camera's optical axis (gqcnn's `Grasp2D.pose()`).

@@ -11,7 +11,7 @@ use crate::grasp::gripper::TCP_DEPTH_REACH;
 use crate::render::camera::Intrinsics;
 
 /// The sampler's settings; the defaults are Dex-Net 2.0's policy configuration.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SamplerSpec {
     /// Coulomb friction of the antipodality test.

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::scene::PoseSpec;
 
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Intrinsics {
     pub fx: f64,
@@ -21,7 +21,7 @@ pub struct Intrinsics {
 }
 
 /// Intrinsics as written: a preset by name, or explicit values.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum IntrinsicsSpec {
     /// gqcnn's PrimeSense calibration: fx = fy = 525, cx = 319.5, cy = 239.5, 640 x 480.
@@ -57,7 +57,7 @@ impl IntrinsicsSpec {
 }
 
 /// Where the camera is: a pose, or a position looking at a point.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum ExtrinsicsSpec {
     /// T_world_camera.

@@ -13,7 +13,7 @@ use super::camera::Intrinsics;
 use super::depth::Frame;
 
 /// Where the part may lie in the frames: its resting pose moved to a random (x, y) and yaw.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Placement {
     pub x_range: [f64; 2],
@@ -57,7 +57,7 @@ pub fn frame_rng(purpose: &str, k: u64) -> ChaCha8Rng {
 
 /// Per-frame randomisation of the camera pose (m, uniform in +-): off unless asked for; the
 /// paper names it as the remedy for its different-extrinsics weakness.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CameraJitter {
     pub position_m: f64,

@@ -8,7 +8,7 @@ use crate::random::gaussian;
 use crate::spec::invalid::{Checked, at_least, non_negative, positive, within};
 
 /// Which noise to add; all off by default.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseSpec {
     /// Dex-Net: the whole image times one Gamma(shape, 1 / shape) sample (mean 1; 1000 there).
@@ -24,7 +24,7 @@ pub struct NoiseSpec {
     pub axial: Option<Axial>,
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Correlated {
     pub sigma: f64,
@@ -32,7 +32,7 @@ pub struct Correlated {
     pub grid_factor: usize,
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Axial {
     pub a: f64,

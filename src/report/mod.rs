@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::evaluate::{Criterion, Rate, Summary};
 
 /// Rates a paper reports for a model on a set, printed beside ours.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Reference {
     pub task: f64,

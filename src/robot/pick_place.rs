@@ -22,7 +22,7 @@ const PART: &str = "part";
 const TABLE: &str = "table";
 
 /// The robot in an experiment file.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
     /// T_world_base; the base stands on the table (z >= 0).
@@ -86,7 +86,7 @@ impl Default for RobotSpec {
 }
 
 /// Cartesian distances (m); the defaults are the least the Task Constructor demo accepts.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Motions {
     pub approach: f64,

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::spec::FilePath;
 
 /// A mesh file as written in experiment files.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MeshSpec {
     pub file: FilePath,
@@ -19,7 +19,9 @@ pub struct MeshSpec {
     pub unit: Unit,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Unit {
     #[default]

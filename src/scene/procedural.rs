@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::solid::{Part, PoseSpec, Primitive, Solid};
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectSpec {
     /// Fewest and most primitives per object.

@@ -15,7 +15,7 @@ use super::polyhedron::{Polyhedron, union_volume_and_centroid};
 
 /// A primitive centred at its own origin; cylinders and capsules have their axis along z.
 /// Checked when read, so a degenerate size is reported at its line in the experiment file.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(
     rename_all = "snake_case",
     deny_unknown_fields,
@@ -40,14 +40,28 @@ pub enum Primitive {
     },
 }
 
-/// A primitive as written, before its sizes are checked.
-#[derive(Deserialize)]
+/// A primitive as written, before its sizes are checked (the schema `orchestrate schema`
+/// prints): centred at the part frame's point its `pose` gives, cylinders and capsules along z.
+#[derive(Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 enum UncheckedPrimitive {
-    Box { size: [f64; 3] },
-    Cylinder { radius: f64, height: f64 },
-    Sphere { radius: f64 },
-    Capsule { radius: f64, height: f64 },
+    /// Edge lengths along x, y, z (m).
+    Box {
+        size: [f64; 3],
+    },
+    /// Radius and height along z (m), centred.
+    Cylinder {
+        radius: f64,
+        height: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
+    /// `height` is the length of the axis segment between the two hemisphere centres (m).
+    Capsule {
+        radius: f64,
+        height: f64,
+    },
 }
 
 impl TryFrom<UncheckedPrimitive> for Primitive {
@@ -68,7 +82,7 @@ impl TryFrom<UncheckedPrimitive> for Primitive {
 
 /// A pose as written in experiment files: position (m) and roll, pitch, yaw (degrees, applied
 /// about fixed x, then y, then z).
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PoseSpec {
     #[serde(default)]
@@ -86,7 +100,7 @@ impl PoseSpec {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Part {
     pub shape: Primitive,

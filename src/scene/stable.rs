@@ -25,7 +25,7 @@ pub struct StablePose {
 }
 
 /// How the part lies on the table for picking.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Resting {
     /// The most probable stable pose.

@@ -68,7 +68,7 @@ impl SceneSpec {
 }
 
 /// A box-shaped obstacle as written in experiment files; fixtures are several of these.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BoxSpec {
     pub name: String,

@@ -10,6 +10,7 @@ mod error;
 mod include;
 pub mod invalid;
 mod overrides;
+pub mod reference;
 mod sweep;
 mod tree;
 
@@ -90,7 +91,7 @@ pub fn from_tree<T: DeserializeOwned>(node: &Node) -> Result<T, SpecError> {
 
 /// A path written in an experiment file. Relative paths are taken relative to the folder of the
 /// file that wrote them, so an included file may name its meshes next to itself.
-#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, schemars::JsonSchema)]
 #[serde(transparent)]
 pub struct FilePath(pub PathBuf);
 

@@ -45,7 +45,7 @@ impl<'a> BuildOutput<'a> {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BuildSpec {
     /// Side of the square cropped around each grasp before resizing to 32 x 32 (px).
@@ -62,7 +62,7 @@ pub struct BuildSpec {
 /// line, executed as the policy executes an image grasp (its approach), labelled valid where
 /// the grasp serves the task and the closed hand holds the part at that depth: the negatives
 /// the turned crops never give, the same grasp too shallow or too deep.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DepthSpec {
     /// The offsets (m): 0 puts the TCP on the nearest surface, positive values under it.

@@ -150,7 +150,7 @@ impl<'a> ReportOutput<'a> {
 }
 
 /// `evaluate:` in the experiment: the policy, the model variants and the evaluation sets.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EvaluateSpec {
     #[serde(default, deserialize_with = "policy")]
@@ -168,7 +168,7 @@ fn policy<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PolicySpec, D::Error
     Ok(spec)
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ModelVariant {
     /// Names the stages (`policy.<name>.<set>`); letters, digits, `-` and `_`.
@@ -184,7 +184,7 @@ pub struct ModelVariant {
 }
 
 /// Which network plans: a model folder, or this experiment's fine-tuned one.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum ModelSource {
     Finetuned,
@@ -200,7 +200,7 @@ pub enum PolicyModel {
     Folder(FilePath),
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EvalSet {
     /// Names the stages (`render.<name>`); letters, digits, `-` and `_`.

@@ -14,7 +14,7 @@ use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
 use crate::spec::FilePath;
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FinetuneSpec {
     /// A model folder (`model.json` and `weights.safetensors`).

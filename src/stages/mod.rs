@@ -54,7 +54,7 @@ pub use wiring::{Paper, names};
 pub use worker::{WORKER, WORKER_ENV};
 
 /// An experiment file as the paper's pipeline reads it.
-#[derive(Clone, Debug, Deserialize, Serialize)]
+#[derive(Clone, Debug, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Experiment {
     /// What the experiment is for, in a sentence.
@@ -187,14 +187,14 @@ impl Assembly<'_> {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
     pub intrinsics: IntrinsicsSpec,
     pub extrinsics: ExtrinsicsSpec,
 }
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RenderSpec {
     /// The name of a camera setup in `cameras`.
@@ -211,7 +211,7 @@ pub struct RenderSpec {
 }
 
 /// The part: `{parts: [...]}`, a union of posed primitives, or `{mesh: {file, unit}}`.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum PartSpec {
     Parts(Vec<Part>),
@@ -269,7 +269,7 @@ impl From<&MeshSpec> for MeshParams {
 }
 
 /// How many grasps to look for in a scene.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Sampling {
     pub runs: usize,
@@ -280,7 +280,7 @@ pub struct Sampling {
 }
 
 /// The pick scene: the part resting on the table.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PickSpec {
     #[serde(default = "most_probable")]
@@ -300,7 +300,7 @@ fn table_centre() -> [f64; 2] {
 }
 
 /// The place scene: the part in its assembled pose among the fixtures.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlaceSpec {
     /// T_world_object, or T_obstacle_object with `relative_to`.
@@ -314,7 +314,7 @@ pub struct PlaceSpec {
     pub sampling: Sampling,
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LabelSpec {
     #[serde(default)]
@@ -324,7 +324,9 @@ pub struct LabelSpec {
     pub tolerance: Tolerance,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LabelMethod {
     /// The paper's: a place grasp lies within the tolerance of the pick grasp.

@@ -17,7 +17,7 @@ use crate::model::numerics::Numerics;
 use crate::model::{Architecture, TrainConfig};
 
 /// `pretrain:`: the corpus and how the base model is trained on it.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PretrainSpec {
     pub corpus: CorpusSpec,

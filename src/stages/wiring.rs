@@ -61,6 +61,10 @@ impl Pipeline for Paper {
         e.executor.clone()
     }
 
+    fn reference(&self) -> String {
+        crate::spec::reference::reference::<Experiment>()
+    }
+
     fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {
         super::findings::findings(kind, out)
     }
