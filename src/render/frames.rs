@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::camera::Intrinsics;
-use super::depth::Frame;
+use super::depth::{Frame, TABLE_ID};
 
 /// Where the part may lie in the frames: its resting pose moved to a random (x, y) and yaw.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -172,27 +172,133 @@ pub fn read_gray_png(path: &Path) -> Result<(Vec<u8>, Vec<usize>)> {
 
 /// The shaded frame with each grasp drawn along its axis: green if valid, red if not.
 pub fn write_preview(path: &Path, frame: &Frame, grasps: &[Grasp2d]) -> Result<()> {
-    let mut rgb: Vec<u8> = frame.shade.iter().flat_map(|&s| [s, s, s]).collect();
+    let mut image = Rgb::grey(frame.width, frame.height, &frame.shade);
     for g in grasps {
-        let colour = if g.valid {
-            [40, 220, 40]
-        } else {
-            [230, 40, 40]
-        };
         let half = (g.width_px / 2.0).max(4.0);
-        let steps = (2.0 * half) as i64;
-        for s in -steps / 2..=steps / 2 {
-            let (x, y) = (
-                g.u + s as f64 * g.angle.cos(),
-                g.v + s as f64 * g.angle.sin(),
+        let (du, dv) = (g.angle.cos() * half, g.angle.sin() * half);
+        image.segment(
+            (g.u - du, g.v - dv),
+            (g.u + du, g.v + dv),
+            grasp_colour(g),
+            1,
+        );
+    }
+    write_rgb_png(path, frame.width, frame.height, &image.rgb)
+}
+
+/// The largest side (px) a close-up scales the part's region to.
+const CLOSEUP_PX: usize = 360;
+
+/// The part's region of a frame, enlarged by a whole factor so that the part spans about
+/// `CLOSEUP_PX` (in the full frame it is some 25 px across and its grasps merge), each grasp
+/// drawn as a jaw: the line between its two contacts at its real opening, and a finger mark
+/// across each end.
+pub fn write_closeup(path: &Path, frame: &Frame, grasps: &[Grasp2d]) -> Result<()> {
+    let Some([u0, v0, u1, v1]) = part_region(frame) else {
+        anyhow::bail!("no part in view for {}", path.display());
+    };
+    let side = (u1 - u0).max(v1 - v0) + 1;
+    let margin = (side / 4).max(8);
+    let (u0, v0) = (u0.saturating_sub(margin), v0.saturating_sub(margin));
+    let (u1, v1) = (
+        (u1 + margin).min(frame.width - 1),
+        (v1 + margin).min(frame.height - 1),
+    );
+    let (w, h) = (u1 - u0 + 1, v1 - v0 + 1);
+    let scale = (CLOSEUP_PX / w.max(h)).clamp(1, 12);
+    let mut shade = Vec::with_capacity(w * h * scale * scale);
+    for y in 0..h * scale {
+        let row = (v0 + y / scale) * frame.width;
+        shade.extend((0..w * scale).map(|x| frame.shade[row + u0 + x / scale]));
+    }
+    let mut image = Rgb::grey(w * scale, h * scale, &shade);
+    let to_closeup = |u: f64, v: f64| {
+        (
+            (u - u0 as f64 + 0.5) * scale as f64,
+            (v - v0 as f64 + 0.5) * scale as f64,
+        )
+    };
+    let finger = 2.0 * scale as f64;
+    for g in grasps {
+        let (c, s) = (g.angle.cos(), g.angle.sin());
+        let half = g.width_px / 2.0;
+        let a = to_closeup(g.u - c * half, g.v - s * half);
+        let b = to_closeup(g.u + c * half, g.v + s * half);
+        let colour = grasp_colour(g);
+        image.segment(a, b, colour, 1);
+        for end in [a, b] {
+            image.segment(
+                (end.0 + s * finger, end.1 - c * finger),
+                (end.0 - s * finger, end.1 + c * finger),
+                colour,
+                1,
             );
-            if x >= 0.0 && y >= 0.0 && (x as usize) < frame.width && (y as usize) < frame.height {
-                let i = 3 * (y as usize * frame.width + x as usize);
-                rgb[i..i + 3].copy_from_slice(&colour);
+        }
+    }
+    write_rgb_png(path, image.width, image.height, &image.rgb)
+}
+
+/// The pixel bounds `[u0, v0, u1, v1]` of the part in the frame's mask.
+fn part_region(frame: &Frame) -> Option<[usize; 4]> {
+    let mut bounds: Option<[usize; 4]> = None;
+    for (i, _) in frame
+        .mask
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| **m != TABLE_ID)
+    {
+        let (u, v) = (i % frame.width, i / frame.width);
+        let b = bounds.get_or_insert([u, v, u, v]);
+        *b = [b[0].min(u), b[1].min(v), b[2].max(u), b[3].max(v)];
+    }
+    bounds
+}
+
+fn grasp_colour(g: &Grasp2d) -> [u8; 3] {
+    if g.valid {
+        [40, 220, 40]
+    } else {
+        [230, 40, 40]
+    }
+}
+
+/// An RGB image to draw grasps on.
+struct Rgb {
+    width: usize,
+    height: usize,
+    rgb: Vec<u8>,
+}
+
+impl Rgb {
+    fn grey(width: usize, height: usize, shade: &[u8]) -> Rgb {
+        Rgb {
+            width,
+            height,
+            rgb: shade.iter().flat_map(|&s| [s, s, s]).collect(),
+        }
+    }
+
+    /// A straight segment, `thickness` pixels either side of the line, clipped to the image.
+    fn segment(&mut self, a: (f64, f64), b: (f64, f64), colour: [u8; 3], thickness: i64) {
+        let steps = (b.0 - a.0).hypot(b.1 - a.1).ceil().max(1.0) as i64;
+        for k in 0..=steps {
+            let t = k as f64 / steps as f64;
+            let (x, y) = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+            for dy in 1 - thickness..thickness {
+                for dx in 1 - thickness..thickness {
+                    let (px, py) = (x as i64 + dx, y as i64 + dy);
+                    if px >= 0
+                        && py >= 0
+                        && (px as usize) < self.width
+                        && (py as usize) < self.height
+                    {
+                        let i = 3 * (py as usize * self.width + px as usize);
+                        self.rgb[i..i + 3].copy_from_slice(&colour);
+                    }
+                }
             }
         }
     }
-    write_rgb_png(path, frame.width, frame.height, &rgb)
 }
 
 fn write_png(
@@ -243,6 +349,63 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("8-bit grey")
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_closeup_enlarges_the_part_and_draws_each_grasp_at_its_width() {
+        // A 10 x 6 px part in a 64 x 48 frame, one valid grasp 8 px wide across it.
+        let (w, h) = (64, 48);
+        let mut mask = vec![TABLE_ID; w * h];
+        for v in 20..26 {
+            for u in 30..40 {
+                mask[v * w + u] = 1;
+            }
+        }
+        let frame = crate::render::depth::Frame {
+            width: w,
+            height: h,
+            depth: vec![0.7; w * h],
+            mask,
+            shade: vec![100; w * h],
+        };
+        let grasp = Grasp2d {
+            u: 35.0,
+            v: 23.0,
+            angle: 0.0,
+            depth: 0.7,
+            width_px: 8.0,
+            valid: true,
+        };
+        let dir = std::env::temp_dir().join(format!("orchestrate-closeup-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("closeup.png");
+        write_closeup(&path, &frame, &[grasp]).unwrap();
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        // The region is the part plus 8 px each side: 26 x 22, scaled 13 times, capped at 12.
+        assert_eq!((info.width, info.height), (26 * 12, 22 * 12));
+        let at = |x: usize, y: usize| &buf[3 * (y * info.width as usize + x)..][..3];
+        // The jaw line runs from u = 31 to 39 (35 -+ 4), at v = 23: in the close-up from
+        // (31 - 22 + 0.5) * 12 to (39 - 22 + 0.5) * 12, at y = (23 - 12 + 0.5) * 12.
+        let y = ((23.0 - 12.0 + 0.5) * 12.0) as usize;
+        assert_eq!(at(((35.0 - 22.0 + 0.5) * 12.0) as usize, y), [40, 220, 40]);
+        assert_eq!(
+            at(((31.0 - 22.0 + 0.5) * 12.0) as usize - 4, y),
+            [100, 100, 100]
+        );
+        assert_eq!(
+            at(((39.0 - 22.0 + 0.5) * 12.0) as usize + 4, y),
+            [100, 100, 100]
+        );
+        // The finger marks stand across the ends.
+        assert_eq!(
+            at(((31.0 - 22.0 + 0.5) * 12.0) as usize, y + 20),
+            [40, 220, 40]
         );
         std::fs::remove_dir_all(&dir).unwrap();
     }

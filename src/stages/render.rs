@@ -20,14 +20,15 @@ use crate::render::camera::Intrinsics;
 use crate::render::depth::{PART_ID, TABLE_ID, render_part};
 use crate::render::frames::{
     CameraJitter, Grasp2d, LabelledGrasp, POSE, Placement, ProjectionCounts, frame_pose, frame_rng,
-    in_replicate, project_grasps, read_gray_png, write_gray_png, write_preview,
+    in_replicate, project_grasps, read_gray_png, write_closeup, write_gray_png, write_preview,
 };
 use crate::render::noise::{self, NoiseSpec};
 use crate::scene::{Resting, rest_on_table};
 
 /// The render stage's output folder: `frames.json`, and per frame in view `depth_NNNNN.npz`
 /// (float32 metres along the optical axis), `mask_NNNNN.png` (one id per object),
-/// `preview_NNNNN.png` and `grasps_NNNNN.json`. The only code that knows those names.
+/// `preview_NNNNN.png` (the whole frame), `closeup_NNNNN.png` (the part enlarged, each grasp a
+/// jaw of its width) and `grasps_NNNNN.json`. The only code that knows those names.
 pub struct RenderOutput<'a> {
     dir: &'a Path,
 }
@@ -64,6 +65,10 @@ impl<'a> RenderOutput<'a> {
 
     fn preview_path(&self, index: u64) -> PathBuf {
         self.dir.join(format!("preview_{index:05}.png"))
+    }
+
+    fn closeup_path(&self, index: u64) -> PathBuf {
+        self.dir.join(format!("closeup_{index:05}.png"))
     }
 
     fn grasps_path(&self, index: u64) -> PathBuf {
@@ -155,7 +160,8 @@ impl Stage for RenderStage {
         0.015 * self.frames as f64
     }
     fn version(&self) -> u32 {
-        3
+        // 4: closeup_NNNNN.png beside each preview.
+        4
     }
     fn params(&self) -> Json {
         to_params(&Params {
@@ -247,6 +253,7 @@ impl Stage for RenderStage {
                 &frame.mask,
             )?;
             write_preview(&out.preview_path(index), &frame, &grasps_2d)?;
+            write_closeup(&out.closeup_path(index), &frame, &grasps_2d)?;
             let record = FrameRecord {
                 index,
                 object_pose: (&t_world_object).into(),

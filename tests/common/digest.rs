@@ -25,6 +25,39 @@ pub const FIXTURE: [&str; 8] = [
 /// Keys whose values differ between runs of the same code: timings.
 const VOLATILE: [&str; 3] = ["samples_per_s", "seconds", "frozen_seconds"];
 
+/// Every key (64 hex digits: in a staging or object folder's path, in a model's provenance)
+/// as `<key>`, an object folder `objects/ab/<key>`. Keys change with every upstream version, and an output that names one (a job's
+/// dataset path, the dataset key a model came from) is still the same output of its own kind
+/// and version.
+fn without_keys(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut run = String::new();
+    for c in text.chars().chain(std::iter::once('\0')) {
+        if c.is_ascii_hexdigit() {
+            run.push(c);
+            continue;
+        }
+        if run.len() == 64 {
+            // An object folder's shard (`objects/ab/`) is the key's first two digits.
+            let shard = out.len().checked_sub(3).filter(|&i| {
+                let tail = out.as_bytes()[i..].to_vec();
+                tail[0].is_ascii_hexdigit() && tail[1].is_ascii_hexdigit() && tail[2] == b'/'
+            });
+            if let Some(i) = shard {
+                out.truncate(i);
+            }
+            out.push_str("<key>");
+        } else {
+            out.push_str(&run);
+        }
+        run.clear();
+        if c != '\0' {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// How outputs are made comparable: the folders that stand in paths.
 pub struct Canon {
     /// (absolute folder, its stand-in), longest first.
@@ -54,11 +87,12 @@ impl Canon {
                     .collect(),
             ),
             Json::Array(a) => Json::Array(a.iter().map(|v| self.json(v)).collect()),
-            Json::String(text) => Json::String(
-                self.roots
+            Json::String(text) => Json::String(without_keys(
+                &self
+                    .roots
                     .iter()
                     .fold(text.clone(), |t, (dir, name)| t.replace(dir.as_str(), name)),
-            ),
+            )),
             other => other.clone(),
         }
     }
