@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 
 use parry3d_f64::math::Vector;
 
-use super::{CameraSpec, Experiment, PartSpec, RenderSpec, Sampling};
+use super::{CameraSpec, Experiment, ModelSource, PartSpec, RenderSpec, Sampling};
 use crate::dataset::crop::check_crop;
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::TCP_DEPTH_REACH;
@@ -128,6 +128,28 @@ impl Experiment {
         }
         self.task_geometry()?;
         if let Some(ev) = &self.evaluate {
+            for (j, m) in ev.models.iter().enumerate() {
+                let at = format!("evaluate.models[{j}]");
+                match m.model {
+                    ModelSource::Finetuned => {
+                        expect(&format!("{at}.model"), self.finetune.is_some(), || {
+                            format!(
+                                "model `{}` is the fine-tuned network, but the experiment has no \
+                                 `finetune`; to stop before the fine-tune, name a target instead \
+                                 (`orchestrate run FILE build`)",
+                                m.name
+                            )
+                        })?
+                    }
+                    ModelSource::Folder(_) => expect(&at, m.crop_size.is_some(), || {
+                        format!(
+                            "model `{}` is a model folder and needs `crop_size`, the square (px) \
+                             its training crops were cut at",
+                            m.name
+                        )
+                    })?,
+                }
+            }
             for (i, set) in ev.sets.iter().enumerate() {
                 let at = format!("evaluate.sets[{i}]");
                 at_least(&format!("{at}.frames"), set.frames, 1)?;
