@@ -167,12 +167,15 @@ fn bad_evaluations_are_named() {
     );
     let err = check_error(&["evaluate.models=[{name: m, model: {folder: models/gqcnn-2.0-base}}]"]);
     assert!(
-        err.contains("model `m`: a model folder needs `crop_size`"),
+        err.contains("evaluate.models[0]: model `m` is a model folder and needs `crop_size`"),
         "{err}"
     );
     let err = check_error(&["finetune=null"]);
     assert!(
-        err.contains("model `finetuned` is `finetuned`, but the experiment has no `finetune`"),
+        err.contains(
+            "evaluate.models[1].model: model `finetuned` is the fine-tuned network, but the \
+             experiment has no `finetune`"
+        ),
         "{err}"
     );
     let err =
