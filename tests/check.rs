@@ -11,8 +11,9 @@ mod common;
 
 const EXPECT: &str = "# expect: ";
 
-fn bad_files() -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir("tests/bad")
+/// The experiment files in `dir`, in order.
+fn yaml_files(dir: &str) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
@@ -30,7 +31,7 @@ fn check_error(file: &Path, files: &FileHasher) -> Option<String> {
 
 #[test]
 fn every_bad_file_is_refused_at_its_value_with_its_message() {
-    let files = bad_files();
+    let files = yaml_files("tests/bad");
     assert!(files.len() >= 40, "{} bad files", files.len());
     let cache = common::scratch("check");
     let hasher = FileHasher::open(cache.join("files.json"));
@@ -61,12 +62,7 @@ fn the_shipped_experiments_pass() {
     let cache = common::scratch("check-ok");
     let hasher = FileHasher::open(cache.join("files.json"));
     // Every file, so that an experiment the README points to cannot rot unseen.
-    let mut files: Vec<_> = std::fs::read_dir("experiments")
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "yaml"))
-        .collect();
-    files.sort();
+    let files = yaml_files("experiments");
     assert!(files.len() >= 10, "{files:?}");
     for file in &files {
         assert_eq!(check_error(file, &hasher), None, "{}", file.display());

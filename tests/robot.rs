@@ -267,7 +267,8 @@ fn bad_robot_settings_are_reported_where_they_are_written() {
             "finetune=null",
             "evaluate=null",
             "label.method=feasibility",
-            "place={part_pose: {position: [1.6, 0.3, 0.15], rpy_deg: [0, -90, 0]}, sampling: {runs: 1, grasps_per_run: 1}}",
+            // On a stand of its own beyond the table, far out of reach.
+            "place={part_pose: {position: [1.6, 0.3, 0.151], rpy_deg: [0, -90, 0]}, obstacles: [{name: stand, size: [0.1, 0.1, 0.1], pose: {position: [1.6, 0.3, 0.05]}}], sampling: {runs: 1, grasps_per_run: 1}}",
         ],
     );
     let failure = format!("{:?}", report.outcomes);
