@@ -109,7 +109,7 @@ fn ms(d: Duration) -> f64 {
 fn main() -> ExitCode {
     if std::env::var_os(CHILD_ENV).is_some() {
         let args = std::iter::once("orchestrate".into()).chain(std::env::args_os().skip(1));
-        return orchestrate::cli::main_with(&testbed::Testbed, args);
+        return orchestrate::main_with(&testbed::Testbed, args);
     }
     // `cargo bench` passes --bench; `cargo test --benches` would pass other flags: run only
     // for the former.

@@ -45,7 +45,9 @@ fn main() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let scratch = common::scratch("bench-schedule");
     let files = FileHasher::open(scratch.join("files.json"));
-    let (_, dag) = orchestrate::cli::load(&Paper, Path::new(&file), &[], &files).unwrap();
+    let dag = orchestrate::load::load(&Paper, Path::new(&file), &[], &files)
+        .unwrap()
+        .dag;
     println!("{file}: {} stages, {cores} cores", dag.len());
 
     let mut runs = Vec::new();

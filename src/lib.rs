@@ -2,11 +2,12 @@
 //! one YAML file, as a content-addressed DAG of cached stages. See ARCHITECTURE.md.
 
 pub mod artifact;
-pub mod cli;
+mod cli;
 pub mod dataset;
 pub mod engine;
 pub mod evaluate;
 pub mod grasp;
+pub mod load;
 pub mod model;
 pub mod policy;
 pub mod random;
@@ -15,5 +16,10 @@ pub mod render;
 pub mod report;
 pub mod robot;
 pub mod scene;
+pub mod slurm;
 pub mod spec;
 pub mod stages;
+
+/// The command line, with a pipeline's stages: what `main` runs (with [`stages::Paper`]), and
+/// what the engine's tests and benches run with stages of their own.
+pub use cli::main_with;

@@ -24,7 +24,7 @@ fn yaml_files(dir: &str) -> Vec<PathBuf> {
 
 /// What `check FILE` prints after `error: `.
 fn check_error(file: &Path, files: &FileHasher) -> Option<String> {
-    orchestrate::cli::load(&Paper, file, &[], files)
+    orchestrate::load::load(&Paper, file, &[], files)
         .err()
         .map(|e| format!("{e:#}"))
 }

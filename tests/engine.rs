@@ -4,7 +4,6 @@ mod testbed;
 
 use std::path::Path;
 
-use orchestrate::cli;
 use orchestrate::engine::{
     self, Dag, Decision, FileHasher, Options, Outcome, Reason, Reporter, Store,
 };
@@ -17,7 +16,7 @@ impl Reporter for Silent {}
 fn dag(file: &Path, cache: &Path, sets: &[&str]) -> anyhow::Result<Dag> {
     let sets = spec::parse_sets(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())?;
     let files = FileHasher::open(cache.join("files.json"));
-    let (_, dag) = cli::load(&Testbed, file, &sets, &files)?;
+    let dag = orchestrate::load::load(&Testbed, file, &sets, &files)?.dag;
     files.save()?;
     Ok(dag)
 }

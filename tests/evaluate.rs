@@ -149,7 +149,7 @@ fn check_error(sets: &[&str]) -> String {
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let cache = common::scratch("eval-check");
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
-    let err = orchestrate::cli::load(&Paper, Path::new("experiments/peg.yaml"), &sets, &files)
+    let err = orchestrate::load::load(&Paper, Path::new("experiments/peg.yaml"), &sets, &files)
         .err()
         .expect("an error");
     format!("{err:#}")

@@ -26,7 +26,9 @@ fn the_shipped_experiments_keep_their_keys() {
     let files = FileHasher::open(cache.join("files.json"));
     let mut measured: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
     for file in EXPERIMENTS {
-        let (_, dag) = orchestrate::cli::load(&Paper, Path::new(file), &[], &files).unwrap();
+        let dag = orchestrate::load::load(&Paper, Path::new(file), &[], &files)
+            .unwrap()
+            .dag;
         let keys = measured.entry(file.to_string()).or_default();
         for task in dag.graph.node_weights() {
             for label in &task.labels {
@@ -71,7 +73,7 @@ fn the_shipped_experiments_keep_their_keys() {
 fn load_error(file: &str, sets: &[&str], files: &FileHasher) -> String {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
-    match orchestrate::cli::load(&Paper, Path::new(file), &sets, files) {
+    match orchestrate::load::load(&Paper, Path::new(file), &sets, files) {
         Ok(_) => panic!("{file} loaded"),
         Err(e) => format!("{e:#}"),
     }
@@ -81,7 +83,9 @@ fn load_error(file: &str, sets: &[&str], files: &FileHasher) -> String {
 fn keys_of(file: &str, sets: &[&str], files: &FileHasher) -> BTreeMap<String, String> {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
-    let (_, dag) = orchestrate::cli::load(&Paper, Path::new(file), &sets, files).unwrap();
+    let dag = orchestrate::load::load(&Paper, Path::new(file), &sets, files)
+        .unwrap()
+        .dag;
     dag.graph
         .node_weights()
         .flat_map(|t| t.labels.iter().map(|l| (l.clone(), t.key.hex())))

@@ -411,7 +411,7 @@ fn a_misspelt_base_layer_is_reported_where_it_is_written() {
 /// What loading (`check`) says about an experiment it refuses.
 fn load_error(file: &Path, cache: &Path) -> String {
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
-    match orchestrate::cli::load(&orchestrate::stages::Paper, file, &[], &files) {
+    match orchestrate::load::load(&orchestrate::stages::Paper, file, &[], &files) {
         Ok(_) => panic!("{} was accepted", file.display()),
         Err(e) => format!("{e:#}"),
     }

@@ -281,7 +281,7 @@ fn gc_beside_a_run_never_takes_its_staging_folder() {
 fn main() -> ExitCode {
     if std::env::var_os(CHILD_ENV).is_some() {
         let args = std::iter::once("orchestrate".into()).chain(std::env::args_os().skip(1));
-        return orchestrate::cli::main_with(&Testbed, args);
+        return orchestrate::main_with(&Testbed, args);
     }
     let tests: [(&str, fn()); 4] = [
         (

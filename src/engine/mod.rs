@@ -8,7 +8,8 @@
 //! - the *store* ([`store::Store`]) maps keys to finished artifacts in the cache folder;
 //! - the *rebuilder* ([`rebuild`]) decides per task: stored under its key, or to run (and why);
 //! - the *scheduler* ([`scheduler`]) runs what is out of date, in parallel, in dependency order,
-//!   through an executor: in this process, or as Slurm jobs ([`slurm`]);
+//!   through an [`Executor`]: [`Local`], the threads of this process, or one from outside
+//!   the engine (the Slurm executor, `crate::slurm`, which the engine does not know);
 //! - the *trace* ([`trace::Manifest`]) records how each artifact was made.
 //!
 //! The engine knows nothing of grasps or cameras: stages are adapters supplied by a
@@ -20,7 +21,6 @@ pub mod files;
 pub mod key;
 pub mod rebuild;
 pub mod scheduler;
-pub mod slurm;
 pub mod stage;
 pub mod store;
 pub mod trace;
@@ -30,7 +30,7 @@ pub use files::FileHasher;
 pub use key::Key;
 pub use rebuild::{Decision, Reason};
 pub use scheduler::{Executor, Local, Options, Outcome, Report, Reporter};
-pub use stage::{Context, Input, Named, Pipeline, Source, Stage};
+pub use stage::{Context, Input, Named, Pipeline, Reservation, Source, Stage};
 pub use store::Store;
 
 use petgraph::graph::NodeIndex;

@@ -38,6 +38,11 @@ pub trait Stage: Send + Sync {
     fn expected_seconds(&self) -> f64 {
         1.0
     }
+    /// Memory and time one run needs, for an executor that reserves them up front (a Slurm
+    /// job); a local run reserves nothing.
+    fn reservation(&self) -> Reservation {
+        Reservation::default()
+    }
     fn run(&self, ctx: &mut Context) -> Result<()>;
 
     /// Whether the stage can run with some of its stage inputs missing ([`Context::try_input`]
@@ -49,6 +54,23 @@ pub trait Stage: Send + Sync {
 
 /// A stage that can use every thread it is given.
 pub const ALL_THREADS: usize = usize::MAX;
+
+/// What a stage reserves for one run besides its threads: generous for its largest use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Reservation {
+    pub memory_mb: u64,
+    pub time_limit_s: u64,
+}
+
+impl Default for Reservation {
+    /// Enough for the geometry stages: 2 GB and an hour.
+    fn default() -> Self {
+        Reservation {
+            memory_mb: 2048,
+            time_limit_s: 3600,
+        }
+    }
+}
 
 /// One input of a stage: a role name and what fills it.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -237,11 +259,6 @@ pub trait Pipeline: Sync {
     /// [`Input::of_variant`]; asked only when the experiment has more than one variant.
     fn aggregates(&self, _sweep: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Named>> {
         Ok(Vec::new())
-    }
-
-    /// How the experiment's stages are submitted to Slurm (`--executor slurm`).
-    fn slurm(&self, _experiment: &Self::Experiment) -> super::slurm::SlurmSpec {
-        super::slurm::SlurmSpec::default()
     }
 
     /// Every key an experiment file may hold, as a Markdown table (`orchestrate schema`).

@@ -15,7 +15,7 @@ mod messages;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result};
 use foxglove::Encode;
@@ -248,4 +248,19 @@ fn channel<T: Encode, W: Write + Seek>(writer: &mut mcap::Writer<W>, topic: &str
         &T::get_message_encoding(),
         &BTreeMap::new(),
     )?)
+}
+
+/// The recordings (`.mcap` files) in a folder, at any depth, sorted.
+pub fn in_folder(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))? {
+        let path = entry?.path();
+        if path.is_dir() {
+            found.extend(in_folder(&path)?);
+        } else if path.extension().is_some_and(|e| e == "mcap") {
+            found.push(path);
+        }
+    }
+    found.sort();
+    Ok(found)
 }

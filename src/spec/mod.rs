@@ -1,7 +1,8 @@
 //! Experiment files: YAML to typed experiments.
 //!
 //! A file is read into a [`tree::Node`] tree that keeps every value's origin, then rewritten in
-//! this order: `include:`s are merged, `--set` overrides applied, the `sweep:` section expanded
+//! this order: `include:`s are merged, `--set` overrides applied, the `executor:` section taken
+//! out (it is read once for the whole run, never per variant), the `sweep:` section expanded
 //! into variants; each variant is then deserialized into the caller's typed experiment with
 //! serde. Whatever step finds a fault, the error names the file, line, column and key path.
 
@@ -44,18 +45,53 @@ pub fn parse_sets(sets: &[String]) -> Result<Vec<Override>, SpecError> {
         .collect()
 }
 
+/// The top-level key of the section that says how a run executes its stages.
+pub const EXECUTOR_KEY: &str = "executor";
+
+/// An experiment file read whole: its variants, typed, and its `executor:` section, which is
+/// the run's and not a variant's (what it holds is no part of any key).
+#[derive(Clone, Debug)]
+pub struct ExperimentFile<T, X> {
+    pub variants: Vec<Variant<T>>,
+    pub executor: Option<X>,
+}
+
 /// Reads `file` with its includes and overrides and returns its variants, typed.
 pub fn load<T: DeserializeOwned>(
     file: &Path,
     sets: &[Override],
 ) -> Result<Vec<Variant<T>>, SpecError> {
+    Ok(load_file::<T, serde::de::IgnoredAny>(file, sets)?.variants)
+}
+
+/// Reads `file` with its includes and overrides: its variants, typed, and its executor
+/// section as `X`.
+pub fn load_file<T: DeserializeOwned, X: DeserializeOwned>(
+    file: &Path,
+    sets: &[Override],
+) -> Result<ExperimentFile<T, X>, SpecError> {
     let mut root = include::load_with_includes(file)?;
     for o in sets {
         overrides::set(&mut root, &o.path, o.value.clone())?;
     }
-    sweep::expand(root)?
+    let executor = root
+        .take(EXECUTOR_KEY)
+        .map(|entry| de::from_node(&entry.value))
+        .transpose()?;
+    let variants = sweep::expand(root)?
         .into_iter()
         .map(|v| {
+            if let Some((key, value)) = v
+                .assignments
+                .iter()
+                .find(|(key, _)| key.split('.').next() == Some(EXECUTOR_KEY))
+            {
+                return Err(SpecError::new(format!(
+                    "the sweep varies `{key}`, but `{EXECUTOR_KEY}` is read once for the whole \
+                     run: set it outside `sweep:`"
+                ))
+                .at(value.origin.clone()));
+            }
             let experiment = de::from_node(&v.tree).map_err(|e| {
                 if v.name == BASE_VARIANT {
                     e
@@ -75,7 +111,8 @@ pub fn load<T: DeserializeOwned>(
                 assignments,
             })
         })
-        .collect()
+        .collect::<Result<_, SpecError>>()?;
+    Ok(ExperimentFile { variants, executor })
 }
 
 /// Parses YAML text as if read from a file called `source`, for tests and tools that hold
@@ -218,5 +255,36 @@ mod tests {
         .unwrap();
         let err = load::<Shaped>(&dir.join("both.yaml"), &[]).unwrap_err();
         assert!(err.to_string().contains("found `box`, `ball`"), "{err}");
+    }
+
+    #[derive(Deserialize, Debug, PartialEq)]
+    #[serde(deny_unknown_fields)]
+    struct Exec {
+        cpus: u32,
+    }
+
+    #[test]
+    fn the_executor_section_is_read_once_and_no_sweep_varies_it() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-spec4-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("exp.yaml"),
+            "seed: 1\nmesh: m.stl\nexecutor: {cpus: 2}\nsweep: {grid: {crop: [32, 64]}}\n",
+        )
+        .unwrap();
+        let sets = parse_sets(&["executor.cpus=3".into()]).unwrap();
+        let file: ExperimentFile<Exp, Exec> = load_file(&dir.join("exp.yaml"), &sets).unwrap();
+        assert_eq!(file.executor, Some(Exec { cpus: 3 }));
+        assert_eq!(file.variants.len(), 2, "every variant without the section");
+        let sets = parse_sets(&["sweep.grid={executor.cpus: [1, 2]}".into()]).unwrap();
+        let err = load_file::<Exp, Exec>(&dir.join("exp.yaml"), &sets).unwrap_err();
+        assert!(
+            err.message.contains("the sweep varies `executor.cpus`"),
+            "{err}"
+        );
+        assert_eq!(&*err.origin.unwrap().source, "--set #1");
+        let sets = parse_sets(&["executor={cpu: 2}".into()]).unwrap();
+        let err = load_file::<Exp, Exec>(&dir.join("exp.yaml"), &sets).unwrap_err();
+        assert!(err.to_string().contains("cpu"), "{err}");
     }
 }

@@ -12,7 +12,7 @@ use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::corpus::{CorpusSpec, ObjectRecord, corpus};
 use crate::dataset::dexnet::{DatasetStats, ROBUST_FERRARI_CANNY, SplitBy, write_dataset};
 use crate::engine::stage::ALL_THREADS;
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Reservation, Stage};
 
 /// The corpus stage's output folder: `corpus.json` and the dataset folder.
 pub struct CorpusOutput<'a> {
@@ -73,6 +73,9 @@ impl Stage for CorpusStage {
     }
     fn threads(&self) -> usize {
         ALL_THREADS
+    }
+    fn reservation(&self) -> Reservation {
+        super::PLANNING
     }
     fn expected_seconds(&self) -> f64 {
         // About 6 s per object and 12 images per pose on one core of this machine.

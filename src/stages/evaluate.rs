@@ -14,7 +14,7 @@ use super::render::RenderOutput;
 use super::worker::run_job;
 use super::{PartParams, PartSpec, to_params};
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Reservation, Stage};
 use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
@@ -267,6 +267,9 @@ impl Stage for PolicyStage {
     }
     fn threads(&self) -> usize {
         self.numerics.threads
+    }
+    fn reservation(&self) -> Reservation {
+        super::PLANNING
     }
     fn expected_seconds(&self) -> f64 {
         // About 2.5 s per frame with the peg's search on 2 cores.

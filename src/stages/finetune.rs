@@ -7,7 +7,7 @@ use serde_json::{Value as Json, json};
 use super::to_params;
 use super::worker::run_job;
 use crate::artifact::DatasetFolder;
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Reservation, Stage};
 use crate::model::TrainConfig;
 use crate::model::job::{FinetuneJob, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
@@ -66,6 +66,9 @@ impl Stage for FinetuneStage {
     }
     fn threads(&self) -> usize {
         self.numerics.threads
+    }
+    fn reservation(&self) -> Reservation {
+        super::LEARNING
     }
     fn expected_seconds(&self) -> f64 {
         // The peg's 5720 datapoints, frozen convolutions: about 3.5 s per epoch on 2 cores.

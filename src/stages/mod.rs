@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::engine::Input;
+use crate::engine::{Input, Reservation};
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
@@ -52,6 +52,20 @@ pub use sweep::{SweepMember, SweepReportStage};
 pub use train::{PretrainSpec, TrainStage};
 pub use wiring::{Paper, names};
 pub use worker::{WORKER, WORKER_ENV};
+
+/// What the learning stages (fine-tune, pre-train) reserve on a cluster: a day and 8 GB, for
+/// datasets held in memory and pre-trainings of hours.
+const LEARNING: Reservation = Reservation {
+    memory_mb: 8192,
+    time_limit_s: 24 * 3600,
+};
+
+/// What the stages that plan on many frames or objects (policy, corpus) reserve: 2 hours and
+/// 4 GB.
+const PLANNING: Reservation = Reservation {
+    memory_mb: 4096,
+    time_limit_s: 2 * 3600,
+};
 
 /// An experiment file as the paper's pipeline reads it.
 #[derive(Clone, Debug, Deserialize, Serialize, schemars::JsonSchema)]
@@ -102,10 +116,6 @@ pub struct Experiment {
     /// A task-agnostic corpus and a base GQCNN trained on it.
     #[serde(default)]
     pub pretrain: Option<PretrainSpec>,
-    /// How `run --executor slurm` submits the stages (partition, account, resources); no
-    /// part of any key.
-    #[serde(default)]
-    pub executor: crate::engine::slurm::SlurmSpec,
     /// Model variants planning grasps on unseen frames, checked on the robot task.
     #[serde(default)]
     pub evaluate: Option<EvaluateSpec>,

@@ -11,7 +11,7 @@ use super::to_params;
 use super::worker::run_job;
 use crate::artifact::DatasetFolder;
 use crate::dataset::corpus::CorpusSpec;
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Reservation, Stage};
 use crate::model::job::{TrainJob, TrainedOutput};
 use crate::model::numerics::Numerics;
 use crate::model::{Architecture, TrainConfig};
@@ -76,6 +76,9 @@ impl Stage for TrainStage {
     }
     fn threads(&self) -> usize {
         self.numerics.threads
+    }
+    fn reservation(&self) -> Reservation {
+        super::LEARNING
     }
     fn expected_seconds(&self) -> f64 {
         // About 100 samples/s on 2 cores, some 100,000 per epoch of the shipped recipe.

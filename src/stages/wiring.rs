@@ -54,15 +54,24 @@ pub mod names {
 
 pub struct Paper;
 
+/// An experiment file's keys: the experiment's, and the section that the spec layer reads once
+/// for the whole run. Only its schema is used, for `orchestrate schema`.
+#[derive(schemars::JsonSchema)]
+#[expect(dead_code, reason = "never built: only its schema is read")]
+struct ExperimentFile {
+    #[serde(flatten)]
+    experiment: Experiment,
+    /// How `run --executor slurm` submits the stages (partition, account, resources); no
+    /// part of any key, and the same for every variant of a sweep.
+    #[serde(default)]
+    executor: crate::slurm::SlurmSpec,
+}
+
 impl Pipeline for Paper {
     type Experiment = Experiment;
 
-    fn slurm(&self, e: &Experiment) -> crate::engine::slurm::SlurmSpec {
-        e.executor.clone()
-    }
-
     fn reference(&self) -> String {
-        crate::spec::reference::reference::<Experiment>()
+        crate::spec::reference::reference::<ExperimentFile>()
     }
 
     fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {

@@ -9,7 +9,6 @@ mod scratch;
 #[allow(unused_imports)] // Not every binary that includes this module makes scratch folders.
 pub use scratch::scratch;
 
-use orchestrate::cli;
 use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
 use orchestrate::stages::{Experiment, Paper};
 
@@ -34,7 +33,9 @@ pub fn run_file_jobs(
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let files = FileHasher::open(cache.join("files.json"));
-    let (_, dag) = cli::load(&Paper, file, &sets, &files).unwrap();
+    let dag = orchestrate::load::load(&Paper, file, &sets, &files)
+        .unwrap()
+        .dag;
     files.save().unwrap();
     let store = Store::open(cache).unwrap();
     let opts = Options {
@@ -77,7 +78,7 @@ pub fn peg_cli(
         args.extend(["--set".into(), std::ffi::OsString::from(s)]);
     }
     args.extend([command.into(), "experiments/peg.yaml".into()]);
-    cli::main_with(&Paper, args)
+    orchestrate::main_with(&Paper, args)
 }
 
 /// The output folder of the stage instance `label` (`variant/stage`).

@@ -18,11 +18,8 @@ use anyhow::{Context as _, Result, bail};
 use petgraph::graph::NodeIndex;
 use serde::{Deserialize, Serialize};
 
-use super::dag::{Dag, Task};
-use super::key::Key;
-use super::scheduler::{Executor, Outcome, Reporter};
-use super::stage::ALL_THREADS;
-use super::store::Store;
+use crate::engine::stage::{ALL_THREADS, Reservation};
+use crate::engine::{Dag, Executor, Key, Outcome, Reporter, Store, Task};
 
 /// `executor:` in an experiment: how its stages are submitted to Slurm.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -39,8 +36,9 @@ pub struct SlurmSpec {
     /// that declares fewer threads asks for those.
     #[serde(default = "default_cpus")]
     pub cpus: usize,
-    /// `mem` and `time` by stage kind (`finetune`, `policy`, ...) or `default`, over the
-    /// built-in defaults.
+    /// `mem` and `time` by stage kind (`finetune`, `policy`, ...) or `default`, over what
+    /// each stage reserves (the learning stages a day and 8 GB, the policy and the corpus 2
+    /// hours and 4 GB, the rest an hour and 2 GB).
     #[serde(default)]
     pub resources: BTreeMap<String, Resources>,
     /// Seconds between two `squeue` calls.
@@ -101,24 +99,35 @@ impl SlurmSpec {
         }
     }
 
-    /// `mem` and `time` for a stage kind: the experiment's for the kind, else its `default`,
-    /// else the built-in ones (training a day and 8 GB, planning 2 hours and 4 GB, the rest an
-    /// hour and 2 GB).
-    pub fn resources_for(&self, kind: &str) -> (String, String) {
-        let (mem, time) = match kind {
-            "train" | "finetune" => ("8G", "24:00:00"),
-            "policy" | "corpus" => ("4G", "2:00:00"),
-            _ => ("2G", "1:00:00"),
-        };
-        let pick = |f: fn(&Resources) -> &Option<String>, builtin: &str| {
+    /// `mem` and `time` for a stage: the experiment's for its kind, else its `default`, else
+    /// what the stage reserves.
+    pub fn resources_for(&self, kind: &str, reserved: Reservation) -> (String, String) {
+        let pick = |f: fn(&Resources) -> &Option<String>, reserved: String| {
             [self.resources.get(kind), self.resources.get("default")]
                 .into_iter()
                 .flatten()
                 .find_map(|r| f(r).clone())
-                .unwrap_or_else(|| builtin.to_string())
+                .unwrap_or(reserved)
         };
-        (pick(|r| &r.mem, mem), pick(|r| &r.time, time))
+        (
+            pick(|r| &r.mem, sbatch_memory(reserved.memory_mb)),
+            pick(|r| &r.time, sbatch_time(reserved.time_limit_s)),
+        )
     }
+}
+
+/// Megabytes as `sbatch --mem` reads them: `8G`, or `1500M`.
+fn sbatch_memory(mb: u64) -> String {
+    if mb.is_multiple_of(1024) {
+        format!("{}G", mb / 1024)
+    } else {
+        format!("{mb}M")
+    }
+}
+
+/// Seconds as `sbatch --time` reads them: `hours:minutes:seconds`.
+fn sbatch_time(s: u64) -> String {
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 /// Where a job stands, from `squeue`'s state names.
@@ -313,7 +322,9 @@ impl Slurm {
 
     fn submit(&self, task: &Task, log: &Path) -> Result<u64> {
         let cpus = self.spec.cpus_for(task.stage.threads());
-        let (mem, time) = self.spec.resources_for(task.stage.kind());
+        let (mem, time) = self
+            .spec
+            .resources_for(task.stage.kind(), task.stage.reservation());
         let command: Vec<String> = (self.command)(&task.key, cpus);
         let wrap = command
             .iter()
@@ -509,15 +520,23 @@ mod tests {
     }
 
     #[test]
-    fn resources_come_from_the_kind_then_the_default_then_the_builtins() {
+    fn resources_come_from_the_kind_then_the_default_then_the_stage() {
         let mut spec = SlurmSpec::default();
+        let learning = Reservation {
+            memory_mb: 8192,
+            time_limit_s: 24 * 3600,
+        };
+        let small = Reservation {
+            memory_mb: 1500,
+            time_limit_s: 90,
+        };
         assert_eq!(
-            spec.resources_for("finetune"),
+            spec.resources_for("finetune", learning),
             ("8G".into(), "24:00:00".into())
         );
         assert_eq!(
-            spec.resources_for("sample"),
-            ("2G".into(), "1:00:00".into())
+            spec.resources_for("sample", small),
+            ("1500M".into(), "0:01:30".into())
         );
         spec.resources.insert(
             "default".into(),
@@ -534,11 +553,11 @@ mod tests {
             },
         );
         assert_eq!(
-            spec.resources_for("finetune"),
+            spec.resources_for("finetune", learning),
             ("1G".into(), "4:00:00".into())
         );
         assert_eq!(
-            spec.resources_for("sample"),
+            spec.resources_for("sample", Reservation::default()),
             ("1G".into(), "1:00:00".into())
         );
         assert_eq!(spec.cpus_for(ALL_THREADS), 4);

@@ -1,0 +1,81 @@
+//! `graph FILE`: the stage graph as Graphviz DOT or Mermaid.
+
+use std::path::Path;
+
+use anyhow::Result;
+
+use super::{Global, GraphFormat};
+use crate::engine::{Dag, FileHasher, Pipeline};
+
+pub(super) fn graph<P: Pipeline>(
+    pipeline: &P,
+    global: &Global,
+    file: &Path,
+    format: GraphFormat,
+) -> Result<()> {
+    let files = FileHasher::open(global.cache.join("files.json"));
+    let dag = crate::load::load(pipeline, file, &global.sets, &files)?.dag;
+    print!(
+        "{}",
+        match format {
+            GraphFormat::Dot => to_dot(&dag),
+            GraphFormat::Mermaid => to_mermaid(&dag),
+        }
+    );
+    Ok(())
+}
+
+fn node_name(dag: &Dag, i: petgraph::graph::NodeIndex) -> String {
+    let t = dag.task(i);
+    if t.labels.len() > 1 {
+        format!("{} (x{})", t.label(), t.labels.len())
+    } else {
+        t.label().to_string()
+    }
+}
+
+fn to_dot(dag: &Dag) -> String {
+    let mut s = String::from("digraph orchestrate {\n  rankdir=LR;\n  node [shape=box];\n");
+    for i in dag.graph.node_indices() {
+        let t = dag.task(i);
+        s.push_str(&format!(
+            "  \"{}\" [label=\"{}\\n{} {}\"];\n",
+            t.key.short(),
+            node_name(dag, i).replace('"', "'"),
+            t.stage.kind(),
+            t.key.short()
+        ));
+    }
+    for e in dag.graph.edge_indices() {
+        let (a, b) = dag.graph.edge_endpoints(e).expect("edge exists");
+        s.push_str(&format!(
+            "  \"{}\" -> \"{}\";\n",
+            dag.task(a).key.short(),
+            dag.task(b).key.short()
+        ));
+    }
+    s.push_str("}\n");
+    s
+}
+
+fn to_mermaid(dag: &Dag) -> String {
+    let mut s = String::from("flowchart LR\n");
+    for i in dag.graph.node_indices() {
+        let t = dag.task(i);
+        s.push_str(&format!(
+            "  k{}[\"{}<br/>{}\"]\n",
+            t.key.short(),
+            node_name(dag, i).replace('"', "'"),
+            t.stage.kind()
+        ));
+    }
+    for e in dag.graph.edge_indices() {
+        let (a, b) = dag.graph.edge_endpoints(e).expect("edge exists");
+        s.push_str(&format!(
+            "  k{} --> k{}\n",
+            dag.task(a).key.short(),
+            dag.task(b).key.short()
+        ));
+    }
+    s
+}

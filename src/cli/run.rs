@@ -1,0 +1,147 @@
+//! `run FILE [TARGET...]`: every stage of the experiment that is not cached, in this process or
+//! as Slurm jobs; then its reports published.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::{Arc, Mutex};
+
+use anyhow::{Context as _, Result};
+use serde_json::json;
+
+use super::{ExecutorKind, Global, Schedule, cores, print_json, progress, publish};
+use crate::engine::{self, Dag, Pipeline};
+use crate::slurm::{Slurm, SlurmSpec};
+
+/// What `run` was asked for, besides the file.
+pub(super) struct RunArgs<'a> {
+    pub targets: &'a [String],
+    pub jobs: Option<usize>,
+    pub keep_going: bool,
+    pub schedule: Schedule,
+    pub json: bool,
+    pub executor: ExecutorKind,
+}
+
+pub(super) fn run<P: Pipeline>(
+    pipeline: &P,
+    global: &Global,
+    file: &Path,
+    args: RunArgs<'_>,
+) -> Result<ExitCode> {
+    let (store, loaded) =
+        crate::load::open(pipeline, &global.cache, file, &global.sets, args.targets)?;
+    let dag = loaded.dag;
+    let reporter = progress::for_terminal(args.json);
+    let mut opts = engine::Options {
+        jobs: args.jobs.unwrap_or_else(cores),
+        keep_going: args.keep_going,
+        order: args.schedule.into(),
+    };
+    let report = match args.executor {
+        ExecutorKind::Local => engine::scheduler::run(&dag, &store, &opts, reporter.as_ref()),
+        ExecutorKind::Slurm => {
+            opts.jobs = args.jobs.unwrap_or(256);
+            let slurm = slurm_executor(loaded.executor, file, &global.set_args, &global.cache)?;
+            let report = engine::scheduler::run_on(&dag, &store, &opts, reporter.as_ref(), &*slurm);
+            // Its jobs have ended: a signal from here on has nothing to cancel.
+            CANCEL_ON_SIGNAL.lock().unwrap().take();
+            report
+        }
+    };
+    reporter.finish(&dag, &report);
+    for path in publish::publish(&dag, &store, &global.reports)? {
+        if !args.json {
+            eprintln!("report: {}", path.display());
+        }
+    }
+    if args.json {
+        print_json(&run_json(&dag, &report))?;
+    }
+    Ok(if report.ok() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// The run's Slurm executor: each job runs this binary's `build-key` on the same experiment,
+/// `--set`s and cache. Ctrl-C or SIGTERM cancels the jobs it submitted before exiting.
+fn slurm_executor(
+    spec: SlurmSpec,
+    file: &Path,
+    set_args: &[String],
+    cache: &Path,
+) -> Result<Arc<Slurm>> {
+    let started = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_secs();
+    let run = format!("orchestrate-{}-{started}", std::process::id());
+    let exe = std::env::current_exe().context("cannot find this program's path")?;
+    let absolute = |p: &Path| {
+        std::fs::canonicalize(p).with_context(|| format!("cannot resolve {}", p.display()))
+    };
+    let (file, cache) = (absolute(file)?, absolute(cache)?);
+    let logs = cache.join("slurm").join(&run);
+    let set_args = set_args.to_vec();
+    let command = Box::new(move |key: &engine::Key, cpus: usize| {
+        let mut words = vec![
+            exe.display().to_string(),
+            "--cache".to_string(),
+            cache.display().to_string(),
+        ];
+        for s in &set_args {
+            words.extend(["--set".to_string(), s.clone()]);
+        }
+        words.extend([
+            "build-key".to_string(),
+            file.display().to_string(),
+            key.hex(),
+            format!("--threads={cpus}"),
+        ]);
+        words
+    });
+    let slurm = Slurm::new(spec, run, logs, command)?;
+    *CANCEL_ON_SIGNAL.lock().unwrap() = Some(Arc::clone(&slurm));
+    static HANDLER: std::sync::Once = std::sync::Once::new();
+    let mut installed = Ok(());
+    HANDLER.call_once(|| {
+        installed = ctrlc::set_handler(|| {
+            if let Some(slurm) = CANCEL_ON_SIGNAL.lock().unwrap().take() {
+                eprintln!("cancelling the run's Slurm jobs");
+                slurm.cancel_all();
+            }
+            std::process::exit(130);
+        });
+    });
+    installed.context("cannot install the signal handler that cancels the Slurm jobs")?;
+    Ok(slurm)
+}
+
+/// The Slurm executor of the run in progress, whose jobs a signal cancels.
+static CANCEL_ON_SIGNAL: Mutex<Option<Arc<Slurm>>> = Mutex::new(None);
+
+fn run_json(dag: &Dag, report: &engine::Report) -> serde_json::Value {
+    let tasks: Vec<_> = dag
+        .order()
+        .into_iter()
+        .map(|i| {
+            let t = dag.task(i);
+            json!({
+                "label": t.label(),
+                "labels": t.labels,
+                "stage": t.stage.kind(),
+                "key": t.key,
+                "result": report.outcomes[i.index()],
+            })
+        })
+        .collect();
+    json!({
+        "ok": report.ok(),
+        "built": report.built(),
+        "cached": report.cached(),
+        "failed": report.failed(),
+        "skipped": report.skipped(),
+        "tasks": tasks,
+    })
+}

@@ -1,0 +1,108 @@
+//! An experiment file into the DAG of its stage instances: the spec layer reads the file, the
+//! [`Pipeline`] turns each variant into stage instances (and a sweep into its aggregates), the
+//! engine wires and keys them. What every command that reads an experiment shares.
+
+use std::path::Path;
+
+use anyhow::{Context as _, Result};
+
+use crate::engine::stage::SweepVariant;
+use crate::engine::{Dag, FileHasher, Named, Pipeline, Store};
+use crate::slurm::SlurmSpec;
+use crate::spec::{self, BASE_VARIANT, ExperimentFile, Override};
+
+/// An experiment, loaded.
+pub struct Loaded {
+    /// How many variants its sweep has (1 without one).
+    pub variants: usize,
+    pub dag: Dag,
+    /// Its `executor:` section, for `run --executor slurm`.
+    pub executor: SlurmSpec,
+}
+
+/// The store, and the experiment's DAG with its files' content keys memoised there.
+pub fn open<P: Pipeline>(
+    pipeline: &P,
+    cache: &Path,
+    file: &Path,
+    sets: &[Override],
+    targets: &[String],
+) -> Result<(Store, Loaded)> {
+    let store = Store::open(cache)?;
+    let files = FileHasher::open(store.file_memo_path());
+    let mut loaded = load(pipeline, file, sets, &files)?;
+    files.save()?;
+    if !targets.is_empty() {
+        loaded.dag = loaded
+            .dag
+            .select(targets)
+            .with_context(|| format!("{}", file.display()))?;
+    }
+    Ok((store, loaded))
+}
+
+/// Reads an experiment, expands it and builds its DAG.
+pub fn load<P: Pipeline>(
+    pipeline: &P,
+    file: &Path,
+    sets: &[Override],
+    files: &FileHasher,
+) -> Result<Loaded> {
+    let ExperimentFile { variants, executor } =
+        spec::load_file::<P::Experiment, SlurmSpec>(file, sets)?;
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "experiment".into());
+    let staged: Vec<(String, Vec<Named>)> = variants
+        .iter()
+        .map(|v| {
+            let prefix = if v.name == BASE_VARIANT {
+                stem.clone()
+            } else {
+                format!("{stem}[{}]", v.name)
+            };
+            let stages = pipeline.stages(&v.experiment).map_err(|e| {
+                // A setting out of range: point at it in the file.
+                match e.downcast::<spec::Invalid>() {
+                    Ok(invalid) => {
+                        let located = spec::locate(&v.tree, &invalid);
+                        anyhow::Error::new(if v.name == BASE_VARIANT {
+                            located
+                        } else {
+                            located.with_note(format!("in sweep variant `{}`", v.name))
+                        })
+                    }
+                    Err(e) if v.name == BASE_VARIANT => e.context(file.display().to_string()),
+                    Err(e) => e.context(format!("{}: sweep variant `{}`", file.display(), v.name)),
+                }
+            })?;
+            Ok((prefix, stages))
+        })
+        .collect::<Result<_>>()?;
+    let aggregates = if variants.len() > 1 {
+        let sweep: Vec<SweepVariant<'_, P::Experiment>> = variants
+            .iter()
+            .zip(&staged)
+            .map(|(v, (label, stages))| SweepVariant {
+                label,
+                assignments: &v.assignments,
+                experiment: &v.experiment,
+                stages,
+            })
+            .collect();
+        let stages = pipeline
+            .aggregates(&sweep)
+            .with_context(|| format!("{}: the sweep's aggregates", file.display()))?;
+        (!stages.is_empty()).then_some((stem, stages))
+    } else {
+        None
+    };
+    let dag = Dag::build(&staged, aggregates.as_ref(), files)
+        .with_context(|| format!("{}", file.display()))?;
+    Ok(Loaded {
+        variants: variants.len(),
+        dag,
+        executor: executor.unwrap_or_default(),
+    })
+}
