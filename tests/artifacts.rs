@@ -1,6 +1,8 @@
-//! Each stage kind's output folder is known to one module: the file names that its output type
-//! keeps private are spelled nowhere else, in the sources, the tests or the benchmarks, and no
-//! stage names another's instance.
+//! What the types cannot say. Each stage kind's output folder is known to one module: the file
+//! names that its output type keeps private are spelled nowhere else, in the sources, the tests
+//! or the benchmarks. And no stage names another's instance: consumers take their producers as
+//! typed `Upstream`s from the wiring, but `Input::task` (which the aggregates use, with roles
+//! they compute) would still take a name.
 
 use std::path::{Path, PathBuf};
 

@@ -30,7 +30,10 @@ pub use files::FileHasher;
 pub use key::Key;
 pub use rebuild::{Decision, Reason};
 pub use scheduler::{Executor, Local, Options, Outcome, Report, Reporter};
-pub use stage::{Context, Input, Named, Pipeline, Reservation, Source, Stage};
+pub use stage::{
+    Context, Input, Named, Output, Pipeline, Produced, Produces, Reservation, Source, Stage,
+    Upstream,
+};
 pub use store::Store;
 
 use petgraph::graph::NodeIndex;

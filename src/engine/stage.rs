@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{LineWriter, Write};
+use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -69,6 +70,87 @@ impl Default for Reservation {
             memory_mb: 2048,
             time_limit_s: 3600,
         }
+    }
+}
+
+/// The typed view of a stage's output folder: the one type that knows its file names, which
+/// its producer writes through and its consumers read through.
+pub trait Output {
+    fn at(dir: &Path) -> Self;
+}
+
+/// A stage whose output folder other stages of its variant read, through `Output`.
+pub trait Produces: Stage {
+    type Output: Output;
+}
+
+/// A stage instance of the variant being wired, by name, as its consumers take it: typed by
+/// what it produces, so that wiring a consumer to a producer of another output type, or
+/// inserting a stage between them, is an error the compiler points at. Made only by
+/// [`Named::produced`].
+pub struct Produced<T> {
+    task: String,
+    output: PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for Produced<T> {
+    fn clone(&self) -> Self {
+        Produced {
+            task: self.task.clone(),
+            output: PhantomData,
+        }
+    }
+}
+
+impl<T: Output> Produced<T> {
+    /// The producer as the input `role` of a consumer.
+    pub fn as_input(&self, role: &'static str) -> Upstream<T> {
+        Upstream {
+            role,
+            task: self.task.clone(),
+            output: PhantomData,
+        }
+    }
+}
+
+/// An input of a consumer from a stage instance of its variant: its role, the producer's
+/// name, and (in the type) the producer's output type, which [`Context::read`] returns.
+pub struct Upstream<T> {
+    role: &'static str,
+    task: String,
+    output: PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for Upstream<T> {
+    fn clone(&self) -> Self {
+        Upstream {
+            role: self.role,
+            task: self.task.clone(),
+            output: PhantomData,
+        }
+    }
+}
+
+impl<T> PartialEq for Upstream<T> {
+    fn eq(&self, other: &Self) -> bool {
+        (self.role, &self.task) == (other.role, &other.task)
+    }
+}
+
+impl<T> std::fmt::Debug for Upstream<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} <- {}", self.role, self.task)
+    }
+}
+
+impl<T> Upstream<T> {
+    /// The input the engine wires and keys.
+    pub fn input(&self) -> Input {
+        Input::task(self.role, &self.task)
+    }
+
+    pub fn role(&self) -> &'static str {
+        self.role
     }
 }
 
@@ -180,6 +262,11 @@ impl<'a> Context<'a> {
         self.input_entry(role).map(|(path, _)| path.as_path())
     }
 
+    /// The output of an input stage, as the producer's output type.
+    pub fn read<T: Output>(&self, from: &Upstream<T>) -> Result<T> {
+        self.input(from.role).map(T::at)
+    }
+
     /// The output folder of an input stage, or none where the run goes on without it: only an
     /// aggregate's partial report (`orchestrate report` on a sweep not fully built) runs with
     /// inputs missing, and writes to the reports folder, never to the store.
@@ -240,6 +327,19 @@ impl Named {
             stage: Arc::new(stage),
             publish: false,
         }
+    }
+
+    /// A stage instance, and the handle its consumers take it by.
+    pub fn produced<S: Produces + 'static>(
+        name: impl Into<String>,
+        stage: S,
+    ) -> (Self, Produced<S::Output>) {
+        let named = Named::new(name, stage);
+        let handle = Produced {
+            task: named.name.clone(),
+            output: PhantomData,
+        };
+        (named, handle)
     }
 
     /// Marks the instance's outputs for `reports/<variant>/`.

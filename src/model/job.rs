@@ -35,17 +35,19 @@ pub const SCORING_BATCH: usize = 32;
 /// learning curves `curves.json`; a pretraining adds the optimiser's state
 /// `optimizer.safetensors`, from which the next one resumes. The only code that knows those
 /// names.
-pub struct TrainedOutput<'a> {
-    dir: &'a Path,
+pub struct TrainedOutput {
+    dir: PathBuf,
 }
 
-impl<'a> TrainedOutput<'a> {
+impl TrainedOutput {
     const MODEL: &'static str = "model";
     const CURVES: Record<Curves> = Record::new("curves.json", "the curves of a training job");
     const OPTIMIZER: &'static str = "optimizer.safetensors";
 
-    pub fn at(dir: &'a Path) -> Self {
-        TrainedOutput { dir }
+    pub fn at(dir: &Path) -> Self {
+        TrainedOutput {
+            dir: dir.to_path_buf(),
+        }
     }
 
     /// The files a training job writes, relative to its output folder.
@@ -74,25 +76,27 @@ impl<'a> TrainedOutput<'a> {
     }
 
     pub fn curves(&self) -> Result<Curves> {
-        Self::CURVES.read(self.dir)
+        Self::CURVES.read(&self.dir)
     }
 
     fn write(&self, net: &Gqcnn, recipe: serde_json::Value, curves: &Curves) -> Result<()> {
         net.save(&self.model(), recipe)?;
-        Self::CURVES.write(self.dir, curves)
+        Self::CURVES.write(&self.dir, curves)
     }
 }
 
 /// The output folder of a planning job: `plans.json`.
-pub struct PlansOutput<'a> {
-    dir: &'a Path,
+pub struct PlansOutput {
+    dir: PathBuf,
 }
 
-impl<'a> PlansOutput<'a> {
+impl PlansOutput {
     const PLANS: Record<PlansRecord> = Record::new("plans.json", "a plans file of a planning job");
 
-    pub fn at(dir: &'a Path) -> Self {
-        PlansOutput { dir }
+    pub fn at(dir: &Path) -> Self {
+        PlansOutput {
+            dir: dir.to_path_buf(),
+        }
     }
 
     pub fn declared() -> Vec<String> {
@@ -100,11 +104,11 @@ impl<'a> PlansOutput<'a> {
     }
 
     pub fn plans(&self) -> Result<PlansRecord> {
-        Self::PLANS.read(self.dir)
+        Self::PLANS.read(&self.dir)
     }
 
     fn write(&self, record: &PlansRecord) -> Result<()> {
-        Self::PLANS.write(self.dir, record)
+        Self::PLANS.write(&self.dir, record)
     }
 }
 

@@ -15,7 +15,7 @@ use super::{PartParams, PartSpec, to_params};
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
 use crate::dataset::dexnet::{Datapoint, DatasetStats, SplitBy, TASK_LABELS, write_dataset};
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::policy::sampler::{DepthView, max_width_px};
@@ -23,25 +23,29 @@ use crate::policy::{Approach, ImageGrasp, Table};
 use crate::scene::Scene;
 
 /// The build stage's output folder: `build.json` and the dataset folder.
-pub struct BuildOutput<'a> {
-    dir: &'a Path,
+pub struct BuildOutput {
+    dir: PathBuf,
 }
 
-impl<'a> BuildOutput<'a> {
+impl Output for BuildOutput {
+    fn at(dir: &Path) -> Self {
+        BuildOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl BuildOutput {
     const RECORD: Record<BuildRecord> =
         Record::new("build.json", "a build file of the build stage");
 
-    pub fn at(dir: &'a Path) -> Self {
-        BuildOutput { dir }
-    }
-
     /// What went into the dataset.
     pub fn record(&self) -> Result<BuildRecord> {
-        Self::RECORD.read(self.dir)
+        Self::RECORD.read(&self.dir)
     }
 
     pub fn dataset(&self) -> PathBuf {
-        DatasetFolder::at(self.dir)
+        DatasetFolder::at(&self.dir)
     }
 }
 
@@ -121,8 +125,8 @@ pub struct HoldCheck {
 pub struct BuildStage {
     pub seed: u64,
     pub spec: BuildSpec,
-    /// The render stage instance whose frames it crops.
-    pub frames_task: String,
+    /// The training frames it crops.
+    pub frames: Upstream<RenderOutput>,
     /// Set exactly when `spec.depths` is.
     pub hold: Option<HoldCheck>,
 }
@@ -143,6 +147,10 @@ pub struct DepthCounts {
     pub datapoints: usize,
     pub held: usize,
     pub positives: usize,
+}
+
+impl Produces for BuildStage {
+    type Output = BuildOutput;
 }
 
 impl Stage for BuildStage {
@@ -170,7 +178,7 @@ impl Stage for BuildStage {
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![Input::task("frames", &self.frames_task)];
+        let mut inputs = vec![self.frames.input()];
         inputs.extend(self.hold.as_ref().and_then(|h| h.part.mesh_input()));
         inputs
     }
@@ -178,7 +186,7 @@ impl Stage for BuildStage {
         vec![BuildOutput::RECORD.declared(), DatasetFolder::declared()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let frames = RenderOutput::at(ctx.input("frames")?);
+        let frames = ctx.read(&self.frames)?;
         let record = frames.record()?;
         let k = record.intrinsics;
         check_crop(self.spec.crop_size, k.width as usize, k.height as usize)

@@ -12,28 +12,32 @@ use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::corpus::{CorpusSpec, ObjectRecord, corpus};
 use crate::dataset::dexnet::{DatasetStats, ROBUST_FERRARI_CANNY, SplitBy, write_dataset};
 use crate::engine::stage::ALL_THREADS;
-use crate::engine::{Context, Input, Reservation, Stage};
+use crate::engine::{Context, Input, Output, Produces, Reservation, Stage};
 
 /// The corpus stage's output folder: `corpus.json` and the dataset folder.
-pub struct CorpusOutput<'a> {
-    dir: &'a Path,
+pub struct CorpusOutput {
+    dir: PathBuf,
 }
 
-impl<'a> CorpusOutput<'a> {
+impl Output for CorpusOutput {
+    fn at(dir: &Path) -> Self {
+        CorpusOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl CorpusOutput {
     const RECORD: Record<CorpusRecord> =
         Record::new("corpus.json", "a corpus file of the corpus stage");
 
-    pub fn at(dir: &'a Path) -> Self {
-        CorpusOutput { dir }
-    }
-
     /// The objects and what they gave.
     pub fn record(&self) -> Result<CorpusRecord> {
-        Self::RECORD.read(self.dir)
+        Self::RECORD.read(&self.dir)
     }
 
     pub fn dataset(&self) -> PathBuf {
-        DatasetFolder::at(self.dir)
+        DatasetFolder::at(&self.dir)
     }
 }
 
@@ -65,6 +69,10 @@ pub struct CorpusRecord {
     pub objects: Vec<ObjectRecord>,
     /// `val_groups` are the held-out objects.
     pub dataset: DatasetStats,
+}
+
+impl Produces for CorpusStage {
+    type Output = CorpusOutput;
 }
 
 impl Stage for CorpusStage {

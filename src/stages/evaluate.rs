@@ -14,7 +14,7 @@ use super::render::RenderOutput;
 use super::worker::run_job;
 use super::{PartParams, PartSpec, to_params};
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Reservation, Stage};
+use crate::engine::{Context, Input, Output, Produces, Reservation, Stage, Upstream};
 use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
@@ -37,11 +37,19 @@ use crate::spec::FilePath;
 /// The evaluate stage's output folder: `evaluation.json`, a picture of each trial
 /// (`trials/frame_NNNNN.png`), their contact sheet (`sheet.png`) and their recording
 /// (`trials.mcap`).
-pub struct EvaluationOutput<'a> {
-    dir: &'a Path,
+pub struct EvaluationOutput {
+    dir: PathBuf,
 }
 
-impl<'a> EvaluationOutput<'a> {
+impl Output for EvaluationOutput {
+    fn at(dir: &Path) -> Self {
+        EvaluationOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl EvaluationOutput {
     const RECORD: Record<EvaluationRecord> = Record::new(
         "evaluation.json",
         "an evaluation file of the evaluate stage",
@@ -51,10 +59,6 @@ impl<'a> EvaluationOutput<'a> {
     const RECORDING: &'static str = "trials.mcap";
     /// Tiles per row of the contact sheet: two rows for the paper's 20 frames.
     const SHEET_COLUMNS: usize = 10;
-
-    pub fn at(dir: &'a Path) -> Self {
-        EvaluationOutput { dir }
-    }
 
     fn declared() -> Vec<String> {
         vec![
@@ -71,7 +75,7 @@ impl<'a> EvaluationOutput<'a> {
 
     /// The set's rates and every frame's trial.
     pub fn record(&self) -> Result<EvaluationRecord> {
-        Self::RECORD.read(self.dir)
+        Self::RECORD.read(&self.dir)
     }
 
     /// The contact sheet of the set's trials.
@@ -91,15 +95,23 @@ impl<'a> EvaluationOutput<'a> {
             tile.write_png(&self.trial_picture(trial.frame))?;
         }
         contact_sheet(tiles, Self::SHEET_COLUMNS).write_png(&self.sheet())?;
-        Self::RECORD.write(self.dir, record)
+        Self::RECORD.write(&self.dir, record)
     }
 }
 
 /// The report's output folder, which the CLI copies to `reports/<experiment>/` as it is:
 /// `tables.md`, `tables.csv`, `summary.json`, each set's contact sheets under `sheets/` and
 /// its recordings under `recordings/`.
-pub struct ReportOutput<'a> {
-    dir: &'a Path,
+pub struct ReportOutput {
+    dir: PathBuf,
+}
+
+impl Output for ReportOutput {
+    fn at(dir: &Path) -> Self {
+        ReportOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
 }
 
 /// One table row of `summary.json`: a model on a set.
@@ -112,7 +124,7 @@ pub struct SummaryEntry {
     pub summary: Summary,
 }
 
-impl<'a> ReportOutput<'a> {
+impl ReportOutput {
     const TABLES_MD: &'static str = "tables.md";
     const TABLES_CSV: &'static str = "tables.csv";
     const SUMMARY: Record<Vec<SummaryEntry>> =
@@ -120,13 +132,9 @@ impl<'a> ReportOutput<'a> {
     const SHEETS: &'static str = "sheets";
     const RECORDINGS: &'static str = "recordings";
 
-    pub fn at(dir: &'a Path) -> Self {
-        ReportOutput { dir }
-    }
-
     /// Every model's summary on every set, in the tables' order.
     pub fn summaries(&self) -> Result<Vec<SummaryEntry>> {
-        Self::SUMMARY.read(self.dir)
+        Self::SUMMARY.read(&self.dir)
     }
 
     /// The contact sheet of a model on a set.
@@ -195,7 +203,7 @@ pub enum ModelSource {
 #[derive(Clone, Debug, PartialEq)]
 pub enum PolicyModel {
     /// The stage instance that trained it; its output folder holds the model folder.
-    Task(String),
+    Trained(Upstream<TrainedOutput>),
     /// A model folder, entering by content.
     Folder(FilePath),
 }
@@ -252,13 +260,18 @@ pub struct PolicyStage {
     pub numerics: Numerics,
     pub crop_size: usize,
     pub model: PolicyModel,
-    pub frames_task: String,
+    /// The set's frames it plans on.
+    pub images: Upstream<RenderOutput>,
     /// How many frames the set has, for the scheduler's estimate (not a parameter: the
     /// frames come in as the input).
     pub frames: u64,
     /// The training frames, whose valid grasps set the search's depths (`depth_range:
     /// training`).
-    pub training_task: Option<String>,
+    pub training: Option<Upstream<RenderOutput>>,
+}
+
+impl Produces for PolicyStage {
+    type Output = PlansOutput;
 }
 
 impl Stage for PolicyStage {
@@ -291,18 +304,16 @@ impl Stage for PolicyStage {
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![Input::task("frames", &self.frames_task)];
+        let mut inputs = vec![self.images.input()];
         match &self.model {
-            PolicyModel::Task(task) => inputs.push(Input::task("model", task)),
+            PolicyModel::Trained(model) => inputs.push(model.input()),
             // By content: moving the folder reruns nothing.
             PolicyModel::Folder(dir) => inputs.extend([
                 Input::file("model.meta", dir.as_path().join(META_FILE)),
                 Input::file("model.weights", dir.as_path().join(WEIGHTS_FILE)),
             ]),
         }
-        if let Some(t) = &self.training_task {
-            inputs.push(Input::task("training", t));
-        }
+        inputs.extend(self.training.as_ref().map(Upstream::input));
         inputs
     }
     fn outputs(&self) -> Vec<String> {
@@ -310,11 +321,9 @@ impl Stage for PolicyStage {
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let mut policy = self.policy.clone();
-        if self.training_task.is_some() {
-            let range = training_depth_offsets(
-                &RenderOutput::at(ctx.input("training")?),
-                policy.sampler.gripper_width_m,
-            )?;
+        if let Some(training) = &self.training {
+            let range =
+                training_depth_offsets(&ctx.read(training)?, policy.sampler.gripper_width_m)?;
             ctx.log(format!(
                 "depth_range: training: TCP {:.1} to {:.1} mm under the nearest surface on the \
                  jaw line, from the training frames' valid grasps",
@@ -323,10 +332,10 @@ impl Stage for PolicyStage {
             ));
             policy.sampler.depth_offsets_m = range;
         }
-        let frames = RenderOutput::at(ctx.input("frames")?);
+        let frames = ctx.read(&self.images)?;
         let record = frames.record()?;
         let model = match &self.model {
-            PolicyModel::Task(_) => TrainedOutput::at(ctx.input("model")?).model(),
+            PolicyModel::Trained(model) => ctx.read(model)?.model(),
             PolicyModel::Folder(_) => ctx
                 .input("model.meta")?
                 .parent()
@@ -411,8 +420,9 @@ pub struct EvaluateStage {
     pub sampler: SamplerConfig,
     pub place: SceneSpec,
     pub robot: RobotSpec,
-    pub frames_task: String,
-    pub policy_task: String,
+    /// The set's frames, and the policy's grasp on each.
+    pub frames: Upstream<RenderOutput>,
+    pub plans: Upstream<PlansOutput>,
 }
 
 /// What an evaluate stage's key covers.
@@ -425,6 +435,10 @@ struct EvaluateParams<'a> {
     sampler: &'a SamplerConfig,
     place: &'a SceneSpec,
     robot: &'a RobotSpec,
+}
+
+impl Produces for EvaluateStage {
+    type Output = EvaluationOutput;
 }
 
 impl Stage for EvaluateStage {
@@ -454,10 +468,7 @@ impl Stage for EvaluateStage {
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![
-            Input::task("frames", &self.frames_task),
-            Input::task("plans", &self.policy_task),
-        ];
+        let mut inputs = vec![self.frames.input(), self.plans.input()];
         inputs.extend(self.part.mesh_input());
         inputs
     }
@@ -465,10 +476,9 @@ impl Stage for EvaluateStage {
         EvaluationOutput::declared()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let frames_dir = ctx.input("frames")?.to_path_buf();
-        let frames = RenderOutput::at(&frames_dir);
+        let frames = ctx.read(&self.frames)?;
         let record = frames.record()?;
-        let plans = PlansOutput::at(ctx.input("plans")?).plans()?;
+        let plans = ctx.read(&self.plans)?.plans()?;
         let solid = self.part.solid().context("part")?;
         let place = self.place.build(&solid).context("place scene")?;
         let evaluator = Evaluator {

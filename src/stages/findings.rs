@@ -5,6 +5,8 @@ use std::path::Path;
 
 use anyhow::Result;
 
+use crate::engine::Output;
+
 use super::build::{BuildOutput, BuildRecord};
 use super::evaluate::EvaluationOutput;
 use super::label::LabelOutput;

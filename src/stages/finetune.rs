@@ -4,10 +4,10 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
+use super::build::BuildOutput;
 use super::to_params;
 use super::worker::run_job;
-use crate::artifact::DatasetFolder;
-use crate::engine::{Context, Input, Reservation, Stage};
+use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
 use crate::model::TrainConfig;
 use crate::model::job::{FinetuneJob, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
@@ -56,8 +56,12 @@ pub struct FinetuneStage {
     pub seed: u64,
     pub numerics: Numerics,
     pub spec: FinetuneSpec,
-    /// The build stage instance whose dataset it trains on.
-    pub dataset_task: String,
+    /// The dataset it trains on.
+    pub dataset: Upstream<BuildOutput>,
+}
+
+impl Produces for FinetuneStage {
+    type Output = TrainedOutput;
 }
 
 impl Stage for FinetuneStage {
@@ -93,7 +97,7 @@ impl Stage for FinetuneStage {
     fn inputs(&self) -> Vec<Input> {
         let base = self.spec.base_model.as_path();
         vec![
-            Input::task("dataset", &self.dataset_task),
+            self.dataset.input(),
             Input::file("base.meta", base.join(META_FILE)),
             Input::file("base.weights", base.join(WEIGHTS_FILE)),
         ]
@@ -104,7 +108,7 @@ impl Stage for FinetuneStage {
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let job = FinetuneJob {
             base_model: self.spec.base_model.as_path().to_path_buf(),
-            dataset: DatasetFolder::at(ctx.input("dataset")?),
+            dataset: ctx.read(&self.dataset)?.dataset(),
             base_layer: self.spec.base_layer.clone(),
             optimize_base_layers: self.spec.optimize_base_layers,
             train: self.spec.train.clone(),
@@ -112,7 +116,7 @@ impl Stage for FinetuneStage {
             seed: self.seed,
             out: ctx.out_dir().to_path_buf(),
             provenance: json!({
-                "dataset_key": ctx.input_key("dataset")?.hex(),
+                "dataset_key": ctx.input_key(self.dataset.role())?.hex(),
                 "base_weights_key": ctx.input_key("base.weights")?.hex(),
                 "stage_key": ctx.key().hex(),
             }),

@@ -1,9 +1,9 @@
 //! `label`: pick grasps labelled valid by proximity (a place grasp corresponds to them) or by
 //! feasibility (the robot can pick the part with them and place it).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::{Context as _, Result, bail};
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
@@ -11,10 +11,10 @@ use serde_json::Value as Json;
 use super::sample::SampleOutput;
 use super::{PartParams, PartSpec, to_params};
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::grasp::correspond::{Tolerance, closest_apart, dedupe, label, nearest_pairs};
 use crate::grasp::gripper::Gripper;
-use crate::grasp::record::{GraspRecord, LabelCounts, Labels, SceneGrasps};
+use crate::grasp::record::{GraspRecord, LabelCounts, Labels};
 use crate::robot::pick_place::{
     Failure, OutcomeRecord, PickPlaceCheck, PickPlaceOutcome, PickPlaceStep, RobotSpec,
 };
@@ -22,27 +22,31 @@ use crate::scene::SceneSpec;
 
 /// The label stage's output folder: `labels.json`, and with `method: feasibility`
 /// `feasibility.json`.
-pub struct LabelOutput<'a> {
-    dir: &'a Path,
+pub struct LabelOutput {
+    dir: PathBuf,
 }
 
-impl<'a> LabelOutput<'a> {
+impl Output for LabelOutput {
+    fn at(dir: &Path) -> Self {
+        LabelOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl LabelOutput {
     const LABELS: Record<Labels> = Record::new("labels.json", "a labels file of the label stage");
     const FEASIBILITY: Record<Vec<CheckedGrasp>> =
         Record::new("feasibility.json", "a feasibility file of the label stage");
 
-    pub fn at(dir: &'a Path) -> Self {
-        LabelOutput { dir }
-    }
-
     /// The kept pick grasps, valid and not, in the object frame.
     pub fn labels(&self) -> Result<Labels> {
-        Self::LABELS.read(self.dir)
+        Self::LABELS.read(&self.dir)
     }
 
     /// With `method: feasibility`: each kept pick grasp with the robot check's outcome.
     pub fn feasibility(&self) -> Result<Vec<CheckedGrasp>> {
-        Self::FEASIBILITY.read(self.dir)
+        Self::FEASIBILITY.read(&self.dir)
     }
 }
 
@@ -50,9 +54,10 @@ pub struct LabelStage {
     pub tolerance: Tolerance,
     /// The robot task, when labelling by feasibility.
     pub feasibility: Option<Feasibility>,
-    /// The sample stage instances of the pick scene and (for proximity) the place scene.
-    pub pick_task: String,
-    pub place_task: String,
+    /// The grasps sampled in the pick scene, and (for proximity, exactly when `feasibility` is
+    /// none) in the place scene.
+    pub pick: Upstream<SampleOutput>,
+    pub place: Option<Upstream<SampleOutput>>,
 }
 
 /// What a label stage's key covers.
@@ -204,8 +209,8 @@ pub struct CheckedGrasp {
     pub outcome: OutcomeRecord,
 }
 
-fn read_grasps(ctx: &Context, role: &str) -> Result<SceneGrasps> {
-    SampleOutput::at(ctx.input(role)?).grasps()
+impl Produces for LabelStage {
+    type Output = LabelOutput;
 }
 
 impl Stage for LabelStage {
@@ -236,15 +241,10 @@ impl Stage for LabelStage {
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        match &self.feasibility {
-            None => vec![
-                Input::task("pick", &self.pick_task),
-                Input::task("place", &self.place_task),
-            ],
-            Some(f) => std::iter::once(Input::task("pick", &self.pick_task))
-                .chain(f.part.mesh_input())
-                .collect(),
-        }
+        std::iter::once(self.pick.input())
+            .chain(self.place.as_ref().map(Upstream::input))
+            .chain(self.feasibility.as_ref().and_then(|f| f.part.mesh_input()))
+            .collect()
     }
     fn outputs(&self) -> Vec<String> {
         let mut out = vec![LabelOutput::LABELS.declared()];
@@ -254,14 +254,18 @@ impl Stage for LabelStage {
         out
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let picks = read_grasps(ctx, "pick")?.in_object_frame();
+        let picks = ctx.read(&self.pick)?.grasps()?.in_object_frame();
         let pose = |g: &GraspRecord| Pose3::from(&g.pose);
         let pick_poses: Vec<Pose3> = picks.iter().map(pose).collect();
         let kept = dedupe(&pick_poses, &self.tolerance);
         let kept_poses: Vec<Pose3> = kept.iter().map(|&i| pick_poses[i]).collect();
         let (valid, places) = match &self.feasibility {
             None => {
-                let places = read_grasps(ctx, "place")?.in_object_frame();
+                let place = self
+                    .place
+                    .as_ref()
+                    .context("labels by proximity need the place scene's grasps")?;
+                let places = ctx.read(place)?.grasps()?.in_object_frame();
                 let place_poses: Vec<Pose3> = places.iter().map(pose).collect();
                 let valid = label(&kept_poses, &place_poses, &self.tolerance);
                 if !valid.contains(&true) {

@@ -14,7 +14,7 @@ use super::{CameraSpec, PartParams, PartSpec, to_params};
 use crate::artifact::{Record, write_json};
 use crate::dataset::npz::{read_npz, write_npz};
 use crate::engine::stage::ALL_THREADS;
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::grasp::record::PoseRecord;
 use crate::render::camera::Intrinsics;
 use crate::render::depth::{PART_ID, TABLE_ID, render_part};
@@ -29,17 +29,21 @@ use crate::scene::{Resting, rest_on_table};
 /// (float32 metres along the optical axis), `mask_NNNNN.png` (one id per object),
 /// `preview_NNNNN.png` (the whole frame), `closeup_NNNNN.png` (the part enlarged, each grasp a
 /// jaw of its width) and `grasps_NNNNN.json`. The only code that knows those names.
-pub struct RenderOutput<'a> {
-    dir: &'a Path,
+pub struct RenderOutput {
+    dir: PathBuf,
 }
 
-impl<'a> RenderOutput<'a> {
+impl Output for RenderOutput {
+    fn at(dir: &Path) -> Self {
+        RenderOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl RenderOutput {
     const RECORD: Record<FramesRecord> =
         Record::new("frames.json", "a frames file of the render stage");
-
-    pub fn at(dir: &'a Path) -> Self {
-        RenderOutput { dir }
-    }
 
     /// The files the stage declares; the per-frame ones depend on what is in view.
     fn declared() -> Vec<String> {
@@ -48,11 +52,11 @@ impl<'a> RenderOutput<'a> {
 
     /// `frames.json`: the camera and every frame in view.
     pub fn record(&self) -> Result<FramesRecord> {
-        Self::RECORD.read(self.dir)
+        Self::RECORD.read(&self.dir)
     }
 
     fn write_record(&self, record: &FramesRecord) -> Result<()> {
-        Self::RECORD.write(self.dir, record)
+        Self::RECORD.write(&self.dir, record)
     }
 
     pub fn depth_path(&self, index: u64) -> PathBuf {
@@ -102,9 +106,9 @@ pub struct RenderStage {
     pub placement: Placement,
     pub camera_jitter: Option<CameraJitter>,
     pub noise: NoiseSpec,
-    /// The label stage instance whose grasps are carried into the frames (training), or none
-    /// for the part alone (evaluation).
-    pub labels_task: Option<String>,
+    /// The labelled grasps carried into the frames (training), or none for the part alone
+    /// (evaluation).
+    pub labels: Option<Upstream<LabelOutput>>,
     /// The training replicate: 0 renders every frame as it always was, another number draws
     /// each frame's streams anew (`render::frames::in_replicate`).
     pub replicate: u64,
@@ -149,6 +153,10 @@ pub struct FrameRecord {
     pub grasps: Vec<Grasp2d>,
 }
 
+impl Produces for RenderStage {
+    type Output = RenderOutput;
+}
+
 impl Stage for RenderStage {
     fn kind(&self) -> &'static str {
         "render"
@@ -174,13 +182,13 @@ impl Stage for RenderStage {
             camera_jitter: &self.camera_jitter,
             noise: &self.noise,
             replicate: self.replicate,
-            labelled: self.labels_task.is_none().then_some(false),
+            labelled: self.labels.is_none().then_some(false),
         })
     }
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = Vec::new();
-        if let Some(labels) = &self.labels_task {
-            inputs.push(Input::task("labels", labels));
+        if let Some(labels) = &self.labels {
+            inputs.push(labels.input());
         }
         inputs.extend(self.part.mesh_input());
         inputs
@@ -201,8 +209,8 @@ impl Stage for RenderStage {
             .context("camera extrinsics")?;
         let solid = self.part.solid().context("part")?;
         let t_table_object = rest_on_table(&solid, &self.resting, [0.0, 0.0])?;
-        let grasps = if self.labels_task.is_some() {
-            read_labelled(ctx)?
+        let grasps = if let Some(labels) = &self.labels {
+            read_labelled(ctx, labels)?
         } else {
             Vec::new()
         };
@@ -304,8 +312,8 @@ impl Stage for RenderStage {
 }
 
 /// The label stage's grasps, valid and not, in the object frame.
-fn read_labelled(ctx: &Context) -> Result<Vec<LabelledGrasp>> {
-    let labels = LabelOutput::at(ctx.input("labels")?).labels()?;
+fn read_labelled(ctx: &Context, from: &Upstream<LabelOutput>) -> Result<Vec<LabelledGrasp>> {
+    let labels = ctx.read(from)?.labels()?;
     Ok(labels
         .valid
         .iter()

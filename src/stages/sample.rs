@@ -1,6 +1,6 @@
 //! `sample`: antipodal grasps on the part in one scene (pick or place).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
@@ -8,28 +8,32 @@ use serde_json::Value as Json;
 
 use super::{PartParams, PartSpec, Sampling, to_params};
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Output, Produces, Stage};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::SceneGrasps;
 use crate::grasp::sampler::{Sampler, SamplerConfig, nothing_kept, sample_runs};
 use crate::scene::SceneSpec;
 
 /// The sample stage's output folder: `grasps.json`.
-pub struct SampleOutput<'a> {
-    dir: &'a Path,
+pub struct SampleOutput {
+    dir: PathBuf,
 }
 
-impl<'a> SampleOutput<'a> {
+impl Output for SampleOutput {
+    fn at(dir: &Path) -> Self {
+        SampleOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl SampleOutput {
     const GRASPS: Record<SceneGrasps> =
         Record::new("grasps.json", "a grasps file of the sample stage");
 
-    pub fn at(dir: &'a Path) -> Self {
-        SampleOutput { dir }
-    }
-
     /// The scene and its grasps, in the world frame.
     pub fn grasps(&self) -> Result<SceneGrasps> {
-        Self::GRASPS.read(self.dir)
+        Self::GRASPS.read(&self.dir)
     }
 }
 
@@ -66,6 +70,10 @@ impl SampleStage {
             })
             .collect()
     }
+}
+
+impl Produces for SampleStage {
+    type Output = SampleOutput;
 }
 
 impl Stage for SampleStage {

@@ -8,7 +8,7 @@ use serde_json::Value as Json;
 
 use super::evaluate::ReportOutput;
 use super::to_params;
-use crate::engine::{Context, Input, Stage};
+use crate::engine::{Context, Input, Output, Stage};
 use crate::model::job::TrainedOutput;
 use crate::report::sweep::{self, Built, Row, VariantResult};
 

@@ -7,11 +7,11 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
+use super::corpus::CorpusOutput;
 use super::to_params;
 use super::worker::run_job;
-use crate::artifact::DatasetFolder;
 use crate::dataset::corpus::CorpusSpec;
-use crate::engine::{Context, Input, Reservation, Stage};
+use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
 use crate::model::job::{TrainJob, TrainedOutput};
 use crate::model::numerics::Numerics;
 use crate::model::{Architecture, TrainConfig};
@@ -64,10 +64,14 @@ pub struct TrainStage {
     pub numerics: Numerics,
     /// This chunk's recipe: `epochs` are its own.
     pub train: TrainConfig,
-    /// The corpus stage instance whose dataset it trains on.
-    pub dataset_task: String,
+    /// The corpus it trains on.
+    pub dataset: Upstream<CorpusOutput>,
     /// The chunk it resumes, none for the first.
-    pub resume_task: Option<String>,
+    pub resume: Option<Upstream<TrainedOutput>>,
+}
+
+impl Produces for TrainStage {
+    type Output = TrainedOutput;
 }
 
 impl Stage for TrainStage {
@@ -106,8 +110,8 @@ impl Stage for TrainStage {
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![Input::task("dataset", &self.dataset_task)];
-        inputs.extend(self.resume_task.iter().map(|t| Input::task("resume", t)));
+        let mut inputs = vec![self.dataset.input()];
+        inputs.extend(self.resume.iter().map(Upstream::input));
         inputs
     }
     fn outputs(&self) -> Vec<String> {
@@ -115,18 +119,19 @@ impl Stage for TrainStage {
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let job = TrainJob {
-            dataset: DatasetFolder::at(ctx.input("dataset")?),
+            dataset: ctx.read(&self.dataset)?.dataset(),
             architecture: self.architecture.clone(),
             train: self.train.clone(),
             numerics: self.numerics,
             seed: self.seed,
             out: ctx.out_dir().to_path_buf(),
             provenance: json!({
-                "dataset_key": ctx.input_key("dataset")?.hex(),
+                "dataset_key": ctx.input_key(self.dataset.role())?.hex(),
                 "stage_key": ctx.key().hex(),
             }),
-            resume: match &self.resume_task {
-                Some(_) => Some(ctx.input("resume")?.to_path_buf()),
+            // The worker reads the earlier chunk's folder itself.
+            resume: match &self.resume {
+                Some(r) => Some(ctx.input(r.role())?.to_path_buf()),
                 None => None,
             },
         };

@@ -4,16 +4,17 @@
 use anyhow::{Context as _, Result, bail};
 
 use crate::model::device::DeviceSetting;
+use crate::model::job::TrainedOutput;
 use crate::model::numerics::Numerics;
 
 use super::evaluate::{self, PolicyModel};
 use super::{
     Assembly, BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment,
-    FinetuneStage, HoldCheck, LabelMethod, LabelStage, ModelSource, PolicyStage, RenderStage,
-    ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
+    FinetuneStage, HoldCheck, LabelMethod, LabelStage, ModelSource, PolicyStage, RenderOutput,
+    RenderStage, ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
 };
 use crate::engine::stage::SweepVariant;
-use crate::engine::{Named, Pipeline};
+use crate::engine::{Named, Pipeline, Produced};
 use crate::policy::cem::{DepthRange, PolicySpec};
 use crate::scene::SceneSpec;
 
@@ -82,15 +83,16 @@ impl Pipeline for Paper {
         e.validate()?;
         let mut stages = Vec::new();
         if let Some(p) = &e.pretrain {
-            stages.push(Named::new(
+            let (named, corpus) = Named::produced(
                 names::CORPUS,
                 CorpusStage {
                     seed: e.seed,
                     spec: p.corpus.clone(),
                 },
-            ));
+            );
+            stages.push(named);
             let chunks = p.chunks();
-            let mut resume_task = None;
+            let mut resume = None;
             for (i, &(first, epochs)) in chunks.iter().enumerate() {
                 let name = if i + 1 == chunks.len() {
                     names::PRETRAIN.to_string()
@@ -99,17 +101,19 @@ impl Pipeline for Paper {
                 };
                 let mut train = p.train.clone();
                 train.epochs = epochs;
-                stages.push(Named::new(
-                    name.clone(),
+                let (named, chunk) = Named::produced(
+                    name,
                     TrainStage {
                         seed: e.seed,
                         architecture: p.architecture.clone(),
                         numerics: train.numerics().context("pretrain.train")?,
                         train,
-                        dataset_task: names::CORPUS.into(),
-                        resume_task: resume_task.replace(name),
+                        dataset: corpus.as_input("dataset"),
+                        resume: resume.take(),
                     },
-                ));
+                );
+                stages.push(named);
+                resume = Some(chunk.as_input("resume"));
             }
         }
         match e.assembly()? {
@@ -171,33 +175,38 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
         sampling: sampling.clone(),
         scene,
     };
-    let mut stages = vec![Named::new(
+    let (named, pick) = Named::produced(
         names::SAMPLE_PICK,
         sample(assembly.pick_scene(), &assembly.pick.sampling),
-    )];
-    let feasibility = match e.label.method {
+    );
+    let mut stages = vec![named];
+    let (feasibility, place) = match e.label.method {
         // Place grasps are what proximity compares with; the robot check needs none.
         LabelMethod::Proximity => {
-            stages.push(Named::new(
+            let (named, place) = Named::produced(
                 names::SAMPLE_PLACE,
                 sample(assembly.place_scene(), &assembly.place.sampling),
-            ));
-            None
+            );
+            stages.push(named);
+            (None, Some(place.as_input("place")))
         }
-        LabelMethod::Feasibility => Some(assembly.feasibility(e)),
+        LabelMethod::Feasibility => (Some(assembly.feasibility(e)), None),
     };
-    stages.push(Named::new(
+    let (named, labels) = Named::produced(
         names::LABEL,
         LabelStage {
             tolerance: e.label.tolerance,
             feasibility,
-            pick_task: names::SAMPLE_PICK.into(),
-            place_task: names::SAMPLE_PLACE.into(),
+            pick: pick.as_input("pick"),
+            place,
         },
-    ));
+    );
+    stages.push(named);
+    let mut training = None;
+    let mut finetuned = None;
     if let Some(r) = &e.render {
         let camera = camera(e, &r.camera).context("render.camera")?;
-        stages.push(Named::new(
+        let (named, frames) = Named::produced(
             names::RENDER,
             RenderStage {
                 part: assembly.part.clone(),
@@ -208,16 +217,17 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                 placement: r.placement.clone(),
                 camera_jitter: r.camera_jitter.clone(),
                 noise: r.noise.clone(),
-                labels_task: Some(names::LABEL.into()),
+                labels: Some(labels.as_input("labels")),
                 replicate: e.replicate,
             },
-        ));
-        stages.push(Named::new(
+        );
+        stages.push(named);
+        let (named, dataset) = Named::produced(
             names::BUILD,
             BuildStage {
                 seed: e.seed,
                 spec: e.build.clone(),
-                frames_task: names::RENDER.into(),
+                frames: frames.as_input("frames"),
                 hold: e.build.depths.as_ref().map(|_| {
                     // The depth datapoints are executed as the evaluation's policy executes
                     // its grasps.
@@ -234,23 +244,31 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                     }
                 }),
             },
-        ));
+        );
+        stages.push(named);
         if let Some(f) = &e.finetune {
-            stages.push(Named::new(
+            let (named, model) = Named::produced(
                 names::FINETUNE,
                 FinetuneStage {
                     seed: e.training_seed(),
                     numerics: f.train.numerics().context("finetune.train")?,
                     spec: f.clone(),
-                    dataset_task: names::BUILD.into(),
+                    dataset: dataset.as_input("dataset"),
                 },
-            ));
+            );
+            stages.push(named);
+            finetuned = Some(model);
         }
+        training = Some(frames);
     } else if e.finetune.is_some() {
         bail!("finetune: needs `render` (and `build`) to make its dataset");
     }
     if let Some(ev) = &e.evaluate {
-        stages.extend(evaluate_stages(e, assembly, ev)?);
+        let trained = Trained {
+            frames: training.as_ref(),
+            model: finetuned.as_ref(),
+        };
+        stages.extend(evaluate_stages(e, assembly, ev, trained)?);
     }
     Ok(stages)
 }
@@ -269,9 +287,20 @@ fn camera<'a>(e: &'a Experiment, name: &str) -> Result<&'a CameraSpec> {
     })
 }
 
+/// What the evaluation takes from the training side of an experiment, where it has one.
+struct Trained<'a> {
+    frames: Option<&'a Produced<RenderOutput>>,
+    model: Option<&'a Produced<TrainedOutput>>,
+}
+
 /// Per set `render.<set>`; per model and set `policy.<model>.<set>` and
 /// `evaluate.<model>.<set>`; and the `report` over all of them.
-fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Result<Vec<Named>> {
+fn evaluate_stages(
+    e: &Experiment,
+    assembly: Assembly,
+    ev: &EvaluateSpec,
+    trained: Trained<'_>,
+) -> Result<Vec<Named>> {
     // The policy scores on the CPU.
     let numerics = Numerics::resolve(ev.policy.numerics, DeviceSetting::Cpu)?;
     if ev.models.is_empty() || ev.sets.is_empty() {
@@ -303,9 +332,8 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                     at()
                 )
             })?;
-        let frames_task = names::render_set(&set.name);
-        stages.push(Named::new(
-            frames_task.clone(),
+        let (named, frames) = Named::produced(
+            names::render_set(&set.name),
             RenderStage {
                 part: assembly.part.clone(),
                 resting: assembly.pick.resting.clone(),
@@ -319,11 +347,12 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                     .clone()
                     .or_else(|| e.render.as_ref().map(|r| r.noise.clone()))
                     .unwrap_or_default(),
-                labels_task: None,
+                labels: None,
                 // The evaluation frames are the same for every replicate.
                 replicate: 0,
             },
-        ));
+        );
+        stages.push(named);
         for m in &ev.models {
             let crop_size = match (&m.model, m.crop_size) {
                 (_, Some(c)) => c,
@@ -334,37 +363,38 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                     m.name
                 ),
             };
-            if m.model == ModelSource::Finetuned && e.finetune.is_none() {
-                bail!(
+            let model = match (&m.model, trained.model) {
+                (ModelSource::Finetuned, Some(model)) => {
+                    PolicyModel::Trained(model.as_input("model"))
+                }
+                (ModelSource::Finetuned, None) => bail!(
                     "evaluate.models: model `{}` is `finetuned`, but the experiment has no `finetune`",
                     m.name
-                );
-            }
-            let policy_task = names::policy(&m.name, &set.name);
-            let training_task = match (ev.policy.depth_range, &e.render) {
+                ),
+                (ModelSource::Folder(dir), _) => PolicyModel::Folder(dir.clone()),
+            };
+            let training = match (ev.policy.depth_range, trained.frames) {
                 (DepthRange::Sampler, _) => None,
-                (DepthRange::Training, Some(_)) => Some(names::RENDER.to_string()),
+                (DepthRange::Training, Some(frames)) => Some(frames.as_input("training")),
                 (DepthRange::Training, None) => bail!(
                     "evaluate.policy.depth_range: `training` takes the depths from the training \
                      frames, but the experiment has no `render`; use `sampler`"
                 ),
             };
-            stages.push(Named::new(
-                policy_task.clone(),
+            let (named, plans) = Named::produced(
+                names::policy(&m.name, &set.name),
                 PolicyStage {
                     seed: e.seed,
                     policy: ev.policy.clone(),
                     numerics,
                     crop_size,
-                    model: match &m.model {
-                        ModelSource::Finetuned => PolicyModel::Task(names::FINETUNE.into()),
-                        ModelSource::Folder(dir) => PolicyModel::Folder(dir.clone()),
-                    },
-                    frames_task: frames_task.clone(),
+                    model,
+                    images: frames.as_input("frames"),
                     frames: set.frames,
-                    training_task,
+                    training,
                 },
-            ));
+            );
+            stages.push(named);
             stages.push(Named::new(
                 names::evaluate(&m.name, &set.name),
                 EvaluateStage {
@@ -375,8 +405,8 @@ fn evaluate_stages(e: &Experiment, assembly: Assembly, ev: &EvaluateSpec) -> Res
                     sampler: e.sampler.clone(),
                     place: assembly.place_scene(),
                     robot: e.robot.clone(),
-                    frames_task: frames_task.clone(),
-                    policy_task,
+                    frames: frames.as_input("frames"),
+                    plans: plans.as_input("plans"),
                 },
             ));
         }

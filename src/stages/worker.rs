@@ -9,7 +9,8 @@ use std::process::{Command, Stdio};
 use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
 
-use crate::engine::Context;
+use crate::engine::{Context, Output};
+use crate::model::job::{PlansOutput, TrainedOutput};
 
 pub const WORKER: &str = "orchestrate-torch";
 /// Overrides where the worker binary is (tests, installs that split the binaries).
@@ -120,4 +121,18 @@ fn wait_with_cpu(child: &mut std::process::Child) -> Result<(std::process::ExitS
         std::process::ExitStatus::from_raw(status),
         seconds(usage.ru_utime) + seconds(usage.ru_stime),
     ))
+}
+
+// The worker's jobs write these folders (the model module knows their files); stages read them
+// as any other output.
+impl Output for TrainedOutput {
+    fn at(dir: &std::path::Path) -> Self {
+        TrainedOutput::at(dir)
+    }
+}
+
+impl Output for PlansOutput {
+    fn at(dir: &std::path::Path) -> Self {
+        PlansOutput::at(dir)
+    }
 }
