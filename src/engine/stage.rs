@@ -88,6 +88,23 @@ pub trait Produces: Stage {
 /// what it produces, so that wiring a consumer to a producer of another output type, or
 /// inserting a stage between them, is an error the compiler points at. Made only by
 /// [`Named::produced`].
+///
+/// A consumer of frames cannot be handed a producer of labels:
+///
+/// ```compile_fail,E0308
+/// use orchestrate::engine::{Output, Produced, Upstream};
+/// struct Frames;
+/// struct Labels;
+/// impl Output for Frames {
+///     fn at(_: &std::path::Path) -> Self { Frames }
+/// }
+/// impl Output for Labels {
+///     fn at(_: &std::path::Path) -> Self { Labels }
+/// }
+/// fn wire(labels: &Produced<Labels>) -> Upstream<Frames> {
+///     labels.as_input("frames")
+/// }
+/// ```
 pub struct Produced<T> {
     task: String,
     output: PhantomData<fn() -> T>,
