@@ -11,6 +11,7 @@ use std::io::Cursor;
 use std::path::Path;
 use std::time::Instant;
 
+use orchestrate::engine::Output;
 use orchestrate::evaluate::{Evaluator, Trial};
 use orchestrate::policy::ImageGrasp;
 use orchestrate::recording::{Recorder, Setup, TrialView};

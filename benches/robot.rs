@@ -9,6 +9,7 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
+use orchestrate::engine::Output;
 use orchestrate::robot::ik::solve;
 use orchestrate::robot::kinematics::{Joints, Q_MAX, Q_MIN, tcp};
 use orchestrate::spec;

@@ -4,14 +4,9 @@ mod testbed;
 
 use std::path::Path;
 
-use orchestrate::engine::{
-    self, Dag, Decision, FileHasher, Options, Outcome, Reason, Reporter, Store,
-};
+use orchestrate::engine::{self, Dag, Decision, FileHasher, Options, Outcome, Reason, Store};
 use orchestrate::spec;
 use testbed::{Fixture, Testbed, fixture, runs, scratch, write};
-
-struct Silent;
-impl Reporter for Silent {}
 
 fn dag(file: &Path, cache: &Path, sets: &[&str]) -> anyhow::Result<Dag> {
     let sets = spec::parse_sets(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())?;
@@ -32,7 +27,7 @@ fn run(file: &Path, cache: &Path, sets: &[&str]) -> engine::Report {
             keep_going: false,
             order: Default::default(),
         },
-        &Silent,
+        &engine::Quiet,
     )
 }
 
@@ -143,7 +138,7 @@ fn a_target_builds_only_what_it_needs() {
         keep_going: false,
         order: Default::default(),
     };
-    let report = engine::scheduler::run(&label, &store, &opts, &Silent);
+    let report = engine::scheduler::run(&label, &store, &opts, &engine::Quiet);
     assert_eq!((report.built(), report.cached()), (2, 0));
     let ran: Vec<String> = runs(&dir.join("runs.log"))
         .iter()
@@ -239,7 +234,7 @@ fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
         keep_going: true,
         order: Default::default(),
     };
-    let report = engine::scheduler::run(&graph, &store, &opts, &Silent);
+    let report = engine::scheduler::run(&graph, &store, &opts, &engine::Quiet);
     let outcome = |label: &str| {
         let i = graph
             .graph
@@ -274,7 +269,7 @@ fn fail_fast_stops_and_keep_going_finishes_what_is_independent() {
             keep_going: false,
             order: Default::default(),
         },
-        &Silent,
+        &engine::Quiet,
     );
     assert_eq!(report.failed(), 1);
     // With one worker, nothing starts after the failure: `bad` is the last execution.
@@ -470,7 +465,7 @@ fn run_ordered(file: &Path, cache: &Path, order: engine::scheduler::Order) -> Da
         keep_going: false,
         order,
     };
-    assert!(engine::scheduler::run(&dag, &store, &opts, &Silent).ok());
+    assert!(engine::scheduler::run(&dag, &store, &opts, &engine::Quiet).ok());
     dag
 }
 

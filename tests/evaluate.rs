@@ -6,6 +6,7 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use orchestrate::engine::Outcome;
+use orchestrate::engine::Output;
 use orchestrate::evaluate::{Step, summarise};
 use orchestrate::stages::{EvaluationOutput, Paper, RenderOutput, training_depth_offsets};
 use parry3d_f64::math::{Pose3, Vector};

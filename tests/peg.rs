@@ -4,6 +4,7 @@ use std::path::Path;
 
 use orchestrate::dataset::dexnet::read_dataset;
 use orchestrate::engine;
+use orchestrate::engine::Output;
 use orchestrate::grasp::sampler::Sampler;
 use orchestrate::model::job::TrainedOutput;
 use orchestrate::policy::sampler::{DepthView, max_width_px};

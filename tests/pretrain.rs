@@ -7,6 +7,7 @@ use std::path::Path;
 mod common;
 use common::{CUBE_MM, out_dir, run_file};
 use orchestrate::dataset::npz::read_npz;
+use orchestrate::engine::Output;
 use orchestrate::model::Gqcnn;
 use orchestrate::model::job::TrainedOutput;
 use orchestrate::model::train::normalisation;

@@ -5,6 +5,7 @@
 use std::path::Path;
 use std::process::{Command, ExitCode};
 
+use orchestrate::engine::Output;
 use orchestrate::evaluate::Trial;
 use orchestrate::grasp::gripper::Gripper;
 use orchestrate::recording::{Recorder, Setup, TrialView, topic};

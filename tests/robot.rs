@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use orchestrate::engine;
+use orchestrate::engine::Output;
 use orchestrate::evaluate::{Evaluator, Step, Verdict};
 use orchestrate::grasp::record::GraspRecord;
 use orchestrate::grasp::sampler::SamplerConfig;
@@ -234,7 +235,7 @@ fn labelling_by_feasibility_keeps_exactly_the_placeable_grasps() {
     assert!(
         checked
             .iter()
-            .any(|c| c.outcome.failed_stage == Some(PickPlaceStep::Place))
+            .any(|c| c.outcome.failed_step == Some(PickPlaceStep::Place))
     );
     let _ = std::fs::remove_dir_all(&cache);
 }

@@ -5,6 +5,7 @@
 use std::path::Path;
 use std::process::{Command, ExitCode};
 
+use orchestrate::engine::Output;
 use orchestrate::stages::{Paper, ReportOutput};
 
 mod common;

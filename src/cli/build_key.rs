@@ -38,7 +38,7 @@ pub(super) fn build_key<P: Pipeline>(
             absent.join(", ")
         );
     }
-    match engine::scheduler::build_one(&dag, &store, i, threads, &Silent) {
+    match engine::scheduler::build_one(&dag, &store, i, threads, &engine::Quiet) {
         engine::Outcome::Failed { error, log } => {
             eprintln!("failed  {}: {error}", task.label());
             if let Some(log) = log {
@@ -52,10 +52,6 @@ pub(super) fn build_key<P: Pipeline>(
         }
     }
 }
-
-/// A reporter that reports nothing: for single tasks built outside `run`.
-pub(super) struct Silent;
-impl engine::Reporter for Silent {}
 
 /// The labels of task `i`'s inputs that are not in the store.
 pub(super) fn absent_inputs<'d>(

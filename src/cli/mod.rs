@@ -57,7 +57,8 @@ enum Command {
         /// name in every variant (`build`), a stage kind (`sample`), a variant, or a pattern
         /// with `*` and `?` (`*/label`); quote patterns so the shell leaves them alone
         targets: Vec<String>,
-        /// Threads the stages may use at once [default: the number of cores]
+        /// Threads the stages may use at once [default: the number of cores]; with `--executor
+        /// slurm`, jobs in flight [default: 256]
         #[arg(short, long)]
         jobs: Option<usize>,
         /// After a failure, still run what does not depend on it
@@ -65,7 +66,7 @@ enum Command {
         keep_going: bool,
         /// Which ready stage starts first: the longest expected path to the end, within the
         /// thread budget; `fifo`, first come first served, `jobs` stages at a time whatever
-        /// their threads (the old scheduler, to measure against); `serial`, one at a time
+        /// their threads (a baseline to measure against); `serial`, one at a time
         #[arg(long, value_enum, default_value_t = Schedule::CriticalPath)]
         schedule: Schedule,
         /// Print the result as JSON on stdout

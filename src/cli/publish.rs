@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result, bail};
 
-use super::build_key::{Silent, absent_inputs};
+use super::build_key::absent_inputs;
 use crate::engine::{self, Dag, Store};
 
 /// Builds each published task that is not in the store but whose inputs are, one at a time;
@@ -22,7 +22,7 @@ pub(super) fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Resul
         let absent = absent_inputs(dag, store, i);
         if absent.is_empty() {
             if let engine::Outcome::Failed { error, .. } =
-                engine::scheduler::build_one(dag, store, i, 1, &Silent)
+                engine::scheduler::build_one(dag, store, i, 1, &engine::Quiet)
             {
                 bail!("{}: {error}", task.label());
             }

@@ -43,7 +43,7 @@ pub enum Order {
     #[default]
     CriticalPath,
     /// First come, first served, `jobs` tasks at a time whatever threads they use: the
-    /// scheduler as it was, kept to measure against.
+    /// baseline the thread budget and the critical path are measured against.
     Fifo,
     /// One task at a time with its grant: each stage's standalone time, for measuring.
     Serial,
@@ -428,7 +428,12 @@ pub fn build_one(
     execute(dag, store, i, threads, reporter)
 }
 
-struct Quiet;
+/// An observer that drops what it is told: a run's events or a stage's progress, where no
+/// person watches (a Slurm job, a partial report, tests).
+pub struct Quiet;
+
+impl Reporter for Quiet {}
+
 impl ProgressSink for Quiet {
     fn progress(&self, _: u64, _: u64) {}
     fn status(&self, _: &str) {}

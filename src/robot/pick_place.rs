@@ -250,7 +250,9 @@ impl PickPlaceOutcome {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OutcomeRecord {
     pub success: bool,
-    pub failed_stage: Option<PickPlaceStep>,
+    /// The step that failed; written `failed_stage`, as the files have it.
+    #[serde(rename = "failed_stage")]
+    pub failed_step: Option<PickPlaceStep>,
     pub reason: Option<String>,
     pub pick_joints: Option<Joints>,
     pub place_joints: Option<Joints>,
@@ -264,7 +266,7 @@ impl From<&PickPlaceOutcome> for OutcomeRecord {
                 place_joints,
             } => OutcomeRecord {
                 success: true,
-                failed_stage: None,
+                failed_step: None,
                 reason: None,
                 pick_joints: Some(*pick_joints),
                 place_joints: Some(*place_joints),
@@ -274,7 +276,7 @@ impl From<&PickPlaceOutcome> for OutcomeRecord {
                 pick_joints,
             } => OutcomeRecord {
                 success: false,
-                failed_stage: Some(failure.step),
+                failed_step: Some(failure.step),
                 reason: Some(failure.to_string()),
                 pick_joints: *pick_joints,
                 place_joints: None,
@@ -640,7 +642,7 @@ impl PickPlaceCheck {
         distance: f64,
         along: Along,
         free: impl Fn(&Joints, &Pose3) -> std::result::Result<(), Reason>,
-    ) -> Path {
+    ) -> CartesianMove {
         let steps = (distance / self.motions.step).ceil().max(1.0) as usize;
         let direction = match along {
             Along::HandZBack => leg.start.rotation * Vector::new(0.0, 0.0, -1.0),
@@ -659,7 +661,7 @@ impl PickPlaceCheck {
                 let reason = Reason::JointJump {
                     max_rad: self.max_jump,
                 };
-                return Path::blocked(visited, reason, travelled);
+                return CartesianMove::blocked(visited, reason, travelled);
             };
             visited.push(Waypoint::at(
                 leg.step,
@@ -669,11 +671,11 @@ impl PickPlaceCheck {
                 leg.object,
             ));
             if let Err(reason) = free(&next, &pose) {
-                return Path::blocked(visited, reason, travelled);
+                return CartesianMove::blocked(visited, reason, travelled);
             }
             q = next;
         }
-        Path {
+        CartesianMove {
             visited,
             blocked: None,
         }
@@ -799,15 +801,15 @@ impl<'a> Leg<'a> {
     }
 }
 
-/// A checked Cartesian move.
-struct Path {
+/// A checked Cartesian move: the waypoints it visited, and where it was blocked if it was.
+struct CartesianMove {
     visited: Vec<Waypoint>,
     blocked: Option<Blocked>,
 }
 
-impl Path {
-    fn blocked(visited: Vec<Waypoint>, reason: Reason, at_m: f64) -> Path {
-        Path {
+impl CartesianMove {
+    fn blocked(visited: Vec<Waypoint>, reason: Reason, at_m: f64) -> CartesianMove {
+        CartesianMove {
             visited,
             blocked: Some(Blocked {
                 reason,

@@ -9,12 +9,10 @@ mod scratch;
 #[allow(unused_imports)] // Not every binary that includes this module makes scratch folders.
 pub use scratch::scratch;
 
-use orchestrate::engine::{self, FileHasher, Options, Reporter, Store};
+use orchestrate::engine::{self, FileHasher, Options, Store};
 use orchestrate::stages::{Experiment, Paper};
 
 #[allow(dead_code)] // Used by `run_file`, which not every test binary uses.
-struct Silent;
-impl Reporter for Silent {}
 
 /// Runs `file` with `--set`s into the cache folder `cache`, two stages at a time.
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
@@ -43,7 +41,7 @@ pub fn run_file_jobs(
         keep_going: false,
         order: Default::default(),
     };
-    let report = engine::scheduler::run(&dag, &store, &opts, &Silent);
+    let report = engine::scheduler::run(&dag, &store, &opts, &engine::Quiet);
     (dag, report)
 }
 
