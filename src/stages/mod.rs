@@ -13,7 +13,9 @@ mod evaluate;
 mod findings;
 mod finetune;
 mod label;
+mod policy;
 mod render;
+mod report;
 mod sample;
 mod sweep;
 mod train;
@@ -42,11 +44,13 @@ pub use build::{
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
 pub use evaluate::{
     EvalSet, EvaluateSpec, EvaluateStage, EvaluationOutput, EvaluationRecord, ModelSource,
-    ModelVariant, PolicyStage, ReportOutput, ReportStage, SummaryEntry, training_depth_offsets,
+    ModelVariant,
 };
 pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage};
+pub use policy::{PolicyModel, PolicyStage, training_depth_offsets};
 pub use render::{FramesRecord, RenderOutput, RenderStage};
+pub use report::{ReportOutput, ReportSet, ReportStage, SummaryEntry, Titled};
 pub use sample::{SampleOutput, SampleStage};
 pub use sweep::{SweepMember, SweepReportStage};
 pub use train::{PretrainSpec, TrainStage};

@@ -6,7 +6,7 @@ use anyhow::Result;
 use serde::Serialize;
 use serde_json::Value as Json;
 
-use super::evaluate::ReportOutput;
+use super::report::ReportOutput;
 use super::to_params;
 use crate::engine::{Context, Input, Output, Stage};
 use crate::model::job::TrainedOutput;

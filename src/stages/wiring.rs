@@ -7,7 +7,9 @@ use crate::model::device::DeviceSetting;
 use crate::model::job::TrainedOutput;
 use crate::model::numerics::Numerics;
 
-use super::evaluate::{self, PolicyModel};
+use super::evaluate;
+use super::policy::PolicyModel;
+use super::report;
 use super::{
     Assembly, BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment,
     FinetuneStage, HoldCheck, LabelMethod, LabelStage, ModelSource, PolicyStage, RenderOutput,
@@ -411,7 +413,7 @@ fn evaluate_stages(
             ));
         }
     }
-    let titled = |name: &String, title: &Option<String>| evaluate::Titled {
+    let titled = |name: &String, title: &Option<String>| report::Titled {
         name: name.clone(),
         title: title.clone().unwrap_or_else(|| name.clone()),
     };
@@ -427,7 +429,7 @@ fn evaluate_stages(
                 sets: ev
                     .sets
                     .iter()
-                    .map(|s| evaluate::ReportSet {
+                    .map(|s| report::ReportSet {
                         set: titled(&s.name, &s.title),
                         paper: s.paper.clone(),
                     })

@@ -1,0 +1,185 @@
+//! `policy.<model>.<set>`: a model plans one grasp on each unseen frame of a set, in the
+//! libtorch worker (gqcnn's cross-entropy planner).
+
+use anyhow::{Context as _, Result};
+use serde::Serialize;
+use serde_json::Value as Json;
+
+use super::render::RenderOutput;
+use super::to_params;
+use super::worker::run_job;
+use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
+use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
+use crate::model::net::{META_FILE, WEIGHTS_FILE};
+use crate::model::numerics::Numerics;
+use crate::policy::cem::PolicySpec;
+use crate::policy::sampler::{self, DepthView};
+use crate::policy::{Approach, ImageGrasp};
+use crate::spec::FilePath;
+
+/// Where a policy's network comes from, as the wiring resolved it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PolicyModel {
+    /// The stage instance that trained it; its output folder holds the model folder.
+    Trained(Upstream<TrainedOutput>),
+    /// A model folder, entering by content.
+    Folder(FilePath),
+}
+
+/// What a policy stage's key covers; the model enters as an input.
+#[derive(Serialize)]
+struct PolicyParams<'a> {
+    seed: u64,
+    policy: &'a PolicySpec,
+    crop_size: usize,
+    numerics: Numerics,
+}
+
+/// `policy.<model>.<set>`: a grasp planned on every frame of the set by the model.
+pub struct PolicyStage {
+    pub seed: u64,
+    pub policy: PolicySpec,
+    pub numerics: Numerics,
+    pub crop_size: usize,
+    pub model: PolicyModel,
+    /// The set's frames it plans on.
+    pub images: Upstream<RenderOutput>,
+    /// How many frames the set has, for the scheduler's estimate (not a parameter: the
+    /// frames come in as the input).
+    pub frames: u64,
+    /// The training frames, whose valid grasps set the search's depths (`depth_range:
+    /// training`).
+    pub training: Option<Upstream<RenderOutput>>,
+}
+
+impl Produces for PolicyStage {
+    type Output = PlansOutput;
+}
+
+impl Stage for PolicyStage {
+    fn kind(&self) -> &'static str {
+        "policy"
+    }
+    fn threads(&self) -> usize {
+        self.numerics.threads
+    }
+    fn reservation(&self) -> Reservation {
+        super::PLANNING
+    }
+    fn expected_seconds(&self) -> f64 {
+        // About 2.5 s per frame with the peg's search on 2 cores.
+        2.5 * self.frames as f64
+    }
+    fn version(&self) -> u32 {
+        // 2: LRN as a banded 1x1 convolution; mixture fallbacks, counted in plans.json.
+        // 3: the same code; bumped with finetune 3, whose models it plans with, so that
+        //    tests/digests.rs sees every changed output under a new version.
+        // 4: exact numerics (ISAs and threads pinned, oneDNN's fully connected layers).
+        4
+    }
+    fn params(&self) -> Json {
+        to_params(&PolicyParams {
+            seed: self.seed,
+            policy: &self.policy,
+            crop_size: self.crop_size,
+            numerics: self.numerics,
+        })
+    }
+    fn inputs(&self) -> Vec<Input> {
+        let mut inputs = vec![self.images.input()];
+        match &self.model {
+            PolicyModel::Trained(model) => inputs.push(model.input()),
+            // By content: moving the folder reruns nothing.
+            PolicyModel::Folder(dir) => inputs.extend([
+                Input::file("model.meta", dir.as_path().join(META_FILE)),
+                Input::file("model.weights", dir.as_path().join(WEIGHTS_FILE)),
+            ]),
+        }
+        inputs.extend(self.training.as_ref().map(Upstream::input));
+        inputs
+    }
+    fn outputs(&self) -> Vec<String> {
+        PlansOutput::declared()
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let mut policy = self.policy.clone();
+        if let Some(training) = &self.training {
+            let range =
+                training_depth_offsets(&ctx.read(training)?, policy.sampler.gripper_width_m)?;
+            ctx.log(format!(
+                "depth_range: training: TCP {:.1} to {:.1} mm under the nearest surface on the \
+                 jaw line, from the training frames' valid grasps",
+                range[0] * 1e3,
+                range[1] * 1e3
+            ));
+            policy.sampler.depth_offsets_m = range;
+        }
+        let frames = ctx.read(&self.images)?;
+        let record = frames.record()?;
+        let model = match &self.model {
+            PolicyModel::Trained(model) => ctx.read(model)?.model(),
+            PolicyModel::Folder(_) => ctx
+                .input("model.meta")?
+                .parent()
+                .context("the model file has no folder")?
+                .to_path_buf(),
+        };
+        let job = PlanJob {
+            model,
+            intrinsics: record.intrinsics,
+            frames: record
+                .frames
+                .iter()
+                .map(|f| FrameFiles {
+                    index: f.index,
+                    depth: frames.depth_path(f.index),
+                    mask: frames.mask_path(f.index),
+                    t_world_camera: (self.policy.approach == Approach::TableNormal)
+                        .then_some(f.camera_pose),
+                })
+                .collect(),
+            crop_size: self.crop_size,
+            policy,
+            numerics: self.numerics,
+            seed: self.seed,
+            out: ctx.out_dir().to_path_buf(),
+        };
+        run_job(ctx, "plan", &job)
+    }
+}
+
+/// The lowest and highest TCP offset under the nearest surface that the training frames'
+/// valid grasps show, measured as the policy's sampler measures its own.
+pub fn training_depth_offsets(training: &RenderOutput, gripper_width_m: f64) -> Result<[f64; 2]> {
+    let record = training.record()?;
+    let mut offsets = Vec::new();
+    for f in &record.frames {
+        let grasps: Vec<ImageGrasp> = f
+            .grasps
+            .iter()
+            .filter(|g| g.valid)
+            .map(|g| ImageGrasp::new(g.u, g.v, g.angle, g.depth))
+            .collect();
+        if grasps.is_empty() {
+            continue;
+        }
+        let (depth, [height, width]) = training.depth(f.index)?;
+        let mask = training.part_mask(f.index)?;
+        let view = DepthView {
+            width,
+            height,
+            depth: &depth,
+            mask: Some(&mask),
+        };
+        offsets.extend(sampler::depth_offsets(
+            &view,
+            &record.intrinsics,
+            gripper_width_m,
+            &grasps,
+        ));
+    }
+    sampler::offset_range(&offsets).context(
+        "evaluate.policy.depth_range: training: the training frames show no valid grasp to \
+         take the depths from; label some grasps valid, or use `depth_range: sampler`",
+    )
+}

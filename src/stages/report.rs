@@ -1,0 +1,223 @@
+//! `report`: the paper's tables (Markdown and CSV), each set's contact sheets and recordings,
+//! from every model's evaluation on every set.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::Value as Json;
+
+use super::evaluate::EvaluationOutput;
+use super::to_params;
+use crate::artifact::Record;
+use crate::engine::{Context, Input, Output, Stage};
+use crate::evaluate::Summary;
+use crate::report::{self, Reference, Row, Table};
+
+/// The report's output folder, which the CLI copies to `reports/<experiment>/` as it is:
+/// `tables.md`, `tables.csv`, `summary.json`, each set's contact sheets under `sheets/` and
+/// its recordings under `recordings/`.
+pub struct ReportOutput {
+    dir: PathBuf,
+}
+
+impl Output for ReportOutput {
+    fn at(dir: &Path) -> Self {
+        ReportOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+/// One table row of `summary.json`: a model on a set.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SummaryEntry {
+    pub model: String,
+    pub model_title: String,
+    pub set: String,
+    pub set_title: String,
+    pub summary: Summary,
+}
+
+impl ReportOutput {
+    const TABLES_MD: &'static str = "tables.md";
+    const TABLES_CSV: &'static str = "tables.csv";
+    const SUMMARY: Record<Vec<SummaryEntry>> =
+        Record::new("summary.json", "the summary of a report stage");
+    const SHEETS: &'static str = "sheets";
+    const RECORDINGS: &'static str = "recordings";
+
+    /// Every model's summary on every set, in the tables' order.
+    pub fn summaries(&self) -> Result<Vec<SummaryEntry>> {
+        Self::SUMMARY.read(&self.dir)
+    }
+
+    /// The contact sheet of a model on a set.
+    pub fn sheet_file(&self, model: &str, set: &str) -> PathBuf {
+        self.dir.join(Self::sheet(model, set))
+    }
+
+    /// A contact sheet's path relative to the tables.
+    fn sheet(model: &str, set: &str) -> String {
+        format!("{}/{model}.{set}.png", Self::SHEETS)
+    }
+
+    /// The recording of a model's trials on a set.
+    pub fn recording_file(&self, model: &str, set: &str) -> PathBuf {
+        self.dir.join(Self::recording(model, set))
+    }
+
+    fn recording(model: &str, set: &str) -> String {
+        format!("{}/{model}.{set}.mcap", Self::RECORDINGS)
+    }
+}
+
+/// A stored file under a second name: a hard link, since the store never changes a file in
+/// place (recordings run to megabytes); a copy across file systems.
+fn link_or_copy(from: &Path, to: &Path) -> Result<()> {
+    if std::fs::hard_link(from, to).is_err() {
+        std::fs::copy(from, to).with_context(|| format!("copying {}", from.display()))?;
+    }
+    Ok(())
+}
+
+/// A row or a table: its stage-name part and its title.
+#[derive(Clone, Debug, Serialize)]
+pub struct Titled {
+    pub name: String,
+    pub title: String,
+}
+
+/// A table of the report: its set, and the paper's rates by model name.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReportSet {
+    #[serde(flatten)]
+    pub set: Titled,
+    /// Left out when empty, as it was before the paper's numbers were printed.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub paper: BTreeMap<String, Reference>,
+}
+
+/// `report`: the tables, one per evaluation set with a row per model; the CLI copies them to
+/// `reports/<experiment>/`.
+#[derive(Clone, Debug)]
+pub struct ReportStage {
+    pub models: Vec<Titled>,
+    pub sets: Vec<ReportSet>,
+    /// The evaluate stage instance of a model and a set.
+    pub evaluation_task: fn(model: &str, set: &str) -> String,
+}
+
+/// What a report stage's key covers.
+#[derive(Serialize)]
+struct ReportParams<'a> {
+    models: &'a [Titled],
+    sets: &'a [ReportSet],
+}
+
+impl ReportStage {
+    fn role(model: &str, set: &str) -> String {
+        format!("{model}.{set}")
+    }
+}
+
+impl Stage for ReportStage {
+    fn kind(&self) -> &'static str {
+        "report"
+    }
+    fn expected_seconds(&self) -> f64 {
+        0.1
+    }
+    fn version(&self) -> u32 {
+        // 2: both criteria, the paper's numbers, the failures by cause, the contact sheets.
+        // 3: the chosen grasps' quality per model.
+        // 4: the titles of models and sets in summary.json, for the sweep report.
+        // 5: the evaluations' recordings.
+        // 6: the rates of exact numerics.
+        6
+    }
+    fn params(&self) -> Json {
+        to_params(&ReportParams {
+            models: &self.models,
+            sets: &self.sets,
+        })
+    }
+    fn inputs(&self) -> Vec<Input> {
+        self.sets
+            .iter()
+            .flat_map(|s| {
+                self.models.iter().map(move |m| {
+                    Input::task(
+                        &Self::role(&m.name, &s.set.name),
+                        &(self.evaluation_task)(&m.name, &s.set.name),
+                    )
+                })
+            })
+            .collect()
+    }
+    fn outputs(&self) -> Vec<String> {
+        let tables = [
+            ReportOutput::TABLES_MD.to_string(),
+            ReportOutput::TABLES_CSV.to_string(),
+            ReportOutput::SUMMARY.declared(),
+        ];
+        let per_evaluation = self.sets.iter().flat_map(|s| {
+            self.models.iter().flat_map(|m| {
+                [
+                    ReportOutput::sheet(&m.name, &s.set.name),
+                    ReportOutput::recording(&m.name, &s.set.name),
+                ]
+            })
+        });
+        tables.into_iter().chain(per_evaluation).collect()
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let out = ctx.out_dir().to_path_buf();
+        std::fs::create_dir_all(out.join(ReportOutput::SHEETS))?;
+        std::fs::create_dir_all(out.join(ReportOutput::RECORDINGS))?;
+        let mut summaries = Vec::new();
+        for s in &self.sets {
+            for m in &self.models {
+                let evaluation =
+                    EvaluationOutput::at(ctx.input(&Self::role(&m.name, &s.set.name))?);
+                let sheet = ReportOutput::sheet(&m.name, &s.set.name);
+                std::fs::copy(evaluation.sheet(), out.join(&sheet))
+                    .with_context(|| format!("copying {}", evaluation.sheet().display()))?;
+                let recording = out.join(ReportOutput::recording(&m.name, &s.set.name));
+                link_or_copy(&evaluation.recording(), &recording)?;
+                summaries.push((s, m, evaluation.record()?.summary, sheet));
+            }
+        }
+        let tables: Vec<Table> = self
+            .sets
+            .iter()
+            .map(|s| Table {
+                title: &s.set.title,
+                rows: summaries
+                    .iter()
+                    .filter(|(set, ..)| set.set.name == s.set.name)
+                    .map(|(_, m, summary, sheet)| Row {
+                        model: &m.title,
+                        summary,
+                        paper: s.paper.get(&m.name),
+                        sheet: Some(sheet.clone()),
+                    })
+                    .collect(),
+            })
+            .collect();
+        std::fs::write(out.join(ReportOutput::TABLES_MD), report::markdown(&tables))?;
+        std::fs::write(out.join(ReportOutput::TABLES_CSV), report::csv(&tables))?;
+        let entries: Vec<SummaryEntry> = summaries
+            .into_iter()
+            .map(|(s, m, summary, _)| SummaryEntry {
+                model: m.name.clone(),
+                model_title: m.title.clone(),
+                set: s.set.name.clone(),
+                set_title: s.set.title.clone(),
+                summary,
+            })
+            .collect();
+        ReportOutput::SUMMARY.write(&out, &entries)
+    }
+}
