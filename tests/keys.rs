@@ -135,13 +135,24 @@ fn a_replicate_retrains_and_keeps_the_grasps_and_the_evaluation_frames() {
     );
     let second = keys_of("experiments/peg.yaml", &["replicate=1"], &files);
     let third = keys_of("experiments/peg.yaml", &["replicate=2"], &files);
+    // What a replicate redraws is the training render; everything built from it moves with
+    // it, and nothing else does.
+    let dag = orchestrate::load::load(&Paper, Path::new("experiments/peg.yaml"), &[], &files)
+        .unwrap()
+        .dag;
+    let render = dag
+        .graph
+        .node_indices()
+        .find(|&i| dag.task(i).label() == "peg/render")
+        .unwrap();
+    let mut moved = std::collections::BTreeSet::new();
+    let mut downstream = petgraph::visit::Dfs::new(&dag.graph, render);
+    while let Some(i) = downstream.next(&dag.graph) {
+        moved.insert(dag.task(i).label().to_string());
+    }
+    assert!(moved.contains("peg/finetune") && !moved.contains("peg/label"));
     for (label, key) in &first {
-        let stage = label.trim_start_matches("peg/");
-        let shared = stage.starts_with("sample.")
-            || stage == "label"
-            || stage.starts_with("render.")
-            || stage.starts_with("policy.base.")
-            || stage.starts_with("evaluate.base.");
+        let shared = !moved.contains(label);
         assert_eq!(&second[label] == key, shared, "{label}");
         assert_eq!(second[label] == third[label], shared, "{label}");
     }
