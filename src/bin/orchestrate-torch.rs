@@ -9,11 +9,9 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use orchestrate::model::job::{FinetuneJob, PlanJob, TrainJob};
+use orchestrate::model::job::Job;
 use orchestrate::model::numerics::Numerics;
 use orchestrate::model::train::Progress;
-
-const USAGE: &str = "usage: orchestrate-torch finetune|train|plan JOB.json";
 
 fn main() -> ExitCode {
     match run(std::env::args().skip(1).collect()) {
@@ -33,7 +31,7 @@ struct Header {
 
 fn run(args: Vec<String>) -> Result<()> {
     let [command, job_path] = args.as_slice() else {
-        bail!("{USAGE}");
+        bail!("usage: orchestrate-torch {} JOB.json", Job::COMMANDS);
     };
     let text = std::fs::read(job_path).with_context(|| format!("cannot read {job_path}"))?;
     let numerics = serde_json::from_slice::<Header>(&text)
@@ -51,16 +49,11 @@ fn run(args: Vec<String>) -> Result<()> {
         tch::get_num_interop_threads()
     );
     let mut events = Events::default();
-    let curves = match command.as_str() {
-        "finetune" => serde_json::from_slice::<FinetuneJob>(&text)
-            .with_context(|| format!("{job_path}: not a fine-tune job"))?
-            .run(&mut |p| events.training(p))?,
-        "train" => serde_json::from_slice::<TrainJob>(&text)
-            .with_context(|| format!("{job_path}: not a training job"))?
-            .run(&mut |p| events.training(p))?,
-        "plan" => {
-            let job = serde_json::from_slice::<PlanJob>(&text)
-                .with_context(|| format!("{job_path}: not a planning job"))?;
+    let job = Job::parse(command, &text).with_context(|| job_path.clone())?;
+    let curves = match job {
+        Job::Finetune(job) => job.run(&mut |p| events.training(p))?,
+        Job::Train(job) => job.run(&mut |p| events.training(p))?,
+        Job::Plan(job) => {
             let mut times = Vec::new();
             let record = job.run(&mut |planned, done, total, seconds| {
                 times.push(seconds);
@@ -97,7 +90,6 @@ fn run(args: Vec<String>) -> Result<()> {
             );
             return Ok(());
         }
-        other => bail!("unknown job `{other}`; {USAGE}"),
     };
     for e in &curves.epochs {
         eprintln!("{}", serde_json::to_string(e)?);

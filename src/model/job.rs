@@ -112,6 +112,47 @@ impl PlansOutput {
     }
 }
 
+/// A job for the libtorch worker: the command word `orchestrate-torch` takes and the JSON file
+/// of the job's own fields.
+pub enum Job {
+    Finetune(FinetuneJob),
+    Train(TrainJob),
+    Plan(PlanJob),
+}
+
+impl Job {
+    pub const COMMANDS: &'static str = "finetune|train|plan";
+
+    pub fn command(&self) -> &'static str {
+        match self {
+            Job::Finetune(_) => "finetune",
+            Job::Train(_) => "train",
+            Job::Plan(_) => "plan",
+        }
+    }
+
+    /// The job file's bytes: the job's fields, as the worker reads them back.
+    pub fn to_json(&self) -> serde_json::Result<Vec<u8>> {
+        match self {
+            Job::Finetune(j) => serde_json::to_vec_pretty(j),
+            Job::Train(j) => serde_json::to_vec_pretty(j),
+            Job::Plan(j) => serde_json::to_vec_pretty(j),
+        }
+    }
+
+    /// The job that a command word and a job file's bytes describe.
+    pub fn parse(command: &str, text: &[u8]) -> Result<Job> {
+        Ok(match command {
+            "finetune" => {
+                Job::Finetune(serde_json::from_slice(text).context("not a fine-tune job")?)
+            }
+            "train" => Job::Train(serde_json::from_slice(text).context("not a training job")?),
+            "plan" => Job::Plan(serde_json::from_slice(text).context("not a planning job")?),
+            other => anyhow::bail!("unknown job `{other}`, expected {}", Self::COMMANDS),
+        })
+    }
+}
+
 /// Fine-tune the model in `base_model` on the dataset folder `dataset`; write `out/model/` and
 /// `out/curves.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -9,7 +9,7 @@ use super::to_params;
 use super::worker::run_job;
 use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
 use crate::model::TrainConfig;
-use crate::model::job::{FinetuneJob, TrainedOutput};
+use crate::model::job::{FinetuneJob, Job, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
 use crate::spec::FilePath;
@@ -121,6 +121,6 @@ impl Stage for FinetuneStage {
                 "stage_key": ctx.key().hex(),
             }),
         };
-        run_job(ctx, "finetune", &job)
+        run_job(ctx, &Job::Finetune(job))
     }
 }

@@ -9,7 +9,7 @@ use super::render::RenderOutput;
 use super::to_params;
 use super::worker::run_job;
 use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
-use crate::model::job::{FrameFiles, PlanJob, PlansOutput, TrainedOutput};
+use crate::model::job::{FrameFiles, Job, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
 use crate::policy::cem::PolicySpec;
@@ -144,7 +144,7 @@ impl Stage for PolicyStage {
             seed: self.seed,
             out: ctx.out_dir().to_path_buf(),
         };
-        run_job(ctx, "plan", &job)
+        run_job(ctx, &Job::Plan(job))
     }
 }
 

@@ -12,7 +12,7 @@ use super::to_params;
 use super::worker::run_job;
 use crate::dataset::corpus::CorpusSpec;
 use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
-use crate::model::job::{TrainJob, TrainedOutput};
+use crate::model::job::{Job, TrainJob, TrainedOutput};
 use crate::model::numerics::Numerics;
 use crate::model::{Architecture, TrainConfig};
 
@@ -135,6 +135,6 @@ impl Stage for TrainStage {
                 None => None,
             },
         };
-        run_job(ctx, "train", &job)
+        run_job(ctx, &Job::Train(job))
     }
 }

@@ -7,10 +7,9 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
 use anyhow::{Context as _, Result, bail};
-use serde::Serialize;
 
 use crate::engine::{Context, Output};
-use crate::model::job::{PlansOutput, TrainedOutput};
+use crate::model::job::{Job, PlansOutput, TrainedOutput};
 
 pub const WORKER: &str = "orchestrate-torch";
 /// Overrides where the worker binary is (tests, installs that split the binaries).
@@ -40,9 +39,10 @@ fn worker_path() -> Result<PathBuf> {
 
 /// Runs `orchestrate-torch <command> <job.json>` and waits for it. The job's numerics class,
 /// not the scheduler's grant, sets the worker's threads: they are part of the key.
-pub fn run_job(ctx: &mut Context, command: &str, job: &impl Serialize) -> Result<()> {
+pub fn run_job(ctx: &mut Context, job: &Job) -> Result<()> {
+    let command = job.command();
     let job_path = ctx.out_dir().join(format!("{command}-job.json"));
-    std::fs::write(&job_path, serde_json::to_vec_pretty(job)?)?;
+    std::fs::write(&job_path, job.to_json()?)?;
     let worker = worker_path()?;
     ctx.log(format!(
         "{} {command} {}",
