@@ -22,7 +22,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Result;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::engine::{self, Pipeline, Store};
 use crate::spec::{self, Override};
@@ -41,17 +41,27 @@ pub struct Cli {
     /// ./reports]
     #[arg(long, global = true, env = "ORCHESTRATE_REPORTS", value_name = "DIR")]
     reports: Option<PathBuf>,
-    /// Override a key of the experiment: path.to.key=value, the value in YAML syntax
-    #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
-    sets: Vec<String>,
+    #[command(flatten)]
+    sets: Sets,
     #[command(subcommand)]
     command: Command,
+}
+
+/// `--set`, before the subcommand or after it: every one counts, in the order written (a
+/// global option's occurrences after the subcommand would replace those before).
+#[derive(Args, Debug, Default)]
+struct Sets {
+    /// Override a key of the experiment: path.to.key=value, the value in YAML syntax
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
 }
 
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run every stage of an experiment that is not cached
     Run {
+        #[command(flatten)]
+        sets: Sets,
         file: PathBuf,
         /// Build only these and what they need: an instance label (`peg/build`), an instance
         /// name in every variant (`build`), a stage kind (`sample`), a variant, or a pattern
@@ -81,6 +91,8 @@ enum Command {
     /// Build one stage instance, by its key, into the cache: what a Slurm job runs
     #[command(hide = true)]
     BuildKey {
+        #[command(flatten)]
+        sets: Sets,
         file: PathBuf,
         key: String,
         /// Threads the stage may use
@@ -89,6 +101,8 @@ enum Command {
     },
     /// List every stage instance as cached or to run, and why it would run
     Plan {
+        #[command(flatten)]
+        sets: Sets,
         file: PathBuf,
         /// Plan only these and what they need (as for `run`)
         targets: Vec<String>,
@@ -97,12 +111,18 @@ enum Command {
     },
     /// Print the stage graph
     Graph {
+        #[command(flatten)]
+        sets: Sets,
         file: PathBuf,
         #[arg(long, value_enum, default_value_t = GraphFormat::Dot)]
         format: GraphFormat,
     },
     /// Summarise the cache, or an experiment's state in it
-    Status { file: Option<PathBuf> },
+    Status {
+        #[command(flatten)]
+        sets: Sets,
+        file: Option<PathBuf>,
+    },
     /// Show an artifact's manifest and where its log and outputs are
     Show {
         /// The key, or a unique prefix of at least 4 hex digits
@@ -110,20 +130,30 @@ enum Command {
     },
     /// Delete every artifact that none of the given experiments reaches
     Gc {
+        #[command(flatten)]
+        sets: Sets,
         #[arg(required = true)]
         files: Vec<PathBuf>,
         #[arg(long)]
         dry_run: bool,
     },
     /// Validate an experiment without running anything
-    Check { file: PathBuf },
+    Check {
+        #[command(flatten)]
+        sets: Sets,
+        file: PathBuf,
+    },
     /// Print every key an experiment file may hold: its type, default and meaning (Markdown;
     /// docs/schema.md is this output)
     Schema,
     /// Rebuild an experiment's reports from the cache, running no other stage: a report whose
     /// inputs are all built is built, a sweep's report is written with the variants that are,
     /// and what is still missing is listed (exit status 1 when something is)
-    Report { file: PathBuf },
+    Report {
+        #[command(flatten)]
+        sets: Sets,
+        file: PathBuf,
+    },
 }
 
 /// Where `run` runs the stages.
@@ -165,10 +195,7 @@ fn cores() -> usize {
 pub fn main_with<P: Pipeline>(pipeline: &P, args: impl IntoIterator<Item = OsString>) -> ExitCode {
     let args: Vec<OsString> = args.into_iter().collect();
     let cli = match Cli::try_parse_from(&args) {
-        Ok(mut cli) => {
-            cli.sets = every_set(&args);
-            cli
-        }
+        Ok(cli) => cli,
         Err(e) => {
             let _ = e.print();
             return if e.use_stderr() {
@@ -187,22 +214,22 @@ pub fn main_with<P: Pipeline>(pipeline: &P, args: impl IntoIterator<Item = OsStr
     }
 }
 
-/// Every `--set` on the command line, in order, before the subcommand and after it: clap
-/// lets a global option's occurrences after the subcommand replace those before.
-fn every_set(args: &[OsString]) -> Vec<String> {
-    let mut sets = Vec::new();
-    let mut words = args.iter().skip(1).map(|a| a.to_string_lossy());
-    while let Some(word) = words.next() {
-        if word == "--" {
-            break;
-        }
-        if word == "--set" {
-            sets.extend(words.next().map(|v| v.into_owned()));
-        } else if let Some(value) = word.strip_prefix("--set=") {
-            sets.push(value.to_string());
-        }
+impl Cli {
+    /// Every `--set`, those before the subcommand first.
+    fn sets(&self) -> Vec<String> {
+        let after = match &self.command {
+            Command::Run { sets, .. }
+            | Command::BuildKey { sets, .. }
+            | Command::Plan { sets, .. }
+            | Command::Graph { sets, .. }
+            | Command::Status { sets, .. }
+            | Command::Gc { sets, .. }
+            | Command::Check { sets, .. }
+            | Command::Report { sets, .. } => sets.sets.as_slice(),
+            Command::Show { .. } | Command::Schema => &[],
+        };
+        self.sets.sets.iter().chain(after).cloned().collect()
     }
-    sets
 }
 
 /// What every command shares: the folders and the parsed `--set`s.
@@ -221,12 +248,12 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             .reports
             .clone()
             .unwrap_or_else(|| PathBuf::from("reports")),
-        sets: spec::parse_sets(&cli.sets)?,
-        set_args: cli.sets.clone(),
+        sets: spec::parse_sets(&cli.sets())?,
+        set_args: cli.sets(),
     };
     let done = |()| ExitCode::SUCCESS;
     match &cli.command {
-        Command::Check { file } => check::check(pipeline, &global, file).map(done),
+        Command::Check { file, .. } => check::check(pipeline, &global, file).map(done),
         Command::Schema => {
             print!("{}", pipeline.reference());
             Ok(ExitCode::SUCCESS)
@@ -235,6 +262,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             file,
             targets,
             json,
+            ..
         } => plan::plan(pipeline, &global, file, targets, *json).map(done),
         Command::Run {
             file,
@@ -244,6 +272,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             schedule,
             json,
             executor,
+            ..
         } => run::run(
             pipeline,
             &global,
@@ -257,19 +286,22 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
                 executor: *executor,
             },
         ),
-        Command::Graph { file, format } => graph::graph(pipeline, &global, file, *format).map(done),
-        Command::Status { file } => {
+        Command::Graph { file, format, .. } => {
+            graph::graph(pipeline, &global, file, *format).map(done)
+        }
+        Command::Status { file, .. } => {
             let store = Store::open(&global.cache)?;
             status::status(pipeline, &store, file.as_deref(), &global.sets).map(done)
         }
-        Command::Report { file } => report::report(pipeline, &global, file),
-        Command::BuildKey { file, key, threads } => {
-            build_key::build_key(pipeline, &global, file, key, *threads)
-        }
+        Command::Report { file, .. } => report::report(pipeline, &global, file),
+        Command::BuildKey {
+            file, key, threads, ..
+        } => build_key::build_key(pipeline, &global, file, key, *threads),
         Command::Show { key } => show::show(pipeline, &global, key).map(done),
         Command::Gc {
             files: experiments,
             dry_run,
+            ..
         } => {
             let store = Store::open(&global.cache)?;
             gc::gc(pipeline, &store, experiments, &global.sets, *dry_run).map(done)
@@ -304,7 +336,7 @@ mod tests {
         .map(OsString::from)
         .collect();
         assert_eq!(
-            every_set(&args),
+            Cli::try_parse_from(&args).unwrap().sets(),
             vec!["finetune=null", "evaluate=null", "seed=3"]
         );
     }
