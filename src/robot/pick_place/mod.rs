@@ -10,310 +10,24 @@
 use anyhow::{Result, bail};
 use parry3d_f64::math::{Pose3, Vector};
 use parry3d_f64::shape::{Shape, SharedShape};
-use serde::{Deserialize, Serialize};
 
 use super::collision::{Arm, World, mounted};
 use super::ik::{SHOULDER_HEIGHT, q7_samples, reach, solve};
 use super::kinematics::{Joints, Q_MAX, Q_MIN, READY};
 use crate::grasp::gripper::Gripper;
-use crate::scene::{BoxSpec, Obstacle, PoseSpec, Scene, Solid};
+use crate::scene::{BoxSpec, Obstacle, Scene, Solid};
+
+mod motion;
+mod outcome;
+mod spec;
+
+pub use motion::{Motion, Waypoint};
+use outcome::{Blocked, collision};
+pub use outcome::{Failure, OutcomeRecord, PickPlaceOutcome, PickPlaceStep, Reason, RobotBody};
+pub use spec::{Motions, RobotSpec};
 
 const PART: &str = "part";
 const TABLE: &str = "table";
-
-/// The robot in an experiment file.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RobotSpec {
-    /// T_world_base; the base stands on the table (z >= 0).
-    #[serde(default, deserialize_with = "base_pose")]
-    pub base: PoseSpec,
-    /// Added to every link capsule's radius (m); the maker plans with 0.03.
-    #[serde(default, deserialize_with = "margin")]
-    pub margin: f64,
-    /// Values of the redundant q7 tried at each IK pose.
-    #[serde(default = "default_q7")]
-    pub q7_samples: usize,
-    /// The largest change of any joint between two steps of a Cartesian move (rad).
-    #[serde(default = "default_jump")]
-    pub max_joint_step_rad: f64,
-    #[serde(default)]
-    pub motions: Motions,
-    /// Further boxes the arm must avoid in both scenes, such as the camera's body.
-    #[serde(default)]
-    pub obstacles: Vec<BoxSpec>,
-}
-
-fn default_q7() -> usize {
-    17
-}
-fn default_jump() -> f64 {
-    0.3
-}
-
-fn margin<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    let m = f64::deserialize(d)?;
-    if !(m.is_finite() && m >= 0.0) {
-        return Err(serde::de::Error::custom(format!(
-            "the safety margin must be zero or more metres, not {m}"
-        )));
-    }
-    Ok(m)
-}
-
-fn base_pose<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PoseSpec, D::Error> {
-    let pose = PoseSpec::deserialize(d)?;
-    if pose.position[2] < 0.0 {
-        return Err(serde::de::Error::custom(format!(
-            "the base is {} m below the table top (z = 0): the robot would stand inside the table",
-            -pose.position[2]
-        )));
-    }
-    Ok(pose)
-}
-
-impl Default for RobotSpec {
-    fn default() -> Self {
-        RobotSpec {
-            base: PoseSpec::default(),
-            margin: 0.0,
-            q7_samples: default_q7(),
-            max_joint_step_rad: default_jump(),
-            motions: Motions::default(),
-            obstacles: Vec::new(),
-        }
-    }
-}
-
-/// Cartesian distances (m); the defaults are the least the Task Constructor demo accepts.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Motions {
-    pub approach: f64,
-    pub lift: f64,
-    pub lower: f64,
-    pub retreat: f64,
-    pub step: f64,
-}
-
-impl Default for Motions {
-    fn default() -> Self {
-        Motions {
-            approach: 0.10,
-            lift: 0.01,
-            lower: 0.03,
-            retreat: 0.12,
-            step: 0.01,
-        }
-    }
-}
-
-/// The steps of the pick and the place, in order (the Task Constructor's stages).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PickPlaceStep {
-    Grasp,
-    Approach,
-    Lift,
-    Place,
-    Lower,
-    Retreat,
-}
-
-impl PickPlaceStep {
-    /// Steps up to the lift pick the part; the rest place it.
-    pub fn is_pick(self) -> bool {
-        self <= PickPlaceStep::Lift
-    }
-}
-
-/// The body of the robot in a collision.
-#[derive(Clone, Debug, PartialEq)]
-pub enum RobotBody {
-    /// A box of the hand (a finger, the palm), by name.
-    Hand(String),
-    /// A link capsule of the arm, by name.
-    Link(String),
-    /// The part, carried in the hand.
-    Part,
-}
-
-/// What stopped a step.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Reason {
-    /// No IK solution at the step's target pose.
-    NoIk,
-    /// Along a Cartesian move, no IK solution within `max_rad` of the previous step's joints.
-    JointJump { max_rad: f64 },
-    /// A body of the robot meets a body of the scene.
-    Collision { body: RobotBody, obstacle: String },
-}
-
-/// The first step that failed, and why.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Failure {
-    pub step: PickPlaceStep,
-    pub reason: Reason,
-    /// How far along the step's Cartesian move (m); none at its target pose.
-    pub at_m: Option<f64>,
-    /// Opening the hand at the place pose, before the retreat.
-    pub opening: bool,
-}
-
-impl Failure {
-    /// The colliding pair, when a collision stopped the step.
-    pub fn collision(&self) -> Option<(RobotBody, String)> {
-        match &self.reason {
-            Reason::Collision { body, obstacle } => Some((body.clone(), obstacle.clone())),
-            Reason::NoIk | Reason::JointJump { .. } => None,
-        }
-    }
-
-    /// The failure without its numbers, to count alike failures by: "no IK", "joint jump",
-    /// or the colliding pair ("left finger - block", "part - table").
-    pub fn cause(&self) -> String {
-        let what = match &self.reason {
-            Reason::NoIk => "no IK".to_string(),
-            Reason::JointJump { .. } => "joint jump".to_string(),
-            Reason::Collision { body, obstacle } => {
-                let body = match body {
-                    RobotBody::Hand(name) | RobotBody::Link(name) => name.as_str(),
-                    RobotBody::Part => "part",
-                };
-                format!("{body} - {obstacle}")
-            }
-        };
-        if self.opening {
-            format!("opening the hand: {what}")
-        } else {
-            what
-        }
-    }
-}
-
-impl std::fmt::Display for Failure {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if self.opening {
-            write!(f, "opening the hand: ")?;
-        }
-        match &self.reason {
-            Reason::NoIk => write!(f, "no IK found")?,
-            Reason::JointJump { max_rad } => {
-                write!(f, "no IK within {max_rad} rad of the previous step")?
-            }
-            Reason::Collision { body, obstacle } => match body {
-                RobotBody::Hand(name) => write!(f, "eef in collision: {name} - {obstacle}")?,
-                RobotBody::Link(name) => write!(f, "Collision between {name} and {obstacle}")?,
-                RobotBody::Part => write!(f, "Collision between part and {obstacle}")?,
-            },
-        }
-        match self.at_m {
-            Some(at) => write!(f, " at {at:.3} m"),
-            None => Ok(()),
-        }
-    }
-}
-
-/// Whether the robot picks the part with a grasp and places it.
-#[derive(Clone, Debug, PartialEq)]
-pub enum PickPlaceOutcome {
-    Placed {
-        pick_joints: Joints,
-        place_joints: Joints,
-    },
-    Failed {
-        failure: Failure,
-        /// The grasp's joints when the pick succeeded and the place failed.
-        pick_joints: Option<Joints>,
-    },
-}
-
-impl PickPlaceOutcome {
-    pub fn is_placed(&self) -> bool {
-        matches!(self, PickPlaceOutcome::Placed { .. })
-    }
-
-    pub fn failure(&self) -> Option<&Failure> {
-        match self {
-            PickPlaceOutcome::Placed { .. } => None,
-            PickPlaceOutcome::Failed { failure, .. } => Some(failure),
-        }
-    }
-
-    /// Whether the pick (grasp, approach, lift) succeeded, whatever became of the place.
-    pub fn is_picked(&self) -> bool {
-        self.failure().is_none_or(|f| !f.step.is_pick())
-    }
-}
-
-/// An outcome as the label stage writes it (`feasibility.json`): the reason as text.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct OutcomeRecord {
-    pub success: bool,
-    /// The step that failed; written `failed_stage`, as the files have it.
-    #[serde(rename = "failed_stage")]
-    pub failed_step: Option<PickPlaceStep>,
-    pub reason: Option<String>,
-    pub pick_joints: Option<Joints>,
-    pub place_joints: Option<Joints>,
-}
-
-impl From<&PickPlaceOutcome> for OutcomeRecord {
-    fn from(o: &PickPlaceOutcome) -> Self {
-        match o {
-            PickPlaceOutcome::Placed {
-                pick_joints,
-                place_joints,
-            } => OutcomeRecord {
-                success: true,
-                failed_step: None,
-                reason: None,
-                pick_joints: Some(*pick_joints),
-                place_joints: Some(*place_joints),
-            },
-            PickPlaceOutcome::Failed {
-                failure,
-                pick_joints,
-            } => OutcomeRecord {
-                success: false,
-                failed_step: Some(failure.step),
-                reason: Some(failure.to_string()),
-                pick_joints: *pick_joints,
-                place_joints: None,
-            },
-        }
-    }
-}
-
-/// Why a move or a pose is blocked, before it is known which step it was.
-struct Blocked {
-    reason: Reason,
-    at_m: Option<f64>,
-}
-
-impl From<Reason> for Blocked {
-    fn from(reason: Reason) -> Self {
-        Blocked { reason, at_m: None }
-    }
-}
-
-impl Blocked {
-    fn in_step(self, step: PickPlaceStep) -> Failure {
-        Failure {
-            step,
-            reason: self.reason,
-            at_m: self.at_m,
-            opening: false,
-        }
-    }
-}
-
-fn collision(body: RobotBody, obstacle: &str) -> Reason {
-    Reason::Collision {
-        body,
-        obstacle: obstacle.to_string(),
-    }
-}
 
 /// The pick-and-place check of one assembly step: the robot, the hand, the part, and both
 /// scenes as collision worlds.
@@ -447,7 +161,7 @@ impl PickPlaceCheck {
         (outcome, motion)
     }
 
-    fn pick(&self, t_object_tcp: &Pose3, width: f64) -> Checked {
+    fn pick(&self, t_object_tcp: &Pose3, width: f64) -> Reached {
         use PickPlaceStep::*;
         let t_world_tcp = self.t_world_object_pick * *t_object_tcp;
         let open = self.gripper.opening;
@@ -492,7 +206,7 @@ impl PickPlaceCheck {
         })
     }
 
-    fn place(&self, t_object_tcp: &Pose3, width: f64) -> Checked {
+    fn place(&self, t_object_tcp: &Pose3, width: f64) -> Reached {
         use PickPlaceStep::*;
         let t_world_tcp = self.t_world_object_place * *t_object_tcp;
         let t_tcp_object = t_object_tcp.inverse();
@@ -684,7 +398,7 @@ impl PickPlaceCheck {
 
 /// A pick or a place: the joints it ends with and the motion, or the failure and the motion
 /// up to it.
-type Checked = std::result::Result<(Joints, Motion), (Failure, Motion)>;
+type Reached = std::result::Result<(Joints, Motion), (Failure, Motion)>;
 
 /// The hand alone blocked at a target pose, before any IK.
 fn hand_blocked(
@@ -717,60 +431,6 @@ fn arm_blocked(
         ..Motion::default()
     };
     (Blocked::from(reason).in_step(step), motion)
-}
-
-/// A pose of the robot along the checked motion.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Waypoint {
-    pub step: PickPlaceStep,
-    pub q: Joints,
-    pub t_world_tcp: Pose3,
-    /// How far apart the fingers are (m).
-    pub opening: f64,
-    /// Where the part is: resting, carried in the hand, or placed.
-    pub t_world_object: Pose3,
-}
-
-impl Waypoint {
-    fn at(
-        step: PickPlaceStep,
-        q: &Joints,
-        t_world_tcp: &Pose3,
-        opening: f64,
-        object: &dyn Fn(&Pose3) -> Pose3,
-    ) -> Waypoint {
-        Waypoint {
-            step,
-            q: *q,
-            t_world_tcp: *t_world_tcp,
-            opening,
-            t_world_object: object(t_world_tcp),
-        }
-    }
-}
-
-/// The poses the check visited, in the robot's order of travel: approach (pre-grasp to
-/// grasp), grasp (the hand closed), lift, lower (from above the place pose), place, then the
-/// hand opening and the retreat. A move that failed ends at the pose that stopped it: the
-/// check plans the approach and the lower outwards from their IK pose, so a failed one plays
-/// in that order.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Motion {
-    pub waypoints: Vec<Waypoint>,
-    /// The robot's body and the obstacle that met where a failed motion stopped: at its last
-    /// waypoint, or at `hand_alone`.
-    pub collision: Option<(RobotBody, String)>,
-    /// The hand checked alone at a target pose (T_world_tcp, its opening) and blocked there,
-    /// before the arm had a pose to show.
-    pub hand_alone: Option<(Pose3, f64)>,
-}
-
-impl Motion {
-    /// Appends a move the check planned backwards from where the robot arrives.
-    fn travelled_back(&mut self, mut visited: Vec<Waypoint>) {
-        visited.reverse();
-        self.waypoints.extend(visited);
-    }
 }
 
 /// A Cartesian move's start: its step, the joints and TCP pose it starts from, the fingers'
@@ -831,7 +491,7 @@ enum Along {
 fn first_that_moves(
     solutions: Vec<Joints>,
     moves: impl Fn(&Joints) -> std::result::Result<Motion, (Failure, Motion)>,
-) -> Checked {
+) -> Reached {
     let mut first_failure = None;
     for q in solutions {
         match moves(&q) {
