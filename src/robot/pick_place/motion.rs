@@ -2,7 +2,7 @@
 
 use parry3d_f64::math::Pose3;
 
-use super::*;
+use super::{PickPlaceStep, RobotBody};
 use crate::robot::kinematics::Joints;
 
 /// A pose of the robot along the checked motion.
