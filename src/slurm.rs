@@ -19,7 +19,7 @@ use petgraph::graph::NodeIndex;
 use serde::{Deserialize, Serialize};
 
 use crate::engine::stage::{ALL_THREADS, Reservation};
-use crate::engine::{Dag, Executor, Key, Outcome, Reporter, Store, Task};
+use crate::engine::{Dag, Executor, Key, Observer, Outcome, Store, Task};
 
 /// `executor:` in an experiment: how its stages are submitted to Slurm.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -360,8 +360,8 @@ impl Slurm {
         parse_job_id(&String::from_utf8_lossy(&out.stdout))
     }
 
-    /// Waits for the job's end, telling the reporter its state as it changes.
-    fn wait(&self, id: u64, task: &Task, reporter: &dyn Reporter) -> JobState {
+    /// Waits for the job's end, telling the observer its state as it changes.
+    fn wait(&self, id: u64, task: &Task, observer: &dyn Observer) -> JobState {
         let mut shown = None;
         let mut jobs = self.jobs.lock().unwrap();
         loop {
@@ -374,7 +374,7 @@ impl Slurm {
                         _ => "PENDING".to_string(),
                     };
                     if shown.as_ref() != Some(&text) {
-                        reporter.status(task, &format!("slurm job {id} {text}"));
+                        observer.status(task, &format!("slurm job {id} {text}"));
                         shown = Some(text);
                     }
                 }
@@ -420,7 +420,7 @@ impl Executor for Slurm {
         store: &Store,
         i: NodeIndex,
         _threads: usize,
-        reporter: &dyn Reporter,
+        observer: &dyn Observer,
     ) -> Outcome {
         let task = dag.task(i);
         if store.contains(&task.key) {
@@ -429,7 +429,7 @@ impl Executor for Slurm {
         if self.jobs.lock().unwrap().cancelled {
             return cancelled();
         }
-        reporter.started(task);
+        observer.started(task);
         let log = self.logs.join(format!("{}.log", task.key));
         let clock = Instant::now();
         let id = match self.submit(task, &log) {
@@ -449,7 +449,7 @@ impl Executor for Slurm {
                 seen: false,
             },
         );
-        let state = self.wait(id, task, reporter);
+        let state = self.wait(id, task, observer);
         if store.contains(&task.key) {
             return Outcome::Built {
                 seconds: clock.elapsed().as_secs_f64(),

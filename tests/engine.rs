@@ -16,7 +16,7 @@ fn dag(file: &Path, cache: &Path, sets: &[&str]) -> anyhow::Result<Dag> {
     Ok(dag)
 }
 
-fn run(file: &Path, cache: &Path, sets: &[&str]) -> engine::Report {
+fn run(file: &Path, cache: &Path, sets: &[&str]) -> engine::Outcomes {
     let dag = dag(file, cache, sets).unwrap();
     let store = Store::open(cache).unwrap();
     engine::scheduler::run(

@@ -18,7 +18,7 @@ use common::{CUBE_MM, out_dir};
 
 /// The peg experiment up to the dataset: fine-tuning GQCNN-2.0 for 60 epochs is the
 /// benchmark's and the finetune test's (with a narrow network) to run.
-fn run(cache: &Path) -> (engine::Dag, engine::Report) {
+fn run(cache: &Path) -> (engine::Dag, engine::Outcomes) {
     common::run_file(
         Path::new("experiments/peg.yaml"),
         &["finetune=null", "evaluate=null"],
@@ -26,7 +26,7 @@ fn run(cache: &Path) -> (engine::Dag, engine::Report) {
     )
 }
 
-fn run_file(file: &Path, cache: &Path) -> (engine::Dag, engine::Report) {
+fn run_file(file: &Path, cache: &Path) -> (engine::Dag, engine::Outcomes) {
     common::run_file(file, &[], cache)
 }
 
@@ -419,7 +419,7 @@ fn load_error(file: &Path, cache: &Path) -> String {
 }
 
 /// The error of the one failed stage instance of a run.
-fn failure(report: &engine::Report) -> String {
+fn failure(report: &engine::Outcomes) -> String {
     let errors: Vec<&String> = report
         .outcomes
         .iter()

@@ -16,7 +16,7 @@ use parry3d_f64::math::Pose3;
 mod common;
 use common::out_dir;
 
-fn run(cache: &Path, sets: &[&str]) -> (engine::Dag, engine::Report) {
+fn run(cache: &Path, sets: &[&str]) -> (engine::Dag, engine::Outcomes) {
     common::run_file(Path::new("experiments/peg.yaml"), sets, cache)
 }
 

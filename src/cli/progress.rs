@@ -7,11 +7,11 @@ use std::time::{Duration, Instant};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use crate::engine::{Dag, Key, Outcome, Report, Reporter, Task};
+use crate::engine::{Dag, Key, Observer, Outcome, Outcomes, Task};
 
-pub trait RunReporter: Reporter {
+pub trait RunReporter: Observer {
     /// The closing summary, after the last task.
-    fn finish(&self, dag: &Dag, report: &Report);
+    fn finish(&self, dag: &Dag, report: &Outcomes);
 }
 
 /// Bars when stderr is a terminal, plain lines when it is a log file or a pipe.
@@ -39,7 +39,7 @@ fn outcome_line(task: &Task, outcome: &Outcome) -> Option<String> {
     }
 }
 
-fn summary(report: &Report) -> String {
+fn summary(report: &Outcomes) -> String {
     format!(
         "{} built, {} cached, {} failed, {} skipped",
         report.built(),
@@ -57,7 +57,7 @@ struct Lines {
 
 const STATUS_EVERY: Duration = Duration::from_secs(10);
 
-impl Reporter for Lines {
+impl Observer for Lines {
     fn status(&self, task: &Task, text: &str) {
         let mut last = self.last_status.lock().unwrap();
         let now = Instant::now();
@@ -85,7 +85,7 @@ impl Reporter for Lines {
 }
 
 impl RunReporter for Lines {
-    fn finish(&self, _dag: &Dag, report: &Report) {
+    fn finish(&self, _dag: &Dag, report: &Outcomes) {
         eprintln!("{}", summary(report));
     }
 }
@@ -134,7 +134,7 @@ impl Bars {
     }
 }
 
-impl Reporter for Bars {
+impl Observer for Bars {
     fn begin(&self, to_run: usize, cached: usize, expected_seconds: f64) {
         *self.plan.lock().unwrap() = (cached, expected_seconds, Instant::now());
         let bar = self.multi.add(ProgressBar::new(to_run as u64));
@@ -191,7 +191,7 @@ impl Reporter for Bars {
 }
 
 impl RunReporter for Bars {
-    fn finish(&self, _dag: &Dag, report: &Report) {
+    fn finish(&self, _dag: &Dag, report: &Outcomes) {
         if let Some(overall) = self.overall.lock().unwrap().take() {
             overall.finish_and_clear();
         }

@@ -31,24 +31,24 @@ pub(super) fn run<P: Pipeline>(
     let (store, loaded) =
         crate::load::open(pipeline, &global.cache, file, &global.sets, args.targets)?;
     let dag = loaded.dag;
-    let reporter = progress::for_terminal(args.json);
+    let observer = progress::for_terminal(args.json);
     let mut opts = engine::Options {
         jobs: args.jobs.unwrap_or_else(cores),
         keep_going: args.keep_going,
         order: args.schedule.into(),
     };
     let report = match args.executor {
-        ExecutorKind::Local => engine::scheduler::run(&dag, &store, &opts, reporter.as_ref()),
+        ExecutorKind::Local => engine::scheduler::run(&dag, &store, &opts, observer.as_ref()),
         ExecutorKind::Slurm => {
             opts.jobs = args.jobs.unwrap_or(256);
             let slurm = slurm_executor(loaded.executor, file, &global.set_args, &global.cache)?;
-            let report = engine::scheduler::run_on(&dag, &store, &opts, reporter.as_ref(), &*slurm);
+            let report = engine::scheduler::run_on(&dag, &store, &opts, observer.as_ref(), &*slurm);
             // Its jobs have ended: a signal from here on has nothing to cancel.
             CANCEL_ON_SIGNAL.lock().unwrap().take();
             report
         }
     };
-    reporter.finish(&dag, &report);
+    observer.finish(&dag, &report);
     for path in publish::publish(&dag, &store, &global.reports)? {
         if !args.json {
             eprintln!("report: {}", path.display());
@@ -121,7 +121,7 @@ fn slurm_executor(
 /// The Slurm executor of the run in progress, whose jobs a signal cancels.
 static CANCEL_ON_SIGNAL: Mutex<Option<Arc<Slurm>>> = Mutex::new(None);
 
-fn run_json(dag: &Dag, report: &engine::Report) -> serde_json::Value {
+fn run_json(dag: &Dag, report: &engine::Outcomes) -> serde_json::Value {
     let tasks: Vec<_> = dag
         .order()
         .into_iter()

@@ -29,7 +29,7 @@ pub use dag::{Dag, Task};
 pub use files::FileHasher;
 pub use key::Key;
 pub use rebuild::{Decision, Reason};
-pub use scheduler::{Executor, Local, Options, Outcome, Quiet, Report, Reporter};
+pub use scheduler::{Executor, Local, Observer, Options, Outcome, Outcomes, Quiet};
 pub use stage::{
     Context, Input, Named, Output, Pipeline, Produced, Produces, Reservation, Source, Stage,
     Upstream,

@@ -75,7 +75,7 @@ impl Outcome {
 }
 
 /// What a run tells the person watching it. Called from worker threads.
-pub trait Reporter: Sync {
+pub trait Observer: Sync {
     /// Before anything runs: how many tasks run and how many are cached, and the wall time the
     /// run is expected to take (`critical::expected`).
     fn begin(&self, _to_run: usize, _cached: usize, _expected_seconds: f64) {}
@@ -85,11 +85,12 @@ pub trait Reporter: Sync {
     fn finished(&self, _task: &Task, _outcome: &Outcome) {}
 }
 
-pub struct Report {
+/// What a run ends with: every task's outcome, by node index.
+pub struct Outcomes {
     pub outcomes: Vec<Outcome>,
 }
 
-impl Report {
+impl Outcomes {
     pub fn count(&self, pred: impl Fn(&Outcome) -> bool) -> usize {
         self.outcomes.iter().filter(|o| pred(o)).count()
     }
@@ -122,7 +123,7 @@ pub trait Executor: Sync {
         store: &Store,
         i: NodeIndex,
         threads: usize,
-        reporter: &dyn Reporter,
+        observer: &dyn Observer,
     ) -> Outcome;
     /// A failure stopped the run (fail-fast): end what runs elsewhere.
     fn stop(&self) {}
@@ -141,14 +142,14 @@ impl Executor for Local {
         store: &Store,
         i: NodeIndex,
         threads: usize,
-        reporter: &dyn Reporter,
+        observer: &dyn Observer,
     ) -> Outcome {
-        execute(dag, store, i, threads, reporter)
+        execute(dag, store, i, threads, observer)
     }
 }
 
-pub fn run(dag: &Dag, store: &Store, opts: &Options, reporter: &dyn Reporter) -> Report {
-    run_on(dag, store, opts, reporter, &Local)
+pub fn run(dag: &Dag, store: &Store, opts: &Options, observer: &dyn Observer) -> Outcomes {
+    run_on(dag, store, opts, observer, &Local)
 }
 
 /// [`run`] with the stages run by `executor`.
@@ -156,9 +157,9 @@ pub fn run_on(
     dag: &Dag,
     store: &Store,
     opts: &Options,
-    reporter: &dyn Reporter,
+    observer: &dyn Observer,
     executor: &dyn Executor,
-) -> Report {
+) -> Outcomes {
     let n = dag.len();
     let mut outcomes: Vec<Option<Outcome>> = (0..n)
         .map(|i| {
@@ -177,8 +178,8 @@ pub fn run_on(
         .collect();
     let to_run = outcomes.iter().filter(|o| o.is_none()).count();
     if to_run == 0 {
-        reporter.begin(0, n, 0.0);
-        return Report {
+        observer.begin(0, n, 0.0);
+        return Outcomes {
             outcomes: outcomes.into_iter().map(Option::unwrap).collect(),
         };
     }
@@ -187,7 +188,7 @@ pub fn run_on(
     let durations = critical::durations(dag, store, &runs);
     let levels = critical::bottom_levels(dag, &durations, &runs);
     let expected = critical::expected(dag, &durations, &runs, budget);
-    reporter.begin(to_run, n - to_run, expected.wall_seconds);
+    observer.begin(to_run, n - to_run, expected.wall_seconds);
 
     let grant = |i: NodeIndex| executor.grant(dag.task(i).stage.threads(), budget);
     // Read by running tasks too: one that fails stops the run before the main thread hears.
@@ -208,7 +209,7 @@ pub fn run_on(
                     let outcome = if stopped.load(Ordering::SeqCst) {
                         stopped_outcome()
                     } else {
-                        executor.execute(dag, store, i, threads, reporter)
+                        executor.execute(dag, store, i, threads, observer)
                     };
                     if outcome.is_failure()
                         && !opts.keep_going
@@ -262,12 +263,12 @@ pub fn run_on(
             if opts.order == Order::CriticalPath {
                 used -= threads;
             }
-            reporter.finished(dag.task(i), &outcome);
+            observer.finished(dag.task(i), &outcome);
             let failed = outcome.is_failure();
             outcomes[i.index()] = Some(outcome);
             if failed {
                 if opts.keep_going {
-                    skip_dependents(dag, i, &mut outcomes, reporter);
+                    skip_dependents(dag, i, &mut outcomes, observer);
                 } else if !stopped.swap(true, Ordering::SeqCst) {
                     executor.stop();
                 }
@@ -288,7 +289,7 @@ pub fn run_on(
         .into_iter()
         .map(|o| o.unwrap_or_else(stopped_outcome))
         .collect();
-    Report { outcomes }
+    Outcomes { outcomes }
 }
 
 /// The ready tasks: in arrival order (fifo, serial), or highest bottom level first, ties by
@@ -385,7 +386,7 @@ fn skip_dependents(
     dag: &Dag,
     failed: NodeIndex,
     outcomes: &mut [Option<Outcome>],
-    reporter: &dyn Reporter,
+    observer: &dyn Observer,
 ) {
     let mut stack = vec![failed];
     while let Some(i) = stack.pop() {
@@ -394,7 +395,7 @@ fn skip_dependents(
                 let outcome = Outcome::Skipped {
                     because: format!("its input {} failed", dag.task(failed).label()),
                 };
-                reporter.finished(dag.task(next), &outcome);
+                observer.finished(dag.task(next), &outcome);
                 outcomes[next.index()] = Some(outcome);
                 stack.push(next);
             }
@@ -404,15 +405,15 @@ fn skip_dependents(
 
 struct TaskProgress<'a> {
     task: &'a Task,
-    reporter: &'a dyn Reporter,
+    observer: &'a dyn Observer,
 }
 
 impl ProgressSink for TaskProgress<'_> {
     fn progress(&self, done: u64, total: u64) {
-        self.reporter.progress(self.task, done, total);
+        self.observer.progress(self.task, done, total);
     }
     fn status(&self, text: &str) {
-        self.reporter.status(self.task, text);
+        self.observer.status(self.task, text);
     }
 }
 
@@ -423,16 +424,16 @@ pub fn build_one(
     store: &Store,
     i: NodeIndex,
     threads: usize,
-    reporter: &dyn Reporter,
+    observer: &dyn Observer,
 ) -> Outcome {
-    execute(dag, store, i, threads, reporter)
+    execute(dag, store, i, threads, observer)
 }
 
 /// An observer that drops what it is told: a run's events or a stage's progress, where no
 /// person watches (a Slurm job, a partial report, tests).
 pub struct Quiet;
 
-impl Reporter for Quiet {}
+impl Observer for Quiet {}
 
 impl ProgressSink for Quiet {
     fn progress(&self, _: u64, _: u64) {}
@@ -481,11 +482,11 @@ fn execute(
     store: &Store,
     i: NodeIndex,
     threads: usize,
-    reporter: &dyn Reporter,
+    observer: &dyn Observer,
 ) -> Outcome {
     let task = dag.task(i);
-    reporter.started(task);
-    match build(dag, store, task, threads, reporter) {
+    observer.started(task);
+    match build(dag, store, task, threads, observer) {
         Ok(outcome) => outcome,
         Err(e) => Outcome::Failed {
             error: format!("{e:#}"),
@@ -499,7 +500,7 @@ fn build(
     store: &Store,
     task: &Task,
     threads: usize,
-    reporter: &dyn Reporter,
+    observer: &dyn Observer,
 ) -> Result<Outcome> {
     let lock = store.lock(&task.key)?;
     if store.contains(&task.key) {
@@ -526,7 +527,7 @@ fn build(
             from,
         });
     }
-    let sink = TaskProgress { task, reporter };
+    let sink = TaskProgress { task, observer };
     let log_path = staging.log_path();
     let mut ctx = Context::new(
         task.key,

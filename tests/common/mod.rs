@@ -16,7 +16,7 @@ use orchestrate::stages::{Experiment, Paper};
 
 /// Runs `file` with `--set`s into the cache folder `cache`, two stages at a time.
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
-pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engine::Report) {
+pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engine::Outcomes) {
     run_file_jobs(file, sets, cache, 2)
 }
 
@@ -27,7 +27,7 @@ pub fn run_file_jobs(
     sets: &[&str],
     cache: &Path,
     jobs: usize,
-) -> (engine::Dag, engine::Report) {
+) -> (engine::Dag, engine::Outcomes) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let files = FileHasher::open(cache.join("files.json"));
