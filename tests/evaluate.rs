@@ -184,7 +184,20 @@ fn bad_evaluations_are_named() {
     assert!(err.contains("did you mean `train`?"), "{err}");
     let err =
         check_error(&["evaluate.sets=[{name: a.b, camera: train, frames: 5, first_frame: 100}]"]);
-    assert!(err.contains("set `a.b`: use letters"), "{err}");
+    assert!(
+        err.contains("evaluate.sets[0].name: `a.b`: use letters"),
+        "{err}"
+    );
+    // The wiring's own errors are located too: at the second `s`, in the --set that wrote it.
+    let err = check_error(&[
+        "evaluate.sets=[{name: s, camera: train, frames: 5, first_frame: 100}, \
+         {name: s, camera: other, frames: 5, first_frame: 200}]",
+    ]);
+    assert!(
+        err.contains("--set #1:")
+            && err.contains("evaluate.sets[1].name: `s` appears twice in `sets`"),
+        "{err}"
+    );
     let err = check_error(&["evaluate.policy.elite_fraction=0"]);
     assert!(err.contains("elite_fraction must be in (0, 1]"), "{err}");
 }

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Context as _, Result};
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
@@ -28,6 +28,7 @@ use crate::robot::collision::Arm;
 use crate::robot::pick_place::RobotSpec;
 use crate::scene::{BoxSpec, Obstacle, Scene, SceneSpec};
 use crate::spec::FilePath;
+use crate::spec::invalid::{Checked, expect};
 
 /// The evaluate stage's output folder: `evaluation.json`, a picture of each trial
 /// (`trials/frame_NNNNN.png`), their contact sheet (`sheet.png`) and their recording
@@ -161,15 +162,15 @@ pub struct EvalSet {
 }
 
 /// A name that can sit between the dots of a stage name.
-pub fn check_name(what: &str, name: &str) -> Result<()> {
-    if name.is_empty()
-        || !name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-    {
-        bail!("{what} `{name}`: use letters, digits, `-` and `_` only");
-    }
-    Ok(())
+pub fn check_name(path: &str, name: &str) -> Checked {
+    expect(
+        path,
+        !name.is_empty()
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_'),
+        || format!("`{name}`: use letters, digits, `-` and `_` only (it names stage instances)"),
+    )
 }
 
 /// `evaluation.json`: the set's rates and every frame's trial.

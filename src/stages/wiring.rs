@@ -1,7 +1,7 @@
 //! The pipeline's wiring: which stage instances an experiment makes, under which names, with
 //! which inputs. Instance names are made here only and handed to the stages that read them.
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Context as _, Result};
 
 use crate::model::device::DeviceSetting;
 use crate::model::job::TrainedOutput;
@@ -19,6 +19,7 @@ use crate::engine::stage::SweepVariant;
 use crate::engine::{Named, Pipeline, Produced};
 use crate::policy::cem::{DepthRange, PolicySpec};
 use crate::scene::SceneSpec;
+use crate::spec::Invalid;
 
 /// The stage instance names of the paper's pipeline.
 pub mod names {
@@ -121,9 +122,11 @@ impl Pipeline for Paper {
         match e.assembly()? {
             Some(assembly) => stages.extend(assembly_stages(e, assembly)?),
             None if e.pretrain.is_some() => {}
-            None => bail!(
-                "the experiment has nothing to run: describe an assembly step (`part`, `pick`, `place`) or `pretrain`"
-            ),
+            None => Err(Invalid::new(
+                "",
+                "the experiment has nothing to run: describe an assembly step (`part`, `pick`, \
+                 `place`) or `pretrain`",
+            ))?,
         }
         Ok(stages)
     }
@@ -263,7 +266,10 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
         }
         training = Some(frames);
     } else if e.finetune.is_some() {
-        bail!("finetune: needs `render` (and `build`) to make its dataset");
+        Err(Invalid::new(
+            "finetune",
+            "needs `render` (and `build`) to make its dataset",
+        ))?;
     }
     if let Some(ev) = &e.evaluate {
         let trained = Trained {
@@ -305,19 +311,31 @@ fn evaluate_stages(
 ) -> Result<Vec<Named>> {
     // The policy scores on the CPU.
     let numerics = Numerics::resolve(ev.policy.numerics, DeviceSetting::Cpu)?;
-    if ev.models.is_empty() || ev.sets.is_empty() {
-        bail!("evaluate: needs at least one entry in `models` and one in `sets`");
+    for (list, empty) in [
+        ("models", ev.models.is_empty()),
+        ("sets", ev.sets.is_empty()),
+    ] {
+        if empty {
+            Err(Invalid::new(
+                format!("evaluate.{list}"),
+                "needs at least one entry",
+            ))?;
+        }
     }
+    let names = ev.models.iter().map(|m| ("models", &m.name));
+    let names = names.chain(ev.sets.iter().map(|s| ("sets", &s.name)));
     let mut seen = std::collections::BTreeSet::new();
-    for (what, name) in ev
-        .models
-        .iter()
-        .map(|m| ("evaluate.models: model", &m.name))
-        .chain(ev.sets.iter().map(|s| ("evaluate.sets: set", &s.name)))
-    {
-        evaluate::check_name(what, name)?;
-        if !seen.insert((what, name)) {
-            bail!("{what} `{name}` appears twice");
+    let mut index = std::collections::BTreeMap::<&str, usize>::new();
+    for (list, name) in names {
+        let i = index.entry(list).or_default();
+        let path = format!("evaluate.{list}[{i}].name");
+        *i += 1;
+        evaluate::check_name(&path, name)?;
+        if !seen.insert((list, name)) {
+            Err(Invalid::new(
+                path,
+                format!("`{name}` appears twice in `{list}`"),
+            ))?;
         }
     }
     let mut stages = Vec::new();
@@ -355,33 +373,35 @@ fn evaluate_stages(
             },
         );
         stages.push(named);
-        for m in &ev.models {
+        for (mi, m) in ev.models.iter().enumerate() {
+            let at = |key: &str| format!("evaluate.models[{mi}].{key}");
             let crop_size = match (&m.model, m.crop_size) {
                 (_, Some(c)) => c,
                 (ModelSource::Finetuned, None) => e.build.crop_size,
-                (ModelSource::Folder(_), None) => bail!(
-                    "evaluate.models: model `{}`: a model folder needs `crop_size`, the square \
-                     (px) its training crops were cut at",
-                    m.name
-                ),
+                (ModelSource::Folder(_), None) => Err(Invalid::new(
+                    at("model"),
+                    "a model folder needs `crop_size`, the square (px) its training crops were \
+                     cut at",
+                ))?,
             };
             let model = match (&m.model, trained.model) {
                 (ModelSource::Finetuned, Some(model)) => {
                     PolicyModel::Trained(model.as_input("model"))
                 }
-                (ModelSource::Finetuned, None) => bail!(
-                    "evaluate.models: model `{}` is `finetuned`, but the experiment has no `finetune`",
-                    m.name
-                ),
+                (ModelSource::Finetuned, None) => Err(Invalid::new(
+                    at("model"),
+                    "`finetuned`, but the experiment has no `finetune`",
+                ))?,
                 (ModelSource::Folder(dir), _) => PolicyModel::Folder(dir.clone()),
             };
             let training = match (ev.policy.depth_range, trained.frames) {
                 (DepthRange::Sampler, _) => None,
                 (DepthRange::Training, Some(frames)) => Some(frames.as_input("training")),
-                (DepthRange::Training, None) => bail!(
-                    "evaluate.policy.depth_range: `training` takes the depths from the training \
-                     frames, but the experiment has no `render`; use `sampler`"
-                ),
+                (DepthRange::Training, None) => Err(Invalid::new(
+                    "evaluate.policy.depth_range",
+                    "`training` takes the depths from the training frames, but the experiment \
+                     has no `render`; use `sampler`",
+                ))?,
             };
             let (named, plans) = Named::produced(
                 names::policy(&m.name, &set.name),
