@@ -245,7 +245,68 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
         assert!(error.contains("no pick grasp is valid"), "{error}");
     }
     assert!(run["skipped"].as_u64().unwrap() > 0, "{run}");
-    for dir in [local, remote, stopped, failing] {
+
+    // With the executor's defaults (4 CPUs for a stage that uses all it is given, 2 GB, an
+    // hour) on a node with fewer CPUs: the requests are capped to the node, said once, and
+    // the run ends with the same bytes (it used to wait for ever, PENDING PartitionConfig).
+    let defaults = common::scratch("slurm-defaults");
+    let out = cluster
+        .orchestrate(
+            &defaults,
+            &[
+                "--set",
+                "executor={poll_seconds: 0.3}",
+                "run",
+                SWEEP,
+                "--executor",
+                "slurm",
+            ],
+        )
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert_eq!(
+        stderr.matches("its largest node has").count(),
+        1,
+        "{stderr}"
+    );
+    assert_eq!(outputs(&defaults), expected);
+
+    // A request no node can give fails at once with the pending reason and what to change.
+    let stuck = common::scratch("slurm-stuck");
+    let start = Instant::now();
+    let out = cluster
+        .orchestrate(
+            &stuck,
+            &[
+                "--set",
+                "executor={poll_seconds: 0.3, sbatch: ['--cpus-per-task=512']}",
+                "run",
+                SWEEP,
+                "--executor",
+                "slurm",
+                "--json",
+            ],
+        )
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(start.elapsed() < Duration::from_secs(60));
+    let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let errors: Vec<&str> = run["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|t| t["result"]["error"].as_str())
+        .collect();
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("which does not clear by itself") && e.contains("executor.cpus")),
+        "{errors:?}"
+    );
+    for dir in [local, remote, stopped, failing, defaults, stuck] {
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -18,6 +18,10 @@ use anyhow::{Context as _, Result, bail};
 use petgraph::graph::NodeIndex;
 use serde::{Deserialize, Serialize};
 
+mod cluster;
+
+pub use cluster::Partition;
+
 use crate::engine::stage::{ALL_THREADS, Reservation};
 use crate::engine::{Dag, Executor, Key, Observer, Outcome, Store, Task};
 
@@ -90,18 +94,76 @@ impl SlurmSpec {
         Ok(())
     }
 
-    /// The CPUs a stage kind's job asks for, given the threads the stage declares.
-    pub fn cpus_for(&self, threads: usize) -> usize {
+    /// The CPUs a stage kind's job asks for, given the threads the stage declares: at most
+    /// `executor.cpus` and what the partition's largest node has. A stage given fewer CPUs
+    /// than its numerics' threads runs them all the same (its bytes depend on its key), slower.
+    pub fn cpus_for(&self, threads: usize, partition: Option<&Partition>) -> usize {
+        let most = self
+            .cpus
+            .min(partition.map_or(usize::MAX, |p| p.cpus.max(1)));
         if threads == ALL_THREADS {
-            self.cpus
+            most
         } else {
-            threads.clamp(1, self.cpus)
+            threads.clamp(1, most)
         }
     }
 
+    /// The experiment's own `mem` and `time` that no node of `partition` can give: refused
+    /// before anything is submitted, since such a job would wait for ever.
+    pub fn check_against(&self, partition: &Partition) -> Result<()> {
+        for (kind, r) in &self.resources {
+            if let Some(mem) = &r.mem {
+                let mb = cluster::memory_mb(mem).with_context(|| {
+                    format!(
+                        "executor.resources.{kind}.mem: `{mem}` is not a size such as 4G or 500M"
+                    )
+                })?;
+                if mb > partition.memory_mb {
+                    bail!(
+                        "executor.resources.{kind}.mem: {mem}, but the largest node of partition \
+                         `{}` has {} MB; ask for at most that",
+                        partition.name,
+                        partition.memory_mb
+                    );
+                }
+            }
+            if let Some(time) = &r.time {
+                let s = cluster::time_s(time).with_context(|| {
+                    format!(
+                        "executor.resources.{kind}.time: `{time}` is not a time such as 2:00:00"
+                    )
+                })?;
+                if let Some(limit) = partition.time_limit_s.filter(|&l| s > l) {
+                    bail!(
+                        "executor.resources.{kind}.time: {time}, but partition `{}` allows {}; ask \
+                         for at most that",
+                        partition.name,
+                        sbatch_time(limit)
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// `mem` and `time` for a stage: the experiment's for its kind, else its `default`, else
-    /// what the stage reserves.
-    pub fn resources_for(&self, kind: &str, reserved: Reservation) -> (String, String) {
+    /// what the stage reserves, at most what the partition has (the experiment's own values
+    /// are checked against it when the run starts: `Slurm::new`).
+    pub fn resources_for(
+        &self,
+        kind: &str,
+        reserved: Reservation,
+        partition: Option<&Partition>,
+    ) -> (String, String) {
+        let reserved = match partition {
+            Some(p) => Reservation {
+                memory_mb: reserved.memory_mb.min(p.memory_mb),
+                time_limit_s: reserved
+                    .time_limit_s
+                    .min(p.time_limit_s.unwrap_or(u64::MAX)),
+            },
+            None => reserved,
+        };
         let pick = |f: fn(&Resources) -> &Option<String>, reserved: String| {
             [self.resources.get(kind), self.resources.get("default")]
                 .into_iter()
@@ -152,12 +214,19 @@ impl JobState {
     }
 }
 
-/// `squeue -o '%i|%T'` lines as job ids and states; other lines are ignored.
-pub fn parse_squeue(text: &str) -> BTreeMap<u64, JobState> {
+/// `squeue -o '%i|%T|%r'` lines as job ids, states and why a job waits (none for `None`);
+/// other lines are ignored.
+pub fn parse_squeue(text: &str) -> BTreeMap<u64, (JobState, Option<String>)> {
     text.lines()
         .filter_map(|line| {
-            let (id, state) = line.trim().split_once('|')?;
-            Some((id.trim().parse().ok()?, JobState::parse(state.trim())))
+            let mut fields = line.trim().splitn(3, '|').map(str::trim);
+            let id = fields.next()?.parse().ok()?;
+            let state = JobState::parse(fields.next()?);
+            let reason = fields
+                .next()
+                .filter(|r| !r.is_empty() && *r != "None")
+                .map(str::to_string);
+            Some((id, (state, reason)))
         })
         .collect()
 }
@@ -204,6 +273,8 @@ pub type JobCommand = dyn Fn(&Key, usize) -> Vec<String> + Send + Sync;
 /// A job this run submitted, and what the last poll said of it.
 struct Job {
     state: JobState,
+    /// Why it waits, while it is pending.
+    reason: Option<String>,
     submitted: Instant,
     /// Whether a poll has listed it: until then, absence means pending.
     seen: bool,
@@ -222,6 +293,8 @@ const SUBMISSION_GRACE: Duration = Duration::from_secs(30);
 
 pub struct Slurm {
     spec: SlurmSpec,
+    /// What the partition can give one job; none where `sinfo` could not say.
+    partition: Option<Partition>,
     run: String,
     logs: PathBuf,
     command: Box<JobCommand>,
@@ -238,10 +311,34 @@ impl Slurm {
         command: Box<JobCommand>,
     ) -> Result<Arc<Slurm>> {
         spec.validate()?;
+        let partition = match sinfo() {
+            Ok(text) => {
+                let p = cluster::partition(&text, spec.partition.as_deref())?;
+                spec.check_against(&p)?;
+                eprintln!(
+                    "slurm: partition `{}`: its largest node has {} CPUs and {} MB, {}; \
+                     requests are capped to that",
+                    p.name,
+                    p.cpus,
+                    p.memory_mb,
+                    p.time_limit_s
+                        .map_or("no time limit".to_string(), |l| format!(
+                            "jobs up to {}",
+                            sbatch_time(l)
+                        ))
+                );
+                Some(p)
+            }
+            Err(e) => {
+                eprintln!("slurm: {e:#}; requests are not capped to the nodes");
+                None
+            }
+        };
         std::fs::create_dir_all(&logs)
             .with_context(|| format!("cannot create {}", logs.display()))?;
         let slurm = Arc::new(Slurm {
             spec,
+            partition,
             run,
             logs,
             command,
@@ -292,7 +389,7 @@ impl Slurm {
             return;
         }
         let out = Command::new("squeue")
-            .args(["--noheader", "--states=all", "--format=%i|%T"])
+            .args(["--noheader", "--states=all", "--format=%i|%T|%r"])
             .arg(format!("--user={}", current_user()))
             .output();
         let Ok(out) = out else { return };
@@ -301,11 +398,22 @@ impl Slurm {
         }
         let states = parse_squeue(&String::from_utf8_lossy(&out.stdout));
         let mut jobs = self.jobs.lock().unwrap();
+        let mut stuck = Vec::new();
         for (id, job) in jobs.by_id.iter_mut() {
             match states.get(id) {
-                Some(state) => {
+                Some((state, reason)) => {
                     job.state = state.clone();
+                    job.reason = reason.clone();
                     job.seen = true;
+                    let waiting = matches!(state, JobState::Active(s) if s == "PENDING");
+                    if let Some(r) = reason.as_deref().filter(|_| waiting) {
+                        if let Some(change) = cluster::hopeless(r) {
+                            job.state = JobState::Failed(format!(
+                                "PENDING ({r}), which does not clear by itself: {change}"
+                            ));
+                            stuck.push(*id);
+                        }
+                    }
                 }
                 None if job.seen || job.submitted.elapsed() > SUBMISSION_GRACE => {
                     // Forgotten by the controller: finished; the store says how.
@@ -317,14 +425,20 @@ impl Slurm {
             }
         }
         drop(jobs);
+        if !stuck.is_empty() {
+            let _ = Command::new("scancel")
+                .args(stuck.iter().map(u64::to_string))
+                .status();
+        }
         self.polled.notify_all();
     }
 
     fn submit(&self, task: &Task, log: &Path) -> Result<u64> {
-        let cpus = self.spec.cpus_for(task.stage.threads());
-        let (mem, time) = self
-            .spec
-            .resources_for(task.stage.kind(), task.stage.reservation());
+        let partition = self.partition.as_ref();
+        let cpus = self.spec.cpus_for(task.stage.threads(), partition);
+        let (mem, time) =
+            self.spec
+                .resources_for(task.stage.kind(), task.stage.reservation(), partition);
         let command: Vec<String> = (self.command)(&task.key, cpus);
         let wrap = command
             .iter()
@@ -369,8 +483,9 @@ impl Slurm {
             match &job.state {
                 JobState::Completed | JobState::Failed(_) => return job.state.clone(),
                 state => {
-                    let text = match state {
-                        JobState::Active(s) => s.clone(),
+                    let text = match (state, &job.reason) {
+                        (JobState::Active(s), Some(r)) => format!("{s} ({r})"),
+                        (JobState::Active(s), None) => s.clone(),
                         _ => "PENDING".to_string(),
                     };
                     if shown.as_ref() != Some(&text) {
@@ -385,6 +500,21 @@ impl Slurm {
             jobs = self.polled.wait(jobs).unwrap();
         }
     }
+}
+
+/// Every node with its partition, CPUs, memory and the partition's time limit.
+fn sinfo() -> Result<String> {
+    let out = Command::new("sinfo")
+        .args(["--Node", "--noheader", "--format=%P|%c|%m|%l"])
+        .output()
+        .context("cannot run sinfo")?;
+    if !out.status.success() {
+        bail!(
+            "sinfo failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
 fn current_user() -> String {
@@ -445,6 +575,7 @@ impl Executor for Slurm {
             id,
             Job {
                 state: JobState::Unknown,
+                reason: None,
                 submitted: Instant::now(),
                 seen: false,
             },
@@ -485,13 +616,21 @@ mod tests {
 
     #[test]
     fn squeue_lines_become_states_and_other_lines_are_ignored() {
-        let states =
-            parse_squeue("12|RUNNING\n13|COMPLETED\n  14|PENDING \n15|FAILED\n16|TIMEOUT\nnoise\n");
-        assert_eq!(states[&12], JobState::Active("RUNNING".into()));
-        assert_eq!(states[&13], JobState::Completed);
-        assert_eq!(states[&14], JobState::Active("PENDING".into()));
-        assert_eq!(states[&15], JobState::Failed("FAILED".into()));
-        assert_eq!(states[&16], JobState::Failed("TIMEOUT".into()));
+        let states = parse_squeue(
+            "12|RUNNING|None\n13|COMPLETED|None\n  14|PENDING |PartitionConfig\n15|FAILED|\n\
+             16|TIMEOUT|None\nnoise\n",
+        );
+        assert_eq!(states[&12], (JobState::Active("RUNNING".into()), None));
+        assert_eq!(states[&13].0, JobState::Completed);
+        assert_eq!(
+            states[&14],
+            (
+                JobState::Active("PENDING".into()),
+                Some("PartitionConfig".into())
+            )
+        );
+        assert_eq!(states[&15], (JobState::Failed("FAILED".into()), None));
+        assert_eq!(states[&16].0, JobState::Failed("TIMEOUT".into()));
         assert_eq!(states.len(), 5);
     }
 
@@ -531,13 +670,27 @@ mod tests {
             time_limit_s: 90,
         };
         assert_eq!(
-            spec.resources_for("finetune", learning),
+            spec.resources_for("finetune", learning, None),
             ("8G".into(), "24:00:00".into())
         );
         assert_eq!(
-            spec.resources_for("sample", small),
+            spec.resources_for("sample", small, None),
             ("1500M".into(), "0:01:30".into())
         );
+        // What a stage reserves is capped to the partition; the experiment's own values were
+        // checked against it.
+        let node = Partition {
+            name: "debug".into(),
+            cpus: 2,
+            memory_mb: 7900,
+            time_limit_s: Some(4 * 3600),
+        };
+        assert_eq!(
+            spec.resources_for("finetune", learning, Some(&node)),
+            ("7900M".into(), "4:00:00".into())
+        );
+        assert_eq!(spec.cpus_for(ALL_THREADS, Some(&node)), 2);
+        assert_eq!(spec.cpus_for(1, Some(&node)), 1);
         spec.resources.insert(
             "default".into(),
             Resources {
@@ -553,15 +706,30 @@ mod tests {
             },
         );
         assert_eq!(
-            spec.resources_for("finetune", learning),
+            spec.resources_for("finetune", learning, None),
             ("1G".into(), "4:00:00".into())
         );
         assert_eq!(
-            spec.resources_for("sample", Reservation::default()),
+            spec.resources_for("sample", Reservation::default(), None),
             ("1G".into(), "1:00:00".into())
         );
-        assert_eq!(spec.cpus_for(ALL_THREADS), 4);
-        assert_eq!(spec.cpus_for(1), 1);
-        assert_eq!(spec.cpus_for(16), 4);
+        assert_eq!(spec.cpus_for(ALL_THREADS, None), 4);
+        assert_eq!(spec.cpus_for(1, None), 1);
+        assert_eq!(spec.cpus_for(16, None), 4);
+        assert!(spec.check_against(&node).is_ok());
+        spec.resources.get_mut("finetune").unwrap().time = Some("1-00:00:00".into());
+        let err = spec.check_against(&node).unwrap_err().to_string();
+        assert!(
+            err.starts_with(
+                "executor.resources.finetune.time: 1-00:00:00, but partition `debug` allows 4:00:00"
+            ),
+            "{err}"
+        );
+        spec.resources.get_mut("default").unwrap().mem = Some("64G".into());
+        let err = spec.check_against(&node).unwrap_err().to_string();
+        assert!(
+            err.contains("largest node of partition `debug` has 7900 MB"),
+            "{err}"
+        );
     }
 }
