@@ -5,12 +5,14 @@
 //! libtorch costs a process about 0.3 s, which the orchestrator's no-op runs cannot afford.
 
 pub mod arch;
+pub mod curves;
 pub mod device;
 pub mod job;
 pub mod metrics;
 pub mod net;
 pub mod numerics;
 pub mod optim;
+pub mod recipe;
 pub mod train;
 
 pub use arch::Architecture;

@@ -1,0 +1,66 @@
+//! What a training records as it goes: progress, per-epoch records, learning-curve points,
+//! and the checkpoint it resumes from.
+
+use serde::{Deserialize, Serialize};
+
+use super::metrics::Metrics;
+use super::optim::OptimizerState;
+
+/// What a progress bar shows while training.
+#[derive(Clone, Debug)]
+pub struct Progress {
+    pub epoch: usize,
+    pub epochs: usize,
+    pub step: usize,
+    pub steps: usize,
+    pub loss: f64,
+    pub samples_per_s: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    pub learning_rate: f64,
+    pub train_loss: f64,
+    pub samples_per_s: f64,
+    /// Training samples seen since the start, this epoch's included.
+    #[serde(default)]
+    pub samples_seen: usize,
+    pub val: Metrics,
+}
+
+/// A point of the learning curve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurvePoint {
+    pub samples_seen: usize,
+    /// Mean training loss since the previous point (none at the start).
+    pub train_loss: Option<f64>,
+    pub val: Metrics,
+}
+
+/// The training curves, as the report reads them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Curves {
+    pub train_size: usize,
+    pub val_size: usize,
+    pub frozen_layers: Vec<String>,
+    /// Seconds spent computing the frozen layers' outputs once.
+    pub frozen_seconds: f64,
+    pub epochs: Vec<EpochRecord>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub points: Vec<CurvePoint>,
+}
+
+impl Curves {
+    pub fn samples_seen(&self) -> usize {
+        self.epochs.last().map_or(0, |e| e.samples_seen)
+    }
+}
+
+/// Where a training stands after a completed epoch: its curves (whose epochs say how far it
+/// got) and the optimiser's state; the network's weights travel separately, as a model.
+#[derive(Debug)]
+pub struct Checkpoint {
+    pub curves: Curves,
+    pub optimizer: OptimizerState,
+}
