@@ -1,0 +1,178 @@
+//! The sweep's self-contained HTML page.
+
+use std::fmt::Write as _;
+
+use anyhow::Result;
+use base64::Engine as _;
+
+use super::charts::short_name;
+use super::{POOLED_NOTE, VariantResult, axes, missing, pooled, pooled_table, value_text};
+use crate::report::cell;
+
+/// A file-name-safe form of a key or title.
+pub(super) fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect::<String>()
+        .split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// `index.html`: the table, the plots (their SVG inlined) and every variant's contact sheets
+/// as data URIs. A small script records on the body how many images failed to decode, how
+/// many plots there are, how many of their texts run outside their image and how many cover a
+/// data point, for the test that opens the page in a headless browser.
+pub fn html(
+    experiment: &str,
+    variants: &[VariantResult],
+    plots: &[(String, String)],
+) -> Result<String> {
+    let axes = axes(variants);
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
+         <title>{0}: sweep report</title><style>\
+         body{{font-family:sans-serif;margin:2em;max-width:80em}}\
+         table{{border-collapse:collapse;font-size:90%}}\
+         td,th{{border:1px solid #bbb;padding:.25em .5em;text-align:left}}\
+         .missing{{color:#a33}} figure{{display:inline-block;margin:.5em}}\
+         img.sheet{{max-width:100%}}</style></head><body>\n<h1>{0}</h1>\n",
+        escape(experiment)
+    );
+    let missing = missing(variants);
+    let _ = writeln!(
+        out,
+        "<p>{} variants, {} built.{}</p>",
+        variants.len(),
+        variants.len() - missing.len(),
+        if missing.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " <span class=\"missing\">Not built yet: {}.</span>",
+                escape(&missing.join(", "))
+            )
+        }
+    );
+    let pooled = pooled(variants);
+    if !pooled.is_empty() {
+        let (header, rows) = pooled_table(&pooled);
+        out.push_str("<h2>Pooled over replicates</h2>\n<table><tr>");
+        for h in &header {
+            let _ = write!(out, "<th>{}</th>", escape(h));
+        }
+        out.push_str("</tr>\n");
+        for row in rows {
+            let cells: String = row
+                .iter()
+                .map(|c| format!("<td>{}</td>", escape(c)))
+                .collect();
+            let _ = writeln!(out, "<tr>{cells}</tr>");
+        }
+        let _ = writeln!(
+            out,
+            "</table>\n<p>{}</p>\n<h2>Every variant</h2>",
+            escape(POOLED_NOTE)
+        );
+    }
+    out.push_str("<table><tr>");
+    for a in &axes {
+        let _ = write!(out, "<th>{}</th>", escape(a));
+    }
+    out.push_str(
+        "<th>Set</th><th>Model</th><th>Task, geometric</th><th>Task, physical</th>\
+         <th>Pick</th><th>Place</th></tr>\n",
+    );
+    for v in variants {
+        let values: String = v
+            .assignments
+            .iter()
+            .map(|(_, x)| format!("<td>{}</td>", escape(&value_text(x))))
+            .collect();
+        match &v.built {
+            None => {
+                let _ = writeln!(
+                    out,
+                    "<tr>{values}<td colspan=\"6\" class=\"missing\">not built yet</td></tr>"
+                );
+            }
+            Some(b) => {
+                for r in &b.rows {
+                    let (g, p) = (&r.summary.geometric, &r.summary.physical);
+                    let _ = writeln!(
+                        out,
+                        "<tr>{values}<td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                        escape(&r.set),
+                        escape(&r.model),
+                        cell(&g.task),
+                        cell(&p.task),
+                        cell(&g.pick),
+                        cell(&g.place)
+                    );
+                }
+            }
+        }
+    }
+    out.push_str("</table>\n<p>Rates with successes/trials and 95% Wilson intervals.</p>\n");
+    if !plots.is_empty() {
+        out.push_str("<h2>Plots</h2>\n");
+        for (name, svg) in plots {
+            let _ = writeln!(
+                out,
+                "<figure class=\"plot\" id=\"{}\">{svg}</figure>",
+                escape(name)
+            );
+        }
+    }
+    out.push_str("<h2>Trials</h2>\n");
+    for v in variants {
+        let Some(b) = &v.built else { continue };
+        for r in &b.rows {
+            let Some(sheet) = &r.sheet else { continue };
+            let bytes = std::fs::read(sheet)?;
+            let _ = writeln!(
+                out,
+                "<figure><figcaption>{}: {}, {}</figcaption><img class=\"sheet\" alt=\"trials\" \
+                 src=\"data:image/png;base64,{}\"></figure>",
+                escape(&short_name(variants, v)),
+                escape(&r.model),
+                escape(&r.set),
+                base64::engine::general_purpose::STANDARD.encode(&bytes)
+            );
+        }
+    }
+    out.push_str(
+        "<script>window.addEventListener('load',function(){var bad=0;\
+         document.querySelectorAll('img').forEach(function(i){if(!i.complete||i.naturalWidth===0)bad++;});\
+         document.body.setAttribute('data-images',document.images.length);\
+         document.body.setAttribute('data-broken-images',bad);\
+         var plots=0,outside=[],over=[];\
+         document.querySelectorAll('figure.plot svg').forEach(function(svg){plots++;\
+         var f=svg.getBoundingClientRect();\
+         var dots=[].map.call(svg.querySelectorAll('circle'),function(c){return c.getBoundingClientRect();});\
+         svg.querySelectorAll('text').forEach(function(t){var b=t.getBoundingClientRect(),n=svg.parentNode.id+': '+t.textContent;\
+         if(b.left<f.left||b.top<f.top||b.right>f.right||b.bottom>f.bottom)outside.push(n);\
+         dots.forEach(function(d){if(b.left<d.right&&d.left<b.right&&b.top<d.bottom&&d.top<b.bottom)over.push(n);});});});\
+         document.body.setAttribute('data-plots',plots);\
+         document.body.setAttribute('data-text-outside',outside.length);\
+         document.body.setAttribute('data-text-over-points',over.length);\
+         document.body.setAttribute('data-layout-faults',outside.concat(over).join(' | '));});</script>\n</body></html>\n"
+    );
+    Ok(out)
+}
