@@ -60,6 +60,20 @@ impl Cluster {
         serde_json::from_slice(&out.stdout).unwrap()
     }
 
+    /// A run of the sweep as Slurm jobs with one more `--set`, which must fail: its `--json`
+    /// answer.
+    fn failed_run(&self, cache: &Path, set: &str) -> serde_json::Value {
+        let out = self
+            .orchestrate(
+                cache,
+                &["--set", set, "run", SWEEP, "--executor", "slurm", "--json"],
+            )
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1));
+        serde_json::from_slice(&out.stdout).unwrap()
+    }
+
     /// `(job name, state)` of every job the controller knows.
     fn jobs(&self) -> Vec<(String, String)> {
         let out = Command::new("squeue")
@@ -214,23 +228,7 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
 
     // A stage that fails in its job fails the run with its log's end; fail-fast skips the rest.
     let failing = common::scratch("slurm-failing");
-    let out = cluster
-        .orchestrate(
-            &failing,
-            &[
-                "--set",
-                "label.tolerance.position_m=0.000001",
-                "run",
-                SWEEP,
-                "--executor",
-                "slurm",
-                "--json",
-            ],
-        )
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(1));
-    let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let run = cluster.failed_run(&failing, "label.tolerance.position_m=0.000001");
     let failed: Vec<&serde_json::Value> = run["tasks"]
         .as_array()
         .unwrap()
@@ -276,24 +274,11 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
     // A request no node can give fails at once with the pending reason and what to change.
     let stuck = common::scratch("slurm-stuck");
     let start = Instant::now();
-    let out = cluster
-        .orchestrate(
-            &stuck,
-            &[
-                "--set",
-                "executor={poll_seconds: 0.3, sbatch: ['--cpus-per-task=512']}",
-                "run",
-                SWEEP,
-                "--executor",
-                "slurm",
-                "--json",
-            ],
-        )
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    let run = cluster.failed_run(
+        &stuck,
+        "executor={poll_seconds: 0.3, sbatch: ['--cpus-per-task=512']}",
+    );
     assert!(start.elapsed() < Duration::from_secs(60));
-    let run: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let errors: Vec<&str> = run["tasks"]
         .as_array()
         .unwrap()
