@@ -34,6 +34,14 @@ fn node_name(dag: &Dag, i: petgraph::graph::NodeIndex) -> String {
     }
 }
 
+/// Every edge as the short keys of its ends, producer first.
+fn edges(dag: &Dag) -> impl Iterator<Item = (String, String)> + '_ {
+    dag.graph.edge_indices().map(|e| {
+        let (a, b) = dag.graph.edge_endpoints(e).expect("edge exists");
+        (dag.task(a).key.short(), dag.task(b).key.short())
+    })
+}
+
 fn to_dot(dag: &Dag) -> String {
     let mut s = String::from("digraph orchestrate {\n  rankdir=LR;\n  node [shape=box];\n");
     for i in dag.graph.node_indices() {
@@ -46,13 +54,8 @@ fn to_dot(dag: &Dag) -> String {
             t.key.short()
         ));
     }
-    for e in dag.graph.edge_indices() {
-        let (a, b) = dag.graph.edge_endpoints(e).expect("edge exists");
-        s.push_str(&format!(
-            "  \"{}\" -> \"{}\";\n",
-            dag.task(a).key.short(),
-            dag.task(b).key.short()
-        ));
+    for (a, b) in edges(dag) {
+        s.push_str(&format!("  \"{a}\" -> \"{b}\";\n"));
     }
     s.push_str("}\n");
     s
@@ -69,13 +72,8 @@ fn to_mermaid(dag: &Dag) -> String {
             t.stage.kind()
         ));
     }
-    for e in dag.graph.edge_indices() {
-        let (a, b) = dag.graph.edge_endpoints(e).expect("edge exists");
-        s.push_str(&format!(
-            "  k{} --> k{}\n",
-            dag.task(a).key.short(),
-            dag.task(b).key.short()
-        ));
+    for (a, b) in edges(dag) {
+        s.push_str(&format!("  k{a} --> k{b}\n"));
     }
     s
 }
