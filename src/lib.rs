@@ -16,6 +16,7 @@ pub mod render;
 pub mod report;
 pub mod robot;
 pub mod scene;
+pub mod service;
 pub mod slurm;
 pub mod spec;
 pub mod stages;

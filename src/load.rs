@@ -41,6 +41,21 @@ pub fn open<P: Pipeline>(
     Ok((store, loaded))
 }
 
+fn stem(file: &Path) -> String {
+    file.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "experiment".into())
+}
+
+/// The prefix of variant `name`'s instance labels: `peg`, `peg-crop-sweep[crop_size=64]`.
+pub fn variant_prefix(file: &Path, name: &str) -> String {
+    if name == BASE_VARIANT {
+        stem(file)
+    } else {
+        format!("{}[{name}]", stem(file))
+    }
+}
+
 /// Reads an experiment, expands it and builds its DAG.
 pub fn load<P: Pipeline>(
     pipeline: &P,
@@ -50,18 +65,11 @@ pub fn load<P: Pipeline>(
 ) -> Result<Loaded> {
     let ExperimentFile { variants, executor } =
         spec::load_file::<P::Experiment, SlurmSpec>(file, sets)?;
-    let stem = file
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "experiment".into());
+    let stem = stem(file);
     let staged: Vec<(String, Vec<Named>)> = variants
         .iter()
         .map(|v| {
-            let prefix = if v.name == BASE_VARIANT {
-                stem.clone()
-            } else {
-                format!("{stem}[{}]", v.name)
-            };
+            let prefix = variant_prefix(file, &v.name);
             let stages = pipeline.stages(&v.experiment).map_err(|e| {
                 // A setting out of range: point at it in the file.
                 match e.downcast::<spec::Invalid>() {

@@ -12,6 +12,7 @@ use anyhow::{Context, Result, bail};
 use orchestrate::model::job::Job;
 use orchestrate::model::numerics::Numerics;
 use orchestrate::model::train::Progress;
+use orchestrate::service::{GraspJob, ServeJob};
 
 fn main() -> ExitCode {
     match run(std::env::args().skip(1).collect()) {
@@ -31,7 +32,10 @@ struct Header {
 
 fn run(args: Vec<String>) -> Result<()> {
     let [command, job_path] = args.as_slice() else {
-        bail!("usage: orchestrate-torch {} JOB.json", Job::COMMANDS);
+        bail!(
+            "usage: orchestrate-torch {}|grasp|serve JOB.json",
+            Job::COMMANDS
+        );
     };
     let text = std::fs::read(job_path).with_context(|| format!("cannot read {job_path}"))?;
     let numerics = serde_json::from_slice::<Header>(&text)
@@ -48,6 +52,20 @@ fn run(args: Vec<String>) -> Result<()> {
         tch::get_num_threads(),
         tch::get_num_interop_threads()
     );
+    match command.as_str() {
+        "grasp" => {
+            let job: GraspJob = serde_json::from_slice(&text)
+                .with_context(|| format!("{job_path}: not a grasp job"))?;
+            job.run()?;
+            return Ok(());
+        }
+        "serve" => {
+            let job: ServeJob = serde_json::from_slice(&text)
+                .with_context(|| format!("{job_path}: not a serve job"))?;
+            return orchestrate::service::http::serve(job);
+        }
+        _ => {}
+    }
     let mut events = Events::default();
     let job = Job::parse(command, &text).with_context(|| job_path.clone())?;
     let curves = match job {

@@ -8,6 +8,7 @@ mod build_key;
 mod check;
 mod gc;
 mod graph;
+mod grasp;
 mod plan;
 mod progress;
 mod publish;
@@ -154,6 +155,11 @@ enum Command {
         sets: Sets,
         file: PathBuf,
     },
+    /// Plan one grasp on a depth image you bring, with a fine-tuned or base model; print it
+    /// as JSON (gqcnn's grasp service fields)
+    Grasp(grasp::GraspArgs),
+    /// Serve `grasp` over HTTP: POST /grasp with a JSON request, GET /health
+    Serve(grasp::ServeArgs),
 }
 
 /// Where `run` runs the stages.
@@ -226,7 +232,7 @@ impl Cli {
             | Command::Gc { sets, .. }
             | Command::Check { sets, .. }
             | Command::Report { sets, .. } => sets.sets.as_slice(),
-            Command::Show { .. } | Command::Schema => &[],
+            Command::Show { .. } | Command::Schema | Command::Grasp(_) | Command::Serve(_) => &[],
         };
         self.sets.sets.iter().chain(after).cloned().collect()
     }
@@ -298,6 +304,8 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             file, key, threads, ..
         } => build_key::build_key(pipeline, &global, file, key, *threads),
         Command::Show { key } => show::show(pipeline, &global, key).map(done),
+        Command::Grasp(args) => grasp::grasp(&global, args),
+        Command::Serve(args) => grasp::serve(&global, args),
         Command::Gc {
             files: experiments,
             dry_run,

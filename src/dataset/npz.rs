@@ -91,44 +91,96 @@ pub fn read_npz<T: Element>(path: &Path) -> Result<(Vec<T>, Vec<usize>)> {
             T::DESCR
         )
     };
-    let file =
-        std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut zip = zip::ZipArchive::new(file).with_context(what)?;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let array = npz_array(&bytes, "arr_0").with_context(what)?;
+    let array = Npy::parse(&array).with_context(what)?;
+    Ok((array.to_vec().with_context(what)?, array.shape))
+}
+
+/// The bytes of the `.npy` member `name` of an `.npz` archive.
+pub fn npz_array(npz: &[u8], name: &str) -> Result<Vec<u8>> {
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(npz)).context("not a zip archive")?;
     let mut bytes = Vec::new();
     std::io::Read::read_to_end(
-        &mut zip.by_name("arr_0.npy").with_context(what)?,
+        &mut zip
+            .by_name(&format!("{name}.npy"))
+            .with_context(|| format!("no array `{name}` in the archive"))?,
         &mut bytes,
     )?;
-    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" || bytes[6] != 1 {
-        bail!("{}: not a version-1 .npy array", what());
+    Ok(bytes)
+}
+
+/// A parsed `.npy` array: its dtype, shape and little-endian data, borrowed.
+#[derive(Debug)]
+pub struct Npy<'a> {
+    pub descr: String,
+    pub shape: Vec<usize>,
+    pub data: &'a [u8],
+}
+
+impl<'a> Npy<'a> {
+    /// A version-1 or -2, C-ordered array.
+    pub fn parse(bytes: &'a [u8]) -> Result<Npy<'a>> {
+        if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" || !matches!(bytes[6], 1 | 2) {
+            bail!("not a version-1 or -2 .npy array");
+        }
+        let (len, start) = if bytes[6] == 1 {
+            (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10)
+        } else if bytes.len() >= 12 {
+            (
+                u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+                12,
+            )
+        } else {
+            bail!("a truncated .npy header");
+        };
+        let header = bytes
+            .get(start..start + len)
+            .context("a truncated .npy header")?;
+        let header = std::str::from_utf8(header).context("a .npy header that is not text")?;
+        if header.contains("'fortran_order': True") {
+            bail!("a Fortran-ordered array; save it C-ordered (np.ascontiguousarray)");
+        }
+        let descr = header
+            .split("'descr': '")
+            .nth(1)
+            .and_then(|s| s.split('\'').next())
+            .with_context(|| format!("no dtype in the header {header}"))?
+            .to_string();
+        let shape_text = header
+            .split("'shape': (")
+            .nth(1)
+            .and_then(|s| s.split(')').next())
+            .with_context(|| format!("no shape in the header {header}"))?;
+        let shape: Vec<usize> = shape_text
+            .split(',')
+            .map(str::trim)
+            .filter(|d| !d.is_empty())
+            .map(|d| d.parse::<usize>())
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("a shape that is not whole numbers: ({shape_text})"))?;
+        Ok(Npy {
+            descr,
+            shape,
+            data: &bytes[start + len..],
+        })
     }
-    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-    let header = std::str::from_utf8(&bytes[10..10 + len]).with_context(what)?;
-    if !header.contains(&format!("'descr': '{}'", T::DESCR))
-        || header.contains("'fortran_order': True")
-    {
-        bail!("{}: found header {header}", what());
+
+    /// The values as `T`, which must be the array's dtype.
+    pub fn to_vec<T: Element>(&self) -> Result<Vec<T>> {
+        if self.descr != T::DESCR {
+            bail!("dtype {}, expected {}", self.descr, T::DESCR);
+        }
+        let count: usize = self.shape.iter().product();
+        if self.data.len() != count * T::SIZE {
+            bail!(
+                "shape {:?} but {} bytes of data",
+                self.shape,
+                self.data.len()
+            );
+        }
+        Ok(self.data.chunks_exact(T::SIZE).map(T::read_le).collect())
     }
-    let shape_text = header
-        .split("'shape': (")
-        .nth(1)
-        .and_then(|s| s.split(')').next())
-        .with_context(what)?;
-    let shape: Vec<usize> = shape_text
-        .split(',')
-        .map(str::trim)
-        .filter(|d| !d.is_empty())
-        .map(|d| d.parse::<usize>())
-        .collect::<Result<_, _>>()
-        .with_context(what)?;
-    let data: Vec<T> = bytes[10 + len..]
-        .chunks_exact(T::SIZE)
-        .map(T::read_le)
-        .collect();
-    if data.len() != shape.iter().product::<usize>() {
-        bail!("{}: shape {shape:?} but {} values", what(), data.len());
-    }
-    Ok((data, shape))
 }
 
 #[cfg(test)]

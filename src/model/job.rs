@@ -4,28 +4,24 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use parry3d_f64::math::{Pose3, Rot3};
+use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
-
-use rand::SeedableRng as _;
 
 use super::arch::Architecture;
 use super::device::{describe, resolve};
 use super::net::{Gqcnn, META_FILE, WEIGHTS_FILE};
 use super::numerics::Numerics;
 use super::optim::OptimizerState;
+use super::planner::{Frame, Planner};
 use super::train::{Checkpoint, Curves, Progress, TrainConfig, finetune, train};
 use crate::artifact::Record;
-use crate::dataset::crop::{DepthImage, grasp_crop};
 use crate::dataset::dexnet::read_dataset;
 use crate::dataset::npz::read_npz;
 use crate::grasp::record::PoseRecord;
-use crate::policy::cem::{Plan, PolicySpec, plan};
-use crate::policy::sampler::{self, DepthView};
-use crate::policy::{Approach, Table};
+use crate::policy::cem::{Plan, PolicySpec};
 use crate::render::camera::Intrinsics;
 use crate::render::depth::TABLE_ID;
-use crate::render::frames::{frame_rng, read_gray_png};
+use crate::render::frames::read_gray_png;
 
 /// Candidates per forward pass when planning: on 2 cores, batches of 16-32 crops ran 25% faster
 /// than one of 400 (`cargo bench --bench policy`).
@@ -374,9 +370,13 @@ impl PlanJob {
         &self,
         on_frame: &mut dyn FnMut(&FramePlan, usize, usize, f64),
     ) -> Result<PlansRecord> {
-        let (mut net, _) =
-            Gqcnn::load(&self.model).with_context(|| format!("model {}", self.model.display()))?;
-        net.set_numerics(&self.numerics);
+        let mut planner = Planner::load(
+            &self.model,
+            &self.numerics,
+            self.crop_size,
+            self.policy.clone(),
+            self.seed,
+        )?;
         let mut plans = Vec::with_capacity(self.frames.len());
         for (done, f) in self.frames.iter().enumerate() {
             let start = std::time::Instant::now();
@@ -391,63 +391,21 @@ impl PlanJob {
                 );
             }
             let mask: Vec<bool> = mask.iter().map(|&m| m != TABLE_ID).collect();
-            let view = DepthView {
-                width: shape[1],
-                height: shape[0],
-                depth: &depth,
-                mask: Some(&mask),
-            };
-            let image = DepthImage {
-                width: shape[1],
-                height: shape[0],
-                depth: &depth,
-            };
-            let mut quality = |grasps: &[crate::policy::ImageGrasp]| -> Result<Vec<f32>> {
-                let crops: Vec<f32> = grasps
-                    .iter()
-                    .flat_map(|g| grasp_crop(&image, g.u, g.v, g.angle, self.crop_size))
-                    .collect();
-                let depths: Vec<f32> = grasps.iter().map(|g| g.depth as f32).collect();
-                Ok(net.predict(&crops, &depths, SCORING_BATCH))
-            };
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(rand::Rng::random(
-                &mut frame_rng(&format!("policy/{}", self.seed), f.index),
-            ));
-            let plan = plan(
-                &view,
-                &self.intrinsics,
-                &self.policy,
-                &mut rng,
-                &mut quality,
-            )
-            .with_context(|| format!("frame {}", f.index))?;
-            let t_world_camera = match (&f.t_world_camera, self.policy.approach) {
-                (Some(t), _) => Pose3::from(t),
-                (None, Approach::TableNormal) => anyhow::bail!(
-                    "frame {}: the table-normal approach needs the camera's pose, and the job \
-                     has none",
-                    f.index
-                ),
-                // The other approaches do not read the table.
-                (None, _) => Pose3::from_rotation(Rot3::from_rotation_x(std::f64::consts::PI)),
-            };
-            let t_camera_grasp = plan.as_ref().map(|p| {
-                let width_px = sampler::max_width_px(
-                    &view,
-                    &self.intrinsics,
-                    self.policy.sampler.gripper_width_m,
-                );
-                let table = Table::under(&t_world_camera, &view, &p.grasp, width_px);
-                PoseRecord::from(&p.grasp.t_camera_grasp(
-                    &self.intrinsics,
-                    self.policy.approach,
-                    &table,
-                ))
-            });
+            let planned = planner
+                .plan(&Frame {
+                    index: f.index,
+                    intrinsics: &self.intrinsics,
+                    width: shape[1],
+                    height: shape[0],
+                    depth: &depth,
+                    mask: Some(&mask),
+                    t_world_camera: f.t_world_camera.as_ref().map(Pose3::from),
+                })
+                .with_context(|| format!("frame {}", f.index))?;
             let planned = FramePlan {
                 frame: f.index,
-                plan,
-                t_camera_grasp,
+                t_camera_grasp: planned.as_ref().map(|(_, t)| PoseRecord::from(t)),
+                plan: planned.map(|(p, _)| p),
             };
             on_frame(
                 &planned,

@@ -12,6 +12,7 @@ pub mod metrics;
 pub mod net;
 pub mod numerics;
 pub mod optim;
+pub mod planner;
 pub mod recipe;
 pub mod train;
 

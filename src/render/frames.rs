@@ -224,18 +224,44 @@ pub fn write_closeup(path: &Path, frame: &Frame, grasps: &[Grasp2d]) -> Result<(
         let half = g.width_px / 2.0;
         let a = to_closeup(g.u - c * half, g.v - s * half);
         let b = to_closeup(g.u + c * half, g.v + s * half);
-        let colour = grasp_colour(g);
-        image.segment(a, b, colour, 1);
-        for end in [a, b] {
-            image.segment(
-                (end.0 + s * finger, end.1 - c * finger),
-                (end.0 - s * finger, end.1 + c * finger),
-                colour,
-                1,
-            );
-        }
+        image.jaw(a, b, (c, s), finger, grasp_colour(g));
     }
     write_rgb_png(path, image.width, image.height, &image.rgb)
+}
+
+/// A depth image in grey (nearer is lighter, 0 black) with `grasp` drawn as a jaw `width_px`
+/// wide: what `orchestrate grasp --draw` writes.
+pub fn write_depth_with_grasp(
+    path: &Path,
+    width: usize,
+    height: usize,
+    depth: &[f32],
+    grasp: Option<(&crate::policy::ImageGrasp, f64)>,
+) -> Result<()> {
+    let seen = depth.iter().copied().filter(|&d| d > 0.0);
+    let (near, far) = seen.fold((f32::INFINITY, 0.0f32), |(n, f), d| (n.min(d), f.max(d)));
+    let span = (far - near).max(1e-6);
+    let shade: Vec<u8> = depth
+        .iter()
+        .map(|&d| {
+            if d > 0.0 {
+                (255.0 - 200.0 * (d - near) / span) as u8
+            } else {
+                0
+            }
+        })
+        .collect();
+    let mut image = Rgb::grey(width, height, &shade);
+    if let Some((g, width_px)) = grasp {
+        let (c, s) = (g.angle.cos(), g.angle.sin());
+        let half = (width_px / 2.0).max(4.0);
+        let (a, b) = (
+            (g.u - c * half, g.v - s * half),
+            (g.u + c * half, g.v + s * half),
+        );
+        image.jaw(a, b, (c, s), 4.0, [40, 220, 40]);
+    }
+    write_rgb_png(path, width, height, &image.rgb)
 }
 
 /// The pixel bounds `[u0, v0, u1, v1]` of the part in the frame's mask.
@@ -275,6 +301,27 @@ impl Rgb {
             width,
             height,
             rgb: shade.iter().flat_map(|&s| [s, s, s]).collect(),
+        }
+    }
+
+    /// A jaw from contact `a` to contact `b` (along the unit direction `(c, s)`), with a finger
+    /// mark `finger` pixels long across each end.
+    fn jaw(
+        &mut self,
+        a: (f64, f64),
+        b: (f64, f64),
+        (c, s): (f64, f64),
+        finger: f64,
+        colour: [u8; 3],
+    ) {
+        self.segment(a, b, colour, 1);
+        for end in [a, b] {
+            self.segment(
+                (end.0 + s * finger, end.1 - c * finger),
+                (end.0 - s * finger, end.1 + c * finger),
+                colour,
+                1,
+            );
         }
     }
 

@@ -48,14 +48,14 @@ pub use evaluate::{
 };
 pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage};
-pub use policy::{PolicyModel, PolicyStage, training_depth_offsets};
+pub use policy::{PolicyModel, PolicyStage, service_settings, training_depth_offsets};
 pub use render::{FramesRecord, RenderOutput, RenderStage};
 pub use report::{ReportOutput, ReportSet, ReportStage, SummaryEntry, Titled};
 pub use sample::{SampleOutput, SampleStage};
 pub use sweep::{SweepMember, SweepReportStage};
 pub use train::{PretrainSpec, TrainStage};
 pub use wiring::{Paper, names};
-pub use worker::{WORKER, WORKER_ENV};
+pub use worker::{WORKER, WORKER_ENV, worker_path};
 
 /// What the learning stages (fine-tune, pre-train) reserve on a cluster: a day and 8 GB, for
 /// datasets held in memory and pre-trainings of hours.

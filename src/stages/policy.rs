@@ -5,16 +5,22 @@ use anyhow::{Context as _, Result};
 use serde::Serialize;
 use serde_json::Value as Json;
 
+use super::CameraSpec;
 use super::render::RenderOutput;
 use super::to_params;
 use super::worker::run_job;
-use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
+use crate::engine::dag::InputFrom;
+use crate::engine::{
+    Context, Dag, Input, Output, Produces, Reservation, Stage, Store, Task, Upstream,
+};
+use crate::grasp::record::PoseRecord;
 use crate::model::job::{FrameFiles, Job, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
 use crate::policy::cem::PolicySpec;
 use crate::policy::sampler::{self, DepthView};
 use crate::policy::{Approach, ImageGrasp};
+use crate::service::Settings;
 use crate::spec::FilePath;
 
 /// Where a policy's network comes from, as the wiring resolved it.
@@ -182,4 +188,100 @@ pub fn training_depth_offsets(training: &RenderOutput, gripper_width_m: f64) -> 
         "evaluate.policy.depth_range: training: the training frames show no valid grasp to \
          take the depths from; label some grasps valid, or use `depth_range: sampler`",
     )
+}
+
+/// What `orchestrate grasp` and `serve` plan with, given an experiment: the settings of its
+/// policy stage instance `label`, the model it plans with and the training frames' depth range
+/// (both built in the cache), and its set's camera. A rendered frame of that set then gets the
+/// plan the stage made on it.
+pub fn service_settings(
+    file: &std::path::Path,
+    dag: &Dag,
+    store: &Store,
+    label: &str,
+) -> Result<(Settings, Numerics)> {
+    let task: &Task = match dag.by_label(label).map(|i| dag.task(i)) {
+        Some(task) if task.stage.kind() == "policy" => task,
+        _ => {
+            let known: Vec<&str> = dag
+                .graph
+                .node_weights()
+                .filter(|t| t.stage.kind() == "policy")
+                .map(|t| t.label())
+                .collect();
+            anyhow::bail!(
+                "{}: no policy stage `{label}`; the experiment's are: {}",
+                file.display(),
+                known.join(", ")
+            )
+        }
+    };
+    let built = |role: &str| -> Result<std::path::PathBuf> {
+        let input = task
+            .inputs
+            .iter()
+            .find(|i| i.role == role)
+            .with_context(|| format!("{} has no input `{role}`", task.label()))?;
+        match &input.from {
+            InputFrom::File(path) => Ok(path.clone()),
+            InputFrom::Task(i) => {
+                let producer = dag.task(*i);
+                if !store.contains(&producer.key) {
+                    anyhow::bail!(
+                        "{} is not built in {}: run `orchestrate run {} {}` first",
+                        producer.label(),
+                        store.root().display(),
+                        file.display(),
+                        producer.label()
+                    );
+                }
+                Ok(store.out_dir(&producer.key))
+            }
+        }
+    };
+    let params = &task.params;
+    let field = |name: &str| {
+        params
+            .get(name)
+            .cloned()
+            .with_context(|| format!("{}'s parameters have no `{name}`", task.label()))
+    };
+    let mut policy: PolicySpec = serde_json::from_value(field("policy")?)?;
+    if task.inputs.iter().any(|i| i.role == "training") {
+        let range = training_depth_offsets(
+            &RenderOutput::at(&built("training")?),
+            policy.sampler.gripper_width_m,
+        )?;
+        policy.sampler.depth_offsets_m = range;
+    }
+    let model_dir = if task.inputs.iter().any(|i| i.role == "model") {
+        TrainedOutput::at(&built("model")?).model()
+    } else {
+        built("model.meta")?
+            .parent()
+            .context("the model file has no folder")?
+            .to_path_buf()
+    };
+    // The set's camera, from the render stage that made its frames.
+    let frames = task
+        .inputs
+        .iter()
+        .find(|i| i.role == "frames")
+        .context("a policy stage without frames")?;
+    let camera = match &frames.from {
+        InputFrom::Task(i) => dag.task(*i).params.get("camera").cloned(),
+        InputFrom::File(_) => None,
+    }
+    .context("the frames' render stage names no camera")?;
+    let camera: CameraSpec = serde_json::from_value(camera)?;
+    let settings = Settings {
+        model: model_dir,
+        crop_size: serde_json::from_value(field("crop_size")?)?,
+        policy,
+        seed: serde_json::from_value(field("seed")?)?,
+        intrinsics: Some(camera.intrinsics.resolve()?),
+        t_world_camera: Some(PoseRecord::from(&camera.extrinsics.resolve()?)),
+        source: format!("{}: {}", file.display(), task.label()),
+    };
+    Ok((settings, serde_json::from_value(field("numerics")?)?))
 }

@@ -17,7 +17,7 @@ pub const WORKER_ENV: &str = "ORCHESTRATE_TORCH_WORKER";
 
 /// The worker next to the running binary (`target/<profile>/`), or next to its folder for test
 /// binaries in `target/<profile>/deps/`.
-fn worker_path() -> Result<PathBuf> {
+pub fn worker_path() -> Result<PathBuf> {
     if let Some(path) = std::env::var_os(WORKER_ENV) {
         return Ok(PathBuf::from(path));
     }

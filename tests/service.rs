@@ -1,0 +1,291 @@
+//! `orchestrate grasp` and `orchestrate serve` as a robot cell uses them, against real
+//! processes on loopback: on a rendered peg frame, `grasp` gives the policy stage's own plan,
+//! the Python client (`examples/grasp_client.py`) gets the same answer from the server, and a
+//! battery of bad requests each gets a 4xx naming its field while the server keeps serving;
+//! SIGTERM ends it cleanly.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+use base64::Engine as _;
+use orchestrate::dataset::npz::npy;
+use orchestrate::engine::Output;
+use orchestrate::model::job::PlansOutput;
+use orchestrate::stages::RenderOutput;
+use serde_json::{Value, json};
+
+mod common;
+
+const ORCHESTRATE: &str = env!("CARGO_BIN_EXE_orchestrate");
+
+/// `orchestrate --cache CACHE --set ... ARGS` with the tiny evaluation's settings.
+fn orchestrate(cache: &Path) -> Command {
+    let mut command = Command::new(ORCHESTRATE);
+    command.arg("--cache").arg(cache);
+    for set in common::TINY_EVALUATION {
+        command.args(["--set", set]);
+    }
+    command
+}
+
+/// A running `orchestrate serve`, stopped (SIGTERM) when dropped.
+struct Server {
+    child: Child,
+    addr: String,
+}
+
+impl Server {
+    fn start(mut command: Command) -> Server {
+        let mut child = command
+            .args(["--port", "0"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let ready: Value = serde_json::from_str(&line)
+            .unwrap_or_else(|e| panic!("the server's first line `{line}`: {e}"));
+        Server {
+            child,
+            addr: ready["listening"].as_str().unwrap().to_string(),
+        }
+    }
+
+    /// One request on its own connection: the status and the JSON body.
+    fn send(&self, method: &str, path: &str, body: &[u8]) -> (u16, Value) {
+        let mut stream = TcpStream::connect(&self.addr).unwrap();
+        write!(
+            stream,
+            "{method} {path} HTTP/1.1\r\nHost: {}\r\nContent-Type: application/json\r\n\
+             Content-Length: {}\r\nConnection: close\r\n\r\n",
+            self.addr,
+            body.len()
+        )
+        .unwrap();
+        // The server may answer 413 before reading the body, and close.
+        let _ = stream.write_all(body);
+        let mut response = Vec::new();
+        let _ = stream.read_to_end(&mut response);
+        let text = String::from_utf8_lossy(&response);
+        let status: u16 = text.split(' ').nth(1).unwrap().parse().unwrap();
+        let body = text.split("\r\n\r\n").nth(1).unwrap_or_default();
+        (status, serde_json::from_str(body).unwrap_or(Value::Null))
+    }
+
+    fn grasp(&self, request: &Value) -> (u16, Value) {
+        self.send("POST", "/grasp", request.to_string().as_bytes())
+    }
+
+    fn stop(mut self) -> std::process::ExitStatus {
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        self.child.wait().unwrap()
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+    }
+}
+
+fn b64(bytes: &[u8]) -> String {
+    base64::engine::general_purpose::STANDARD.encode(bytes)
+}
+
+/// The answer without its timing, which is the only field that differs between runs.
+fn timeless(mut answer: Value) -> Value {
+    answer.as_object_mut().unwrap().remove("seconds");
+    answer
+}
+
+/// A rendered peg frame (1000) with the plan the policy stage made on it.
+fn rendered_frame(cache: &Path) -> (PathBuf, PathBuf, Value) {
+    let (dag, outcomes) = common::run_file(
+        Path::new("experiments/peg.yaml"),
+        &common::TINY_EVALUATION,
+        cache,
+    );
+    assert!(outcomes.ok(), "{:?}", outcomes.outcomes);
+    let frames = RenderOutput::at(&common::out_dir(cache, &dag, "peg/render.tiny"));
+    let plans = PlansOutput::at(&common::out_dir(cache, &dag, "peg/policy.base.tiny"))
+        .plans()
+        .unwrap();
+    let plan = plans.frames.iter().find(|f| f.frame == 1000).unwrap();
+    (
+        frames.depth_path(1000),
+        frames.mask_path(1000),
+        serde_json::to_value(plan).unwrap(),
+    )
+}
+
+#[test]
+fn grasp_gives_the_policy_stages_plan_and_the_python_client_gets_it_from_the_server() {
+    let cache = common::scratch("service-cache");
+    let (depth, mask, stage) = rendered_frame(&cache);
+    let out = orchestrate(&cache)
+        .args([
+            "grasp",
+            "--experiment",
+            "experiments/peg.yaml",
+            "--model",
+            "base",
+        ])
+        .arg("--depth")
+        .arg(&depth)
+        .arg("--mask")
+        .arg(&mask)
+        .args(["--frame", "1000"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let answer: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let grasp = &answer["grasp"];
+    let planned = &stage["plan"]["grasp"];
+    assert_eq!(grasp["center_px"], json!([planned["u"], planned["v"]]));
+    assert_eq!(grasp["angle"], planned["angle"]);
+    assert_eq!(grasp["depth"], planned["depth"]);
+    let quality = |v: &Value| v.as_f64().unwrap() as f32;
+    assert_eq!(quality(&grasp["q_value"]), quality(&stage["plan"]["quality"]));
+    let [x, y, z] = ["x", "y", "z"].map(|k| grasp["pose"]["position"][k].clone());
+    assert_eq!(json!([x, y, z]), stage["t_camera_grasp"]["position"]);
+    // The experiment's camera is the set's: the world pose comes with it.
+    assert!(grasp["world"]["pose"]["position"]["z"].as_f64().unwrap() < 0.1);
+    assert_eq!(
+        answer["policy"]["source"],
+        "experiments/peg.yaml: peg/policy.base.tiny"
+    );
+
+    let server = Server::start({
+        let mut c = orchestrate(&cache);
+        c.args([
+            "serve",
+            "--experiment",
+            "experiments/peg.yaml",
+            "--model",
+            "base",
+        ]);
+        c
+    });
+    let client = Command::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/python"))
+        .arg("examples/grasp_client.py")
+        .arg("--url")
+        .arg(format!("http://{}", server.addr))
+        .arg("--depth")
+        .arg(&depth)
+        .arg("--mask")
+        .arg(&mask)
+        .args(["--frame", "1000"])
+        .output()
+        .unwrap();
+    assert!(
+        client.status.success(),
+        "{}",
+        String::from_utf8_lossy(&client.stderr)
+    );
+    let served: Value = serde_json::from_slice(&client.stdout).unwrap();
+    assert_eq!(timeless(served), timeless(answer));
+    assert!(server.stop().success());
+    let _ = std::fs::remove_dir_all(&cache);
+}
+
+#[test]
+fn bad_requests_get_a_4xx_naming_the_field_and_the_server_keeps_serving() {
+    let cache = common::scratch("service-bad");
+    // No experiment: no camera of its own, so a request must bring its intrinsics.
+    let server = Server::start({
+        let mut c = Command::new(ORCHESTRATE);
+        c.arg("--cache").arg(&cache).args([
+            "serve",
+            "--model",
+            "models/gqcnn-2.0-base",
+            "--max-body-mb",
+            "4",
+        ]);
+        c
+    });
+    let k =
+        json!({"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480});
+    let table = |depth: &[f32], shape: &[usize]| json!({"npy": b64(&npy(depth, shape).unwrap())});
+    let flat = vec![0.7f32; 480 * 640];
+    let mut nan = flat.clone();
+    nan[100] = f32::NAN;
+    let cases: Vec<(&str, Value, u16, &str)> = vec![
+        ("malformed JSON", json!("not json"), 400, "body"),
+        ("no depth", json!({"intrinsics": k}), 400, "body"),
+        (
+            "a colour image",
+            json!({"depth": table(&vec![0.7; 64 * 64 * 3], &[64, 64, 3]), "intrinsics": k}),
+            422,
+            "depth.npy",
+        ),
+        (
+            "NaNs",
+            json!({"depth": table(&nan, &[480, 640]), "intrinsics": k}),
+            422,
+            "depth",
+        ),
+        (
+            "all zero",
+            json!({"depth": table(&vec![0.0; 480 * 640], &[480, 640]), "intrinsics": k}),
+            422,
+            "depth",
+        ),
+        (
+            "a mask of the wrong size",
+            json!({"depth": table(&flat, &[480, 640]), "intrinsics": k,
+                   "mask": {"npy": b64(&npy(&[1u8; 100], &[10, 10]).unwrap())}}),
+            422,
+            "mask",
+        ),
+        (
+            "no intrinsics",
+            json!({"depth": table(&flat, &[480, 640])}),
+            422,
+            "intrinsics",
+        ),
+        (
+            "not base64",
+            json!({"depth": {"npy": "%%%"}, "intrinsics": k}),
+            422,
+            "depth.npy",
+        ),
+    ];
+    for (what, request, status, field) in &cases {
+        let (got, body) = server.grasp(request);
+        assert_eq!(got, *status, "{what}: {body}");
+        assert_eq!(body["field"], *field, "{what}: {body}");
+        assert!(!body["expected"].as_str().unwrap().is_empty(), "{what}");
+    }
+    // Larger than the limit: refused before it is read.
+    let (status, body) = server.send("POST", "/grasp", &vec![b' '; 5 << 20]);
+    assert_eq!((status, &body["field"]), (413, &json!("body")), "{body}");
+    // A flat table: no grasp, said in words, not an error.
+    let (status, body) =
+        server.grasp(&json!({"depth": table(&flat, &[480, 640]), "intrinsics": k}));
+    assert_eq!(status, 200, "{body}");
+    assert!(body["grasp"].is_null());
+    assert!(
+        body["no_grasp"]
+            .as_str()
+            .unwrap()
+            .contains("no antipodal grasp")
+    );
+    let (status, health) = server.send("GET", "/health", b"");
+    assert_eq!(status, 200);
+    assert_eq!(health["served"], 1);
+    assert_eq!(health["refused"], cases.len() + 1);
+    assert!(
+        server.stop().success(),
+        "SIGTERM ends the server with status 0"
+    );
+    let _ = std::fs::remove_dir_all(&cache);
+}
