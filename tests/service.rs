@@ -4,10 +4,8 @@
 //! battery of bad requests each gets a 4xx naming its field while the server keeps serving;
 //! SIGTERM ends it cleanly.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 
 use base64::Engine as _;
 use orchestrate::dataset::npz::npy;
@@ -17,6 +15,7 @@ use orchestrate::stages::RenderOutput;
 use serde_json::{Value, json};
 
 mod common;
+use common::server::Server;
 
 const ORCHESTRATE: &str = env!("CARGO_BIN_EXE_orchestrate");
 
@@ -28,69 +27,6 @@ fn orchestrate(cache: &Path) -> Command {
         command.args(["--set", set]);
     }
     command
-}
-
-/// A running `orchestrate serve`, stopped (SIGTERM) when dropped.
-struct Server {
-    child: Child,
-    addr: String,
-}
-
-impl Server {
-    fn start(mut command: Command) -> Server {
-        let mut child = command
-            .args(["--port", "0"])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let ready: Value = serde_json::from_str(&line)
-            .unwrap_or_else(|e| panic!("the server's first line `{line}`: {e}"));
-        Server {
-            child,
-            addr: ready["listening"].as_str().unwrap().to_string(),
-        }
-    }
-
-    /// One request on its own connection: the status and the JSON body.
-    fn send(&self, method: &str, path: &str, body: &[u8]) -> (u16, Value) {
-        let mut stream = TcpStream::connect(&self.addr).unwrap();
-        write!(
-            stream,
-            "{method} {path} HTTP/1.1\r\nHost: {}\r\nContent-Type: application/json\r\n\
-             Content-Length: {}\r\nConnection: close\r\n\r\n",
-            self.addr,
-            body.len()
-        )
-        .unwrap();
-        // The server may answer 413 before reading the body, and close.
-        let _ = stream.write_all(body);
-        let mut response = Vec::new();
-        let _ = stream.read_to_end(&mut response);
-        let text = String::from_utf8_lossy(&response);
-        let status: u16 = text.split(' ').nth(1).unwrap().parse().unwrap();
-        let body = text.split("\r\n\r\n").nth(1).unwrap_or_default();
-        (status, serde_json::from_str(body).unwrap_or(Value::Null))
-    }
-
-    fn grasp(&self, request: &Value) -> (u16, Value) {
-        self.send("POST", "/grasp", request.to_string().as_bytes())
-    }
-
-    fn stop(mut self) -> std::process::ExitStatus {
-        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
-        self.child.wait().unwrap()
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-    }
 }
 
 fn b64(bytes: &[u8]) -> String {
@@ -154,7 +90,10 @@ fn grasp_gives_the_policy_stages_plan_and_the_python_client_gets_it_from_the_ser
     assert_eq!(grasp["angle"], planned["angle"]);
     assert_eq!(grasp["depth"], planned["depth"]);
     let quality = |v: &Value| v.as_f64().unwrap() as f32;
-    assert_eq!(quality(&grasp["q_value"]), quality(&stage["plan"]["quality"]));
+    assert_eq!(
+        quality(&grasp["q_value"]),
+        quality(&stage["plan"]["quality"])
+    );
     let [x, y, z] = ["x", "y", "z"].map(|k| grasp["pose"]["position"][k].clone());
     assert_eq!(json!([x, y, z]), stage["t_camera_grasp"]["position"]);
     // The experiment's camera is the set's: the world pose comes with it.

@@ -6,6 +6,8 @@ use std::path::Path;
 #[allow(dead_code)] // Only the tests that compare bytes use it.
 pub mod digest;
 mod scratch;
+#[allow(dead_code)] // Only the service's test and bench start servers.
+pub mod server;
 #[allow(unused_imports)] // Not every binary that includes this module makes scratch folders.
 pub use scratch::scratch;
 
