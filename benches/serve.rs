@@ -10,7 +10,6 @@
 //! request (the model thread plans one at a time, so there p50 is about 16 policy times).
 
 use std::path::Path;
-use std::process::Command;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -44,11 +43,6 @@ fn main() {
         ),
     ];
     let set_refs: Vec<&str> = sets.iter().map(String::as_str).collect();
-    let sets_for = |command: &mut Command| {
-        for s in &sets {
-            command.args(["--set", s]);
-        }
-    };
     // Render the frames (the policy stage runs too: its plans are not used here).
     let (dag, outcomes) = common::run_file(Path::new("experiments/peg.yaml"), &set_refs, &cache);
     assert!(outcomes.ok(), "{:?}", outcomes.outcomes);
@@ -69,19 +63,7 @@ fn main() {
             })
             .collect(),
     );
-    let server = Server::start({
-        let mut c = Command::new(env!("CARGO_BIN_EXE_orchestrate"));
-        c.arg("--cache").arg(&cache);
-        sets_for(&mut c);
-        c.args([
-            "serve",
-            "--experiment",
-            "experiments/peg.yaml",
-            "--model",
-            "base",
-        ]);
-        c
-    });
+    let server = Server::peg(&cache, &set_refs, "base");
     println!(
         "orchestrate serve, experiments/peg.yaml's base policy, {FRAMES} peg frames (640 x 480 \
          .npz + mask, {} KiB a request), {} cores",

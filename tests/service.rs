@@ -15,18 +15,21 @@ use orchestrate::stages::RenderOutput;
 use serde_json::{Value, json};
 
 mod common;
-use common::server::Server;
+use common::server::{self, Server, json_output};
 
-const ORCHESTRATE: &str = env!("CARGO_BIN_EXE_orchestrate");
-
-/// `orchestrate --cache CACHE --set ... ARGS` with the tiny evaluation's settings.
+/// `orchestrate` with the tiny evaluation's settings.
 fn orchestrate(cache: &Path) -> Command {
-    let mut command = Command::new(ORCHESTRATE);
-    command.arg("--cache").arg(cache);
-    for set in common::TINY_EVALUATION {
-        command.args(["--set", set]);
-    }
+    server::orchestrate(cache, &common::TINY_EVALUATION)
+}
+
+/// `--depth`, `--mask` and `--frame` of a rendered frame.
+fn frame_args<'a>(command: &'a mut Command, depth: &Path, mask: &Path) -> &'a mut Command {
     command
+        .arg("--depth")
+        .arg(depth)
+        .arg("--mask")
+        .arg(mask)
+        .args(["--frame", "1000"])
 }
 
 fn b64(bytes: &[u8]) -> String {
@@ -63,27 +66,17 @@ fn rendered_frame(cache: &Path) -> (PathBuf, PathBuf, Value) {
 fn grasp_gives_the_policy_stages_plan_and_the_python_client_gets_it_from_the_server() {
     let cache = common::scratch("service-cache");
     let (depth, mask, stage) = rendered_frame(&cache);
-    let out = orchestrate(&cache)
-        .args([
+    let answer = json_output(frame_args(
+        orchestrate(&cache).args([
             "grasp",
             "--experiment",
             "experiments/peg.yaml",
             "--model",
             "base",
-        ])
-        .arg("--depth")
-        .arg(&depth)
-        .arg("--mask")
-        .arg(&mask)
-        .args(["--frame", "1000"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let answer: Value = serde_json::from_slice(&out.stdout).unwrap();
+        ]),
+        &depth,
+        &mask,
+    ));
     let grasp = &answer["grasp"];
     let planned = &stage["plan"]["grasp"];
     assert_eq!(grasp["center_px"], json!([planned["u"], planned["v"]]));
@@ -103,34 +96,16 @@ fn grasp_gives_the_policy_stages_plan_and_the_python_client_gets_it_from_the_ser
         "experiments/peg.yaml: peg/policy.base.tiny"
     );
 
-    let server = Server::start({
-        let mut c = orchestrate(&cache);
-        c.args([
-            "serve",
-            "--experiment",
-            "experiments/peg.yaml",
-            "--model",
-            "base",
-        ]);
-        c
-    });
-    let client = Command::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/python"))
-        .arg("examples/grasp_client.py")
-        .arg("--url")
-        .arg(format!("http://{}", server.addr))
-        .arg("--depth")
-        .arg(&depth)
-        .arg("--mask")
-        .arg(&mask)
-        .args(["--frame", "1000"])
-        .output()
-        .unwrap();
-    assert!(
-        client.status.success(),
-        "{}",
-        String::from_utf8_lossy(&client.stderr)
-    );
-    let served: Value = serde_json::from_slice(&client.stdout).unwrap();
+    let server = Server::peg(&cache, &common::TINY_EVALUATION, "base");
+    let python = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/python");
+    let served = json_output(frame_args(
+        Command::new(python)
+            .arg("examples/grasp_client.py")
+            .arg("--url")
+            .arg(format!("http://{}", server.addr)),
+        &depth,
+        &mask,
+    ));
     assert_eq!(timeless(served), timeless(answer));
     assert!(server.stop().success());
     let _ = std::fs::remove_dir_all(&cache);
@@ -141,8 +116,8 @@ fn bad_requests_get_a_4xx_naming_the_field_and_the_server_keeps_serving() {
     let cache = common::scratch("service-bad");
     // No experiment: no camera of its own, so a request must bring its intrinsics.
     let server = Server::start({
-        let mut c = Command::new(ORCHESTRATE);
-        c.arg("--cache").arg(&cache).args([
+        let mut c = server::orchestrate(&cache, &[]);
+        c.args([
             "serve",
             "--model",
             "models/gqcnn-2.0-base",

@@ -3,9 +3,31 @@
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
 use serde_json::Value;
+
+/// `orchestrate --cache CACHE --set ...`, the command to add a subcommand to.
+pub fn orchestrate(cache: &Path, sets: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_orchestrate"));
+    command.arg("--cache").arg(cache);
+    for set in sets {
+        command.args(["--set", set]);
+    }
+    command
+}
+
+/// A command's stdout as JSON, once it has succeeded.
+pub fn json_output(command: &mut Command) -> Value {
+    let out = command.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{command:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
 
 /// A running `orchestrate serve`, stopped (SIGTERM) when dropped.
 pub struct Server {
@@ -14,6 +36,19 @@ pub struct Server {
 }
 
 impl Server {
+    /// `serve` as `experiments/peg.yaml`'s policy stage for `model` (with `sets`).
+    pub fn peg(cache: &Path, sets: &[&str], model: &str) -> Server {
+        let mut command = orchestrate(cache, sets);
+        command.args([
+            "serve",
+            "--experiment",
+            "experiments/peg.yaml",
+            "--model",
+            model,
+        ]);
+        Server::start(command)
+    }
+
     pub fn start(mut command: Command) -> Server {
         let mut child = command
             .args(["--port", "0"])
