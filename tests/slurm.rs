@@ -291,7 +291,52 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
             .any(|e| e.contains("which does not clear by itself") && e.contains("executor.cpus")),
         "{errors:?}"
     );
-    for dir in [local, remote, stopped, failing, defaults, stuck] {
+    // The controller crashes while the run's first jobs wait (`--begin` holds them a few
+    // seconds) and comes back having forgotten every job: none had started, so each is
+    // submitted again, said so, and the run ends with the local run's bytes.
+    let crashed = common::scratch("slurm-crashed");
+    let mut child = cluster
+        .orchestrate(
+            &crashed,
+            &[
+                "--set",
+                "executor.sbatch=['--begin=now+3']",
+                "run",
+                SWEEP,
+                "--executor",
+                "slurm",
+            ],
+        )
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let prefix = format!("orchestrate-{}-", child.id());
+    let start = Instant::now();
+    while !cluster.jobs().iter().any(|(n, _)| n.starts_with(&prefix)) {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no job was submitted"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Read as it comes, so that a full pipe never stops the run.
+    let mut pipe = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut text = String::new();
+        std::io::Read::read_to_string(&mut pipe, &mut text).unwrap();
+        text
+    });
+    cluster.slurm.crash_controller(true);
+    let status = wait_for(&mut child, Duration::from_secs(300));
+    let stderr = reader.join().unwrap();
+    assert!(status.success(), "{stderr}");
+    assert!(
+        stderr.contains("lost by the controller before it started"),
+        "{stderr}"
+    );
+    assert_eq!(outputs(&crashed), expected);
+
+    for dir in [local, remote, stopped, failing, defaults, stuck, crashed] {
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -200,6 +200,10 @@ pub enum JobState {
     Active(String),
     Completed,
     Failed(String),
+    /// Gone from `squeue` after it listed the job, or never listed after the grace period:
+    /// finished and purged, or lost by a controller that restarted; the store and the job's
+    /// log tell which.
+    Forgotten,
 }
 
 impl JobState {
@@ -290,6 +294,32 @@ struct Jobs {
 /// How long a job may be absent from `squeue` after its submission and still count as
 /// pending.
 const SUBMISSION_GRACE: Duration = Duration::from_secs(30);
+
+/// How often a job the controller lost before it started is submitted again.
+const RESUBMISSIONS: usize = 3;
+
+/// The longest pause between submissions while the controller does not answer (1, 2, 4, ...
+/// seconds: about a minute in all, what a controller takes to restart).
+const CONTROLLER_PATIENCE: Duration = Duration::from_secs(32);
+
+/// Whether a Slurm client's error says the controller is down or restarting, which passes.
+pub fn controller_unreachable(error: &str) -> bool {
+    [
+        "Unable to contact slurm controller",
+        "Socket timed out",
+        "Zero Bytes were transmitted",
+        "Connection refused",
+        "slurm_receive_msg",
+    ]
+    .iter()
+    .any(|m| error.contains(m))
+}
+
+/// Whether a job that stored nothing never started: the controller forgot it and the node
+/// never wrote its log (Slurm creates the output file when the job starts).
+fn lost_before_start(state: &JobState, log: &Path) -> bool {
+    *state == JobState::Forgotten && !log.exists()
+}
 
 pub struct Slurm {
     spec: SlurmSpec,
@@ -416,9 +446,8 @@ impl Slurm {
                     }
                 }
                 None if job.seen || job.submitted.elapsed() > SUBMISSION_GRACE => {
-                    // Forgotten by the controller: finished; the store says how.
                     if matches!(job.state, JobState::Active(_) | JobState::Unknown) {
-                        job.state = JobState::Completed;
+                        job.state = JobState::Forgotten;
                     }
                 }
                 None => {}
@@ -462,16 +491,26 @@ impl Slurm {
             sbatch.arg(format!("--account={a}"));
         }
         sbatch.args(&self.spec.sbatch).arg(format!("--wrap={wrap}"));
-        let out = sbatch
-            .output()
-            .context("cannot run sbatch (is Slurm's client on PATH?)")?;
-        if !out.status.success() {
-            bail!(
-                "sbatch refused the job: {}",
-                String::from_utf8_lossy(&out.stderr).trim()
+        let mut pause = Duration::from_secs(1);
+        loop {
+            let out = sbatch
+                .output()
+                .context("cannot run sbatch (is Slurm's client on PATH?)")?;
+            if out.status.success() {
+                return parse_job_id(&String::from_utf8_lossy(&out.stdout));
+            }
+            let error = String::from_utf8_lossy(&out.stderr).trim().to_string();
+            if !controller_unreachable(&error) || pause > CONTROLLER_PATIENCE {
+                bail!("sbatch refused the job: {error}");
+            }
+            eprintln!(
+                "slurm: {}: the controller does not answer ({error}); submitting again in {} s",
+                task.label(),
+                pause.as_secs()
             );
+            std::thread::sleep(pause);
+            pause *= 2;
         }
-        parse_job_id(&String::from_utf8_lossy(&out.stdout))
     }
 
     /// Waits for the job's end, telling the observer its state as it changes.
@@ -481,7 +520,9 @@ impl Slurm {
         loop {
             let job = &jobs.by_id[&id];
             match &job.state {
-                JobState::Completed | JobState::Failed(_) => return job.state.clone(),
+                JobState::Completed | JobState::Failed(_) | JobState::Forgotten => {
+                    return job.state.clone();
+                }
                 state => {
                     let text = match (state, &job.reason) {
                         (JobState::Active(s), Some(r)) => format!("{s} ({r})"),
@@ -562,25 +603,39 @@ impl Executor for Slurm {
         observer.started(task);
         let log = self.logs.join(format!("{}.log", task.key));
         let clock = Instant::now();
-        let id = match self.submit(task, &log) {
-            Ok(id) => id,
-            Err(e) => {
-                return Outcome::Failed {
-                    error: format!("{e:#}"),
-                    log: None,
-                };
+        let mut resubmitted = 0;
+        let (id, state) = loop {
+            let id = match self.submit(task, &log) {
+                Ok(id) => id,
+                Err(e) => {
+                    return Outcome::Failed {
+                        error: format!("{e:#}"),
+                        log: None,
+                    };
+                }
+            };
+            self.jobs.lock().unwrap().by_id.insert(
+                id,
+                Job {
+                    state: JobState::Unknown,
+                    reason: None,
+                    submitted: Instant::now(),
+                    seen: false,
+                },
+            );
+            let state = self.wait(id, task, observer);
+            let lost = !store.contains(&task.key) && lost_before_start(&state, &log);
+            if !lost || resubmitted == RESUBMISSIONS || self.jobs.lock().unwrap().cancelled {
+                break (id, state);
             }
+            resubmitted += 1;
+            let note = format!(
+                "slurm job {id} was lost by the controller before it started (no job log); \
+                 submitting it again ({resubmitted} of {RESUBMISSIONS})"
+            );
+            eprintln!("slurm: {}: {note}", task.label());
+            observer.status(task, &note);
         };
-        self.jobs.lock().unwrap().by_id.insert(
-            id,
-            Job {
-                state: JobState::Unknown,
-                reason: None,
-                submitted: Instant::now(),
-                seen: false,
-            },
-        );
-        let state = self.wait(id, task, observer);
         if store.contains(&task.key) {
             return Outcome::Built {
                 seconds: clock.elapsed().as_secs_f64(),
@@ -591,6 +646,9 @@ impl Executor for Slurm {
         }
         let how = match state {
             JobState::Failed(s) => format!("slurm job {id} ended {s}"),
+            _ if resubmitted > 0 => format!(
+                "slurm job {id} was lost before it started, after {resubmitted} resubmissions"
+            ),
             _ => format!("slurm job {id} ended without storing {}", task.key),
         };
         Outcome::Failed {

@@ -163,6 +163,22 @@ impl LocalSlurm {
         }
     }
 
+    /// Kills the controller (SIGKILL) and starts it again on its saved state, or on none
+    /// (`clear`: it forgets every job).
+    pub fn crash_controller(&self, clear: bool) {
+        let out = std::process::Command::new("scripts/local-slurm")
+            .arg("crash-controller")
+            .arg(&self.dir)
+            .args(clear.then_some("--clear"))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "the controller did not restart: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+
     pub fn stop(&self) {
         let _ = std::process::Command::new("scripts/local-slurm")
             .arg("stop")
