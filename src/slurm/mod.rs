@@ -693,6 +693,25 @@ mod tests {
     }
 
     #[test]
+    fn a_forgotten_job_without_a_log_is_lost_and_a_down_controller_passes() {
+        let dir = std::env::temp_dir().join(format!("orchestrate-lost-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("job.log");
+        assert!(lost_before_start(&JobState::Forgotten, &log));
+        assert!(!lost_before_start(&JobState::Completed, &log));
+        std::fs::write(&log, "started").unwrap();
+        assert!(!lost_before_start(&JobState::Forgotten, &log), "it started");
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(controller_unreachable(
+            "sbatch: error: Batch job submission failed: Unable to contact slurm controller \
+             (connect failure)"
+        ));
+        assert!(!controller_unreachable(
+            "sbatch: error: Batch job submission failed: Invalid account or account/partition"
+        ));
+    }
+
+    #[test]
     fn sbatch_answers_with_an_id_and_maybe_a_cluster() {
         assert_eq!(parse_job_id("42\n").unwrap(), 42);
         assert_eq!(parse_job_id("42;local").unwrap(), 42);
