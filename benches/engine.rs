@@ -24,25 +24,6 @@ const WORK_MS: u64 = 5;
 const JOBS: usize = 2;
 const COLD_RUNS: usize = 5;
 
-/// 5 stages per variant (a diamond: s1 -> s2 -> {s3, s4} -> s5) and a 200-value sweep over
-/// the first stage's parameter, so that all 1000 stage instances are distinct.
-fn experiment(work_ms: u64) -> String {
-    let values: Vec<String> = (0..VARIANTS).map(|i| i.to_string()).collect();
-    format!(
-        "stages:
-  s1: {{params: {{i: 0}}, work_ms: {work_ms}}}
-  s2: {{after: [s1], params: {{frames: 20}}, work_ms: {work_ms}}}
-  s3: {{after: [s2], params: {{crop: 128}}, work_ms: {work_ms}}}
-  s4: {{after: [s2], params: {{epochs: 60}}, work_ms: {work_ms}}}
-  s5: {{after: [s3, s4], params: {{frames: 40}}, work_ms: {work_ms}}}
-sweep:
-  grid:
-    stages.s1.params.i: [{}]
-",
-        values.join(", ")
-    )
-}
-
 fn cli(args: &[&str]) -> Duration {
     let mut cmd = Command::new(std::env::current_exe().unwrap());
     cmd.env(CHILD_ENV, "1").args(args);
@@ -121,7 +102,11 @@ fn main() -> ExitCode {
 
     // Scheduling overhead: cold runs where every stage does WORK_MS of work, each into a new
     // cache (deleting one between runs makes this ext4's discards slow down the next run).
-    let work = testbed::write(&dir, "work.yaml", &experiment(WORK_MS));
+    let work = testbed::write(
+        &dir,
+        "work.yaml",
+        &testbed::diamond_sweep(VARIANTS, WORK_MS),
+    );
     let stages = VARIANTS * 5;
     let ideal = Duration::from_millis(WORK_MS * stages as u64 / JOBS as u64);
     let cold_median = |root: &Path| {

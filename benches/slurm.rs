@@ -7,15 +7,31 @@
 //! scheduler saw it stored (its outcome's seconds) less the stage's own run time (its
 //! manifest): sbatch, the wait in Slurm's queue, the job's start of `orchestrate build-key`
 //! (reading the experiment, hashing its files) and the poll. Medians over the stages.
+//!
+//! Then a big sweep: the engine bench's generated experiment (1000 stage instances of the
+//! test stages, 5 ms of work each, a 200-value sweep over diamonds of 5) as Slurm jobs, one
+//! CPU each: the run's wall time, its Slurm calls (the executor's own summary: sbatch calls
+//! and their seconds, squeue polls), the orchestrator's CPU time (its own and its sbatch and
+//! squeue children's) as a share of one core over the run, and the cost per stage instance.
+//! Like the engine bench, this binary is also the command line it runs in the jobs: with
+//! ORCHESTRATE_TESTBED_CLI set it is `orchestrate` over the test stages.
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, ExitCode};
 use std::time::Instant;
 
 #[path = "../tests/common/mod.rs"]
+#[allow(dead_code)] // The benchmark uses a part of the tests' helpers.
 mod common;
 use common::median;
+
+#[path = "../tests/testbed/mod.rs"]
+mod testbed;
+
+const CHILD_ENV: &str = "ORCHESTRATE_TESTBED_CLI";
+/// The big sweep: 200 variants of 5 stages.
+const VARIANTS: usize = 200;
 
 const SWEEP: &str = "experiments/peg-tolerance-sweep.yaml";
 
@@ -66,9 +82,74 @@ fn own_seconds(cache: &Path) -> BTreeMap<String, f64> {
     seconds
 }
 
-fn main() {
+/// CPU seconds (user + system) of this process's waited-for children so far.
+fn children_cpu() -> f64 {
+    // SAFETY: getrusage writes the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    secs(usage.ru_utime) + secs(usage.ru_stime)
+}
+
+/// The generated 1000-instance sweep as Slurm jobs: wall time, the executor's summary and the
+/// orchestrator's share of one core.
+fn big_sweep(conf: &str, dir: &Path) {
+    let file = testbed::write(
+        dir,
+        "big-sweep.yaml",
+        &format!(
+            "{}executor: {{poll_seconds: 2, cpus: 1, resources: {{default: {{mem: 100M, time: \
+             '0:10:00'}}}}}}\n",
+            testbed::diamond_sweep(VARIANTS, 5)
+        ),
+    );
+    let cache = dir.join("big-cache");
+    let before = children_cpu();
+    let start = Instant::now();
+    let out = Command::new(std::env::current_exe().unwrap())
+        .env(CHILD_ENV, "1")
+        .env("SLURM_CONF", conf)
+        .arg("--cache")
+        .arg(&cache)
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--executor",
+            "slurm",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let wall = start.elapsed().as_secs_f64();
+    let cpu = children_cpu() - before;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let answer: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let stages = VARIANTS * 5;
+    assert_eq!(answer["built"], stages as u64, "{answer}");
+    let summary = stderr
+        .lines()
+        .filter_map(|l| l.strip_prefix("slurm: "))
+        .find(|l| l.contains("sbatch calls"))
+        .unwrap_or("(no summary)");
+    println!(
+        "big sweep: {stages} stage instances (5 ms of work each) as Slurm jobs of 1 CPU on the \
+         node's {} CPUs: {wall:.1} s ({:.3} s per instance, {:.2} s of a CPU each); \
+         the orchestrator used {cpu:.1} CPU s, {:.1}% of one core over the run; {summary}",
+        std::thread::available_parallelism().map_or(1, usize::from),
+        wall / stages as f64,
+        wall * 2.0 / stages as f64,
+        100.0 * cpu / wall
+    );
+}
+
+fn main() -> ExitCode {
+    if std::env::var_os(CHILD_ENV).is_some() {
+        let args = std::iter::once("orchestrate".into()).chain(std::env::args_os().skip(1));
+        return orchestrate::main_with(&testbed::Testbed, args);
+    }
     if !std::env::args().any(|a| a == "--bench") {
-        return;
+        return ExitCode::SUCCESS;
     }
     let dir = common::scratch("bench-slurm");
     let out = Command::new("scripts/local-slurm")
@@ -117,9 +198,11 @@ fn main() {
             median(overheads)
         );
     }
+    big_sweep(&conf, &dir);
     let _ = Command::new("scripts/local-slurm")
         .arg("stop")
         .arg(dir.join("cluster"))
         .status();
     let _ = std::fs::remove_dir_all(&dir);
+    ExitCode::SUCCESS
 }

@@ -43,6 +43,7 @@ pub(super) fn run<P: Pipeline>(
             opts.jobs = args.jobs.unwrap_or(256);
             let slurm = slurm_executor(loaded.executor, file, &global.set_args, &global.cache)?;
             let report = engine::scheduler::run_on(&dag, &store, &opts, observer.as_ref(), &*slurm);
+            eprintln!("slurm: {}", slurm.summary());
             // Its jobs have ended: a signal from here on has nothing to cancel.
             CANCEL_ON_SIGNAL.lock().unwrap().take();
             report

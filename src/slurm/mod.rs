@@ -330,6 +330,15 @@ pub struct Slurm {
     command: Box<JobCommand>,
     jobs: Mutex<Jobs>,
     polled: Condvar,
+    /// What the run's Slurm calls cost, for its summary.
+    costs: Mutex<Costs>,
+}
+
+/// Seconds spent in the Slurm client calls of a run.
+#[derive(Default)]
+struct Costs {
+    sbatch: Vec<f64>,
+    squeue: Vec<f64>,
 }
 
 impl Slurm {
@@ -374,6 +383,7 @@ impl Slurm {
             command,
             jobs: Mutex::new(Jobs::default()),
             polled: Condvar::new(),
+            costs: Mutex::new(Costs::default()),
         });
         let poller = Arc::downgrade(&slurm);
         std::thread::spawn(move || {
@@ -385,6 +395,28 @@ impl Slurm {
             }
         });
         Ok(slurm)
+    }
+
+    /// What the run's Slurm calls cost: `N sbatch calls, X s in all (median Y ms); M squeue
+    /// polls, ...`.
+    pub fn summary(&self) -> String {
+        let costs = self.costs.lock().unwrap();
+        let describe = |calls: &[f64], what: &str| {
+            let mut sorted = calls.to_vec();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+            format!(
+                "{} {what}, {:.1} s in all (median {:.0} ms)",
+                calls.len(),
+                calls.iter().sum::<f64>(),
+                median * 1e3
+            )
+        };
+        format!(
+            "{}; {}",
+            describe(&costs.sbatch, "sbatch calls"),
+            describe(&costs.squeue, "squeue polls")
+        )
     }
 
     /// The ids of the jobs this run submitted that have not finished.
@@ -418,10 +450,13 @@ impl Slurm {
         if self.jobs.lock().unwrap().by_id.is_empty() {
             return;
         }
+        let clock = Instant::now();
         let out = Command::new("squeue")
             .args(["--noheader", "--states=all", "--format=%i|%T|%r"])
             .arg(format!("--user={}", current_user()))
             .output();
+        let took = clock.elapsed().as_secs_f64();
+        self.costs.lock().unwrap().squeue.push(took);
         let Ok(out) = out else { return };
         if !out.status.success() {
             return;
@@ -493,9 +528,12 @@ impl Slurm {
         sbatch.args(&self.spec.sbatch).arg(format!("--wrap={wrap}"));
         let mut pause = Duration::from_secs(1);
         loop {
+            let clock = Instant::now();
             let out = sbatch
                 .output()
                 .context("cannot run sbatch (is Slurm's client on PATH?)")?;
+            let took = clock.elapsed().as_secs_f64();
+            self.costs.lock().unwrap().sbatch.push(took);
             if out.status.success() {
                 return parse_job_id(&String::from_utf8_lossy(&out.stdout));
             }

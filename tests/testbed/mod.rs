@@ -61,6 +61,26 @@ fn one() -> usize {
 
 pub struct Testbed;
 
+/// 5 stages per variant (a diamond: s1 -> s2 -> {s3, s4} -> s5) and a sweep of `variants`
+/// values over the first stage's parameter, so that all `5 * variants` stage instances are
+/// distinct; each stage works `work_ms`. The benches' generated experiment.
+pub fn diamond_sweep(variants: usize, work_ms: u64) -> String {
+    let values: Vec<String> = (0..variants).map(|i| i.to_string()).collect();
+    format!(
+        "stages:
+  s1: {{params: {{i: 0}}, work_ms: {work_ms}}}
+  s2: {{after: [s1], params: {{frames: 20}}, work_ms: {work_ms}}}
+  s3: {{after: [s2], params: {{crop: 128}}, work_ms: {work_ms}}}
+  s4: {{after: [s2], params: {{epochs: 60}}, work_ms: {work_ms}}}
+  s5: {{after: [s3, s4], params: {{frames: 40}}, work_ms: {work_ms}}}
+sweep:
+  grid:
+    stages.s1.params.i: [{}]
+",
+        values.join(", ")
+    )
+}
+
 impl Pipeline for Testbed {
     type Experiment = TestExperiment;
 
