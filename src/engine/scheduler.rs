@@ -597,6 +597,7 @@ fn build(
         cpu_seconds: Some(cpu_seconds),
         host: hostname(),
         log: LOG.to_string(),
+        executor: None,
     };
     store
         .commit(staging, &manifest, &lock)

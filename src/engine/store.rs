@@ -20,6 +20,7 @@ use anyhow::{Context, Result, bail};
 
 use super::key::Key;
 use super::trace::{LabelTrace, Manifest};
+use serde_json::Value as Json;
 
 pub const MANIFEST: &str = "manifest.json";
 pub const LOG: &str = "log.txt";
@@ -189,6 +190,18 @@ impl Store {
                 self.artifact_dir(key).display()
             )
         })
+    }
+
+    /// Adds what an executor recorded of a build to its artifact's manifest, under the key's
+    /// lock and atomically: readers see the manifest before or after, never half of it.
+    pub fn record_executor(&self, key: &Key, record: Json) -> Result<()> {
+        let _lock = self.lock(key)?;
+        let mut manifest = self.manifest(key)?;
+        manifest.executor = Some(record);
+        write_atomically(
+            &self.artifact_dir(key).join(MANIFEST),
+            &serde_json::to_vec_pretty(&manifest)?,
+        )
     }
 
     fn trace_path(&self, label: &str) -> PathBuf {

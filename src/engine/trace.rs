@@ -29,6 +29,10 @@ pub struct Manifest {
     pub host: String,
     /// The stage's log, relative to the artifact folder.
     pub log: String,
+    /// What the executor that ran the build recorded of it afterwards (a Slurm job's
+    /// accounting); absent for builds in process.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub executor: Option<Json>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

@@ -315,6 +315,72 @@ pub fn controller_unreachable(error: &str) -> bool {
     .any(|m| error.contains(m))
 }
 
+/// A finished job's accounting, from `sacct`: what goes into its artifact's manifest.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Accounting {
+    pub job: String,
+    pub state: String,
+    pub exit_code: String,
+    pub elapsed: String,
+    /// The largest resident set of its steps (bytes); none where sacct gathered none.
+    pub max_rss_bytes: Option<u64>,
+}
+
+/// `sacct --noheader --parsable2 --format=JobID,State,ExitCode,Elapsed,MaxRSS` for one job:
+/// the job's own line and the peak memory over its steps' lines (`ID.batch`, `ID.extern`).
+pub fn parse_sacct(text: &str, id: u64) -> Option<Accounting> {
+    let id = id.to_string();
+    let mut job = None;
+    let mut max_rss = None;
+    for line in text.lines() {
+        let fields: Vec<&str> = line.trim().split('|').collect();
+        let [job_id, state, exit_code, elapsed, rss, ..] = fields[..] else {
+            continue;
+        };
+        let step_of_job = job_id
+            .strip_prefix(id.as_str())
+            .is_some_and(|rest| rest.is_empty() || rest.starts_with('.'));
+        if !step_of_job {
+            continue;
+        }
+        if let Some(bytes) = parse_rss(rss) {
+            max_rss = Some(max_rss.map_or(bytes, |m: u64| m.max(bytes)));
+        }
+        if job_id == id {
+            job = Some(Accounting {
+                job: id.clone(),
+                // `CANCELLED by 1000`: the state is the first word.
+                state: state.split_whitespace().next().unwrap_or(state).to_string(),
+                exit_code: exit_code.to_string(),
+                elapsed: elapsed.to_string(),
+                max_rss_bytes: None,
+            });
+        }
+    }
+    job.map(|j| Accounting {
+        max_rss_bytes: max_rss,
+        ..j
+    })
+}
+
+/// sacct's `MaxRSS` (`10240K`, `1.50M`, `2G`, bytes without a suffix) in bytes.
+fn parse_rss(text: &str) -> Option<u64> {
+    let text = text.trim();
+    let (number, unit) = match text.char_indices().last()? {
+        (i, c) if c.is_ascii_alphabetic() => (&text[..i], c.to_ascii_uppercase()),
+        _ => (text, 'B'),
+    };
+    let scale = match unit {
+        'B' => 1.0,
+        'K' => 1024.0,
+        'M' => 1024.0 * 1024.0,
+        'G' => 1024.0 * 1024.0 * 1024.0,
+        'T' => 1024.0f64.powi(4),
+        _ => return None,
+    };
+    Some((number.parse::<f64>().ok()? * scale).round() as u64)
+}
+
 /// Whether a job that stored nothing never started: the controller forgot it and the node
 /// never wrote its log (Slurm creates the output file when the job starts).
 fn lost_before_start(state: &JobState, log: &Path) -> bool {
@@ -332,6 +398,9 @@ pub struct Slurm {
     polled: Condvar,
     /// What the run's Slurm calls cost, for its summary.
     costs: Mutex<Costs>,
+    /// Whether `sacct` answers (none until first asked): clusters without accounting
+    /// storage have the command but no data.
+    sacct: Mutex<Option<bool>>,
 }
 
 /// Seconds spent in the Slurm client calls of a run.
@@ -384,6 +453,7 @@ impl Slurm {
             jobs: Mutex::new(Jobs::default()),
             polled: Condvar::new(),
             costs: Mutex::new(Costs::default()),
+            sacct: Mutex::new(None),
         });
         let poller = Arc::downgrade(&slurm);
         std::thread::spawn(move || {
@@ -417,6 +487,33 @@ impl Slurm {
             describe(&costs.sbatch, "sbatch calls"),
             describe(&costs.squeue, "squeue polls")
         )
+    }
+
+    /// The job's accounting, where the cluster keeps it.
+    fn accounting(&self, id: u64) -> Option<Accounting> {
+        if *self.sacct.lock().unwrap() == Some(false) {
+            return None;
+        }
+        let out = Command::new("sacct")
+            .args(["--noheader", "--parsable2"])
+            .args(["--format=JobID,State,ExitCode,Elapsed,MaxRSS"])
+            .arg(format!("--jobs={id}"))
+            .output();
+        let answered = out.as_ref().is_ok_and(|o| o.status.success());
+        let mut known = self.sacct.lock().unwrap();
+        if !answered {
+            if known.is_none() {
+                let why = out.map_or_else(
+                    |e| e.to_string(),
+                    |o| String::from_utf8_lossy(&o.stderr).trim().to_string(),
+                );
+                eprintln!("slurm: no job accounting ({why}); manifests say nothing of the jobs");
+            }
+            *known = Some(false);
+            return None;
+        }
+        *known = Some(true);
+        parse_sacct(&String::from_utf8_lossy(&out.ok()?.stdout), id)
     }
 
     /// The ids of the jobs this run submitted that have not finished.
@@ -675,6 +772,15 @@ impl Executor for Slurm {
             observer.status(task, &note);
         };
         if store.contains(&task.key) {
+            if let Some(accounting) = self.accounting(id) {
+                let record = serde_json::json!({ "slurm": accounting });
+                if let Err(e) = store.record_executor(&task.key, record) {
+                    eprintln!(
+                        "slurm: {}: the job's accounting not recorded: {e:#}",
+                        task.label()
+                    );
+                }
+            }
             return Outcome::Built {
                 seconds: clock.elapsed().as_secs_f64(),
             };
@@ -747,6 +853,34 @@ mod tests {
         assert!(!controller_unreachable(
             "sbatch: error: Batch job submission failed: Invalid account or account/partition"
         ));
+    }
+
+    #[test]
+    fn sacct_lines_become_the_jobs_accounting_with_its_steps_peak_memory() {
+        let text = "41|COMPLETED|0:0|00:01:05|\n\
+                    41.batch|COMPLETED|0:0|00:01:05|1.50M\n\
+                    41.extern|COMPLETED|0:0|00:01:05|10240K\n\
+                    412|FAILED|1:0|00:00:01|\n";
+        assert_eq!(
+            parse_sacct(text, 41),
+            Some(Accounting {
+                job: "41".into(),
+                state: "COMPLETED".into(),
+                exit_code: "0:0".into(),
+                elapsed: "00:01:05".into(),
+                max_rss_bytes: Some(10_485_760),
+            })
+        );
+        assert_eq!(parse_sacct(text, 412).unwrap().state, "FAILED");
+        let cancelled = parse_sacct("7|CANCELLED by 1000|0:15|00:00:03|\n", 7).unwrap();
+        assert_eq!(
+            (cancelled.state.as_str(), cancelled.max_rss_bytes),
+            ("CANCELLED", None)
+        );
+        assert_eq!(parse_sacct(text, 5), None);
+        assert_eq!(parse_rss("2G"), Some(2 << 30));
+        assert_eq!(parse_rss("512"), Some(512));
+        assert_eq!(parse_rss(""), None);
     }
 
     #[test]
