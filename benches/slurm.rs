@@ -91,19 +91,19 @@ fn children_cpu() -> f64 {
     secs(usage.ru_utime) + secs(usage.ru_stime)
 }
 
-/// The generated 1000-instance sweep as Slurm jobs: wall time, the executor's summary and the
-/// orchestrator's share of one core.
-fn big_sweep(conf: &str, dir: &Path) {
+/// The generated 1000-instance sweep as Slurm jobs, one per instance or as job arrays: wall
+/// time, the executor's summary and the orchestrator's share of one core.
+fn big_sweep(conf: &str, dir: &Path, arrays: bool) {
     let file = testbed::write(
         dir,
         "big-sweep.yaml",
         &format!(
-            "{}executor: {{poll_seconds: 2, cpus: 1, resources: {{default: {{mem: 100M, time: \
-             '0:10:00'}}}}}}\n",
+            "{}executor: {{poll_seconds: 2, cpus: 1, arrays: {arrays}, resources: {{default: \
+             {{mem: 100M, time: '0:10:00'}}}}}}\n",
             testbed::diamond_sweep(VARIANTS, 5)
         ),
     );
-    let cache = dir.join("big-cache");
+    let cache = dir.join(format!("big-cache-{arrays}"));
     let before = children_cpu();
     let start = Instant::now();
     let out = Command::new(std::env::current_exe().unwrap())
@@ -133,9 +133,10 @@ fn big_sweep(conf: &str, dir: &Path) {
         .find(|l| l.contains("sbatch calls"))
         .unwrap_or("(no summary)");
     println!(
-        "big sweep: {stages} stage instances (5 ms of work each) as Slurm jobs of 1 CPU on the \
+        "big sweep{}: {stages} stage instances (5 ms of work each) as Slurm jobs of 1 CPU on the \
          node's {} CPUs: {wall:.1} s ({:.3} s per instance, {:.2} s of a CPU each); \
          the orchestrator used {cpu:.1} CPU s, {:.1}% of one core over the run; {summary}",
+        if arrays { ", as job arrays" } else { "" },
         std::thread::available_parallelism().map_or(1, usize::from),
         wall / stages as f64,
         wall * 2.0 / stages as f64,
@@ -198,7 +199,9 @@ fn main() -> ExitCode {
             median(overheads)
         );
     }
-    big_sweep(&conf, &dir);
+    for arrays in [false, true] {
+        big_sweep(&conf, &dir, arrays);
+    }
     let _ = Command::new("scripts/local-slurm")
         .arg("stop")
         .arg(dir.join("cluster"))

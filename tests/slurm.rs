@@ -271,6 +271,44 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
     );
     assert_eq!(outputs(&defaults), expected);
 
+    // As job arrays: the instances that become ready together (the sweep's three samples,
+    // then its labels, ...) go out as one array per size, in fewer sbatch calls, with the
+    // same bytes.
+    let arrays = common::scratch("slurm-arrays");
+    let out = cluster
+        .orchestrate(
+            &arrays,
+            &[
+                "--set",
+                "executor.arrays=true",
+                "run",
+                SWEEP,
+                "--executor",
+                "slurm",
+            ],
+        )
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert_eq!(outputs(&arrays), expected);
+    let calls: usize = stderr
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("slurm: ")?
+                .split(" sbatch calls")
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("no summary in {stderr}"));
+    assert!(calls < expected.len(), "{calls} sbatch calls: {stderr}");
+    assert!(
+        cluster.jobs().iter().any(|(name, _)| name.ends_with("_x3")),
+        "{:?}",
+        cluster.jobs()
+    );
+
     // A request no node can give fails at once with the pending reason and what to change.
     let stuck = common::scratch("slurm-stuck");
     let start = Instant::now();
@@ -336,7 +374,9 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
     );
     assert_eq!(outputs(&crashed), expected);
 
-    for dir in [local, remote, stopped, failing, defaults, stuck, crashed] {
+    for dir in [
+        local, remote, stopped, failing, defaults, arrays, stuck, crashed,
+    ] {
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -48,6 +48,11 @@ pub struct SlurmSpec {
     /// Seconds between two `squeue` calls.
     #[serde(default = "default_poll")]
     pub poll_seconds: f64,
+    /// Submit the stage instances that become ready together and ask for the same CPUs,
+    /// memory and time as one job array (`sbatch --array`): one call for a sweep's wave
+    /// instead of one per instance.
+    #[serde(default)]
+    pub arrays: bool,
 }
 
 fn default_cpus() -> usize {
@@ -66,6 +71,7 @@ impl Default for SlurmSpec {
             cpus: default_cpus(),
             resources: BTreeMap::new(),
             poll_seconds: default_poll(),
+            arrays: false,
         }
     }
 }
@@ -220,11 +226,11 @@ impl JobState {
 
 /// `squeue -o '%i|%T|%r'` lines as job ids, states and why a job waits (none for `None`);
 /// other lines are ignored.
-pub fn parse_squeue(text: &str) -> BTreeMap<u64, (JobState, Option<String>)> {
+pub fn parse_squeue(text: &str) -> BTreeMap<JobId, (JobState, Option<String>)> {
     text.lines()
         .filter_map(|line| {
             let mut fields = line.trim().splitn(3, '|').map(str::trim);
-            let id = fields.next()?.parse().ok()?;
+            let id = fields.next().filter(|id| is_job_id(id))?.to_string();
             let state = JobState::parse(fields.next()?);
             let reason = fields
                 .next()
@@ -233,6 +239,17 @@ pub fn parse_squeue(text: &str) -> BTreeMap<u64, (JobState, Option<String>)> {
             Some((id, (state, reason)))
         })
         .collect()
+}
+
+/// A job's id as Slurm writes it: `123`, or `123_4` for an element of an array.
+pub type JobId = String;
+
+/// `123` or `123_4`.
+fn is_job_id(text: &str) -> bool {
+    let mut parts = text.splitn(2, '_');
+    let digits =
+        |p: Option<&str>| p.is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()));
+    digits(parts.next()) && parts.next().is_none_or(|p| digits(Some(p)))
 }
 
 /// `sbatch --parsable`'s answer: `ID` or `ID;CLUSTER`.
@@ -286,7 +303,7 @@ struct Job {
 
 #[derive(Default)]
 struct Jobs {
-    by_id: BTreeMap<u64, Job>,
+    by_id: BTreeMap<JobId, Job>,
     /// Set once the run is being cancelled: no new submissions.
     cancelled: bool,
 }
@@ -328,8 +345,7 @@ pub struct Accounting {
 
 /// `sacct --noheader --parsable2 --format=JobID,State,ExitCode,Elapsed,MaxRSS` for one job:
 /// the job's own line and the peak memory over its steps' lines (`ID.batch`, `ID.extern`).
-pub fn parse_sacct(text: &str, id: u64) -> Option<Accounting> {
-    let id = id.to_string();
+pub fn parse_sacct(text: &str, id: &str) -> Option<Accounting> {
     let mut job = None;
     let mut max_rss = None;
     for line in text.lines() {
@@ -338,7 +354,7 @@ pub fn parse_sacct(text: &str, id: u64) -> Option<Accounting> {
             continue;
         };
         let step_of_job = job_id
-            .strip_prefix(id.as_str())
+            .strip_prefix(id)
             .is_some_and(|rest| rest.is_empty() || rest.starts_with('.'));
         if !step_of_job {
             continue;
@@ -348,7 +364,7 @@ pub fn parse_sacct(text: &str, id: u64) -> Option<Accounting> {
         }
         if job_id == id {
             job = Some(Accounting {
-                job: id.clone(),
+                job: id.to_string(),
                 // `CANCELLED by 1000`: the state is the first word.
                 state: state.split_whitespace().next().unwrap_or(state).to_string(),
                 exit_code: exit_code.to_string(),
@@ -401,7 +417,28 @@ pub struct Slurm {
     /// Whether `sacct` answers (none until first asked): clusters without accounting
     /// storage have the command but no data.
     sacct: Mutex<Option<bool>>,
+    /// With `executor.arrays`: the submissions waiting to go out together, each with where
+    /// its job's id goes.
+    batch: Mutex<Vec<(Submission, std::sync::mpsc::Sender<Result<JobId, String>>)>>,
+    batched: Condvar,
 }
+
+/// A job's CPUs, `--mem` and `--time`: what instances of one array share.
+type Size = (usize, String, String);
+
+/// One task's job, before it is submitted.
+struct Submission {
+    label: String,
+    kind: String,
+    size: Size,
+    /// Its command line, quoted for the shell.
+    line: String,
+    log: PathBuf,
+}
+
+/// How long the array submitter waits for more instances after the first becomes ready: the
+/// scheduler hands over a wave's ready instances within milliseconds of each other.
+const ARRAY_GATHER: Duration = Duration::from_millis(200);
 
 /// Seconds spent in the Slurm client calls of a run.
 #[derive(Default)]
@@ -454,7 +491,27 @@ impl Slurm {
             polled: Condvar::new(),
             costs: Mutex::new(Costs::default()),
             sacct: Mutex::new(None),
+            batch: Mutex::new(Vec::new()),
+            batched: Condvar::new(),
         });
+        if slurm.spec.arrays {
+            let submitter = Arc::downgrade(&slurm);
+            std::thread::spawn(move || {
+                while let Some(slurm) = submitter.upgrade() {
+                    let waiting = slurm.batch.lock().unwrap();
+                    let (waiting, _) = slurm
+                        .batched
+                        .wait_timeout_while(waiting, Duration::from_secs(1), |b| b.is_empty())
+                        .unwrap();
+                    let any = !waiting.is_empty();
+                    drop(waiting);
+                    if any {
+                        std::thread::sleep(ARRAY_GATHER);
+                        slurm.submit_batch();
+                    }
+                }
+            });
+        }
         let poller = Arc::downgrade(&slurm);
         std::thread::spawn(move || {
             while let Some(slurm) = poller.upgrade() {
@@ -490,7 +547,7 @@ impl Slurm {
     }
 
     /// The job's accounting, where the cluster keeps it.
-    fn accounting(&self, id: u64) -> Option<Accounting> {
+    fn accounting(&self, id: &str) -> Option<Accounting> {
         if *self.sacct.lock().unwrap() == Some(false) {
             return None;
         }
@@ -517,12 +574,12 @@ impl Slurm {
     }
 
     /// The ids of the jobs this run submitted that have not finished.
-    pub fn outstanding(&self) -> Vec<u64> {
+    pub fn outstanding(&self) -> Vec<JobId> {
         let jobs = self.jobs.lock().unwrap();
         jobs.by_id
             .iter()
             .filter(|(_, j)| matches!(j.state, JobState::Active(_) | JobState::Unknown))
-            .map(|(id, _)| *id)
+            .map(|(id, _)| id.clone())
             .collect()
     }
 
@@ -535,9 +592,7 @@ impl Slurm {
             self.outstanding()
         };
         if !ids.is_empty() {
-            let _ = Command::new("scancel")
-                .args(ids.iter().map(u64::to_string))
-                .status();
+            let _ = Command::new("scancel").args(&ids).status();
         }
         self.polled.notify_all();
     }
@@ -549,7 +604,7 @@ impl Slurm {
         }
         let clock = Instant::now();
         let out = Command::new("squeue")
-            .args(["--noheader", "--states=all", "--format=%i|%T|%r"])
+            .args(["--noheader", "--array", "--states=all", "--format=%i|%T|%r"])
             .arg(format!("--user={}", current_user()))
             .output();
         let took = clock.elapsed().as_secs_f64();
@@ -573,7 +628,7 @@ impl Slurm {
                             job.state = JobState::Failed(format!(
                                 "PENDING ({r}), which does not clear by itself: {change}"
                             ));
-                            stuck.push(*id);
+                            stuck.push(id.clone());
                         }
                     }
                 }
@@ -587,46 +642,149 @@ impl Slurm {
         }
         drop(jobs);
         if !stuck.is_empty() {
-            let _ = Command::new("scancel")
-                .args(stuck.iter().map(u64::to_string))
-                .status();
+            let _ = Command::new("scancel").args(&stuck).status();
         }
         self.polled.notify_all();
     }
 
-    fn submit(&self, task: &Task, log: &Path) -> Result<u64> {
+    /// What a task's job asks for and runs.
+    fn submission(&self, task: &Task, log: &Path) -> Submission {
         let partition = self.partition.as_ref();
         let cpus = self.spec.cpus_for(task.stage.threads(), partition);
         let (mem, time) =
             self.spec
                 .resources_for(task.stage.kind(), task.stage.reservation(), partition);
-        let command: Vec<String> = (self.command)(&task.key, cpus);
-        let wrap = command
+        let line = (self.command)(&task.key, cpus)
             .iter()
             .map(|w| shell_word(w))
             .collect::<Vec<_>>()
             .join(" ");
-        let mut sbatch = Command::new("sbatch");
-        sbatch
-            .arg("--parsable")
-            .arg(format!("--job-name={}", job_name(&self.run, task.label())))
-            .arg(format!("--cpus-per-task={cpus}"))
-            .arg(format!("--mem={mem}"))
-            .arg(format!("--time={time}"))
-            .arg(format!("--output={}", log.display()))
-            .arg("--export=ALL")
-            .arg(format!("--chdir={}", std::env::current_dir()?.display()));
-        if let Some(p) = &self.spec.partition {
-            sbatch.arg(format!("--partition={p}"));
+        Submission {
+            label: task.label().to_string(),
+            kind: task.stage.kind().to_string(),
+            size: (cpus, mem, time),
+            line,
+            log: log.to_path_buf(),
         }
-        if let Some(a) = &self.spec.account {
-            sbatch.arg(format!("--account={a}"));
+    }
+
+    /// Submits a task's job, in an array with others where `executor.arrays` says so.
+    fn submit(&self, task: &Task, log: &Path) -> Result<JobId> {
+        let submission = self.submission(task, log);
+        if !self.spec.arrays {
+            return self.submit_one(&submission);
         }
-        sbatch.args(&self.spec.sbatch).arg(format!("--wrap={wrap}"));
+        let (reply, answer) = std::sync::mpsc::channel();
+        self.batch.lock().unwrap().push((submission, reply));
+        self.batched.notify_all();
+        answer
+            .recv()
+            .context("the array submitter stopped")?
+            .map_err(anyhow::Error::msg)
+    }
+
+    /// The options every job of this run gets.
+    fn common_options(&self, (cpus, mem, time): &Size) -> Result<Vec<String>> {
+        let mut options = vec![
+            "--parsable".to_string(),
+            format!("--cpus-per-task={cpus}"),
+            format!("--mem={mem}"),
+            format!("--time={time}"),
+            "--export=ALL".to_string(),
+            format!("--chdir={}", std::env::current_dir()?.display()),
+        ];
+        options.extend(
+            self.spec
+                .partition
+                .iter()
+                .map(|p| format!("--partition={p}")),
+        );
+        options.extend(self.spec.account.iter().map(|a| format!("--account={a}")));
+        options.extend(self.spec.sbatch.iter().cloned());
+        Ok(options)
+    }
+
+    fn submit_one(&self, s: &Submission) -> Result<JobId> {
+        let mut options = self.common_options(&s.size)?;
+        options.extend([
+            format!("--job-name={}", job_name(&self.run, &s.label)),
+            format!("--output={}", s.log.display()),
+            format!("--wrap={}", s.line),
+        ]);
+        Ok(self.sbatch(&options, &s.label)?.to_string())
+    }
+
+    /// One job array for submissions of one size: element `i` runs line `i` of a file of
+    /// command lines, its output in its own log as a single job's would be.
+    fn submit_array(&self, batch: &[&Submission]) -> Result<Vec<JobId>> {
+        let [first, ..] = batch else {
+            return Ok(Vec::new());
+        };
+        let lines: String = batch
+            .iter()
+            .map(|s| {
+                format!(
+                    "exec > {} 2>&1; {}\n",
+                    shell_word(&s.log.display().to_string()),
+                    s.line
+                )
+            })
+            .collect();
+        let file = self.logs.join(format!(
+            "array-{}.sh",
+            blake3::hash(lines.as_bytes()).to_hex()
+        ));
+        std::fs::write(&file, &lines)
+            .with_context(|| format!("cannot write {}", file.display()))?;
+        let label = format!("{} x{}", first.kind, batch.len());
+        let mut options = self.common_options(&first.size)?;
+        options.extend([
+            format!("--array=0-{}", batch.len() - 1),
+            format!("--job-name={}", job_name(&self.run, &label)),
+            format!("--output={}", self.logs.join("array-%A_%a.log").display()),
+            format!(
+                "--wrap=eval \"$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" {})\"",
+                shell_word(&file.display().to_string())
+            ),
+        ]);
+        let base = self.sbatch(&options, &label)?;
+        Ok((0..batch.len()).map(|i| format!("{base}_{i}")).collect())
+    }
+
+    /// Submits what waits in the batch, a job array per size; every waiting task gets its
+    /// job's id or the error.
+    fn submit_batch(&self) {
+        let waiting = std::mem::take(&mut *self.batch.lock().unwrap());
+        let mut by_size: Vec<(Size, Vec<usize>)> = Vec::new();
+        for (i, (s, _)) in waiting.iter().enumerate() {
+            match by_size.iter_mut().find(|(size, _)| *size == s.size) {
+                Some((_, members)) => members.push(i),
+                None => by_size.push((s.size.clone(), vec![i])),
+            }
+        }
+        for (_, members) in by_size {
+            let batch: Vec<&Submission> = members.iter().map(|&i| &waiting[i].0).collect();
+            let ids = match batch.as_slice() {
+                [one] => self.submit_one(one).map(|id| vec![id]),
+                _ => self.submit_array(&batch),
+            };
+            for (k, &i) in members.iter().enumerate() {
+                let answer = match &ids {
+                    Ok(ids) => Ok(ids[k].clone()),
+                    Err(e) => Err(format!("{e:#}")),
+                };
+                let _ = waiting[i].1.send(answer);
+            }
+        }
+    }
+
+    /// `sbatch OPTIONS`, again while the controller does not answer; the job's id.
+    fn sbatch(&self, options: &[String], label: &str) -> Result<u64> {
         let mut pause = Duration::from_secs(1);
         loop {
             let clock = Instant::now();
-            let out = sbatch
+            let out = Command::new("sbatch")
+                .args(options)
                 .output()
                 .context("cannot run sbatch (is Slurm's client on PATH?)")?;
             let took = clock.elapsed().as_secs_f64();
@@ -639,8 +797,7 @@ impl Slurm {
                 bail!("sbatch refused the job: {error}");
             }
             eprintln!(
-                "slurm: {}: the controller does not answer ({error}); submitting again in {} s",
-                task.label(),
+                "slurm: {label}: the controller does not answer ({error}); submitting again in {} s",
                 pause.as_secs()
             );
             std::thread::sleep(pause);
@@ -649,11 +806,11 @@ impl Slurm {
     }
 
     /// Waits for the job's end, telling the observer its state as it changes.
-    fn wait(&self, id: u64, task: &Task, observer: &dyn Observer) -> JobState {
+    fn wait(&self, id: &str, task: &Task, observer: &dyn Observer) -> JobState {
         let mut shown = None;
         let mut jobs = self.jobs.lock().unwrap();
         loop {
-            let job = &jobs.by_id[&id];
+            let job = &jobs.by_id[id];
             match &job.state {
                 JobState::Completed | JobState::Failed(_) | JobState::Forgotten => {
                     return job.state.clone();
@@ -750,7 +907,7 @@ impl Executor for Slurm {
                 }
             };
             self.jobs.lock().unwrap().by_id.insert(
-                id,
+                id.clone(),
                 Job {
                     state: JobState::Unknown,
                     reason: None,
@@ -758,7 +915,7 @@ impl Executor for Slurm {
                     seen: false,
                 },
             );
-            let state = self.wait(id, task, observer);
+            let state = self.wait(&id, task, observer);
             let lost = !store.contains(&task.key) && lost_before_start(&state, &log);
             if !lost || resubmitted == RESUBMISSIONS || self.jobs.lock().unwrap().cancelled {
                 break (id, state);
@@ -772,7 +929,7 @@ impl Executor for Slurm {
             observer.status(task, &note);
         };
         if store.contains(&task.key) {
-            if let Some(accounting) = self.accounting(id) {
+            if let Some(accounting) = self.accounting(&id) {
                 let record = serde_json::json!({ "slurm": accounting });
                 if let Err(e) = store.record_executor(&task.key, record) {
                     eprintln!(
@@ -820,20 +977,22 @@ mod tests {
     fn squeue_lines_become_states_and_other_lines_are_ignored() {
         let states = parse_squeue(
             "12|RUNNING|None\n13|COMPLETED|None\n  14|PENDING |PartitionConfig\n15|FAILED|\n\
-             16|TIMEOUT|None\nnoise\n",
+             16|TIMEOUT|None\n17_3|PENDING|BeginTime\n18_|RUNNING|None\nnoise\n",
         );
-        assert_eq!(states[&12], (JobState::Active("RUNNING".into()), None));
-        assert_eq!(states[&13].0, JobState::Completed);
+        assert_eq!(states["12"], (JobState::Active("RUNNING".into()), None));
+        assert_eq!(states["13"].0, JobState::Completed);
         assert_eq!(
-            states[&14],
+            states["14"],
             (
                 JobState::Active("PENDING".into()),
                 Some("PartitionConfig".into())
             )
         );
-        assert_eq!(states[&15], (JobState::Failed("FAILED".into()), None));
-        assert_eq!(states[&16].0, JobState::Failed("TIMEOUT".into()));
-        assert_eq!(states.len(), 5);
+        assert_eq!(states["15"], (JobState::Failed("FAILED".into()), None));
+        assert_eq!(states["16"].0, JobState::Failed("TIMEOUT".into()));
+        // An array's element, as `squeue --array` lists it.
+        assert_eq!(states["17_3"].1.as_deref(), Some("BeginTime"));
+        assert_eq!(states.len(), 6);
     }
 
     #[test]
@@ -862,7 +1021,7 @@ mod tests {
                     41.extern|COMPLETED|0:0|00:01:05|10240K\n\
                     412|FAILED|1:0|00:00:01|\n";
         assert_eq!(
-            parse_sacct(text, 41),
+            parse_sacct(text, "41"),
             Some(Accounting {
                 job: "41".into(),
                 state: "COMPLETED".into(),
@@ -871,13 +1030,13 @@ mod tests {
                 max_rss_bytes: Some(10_485_760),
             })
         );
-        assert_eq!(parse_sacct(text, 412).unwrap().state, "FAILED");
-        let cancelled = parse_sacct("7|CANCELLED by 1000|0:15|00:00:03|\n", 7).unwrap();
+        assert_eq!(parse_sacct(text, "412").unwrap().state, "FAILED");
+        let cancelled = parse_sacct("7|CANCELLED by 1000|0:15|00:00:03|\n", "7").unwrap();
         assert_eq!(
             (cancelled.state.as_str(), cancelled.max_rss_bytes),
             ("CANCELLED", None)
         );
-        assert_eq!(parse_sacct(text, 5), None);
+        assert_eq!(parse_sacct(text, "5"), None);
         assert_eq!(parse_rss("2G"), Some(2 << 30));
         assert_eq!(parse_rss("512"), Some(512));
         assert_eq!(parse_rss(""), None);
