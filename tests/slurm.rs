@@ -60,6 +60,18 @@ impl Cluster {
         serde_json::from_slice(&out.stdout).unwrap()
     }
 
+    /// A run of the sweep as Slurm jobs with one more `--set`, which must succeed: its
+    /// stderr.
+    fn succeeded_with(&self, cache: &Path, set: &str) -> String {
+        let out = self
+            .orchestrate(cache, &["--set", set, "run", SWEEP, "--executor", "slurm"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(out.status.success(), "{stderr}");
+        stderr
+    }
+
     /// A run of the sweep as Slurm jobs with one more `--set`, which must fail: its `--json`
     /// answer.
     fn failed_run(&self, cache: &Path, set: &str) -> serde_json::Value {
@@ -72,6 +84,20 @@ impl Cluster {
             .unwrap();
         assert_eq!(out.status.code(), Some(1));
         serde_json::from_slice(&out.stdout).unwrap()
+    }
+
+    /// The prefix of the job names of the run `child`, once its first job is known to Slurm.
+    fn first_job_of(&self, child: &Child) -> String {
+        let prefix = format!("orchestrate-{}-", child.id());
+        let start = Instant::now();
+        while !self.jobs().iter().any(|(n, _)| n.starts_with(&prefix)) {
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "no job was submitted"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        prefix
     }
 
     /// `(job name, state)` of every job the controller knows.
@@ -179,15 +205,7 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let prefix = format!("orchestrate-{}-", child.id());
-    let start = Instant::now();
-    while !cluster.jobs().iter().any(|(n, _)| n.starts_with(&prefix)) {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "no job was submitted"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let prefix = cluster.first_job_of(&child);
     // SAFETY: kill with a valid pid and signal.
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
     let status = wait_for(&mut child, Duration::from_secs(30));
@@ -248,22 +266,7 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
     // hour) on a node with fewer CPUs: the requests are capped to the node, said once, and
     // the run ends with the same bytes (it used to wait for ever, PENDING PartitionConfig).
     let defaults = common::scratch("slurm-defaults");
-    let out = cluster
-        .orchestrate(
-            &defaults,
-            &[
-                "--set",
-                "executor={poll_seconds: 0.3}",
-                "run",
-                SWEEP,
-                "--executor",
-                "slurm",
-            ],
-        )
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
+    let stderr = cluster.succeeded_with(&defaults, "executor={poll_seconds: 0.3}");
     assert_eq!(
         stderr.matches("its largest node has").count(),
         1,
@@ -275,22 +278,7 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
     // then its labels, ...) go out as one array per size, in fewer sbatch calls, with the
     // same bytes.
     let arrays = common::scratch("slurm-arrays");
-    let out = cluster
-        .orchestrate(
-            &arrays,
-            &[
-                "--set",
-                "executor.arrays=true",
-                "run",
-                SWEEP,
-                "--executor",
-                "slurm",
-            ],
-        )
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
+    let stderr = cluster.succeeded_with(&arrays, "executor.arrays=true");
     assert_eq!(outputs(&arrays), expected);
     let calls: usize = stderr
         .lines()
@@ -348,15 +336,7 @@ fn slurm_jobs_build_what_a_local_run_builds_and_a_stopped_run_cancels_its_jobs()
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let prefix = format!("orchestrate-{}-", child.id());
-    let start = Instant::now();
-    while !cluster.jobs().iter().any(|(n, _)| n.starts_with(&prefix)) {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "no job was submitted"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    cluster.first_job_of(&child);
     // Read as it comes, so that a full pipe never stops the run.
     let mut pipe = child.stderr.take().unwrap();
     let reader = std::thread::spawn(move || {

@@ -419,9 +419,12 @@ pub struct Slurm {
     sacct: Mutex<Option<bool>>,
     /// With `executor.arrays`: the submissions waiting to go out together, each with where
     /// its job's id goes.
-    batch: Mutex<Vec<(Submission, std::sync::mpsc::Sender<Result<JobId, String>>)>>,
+    batch: Mutex<Vec<(Submission, Reply)>>,
     batched: Condvar,
 }
+
+/// Where a batched submission's job id (or why there is none) goes.
+type Reply = std::sync::mpsc::Sender<Result<JobId, String>>;
 
 /// A job's CPUs, `--mem` and `--time`: what instances of one array share.
 type Size = (usize, String, String);
