@@ -48,8 +48,8 @@ pub struct SlurmSpec {
     /// Seconds between two `squeue` calls.
     #[serde(default = "default_poll")]
     pub poll_seconds: f64,
-    /// Submit the stage instances that become ready together and ask for the same CPUs,
-    /// memory and time as one job array (`sbatch --array`): one call for a sweep's wave
+    /// Submit the stage instances of one kind that become ready together and ask for the same
+    /// CPUs, memory and time as one job array (`sbatch --array`): one call for a sweep's wave
     /// instead of one per instance.
     #[serde(default)]
     pub arrays: bool,
@@ -754,18 +754,20 @@ impl Slurm {
         Ok((0..batch.len()).map(|i| format!("{base}_{i}")).collect())
     }
 
-    /// Submits what waits in the batch, a job array per size; every waiting task gets its
-    /// job's id or the error.
+    /// Submits what waits in the batch, a job array per stage kind and size; every waiting
+    /// task gets its job's id or the error.
     fn submit_batch(&self) {
         let waiting = std::mem::take(&mut *self.batch.lock().unwrap());
-        let mut by_size: Vec<(Size, Vec<usize>)> = Vec::new();
+        // One array per stage kind and size: its name then says what its elements are.
+        let mut groups: Vec<((&str, &Size), Vec<usize>)> = Vec::new();
         for (i, (s, _)) in waiting.iter().enumerate() {
-            match by_size.iter_mut().find(|(size, _)| *size == s.size) {
+            let of = (s.kind.as_str(), &s.size);
+            match groups.iter_mut().find(|(group, _)| *group == of) {
                 Some((_, members)) => members.push(i),
-                None => by_size.push((s.size.clone(), vec![i])),
+                None => groups.push((of, vec![i])),
             }
         }
-        for (_, members) in by_size {
+        for (_, members) in groups {
             let batch: Vec<&Submission> = members.iter().map(|&i| &waiting[i].0).collect();
             let ids = match batch.as_slice() {
                 [one] => self.submit_one(one).map(|id| vec![id]),
