@@ -140,8 +140,8 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     assert_eq!(again.built(), 0);
 
     // Depth datapoints: each grasp once more at each offset, labelled by the hold check there
-    // (without an evaluation, along the optical axis) together with its task label; only the
-    // build reruns.
+    // (without an evaluation, along the optical axis), the hand's clearance in the place scene
+    // and its task label; only the build reruns.
     let offsets = [0.0, 0.004, 0.012];
     let (dag, deeper) = common::run_file(
         Path::new("experiments/peg.yaml"),
@@ -159,7 +159,10 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     let counts = with_depths.depths.clone().unwrap();
     assert_eq!(counts.datapoints, 3 * build.grasps);
     assert_eq!(with_depths.dataset.datapoints, 16 * build.grasps);
-    assert!(counts.positives <= counts.held && counts.positives <= 3 * valid_in_frames);
+    assert!(counts.positives <= counts.held_and_placeable);
+    // Some grasps hold on the table only 12 mm deep, where the hand meets the platform when placed.
+    assert!(counts.held_and_placeable < counts.held, "{counts:?}");
+    assert!(counts.positives <= 3 * valid_in_frames);
     assert!(
         counts.held > 0 && counts.held < counts.datapoints,
         "{counts:?}"
@@ -177,6 +180,14 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     let scene = Scene::new("pick", t_world_object, &[]).unwrap();
     let com = solid.mass_properties().com;
     let hand = Sampler::new(&solid, com, &scene, &peg.gripper, &peg.sampler);
+    let place_scene = peg
+        .assembly()
+        .unwrap()
+        .unwrap()
+        .place_scene()
+        .build(&solid)
+        .unwrap();
+    let placed = Sampler::new(&solid, com, &place_scene, &peg.gripper, &peg.sampler);
     let render_dir = out_dir(&cache, &dag, "peg/render");
     let renders = RenderOutput::at(&render_dir);
     let (depth, [height, width]) = renders.depth(frame.index).unwrap();
@@ -199,10 +210,14 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
         assert!((f64::from(dataset.depths[row]) - at.depth).abs() < 1e-6);
         let t_world_tcp =
             t_world_camera * at.t_camera_grasp(&frames.intrinsics, Approach::OpticalAxis, &table);
-        let held = hand
-            .close(&(t_world_object.inverse() * t_world_tcp))
-            .is_ok();
-        assert_eq!(dataset.labels[row], held && g.valid, "offset {offset}");
+        let t_object_tcp = t_world_object.inverse() * t_world_tcp;
+        let held = hand.close(&t_object_tcp).is_ok();
+        let clear_at_place = placed.close(&t_object_tcp).is_ok();
+        assert_eq!(
+            dataset.labels[row],
+            held && clear_at_place && g.valid,
+            "offset {offset}"
+        );
     }
     let _ = std::fs::remove_dir_all(&cache);
 }

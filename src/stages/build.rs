@@ -20,7 +20,7 @@ use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::policy::sampler::{DepthView, max_width_px};
 use crate::policy::{Approach, ImageGrasp, Table};
-use crate::scene::Scene;
+use crate::scene::{Scene, SceneSpec};
 
 /// The build stage's output folder: `build.json` and the dataset folder.
 pub struct BuildOutput {
@@ -64,8 +64,10 @@ pub struct BuildSpec {
 
 /// Every labelled grasp once more at each TCP offset under the nearest surface on its jaw
 /// line, executed as the policy executes an image grasp (its approach), labelled valid where
-/// the grasp serves the task and the closed hand holds the part at that depth: the negatives
-/// the turned crops never give, the same grasp too shallow or too deep.
+/// the grasp serves the task and, at that depth, the closed hand holds the part on the table
+/// and is clear of the place scene with the part in its place pose: the negatives the turned
+/// crops never give, the same grasp too shallow (no hold) or too deep (the hand in the
+/// fixture when placed).
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DepthSpec {
@@ -104,17 +106,21 @@ struct Params<'a> {
 #[derive(Serialize)]
 struct HoldParams<'a> {
     part: PartParams<'a>,
+    place: &'a SceneSpec,
     gripper: &'a Gripper,
     sampler: &'a SamplerConfig,
     approach: Approach,
     gripper_width_m: f64,
 }
 
-/// What the depth datapoints' hold check needs: the part, the hand, the friction it holds
-/// with, and how the policy turns an image grasp into a TCP pose.
+/// What the depth datapoints' hold check needs: the part, the place scene, the hand, the
+/// friction it holds with, and how the policy turns an image grasp into a TCP pose.
 #[derive(Clone, Debug)]
 pub struct HoldCheck {
     pub part: PartSpec,
+    /// Where the part goes next: a grasp that holds but puts the hand into a fixture there
+    /// does not serve the task at that depth.
+    pub place: SceneSpec,
     pub gripper: Gripper,
     pub sampler: SamplerConfig,
     pub approach: Approach,
@@ -141,11 +147,13 @@ pub struct BuildRecord {
     pub depths: Option<DepthCounts>,
 }
 
-/// The depth datapoints: how many, how many the hand holds, how many are labelled valid.
+/// The depth datapoints: how many, how many the hand holds, how many of those leave the hand
+/// clear of the place scene, how many are labelled valid.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct DepthCounts {
     pub datapoints: usize,
     pub held: usize,
+    pub held_and_placeable: usize,
     pub positives: usize,
 }
 
@@ -170,6 +178,7 @@ impl Stage for BuildStage {
             spec: &self.spec,
             hold: self.hold.as_ref().map(|h| HoldParams {
                 part: h.part.params(),
+                place: &h.place,
                 gripper: &h.gripper,
                 sampler: &h.sampler,
                 approach: h.approach,
@@ -194,7 +203,11 @@ impl Stage for BuildStage {
         let mut points = Vec::new();
         let mut grasps = 0;
         let hold = match (&self.hold, &self.spec.depths) {
-            (Some(h), Some(d)) => Some((h, d, h.part.solid().context("part")?)),
+            (Some(h), Some(d)) => {
+                let solid = h.part.solid().context("part")?;
+                let place = h.place.build(&solid).context("place")?;
+                Some((h, d, solid, place))
+            }
             _ => None,
         };
         let mut depth_counts = DepthCounts::default();
@@ -218,12 +231,13 @@ impl Stage for BuildStage {
             let t_world_camera = Pose3::from(&frame.camera_pose);
             let t_world_object = Pose3::from(&frame.object_pose);
             let scene = Scene::new("pick", t_world_object, &[])?;
-            let hand = hold.as_ref().map(|(h, d, solid)| {
+            let hand = hold.as_ref().map(|(h, d, solid, place)| {
                 let com = solid.mass_properties().com;
                 (
                     *h,
                     *d,
                     Sampler::new(solid, com, &scene, &h.gripper, &h.sampler),
+                    Sampler::new(solid, com, place, &h.gripper, &h.sampler),
                     max_width_px(&view, &k, h.gripper_width_m),
                 )
             });
@@ -242,19 +256,20 @@ impl Stage for BuildStage {
                 };
                 let pose = |angle: f64| pose_at(angle, g.depth);
                 let crop = grasp_crop(&image, g.u, g.v, g.angle, self.spec.crop_size);
-                if let Some((h, d, sampler, width_px)) = &hand {
+                if let Some((h, d, pick, place, width_px)) = &hand {
                     let planar = ImageGrasp::new(g.u, g.v, g.angle, g.depth);
                     let table = Table::under(&t_world_camera, &view, &planar, *width_px);
                     for &offset in &d.offsets_m {
                         let at = ImageGrasp::new(g.u, g.v, g.angle, table.nearest_depth + offset);
                         let t_world_tcp =
                             t_world_camera * at.t_camera_grasp(&k, h.approach, &table);
-                        let held = sampler
-                            .close(&(t_world_object.inverse() * t_world_tcp))
-                            .is_ok();
-                        let valid = held && g.valid;
+                        let t_object_tcp = t_world_object.inverse() * t_world_tcp;
+                        let held = pick.close(&t_object_tcp).is_ok();
+                        let placeable = held && place.close(&t_object_tcp).is_ok();
+                        let valid = placeable && g.valid;
                         depth_counts.datapoints += 1;
                         depth_counts.held += usize::from(held);
+                        depth_counts.held_and_placeable += usize::from(placeable);
                         depth_counts.positives += usize::from(valid);
                         points.push(Datapoint {
                             image: crop.clone(),

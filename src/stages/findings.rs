@@ -108,8 +108,9 @@ pub fn built(b: &BuildRecord) -> Vec<String> {
     )];
     if let Some(depths) = &b.depths {
         lines.push(format!(
-            "depth datapoints: {}, of which the hand holds the part in {} and {} are valid",
-            depths.datapoints, depths.held, depths.positives
+            "depth datapoints: {}, of which the hand holds the part in {}, {} of these clear of \
+             the place scene, and {} are valid",
+            depths.datapoints, depths.held, depths.held_and_placeable, depths.positives
         ));
     }
     lines

@@ -239,6 +239,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                     let policy = e.evaluate.as_ref().map(|ev| &ev.policy);
                     HoldCheck {
                         part: assembly.part.clone(),
+                        place: assembly.place_scene(),
                         gripper: e.gripper.clone(),
                         sampler: e.sampler.clone(),
                         approach: policy.map(|p| p.approach).unwrap_or_default(),
