@@ -2,8 +2,9 @@
 # camera and from the other one, each evaluated on 100 frames of each camera (peg-100.yaml)
 # under both criteria.
 # - build.depths: every labelled grasp again with the TCP 0, 3, 6, 9 and 12 mm under the
-#   nearest surface on its jaw line, labelled valid only where the closed hand holds the part
-#   there (and the grasp serves the task): the dataset then teaches depth.
+#   nearest surface on its jaw line, labelled valid only where the grasp serves the task and,
+#   at that depth, the closed hand holds the part and is clear of the place scene: the dataset
+#   then teaches depth.
 # - evaluate.policy.depth_range: the search's TCP depths from the training grasps (on the peg
 #   1.9-10.2 mm under the surface) instead of the 0-2 mm peg.yaml sets by hand.
 # - evaluate.policy.approach: down the table's normal instead of along the tilted camera ray.
