@@ -199,5 +199,8 @@ fn bad_evaluations_are_named() {
         "{err}"
     );
     let err = check_error(&["evaluate.policy.elite_fraction=0"]);
-    assert!(err.contains("elite_fraction must be in (0, 1]"), "{err}");
+    assert!(
+        err.contains("evaluate.policy.elite_fraction: must be in (0, 1]"),
+        "{err}"
+    );
 }

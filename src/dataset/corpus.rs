@@ -4,7 +4,7 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use anyhow::{Context, Result, ensure};
+use anyhow::{Context, Result};
 use parry3d_f64::math::{Pose3, Rot3, Vector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -21,6 +21,9 @@ use crate::render::frames::{LabelledGrasp, project_grasps};
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::procedural::{ObjectSpec, random_parts};
 use crate::scene::{Scene, Solid, stable_poses};
+use crate::spec::invalid::{
+    Checked, Invalid, at_least, expect, non_negative, ordered, positive, within,
+};
 
 /// Dex-Net 2.0's rendering distribution.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -108,29 +111,59 @@ fn default_val() -> f64 {
     0.2
 }
 
+impl CameraDistribution {
+    pub fn validate(&self) -> Checked {
+        ordered("distance_m", self.distance_m)?;
+        positive("distance_m[0]", self.distance_m[0])?;
+        ordered("polar_deg", self.polar_deg)?;
+        within("polar_deg[1]", self.polar_deg[1], 0.0, 80.0)?;
+        ordered("focal_px", self.focal_px)?;
+        positive("focal_px[0]", self.focal_px[0])?;
+        non_negative("planar_offset_m", self.planar_offset_m)
+    }
+}
+
 impl CorpusSpec {
-    pub fn validate(&self) -> Result<()> {
-        ensure!(
-            self.objects >= 2,
-            "corpus.objects: at least 2 (one to validate on)"
-        );
-        self.shapes.validate().context("corpus.shapes")?;
-        Gripper {
-            opening: self.gripper_opening,
-        }
-        .validate()
-        .context("corpus.gripper_opening")?;
+    /// Each setting in its range, named by its key under the corpus section.
+    pub fn validate(&self) -> Checked {
+        self.sampler.validate().map_err(|e| e.within("sampler"))?;
+        self.camera.validate().map_err(|e| e.within("camera"))?;
+        within(
+            "max_approach_angle_deg",
+            self.max_approach_angle_deg,
+            0.0,
+            90.0,
+        )?;
+        at_least("objects", self.objects as u64, 2)?;
+        expect(
+            "val_fraction",
+            self.val_fraction > 0.0 && self.val_fraction < 1.0,
+            || {
+                format!(
+                    "must be between 0 and 1 (both sides of the split need objects), got {}",
+                    self.val_fraction
+                )
+            },
+        )?;
         check_crop(
             self.crop_size,
             self.camera.width as usize,
             self.camera.height as usize,
         )
-        .context("corpus.crop_size")?;
-        ensure!(
-            self.val_fraction > 0.0 && self.val_fraction < 1.0,
-            "corpus.val_fraction must be between 0 and 1"
-        );
-        Ok(())
+        .map_err(|e| Invalid::new("crop_size", format!("{e} of pretrain.corpus.camera")))?;
+        for (key, n) in [
+            ("stable_poses", self.stable_poses),
+            ("grasps_per_pose", self.grasps_per_pose),
+            ("images_per_pose", self.images_per_pose),
+        ] {
+            at_least(key, n as u64, 1)?;
+        }
+        self.shapes.validate().map_err(|e| e.within("shapes"))?;
+        Gripper {
+            opening: self.gripper_opening,
+        }
+        .validate()
+        .map_err(|e| Invalid::new("gripper_opening", e.message))
     }
 }
 
@@ -317,7 +350,7 @@ pub fn corpus(
     seed: u64,
     on_object: &(dyn Fn(usize) + Sync),
 ) -> Result<(Vec<Datapoint>, Vec<ObjectRecord>)> {
-    spec.validate()?;
+    spec.validate().map_err(|e| e.within("corpus"))?;
     let done = AtomicUsize::new(0);
     let mut results: Vec<(u32, Result<(Vec<Datapoint>, ObjectRecord)>)> = (0..spec.total_objects()
         as u32)
@@ -400,9 +433,9 @@ mod tests {
     fn bad_settings_name_the_key() {
         let mut spec = tiny();
         spec.crop_size = 700;
-        assert!(format!("{:#}", spec.validate().unwrap_err()).contains("corpus.crop_size"));
+        assert_eq!(spec.validate().unwrap_err().path, "crop_size");
         spec.crop_size = 96;
         spec.gripper_opening = 0.2;
-        assert!(format!("{:#}", spec.validate().unwrap_err()).contains("corpus.gripper_opening"));
+        assert_eq!(spec.validate().unwrap_err().path, "gripper_opening");
     }
 }

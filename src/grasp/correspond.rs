@@ -9,11 +9,24 @@ use std::f64::consts::PI;
 use parry3d_f64::math::{Pose3, Rot3};
 use serde::{Deserialize, Serialize};
 
+use crate::spec::invalid::{Checked, expect, positive};
+
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Tolerance {
     pub position_m: f64,
     pub angle_deg: f64,
+}
+
+impl Tolerance {
+    pub fn validate(&self) -> Checked {
+        positive("position_m", self.position_m)?;
+        expect(
+            "angle_deg",
+            self.angle_deg > 0.0 && self.angle_deg <= 180.0,
+            || format!("must be in (0, 180] degrees, got {}", self.angle_deg),
+        )
+    }
 }
 
 impl Default for Tolerance {

@@ -5,10 +5,11 @@
 //! x = y cross z. Numbers from the hand's published geometry, in its hand frame, whose origin
 //! is 0.1034 m behind the TCP along z.
 
-use anyhow::{Result, bail};
 use parry3d_f64::math::{Pose3, Vector};
 use parry3d_f64::shape::Cuboid;
 use serde::{Deserialize, Serialize};
+
+use crate::spec::invalid::{Checked, expect};
 
 /// Hand frame to TCP along z (m).
 pub const TCP_OFFSET: f64 = 0.1034;
@@ -19,20 +20,12 @@ pub const MAX_OPENING: f64 = 0.08;
 #[serde(deny_unknown_fields)]
 pub struct Gripper {
     /// How far the fingers are opened for the approach (m), at most 0.08.
-    #[serde(default = "default_opening", deserialize_with = "opening")]
+    #[serde(default = "default_opening")]
     pub opening: f64,
 }
 
 fn default_opening() -> f64 {
     MAX_OPENING
-}
-
-/// Read and checked in one step, so an impossible opening is reported at its line.
-fn opening<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    let value = f64::deserialize(d)?;
-    let gripper = Gripper { opening: value };
-    gripper.validate().map_err(serde::de::Error::custom)?;
-    Ok(value)
 }
 
 impl Default for Gripper {
@@ -52,14 +45,18 @@ pub struct HandBox {
 }
 
 impl Gripper {
-    pub fn validate(&self) -> Result<()> {
-        if !(self.opening > 0.0 && self.opening <= MAX_OPENING) {
-            bail!(
-                "impossible gripper opening {} m: the Franka hand opens from 0 to {MAX_OPENING} m",
-                self.opening
-            );
-        }
-        Ok(())
+    pub fn validate(&self) -> Checked {
+        expect(
+            "opening",
+            self.opening > 0.0 && self.opening <= MAX_OPENING,
+            || {
+                format!(
+                    "impossible gripper opening {} m: the Franka hand opens from 0 to \
+                     {MAX_OPENING} m",
+                    self.opening
+                )
+            },
+        )
     }
 
     /// The hand's collision boxes with the fingers `opening` apart.

@@ -18,6 +18,7 @@ use super::gripper::{Gripper, HandBox};
 use super::quality::{Contact, ContactModel, ferrari_canny_l1, force_closure};
 use crate::random::gaussian;
 use crate::scene::{Scene, Solid};
+use crate::spec::invalid::{Checked, at_least, non_negative, positive};
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -38,6 +39,18 @@ pub struct SamplerConfig {
     pub robust_samples: usize,
     /// Candidates drawn per run before giving up on reaching the target.
     pub max_candidates: usize,
+}
+
+impl SamplerConfig {
+    /// Each setting in its range, named by its key under the sampler's section.
+    pub fn validate(&self) -> Checked {
+        positive("friction", self.friction)?;
+        non_negative("min_contact_distance", self.min_contact_distance)?;
+        at_least("approach_directions", self.approach_directions as u64, 1)?;
+        positive("approach_distance", self.approach_distance)?;
+        at_least("robust_samples", self.robust_samples as u64, 1)?;
+        at_least("max_candidates", self.max_candidates as u64, 1)
+    }
 }
 
 impl Default for SamplerConfig {

@@ -13,7 +13,7 @@
 //! fit steps down a ladder (the covariances regularised harder, then fewer components, then
 //! one Gaussian around the elite, which cannot fail) and the plan records each step down.
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Result, bail};
 use linfa::DatasetBase;
 use linfa::traits::Fit as _;
 use linfa_clustering::GaussianMixtureModel;
@@ -29,6 +29,7 @@ use super::{Approach, ImageGrasp};
 use crate::model::numerics::Mode;
 use crate::random::gaussian;
 use crate::render::camera::Intrinsics;
+use crate::spec::invalid::{Checked, at_least, expect, positive};
 
 /// The policy's settings; the defaults are Dex-Net 2.0's.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -108,26 +109,23 @@ impl Default for PolicySpec {
 }
 
 impl PolicySpec {
-    pub fn validate(&self) -> Result<()> {
-        if self.seed_samples == 0 || self.samples_per_iteration == 0 {
-            bail!("seed_samples and samples_per_iteration must be at least 1");
-        }
-        if !(self.elite_fraction > 0.0 && self.elite_fraction <= 1.0) {
-            bail!(
-                "elite_fraction must be in (0, 1], got {}",
-                self.elite_fraction
-            );
-        }
-        if !(self.gmm_component_fraction > 0.0 && self.gmm_component_fraction <= 1.0) {
-            bail!(
-                "gmm_component_fraction must be in (0, 1], got {}",
-                self.gmm_component_fraction
-            );
-        }
-        if self.gmm_reg_covar <= 0.0 {
-            bail!("gmm_reg_covar must be positive");
-        }
-        self.sampler.validate().context("sampler")
+    /// Each setting in its range, named by its key under `evaluate.policy`.
+    pub fn validate(&self) -> Checked {
+        at_least("seed_samples", self.seed_samples as u64, 1)?;
+        at_least(
+            "samples_per_iteration",
+            self.samples_per_iteration as u64,
+            1,
+        )?;
+        let fraction = |key: &str, x: f64| {
+            expect(key, x > 0.0 && x <= 1.0, || {
+                format!("must be in (0, 1], got {x}")
+            })
+        };
+        fraction("elite_fraction", self.elite_fraction)?;
+        fraction("gmm_component_fraction", self.gmm_component_fraction)?;
+        positive("gmm_reg_covar", self.gmm_reg_covar)?;
+        self.sampler.validate().map_err(|e| e.within("sampler"))
     }
 }
 

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::ImageGrasp;
 use crate::grasp::gripper::TCP_DEPTH_REACH;
 use crate::render::camera::Intrinsics;
+use crate::spec::invalid::{Checked, at_least, expect, non_negative, ordered, positive};
 
 /// The sampler's settings; the defaults are Dex-Net 2.0's policy configuration.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -50,39 +51,25 @@ impl Default for SamplerSpec {
 }
 
 impl SamplerSpec {
-    pub fn validate(&self) -> anyhow::Result<()> {
+    /// Each setting in its range, named by its key under the sampler's section.
+    pub fn validate(&self) -> Checked {
+        positive("friction", self.friction)?;
+        positive("depth_grad_threshold", self.depth_grad_threshold)?;
+        non_negative("smoothing_sigma_px", self.smoothing_sigma_px)?;
+        at_least("downsample", self.downsample as u64, 1)?;
+        non_negative("border_px", self.border_px)?;
+        ordered("depth_offsets_m", self.depth_offsets_m)?;
         let [lo, hi] = self.depth_offsets_m;
-        let checks = [
-            (self.friction > 0.0, "friction must be positive"),
-            (
-                self.depth_grad_threshold > 0.0,
-                "depth_grad_threshold must be positive",
-            ),
-            (
-                self.smoothing_sigma_px >= 0.0,
-                "smoothing_sigma_px must be 0 or more",
-            ),
-            (self.downsample >= 1, "downsample must be 1 or more"),
-            (self.border_px >= 0.0, "border_px must be 0 or more"),
-            (
-                lo <= hi,
-                "depth_offsets_m must be [low, high] with low <= high",
-            ),
-            (
-                lo >= TCP_DEPTH_REACH[0] && hi <= TCP_DEPTH_REACH[1],
-                "depth_offsets_m must lie within the hand's reach, -0.0088 to 0.045 m under the \
-                 nearest surface (the fingertips end 8.8 mm past the TCP, the fingers are 53.8 mm \
-                 long)",
-            ),
-            (
-                self.gripper_width_m > 0.0,
-                "gripper_width_m must be positive",
-            ),
-        ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, why)) => anyhow::bail!("{why}"),
-            None => Ok(()),
-        }
+        let [min, max] = TCP_DEPTH_REACH;
+        expect("depth_offsets_m", lo >= min && hi <= max, || {
+            format!(
+                "must lie within the hand's reach, {min:.4} to {max:.3} m under the nearest surface \
+                 (the fingertips end 8.8 mm past the TCP, the fingers are 53.8 mm long), got \
+                 {:?}",
+                self.depth_offsets_m
+            )
+        })?;
+        positive("gripper_width_m", self.gripper_width_m)
     }
 }
 
@@ -466,11 +453,6 @@ mod tests {
             depth_offsets_m: [0.04, 0.005],
             ..SamplerSpec::default()
         };
-        assert!(
-            spec.validate()
-                .unwrap_err()
-                .to_string()
-                .contains("depth_offsets_m")
-        );
+        assert_eq!(spec.validate().unwrap_err().path, "depth_offsets_m");
     }
 }

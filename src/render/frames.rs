@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::camera::Intrinsics;
 use super::depth::{Frame, TABLE_ID};
+use crate::spec::invalid::{Checked, non_negative, ordered};
 
 /// Where the part may lie in the frames: its resting pose moved to a random (x, y) and yaw.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -18,6 +19,13 @@ use super::depth::{Frame, TABLE_ID};
 pub struct Placement {
     pub x_range: [f64; 2],
     pub y_range: [f64; 2],
+}
+
+impl Placement {
+    pub fn validate(&self) -> Checked {
+        ordered("x_range", self.x_range)?;
+        ordered("y_range", self.y_range)
+    }
 }
 
 /// T_world_object of a frame drawn from its pose stream (`frame_rng(POSE, k)`, seeded by the
@@ -63,6 +71,13 @@ pub struct CameraJitter {
     pub position_m: f64,
     #[serde(default)]
     pub target_m: f64,
+}
+
+impl CameraJitter {
+    pub fn validate(&self) -> Checked {
+        non_negative("position_m", self.position_m)?;
+        non_negative("target_m", self.target_m)
+    }
 }
 
 /// A grasp as the image sees it (Dex-Net's planar grasp).

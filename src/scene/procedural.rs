@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::solid::{Part, PoseSpec, Primitive, Solid};
+use crate::spec::invalid::{Checked, expect};
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -43,19 +44,20 @@ impl Default for ObjectSpec {
 }
 
 impl ObjectSpec {
-    pub fn validate(&self) -> anyhow::Result<()> {
+    pub fn validate(&self) -> Checked {
         let [lo, hi] = self.primitives;
-        anyhow::ensure!(
-            lo >= 1 && lo <= hi,
-            "primitives must be [fewest, most] with 1 <= fewest <= most, not {:?}",
-            self.primitives
-        );
+        expect("primitives", lo >= 1 && lo <= hi, || {
+            format!(
+                "must be [fewest, most] with 1 <= fewest <= most, not {:?}",
+                self.primitives
+            )
+        })?;
         let [t0, t1] = self.thickness_m;
-        anyhow::ensure!(
+        expect(
+            "thickness_m",
             t0 > 0.0 && t0 <= t1 && t1 < self.longest_m,
-            "thickness_m must be a range of positive lengths below longest_m"
-        );
-        Ok(())
+            || "must be a range of positive lengths below longest_m".to_string(),
+        )
     }
 }
 

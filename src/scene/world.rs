@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::solid::{PoseSpec, Solid};
 use super::stable::{Resting, rest_on_table};
+use crate::spec::invalid::{Checked, expect};
 
 /// Which scene, as an experiment describes it.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -100,6 +101,19 @@ pub struct Scene {
 const TOUCH: f64 = 1e-4;
 
 impl BoxSpec {
+    pub fn validate(&self) -> Checked {
+        expect(
+            "size",
+            self.size.iter().all(|x| x.is_finite() && *x > 0.0),
+            || {
+                format!(
+                    "`{}`: edge lengths must be positive, got {:?}",
+                    self.name, self.size
+                )
+            },
+        )
+    }
+
     /// The box as an obstacle, its pose taken as T_world_box.
     pub fn obstacle(&self) -> Obstacle {
         Obstacle {

@@ -55,6 +55,21 @@ impl std::error::Error for Invalid {}
 /// Checks of settings, each naming the key it rejects.
 pub type Checked = Result<(), Invalid>;
 
+/// Each item of a list checked, an error named by the item's index (`[2].size`).
+pub fn each<T>(items: &[T], check: impl Fn(&T) -> Checked) -> Checked {
+    items
+        .iter()
+        .enumerate()
+        .try_for_each(|(i, item)| check(item).map_err(|e| e.within(&format!("[{i}]"))))
+}
+
+/// Every number finite.
+pub fn finite(path: &str, xs: &[f64]) -> Checked {
+    expect(path, xs.iter().all(|x| x.is_finite()), || {
+        format!("must be finite numbers, got {xs:?}")
+    })
+}
+
 /// `x > 0` (and finite).
 pub fn positive(path: &str, x: f64) -> Checked {
     expect(path, x.is_finite() && x > 0.0, || {
@@ -143,6 +158,16 @@ fn segments(path: &str) -> Vec<Segment<'_>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_list_item_is_named_by_its_index_under_the_list() {
+        let sizes = [1.0, -2.0, 3.0];
+        let err = each(&sizes, |x| positive("size", *x))
+            .unwrap_err()
+            .within("place.obstacles");
+        assert_eq!(err.path, "place.obstacles[1].size");
+        assert!(each(&sizes[..1], |x| positive("size", *x)).is_ok());
+    }
 
     #[test]
     fn an_error_points_at_the_value_or_at_the_section_that_defaults_it() {

@@ -16,11 +16,12 @@ use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
 use crate::dataset::dexnet::{Datapoint, DatasetStats, SplitBy, TASK_LABELS, write_dataset};
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
-use crate::grasp::gripper::Gripper;
+use crate::grasp::gripper::{Gripper, TCP_DEPTH_REACH};
 use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::policy::sampler::{DepthView, max_width_px};
 use crate::policy::{Approach, ImageGrasp, Table};
 use crate::scene::{Scene, SceneSpec};
+use crate::spec::invalid::{Checked, expect};
 
 /// The build stage's output folder: `build.json` and the dataset folder.
 pub struct BuildOutput {
@@ -73,6 +74,44 @@ pub struct BuildSpec {
 pub struct DepthSpec {
     /// The offsets (m): 0 puts the TCP on the nearest surface, positive values under it.
     pub offsets_m: Vec<f64>,
+}
+
+impl BuildSpec {
+    pub fn validate(&self) -> Checked {
+        expect(
+            "val_fraction",
+            self.val_fraction > 0.0 && self.val_fraction < 1.0,
+            || {
+                format!(
+                    "must be between 0 and 1 (both sides of the split need frames), got {}",
+                    self.val_fraction
+                )
+            },
+        )?;
+        if let Some(d) = &self.depths {
+            d.validate().map_err(|e| e.within("depths"))?;
+        }
+        Ok(())
+    }
+}
+
+impl DepthSpec {
+    pub fn validate(&self) -> Checked {
+        expect("offsets_m", !self.offsets_m.is_empty(), || {
+            "needs at least one TCP offset (m under the nearest surface)".to_string()
+        })?;
+        let [lo, hi] = TCP_DEPTH_REACH;
+        for &offset in &self.offsets_m {
+            expect("offsets_m", (lo..=hi).contains(&offset), || {
+                format!(
+                    "{offset} m is beyond the hand's reach: the TCP can sit {lo:.4} to {hi:.4} m \
+                     under the nearest surface (the fingertips end 8.8 mm past it, the fingers \
+                     are 53.8 mm long)"
+                )
+            })?;
+        }
+        Ok(())
+    }
 }
 
 fn default_crop() -> usize {

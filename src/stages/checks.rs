@@ -1,133 +1,66 @@
 //! The experiment's settings against what its stages accept, before anything runs.
 //!
 //! Every check names the key it rejects, so `check` and `run` report it at its line in the
-//! file (`spec::locate`). The stages and domain modules keep their own checks as a second line,
-//! for experiments built in code.
+//! file (`spec::locate`). A section's own ranges are checked by its type's `validate` (next to
+//! the type, returning a `spec::invalid::Checked` with the key under the section); this file
+//! holds what only the whole experiment can say and puts each section's checks under its key.
 
 use std::collections::BTreeMap;
 
 use parry3d_f64::math::Vector;
 
-use super::{CameraSpec, Experiment, ModelSource, PartSpec, RenderSpec, Sampling};
-use crate::dataset::crop::check_crop;
-use crate::grasp::correspond::Tolerance;
-use crate::grasp::gripper::TCP_DEPTH_REACH;
-use crate::grasp::sampler::SamplerConfig;
-use crate::render::frames::{CameraJitter, Placement};
-use crate::robot::pick_place::RobotSpec;
+use super::{CameraSpec, Experiment, ModelSource, PartSpec};
+use crate::render::frames::Placement;
 use crate::scene::BoxSpec;
-use crate::spec::invalid::{
-    Checked, Invalid, at_least, expect, non_negative, ordered, positive, within,
-};
+use crate::spec::invalid::{Checked, Invalid, at_least, each, expect, finite, within};
 
 impl Experiment {
-    /// Every setting a stage would reject, named by its key.
+    /// Every setting a stage would reject, named by its key: each section's own checks (next
+    /// to its type), then what only the whole experiment can say (a crop against a camera,
+    /// frames against frames, models against the sections that make them, the task's
+    /// geometry).
     pub fn validate(&self) -> Checked {
-        sampler(&self.sampler).map_err(|e| e.within("sampler"))?;
+        self.sampler.validate().map_err(|e| e.within("sampler"))?;
         if let Some(p) = &self.pick {
-            sampling(&p.sampling).map_err(|e| e.within("pick.sampling"))?;
+            p.sampling
+                .validate()
+                .map_err(|e| e.within("pick.sampling"))?;
             finite("pick.position", &p.position)?;
         }
         if let Some(p) = &self.place {
-            sampling(&p.sampling).map_err(|e| e.within("place.sampling"))?;
-            boxes(&p.obstacles).map_err(|e| e.within("place.obstacles"))?;
+            p.sampling
+                .validate()
+                .map_err(|e| e.within("place.sampling"))?;
+            each(&p.obstacles, BoxSpec::validate).map_err(|e| e.within("place.obstacles"))?;
         }
-        tolerance(&self.label.tolerance).map_err(|e| e.within("label.tolerance"))?;
-        robot(&self.robot).map_err(|e| e.within("robot"))?;
+        self.label
+            .tolerance
+            .validate()
+            .map_err(|e| e.within("label.tolerance"))?;
+        self.robot.validate().map_err(|e| e.within("robot"))?;
         for (name, c) in &self.cameras {
-            camera(c).map_err(|e| e.within(&format!("cameras.{name}")))?;
+            c.validate()
+                .map_err(|e| e.within(&format!("cameras.{name}")))?;
         }
-        expect(
-            "build.val_fraction",
-            self.build.val_fraction > 0.0 && self.build.val_fraction < 1.0,
-            || {
-                format!(
-                    "must be between 0 and 1 (both sides of the split need frames), got {}",
-                    self.build.val_fraction
-                )
-            },
-        )?;
-        if let Some(d) = &self.build.depths {
-            expect("build.depths.offsets_m", !d.offsets_m.is_empty(), || {
-                "needs at least one TCP offset (m under the nearest surface)".to_string()
-            })?;
-            let [lo, hi] = TCP_DEPTH_REACH;
-            for &offset in &d.offsets_m {
-                expect(
-                    "build.depths.offsets_m",
-                    (lo..=hi).contains(&offset),
-                    || {
-                        format!(
-                            "{offset} m is beyond the hand's reach: the TCP can sit {lo:.4} to \
-                         {hi:.4} m under the nearest surface (the fingertips end 8.8 mm past it, \
-                         the fingers are 53.8 mm long)"
-                        )
-                    },
-                )?;
-            }
-        }
+        self.build.validate().map_err(|e| e.within("build"))?;
         if let Some(r) = &self.render {
-            render(r).map_err(|e| e.within("render"))?;
+            r.validate().map_err(|e| e.within("render"))?;
             if let Some(c) = self.cameras.get(&r.camera) {
-                crop_fits("build.crop_size", self.build.crop_size, c, &r.camera)?;
+                c.fits_crop("build.crop_size", self.build.crop_size, &r.camera)?;
             }
         }
+        self.gripper.validate().map_err(|e| e.within("gripper"))?;
         if let Some(f) = &self.finetune {
-            f.train.validate().map_err(|e| e.within("finetune.train"))?;
+            f.validate().map_err(|e| e.within("finetune"))?;
         }
         if let Some(p) = &self.pretrain {
-            sampler(&p.corpus.sampler).map_err(|e| e.within("pretrain.corpus.sampler"))?;
-            let c = &p.corpus.camera;
-            ordered("pretrain.corpus.camera.distance_m", c.distance_m)?;
-            positive("pretrain.corpus.camera.distance_m[0]", c.distance_m[0])?;
-            ordered("pretrain.corpus.camera.polar_deg", c.polar_deg)?;
-            within(
-                "pretrain.corpus.camera.polar_deg[1]",
-                c.polar_deg[1],
-                0.0,
-                80.0,
-            )?;
-            ordered("pretrain.corpus.camera.focal_px", c.focal_px)?;
-            positive("pretrain.corpus.camera.focal_px[0]", c.focal_px[0])?;
-            non_negative("pretrain.corpus.camera.planar_offset_m", c.planar_offset_m)?;
-            within(
-                "pretrain.corpus.max_approach_angle_deg",
-                p.corpus.max_approach_angle_deg,
-                0.0,
-                90.0,
-            )?;
-            at_least("pretrain.corpus.objects", p.corpus.objects as u64, 2)?;
-            expect(
-                "pretrain.corpus.val_fraction",
-                p.corpus.val_fraction > 0.0 && p.corpus.val_fraction < 1.0,
-                || {
-                    format!(
-                        "must be between 0 and 1 (both sides of the split need objects), got {}",
-                        p.corpus.val_fraction
-                    )
-                },
-            )?;
-            check_crop(p.corpus.crop_size, c.width as usize, c.height as usize).map_err(|e| {
-                Invalid::new(
-                    "pretrain.corpus.crop_size",
-                    format!("{e} of pretrain.corpus.camera"),
-                )
-            })?;
-            for (key, n) in [
-                ("stable_poses", p.corpus.stable_poses),
-                ("grasps_per_pose", p.corpus.grasps_per_pose),
-                ("images_per_pose", p.corpus.images_per_pose),
-            ] {
-                at_least(&format!("pretrain.corpus.{key}"), n as u64, 1)?;
-            }
-            p.corpus
-                .validate()
-                .map_err(|e| Invalid::new("pretrain.corpus", format!("{e:#}")))?;
-            p.train.validate().map_err(|e| e.within("pretrain.train"))?;
-            at_least("pretrain.chunk_epochs", p.chunk_epochs as u64, 1)?;
+            p.validate().map_err(|e| e.within("pretrain"))?;
         }
         self.task_geometry()?;
         if let Some(ev) = &self.evaluate {
+            ev.policy
+                .validate()
+                .map_err(|e| e.within("evaluate.policy"))?;
             for (j, m) in ev.models.iter().enumerate() {
                 let at = format!("evaluate.models[{j}]");
                 match m.model {
@@ -164,7 +97,8 @@ impl Experiment {
                     })?;
                 }
                 if let Some(p) = &set.placement {
-                    placement(p).map_err(|e| e.within(&format!("{at}.placement")))?;
+                    p.validate()
+                        .map_err(|e| e.within(&format!("{at}.placement")))?;
                 }
                 if let Some(n) = &set.noise {
                     n.validate().map_err(|e| e.within(&format!("{at}.noise")))?;
@@ -197,7 +131,7 @@ impl Experiment {
                         Some(_) => format!("evaluate.models[{j}].crop_size"),
                         None => "build.crop_size".to_string(),
                     };
-                    crop_fits(&key, crop, c, &set.camera)?;
+                    c.fits_crop(&key, crop, &set.camera)?;
                 }
             }
         }
@@ -320,105 +254,4 @@ fn in_view(
         }
     }
     Ok(())
-}
-
-fn finite(path: &str, xs: &[f64]) -> Checked {
-    expect(path, xs.iter().all(|x| x.is_finite()), || {
-        format!("must be finite numbers, got {xs:?}")
-    })
-}
-
-fn sampler(s: &SamplerConfig) -> Checked {
-    positive("friction", s.friction)?;
-    non_negative("min_contact_distance", s.min_contact_distance)?;
-    at_least("approach_directions", s.approach_directions as u64, 1)?;
-    positive("approach_distance", s.approach_distance)?;
-    at_least("robust_samples", s.robust_samples as u64, 1)?;
-    at_least("max_candidates", s.max_candidates as u64, 1)
-}
-
-fn sampling(s: &Sampling) -> Checked {
-    at_least("runs", s.runs as u64, 1)?;
-    at_least("grasps_per_run", s.grasps_per_run as u64, 1)?;
-    if let Some(a) = s.max_approach_angle_deg {
-        expect("max_approach_angle_deg", a > 0.0 && a <= 90.0, || {
-            format!("must be in (0, 90] degrees from straight down, got {a}")
-        })?;
-    }
-    Ok(())
-}
-
-fn tolerance(t: &Tolerance) -> Checked {
-    positive("position_m", t.position_m)?;
-    expect(
-        "angle_deg",
-        t.angle_deg > 0.0 && t.angle_deg <= 180.0,
-        || format!("must be in (0, 180] degrees, got {}", t.angle_deg),
-    )
-}
-
-fn boxes(boxes: &[BoxSpec]) -> Checked {
-    for (i, b) in boxes.iter().enumerate() {
-        expect(
-            &format!("[{i}].size"),
-            b.size.iter().all(|x| x.is_finite() && *x > 0.0),
-            || {
-                format!(
-                    "`{}`: edge lengths must be positive, got {:?}",
-                    b.name, b.size
-                )
-            },
-        )?;
-    }
-    Ok(())
-}
-
-fn robot(r: &RobotSpec) -> Checked {
-    at_least("q7_samples", r.q7_samples as u64, 1)?;
-    positive("max_joint_step_rad", r.max_joint_step_rad)?;
-    let m = &r.motions;
-    positive("motions.approach", m.approach)?;
-    non_negative("motions.lift", m.lift)?;
-    non_negative("motions.lower", m.lower)?;
-    non_negative("motions.retreat", m.retreat)?;
-    positive("motions.step", m.step)?;
-    boxes(&r.obstacles).map_err(|e| e.within("obstacles"))
-}
-
-/// The intrinsics resolve and the camera is above the table, looking down at it.
-fn camera(c: &CameraSpec) -> Checked {
-    c.intrinsics
-        .resolve()
-        .map_err(|e| Invalid::new("intrinsics", e))?;
-    c.extrinsics
-        .resolve()
-        .map_err(|e| Invalid::new("extrinsics", e))?;
-    Ok(())
-}
-
-fn crop_fits(path: &str, crop: usize, c: &CameraSpec, name: &str) -> Checked {
-    let Ok(k) = c.intrinsics.resolve() else {
-        return Ok(()); // reported with the camera
-    };
-    check_crop(crop, k.width as usize, k.height as usize)
-        .map_err(|e| Invalid::new(path, format!("{e} of camera `{name}`")))
-}
-
-fn render(r: &RenderSpec) -> Checked {
-    at_least("frames", r.frames, 1)?;
-    placement(&r.placement).map_err(|e| e.within("placement"))?;
-    if let Some(j) = &r.camera_jitter {
-        jitter(j).map_err(|e| e.within("camera_jitter"))?;
-    }
-    r.noise.validate().map_err(|e| e.within("noise"))
-}
-
-fn placement(p: &Placement) -> Checked {
-    ordered("x_range", p.x_range)?;
-    ordered("y_range", p.y_range)
-}
-
-fn jitter(j: &CameraJitter) -> Checked {
-    non_negative("position_m", j.position_m)?;
-    non_negative("target_m", j.target_m)
 }

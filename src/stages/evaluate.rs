@@ -99,19 +99,12 @@ impl EvaluationOutput {
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EvaluateSpec {
-    #[serde(default, deserialize_with = "policy")]
+    #[serde(default)]
     pub policy: PolicySpec,
     /// Table rows, in order.
     pub models: Vec<ModelVariant>,
     /// One table each, in order.
     pub sets: Vec<EvalSet>,
-}
-
-fn policy<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PolicySpec, D::Error> {
-    let spec = PolicySpec::deserialize(d)?;
-    spec.validate()
-        .map_err(|e| serde::de::Error::custom(format!("{e:#}")))?;
-    Ok(spec)
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]

@@ -13,6 +13,7 @@ use crate::model::job::{FinetuneJob, Job, TrainedOutput};
 use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
 use crate::spec::FilePath;
+use crate::spec::invalid::{Checked, Invalid};
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -21,7 +22,7 @@ pub struct FinetuneSpec {
     pub base_model: FilePath,
     /// Layers up to and including this one are kept, the rest re-initialised (gqcnn's
     /// `base_model.output_layer`).
-    #[serde(default = "default_base_layer", deserialize_with = "layer_name")]
+    #[serde(default = "default_base_layer")]
     pub base_layer: String,
     /// Train the kept layers too (gqcnn's `optimize_base_layers`); frozen by default.
     #[serde(default)]
@@ -33,11 +34,12 @@ fn default_base_layer() -> String {
     "conv2_2".to_string()
 }
 
-/// Checked when read, so a misspelt layer is reported at its line.
-fn layer_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error> {
-    let name = String::deserialize(d)?;
-    crate::model::arch::layer_index(&name).map_err(serde::de::Error::custom)?;
-    Ok(name)
+impl FinetuneSpec {
+    pub fn validate(&self) -> Checked {
+        crate::model::arch::layer_index(&self.base_layer)
+            .map_err(|e| Invalid::new("base_layer", format!("{e:#}")))?;
+        self.train.validate().map_err(|e| e.within("train"))
+    }
 }
 
 /// What a finetune stage's key covers: the base model enters by content, as inputs, so where

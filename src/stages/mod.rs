@@ -27,6 +27,7 @@ use std::collections::BTreeMap;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::dataset::crop::check_crop;
 use crate::engine::{Input, Reservation};
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
@@ -37,6 +38,7 @@ use crate::render::noise::NoiseSpec;
 use crate::robot::pick_place::RobotSpec;
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
+use crate::spec::invalid::{Checked, Invalid, at_least, expect};
 
 pub use build::{
     BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck,
@@ -224,6 +226,41 @@ pub struct RenderSpec {
     pub noise: NoiseSpec,
 }
 
+impl CameraSpec {
+    /// The intrinsics and the extrinsics resolve (a camera above the table, looking down).
+    pub fn validate(&self) -> Checked {
+        self.intrinsics
+            .resolve()
+            .map_err(|e| Invalid::new("intrinsics", e))?;
+        self.extrinsics
+            .resolve()
+            .map_err(|e| Invalid::new("extrinsics", e))?;
+        Ok(())
+    }
+
+    /// A crop of `crop` px fits this camera's image; `path` is the key that set the crop.
+    pub fn fits_crop(&self, path: &str, crop: usize, name: &str) -> Checked {
+        let Ok(k) = self.intrinsics.resolve() else {
+            return Ok(()); // reported with the camera
+        };
+        check_crop(crop, k.width as usize, k.height as usize)
+            .map_err(|e| Invalid::new(path, format!("{e} of camera `{name}`")))
+    }
+}
+
+impl RenderSpec {
+    pub fn validate(&self) -> Checked {
+        at_least("frames", self.frames, 1)?;
+        self.placement
+            .validate()
+            .map_err(|e| e.within("placement"))?;
+        if let Some(j) = &self.camera_jitter {
+            j.validate().map_err(|e| e.within("camera_jitter"))?;
+        }
+        self.noise.validate().map_err(|e| e.within("noise"))
+    }
+}
+
 /// The part: `{parts: [...]}`, a union of posed primitives, or `{mesh: {file, unit}}`.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -291,6 +328,19 @@ pub struct Sampling {
     /// Keep only approaches within this angle of straight down (degrees).
     #[serde(default)]
     pub max_approach_angle_deg: Option<f64>,
+}
+
+impl Sampling {
+    pub fn validate(&self) -> Checked {
+        at_least("runs", self.runs as u64, 1)?;
+        at_least("grasps_per_run", self.grasps_per_run as u64, 1)?;
+        if let Some(a) = self.max_approach_angle_deg {
+            expect("max_approach_angle_deg", a > 0.0 && a <= 90.0, || {
+                format!("must be in (0, 90] degrees from straight down, got {a}")
+            })?;
+        }
+        Ok(())
+    }
 }
 
 /// The pick scene: the part resting on the table.

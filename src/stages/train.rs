@@ -15,6 +15,7 @@ use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
 use crate::model::job::{Job, TrainJob, TrainedOutput};
 use crate::model::numerics::Numerics;
 use crate::model::{Architecture, TrainConfig};
+use crate::spec::invalid::{Checked, at_least};
 
 /// `pretrain:`: the corpus and how the base model is trained on it.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -36,6 +37,12 @@ fn one() -> usize {
 }
 
 impl PretrainSpec {
+    pub fn validate(&self) -> Checked {
+        self.corpus.validate().map_err(|e| e.within("corpus"))?;
+        self.train.validate().map_err(|e| e.within("train"))?;
+        at_least("chunk_epochs", self.chunk_epochs as u64, 1)
+    }
+
     /// The chain's chunks as `(first epoch, epochs)`, in order.
     pub fn chunks(&self) -> Vec<(usize, usize)> {
         let step = self.chunk_epochs.max(1);

@@ -1,3 +1,3 @@
-# expect: 3:20: evaluate.policy: elite_fraction must be in (0, 1], got 1.5
+# expect: 3:37: evaluate.policy.elite_fraction: must be in (0, 1], got 1.5
 include: ../../experiments/peg.yaml
 evaluate: {policy: {elite_fraction: 1.5}}

@@ -1,3 +1,3 @@
-# expect: 3:20: evaluate.policy: sampler: friction must be positive
+# expect: 3:41: evaluate.policy.sampler.friction: must be positive, got -1
 include: ../../experiments/peg.yaml
 evaluate: {policy: {sampler: {friction: -1}}}

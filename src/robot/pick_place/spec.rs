@@ -1,20 +1,20 @@
 //! `robot:` in an experiment file: the Panda's base, the obstacles it must avoid, its IK and
 //! motion settings.
 
-use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use crate::scene::{BoxSpec, PoseSpec};
+use crate::spec::invalid::{Checked, at_least, each, expect, non_negative, positive};
 
 /// The robot in an experiment file.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
     /// T_world_base; the base stands on the table (z >= 0).
-    #[serde(default, deserialize_with = "base_pose")]
+    #[serde(default)]
     pub base: PoseSpec,
     /// Added to every link capsule's radius (m); the maker plans with 0.03.
-    #[serde(default, deserialize_with = "margin")]
+    #[serde(default)]
     pub margin: f64,
     /// Values of the redundant q7 tried at each IK pose.
     #[serde(default = "default_q7")]
@@ -36,25 +36,35 @@ fn default_jump() -> f64 {
     0.3
 }
 
-fn margin<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    let m = f64::deserialize(d)?;
-    if !(m.is_finite() && m >= 0.0) {
-        return Err(serde::de::Error::custom(format!(
-            "the safety margin must be zero or more metres, not {m}"
-        )));
+impl RobotSpec {
+    pub fn validate(&self) -> Checked {
+        expect("base", self.base.position[2] >= 0.0, || {
+            format!(
+                "the base is {} m below the table top (z = 0): the robot would stand inside the \
+                 table",
+                -self.base.position[2]
+            )
+        })?;
+        expect(
+            "margin",
+            self.margin.is_finite() && self.margin >= 0.0,
+            || {
+                format!(
+                    "the safety margin must be zero or more metres, not {}",
+                    self.margin
+                )
+            },
+        )?;
+        at_least("q7_samples", self.q7_samples as u64, 1)?;
+        positive("max_joint_step_rad", self.max_joint_step_rad)?;
+        let m = &self.motions;
+        positive("motions.approach", m.approach)?;
+        non_negative("motions.lift", m.lift)?;
+        non_negative("motions.lower", m.lower)?;
+        non_negative("motions.retreat", m.retreat)?;
+        positive("motions.step", m.step)?;
+        each(&self.obstacles, BoxSpec::validate).map_err(|e| e.within("obstacles"))
     }
-    Ok(m)
-}
-
-fn base_pose<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PoseSpec, D::Error> {
-    let pose = PoseSpec::deserialize(d)?;
-    if pose.position[2] < 0.0 {
-        return Err(serde::de::Error::custom(format!(
-            "the base is {} m below the table top (z = 0): the robot would stand inside the table",
-            -pose.position[2]
-        )));
-    }
-    Ok(pose)
 }
 
 impl Default for RobotSpec {
