@@ -67,6 +67,9 @@ impl OptimizerState {
                 if !grad.defined() {
                     continue;
                 }
+                if self.optimizer == Optimizer::Sgd && self.sgd_in_place(name, &p, &grad, lr) {
+                    continue;
+                }
                 let grad = if self.weight_decay != 0.0 {
                     &grad + &p * self.weight_decay
                 } else {
@@ -97,6 +100,54 @@ impl OptimizerState {
         };
         self.buffers.insert(key, buf.shallow_clone());
         buf
+    }
+
+    /// SGD's update of one parameter in a single pass over its memory, where the tensors are
+    /// contiguous f32 on the CPU: the tensor expressions of [`Self::step`] and [`Self::sgd`]
+    /// take seven passes (a temporary each), which made the optimiser a third of a frozen
+    /// fine-tune's time. Each operation rounds to f32 in the expressions' order and Rust
+    /// contracts no multiply-add, so the bytes are the same (a test compares them). Returns
+    /// false, changing nothing, where the tensors are of another kind or device.
+    fn sgd_in_place(&mut self, name: &str, p: &Tensor, grad: &Tensor, lr: f64) -> bool {
+        let fits = |t: &Tensor| {
+            t.device() == tch::Device::Cpu && t.kind() == Kind::Float && t.is_contiguous()
+        };
+        let key = format!("{name}.momentum");
+        let buf = match (self.momentum, self.buffers.get(&key)) {
+            (0.0, _) => None,
+            (_, Some(buf)) => Some(buf.shallow_clone()),
+            (_, None) => Some(grad.empty_like()),
+        };
+        if !fits(p) || !fits(grad) || buf.as_ref().is_some_and(|b| !fits(b)) {
+            return false;
+        }
+        let first = buf.is_some() && !self.buffers.contains_key(&key);
+        let n = p.numel();
+        // Safety: three tensors of `n` contiguous f32 each, with storages of their own (a
+        // parameter, its gradient, the buffer this state owns), touched by nothing else while
+        // this runs: the step is under `no_grad` on the caller's thread.
+        let slice =
+            |t: &Tensor| unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, n) };
+        let (p_data, g_data) = (slice(p), slice(grad));
+        let (wd, momentum, lr) = (self.weight_decay as f32, self.momentum as f32, lr as f32);
+        let mut b_data = buf.as_ref().map(slice);
+        for i in 0..n {
+            let mut g = g_data[i];
+            if wd != 0.0 {
+                g += p_data[i] * wd;
+            }
+            if let Some(b) = b_data.as_deref_mut() {
+                b[i] = if first { g } else { b[i] * momentum + g };
+                g = b[i];
+            }
+            p_data[i] -= g * lr;
+            // `zero_grad`: the next backward accumulates into this storage.
+            g_data[i] = 0.0;
+        }
+        if let Some(buf) = buf {
+            self.buffers.insert(key, buf);
+        }
+        true
     }
 
     /// The step divided by the learning rate, so that `step` scales every rule alike.
@@ -215,6 +266,44 @@ mod tests {
             p -= 0.1 * b;
         }
         assert!((descend(Optimizer::Sgd, 0.1, 3) - p).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_single_pass_sgd_gives_the_tensor_expressions_bits() {
+        let (rows, cols) = (37i64, 53i64);
+        let start = Tensor::randn([rows, cols], (Kind::Float, Device::Cpu)) * 100.0;
+        let weights = Tensor::randn([rows, cols], (Kind::Float, Device::Cpu));
+        let contiguous = start.copy().set_requires_grad(true);
+        // The same values in column-major order: not contiguous, so the tensor expressions.
+        let strided = Tensor::empty_strided([rows, cols], [1, rows], (Kind::Float, Device::Cpu));
+        let strided = {
+            let mut s = strided;
+            let _ = s.copy_(&start);
+            s.set_requires_grad(true)
+        };
+        assert!(!strided.is_contiguous());
+        let run = |p: &Tensor| {
+            let mut state = OptimizerState::new(Optimizer::Sgd, 0.9, 0.0005);
+            for step in 0..5 {
+                let loss = (p * &weights).sum(Kind::Float) + p.square().sum(Kind::Float) * 1e-3;
+                loss.backward();
+                state.step(std::iter::once(("p", p)), 0.01 / (1.0 + step as f64));
+            }
+            // The buffer too: a last-bit difference in it can vanish in the parameter's
+            // rounding.
+            [p.detach(), state.buffers["p.momentum"].shallow_clone()].map(|t| {
+                let v = Vec::<f32>::try_from(t.contiguous().view([-1])).unwrap();
+                v.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            })
+        };
+        let (fast, general) = (run(&contiguous), run(&strided));
+        assert_eq!(fast, general);
+        let start: Vec<u32> = Vec::<f32>::try_from(start.view([-1]))
+            .unwrap()
+            .iter()
+            .map(|x| x.to_bits())
+            .collect();
+        assert_ne!(fast[0], start);
     }
 
     #[test]
