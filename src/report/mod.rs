@@ -133,49 +133,73 @@ fn causes(summary: &Summary, criterion: Criterion) -> String {
 }
 
 pub fn csv(tables: &[Table]) -> String {
-    let mut out =
-        String::from("set,model,criterion,measure,successes,trials,rate,ci95_low,ci95_high\n");
-    for t in tables {
-        for row in &t.rows {
-            for criterion in Criterion::ALL {
-                let r = row.summary.rates(criterion);
-                for (measure, r) in [("task", &r.task), ("pick", &r.pick), ("place", &r.place)] {
-                    let _ = writeln!(
-                        out,
-                        "{},{},{},{measure},{},{},{:.4},{:.4},{:.4}",
-                        quote(t.title),
-                        quote(row.model),
-                        criterion.name(),
-                        r.successes,
-                        r.trials,
-                        r.rate,
-                        r.ci95[0],
-                        r.ci95[1]
-                    );
+    csv_text(|w| {
+        w.write_record(["set", "model"].into_iter().chain(RATE_COLUMNS))?;
+        for t in tables {
+            for row in &t.rows {
+                for fields in rate_fields(row.summary) {
+                    w.write_record(
+                        [t.title, row.model]
+                            .iter()
+                            .copied()
+                            .chain(field_strs(&fields)),
+                    )?;
                 }
-            }
-            if let Some(p) = row.paper {
-                for (measure, rate) in [("task", p.task), ("pick", p.pick), ("place", p.place)] {
-                    let _ = writeln!(
-                        out,
-                        "{},{},paper,{measure},,,{rate:.4},,",
-                        quote(t.title),
-                        quote(row.model)
-                    );
+                if let Some(p) = row.paper {
+                    for (measure, rate) in [("task", p.task), ("pick", p.pick), ("place", p.place)]
+                    {
+                        let rate = format!("{rate:.4}");
+                        w.write_record([
+                            t.title, row.model, "paper", measure, "", "", &rate, "", "",
+                        ])?;
+                    }
                 }
             }
         }
-    }
-    out
+        Ok(())
+    })
 }
 
-/// A CSV field, quoted when it needs to be.
-pub(crate) fn quote(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
+/// The columns of [`rate_fields`], after the columns that say whose rates they are.
+pub(crate) const RATE_COLUMNS: [&str; 7] = [
+    "criterion",
+    "measure",
+    "successes",
+    "trials",
+    "rate",
+    "ci95_low",
+    "ci95_high",
+];
+
+/// A summary's rates as CSV fields, one record per criterion and measure (task, pick, place).
+pub(crate) fn rate_fields(summary: &Summary) -> Vec<[String; 7]> {
+    let mut records = Vec::new();
+    for criterion in Criterion::ALL {
+        let r = summary.rates(criterion);
+        for (measure, rate) in [("task", &r.task), ("pick", &r.pick), ("place", &r.place)] {
+            records.push([
+                criterion.name().to_string(),
+                measure.to_string(),
+                rate.successes.to_string(),
+                rate.trials.to_string(),
+                format!("{:.4}", rate.rate),
+                format!("{:.4}", rate.ci95[0]),
+                format!("{:.4}", rate.ci95[1]),
+            ]);
+        }
     }
+    records
+}
+
+pub(crate) fn field_strs(fields: &[String]) -> impl Iterator<Item = &str> {
+    fields.iter().map(String::as_str)
+}
+
+/// The CSV text that `write` writes: the csv crate quotes a field only where it must.
+pub(crate) fn csv_text(write: impl FnOnce(&mut csv::Writer<Vec<u8>>) -> csv::Result<()>) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    write(&mut w).expect("CSV records of equal length, written to memory");
+    String::from_utf8(w.into_inner().expect("written to memory")).expect("fields are UTF-8")
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::Value as Json;
 
-use super::{cell, quote};
+use super::{RATE_COLUMNS, cell, csv_text, field_strs, rate_fields};
 use crate::evaluate::{Criterion, Rate, Summary};
 
 mod charts;
@@ -248,46 +248,22 @@ pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
 
 pub fn csv(variants: &[VariantResult]) -> String {
     let axes = axes(variants);
-    let mut out = String::from("variant,");
-    for a in &axes {
-        out.push_str(&quote(a));
-        out.push(',');
-    }
-    out.push_str("set,model,criterion,measure,successes,trials,rate,ci95_low,ci95_high\n");
-    for v in variants {
-        let Some(b) = &v.built else { continue };
-        let values: Vec<String> = v
-            .assignments
-            .iter()
-            .map(|(_, x)| quote(&value_text(x)))
-            .collect();
-        for r in &b.rows {
-            for criterion in Criterion::ALL {
-                let rates = r.summary.rates(criterion);
-                for (measure, rate) in [
-                    ("task", &rates.task),
-                    ("pick", &rates.pick),
-                    ("place", &rates.place),
-                ] {
-                    let _ = writeln!(
-                        out,
-                        "{},{},{},{},{},{measure},{},{},{:.4},{:.4},{:.4}",
-                        quote(&v.label),
-                        values.join(","),
-                        quote(&r.set),
-                        quote(&r.model),
-                        criterion.name(),
-                        rate.successes,
-                        rate.trials,
-                        rate.rate,
-                        rate.ci95[0],
-                        rate.ci95[1]
-                    );
+    csv_text(|w| {
+        let header = ["variant"].into_iter().chain(axes.iter().copied());
+        w.write_record(header.chain(["set", "model"]).chain(RATE_COLUMNS))?;
+        for v in variants {
+            let Some(b) = &v.built else { continue };
+            let values: Vec<String> = v.assignments.iter().map(|(_, x)| value_text(x)).collect();
+            for r in &b.rows {
+                for fields in rate_fields(&r.summary) {
+                    let who = [v.label.as_str()].into_iter().chain(field_strs(&values));
+                    let whose = who.chain([r.set.as_str(), r.model.as_str()]);
+                    w.write_record(whose.chain(field_strs(&fields)))?;
                 }
             }
         }
-    }
-    out
+        Ok(())
+    })
 }
 
 /// Writes `sweep.md`, `sweep.csv`, `index.html` and `plots/` into `dir`; returns the files
