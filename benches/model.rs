@@ -31,6 +31,8 @@ fn main() {
     if !std::env::args().any(|a| a == "--bench") {
         return;
     }
+    // As the worker does, so that the figures are the stages'.
+    orchestrate::model::keep_freed_memory();
     let (Some(numerics), args) = modes::per_mode() else {
         return;
     };

@@ -15,27 +15,13 @@ use orchestrate::model::train::Progress;
 use orchestrate::service::{GraspJob, ServeJob};
 
 fn main() -> ExitCode {
-    keep_freed_memory();
+    orchestrate::model::keep_freed_memory();
     match run(std::env::args().skip(1).collect()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
-    }
-}
-
-/// Makes glibc keep what libtorch frees for its next allocation instead of returning it to the
-/// kernel: a batch's activations (67 MB for 256 crops at conv1) are above glibc's largest
-/// mmap threshold, so each was mapped, faulted in page by page, zeroed and unmapped again,
-/// a quarter of the frozen prefix's time in the kernel. Where the allocation comes from
-/// changes no value.
-fn keep_freed_memory() {
-    // Safety: mallopt only sets allocator parameters; nothing has been allocated by other
-    // threads yet.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_MAX, 0);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
     }
 }
 

@@ -22,6 +22,19 @@ pub use train::{Curves, TrainConfig};
 
 use tch::{Kind, Tensor};
 
+/// Makes glibc keep what libtorch frees for its next allocation instead of returning it to the
+/// kernel; a process that runs libtorch work calls it first. A batch's activations (67 MB for
+/// 256 crops at conv1) are above glibc's largest mmap threshold, so each was mapped, faulted in
+/// page by page, zeroed and unmapped again: a quarter of the frozen prefix's time, in the
+/// kernel. Where memory comes from changes no value.
+pub fn keep_freed_memory() {
+    // Safety: mallopt only sets the allocator's parameters.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
+
 /// TensorFlow's `local_response_normalization` on an NCHW tensor:
 /// `x / (bias + alpha * sum_{|c'-c| <= radius} x[c']^2) ^ beta`.
 ///

@@ -104,8 +104,8 @@ impl OptimizerState {
 
     /// SGD's update of one parameter in a single pass over its memory, where the tensors are
     /// contiguous f32 on the CPU: the tensor expressions of [`Self::step`] and [`Self::sgd`]
-    /// take seven passes (a temporary each), which made the optimiser a third of a frozen
-    /// fine-tune's time. Each operation rounds to f32 in the expressions' order and Rust
+    /// take seven passes (a temporary each), which made the optimiser a third of each step of a
+    /// frozen fine-tune. Each operation rounds to f32 in the expressions' order and Rust
     /// contracts no multiply-add, so the bytes are the same (a test compares them). Returns
     /// false, changing nothing, where the tensors are of another kind or device.
     fn sgd_in_place(&mut self, name: &str, p: &Tensor, grad: &Tensor, lr: f64) -> bool {
@@ -278,7 +278,7 @@ mod tests {
         let strided = Tensor::empty_strided([rows, cols], [1, rows], (Kind::Float, Device::Cpu));
         let strided = {
             let mut s = strided;
-            let _ = s.copy_(&start);
+            s.copy_(&start);
             s.set_requires_grad(true)
         };
         assert!(!strided.is_contiguous());

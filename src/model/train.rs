@@ -71,6 +71,75 @@ enum Feed {
     Frozen { acts: Activations, variants: usize },
 }
 
+impl Feed {
+    /// The frozen prefix's outputs for the datapoints at `indices`, under `variants` symmetries.
+    fn frozen(
+        net: &Gqcnn,
+        data: &GraspDataset,
+        indices: &[usize],
+        variants: u8,
+        frozen: usize,
+    ) -> Result<Feed> {
+        let per_datapoint: usize = net.arch.output_shapes()[..frozen.min(5)]
+            .last()
+            .map(|(_, s)| s.iter().product())
+            .unwrap_or(1);
+        let bytes = indices.len() * variants as usize * per_datapoint * 4;
+        ensure!(
+            bytes < 8 << 30,
+            "the frozen layers' outputs would take {:.1} GiB; freeze up to a later layer",
+            bytes as f64 / (1u64 << 30) as f64
+        );
+        let blocks: Vec<Activations> = (0..variants)
+            .map(|v| prefix_outputs(net, data, indices, v, frozen))
+            .collect();
+        Ok(Feed::Frozen {
+            acts: Activations::cat(&blocks)?,
+            variants: variants as usize,
+        })
+    }
+
+    /// The activations of the training rows `rows`: each row's symmetry drawn (and with raw
+    /// crops its noise) from `rng`, in the rows' order.
+    fn batch(
+        &self,
+        net: &Gqcnn,
+        data: &GraspDataset,
+        rows: &[usize],
+        variants: u8,
+        noise: Option<&noise::NoiseSpec>,
+        rng: &mut ChaCha8Rng,
+    ) -> Activations {
+        match self {
+            Feed::Raw => {
+                let side = net.arch.image_size;
+                let mut images = Vec::with_capacity(rows.len() * side * side);
+                for &row in rows {
+                    let which = if variants > 1 {
+                        rng.random_range(0..4)
+                    } else {
+                        0
+                    };
+                    let mut crop = symmetry(data.image(data.train[row]), side, which);
+                    if let Some(spec) = noise {
+                        noise::apply(&mut crop, side, side, spec, rng);
+                    }
+                    images.extend(crop);
+                }
+                raw_inputs(net, data, &images, rows.iter().map(|&r| data.train[r]))
+            }
+            Feed::Frozen { acts, variants } => {
+                let n = data.train.len();
+                let index: Vec<i64> = rows
+                    .iter()
+                    .map(|&row| (rng.random_range(0..*variants) * n + row) as i64)
+                    .collect();
+                acts.select(&Tensor::from_slice(&index).to_device(net.device()))
+            }
+        }
+    }
+}
+
 /// Trains `net` on `data`; layers before `frozen` (an index into [`LAYERS`]) keep their weights.
 /// The input normalisation is recomputed on the training split. With `start`, the training
 /// continues after the checkpoint's last epoch (`net` holding the weights it ended with) for
@@ -125,7 +194,6 @@ pub fn train(
     }
     net.norm = normalisation(data, &data.train);
 
-    let side = net.arch.image_size;
     let started = Instant::now();
     let Checkpoint {
         mut curves,
@@ -158,26 +226,10 @@ pub fn train(
     let (train_feed, val_feed) = if frozen == 0 {
         (Feed::Raw, Feed::Raw)
     } else {
-        let prefix = |indices: &[usize], variants: u8| -> Result<Feed> {
-            let per_datapoint: usize = net.arch.output_shapes()[..frozen.min(5)]
-                .last()
-                .map(|(_, s)| s.iter().product())
-                .unwrap_or(1);
-            let bytes = indices.len() * variants as usize * per_datapoint * 4;
-            ensure!(
-                bytes < 8 << 30,
-                "the frozen layers' outputs would take {:.1} GiB; freeze up to a later layer",
-                bytes as f64 / (1u64 << 30) as f64
-            );
-            let blocks: Vec<Activations> = (0..variants)
-                .map(|v| prefix_outputs(net, data, indices, v, frozen))
-                .collect();
-            Ok(Feed::Frozen {
-                acts: Activations::cat(&blocks)?,
-                variants: variants as usize,
-            })
-        };
-        (prefix(&data.train, variants)?, prefix(&data.val, 1)?)
+        (
+            Feed::frozen(net, data, &data.train, variants, frozen)?,
+            Feed::frozen(net, data, &data.val, 1, frozen)?,
+        )
     };
     curves.frozen_seconds += started.elapsed().as_secs_f64();
 
@@ -220,32 +272,7 @@ pub fn train(
                 break;
             }
             learning_rate = config.learning_rate(samples_seen, data.train.len());
-            let acts = match &train_feed {
-                Feed::Raw => {
-                    let mut images = Vec::with_capacity(rows.len() * side * side);
-                    for &row in rows {
-                        let which = if variants > 1 {
-                            rng.random_range(0..4)
-                        } else {
-                            0
-                        };
-                        let mut crop = symmetry(data.image(data.train[row]), side, which);
-                        if let Some(spec) = &noise {
-                            noise::apply(&mut crop, side, side, spec, &mut rng);
-                        }
-                        images.extend(crop);
-                    }
-                    raw_inputs(net, data, &images, rows.iter().map(|&r| data.train[r]))
-                }
-                Feed::Frozen { acts, variants } => {
-                    let n = data.train.len();
-                    let index: Vec<i64> = rows
-                        .iter()
-                        .map(|&row| (rng.random_range(0..*variants) * n + row) as i64)
-                        .collect();
-                    acts.select(&Tensor::from_slice(&index).to_device(device))
-                }
-            };
+            let acts = train_feed.batch(net, data, rows, variants, noise.as_ref(), &mut rng);
             let targets =
                 labels_tensor(rows.iter().map(|&r| data.labels[data.train[r]])).to_device(device);
             let logits = logits_from(net, frozen, acts);
