@@ -12,7 +12,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use orchestrate::engine::{FileHasher, critical};
-use orchestrate::stages::Paper;
+use orchestrate::stages::AssemblyPipeline;
 
 #[path = "../tests/common/mod.rs"]
 #[allow(dead_code)] // The benchmark uses a part of the tests' helpers.
@@ -45,7 +45,7 @@ fn main() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let scratch = common::scratch("bench-schedule");
     let files = FileHasher::open(scratch.join("files.json"));
-    let dag = orchestrate::load::load(&Paper, Path::new(&file), &[], &files)
+    let dag = orchestrate::load::load(&AssemblyPipeline, Path::new(&file), &[], &files)
         .unwrap()
         .dag;
     println!("{file}: {} stages, {cores} cores", dag.len());

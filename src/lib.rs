@@ -21,6 +21,6 @@ pub mod slurm;
 pub mod spec;
 pub mod stages;
 
-/// The command line, with a pipeline's stages: what `main` runs (with [`stages::Paper`]), and
+/// The command line, with a pipeline's stages: what `main` runs (with [`stages::AssemblyPipeline`]), and
 /// what the engine's tests and benches run with stages of their own.
 pub use cli::main_with;

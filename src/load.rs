@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::{Context as _, Result};
 
 use crate::engine::stage::SweepVariant;
-use crate::engine::{Dag, FileHasher, Named, Pipeline, Store};
+use crate::engine::{Dag, FileHasher, Instance, Pipeline, Store};
 use crate::slurm::SlurmSpec;
 use crate::spec::{self, BASE_VARIANT, ExperimentFile, Override};
 
@@ -66,7 +66,7 @@ pub fn load<P: Pipeline>(
     let ExperimentFile { variants, executor } =
         spec::load_file::<P::Experiment, SlurmSpec>(file, sets)?;
     let stem = stem(file);
-    let staged: Vec<(String, Vec<Named>)> = variants
+    let staged: Vec<(String, Vec<Instance>)> = variants
         .iter()
         .map(|v| {
             let prefix = variant_prefix(file, &v.name);

@@ -7,5 +7,5 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    orchestrate::main_with(&orchestrate::stages::Paper, std::env::args_os())
+    orchestrate::main_with(&orchestrate::stages::AssemblyPipeline, std::env::args_os())
 }

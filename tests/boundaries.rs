@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use orchestrate::engine::FileHasher;
-use orchestrate::stages::Paper;
+use orchestrate::stages::AssemblyPipeline;
 
 /// The code of every file of the engine core, without comments and unit tests.
 fn engine_code() -> Vec<(String, String)> {
@@ -61,7 +61,7 @@ fn the_engine_core_names_no_stage_kind() {
         "experiments/pretrain.yaml",
         "experiments/peg-crop-sweep.yaml",
     ] {
-        let dag = orchestrate::load::load(&Paper, Path::new(file), &[], &files)
+        let dag = orchestrate::load::load(&AssemblyPipeline, Path::new(file), &[], &files)
             .unwrap()
             .dag;
         kinds.extend(dag.graph.node_weights().map(|t| t.stage.kind()));

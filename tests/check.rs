@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use orchestrate::engine::FileHasher;
-use orchestrate::stages::Paper;
+use orchestrate::stages::AssemblyPipeline;
 
 mod common;
 
@@ -24,7 +24,7 @@ fn yaml_files(dir: &str) -> Vec<PathBuf> {
 
 /// What `check FILE` prints after `error: `.
 fn check_error(file: &Path, files: &FileHasher) -> Option<String> {
-    orchestrate::load::load(&Paper, file, &[], files)
+    orchestrate::load::load(&AssemblyPipeline, file, &[], files)
         .err()
         .map(|e| format!("{e:#}"))
 }
@@ -74,7 +74,7 @@ const SCHEMA_PAGE: &str = "docs/schema.md";
 
 #[test]
 fn the_schema_page_is_what_orchestrate_schema_prints() {
-    let generated = orchestrate::engine::Pipeline::reference(&Paper);
+    let generated = orchestrate::engine::Pipeline::reference(&AssemblyPipeline);
     assert!(generated.lines().count() > 150, "{generated}");
     let page = std::fs::read_to_string(SCHEMA_PAGE).unwrap();
     let (begin, end) = ("<!-- schema:begin -->\n", "<!-- schema:end -->");

@@ -8,7 +8,9 @@ use std::process::ExitCode;
 use orchestrate::engine::Outcome;
 use orchestrate::engine::Output;
 use orchestrate::evaluate::{Step, summarise};
-use orchestrate::stages::{EvaluationOutput, Paper, RenderOutput, training_depth_offsets};
+use orchestrate::stages::{
+    AssemblyPipeline, EvaluationOutput, RenderOutput, training_depth_offsets,
+};
 use parry3d_f64::math::{Pose3, Vector};
 
 mod common;
@@ -150,9 +152,14 @@ fn check_error(sets: &[&str]) -> String {
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let cache = common::scratch("eval-check");
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
-    let err = orchestrate::load::load(&Paper, Path::new("experiments/peg.yaml"), &sets, &files)
-        .err()
-        .expect("an error");
+    let err = orchestrate::load::load(
+        &AssemblyPipeline,
+        Path::new("experiments/peg.yaml"),
+        &sets,
+        &files,
+    )
+    .err()
+    .expect("an error");
     format!("{err:#}")
 }
 

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use orchestrate::engine::FileHasher;
-use orchestrate::stages::Paper;
+use orchestrate::stages::AssemblyPipeline;
 
 mod common;
 
@@ -26,7 +26,7 @@ fn the_shipped_experiments_keep_their_keys() {
     let files = FileHasher::open(cache.join("files.json"));
     let mut measured: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
     for file in EXPERIMENTS {
-        let dag = orchestrate::load::load(&Paper, Path::new(file), &[], &files)
+        let dag = orchestrate::load::load(&AssemblyPipeline, Path::new(file), &[], &files)
             .unwrap()
             .dag;
         let keys = measured.entry(file.to_string()).or_default();
@@ -73,7 +73,7 @@ fn the_shipped_experiments_keep_their_keys() {
 fn load_error(file: &str, sets: &[&str], files: &FileHasher) -> String {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
-    match orchestrate::load::load(&Paper, Path::new(file), &sets, files) {
+    match orchestrate::load::load(&AssemblyPipeline, Path::new(file), &sets, files) {
         Ok(_) => panic!("{file} loaded"),
         Err(e) => format!("{e:#}"),
     }
@@ -83,7 +83,7 @@ fn load_error(file: &str, sets: &[&str], files: &FileHasher) -> String {
 fn keys_of(file: &str, sets: &[&str], files: &FileHasher) -> BTreeMap<String, String> {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
-    let dag = orchestrate::load::load(&Paper, Path::new(file), &sets, files)
+    let dag = orchestrate::load::load(&AssemblyPipeline, Path::new(file), &sets, files)
         .unwrap()
         .dag;
     dag.graph
@@ -137,9 +137,14 @@ fn a_replicate_retrains_and_keeps_the_grasps_and_the_evaluation_frames() {
     let third = keys_of("experiments/peg.yaml", &["replicate=2"], &files);
     // What a replicate redraws is the training render; everything built from it moves with
     // it, and nothing else does.
-    let dag = orchestrate::load::load(&Paper, Path::new("experiments/peg.yaml"), &[], &files)
-        .unwrap()
-        .dag;
+    let dag = orchestrate::load::load(
+        &AssemblyPipeline,
+        Path::new("experiments/peg.yaml"),
+        &[],
+        &files,
+    )
+    .unwrap()
+    .dag;
     let render = dag
         .graph
         .node_indices()

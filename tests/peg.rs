@@ -77,7 +77,7 @@ fn only_grasps_on_the_thick_part_are_valid_for_the_insertion() {
     assert!(labels.invalid.iter().any(|g| g.pose.position[0] < 0.02));
     // What `show` prints of it: the counts as a sentence.
     let found = orchestrate::engine::Pipeline::findings(
-        &orchestrate::stages::Paper,
+        &orchestrate::stages::AssemblyPipeline,
         "label",
         &out_dir(&cache, &dag, "peg/label"),
     )
@@ -427,7 +427,7 @@ fn a_misspelt_base_layer_is_reported_where_it_is_written() {
 /// What loading (`check`) says about an experiment it refuses.
 fn load_error(file: &Path, cache: &Path) -> String {
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
-    match orchestrate::load::load(&orchestrate::stages::Paper, file, &[], &files) {
+    match orchestrate::load::load(&orchestrate::stages::AssemblyPipeline, file, &[], &files) {
         Ok(_) => panic!("{} was accepted", file.display()),
         Err(e) => format!("{e:#}"),
     }

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Command, ExitCode};
 
 use orchestrate::engine::Output;
-use orchestrate::stages::{Paper, ReportOutput};
+use orchestrate::stages::{AssemblyPipeline, ReportOutput};
 
 mod common;
 use common::TINY_EVALUATION;
@@ -64,9 +64,14 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
         .collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
-    let dag = orchestrate::load::load(&Paper, Path::new("experiments/peg.yaml"), &sets, &files)
-        .unwrap()
-        .dag;
+    let dag = orchestrate::load::load(
+        &AssemblyPipeline,
+        Path::new("experiments/peg.yaml"),
+        &sets,
+        &files,
+    )
+    .unwrap()
+    .dag;
     let counts = csv_counts(&std::fs::read_to_string(page_dir.join("sweep.csv")).unwrap());
     assert_eq!(
         counts.len(),

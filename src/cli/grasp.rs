@@ -18,7 +18,7 @@ use crate::policy::cem::PolicySpec;
 use crate::render::camera::{Intrinsics, IntrinsicsSpec};
 use crate::service::request::Image;
 use crate::service::{GraspJob, Request, ServeJob, Settings};
-use crate::stages::{Paper, service_settings, worker_path};
+use crate::stages::{AssemblyPipeline, service_settings, worker_path};
 
 /// Which model plans, and with what settings.
 #[derive(Args, Debug)]
@@ -92,7 +92,7 @@ fn resolve(global: &Global, args: &ModelArgs) -> Result<(Settings, Numerics)> {
     let (mut settings, numerics) = match &args.experiment {
         Some(file) => {
             let (store, loaded) =
-                crate::load::open(&Paper, &global.cache, file, &global.sets, &[])?;
+                crate::load::open(&AssemblyPipeline, &global.cache, file, &global.sets, &[])?;
             let label = policy_label(file, &global.sets, &args.model, args.camera.as_deref())?;
             service_settings(file, &loaded.dag, &store, &label)?
         }

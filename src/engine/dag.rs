@@ -16,7 +16,7 @@ use serde_json::Value as Json;
 
 use super::files::FileHasher;
 use super::key::{Key, KeyInputs, task_key};
-use super::stage::{Named, Source, Stage};
+use super::stage::{Instance, Source, Stage};
 
 /// One node: a stage instance with its key.
 pub struct Task {
@@ -195,8 +195,8 @@ impl Dag {
     /// Builds the graph from each variant's stage instances, then the aggregates' (a group
     /// like a variant, after all of them, whose inputs may name any variant's instances).
     pub fn build(
-        variants: &[(String, Vec<Named>)],
-        aggregates: Option<&(String, Vec<Named>)>,
+        variants: &[(String, Vec<Instance>)],
+        aggregates: Option<&(String, Vec<Instance>)>,
         files: &FileHasher,
     ) -> Result<Dag> {
         let mut dag = Dag {
@@ -210,7 +210,12 @@ impl Dag {
         Ok(dag)
     }
 
-    fn add_variant(&mut self, variant: &str, stages: &[Named], files: &FileHasher) -> Result<()> {
+    fn add_variant(
+        &mut self,
+        variant: &str,
+        stages: &[Instance],
+        files: &FileHasher,
+    ) -> Result<()> {
         let label = |name: &str| {
             if variant.is_empty() {
                 name.to_string()
@@ -355,7 +360,7 @@ fn matches_target(task: &Task, target: &str) -> bool {
 
 fn describe_cycle(
     local: &DiGraph<usize, ()>,
-    stages: &[Named],
+    stages: &[Instance],
     label: &dyn Fn(&str) -> String,
 ) -> String {
     let cycle = tarjan_scc(local)

@@ -31,7 +31,7 @@ pub use key::Key;
 pub use rebuild::{Decision, Reason};
 pub use scheduler::{Executor, Local, Observer, Options, Outcome, Outcomes, Quiet};
 pub use stage::{
-    Context, Input, Named, Output, Pipeline, Produced, Produces, Reservation, Source, Stage,
+    Context, Input, Instance, Output, Pipeline, Produced, Produces, Reservation, Source, Stage,
     Upstream,
 };
 pub use store::Store;

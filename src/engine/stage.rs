@@ -87,7 +87,7 @@ pub trait Produces: Stage {
 /// A stage instance of the variant being wired, by name, as its consumers take it: typed by
 /// what it produces, so that wiring a consumer to a producer of another output type, or
 /// inserting a stage between them, is an error the compiler points at. Made only by
-/// [`Named::produced`].
+/// [`Instance::produced`].
 ///
 /// A consumer of frames cannot be handed a producer of labels:
 ///
@@ -330,16 +330,16 @@ impl<'a> Context<'a> {
 
 /// A stage instance as the pipeline names it within one variant.
 #[derive(Clone)]
-pub struct Named {
+pub struct Instance {
     pub name: String,
     pub stage: Arc<dyn Stage>,
     /// Whether its outputs are copied to the reports folder after a run (tables, plots).
     pub publish: bool,
 }
 
-impl Named {
+impl Instance {
     pub fn new(name: impl Into<String>, stage: impl Stage + 'static) -> Self {
-        Named {
+        Instance {
             name: name.into(),
             stage: Arc::new(stage),
             publish: false,
@@ -351,12 +351,12 @@ impl Named {
         name: impl Into<String>,
         stage: S,
     ) -> (Self, Produced<S::Output>) {
-        let named = Named::new(name, stage);
+        let instance = Instance::new(name, stage);
         let handle = Produced {
-            task: named.name.clone(),
+            task: instance.name.clone(),
             output: PhantomData,
         };
-        (named, handle)
+        (instance, handle)
     }
 
     /// Marks the instance's outputs for `reports/<variant>/`.
@@ -367,14 +367,14 @@ impl Named {
 }
 
 /// Turns a typed experiment into its stage instances. The binary's pipeline is
-/// [`crate::stages::Paper`]; the engine's tests bring their own.
+/// [`crate::stages::AssemblyPipeline`]; the engine's tests bring their own.
 pub trait Pipeline: Sync {
     type Experiment: serde::de::DeserializeOwned;
-    fn stages(&self, experiment: &Self::Experiment) -> Result<Vec<Named>>;
+    fn stages(&self, experiment: &Self::Experiment) -> Result<Vec<Instance>>;
 
     /// Stages over every variant of a sweep (its report), read through
     /// [`Input::of_variant`]; asked only when the experiment has more than one variant.
-    fn aggregates(&self, _sweep: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Named>> {
+    fn aggregates(&self, _sweep: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Instance>> {
         Ok(Vec::new())
     }
 
@@ -398,5 +398,5 @@ pub struct SweepVariant<'a, E> {
     pub assignments: &'a [(String, serde_json::Value)],
     pub experiment: &'a E,
     /// Its stage instances, by the names the pipeline gave them.
-    pub stages: &'a [Named],
+    pub stages: &'a [Instance],
 }

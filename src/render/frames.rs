@@ -486,7 +486,7 @@ mod tests {
         assert_eq!(
             pose(&in_replicate(POSE, 0), 7),
             a,
-            "replicate 0 is every frame as it was"
+            "replicate 0 draws the frames of an experiment without replicates"
         );
         assert_ne!(pose(&in_replicate(POSE, 1), 7), a);
         assert_ne!(

@@ -56,7 +56,7 @@ pub use report::{ReportOutput, ReportSet, ReportStage, SummaryEntry, Titled};
 pub use sample::{SampleOutput, SampleStage};
 pub use sweep::{SweepMember, SweepReportStage};
 pub use train::{PretrainSpec, TrainStage};
-pub use wiring::{Paper, names};
+pub use wiring::{AssemblyPipeline, names};
 pub use worker::{WORKER, WORKER_ENV, worker_path};
 
 /// What the learning stages (fine-tune, pre-train) reserve on a cluster: a day and 8 GB, for
@@ -107,7 +107,7 @@ pub struct Experiment {
     /// The Franka Panda that picks and places (its base pose, safety margin, motions).
     #[serde(default)]
     pub robot: RobotSpec,
-    /// Named camera setups.
+    /// Instance camera setups.
     #[serde(default)]
     pub cameras: BTreeMap<String, CameraSpec>,
     /// Depth frames of the part on the table, with the labelled grasps in them.

@@ -94,7 +94,8 @@ pub struct Titled {
 pub struct ReportSet {
     #[serde(flatten)]
     pub set: Titled,
-    /// Left out when empty, as it was before the paper's numbers were printed.
+    /// Left out when empty, so that a set without the paper's numbers keeps the key text of its
+    /// report.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub paper: BTreeMap<String, Reference>,
 }

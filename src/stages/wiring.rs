@@ -16,7 +16,7 @@ use super::{
     RenderStage, ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
 };
 use crate::engine::stage::SweepVariant;
-use crate::engine::{Named, Pipeline, Produced};
+use crate::engine::{Instance, Pipeline, Produced};
 use crate::policy::cem::{DepthRange, PolicySpec};
 use crate::scene::SceneSpec;
 use crate::spec::Invalid;
@@ -56,7 +56,10 @@ pub mod names {
     }
 }
 
-pub struct Paper;
+/// The paper's method as a pipeline: an experiment's assembly task becomes the sample, label,
+/// render, build, fine-tune, policy, evaluate and report instances of each variant, and a
+/// sweep's aggregates.
+pub struct AssemblyPipeline;
 
 /// An experiment file's keys: the experiment's, and the section that the spec layer reads once
 /// for the whole run. Only its schema is used, for `orchestrate schema`.
@@ -71,7 +74,7 @@ struct ExperimentFile {
     executor: crate::slurm::SlurmSpec,
 }
 
-impl Pipeline for Paper {
+impl Pipeline for AssemblyPipeline {
     type Experiment = Experiment;
 
     fn reference(&self) -> String {
@@ -82,18 +85,18 @@ impl Pipeline for Paper {
         super::findings::findings(kind, out)
     }
 
-    fn stages(&self, e: &Experiment) -> Result<Vec<Named>> {
+    fn stages(&self, e: &Experiment) -> Result<Vec<Instance>> {
         e.validate()?;
         let mut stages = Vec::new();
         if let Some(p) = &e.pretrain {
-            let (named, corpus) = Named::produced(
+            let (instance, corpus) = Instance::produced(
                 names::CORPUS,
                 CorpusStage {
                     seed: e.seed,
                     spec: p.corpus.clone(),
                 },
             );
-            stages.push(named);
+            stages.push(instance);
             let chunks = p.chunks();
             let mut resume = None;
             for (i, &(first, epochs)) in chunks.iter().enumerate() {
@@ -104,7 +107,7 @@ impl Pipeline for Paper {
                 };
                 let mut train = p.train.clone();
                 train.epochs = epochs;
-                let (named, chunk) = Named::produced(
+                let (instance, chunk) = Instance::produced(
                     name,
                     TrainStage {
                         seed: e.seed,
@@ -115,7 +118,7 @@ impl Pipeline for Paper {
                         resume: resume.take(),
                     },
                 );
-                stages.push(named);
+                stages.push(instance);
                 resume = Some(chunk.as_input("resume"));
             }
         }
@@ -132,7 +135,7 @@ impl Pipeline for Paper {
     }
 
     /// A sweep's report over every variant that has a report.
-    fn aggregates(&self, sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<Named>> {
+    fn aggregates(&self, sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<Instance>> {
         let has = |v: &SweepVariant<'_, Experiment>, name: &str| {
             v.stages
                 .iter()
@@ -158,7 +161,7 @@ impl Pipeline for Paper {
             .unwrap_or(sweep[0].label)
             .to_string();
         Ok(vec![
-            Named::new(
+            Instance::new(
                 names::SWEEP_REPORT,
                 SweepReportStage {
                     experiment,
@@ -171,7 +174,7 @@ impl Pipeline for Paper {
 }
 
 /// sample, label, and with `render` render, build and finetune.
-fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
+fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> {
     let sample = |scene: SceneSpec, sampling: &Sampling| SampleStage {
         seed: e.seed,
         part: assembly.part.clone(),
@@ -180,24 +183,24 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
         sampling: sampling.clone(),
         scene,
     };
-    let (named, pick) = Named::produced(
+    let (instance, pick) = Instance::produced(
         names::SAMPLE_PICK,
         sample(assembly.pick_scene(), &assembly.pick.sampling),
     );
-    let mut stages = vec![named];
+    let mut stages = vec![instance];
     let (feasibility, place) = match e.label.method {
         // Place grasps are what proximity compares with; the robot check needs none.
         LabelMethod::Proximity => {
-            let (named, place) = Named::produced(
+            let (instance, place) = Instance::produced(
                 names::SAMPLE_PLACE,
                 sample(assembly.place_scene(), &assembly.place.sampling),
             );
-            stages.push(named);
+            stages.push(instance);
             (None, Some(place.as_input("place")))
         }
         LabelMethod::Feasibility => (Some(assembly.feasibility(e)), None),
     };
-    let (named, labels) = Named::produced(
+    let (instance, labels) = Instance::produced(
         names::LABEL,
         LabelStage {
             tolerance: e.label.tolerance,
@@ -206,12 +209,12 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
             place,
         },
     );
-    stages.push(named);
+    stages.push(instance);
     let mut training = None;
     let mut finetuned = None;
     if let Some(r) = &e.render {
         let camera = camera(e, &r.camera).context("render.camera")?;
-        let (named, frames) = Named::produced(
+        let (instance, frames) = Instance::produced(
             names::RENDER,
             RenderStage {
                 part: assembly.part.clone(),
@@ -226,8 +229,8 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                 replicate: e.replicate,
             },
         );
-        stages.push(named);
-        let (named, dataset) = Named::produced(
+        stages.push(instance);
+        let (instance, dataset) = Instance::produced(
             names::BUILD,
             BuildStage {
                 seed: e.seed,
@@ -251,9 +254,9 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                 }),
             },
         );
-        stages.push(named);
+        stages.push(instance);
         if let Some(f) = &e.finetune {
-            let (named, model) = Named::produced(
+            let (instance, model) = Instance::produced(
                 names::FINETUNE,
                 FinetuneStage {
                     seed: e.training_seed(),
@@ -262,7 +265,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Named>> {
                     dataset: dataset.as_input("dataset"),
                 },
             );
-            stages.push(named);
+            stages.push(instance);
             finetuned = Some(model);
         }
         training = Some(frames);
@@ -309,7 +312,7 @@ fn evaluate_stages(
     assembly: Assembly,
     ev: &EvaluateSpec,
     trained: Trained<'_>,
-) -> Result<Vec<Named>> {
+) -> Result<Vec<Instance>> {
     // The policy scores on the CPU.
     let numerics = Numerics::resolve(ev.policy.numerics, DeviceSetting::Cpu)?;
     for (list, empty) in [
@@ -353,7 +356,7 @@ fn evaluate_stages(
                     at()
                 )
             })?;
-        let (named, frames) = Named::produced(
+        let (instance, frames) = Instance::produced(
             names::render_set(&set.name),
             RenderStage {
                 part: assembly.part.clone(),
@@ -373,7 +376,7 @@ fn evaluate_stages(
                 replicate: 0,
             },
         );
-        stages.push(named);
+        stages.push(instance);
         for (mi, m) in ev.models.iter().enumerate() {
             let at = |key: &str| format!("evaluate.models[{mi}].{key}");
             let crop_size = match (&m.model, m.crop_size) {
@@ -404,7 +407,7 @@ fn evaluate_stages(
                      has no `render`; use `sampler`",
                 ))?,
             };
-            let (named, plans) = Named::produced(
+            let (instance, plans) = Instance::produced(
                 names::policy(&m.name, &set.name),
                 PolicyStage {
                     seed: e.seed,
@@ -417,8 +420,8 @@ fn evaluate_stages(
                     training,
                 },
             );
-            stages.push(named);
-            stages.push(Named::new(
+            stages.push(instance);
+            stages.push(Instance::new(
                 names::evaluate(&m.name, &set.name),
                 EvaluateStage {
                     model: m.name.clone(),
@@ -439,7 +442,7 @@ fn evaluate_stages(
         title: title.clone().unwrap_or_else(|| name.clone()),
     };
     stages.push(
-        Named::new(
+        Instance::new(
             names::REPORT,
             ReportStage {
                 models: ev

@@ -12,7 +12,7 @@ pub mod server;
 pub use scratch::scratch;
 
 use orchestrate::engine::{self, FileHasher, Options, Store};
-use orchestrate::stages::{Experiment, Paper};
+use orchestrate::stages::{AssemblyPipeline, Experiment};
 
 #[allow(dead_code)] // Used by `run_file`, which not every test binary uses.
 
@@ -33,7 +33,7 @@ pub fn run_file_jobs(
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let files = FileHasher::open(cache.join("files.json"));
-    let dag = orchestrate::load::load(&Paper, file, &sets, &files)
+    let dag = orchestrate::load::load(&AssemblyPipeline, file, &sets, &files)
         .unwrap()
         .dag;
     files.save().unwrap();
@@ -78,7 +78,7 @@ pub fn peg_cli(
         args.extend(["--set".into(), std::ffi::OsString::from(s)]);
     }
     args.extend([command.into(), "experiments/peg.yaml".into()]);
-    orchestrate::main_with(&Paper, args)
+    orchestrate::main_with(&AssemblyPipeline, args)
 }
 
 /// The output folder of the stage instance `label` (`variant/stage`).

@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Result, bail};
-use orchestrate::engine::{Context, Input, Named, Pipeline, Stage};
+use orchestrate::engine::{Context, Input, Instance, Pipeline, Stage};
 use orchestrate::spec::FilePath;
 use serde::Deserialize;
 use serde_json::{Value as Json, json};
@@ -84,12 +84,12 @@ sweep:
 impl Pipeline for Testbed {
     type Experiment = TestExperiment;
 
-    fn stages(&self, exp: &TestExperiment) -> Result<Vec<Named>> {
+    fn stages(&self, exp: &TestExperiment) -> Result<Vec<Instance>> {
         Ok(exp
             .stages
             .iter()
             .map(|(name, s)| {
-                Named::new(
+                Instance::new(
                     name.clone(),
                     Step {
                         name: name.clone(),
