@@ -8,9 +8,7 @@ use std::process::ExitCode;
 use orchestrate::engine::Outcome;
 use orchestrate::engine::Output;
 use orchestrate::evaluate::{Step, summarise};
-use orchestrate::stages::{
-    AssemblyPipeline, EvaluationOutput, RenderOutput, training_depth_offsets,
-};
+use orchestrate::stages::{EvaluationOutput, RenderOutput, training_depth_offsets};
 use parry3d_f64::math::{Pose3, Vector};
 
 mod common;
@@ -148,18 +146,11 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
 
 /// The error `check` reports for the peg with these overrides.
 fn check_error(sets: &[&str]) -> String {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let cache = common::scratch("eval-check");
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
-    let err = orchestrate::load::load(
-        &AssemblyPipeline,
-        Path::new("experiments/peg.yaml"),
-        &sets,
-        &files,
-    )
-    .err()
-    .expect("an error");
+    let err = common::load(Path::new("experiments/peg.yaml"), sets, &files)
+        .err()
+        .expect("an error");
     format!("{err:#}")
 }
 

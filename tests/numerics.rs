@@ -100,16 +100,7 @@ fn a_fast_key_differs_from_the_exact_one_and_names_the_threads() {
     let files =
         orchestrate::engine::FileHasher::open(common::scratch("numerics-keys").join("files.json"));
     let key_of = |sets: &[&str]| {
-        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let sets = orchestrate::spec::parse_sets(&sets).unwrap();
-        let dag = orchestrate::load::load(
-            &orchestrate::stages::AssemblyPipeline,
-            Path::new(FILE),
-            &sets,
-            &files,
-        )
-        .unwrap()
-        .dag;
+        let dag = common::load(Path::new(FILE), sets, &files).unwrap().dag;
         let task = dag
             .graph
             .node_weights()

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Command, ExitCode};
 
 use orchestrate::engine::Output;
-use orchestrate::stages::{AssemblyPipeline, ReportOutput};
+use orchestrate::stages::ReportOutput;
 
 mod common;
 use common::TINY_EVALUATION;
@@ -57,21 +57,11 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     }
 
     // Every row of the sweep's table is its variant's own summary.
-    let sets: Vec<String> = TINY_EVALUATION
-        .iter()
-        .map(|s| s.to_string())
-        .chain([BOTH.into()])
-        .collect();
-    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
+    let sets: Vec<&str> = TINY_EVALUATION.iter().copied().chain([BOTH]).collect();
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
-    let dag = orchestrate::load::load(
-        &AssemblyPipeline,
-        Path::new("experiments/peg.yaml"),
-        &sets,
-        &files,
-    )
-    .unwrap()
-    .dag;
+    let dag = common::load(Path::new("experiments/peg.yaml"), &sets, &files)
+        .unwrap()
+        .dag;
     let counts = csv_counts(&std::fs::read_to_string(page_dir.join("sweep.csv")).unwrap());
     assert_eq!(
         counts.len(),

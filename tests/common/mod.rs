@@ -16,6 +16,18 @@ use orchestrate::stages::{AssemblyPipeline, Experiment};
 
 #[allow(dead_code)] // Used by `run_file`, which not every test binary uses.
 
+/// `file` with `--set`s as the binary's pipeline loads it.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn load(
+    file: &Path,
+    sets: &[&str],
+    files: &FileHasher,
+) -> anyhow::Result<orchestrate::load::Loaded> {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
+    orchestrate::load::load(&AssemblyPipeline, file, &sets, files)
+}
+
 /// Runs `file` with `--set`s into the cache folder `cache`, two stages at a time.
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn run_file(file: &Path, sets: &[&str], cache: &Path) -> (engine::Dag, engine::Outcomes) {
@@ -30,12 +42,8 @@ pub fn run_file_jobs(
     cache: &Path,
     jobs: usize,
 ) -> (engine::Dag, engine::Outcomes) {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    let sets = orchestrate::spec::parse_sets(&sets).unwrap();
     let files = FileHasher::open(cache.join("files.json"));
-    let dag = orchestrate::load::load(&AssemblyPipeline, file, &sets, &files)
-        .unwrap()
-        .dag;
+    let dag = load(file, sets, &files).unwrap().dag;
     files.save().unwrap();
     let store = Store::open(cache).unwrap();
     let opts = Options {
