@@ -77,8 +77,9 @@ impl Stage for FinetuneStage {
         super::LEARNING
     }
     fn expected_seconds(&self) -> f64 {
-        // The peg's 5720 datapoints, frozen convolutions: about 3.5 s per epoch on 2 cores.
-        3.5 * self.spec.train.epochs as f64
+        // The peg's 5720 datapoints, frozen convolutions: 163 s for 60 epochs on 2 cores, the
+        // frozen prefix included.
+        2.7 * self.spec.train.epochs as f64
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).

@@ -107,7 +107,7 @@ pub struct Experiment {
     /// The Franka Panda that picks and places (its base pose, safety margin, motions).
     #[serde(default)]
     pub robot: RobotSpec,
-    /// Instance camera setups.
+    /// Named camera setups.
     #[serde(default)]
     pub cameras: BTreeMap<String, CameraSpec>,
     /// Depth frames of the part on the table, with the labelled grasps in them.
