@@ -124,7 +124,9 @@ fn main() {
             let cache = common::scratch(&format!("bench-peg-{i}"));
             let start = Instant::now();
             let out = Command::new(exe)
-                .args(["run", "experiments/peg.yaml", "--cache"])
+                // The target `label`: sample and label, not the fine-tune and evaluation
+                // that the experiment has since gained.
+                .args(["run", "experiments/peg.yaml", "label", "--cache"])
                 .arg(&cache)
                 .output()
                 .unwrap();
