@@ -130,20 +130,15 @@ impl OptimizerState {
             |t: &Tensor| unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, n) };
         let (p_data, g_data) = (slice(p), slice(grad));
         let (wd, momentum, lr) = (self.weight_decay as f32, self.momentum as f32, lr as f32);
-        let mut b_data = buf.as_ref().map(slice);
-        for i in 0..n {
-            let mut g = g_data[i];
-            if wd != 0.0 {
-                g += p_data[i] * wd;
-            }
-            if let Some(b) = b_data.as_deref_mut() {
-                b[i] = if first { g } else { b[i] * momentum + g };
-                g = b[i];
-            }
-            p_data[i] -= g * lr;
-            // `zero_grad`: the next backward accumulates into this storage.
-            g_data[i] = 0.0;
-        }
+        sgd_pass(
+            p_data,
+            g_data,
+            buf.as_ref().map(slice),
+            first,
+            wd,
+            momentum,
+            lr,
+        );
         if let Some(buf) = buf {
             self.buffers.insert(key, buf);
         }
@@ -238,6 +233,67 @@ impl OptimizerState {
     }
 }
 
+/// SGD's rule over one parameter's memory: L2 decay added to the gradient, the momentum buffer
+/// (`first`: it starts as the gradient), the step, and the gradient zeroed (`zero_grad`: the
+/// next backward accumulates into that storage). Four lanes at a time with SSE on x86_64: the
+/// crate builds at opt-level "s" (Cargo.toml), where LLVM vectorises no loop, and this pass is
+/// memory-bound work over every trainable weight each step. `mulps`, `addps` and `subps` round
+/// each lane as their scalar forms do, in the same order, so the bits are the scalar rule's.
+fn sgd_pass(
+    p: &mut [f32],
+    g: &mut [f32],
+    mut b: Option<&mut [f32]>,
+    first: bool,
+    wd: f32,
+    momentum: f32,
+    lr: f32,
+) {
+    let n = p.len();
+    assert!(g.len() == n && b.as_ref().is_none_or(|b| b.len() == n));
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // Safety: SSE is part of x86_64, and each four lanes at `done` lie inside the three
+        // slices, which have `n` elements each (asserted above).
+        unsafe {
+            let (wd4, momentum4, lr4) = (_mm_set1_ps(wd), _mm_set1_ps(momentum), _mm_set1_ps(lr));
+            while done + 4 <= n {
+                let p4 = _mm_loadu_ps(p.as_ptr().add(done));
+                let mut g4 = _mm_loadu_ps(g.as_ptr().add(done));
+                if wd != 0.0 {
+                    g4 = _mm_add_ps(g4, _mm_mul_ps(p4, wd4));
+                }
+                if let Some(b) = b.as_deref_mut() {
+                    if !first {
+                        let b4 = _mm_loadu_ps(b.as_ptr().add(done));
+                        g4 = _mm_add_ps(_mm_mul_ps(b4, momentum4), g4);
+                    }
+                    _mm_storeu_ps(b.as_mut_ptr().add(done), g4);
+                }
+                _mm_storeu_ps(
+                    p.as_mut_ptr().add(done),
+                    _mm_sub_ps(p4, _mm_mul_ps(g4, lr4)),
+                );
+                _mm_storeu_ps(g.as_mut_ptr().add(done), _mm_setzero_ps());
+                done += 4;
+            }
+        }
+    }
+    for i in done..n {
+        let mut gi = g[i];
+        if wd != 0.0 {
+            gi += p[i] * wd;
+        }
+        if let Some(b) = b.as_deref_mut() {
+            b[i] = if first { gi } else { b[i] * momentum + gi };
+            gi = b[i];
+        }
+        p[i] -= gi * lr;
+        g[i] = 0.0;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -304,6 +360,40 @@ mod tests {
             .map(|x| x.to_bits())
             .collect();
         assert_ne!(fast[0], start);
+    }
+
+    #[test]
+    fn the_four_lane_pass_rounds_as_the_scalar_rule() {
+        // Lengths around the lane width, each branch of the rule, the scalar rule written out.
+        for n in [1usize, 3, 4, 5, 11] {
+            for (wd, momentum, first) in [(0.0, 0.0, false), (5e-4, 0.0, false), (5e-4, 0.9, true)]
+                .into_iter()
+                .chain([(0.0, 0.9, false), (5e-4, 0.9, false)])
+            {
+                let wave = |k: f32| (0..n).map(|i| (i as f32 * k).sin()).collect::<Vec<f32>>();
+                let (p0, g0, b0) = (wave(0.37), wave(1.3), wave(2.1));
+                let (mut p, mut g, mut b) = (p0.clone(), g0.clone(), b0.clone());
+                let buffer = (momentum != 0.0).then_some(&mut b[..]);
+                sgd_pass(&mut p, &mut g, buffer, first, wd, momentum, 0.01);
+                for i in 0..n {
+                    let decayed = if wd != 0.0 { g0[i] + p0[i] * wd } else { g0[i] };
+                    let step = match (momentum != 0.0, first) {
+                        (false, _) => decayed,
+                        (true, true) => decayed,
+                        (true, false) => b0[i] * momentum + decayed,
+                    };
+                    assert_eq!(
+                        p[i].to_bits(),
+                        (p0[i] - step * 0.01).to_bits(),
+                        "n {n} i {i}"
+                    );
+                    if momentum != 0.0 {
+                        assert_eq!(b[i].to_bits(), step.to_bits());
+                    }
+                    assert_eq!(g[i], 0.0);
+                }
+            }
+        }
     }
 
     #[test]
