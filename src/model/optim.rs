@@ -235,9 +235,9 @@ impl OptimizerState {
 
 /// SGD's rule over one parameter's memory: L2 decay added to the gradient, the momentum buffer
 /// (`first`: it starts as the gradient), the step, and the gradient zeroed (`zero_grad`: the
-/// next backward accumulates into that storage). Four lanes at a time with SSE on x86_64: the
-/// crate builds at opt-level "s" (Cargo.toml), where LLVM vectorises no loop, and this pass is
-/// memory-bound work over every trainable weight each step. `mulps`, `addps` and `subps` round
+/// next backward accumulates into that storage). Four lanes at a time with SSE on x86_64,
+/// whatever the optimiser makes of the scalar loop (at opt-level "s" it vectorised none): this
+/// pass is memory-bound work over every trainable weight each step. `mulps`, `addps` and `subps` round
 /// each lane as their scalar forms do, in the same order, so the bits are the scalar rule's.
 fn sgd_pass(
     p: &mut [f32],
