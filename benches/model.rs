@@ -174,7 +174,7 @@ fn finetune_paper_sized(numerics: &Numerics) {
     let mut net = Gqcnn::new(Architecture::default(), 1).unwrap();
     net.set_numerics(numerics);
     let start = Instant::now();
-    let curves = finetune(
+    let (curves, timings) = finetune(
         &mut net,
         "conv2_2",
         false,
@@ -185,14 +185,14 @@ fn finetune_paper_sized(numerics: &Numerics) {
     )
     .unwrap();
     let seconds = start.elapsed().as_secs_f64();
-    let rates: Vec<f64> = curves.epochs.iter().map(|e| e.samples_per_s).collect();
+    let rates = timings.samples_per_s;
     println!(
         "finetune GQCNN-2.0, {N} datapoints ({} train, {} val), 60 epochs, convolutions frozen: \
          {seconds:.1} s in all (frozen layers computed once in {:.1} s, x4 symmetries); \
          median {:.0} training samples/s per epoch",
         curves.train_size,
         curves.val_size,
-        curves.frozen_seconds,
+        timings.frozen_seconds,
         median(rates)
     );
     let _ = std::fs::remove_dir_all(&dir);

@@ -93,3 +93,125 @@ fn the_schema_page_is_what_orchestrate_schema_prints() {
          ORCHESTRATE_RECORD_SCHEMA=1 cargo test --test check"
     );
 }
+
+/// Every number an experiment file writes, with its line and column: the file's own tree, its
+/// includes apart.
+fn numbers(node: &orchestrate::spec::Node, path: &str, out: &mut Vec<(String, u32, u32)>) {
+    use orchestrate::spec::Value;
+    match &node.value {
+        Value::Int(_) | Value::Float(_) => {
+            out.push((path.to_string(), node.origin.line, node.origin.column))
+        }
+        Value::Seq(items) => {
+            for (i, item) in items.iter().enumerate() {
+                numbers(item, &format!("{path}[{i}]"), out);
+            }
+        }
+        Value::Map(entries) => {
+            for e in entries {
+                let key = if path.is_empty() {
+                    e.key.clone()
+                } else {
+                    format!("{path}.{}", e.key)
+                };
+                numbers(&e.value, &key, out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// `text` with the YAML scalar at `line`:`column` (1-based) replaced by `with`.
+fn replace_scalar(text: &str, line: u32, column: u32, with: &str) -> String {
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let l = &mut lines[line as usize - 1];
+    let start = l
+        .char_indices()
+        .nth(column as usize - 1)
+        .map_or(l.len(), |(i, _)| i);
+    let end = l[start..]
+        .find(|c: char| c.is_whitespace() || ",]}#".contains(c))
+        .map_or(l.len(), |n| start + n);
+    l.replace_range(start..end, with);
+    lines.join("\n") + "\n"
+}
+
+/// A copy of the checkout in `dir` made of symbolic links, but for `file` (relative to the
+/// checkout), which is written with `text`: includes and paths resolve as in the checkout.
+fn mirror_with(dir: &Path, file: &Path, text: &str) {
+    let _ = std::fs::remove_dir_all(dir);
+    let root = std::env::current_dir().unwrap();
+    let mut from = root.clone();
+    let mut to = dir.to_path_buf();
+    for part in file.parent().unwrap().components() {
+        std::fs::create_dir_all(&to).unwrap();
+        for entry in std::fs::read_dir(&from).unwrap() {
+            let name = entry.unwrap().file_name();
+            if name != part.as_os_str() {
+                std::os::unix::fs::symlink(from.join(&name), to.join(&name)).unwrap();
+            }
+        }
+        from.push(part);
+        to.push(part);
+    }
+    std::fs::create_dir_all(&to).unwrap();
+    for entry in std::fs::read_dir(&from).unwrap() {
+        let name = entry.unwrap().file_name();
+        if name != file.file_name().unwrap() {
+            std::os::unix::fs::symlink(from.join(&name), to.join(&name)).unwrap();
+        }
+    }
+    std::fs::write(dir.join(file), text).unwrap();
+}
+
+/// The fuzz finding of issue 48 (an obstacle 1e308 m tall panicked inside parry) by its kind:
+/// every number of the paper's experiment, its part and the pretraining set to each of the
+/// values no setting takes is refused at its own line and column, and nothing panics.
+#[test]
+fn an_absurd_number_in_any_numeric_field_is_refused_at_its_value() {
+    let cases = [
+        ("experiments/peg.yaml", "experiments/peg.yaml"),
+        ("experiments/peg.yaml", "experiments/parts/peg.yaml"),
+        ("experiments/pretrain.yaml", "experiments/pretrain.yaml"),
+    ];
+    let absurd = ["1e308", "-1e308", ".nan", ".inf", "-.inf"];
+    let cache = common::scratch("check-absurd");
+    let hasher = FileHasher::open(cache.join("files.json"));
+    let mirror = cache.join("checkout");
+    let (mut tried, mut wrong) = (0, Vec::new());
+    for (entry, file) in cases {
+        let text = std::fs::read_to_string(file).unwrap();
+        let tree = orchestrate::spec::parse_text(&text, file).unwrap();
+        let mut found = Vec::new();
+        numbers(&tree, "", &mut found);
+        assert!(found.len() >= 5, "{file}: {found:?}");
+        for (path, line, column) in found {
+            for value in absurd {
+                mirror_with(
+                    &mirror,
+                    Path::new(file),
+                    &replace_scalar(&text, line, column, value),
+                );
+                let at = format!("{}:{line}:{column}: ", mirror.join(file).display());
+                let got = std::panic::catch_unwind(|| check_error(&mirror.join(entry), &hasher));
+                tried += 1;
+                match got {
+                    Ok(Some(error)) if error.contains(&at) => {}
+                    Ok(got) => wrong.push(format!(
+                        "{file}: {path} = {value}: want an error at {at}, got: {}",
+                        got.as_deref().unwrap_or("ok")
+                    )),
+                    Err(_) => wrong.push(format!("{file}: {path} = {value}: panicked")),
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&cache);
+    assert!(tried >= 400, "{tried} mutations");
+    assert!(
+        wrong.is_empty(),
+        "{} of {tried}:\n{}",
+        wrong.len(),
+        wrong.join("\n")
+    );
+}

@@ -4,11 +4,11 @@
 //! artifacts valid under the same keys, and a fresh clone would get other results than a warm
 //! cache.
 //!
-//! The digest covers every output file at full precision (`common::digest`): bytes as they are,
-//! except JSON, parsed, with the keys that hold timings dropped and the cache's and the
-//! checkout's folders written as `<cache>` and `<root>`. The libtorch stages run in exact
-//! numerics (the default), whose bytes depend on their key alone, so the digests hold on any
-//! CPU with AVX2 and at any `-j`; they were recorded on an AMD EPYC (Zen 2, AVX2).
+//! The digest covers every output file at full precision (`common::digest`), nothing dropped:
+//! bytes as they are, except JSON, parsed, with the keys it names (a model's dataset key) masked.
+//! The libtorch stages run in exact numerics (the default), whose bytes depend on their key
+//! alone, so the digests hold on any CPU with AVX2 and at any `-j` (`tests/numerics.rs` runs
+//! them on an emulated CPU of the other vendor); they were recorded on an AMD EPYC (Zen 2, AVX2).
 //!
 //! After a deliberate change: bump the stage's version, then record the new digest with
 //! `ORCHESTRATE_RECORD_DIGESTS=1 cargo test --test digests`.
@@ -19,7 +19,7 @@ use std::path::Path;
 use orchestrate::engine::Store;
 
 mod common;
-use common::digest::{Canon, FIXTURE};
+use common::digest::{FIXTURE, Keys, digest_dir};
 
 const RECORD_ENV: &str = "ORCHESTRATE_RECORD_DIGESTS";
 const DIGESTS: &str = "tests/digests.json";
@@ -31,7 +31,6 @@ fn every_stage_kind_writes_what_its_version_recorded() {
         common::run_file(Path::new("tests/fixtures/digests.yaml"), &FIXTURE, &cache);
     assert!(report.ok(), "{:?}", report.outcomes);
     let store = Store::open(&cache).unwrap();
-    let canon = Canon::new(&cache);
 
     // The same fixture as a sweep of two search sizes, for the kinds only a sweep has (its
     // report); the other kinds' labels would change, so they are digested from the first run.
@@ -53,7 +52,7 @@ fn every_stage_kind_writes_what_its_version_recorded() {
     tasks.sort_by_key(|t| t.label().to_string());
     for t in tasks {
         let kind = t.stage.kind();
-        let d = canon.digest_dir(&store.out_dir(&t.key));
+        let d = digest_dir(&store.out_dir(&t.key), Keys::Masked);
         let entry = by_kind
             .entry(kind.to_string())
             .or_insert_with(|| (t.stage.version(), blake3::Hasher::new()));

@@ -129,8 +129,11 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         "deeper than the 0-2 mm the peg sets by hand: {lo} {hi}"
     );
     let job: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(common::out_dir(&cache, &dag, "peg/policy.base.tiny").join("plan-job.json"))
-            .unwrap(),
+        // Beside the output folder: the job names the cache's folders, no part of the artifact.
+        &std::fs::read(
+            common::out_dir(&cache, &dag, "peg/policy.base.tiny").with_file_name("plan-job.json"),
+        )
+        .unwrap(),
     )
     .unwrap();
     // To the last bits but one: serde_json's default float parsing is not always correctly

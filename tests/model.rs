@@ -84,6 +84,7 @@ fn a_label_that_is_a_function_of_the_image_is_learned() {
     let mut calls = 0;
     let curves = train(&mut net, &data, &config, 0, 1, None, &mut |_| calls += 1)
         .unwrap()
+        .0
         .curves;
     let last = curves.epochs.last().unwrap().val;
     assert!(
@@ -128,7 +129,8 @@ fn fine_tuning_keeps_frozen_layers_bit_identical_and_recomputes_the_normalisatio
             5,
             &mut |_| {},
         )
-        .unwrap();
+        .unwrap()
+        .0;
         (net, curves)
     };
     let (tuned, curves) = tune();
@@ -247,7 +249,7 @@ fn train_in_pieces(
     while done < epochs {
         let mut piece = config.clone();
         piece.epochs = pieces.min(epochs - done);
-        let Checkpoint { curves, optimizer } =
+        let (Checkpoint { curves, optimizer }, _) =
             train(&mut net, data, &piece, 0, 7, start.take(), &mut |_| {}).unwrap();
         done += piece.epochs;
         // Through the files, as the worker of the next chunk reads them.
@@ -322,6 +324,7 @@ fn a_budget_stops_mid_epoch_and_the_curve_has_a_point_per_interval() {
     let mut net = Gqcnn::new(small(), 1).unwrap();
     let curves = train(&mut net, &data, &config, 0, 1, None, &mut |_| {})
         .unwrap()
+        .0
         .curves;
     // 240 training datapoints: one whole epoch and 60 samples of the next.
     assert_eq!(data.train.len(), 240);

@@ -1,20 +1,22 @@
-//! Exact numerics: a libtorch stage's bytes depend on its key alone. The digests fixture's
-//! libtorch stages (finetune, the pretraining chunk, both policies) run into fresh caches with
-//! `-j 2`, with `-j 1`, and with every library capped below this machine's ISA in the
-//! environment the worker inherits; their outputs must be equal to the bit (without the pins,
-//! each of those settings moves them: the README's "Numerics" table). As a control, a fast
-//! fine-tune, which on a 2-core AVX2 machine differs from exact only in the library of its fully
-//! connected layers (MKL's native branch instead of oneDNN), writes other bytes. Fast keys
-//! differ from exact ones and name the thread count.
+//! A key names one artifact, byte for byte. The digests fixture runs cold into two cache
+//! folders with `-j 2` and `-j 1`: every file of every artifact must be equal, nothing dropped
+//! or masked (no timing, host or path may enter an output), and again after the cache is moved.
+//! The libtorch stages (finetune, the pretraining chunk, the policies) run in exact numerics,
+//! whose bytes depend on their key alone: equal with every library capped below this machine's
+//! ISA in the environment the worker inherits, and on an emulated CPU of the other vendor
+//! (QEMU's user mode; without the pins, each of those settings moves them: the README's
+//! "Numerics" table). As a control, a fast fine-tune, which on a 2-core AVX2 machine differs
+//! from exact only in the library of its fully connected layers (MKL's native branch instead of
+//! oneDNN), writes other bytes. Fast keys differ from exact ones and name the thread count.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use orchestrate::engine::{Dag, Store};
 use orchestrate::model::numerics::{Mode, Numerics};
 
 mod common;
-use common::digest::{Canon, FIXTURE};
+use common::digest::{FIXTURE, Keys, digest_dir};
 
 const FILE: &str = "tests/fixtures/digests.yaml";
 const LIBTORCH: [&str; 3] = ["finetune", "train", "policy"];
@@ -29,27 +31,34 @@ const CAPS: [(&str, &str); 6] = [
     ("MKL_NUM_THREADS", "1"),
 ];
 
-/// The digests of every libtorch stage instance of a run, by label.
-fn libtorch_digests(name: &str, sets: &[&str], jobs: usize) -> BTreeMap<String, String> {
+/// A cold run of the fixture into a fresh cache `numerics-<name>`: its DAG and that cache.
+fn cold_run(name: &str, sets: &[&str], jobs: usize) -> (Dag, PathBuf) {
     let cache = common::scratch(&format!("numerics-{name}"));
     let (dag, report) = common::run_file_jobs(Path::new(FILE), sets, &cache, jobs);
     assert!(report.ok(), "{name}: {:?}", report.outcomes);
-    let digests = digests_of(&dag, &cache, &LIBTORCH);
-    std::fs::remove_dir_all(&cache).unwrap();
-    digests
+    (dag, cache)
 }
 
-fn digests_of(dag: &Dag, cache: &Path, kinds: &[&str]) -> BTreeMap<String, String> {
+/// The digest of every file of every artifact of the given kinds (all with `None`), by label:
+/// the bytes as written, nothing dropped or masked.
+fn digests_of(dag: &Dag, cache: &Path, kinds: Option<&[&str]>) -> BTreeMap<String, String> {
     let store = Store::open(cache).unwrap();
-    let canon = Canon::new(cache);
     dag.graph
         .node_weights()
-        .filter(|t| kinds.contains(&t.stage.kind()))
+        .filter(|t| kinds.is_none_or(|k| k.contains(&t.stage.kind())))
         .map(|t| {
-            let d = canon.digest_dir(&store.out_dir(&t.key));
+            let d = digest_dir(&store.out_dir(&t.key), Keys::AsWritten);
             (t.label().to_string(), d.to_hex().to_string())
         })
         .collect()
+}
+
+/// A cold run's digests, its cache removed.
+fn cold_digests(name: &str, sets: &[&str], jobs: usize) -> BTreeMap<String, String> {
+    let (dag, cache) = cold_run(name, sets, jobs);
+    let digests = digests_of(&dag, &cache, None);
+    std::fs::remove_dir_all(&cache).unwrap();
+    digests
 }
 
 /// The tests of this binary that read or change the environment take turns.
@@ -69,29 +78,169 @@ fn set_caps(on: bool) {
     }
 }
 
+/// Every artifact of two cold builds in two cache folders, with `-j 2` and `-j 1`, is the same
+/// bytes, file for file; so after the cache is moved (and nothing is rebuilt).
 #[test]
 fn exact_bytes_depend_on_the_key_alone() {
     let _env = ENVIRONMENT.lock().unwrap();
-    let reference = libtorch_digests("j2", &FIXTURE, 2);
+    let (dag, cache) = cold_run("j2", &FIXTURE, 2);
+    let reference = digests_of(&dag, &cache, None);
+    let libtorch = digests_of(&dag, &cache, Some(&LIBTORCH));
     assert_eq!(
-        reference.len(),
+        libtorch.len(),
         4,
-        "finetune, pretrain and two policies: {reference:?}"
+        "finetune, pretrain and two policies: {libtorch:?}"
     );
-    assert_eq!(libtorch_digests("j1", &FIXTURE, 1), reference, "-j 1");
+    assert!(reference.len() >= 12, "{reference:?}");
+    assert_eq!(cold_digests("j1", &FIXTURE, 1), reference, "-j 1");
+
+    let moved = cache.with_file_name(format!("orchestrate-numerics-moved-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&moved);
+    std::fs::rename(&cache, &moved).unwrap();
+    let (dag, report) = common::run_file(Path::new(FILE), &FIXTURE, &moved);
+    assert!(
+        report.ok() && report.built() == 0,
+        "a moved cache rebuilt: {:?}",
+        report.outcomes
+    );
+    assert_eq!(digests_of(&dag, &moved, None), reference, "the moved cache");
+    std::fs::remove_dir_all(&moved).unwrap();
+
     set_caps(true);
-    let capped = libtorch_digests("capped", &FIXTURE, 2);
+    let capped = cold_digests("capped", &FIXTURE, 2);
     set_caps(false);
     assert_eq!(capped, reference, "libraries capped below AVX2, one thread");
 
     let mut fast = FIXTURE.to_vec();
     fast.push("finetune.train.numerics=fast");
-    let fast = libtorch_digests("fast", &fast, 2);
+    let fast = cold_digests("fast", &fast, 2);
     let label = "digests/finetune";
     assert_ne!(
         fast[label], reference[label],
         "a fast fine-tune runs under its own class"
     );
+}
+
+/// The CPU models QEMU emulates for this machine: the other vendor's (the pins must hold
+/// whatever a library reads of `cpuid`), and the same without a level-3 cache (the libraries
+/// size their blocks by the caches). Both have AVX2, which exact numerics need.
+fn emulated_models() -> [&'static str; 2] {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    if cpuinfo.contains("GenuineIntel") {
+        ["EPYC-Rome", "EPYC-Rome,l3-cache=off"]
+    } else {
+        ["Skylake-Client", "Skylake-Client,l3-cache=off"]
+    }
+}
+
+/// A worker that runs under `qemu-x86_64 -cpu MODEL`, in the exact class's environment from
+/// the start: pinning by re-executing itself would leave the emulator.
+fn emulated_worker(dir: &Path, model: &str) -> PathBuf {
+    let qemu = "qemu-x86_64";
+    let found = std::process::Command::new(qemu).arg("-version").output();
+    assert!(
+        found.is_ok_and(|o| o.status.success()),
+        "{qemu} is missing: install Debian's qemu-user (scripts/setup --deps does)"
+    );
+    let worker = orchestrate::stages::worker_path().unwrap();
+    let env: Vec<String> = Numerics::EXACT
+        .environment()
+        .into_iter()
+        .map(|(k, v)| match v {
+            Some(v) => format!("{k}={v}"),
+            None => format!("-u {k}"),
+        })
+        .collect();
+    let path = dir.join(format!("worker-{}", model.replace([',', '='], "-")));
+    std::fs::write(
+        &path,
+        format!(
+            "#!/bin/sh\nexec env {} {qemu} -cpu {model} {} \"$@\"\n",
+            env.join(" "),
+            worker.canonicalize().unwrap().display()
+        ),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt as _;
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+    path
+}
+
+/// The libtorch stages on a CPU of the other vendor, and on one with other caches, under QEMU's
+/// user-mode emulation, write the bytes they write natively: a copy of a native cache with those
+/// stages' artifacts deleted is built again with the emulated worker. The fixture's libtorch
+/// kinds on less work, since emulation runs them some 30 times slower: the fine-tune without
+/// its four symmetries (its frozen prefix was 82 of its 92 s emulated), one policy.
+#[test]
+fn exact_bytes_hold_on_an_emulated_cpu_of_the_other_vendor() {
+    let _env = ENVIRONMENT.lock().unwrap();
+    let mut sets = FIXTURE.to_vec();
+    sets.extend([
+        "finetune.train.augment.symmetrize=false",
+        "evaluate.models=[{name: tuned, model: finetuned}]",
+    ]);
+    let (dag, native) = cold_run("native", &sets, 2);
+    let reference = digests_of(&dag, &native, None);
+    let scripts = common::scratch("numerics-workers");
+    for model in emulated_models() {
+        let cache = native.with_file_name(format!(
+            "orchestrate-numerics-{}-{}",
+            model.replace([',', '='], "-"),
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&cache);
+        let copied = std::process::Command::new("cp")
+            .arg("-a")
+            .arg(&native)
+            .arg(&cache)
+            .status()
+            .unwrap();
+        assert!(copied.success());
+        let store = Store::open(&cache).unwrap();
+        for t in dag.graph.node_weights() {
+            if LIBTORCH.contains(&t.stage.kind()) {
+                assert!(store.remove(&t.key).unwrap());
+            }
+        }
+        // SAFETY: under ENVIRONMENT, while no other thread of this binary reads the
+        // environment (the workers get a copy when spawned).
+        unsafe {
+            std::env::set_var(
+                orchestrate::stages::WORKER_ENV,
+                emulated_worker(&scripts, model),
+            )
+        };
+        let (dag, report) = common::run_file(Path::new(FILE), &sets, &cache);
+        unsafe { std::env::remove_var(orchestrate::stages::WORKER_ENV) };
+        assert!(report.ok(), "{model}: {:?}", report.outcomes);
+        assert_eq!(
+            report.built(),
+            3,
+            "{model}: the libtorch stages alone: {:?}",
+            report.outcomes
+        );
+        let vendor = if model.starts_with("EPYC") {
+            "AuthenticAMD"
+        } else {
+            "GenuineIntel"
+        };
+        for t in dag
+            .graph
+            .node_weights()
+            .filter(|t| LIBTORCH.contains(&t.stage.kind()))
+        {
+            let log = std::fs::read_to_string(store.artifact_dir(&t.key).join("log.txt")).unwrap();
+            assert!(
+                log.contains(&format!(" on {vendor}")),
+                "{model}: {} ran on another CPU:\n{log}",
+                t.label()
+            );
+        }
+        assert_eq!(digests_of(&dag, &cache, None), reference, "{model}");
+        std::fs::remove_dir_all(&cache).unwrap();
+    }
+    std::fs::remove_dir_all(&native).unwrap();
+    std::fs::remove_dir_all(&scripts).unwrap();
 }
 
 #[test]

@@ -2,7 +2,10 @@
 //!
 //! It is a separate binary so that the orchestrator never loads libtorch (about 0.3 s per
 //! process). Protocol: events on stdout, one JSON object per line (`{"progress": [done, total],
-//! "status": "..."}`); log lines on stderr; exit status 0 on success, 1 with the error on stderr.
+//! "status": "..."}`, and after a training `{"measured": {...}}`: its timings, which the stage's
+//! manifest keeps since they are no part of the artifact); log lines on stderr; exit status 0 on
+//! success, 1 with the error on stderr. Relative paths in a job are the cache's: the
+//! orchestrator starts the worker in the cache folder.
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -47,7 +50,11 @@ fn run(args: Vec<String>) -> Result<()> {
     tch::set_num_threads(numerics.threads as i32);
     // Inter-op parallelism, which eager single-stream work does not use: one thread.
     tch::set_num_interop_threads(1);
-    eprintln!("{}", numerics.describe());
+    eprintln!(
+        "{} on {}",
+        numerics.describe(),
+        orchestrate::model::numerics::cpu_vendor()
+    );
     eprintln!(
         "libtorch threads: {} intra-op, {} inter-op",
         tch::get_num_threads(),
@@ -69,7 +76,7 @@ fn run(args: Vec<String>) -> Result<()> {
     }
     let mut events = Events::default();
     let job = Job::parse(command, &text).with_context(|| job_path.clone())?;
-    let curves = match job {
+    let (curves, timings) = match job {
         Job::Finetune(job) => job.run(&mut |p| events.training(p))?,
         Job::Train(job) => job.run(&mut |p| events.training(p))?,
         Job::Plan(job) => {
@@ -113,6 +120,7 @@ fn run(args: Vec<String>) -> Result<()> {
     for e in &curves.epochs {
         eprintln!("{}", serde_json::to_string(e)?);
     }
+    events.line(&serde_json::json!({ "measured": timings }));
     Ok(())
 }
 
@@ -149,7 +157,10 @@ impl Events {
 
 impl Events {
     fn emit(&self, done: u64, total: u64, status: &str) {
-        let line = serde_json::json!({"progress": [done, total], "status": status});
+        self.line(&serde_json::json!({"progress": [done, total], "status": status}));
+    }
+
+    fn line(&self, line: &serde_json::Value) {
         let mut out = std::io::stdout().lock();
         // A closed pipe means the orchestrator is gone; the job itself decides success.
         let _ = writeln!(out, "{line}");

@@ -470,7 +470,15 @@ pub fn run_partial(dag: &Dag, store: &Store, i: NodeIndex, out_dir: &Path) -> Re
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let log = out_dir.join(LOG);
-    let mut ctx = Context::new(task.key, inputs, out_dir.to_path_buf(), &log, &Quiet, 1)?;
+    let mut ctx = Context::new(
+        task.key,
+        inputs,
+        out_dir.to_path_buf(),
+        store.root(),
+        &log,
+        &Quiet,
+        1,
+    )?;
     task.stage.run(&mut ctx)?;
     drop(ctx);
     let _ = std::fs::remove_file(&log);
@@ -533,6 +541,7 @@ fn build(
         task.key,
         inputs,
         staging.out_dir(),
+        store.root(),
         &log_path,
         &sink,
         threads,
@@ -580,6 +589,7 @@ fn build(
     ctx.log(format!(
         "finished in {seconds:.3} s, {cpu_seconds:.3} CPU seconds"
     ));
+    let measured = ctx.take_measured();
     drop(ctx);
     let manifest = Manifest {
         key: task.key,
@@ -597,6 +607,7 @@ fn build(
         cpu_seconds: Some(cpu_seconds),
         host: hostname(),
         log: LOG.to_string(),
+        measured,
         executor: None,
     };
     store

@@ -220,11 +220,16 @@ pub trait ProgressSink: Sync {
     fn status(&self, text: &str);
 }
 
-/// What a running stage may touch: its inputs (read only) and its own output folder.
+/// What a running stage may touch: its inputs (read only), its own output folder, and files
+/// beside it that are no part of the artifact (a worker's job).
 pub struct Context<'a> {
     key: Key,
     inputs: BTreeMap<String, (PathBuf, Key)>,
     out_dir: PathBuf,
+    /// The cache folder the inputs and the output lie in.
+    store_root: PathBuf,
+    /// What the stage measured of its own run, for the manifest.
+    measured: Option<serde_json::Value>,
     // One write per line: whole lines for a reader tailing the log, few syscalls.
     log: LineWriter<File>,
     progress: &'a dyn ProgressSink,
@@ -238,6 +243,7 @@ impl<'a> Context<'a> {
         key: Key,
         inputs: BTreeMap<String, (PathBuf, Key)>,
         out_dir: PathBuf,
+        store_root: &Path,
         log_path: &Path,
         progress: &'a dyn ProgressSink,
         threads: usize,
@@ -248,6 +254,8 @@ impl<'a> Context<'a> {
             key,
             inputs,
             out_dir,
+            store_root: store_root.to_path_buf(),
+            measured: None,
             log: LineWriter::new(log),
             progress,
             threads,
@@ -309,6 +317,28 @@ impl<'a> Context<'a> {
     /// succeeds.
     pub fn out_dir(&self) -> &Path {
         &self.out_dir
+    }
+
+    /// A file beside the output folder, in the artifact's own folder with its log and
+    /// manifest: what a stage writes about its run that is no part of its output (a worker's
+    /// job, which names the cache's folders).
+    pub fn beside(&self, name: &str) -> PathBuf {
+        self.out_dir.with_file_name(name)
+    }
+
+    /// The cache folder: where the paths of [`Context::input`] and [`Context::out_dir`] lie.
+    pub fn store_root(&self) -> &Path {
+        &self.store_root
+    }
+
+    /// Records what the stage measured of its run (a training's samples per second) in the
+    /// manifest, never in the output: two builds of one key differ in it.
+    pub fn measured(&mut self, value: serde_json::Value) {
+        self.measured = Some(value);
+    }
+
+    pub(crate) fn take_measured(&mut self) -> Option<serde_json::Value> {
+        self.measured.take()
     }
 
     /// A line in this stage's log file.

@@ -51,8 +51,12 @@ impl Staging {
 }
 
 impl Store {
+    /// The store in `root`, which it keeps as an absolute path: a stage's worker process runs
+    /// in it and is handed paths relative to it.
     pub fn open(root: impl Into<PathBuf>) -> Result<Store> {
-        let root = root.into();
+        let root: PathBuf = root.into();
+        let root = std::path::absolute(&root)
+            .with_context(|| format!("cannot tell where the cache folder {} is", root.display()))?;
         for sub in ["objects", "staging", "locks", "traces"] {
             fs::create_dir_all(root.join(sub)).with_context(|| {
                 format!(

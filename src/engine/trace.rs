@@ -29,6 +29,10 @@ pub struct Manifest {
     pub host: String,
     /// The stage's log, relative to the artifact folder.
     pub log: String,
+    /// What the stage measured of its own run (a training's samples per second): a build's,
+    /// not the key's, so it is kept here and not in the output.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured: Option<Json>,
     /// What the executor that ran the build recorded of it afterwards (a Slurm job's
     /// accounting); absent for builds in process.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -22,7 +22,6 @@ pub struct EpochRecord {
     pub epoch: usize,
     pub learning_rate: f64,
     pub train_loss: f64,
-    pub samples_per_s: f64,
     /// Training samples seen since the start, this epoch's included.
     #[serde(default)]
     pub samples_seen: usize,
@@ -44,8 +43,6 @@ pub struct Curves {
     pub train_size: usize,
     pub val_size: usize,
     pub frozen_layers: Vec<String>,
-    /// Seconds spent computing the frozen layers' outputs once.
-    pub frozen_seconds: f64,
     pub epochs: Vec<EpochRecord>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub points: Vec<CurvePoint>,
@@ -55,6 +52,17 @@ impl Curves {
     pub fn samples_seen(&self) -> usize {
         self.epochs.last().map_or(0, |e| e.samples_seen)
     }
+}
+
+/// How fast a training ran: not part of its output, whose bytes its key alone determines, but
+/// of its trace (the worker reports it, the stage's manifest keeps it as `measured`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timings {
+    /// Seconds spent computing the frozen layers' outputs once.
+    pub frozen_seconds: f64,
+    /// Training samples per second in each epoch this run trained, learning-curve points left
+    /// out.
+    pub samples_per_s: Vec<f64>,
 }
 
 /// Where a training stands after a completed epoch: its curves (whose epochs say how far it

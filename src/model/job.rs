@@ -13,7 +13,7 @@ use super::net::{Gqcnn, META_FILE, WEIGHTS_FILE};
 use super::numerics::Numerics;
 use super::optim::OptimizerState;
 use super::planner::{Frame, Planner};
-use super::train::{Checkpoint, Curves, Progress, TrainConfig, finetune, train};
+use super::train::{Checkpoint, Curves, Progress, Timings, TrainConfig, finetune, train};
 use crate::artifact::Record;
 use crate::dataset::dexnet::read_dataset;
 use crate::dataset::npz::read_npz;
@@ -136,6 +136,35 @@ impl Job {
         }
     }
 
+    /// The job with every path inside `root` (an absolute folder) written relative to it. The
+    /// worker runs in the cache folder, so a job file names the cache's artifacts wherever that
+    /// folder lies; what lies outside it (a model folder in the checkout) by its absolute path.
+    pub fn relative_to(mut self, root: &Path) -> Job {
+        let paths: Vec<&mut PathBuf> = match &mut self {
+            Job::Finetune(j) => vec![&mut j.base_model, &mut j.dataset, &mut j.out],
+            Job::Train(j) => {
+                let mut paths = vec![&mut j.dataset, &mut j.out];
+                paths.extend(j.resume.as_mut());
+                paths
+            }
+            Job::Plan(j) => {
+                let mut paths = vec![&mut j.model, &mut j.out];
+                for f in &mut j.frames {
+                    paths.extend([&mut f.depth, &mut f.mask]);
+                }
+                paths
+            }
+        };
+        for path in paths {
+            let absolute = std::path::absolute(&*path).unwrap_or_else(|_| path.clone());
+            *path = match absolute.strip_prefix(root) {
+                Ok(inside) => inside.to_path_buf(),
+                Err(_) => absolute,
+            };
+        }
+        self
+    }
+
     /// The job that a command word and a job file's bytes describe.
     pub fn parse(command: &str, text: &[u8]) -> Result<Job> {
         Ok(match command {
@@ -185,7 +214,7 @@ pub struct TrainJob {
 }
 
 impl TrainJob {
-    pub fn run(&self, on_progress: &mut dyn FnMut(&Progress)) -> Result<Curves> {
+    pub fn run(&self, on_progress: &mut dyn FnMut(&Progress)) -> Result<(Curves, Timings)> {
         let data = read_dataset(&self.dataset, self.train.split.as_deref())?;
         let device = resolve(self.numerics.device)?;
         let (mut net, start) = match &self.resume {
@@ -194,7 +223,7 @@ impl TrainJob {
         };
         net.to_device(device);
         net.set_numerics(&self.numerics);
-        let Checkpoint { curves, optimizer } = train(
+        let (Checkpoint { curves, optimizer }, timings) = train(
             &mut net,
             &data,
             &self.train,
@@ -213,13 +242,14 @@ impl TrainJob {
         });
         save(
             &net,
-            curves,
+            &curves,
             &self.out,
             recipe,
             &self.train,
             self.seed,
             &self.provenance,
-        )
+        )?;
+        Ok((curves, timings))
     }
 }
 
@@ -252,30 +282,29 @@ impl TrainJob {
 /// validation metrics and the job's provenance in `model.json`, and the curves.
 fn save(
     net: &Gqcnn,
-    curves: Curves,
+    curves: &Curves,
     out: &std::path::Path,
     mut recipe: serde_json::Value,
     train: &TrainConfig,
     seed: u64,
     job: &serde_json::Value,
-) -> Result<Curves> {
+) -> Result<()> {
     recipe["train"] = serde_json::to_value(train)?;
     recipe["seed"] = seed.into();
     recipe["validation"] = serde_json::to_value(curves.epochs.last().map(|e| e.val))?;
     recipe["job"] = job.clone();
-    TrainedOutput::at(out).write(net, recipe, &curves)?;
-    Ok(curves)
+    TrainedOutput::at(out).write(net, recipe, curves)
 }
 
 impl FinetuneJob {
-    pub fn run(&self, on_progress: &mut dyn FnMut(&Progress)) -> Result<Curves> {
+    pub fn run(&self, on_progress: &mut dyn FnMut(&Progress)) -> Result<(Curves, Timings)> {
         let device = resolve(self.numerics.device)?;
         let (mut net, base_meta) = Gqcnn::load(&self.base_model)
             .with_context(|| format!("base model {}", self.base_model.display()))?;
         net.to_device(device);
         net.set_numerics(&self.numerics);
         let data = read_dataset(&self.dataset, self.train.split.as_deref())?;
-        let curves = finetune(
+        let (curves, timings) = finetune(
             &mut net,
             &self.base_layer,
             self.optimize_base_layers,
@@ -295,13 +324,14 @@ impl FinetuneJob {
         });
         save(
             &net,
-            curves,
+            &curves,
             &self.out,
             recipe,
             &self.train,
             self.seed,
             &self.provenance,
-        )
+        )?;
+        Ok((curves, timings))
     }
 }
 
@@ -418,5 +448,33 @@ impl PlanJob {
         let record = PlansRecord::new(plans);
         PlansOutput::at(&self.out).write(&record)?;
         Ok(record)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_job_names_the_caches_folders_relative_to_it_and_others_absolutely() {
+        let job = Job::Train(TrainJob {
+            dataset: "/data/cache/objects/ab/k1/out/dataset".into(),
+            architecture: Architecture::default(),
+            train: TrainConfig::new(1),
+            numerics: Numerics::EXACT,
+            seed: 1,
+            out: "/data/cache/staging/k2/out".into(),
+            provenance: serde_json::Value::Null,
+            resume: Some("/elsewhere/chunk/out".into()),
+        });
+        let Job::Train(job) = job.relative_to(Path::new("/data/cache")) else {
+            unreachable!()
+        };
+        assert_eq!(job.dataset, Path::new("objects/ab/k1/out/dataset"));
+        assert_eq!(job.out, Path::new("staging/k2/out"));
+        assert_eq!(
+            job.resume.as_deref(),
+            Some(Path::new("/elsewhere/chunk/out"))
+        );
     }
 }

@@ -100,6 +100,25 @@ fn cpu_flags() -> BTreeSet<String> {
         .unwrap_or_default()
 }
 
+/// The CPU's vendor as `cpuid` tells it, which is what the libraries read (`/proc/cpuinfo` is
+/// the kernel's, the host's under an emulator): "AuthenticAMD", "GenuineIntel".
+pub fn cpu_vendor() -> String {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: leaf 0 of cpuid exists on every x86-64 processor.
+        let r = unsafe { std::arch::x86_64::__cpuid(0) };
+        [r.ebx, r.edx, r.ecx]
+            .iter()
+            .flat_map(|w| w.to_le_bytes())
+            .map(char::from)
+            .collect()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        "not x86-64".to_string()
+    }
+}
+
 /// The element type of the convolutions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -185,7 +204,7 @@ impl Numerics {
 
     /// The environment variables this class is made of (`None`: unset). Each is set, or
     /// removed, before libtorch runs a kernel: the libraries read them once, at their first use.
-    fn environment(&self) -> Vec<(&'static str, Option<String>)> {
+    pub fn environment(&self) -> Vec<(&'static str, Option<String>)> {
         let exact = self.mode == Mode::Exact;
         let pin = |v: &str| exact.then(|| v.to_string());
         let threads = self.threads.to_string();

@@ -23,7 +23,7 @@ use super::optim::OptimizerState;
 use crate::dataset::dexnet::GraspDataset;
 use crate::render::noise::{self};
 
-pub use super::curves::{Checkpoint, CurvePoint, Curves, EpochRecord, Progress};
+pub use super::curves::{Checkpoint, CurvePoint, Curves, EpochRecord, Progress, Timings};
 pub use super::recipe::{Augmentation, Batches, CurveSpec, Decay, TrainConfig};
 
 /// The four symmetries of a square crop: identity, left-right, up-down, half-turn.
@@ -144,7 +144,8 @@ impl Feed {
 /// The input normalisation is recomputed on the training split. With `start`, the training
 /// continues after the checkpoint's last epoch (`net` holding the weights it ended with) for
 /// `config.epochs` more; every epoch's order and draws come from `seed` and the epoch's
-/// number, so resumed and unbroken trainings take the same steps.
+/// number, so resumed and unbroken trainings take the same steps. Returns where the training
+/// ends and how fast this run of it went.
 pub fn train(
     net: &mut Gqcnn,
     data: &GraspDataset,
@@ -153,7 +154,7 @@ pub fn train(
     seed: u64,
     start: Option<Checkpoint>,
     on_progress: &mut dyn FnMut(&Progress),
-) -> Result<Checkpoint> {
+) -> Result<(Checkpoint, Timings)> {
     config.validate()?;
     if data.image_size != net.arch.image_size {
         bail!(
@@ -231,7 +232,10 @@ pub fn train(
             Feed::frozen(net, data, &data.val, 1, frozen)?,
         )
     };
-    curves.frozen_seconds += started.elapsed().as_secs_f64();
+    let mut timings = Timings {
+        frozen_seconds: started.elapsed().as_secs_f64(),
+        samples_per_s: Vec::new(),
+    };
 
     let all_val: Vec<usize> = (0..data.val.len()).collect();
     let curve_val: Vec<usize> = config.curve.as_ref().map_or_else(Vec::new, |c| {
@@ -321,19 +325,24 @@ pub fn train(
                 samples_per_s: epoch_samples as f64 / training_seconds(curve_seconds),
             });
         }
+        timings
+            .samples_per_s
+            .push(epoch_samples as f64 / training_seconds(curve_seconds));
         curves.epochs.push(EpochRecord {
             epoch: epoch + 1,
             learning_rate,
             train_loss: loss_sum / epoch_samples as f64,
-            samples_per_s: epoch_samples as f64 / training_seconds(curve_seconds),
             samples_seen,
             val: evaluate(net, data, &all_val, &val_feed, frozen),
         });
     }
-    Ok(Checkpoint {
-        curves,
-        optimizer: opt,
-    })
+    Ok((
+        Checkpoint {
+            curves,
+            optimizer: opt,
+        },
+        timings,
+    ))
 }
 
 /// The training rows of one epoch, in the order they are fed.
@@ -392,11 +401,12 @@ pub fn finetune(
     config: &TrainConfig,
     seed: u64,
     on_progress: &mut dyn FnMut(&Progress),
-) -> Result<Curves> {
+) -> Result<(Curves, Timings)> {
     let kept = layer_index(base_layer)? + 1;
     net.reinitialise(&LAYERS[kept..], seed);
     let frozen = if optimize_base_layers { 0 } else { kept };
-    Ok(train(net, data, config, frozen, seed, None, on_progress)?.curves)
+    let (end, timings) = train(net, data, config, frozen, seed, None, on_progress)?;
+    Ok((end.curves, timings))
 }
 
 /// Quality and the mean unweighted loss of `net` on the validation datapoints at `rows`

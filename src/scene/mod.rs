@@ -3,6 +3,7 @@
 //! Frames are named as in the field: `T_a_b` maps coordinates in frame b to frame a, so
 //! `t_table_object * p_object = p_table`.
 
+pub mod guard;
 pub mod mesh;
 pub mod polyhedron;
 pub mod procedural;

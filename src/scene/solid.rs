@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::mesh::{TriangleMesh, volume_and_centroid};
 use super::polyhedron::{Polyhedron, union_volume_and_centroid};
+use crate::spec::invalid::{Checked, MAX_LENGTH_M, lengths};
 
 /// A primitive centred at its own origin; cylinders and capsules have their axis along z.
 /// Checked when read, so a degenerate size is reported at its line in the experiment file.
@@ -92,6 +93,11 @@ pub struct PoseSpec {
 }
 
 impl PoseSpec {
+    /// The position within a scene's reach; any angle is a rotation.
+    pub fn validate(&self) -> Checked {
+        lengths("position", &self.position)
+    }
+
     pub fn to_pose(&self) -> Pose3 {
         let [r, p, y] = self.rpy_deg.map(f64::to_radians);
         let rotation =
@@ -124,9 +130,10 @@ impl Primitive {
             Primitive::Sphere { radius } => vec![("radius", *radius)],
         };
         for (name, value) in dims {
-            if !(value.is_finite() && value > 0.0) {
+            if !(value.is_finite() && value > 0.0 && value <= MAX_LENGTH_M) {
                 bail!(
-                    "degenerate {}: {name} is {value}, expected a positive length in metres",
+                    "degenerate {}: {name} is {value}, expected a positive length in metres, at \
+                     most {MAX_LENGTH_M}",
                     self.name()
                 );
             }
@@ -554,8 +561,16 @@ mod tests {
         .unwrap_err();
         assert_eq!(
             err.to_string(),
-            "part 0: degenerate box: size y is 0, expected a positive length in metres"
+            "part 0: degenerate box: size y is 0, expected a positive length in metres, at most 100"
         );
+        let huge = Solid::new(&[part(
+            Primitive::Cylinder {
+                radius: 0.01,
+                height: 150.0,
+            },
+            [0.0; 3],
+        )]);
+        assert!(huge.unwrap_err().to_string().contains("height is 150"));
         let err =
             Solid::new(&[part(Primitive::Sphere { radius: f64::NAN }, [0.0; 3])]).unwrap_err();
         assert!(err.to_string().contains("radius is NaN"), "{err}");

@@ -6,9 +6,10 @@ use parry3d_f64::query::{contact, distance};
 use parry3d_f64::shape::{Cuboid, Shape};
 use serde::{Deserialize, Serialize};
 
+use super::guard::guarded;
 use super::solid::{PoseSpec, Solid};
 use super::stable::{Resting, rest_on_table};
-use crate::spec::invalid::{Checked, expect};
+use crate::spec::invalid::{Checked, MAX_LENGTH_M, expect};
 
 /// Which scene, as an experiment describes it.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
@@ -104,14 +105,17 @@ impl BoxSpec {
     pub fn validate(&self) -> Checked {
         expect(
             "size",
-            self.size.iter().all(|x| x.is_finite() && *x > 0.0),
+            self.size
+                .iter()
+                .all(|x| x.is_finite() && *x > 0.0 && *x <= MAX_LENGTH_M),
             || {
                 format!(
-                    "`{}`: edge lengths must be positive, got {:?}",
+                    "`{}`: edge lengths must be positive, at most {MAX_LENGTH_M} m, got {:?}",
                     self.name, self.size
                 )
             },
-        )
+        )?;
+        self.pose.validate().map_err(|e| e.within("pose"))
     }
 
     /// The box as an obstacle, its pose taken as T_world_box.
@@ -162,35 +166,51 @@ impl Scene {
     pub fn check_part_is_free(&self, solid: &Solid) -> Result<()> {
         for (t_object_shape, shape) in solid.shapes() {
             let pose = self.t_world_object * *t_object_shape;
-            if let Some(hit) = self.collision(&pose, shape.as_ref()) {
-                bail!(
-                    "scene `{}`: the part overlaps `{hit}` in its pose here; move the part or the obstacle",
-                    self.name
-                );
+            for o in &self.obstacles {
+                let hit = guarded(
+                    || self.describe_query(o),
+                    || penetrates(&pose, shape.as_ref(), &o.t_world_obstacle, &o.shape),
+                )?;
+                if hit {
+                    bail!(
+                        "scene `{}`: the part overlaps `{}` in its pose here; move the part or the obstacle",
+                        self.name,
+                        o.name
+                    );
+                }
             }
         }
         Ok(())
     }
 
+    fn describe_query(&self, o: &Obstacle) -> String {
+        format!(
+            "scene `{}`: the part against obstacle `{}` (half extents {:?} m)",
+            self.name,
+            o.name,
+            o.shape.half_extents.to_array()
+        )
+    }
+
     /// The obstacle nearest the part and how far the part is from it (0 when touching): a
     /// part placed near nothing would fall when the hand lets go.
-    pub fn nearest_obstacle(&self, solid: &Solid) -> Option<(&str, f64)> {
-        self.obstacles
-            .iter()
-            .map(|o| {
-                let gap = solid
-                    .shapes()
-                    .iter()
-                    .filter_map(|(t_object_shape, shape)| {
-                        let pose = self.t_world_object * *t_object_shape;
-                        distance(&pose, shape.as_ref(), &o.t_world_obstacle, &o.shape)
-                            .ok()
-                            .map(|d| d.distance)
-                    })
-                    .fold(f64::INFINITY, f64::min);
-                (o.name.as_str(), gap)
-            })
-            .min_by(|a, b| a.1.total_cmp(&b.1))
+    pub fn nearest_obstacle(&self, solid: &Solid) -> Result<Option<(&str, f64)>> {
+        let mut gaps = Vec::with_capacity(self.obstacles.len());
+        for o in &self.obstacles {
+            let mut gap = f64::INFINITY;
+            for (t_object_shape, shape) in solid.shapes() {
+                let pose = self.t_world_object * *t_object_shape;
+                let d = guarded(
+                    || self.describe_query(o),
+                    || distance(&pose, shape.as_ref(), &o.t_world_obstacle, &o.shape),
+                )?;
+                if let Ok(d) = d {
+                    gap = gap.min(d.distance);
+                }
+            }
+            gaps.push((o.name.as_str(), gap));
+        }
+        Ok(gaps.into_iter().min_by(|a, b| a.1.total_cmp(&b.1)))
     }
 }
 
@@ -258,7 +278,7 @@ mod tests {
             &[],
         )
         .unwrap();
-        let (name, gap) = floating.nearest_obstacle(&cube()).unwrap();
+        let (name, gap) = floating.nearest_obstacle(&cube()).unwrap().unwrap();
         assert_eq!(name, TABLE);
         assert!((gap - 0.08).abs() < 1e-9, "{gap}");
     }

@@ -41,6 +41,27 @@ impl NodeDe<'_> {
     }
 }
 
+/// The largest magnitude any number of an experiment takes: counts and seeds are integers, and
+/// no length, angle, rate or weight comes near it (lengths, in metres, stop at 100 m by their
+/// own checks). Beyond it a value is a typo or a fuzzer's, and the geometry it would reach fails
+/// in ways no message could explain.
+pub const MAX_MAGNITUDE: f64 = 1e6;
+
+fn bounded(x: f64) -> Result<(), SpecError> {
+    if !x.is_finite() {
+        return Err(SpecError::new(format!(
+            "expected a finite number, found {x}"
+        )));
+    }
+    if x.abs() > MAX_MAGNITUDE {
+        return Err(SpecError::new(format!(
+            "{x:e} is out of range: no setting takes a number beyond {MAX_MAGNITUDE:e} in \
+             magnitude (lengths are in metres)"
+        )));
+    }
+    Ok(())
+}
+
 macro_rules! forward_to_any {
     ($($method:ident)*) => {
         $(fn $method<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, SpecError> {
@@ -126,10 +147,23 @@ impl<'de> de::Deserializer<'de> for NodeDe<'_> {
         result.map_err(|e| self.locate(e))
     }
 
+    fn deserialize_f64<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, SpecError> {
+        match &self.node.value {
+            Value::Int(i) => bounded(*i as f64),
+            Value::Float(x) => bounded(*x),
+            _ => Ok(()),
+        }
+        .map_err(|e| self.locate(e))?;
+        self.deserialize_any(visitor)
+    }
+
+    fn deserialize_f32<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, SpecError> {
+        self.deserialize_f64(visitor)
+    }
+
     forward_to_any! {
         deserialize_bool deserialize_i8 deserialize_i16 deserialize_i32 deserialize_i64
-        deserialize_u8 deserialize_u16 deserialize_u32 deserialize_u64 deserialize_f32
-        deserialize_f64 deserialize_char deserialize_str deserialize_string deserialize_bytes
+        deserialize_u8 deserialize_u16 deserialize_u32 deserialize_u64 deserialize_char deserialize_str deserialize_string deserialize_bytes
         deserialize_byte_buf deserialize_unit deserialize_seq deserialize_map
         deserialize_identifier deserialize_ignored_any
     }
@@ -431,5 +465,26 @@ mod tests {
         let err = load("cameras: []\nshape: {bx: {size: [1, 2, 3]}}\n").unwrap_err();
         assert_eq!(err.note.as_deref(), Some("did you mean `box`?"), "{err}");
         assert_eq!(err.origin.unwrap().line, 2);
+    }
+
+    #[test]
+    fn a_number_not_finite_or_beyond_any_setting_is_refused_at_its_value() {
+        // The YAML parser refuses `.nan` and `.inf` itself; a tree rewritten after it may not.
+        assert!(bounded(f64::NAN).unwrap_err().message.contains("found NaN"));
+        assert!(bounded(f64::NEG_INFINITY).is_err());
+        for (text, want) in [
+            ("1e308", "1e308 is out of range"),
+            ("-2000000", "-2e6 is out of range"),
+        ] {
+            let err = load(&format!(
+                "cameras: []\nshape: {{box: {{size: [1, {text}, 3]}}}}\n"
+            ))
+            .unwrap_err();
+            assert!(err.message.contains(want), "{text}: {err}");
+            assert_eq!(err.path, "shape.box.size[1]", "{text}");
+            let origin = err.origin.unwrap();
+            assert_eq!((origin.line, origin.column), (2, 25), "{text}");
+        }
+        assert!(load("cameras: []\nshape: {box: {size: [1, 1e6, -3]}}\n").is_ok());
     }
 }

@@ -70,6 +70,20 @@ pub fn finite(path: &str, xs: &[f64]) -> Checked {
     })
 }
 
+/// The largest length or coordinate (m) a scene takes: a robot cell, with room to spare. Beyond
+/// it a number is a unit mistake or a typo, and the geometry libraries fail on it in ways no
+/// message could explain.
+pub const MAX_LENGTH_M: f64 = 100.0;
+
+/// Lengths or coordinates (m), each finite and within [`MAX_LENGTH_M`] of zero.
+pub fn lengths(path: &str, xs: &[f64]) -> Checked {
+    expect(
+        path,
+        xs.iter().all(|x| x.is_finite() && x.abs() <= MAX_LENGTH_M),
+        || format!("must be lengths in metres within {MAX_LENGTH_M} m, got {xs:?}"),
+    )
+}
+
 /// `x > 0` (and finite).
 pub fn positive(path: &str, x: f64) -> Checked {
     expect(path, x.is_finite() && x > 0.0, || {

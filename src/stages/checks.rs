@@ -12,7 +12,7 @@ use parry3d_f64::math::Vector;
 use super::{CameraSpec, Experiment, ModelSource, PartSpec};
 use crate::render::frames::Placement;
 use crate::scene::BoxSpec;
-use crate::spec::invalid::{Checked, Invalid, at_least, each, expect, finite, within};
+use crate::spec::invalid::{Checked, Invalid, at_least, each, expect, lengths, within};
 
 impl Experiment {
     /// Every setting a stage would reject, named by its key: each section's own checks (next
@@ -21,16 +21,23 @@ impl Experiment {
     /// geometry).
     pub fn validate(&self) -> Checked {
         self.sampler.validate().map_err(|e| e.within("sampler"))?;
+        if let Some(PartSpec::Parts(parts)) = &self.part {
+            each(parts, |p| p.pose.validate().map_err(|e| e.within("pose")))
+                .map_err(|e| e.within("part.parts"))?;
+        }
         if let Some(p) = &self.pick {
             p.sampling
                 .validate()
                 .map_err(|e| e.within("pick.sampling"))?;
-            finite("pick.position", &p.position)?;
+            lengths("pick.position", &p.position)?;
         }
         if let Some(p) = &self.place {
             p.sampling
                 .validate()
                 .map_err(|e| e.within("place.sampling"))?;
+            p.part_pose
+                .validate()
+                .map_err(|e| e.within("place.part_pose"))?;
             each(&p.obstacles, BoxSpec::validate).map_err(|e| e.within("place.obstacles"))?;
         }
         self.label
@@ -181,7 +188,9 @@ impl Experiment {
             .place_scene()
             .build(&solid)
             .map_err(|e| Invalid::new("place.part_pose", format!("{e:#}")))?;
-        if let Some((name, gap)) = place.nearest_obstacle(&solid)
+        if let Some((name, gap)) = place
+            .nearest_obstacle(&solid)
+            .map_err(|e| Invalid::new("place.obstacles", format!("{e:#}")))?
             && gap > SUPPORT_GAP
         {
             return Err(Invalid::new(

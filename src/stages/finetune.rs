@@ -86,7 +86,9 @@ impl Stage for FinetuneStage {
         // 3: the optimiser's own code, a fresh order each epoch, more in the curves.
         // 4: exact numerics: ISAs and 2 threads pinned, oneDNN's fully connected layers, the class
         //    in the key and in model.json.
-        4
+        // 5: no timings in the curves (the manifest's `measured`), the job file beside the
+        //    output.
+        5
     }
     fn params(&self) -> Json {
         to_params(&Params {
@@ -124,6 +126,6 @@ impl Stage for FinetuneStage {
                 "stage_key": ctx.key().hex(),
             }),
         };
-        run_job(ctx, &Job::Finetune(job))
+        run_job(ctx, Job::Finetune(job))
     }
 }

@@ -38,7 +38,7 @@ use crate::render::noise::NoiseSpec;
 use crate::robot::pick_place::RobotSpec;
 use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
-use crate::spec::invalid::{Checked, Invalid, at_least, expect};
+use crate::spec::invalid::{Checked, Invalid, at_least, expect, lengths};
 
 pub use build::{
     BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck,
@@ -232,6 +232,13 @@ impl CameraSpec {
         self.intrinsics
             .resolve()
             .map_err(|e| Invalid::new("intrinsics", e))?;
+        match &self.extrinsics {
+            ExtrinsicsSpec::Pose(p) => p.validate().map_err(|e| e.within("extrinsics.pose"))?,
+            ExtrinsicsSpec::LookAt { position, target } => {
+                lengths("extrinsics.look_at.position", position)?;
+                lengths("extrinsics.look_at.target", target)?;
+            }
+        }
         self.extrinsics
             .resolve()
             .map_err(|e| Invalid::new("extrinsics", e))?;

@@ -81,7 +81,8 @@ impl Stage for PolicyStage {
         // 3: the same code; bumped with finetune 3, whose models it plans with, so that
         //    tests/digests.rs sees every changed output under a new version.
         // 4: exact numerics (ISAs and threads pinned, oneDNN's fully connected layers).
-        4
+        // 5: the job file beside the output, not in it (it names the cache's folders).
+        5
     }
     fn params(&self) -> Json {
         to_params(&PolicyParams {
@@ -150,7 +151,7 @@ impl Stage for PolicyStage {
             seed: self.seed,
             out: ctx.out_dir().to_path_buf(),
         };
-        run_job(ctx, &Job::Plan(job))
+        run_job(ctx, Job::Plan(job))
     }
 }
 

@@ -106,7 +106,9 @@ impl Stage for TrainStage {
         //    samples seen and the best threshold in the curves.
         // 4: exact numerics: ISAs and 2 threads pinned, oneDNN's fully connected layers, the class
         //    in the key and in model.json.
-        4
+        // 5: no timings in the curves (the manifest's `measured`), the job file beside the
+        //    output.
+        5
     }
     fn params(&self) -> Json {
         to_params(&Params {
@@ -142,6 +144,6 @@ impl Stage for TrainStage {
                 None => None,
             },
         };
-        run_job(ctx, &Job::Train(job))
+        run_job(ctx, Job::Train(job))
     }
 }

@@ -1,6 +1,7 @@
 //! Running a job in the libtorch worker (`orchestrate-torch`) on behalf of a stage: the job as
-//! JSON in the stage's output folder, the worker's events relayed to the stage's progress, its
-//! stderr into the stage's log.
+//! JSON beside the stage's output folder (it names folders of the cache, which are no part of
+//! the artifact), the worker's events relayed to the stage's progress and what it measured to
+//! the manifest, its stderr into the stage's log.
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -37,21 +38,25 @@ pub fn worker_path() -> Result<PathBuf> {
         })
 }
 
-/// Runs `orchestrate-torch <command> <job.json>` and waits for it. The job's numerics class,
-/// not the scheduler's grant, sets the worker's threads: they are part of the key.
-pub fn run_job(ctx: &mut Context, job: &Job) -> Result<()> {
+/// Runs `orchestrate-torch <command> <job.json>` in the cache folder and waits for it. The job's
+/// numerics class, not the scheduler's grant, sets the worker's threads: they are part of the
+/// key.
+pub fn run_job(ctx: &mut Context, job: Job) -> Result<()> {
     let command = job.command();
-    let job_path = ctx.out_dir().join(format!("{command}-job.json"));
+    let job = job.relative_to(ctx.store_root());
+    let job_path = ctx.beside(&format!("{command}-job.json"));
     std::fs::write(&job_path, job.to_json()?)?;
     let worker = worker_path()?;
     ctx.log(format!(
-        "{} {command} {}",
+        "{} {command} {} (in {})",
         worker.display(),
-        job_path.display()
+        job_path.display(),
+        ctx.store_root().display()
     ));
     let mut child = Command::new(&worker)
         .arg(command)
         .arg(&job_path)
+        .current_dir(ctx.store_root())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -78,6 +83,9 @@ pub fn run_job(ctx: &mut Context, job: &Job) -> Result<()> {
         }
         if let Some(status) = event["status"].as_str() {
             ctx.status(status);
+        }
+        if let Some(measured) = event.get("measured") {
+            ctx.measured(measured.clone());
         }
     }
     let (status, cpu_seconds) = wait_with_cpu(&mut child)?;

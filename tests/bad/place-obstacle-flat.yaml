@@ -1,4 +1,4 @@
-# expect: 5:30: place.obstacles[0].size: `platform`: edge lengths must be positive, got [0.2, 0.2, 0.0]
+# expect: 5:30: place.obstacles[0].size: `platform`: edge lengths must be positive, at most 100 m, got [0.2, 0.2, 0.0]
 include: ../../experiments/peg.yaml
 place:
   obstacles:

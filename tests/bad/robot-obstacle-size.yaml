@@ -1,4 +1,4 @@
-# expect: 5:28: robot.obstacles[0].size: `camera`: edge lengths must be positive, got [0.18, -0.04, 0.04]
+# expect: 5:28: robot.obstacles[0].size: `camera`: edge lengths must be positive, at most 100 m, got [0.18, -0.04, 0.04]
 include: ../../experiments/peg.yaml
 robot:
   obstacles:

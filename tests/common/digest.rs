@@ -1,7 +1,7 @@
 //! Digests of stage outputs at full precision, for the tests that compare bytes
-//! (`tests/digests.rs`, `tests/numerics.rs`): every file as its bytes, except JSON, parsed, with
-//! the keys that hold timings dropped and the folders a run lies in written as `<cache>` and
-//! `<root>`.
+//! (`tests/digests.rs`, `tests/numerics.rs`): every file as its bytes, nothing dropped (an
+//! artifact holds no timing, host or path: two builds of one key agree on every byte), and
+//! for the recorded digests the keys written in JSON files masked.
 
 use std::path::{Path, PathBuf};
 
@@ -22,13 +22,9 @@ pub const FIXTURE: [&str; 8] = [
     "evaluate.policy.iterations=1",
 ];
 
-/// Keys whose values differ between runs of the same code: timings.
-const VOLATILE: [&str; 3] = ["samples_per_s", "seconds", "frozen_seconds"];
-
-/// Every key (64 hex digits: in a staging or object folder's path, in a model's provenance)
-/// as `<key>`, an object folder `objects/ab/<key>`. Keys change with every upstream version, and an output that names one (a job's
-/// dataset path, the dataset key a model came from) is still the same output of its own kind
-/// and version.
+/// Every key (64 hex digits, in a model's provenance) as `<key>`. Keys change with every
+/// upstream version, and an output that names one (the dataset key a model came from) is still
+/// the same output of its own kind and version.
 fn without_keys(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     let mut run = String::new();
@@ -38,14 +34,6 @@ fn without_keys(text: &str) -> String {
             continue;
         }
         if run.len() == 64 {
-            // An object folder's shard (`objects/ab/`) is the key's first two digits.
-            let shard = out.len().checked_sub(3).filter(|&i| {
-                let tail = out.as_bytes()[i..].to_vec();
-                tail[0].is_ascii_hexdigit() && tail[1].is_ascii_hexdigit() && tail[2] == b'/'
-            });
-            if let Some(i) = shard {
-                out.truncate(i);
-            }
             out.push_str("<key>");
         } else {
             out.push_str(&run);
@@ -58,68 +46,49 @@ fn without_keys(text: &str) -> String {
     out
 }
 
-/// How outputs are made comparable: the folders that stand in paths.
-pub struct Canon {
-    /// (absolute folder, its stand-in), longest first.
-    roots: Vec<(String, &'static str)>,
+/// How keys written in outputs are digested.
+#[derive(Clone, Copy, PartialEq)]
+pub enum Keys {
+    /// As written: two builds of one key must agree on every byte.
+    AsWritten,
+    /// As `<key>`: the digest of a kind's version outlives changes upstream (a dataset key in a
+    /// model's provenance moves with every version of the stages before it).
+    Masked,
 }
 
-impl Canon {
-    /// For outputs of a run into `cache` from the checkout the test runs in.
-    pub fn new(cache: &Path) -> Self {
-        let mut roots = vec![
-            (cache.display().to_string(), "<cache>"),
-            (
-                std::env::current_dir().unwrap().display().to_string(),
-                "<root>",
-            ),
-        ];
-        roots.sort_by_key(|(dir, _)| std::cmp::Reverse(dir.len()));
-        Canon { roots }
+/// Every string of a JSON value with its keys masked.
+fn masked(v: &Json) -> Json {
+    match v {
+        Json::Object(m) => Json::Object(m.iter().map(|(k, v)| (k.clone(), masked(v))).collect()),
+        Json::Array(a) => Json::Array(a.iter().map(masked).collect()),
+        Json::String(text) => Json::String(without_keys(text)),
+        other => other.clone(),
     }
+}
 
-    fn json(&self, v: &Json) -> Json {
-        match v {
-            Json::Object(m) => Json::Object(
-                m.iter()
-                    .filter(|(k, _)| !VOLATILE.contains(&k.as_str()))
-                    .map(|(k, v)| (k.clone(), self.json(v)))
-                    .collect(),
-            ),
-            Json::Array(a) => Json::Array(a.iter().map(|v| self.json(v)).collect()),
-            Json::String(text) => Json::String(without_keys(
-                &self
-                    .roots
-                    .iter()
-                    .fold(text.clone(), |t, (dir, name)| t.replace(dir.as_str(), name)),
-            )),
-            other => other.clone(),
-        }
+/// The digest of one stage instance's output folder: every file, by its name and its bytes
+/// (under `Keys::Masked`, JSON files parsed and written again with their keys masked).
+pub fn digest_dir(dir: &Path, keys: Keys) -> blake3::Hash {
+    let mut h = blake3::Hasher::new();
+    for path in files_under(dir) {
+        let name = path
+            .strip_prefix(dir)
+            .unwrap()
+            .to_string_lossy()
+            .to_string();
+        let bytes = std::fs::read(&path).unwrap();
+        let canonical = match path.extension().and_then(|e| e.to_str()) {
+            Some("json") if keys == Keys::Masked => {
+                let v: Json = serde_json::from_slice(&bytes).unwrap();
+                serde_json::to_vec(&masked(&v)).unwrap()
+            }
+            _ => bytes,
+        };
+        h.update(name.as_bytes());
+        h.update(&(canonical.len() as u64).to_le_bytes());
+        h.update(&canonical);
     }
-
-    /// The digest of one stage instance's output folder.
-    pub fn digest_dir(&self, dir: &Path) -> blake3::Hash {
-        let mut h = blake3::Hasher::new();
-        for path in files_under(dir) {
-            let name = path
-                .strip_prefix(dir)
-                .unwrap()
-                .to_string_lossy()
-                .to_string();
-            let bytes = std::fs::read(&path).unwrap();
-            let canonical = match path.extension().and_then(|e| e.to_str()) {
-                Some("json") => {
-                    let v: Json = serde_json::from_slice(&bytes).unwrap();
-                    serde_json::to_vec(&self.json(&v)).unwrap()
-                }
-                _ => bytes,
-            };
-            h.update(name.as_bytes());
-            h.update(&(canonical.len() as u64).to_le_bytes());
-            h.update(&canonical);
-        }
-        h.finalize()
-    }
+    h.finalize()
 }
 
 fn files_under(dir: &Path) -> Vec<PathBuf> {
