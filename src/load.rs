@@ -66,29 +66,38 @@ pub fn load<P: Pipeline>(
     let ExperimentFile { variants, executor } =
         spec::load_file::<P::Experiment, SlurmSpec>(file, sets)?;
     let stem = stem(file);
-    let staged: Vec<(String, Vec<Instance>)> = variants
-        .iter()
-        .map(|v| {
-            let prefix = variant_prefix(file, &v.name);
-            let stages = pipeline.stages(&v.experiment).map_err(|e| {
-                // A setting out of range: point at it in the file.
-                match e.downcast::<spec::Invalid>() {
-                    Ok(invalid) => {
-                        let located = spec::locate(&v.tree, &invalid);
-                        anyhow::Error::new(if v.name == BASE_VARIANT {
-                            located
-                        } else {
-                            located.with_note(format!("in sweep variant `{}`", v.name))
-                        })
-                    }
-                    Err(e) if v.name == BASE_VARIANT => e.context(file.display().to_string()),
-                    Err(e) => e.context(format!("{}: sweep variant `{}`", file.display(), v.name)),
-                }
-            })?;
-            Ok((prefix, stages))
-        })
-        .collect::<Result<_>>()?;
-    let aggregates = if variants.len() > 1 {
+    let locate = |v: &spec::Variant<P::Experiment>, e: anyhow::Error| {
+        // A setting out of range: point at it in the file.
+        match e.downcast::<spec::Invalid>() {
+            Ok(invalid) => {
+                let located = spec::locate(&v.tree, &invalid);
+                anyhow::Error::new(if v.name == BASE_VARIANT {
+                    located
+                } else {
+                    located.with_note(format!("in sweep variant `{}`", v.name))
+                })
+            }
+            Err(e) if v.name == BASE_VARIANT => e.context(file.display().to_string()),
+            Err(e) => e.context(format!("{}: sweep variant `{}`", file.display(), v.name)),
+        }
+    };
+    let mut staged: Vec<(String, Vec<Instance>)> = Vec::new();
+    for v in &variants {
+        let prefix = variant_prefix(file, &v.name);
+        let parts = pipeline.split(&v.experiment).map_err(|e| locate(v, e))?;
+        if parts.is_empty() {
+            let stages = pipeline.stages(&v.experiment).map_err(|e| locate(v, e))?;
+            staged.push((prefix.clone(), stages));
+        }
+        for (name, part) in parts {
+            let stages = pipeline
+                .stages(&part)
+                .map_err(|e| locate(v, e.context(format!("step `{name}`"))))?;
+            staged.push((format!("{prefix}@{name}"), stages));
+        }
+    }
+    // A sweep of an assembly has no sweep report yet: its members would be the steps.
+    let aggregates = if variants.len() > 1 && staged.len() == variants.len() {
         let sweep: Vec<SweepVariant<'_, P::Experiment>> = variants
             .iter()
             .zip(&staged)

@@ -173,6 +173,7 @@ fn an_absurd_number_in_any_numeric_field_is_refused_at_its_value() {
         ("experiments/peg.yaml", "experiments/peg.yaml"),
         ("experiments/peg.yaml", "experiments/parts/peg.yaml"),
         ("experiments/pretrain.yaml", "experiments/pretrain.yaml"),
+        ("experiments/assembly.yaml", "experiments/assembly.yaml"),
     ];
     let absurd = ["1e308", "-1e308", ".nan", ".inf", "-.inf"];
     let cache = common::scratch("check-absurd");

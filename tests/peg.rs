@@ -234,6 +234,65 @@ place:
   sampling: {runs: 1, grasps_per_run: 4}
 ";
 
+/// A fixture read from a mesh file stands in the place scene as the box it models did, and
+/// enters the keys of the stages that build that scene by content, never by path.
+#[test]
+fn a_mesh_fixture_acts_as_its_box_and_enters_by_content() {
+    let dir = common::scratch("mesh-fixture");
+    std::fs::write(dir.join("cube.obj"), CUBE_MM).unwrap();
+    let platform = std::fs::read_to_string("tests/fixtures/platform.obj").unwrap();
+    std::fs::write(dir.join("platform.obj"), &platform).unwrap();
+    let boxed = dir.join("box.yaml");
+    std::fs::write(&boxed, MESH_EXPERIMENT).unwrap();
+    let meshed = dir.join("mesh.yaml");
+    std::fs::write(
+        &meshed,
+        MESH_EXPERIMENT.replace(
+            "size: [0.2, 0.2, 0.1]",
+            "mesh: {file: platform.obj, unit: mm}",
+        ),
+    )
+    .unwrap();
+    let (box_dag, by_box) = run_file(&boxed, &dir.join("box-cache"));
+    let cache = dir.join("cache");
+    let (dag, by_mesh) = run_file(&meshed, &cache);
+    assert!(
+        by_box.ok() && by_mesh.ok(),
+        "{:?} {:?}",
+        by_box.outcomes,
+        by_mesh.outcomes
+    );
+    let grasps = |dag: &engine::Dag, cache: &Path, variant: &str| {
+        std::fs::read(out_dir(cache, dag, &format!("{variant}/sample.place")).join("grasps.json"))
+            .unwrap()
+    };
+    assert!(
+        grasps(&box_dag, &dir.join("box-cache"), "box") == grasps(&dag, &cache, "mesh"),
+        "the mesh platform's place grasps differ from the box's"
+    );
+
+    // Moved with its experiment, the mesh reruns nothing; edited, the place scene's stages.
+    let moved = dir.join("moved");
+    std::fs::create_dir(&moved).unwrap();
+    for f in ["cube.obj", "platform.obj", "mesh.yaml"] {
+        std::fs::rename(dir.join(f), moved.join(f)).unwrap();
+    }
+    assert_eq!(run_file(&moved.join("mesh.yaml"), &cache).1.built(), 0);
+    std::fs::write(
+        moved.join("platform.obj"),
+        platform.replace("v -100 -100 -50", "v -100 -100 -51"),
+    )
+    .unwrap();
+    let edited = run_file(&moved.join("mesh.yaml"), &cache).1;
+    assert_eq!(
+        edited.built(),
+        2,
+        "sample.place and label: {:?}",
+        edited.outcomes
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn a_mesh_part_enters_by_content_and_a_broken_one_is_reported() {
     let dir = common::scratch("mesh-part");

@@ -402,6 +402,13 @@ pub trait Pipeline: Sync {
     type Experiment: serde::de::DeserializeOwned;
     fn stages(&self, experiment: &Self::Experiment) -> Result<Vec<Instance>>;
 
+    /// The experiments one variant is made of, each wired apart under the label
+    /// `<variant>@<name>` (an assembly's steps); none for an experiment that is one, whose
+    /// instances [`Pipeline::stages`] makes.
+    fn split(&self, _experiment: &Self::Experiment) -> Result<Vec<(String, Self::Experiment)>> {
+        Ok(Vec::new())
+    }
+
     /// Stages over every variant of a sweep (its report), read through
     /// [`Input::of_variant`]; asked only when the experiment has more than one variant.
     fn aggregates(&self, _sweep: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Instance>> {

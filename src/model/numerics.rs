@@ -105,8 +105,7 @@ fn cpu_flags() -> BTreeSet<String> {
 pub fn cpu_vendor() -> String {
     #[cfg(target_arch = "x86_64")]
     {
-        // SAFETY: leaf 0 of cpuid exists on every x86-64 processor.
-        let r = unsafe { std::arch::x86_64::__cpuid(0) };
+        let r = std::arch::x86_64::__cpuid(0);
         [r.ebx, r.edx, r.ecx]
             .iter()
             .flat_map(|w| w.to_le_bytes())

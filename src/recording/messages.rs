@@ -17,6 +17,8 @@ use crate::render::camera::Intrinsics;
 use crate::robot::collision::Arm;
 use crate::robot::kinematics::{Joints, READY, link_frames, t_flange_tcp};
 use crate::robot::pick_place::{RobotBody, Waypoint};
+use crate::scene::Solid;
+use crate::scene::world::Body;
 
 pub const WORLD: &str = "world";
 pub const CAMERA: &str = "camera";
@@ -254,6 +256,25 @@ fn cube(t_frame_box: &Pose3, shape: &Cuboid, color: Color) -> CubePrimitive {
     }
 }
 
+/// A solid's surface at `t_frame_solid`.
+fn triangles(solid: &Solid, t_frame_solid: &Pose3, color: Color) -> TriangleListPrimitive {
+    TriangleListPrimitive {
+        pose: Some(pose(&Pose3::identity())),
+        points: solid
+            .surface_triangles(t_frame_solid)
+            .iter()
+            .flatten()
+            .map(|p| Point3 {
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            })
+            .collect(),
+        color: Some(color),
+        ..Default::default()
+    }
+}
+
 /// A capsule as a cylinder between its two centres and a sphere at each.
 fn capsule(entity: &mut SceneEntity, c: &Capsule, color: Color) {
     let (a, b) = (c.segment.a, c.segment.b);
@@ -294,27 +315,19 @@ pub fn static_entities(setup: &Setup, stamp: Timestamp) -> Vec<SceneEntity> {
                 BOX_COLOUR
             };
             let mut e = entity(&b.name, WORLD, stamp);
-            e.cubes.push(cube(&b.t_world_obstacle, &b.shape, colour));
+            match &b.body {
+                Body::Box(shape) => e.cubes.push(cube(&b.t_world_obstacle, shape, colour)),
+                Body::Solid(solid) => {
+                    e.triangles
+                        .push(triangles(solid, &b.t_world_obstacle, colour))
+                }
+            }
             e
         })
         .collect();
     let mut part = entity(PART, OBJECT, stamp);
-    part.triangles.push(TriangleListPrimitive {
-        pose: Some(pose(&Pose3::identity())),
-        points: setup
-            .solid
-            .surface_triangles(&Pose3::identity())
-            .iter()
-            .flatten()
-            .map(|p| Point3 {
-                x: p.x,
-                y: p.y,
-                z: p.z,
-            })
-            .collect(),
-        color: Some(PART_COLOUR),
-        ..Default::default()
-    });
+    part.triangles
+        .push(triangles(setup.solid, &Pose3::identity(), PART_COLOUR));
     entities.push(part);
     for (link, name, shape) in setup.arm.capsules() {
         let index = entities.iter().position(|e| e.id == *name);

@@ -32,7 +32,7 @@ pub enum Unit {
 }
 
 impl Unit {
-    fn symbol(self) -> &'static str {
+    pub fn symbol(self) -> &'static str {
         match self {
             Unit::M => "m",
             Unit::Cm => "cm",
@@ -49,6 +49,35 @@ impl Unit {
             Unit::Inch => 0.0254,
         }
     }
+
+    /// The unit 1000 times (or as near as there is) smaller, which a file too large in this
+    /// one was likely written in.
+    pub fn smaller(self) -> Option<Unit> {
+        match self {
+            Unit::M => Some(Unit::Mm),
+            Unit::Cm | Unit::Inch => Some(Unit::Mm),
+            Unit::Mm => None,
+        }
+    }
+
+    /// The unit 1000 times (or as near as there is) larger.
+    pub fn larger(self) -> Option<Unit> {
+        match self {
+            Unit::Mm => Some(Unit::M),
+            Unit::Cm | Unit::Inch => Some(Unit::M),
+            Unit::M => None,
+        }
+    }
+}
+
+/// A mesh as it enters a key: its unit, never where the file lies (the file enters by content,
+/// as the stage's input, so moving it reruns nothing).
+pub fn key_form<S: serde::Serializer>(mesh: &Option<MeshSpec>, s: S) -> Result<S::Ok, S::Error> {
+    #[derive(Serialize)]
+    struct Key {
+        unit: Unit,
+    }
+    mesh.as_ref().map(|m| Key { unit: m.unit }).serialize(s)
 }
 
 /// Welded vertices (m) and triangles wound counter-clockwise seen from outside.

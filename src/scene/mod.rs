@@ -13,4 +13,4 @@ pub mod world;
 
 pub use solid::{MassProperties, Part, PoseSpec, Primitive, Solid};
 pub use stable::{Resting, StablePose, rest_on_table, stable_poses};
-pub use world::{BoxSpec, Obstacle, Scene, SceneSpec};
+pub use world::{Obstacle, ObstacleSpec, Scene, SceneSpec};

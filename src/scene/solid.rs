@@ -98,6 +98,15 @@ impl PoseSpec {
         lengths("position", &self.position)
     }
 
+    /// The pose as written: its position, and its rotation as roll, pitch, yaw (degrees).
+    pub fn from_pose(pose: &Pose3) -> PoseSpec {
+        let (yaw, pitch, roll) = pose.rotation.to_euler(parry3d_f64::glamx::EulerRot::ZYX);
+        PoseSpec {
+            position: pose.translation.to_array(),
+            rpy_deg: [roll, pitch, yaw].map(f64::to_degrees),
+        }
+    }
+
     pub fn to_pose(&self) -> Pose3 {
         let [r, p, y] = self.rpy_deg.map(f64::to_radians);
         let rotation =

@@ -1,13 +1,16 @@
 //! A scene: the part placed in the world among static obstacles (table, platform, fixtures).
 
-use anyhow::{Result, bail};
+use std::sync::Arc;
+
+use anyhow::{Context as _, Result, bail};
 use parry3d_f64::math::{Pose3, Vector};
 use parry3d_f64::query::{contact, distance};
-use parry3d_f64::shape::{Cuboid, Shape};
+use parry3d_f64::shape::{Cuboid, Shape, SharedShape};
 use serde::{Deserialize, Serialize};
 
 use super::guard::guarded;
-use super::solid::{PoseSpec, Solid};
+use super::mesh::{self, MeshSpec};
+use super::solid::{Part, PoseSpec, Solid};
 use super::stable::{Resting, rest_on_table};
 use crate::spec::invalid::{Checked, MAX_LENGTH_M, expect};
 
@@ -24,7 +27,7 @@ pub enum SceneSpec {
     Place {
         part_pose: PoseSpec,
         relative_to: Option<String>,
-        obstacles: Vec<BoxSpec>,
+        obstacles: Vec<ObstacleSpec>,
     },
 }
 
@@ -33,6 +36,14 @@ impl SceneSpec {
         match self {
             SceneSpec::Pick { .. } => "pick",
             SceneSpec::Place { .. } => "place",
+        }
+    }
+
+    /// The obstacles it places besides the table.
+    pub fn obstacles(&self) -> &[ObstacleSpec] {
+        match self {
+            SceneSpec::Pick { .. } => &[],
+            SceneSpec::Place { obstacles, .. } => obstacles,
         }
     }
 
@@ -69,16 +80,37 @@ impl SceneSpec {
     }
 }
 
-/// A box-shaped obstacle as written in experiment files; fixtures are several of these.
+/// An obstacle as written in experiment files: a box (`size`) or a closed mesh (`mesh`), posed;
+/// fixtures are several of these. A mesh enters a key by its unit only (its file by content,
+/// as the stage's input).
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
-pub struct BoxSpec {
+pub struct ObstacleSpec {
     pub name: String,
-    /// Edge lengths (m).
-    pub size: [f64; 3],
-    /// T_world_box (or T_fixture_box inside a fixture).
+    /// Edge lengths (m) of a box.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size: Option<[f64; 3]>,
+    /// A closed STL or OBJ mesh instead of a box, in its own frame.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        serialize_with = "mesh::key_form"
+    )]
+    pub mesh: Option<MeshSpec>,
+    /// A union of posed primitives instead of a box (an assembly's earlier part).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parts: Option<Vec<Part>>,
+    /// T_world_obstacle (or T_fixture_obstacle inside a fixture).
     #[serde(default)]
     pub pose: PoseSpec,
+}
+
+/// What an obstacle is made of.
+#[derive(Clone, Debug)]
+pub enum Body {
+    Box(Cuboid),
+    /// A mesh fixture, or an earlier part of an assembly in its assembled pose.
+    Solid(Arc<Solid>),
 }
 
 /// The table: a slab whose top is the plane z = 0 of the world.
@@ -88,7 +120,52 @@ pub const TABLE: &str = "table";
 pub struct Obstacle {
     pub name: String,
     pub t_world_obstacle: Pose3,
-    pub shape: Cuboid,
+    pub body: Body,
+}
+
+impl Obstacle {
+    pub fn new_box(name: &str, t_world_obstacle: Pose3, half_extents: Vector) -> Obstacle {
+        Obstacle {
+            name: name.to_string(),
+            t_world_obstacle,
+            body: Body::Box(Cuboid::new(half_extents)),
+        }
+    }
+
+    /// Whether `f` holds for one of its convex pieces (a box, a solid's primitives, a mesh),
+    /// each at its pose in the world.
+    pub fn any_piece(&self, mut f: impl FnMut(&Pose3, &dyn Shape) -> bool) -> bool {
+        match &self.body {
+            Body::Box(c) => f(&self.t_world_obstacle, c),
+            Body::Solid(s) => s
+                .shapes()
+                .iter()
+                .any(|(t, shape)| f(&(self.t_world_obstacle * *t), shape.as_ref())),
+        }
+    }
+
+    /// Its pieces as shared shapes, for a world that keeps them (the robot check).
+    pub fn pieces(&self) -> Vec<(Pose3, SharedShape)> {
+        match &self.body {
+            Body::Box(c) => vec![(self.t_world_obstacle, SharedShape::new(*c))],
+            Body::Solid(s) => s
+                .shapes()
+                .iter()
+                .map(|(t, shape)| (self.t_world_obstacle * *t, shape.clone()))
+                .collect(),
+        }
+    }
+
+    /// Its size in words, for errors.
+    fn extent(&self) -> String {
+        match &self.body {
+            Body::Box(c) => format!("a box of half extents {:?} m", c.half_extents.to_array()),
+            Body::Solid(s) => {
+                let (lo, hi) = s.aabb();
+                format!("a solid {:?} m across", (hi - lo).to_array())
+            }
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -101,50 +178,95 @@ pub struct Scene {
 /// Penetration (m) beyond which two bodies count as overlapping rather than touching.
 const TOUCH: f64 = 1e-4;
 
-impl BoxSpec {
+impl ObstacleSpec {
+    /// A box obstacle.
+    pub fn new_box(name: &str, size: [f64; 3], pose: PoseSpec) -> ObstacleSpec {
+        ObstacleSpec {
+            name: name.to_string(),
+            size: Some(size),
+            mesh: None,
+            parts: None,
+            pose,
+        }
+    }
+
     pub fn validate(&self) -> Checked {
-        expect(
-            "size",
-            self.size
-                .iter()
-                .all(|x| x.is_finite() && *x > 0.0 && *x <= MAX_LENGTH_M),
-            || {
-                format!(
-                    "`{}`: edge lengths must be positive, at most {MAX_LENGTH_M} m, got {:?}",
-                    self.name, self.size
-                )
-            },
-        )?;
+        match (&self.size, &self.mesh, &self.parts) {
+            (Some(size), None, None) => expect(
+                "size",
+                size.iter()
+                    .all(|x| x.is_finite() && *x > 0.0 && *x <= MAX_LENGTH_M),
+                || {
+                    format!(
+                        "`{}`: edge lengths must be positive, at most {MAX_LENGTH_M} m, got {:?}",
+                        self.name, size
+                    )
+                },
+            )?,
+            (None, Some(_), None) | (None, None, Some(_)) => {}
+            _ => {
+                return Err(crate::spec::Invalid::new(
+                    "",
+                    format!(
+                        "`{}`: an obstacle is a box (`size`), a mesh (`mesh`) or primitives \
+                         (`parts`), one of them",
+                        self.name
+                    ),
+                ));
+            }
+        }
         self.pose.validate().map_err(|e| e.within("pose"))
     }
 
-    /// The box as an obstacle, its pose taken as T_world_box.
-    pub fn obstacle(&self) -> Obstacle {
-        Obstacle {
+    /// The mesh file, which enters the stages that build this obstacle by content.
+    pub fn mesh_file(&self) -> Option<&std::path::Path> {
+        self.mesh.as_ref().map(|m| m.file.as_path())
+    }
+
+    /// The obstacle, its pose taken as T_world_obstacle; a mesh is read and checked closed.
+    pub fn obstacle(&self) -> Result<Obstacle> {
+        let body = match (&self.size, &self.mesh, &self.parts) {
+            (Some(size), None, None) => {
+                if size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+                    bail!(
+                        "obstacle `{}`: size {size:?} must be positive lengths in metres",
+                        self.name
+                    );
+                }
+                Body::Box(Cuboid::new(Vector::from(*size) / 2.0))
+            }
+            (None, Some(m), None) => {
+                let solid = Solid::from_mesh(mesh::load(m.file.as_path(), m.unit)?)
+                    .with_context(|| format!("obstacle `{}`", self.name))?;
+                Body::Solid(Arc::new(solid))
+            }
+            (None, None, Some(parts)) => Body::Solid(Arc::new(
+                Solid::new(parts).with_context(|| format!("obstacle `{}`", self.name))?,
+            )),
+            _ => bail!(
+                "obstacle `{}`: an obstacle is a box (`size`), a mesh (`mesh`) or primitives \
+                 (`parts`), one of them",
+                self.name
+            ),
+        };
+        Ok(Obstacle {
             name: self.name.clone(),
             t_world_obstacle: self.pose.to_pose(),
-            shape: Cuboid::new(Vector::from(self.size) / 2.0),
-        }
+            body,
+        })
     }
 }
 
 impl Scene {
     /// The table (1.5 m square, 5 cm thick, top at z = 0) and the given boxes.
-    pub fn new(name: &str, t_world_object: Pose3, boxes: &[BoxSpec]) -> Result<Scene> {
-        let mut obstacles = vec![Obstacle {
-            name: TABLE.to_string(),
-            t_world_obstacle: Pose3::from_translation(Vector::new(0.0, 0.0, -0.025)),
-            shape: Cuboid::new(Vector::new(0.75, 0.75, 0.025)),
-        }];
-        for b in boxes {
-            if b.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                bail!(
-                    "obstacle `{}`: size {:?} must be positive lengths in metres",
-                    b.name,
-                    b.size
-                );
-            }
-            obstacles.push(b.obstacle());
+    pub fn new(name: &str, t_world_object: Pose3, specs: &[ObstacleSpec]) -> Result<Scene> {
+        let mut obstacles = vec![Obstacle::new_box(
+            TABLE,
+            Pose3::from_translation(Vector::new(0.0, 0.0, -0.025)),
+            Vector::new(0.75, 0.75, 0.025),
+        )];
+        for o in specs {
+            obstacles.push(o.obstacle()?);
         }
         Ok(Scene {
             name: name.to_string(),
@@ -157,7 +279,7 @@ impl Scene {
     pub fn collision(&self, t_world_shape: &Pose3, shape: &dyn Shape) -> Option<&str> {
         self.obstacles
             .iter()
-            .find(|o| penetrates(t_world_shape, shape, &o.t_world_obstacle, &o.shape))
+            .find(|o| o.any_piece(|t, piece| penetrates(t_world_shape, shape, t, piece)))
             .map(|o| o.name.as_str())
     }
 
@@ -169,7 +291,7 @@ impl Scene {
             for o in &self.obstacles {
                 let hit = guarded(
                     || self.describe_query(o),
-                    || penetrates(&pose, shape.as_ref(), &o.t_world_obstacle, &o.shape),
+                    || o.any_piece(|t, piece| penetrates(&pose, shape.as_ref(), t, piece)),
                 )?;
                 if hit {
                     bail!(
@@ -185,10 +307,10 @@ impl Scene {
 
     fn describe_query(&self, o: &Obstacle) -> String {
         format!(
-            "scene `{}`: the part against obstacle `{}` (half extents {:?} m)",
+            "scene `{}`: the part against obstacle `{}` ({})",
             self.name,
             o.name,
-            o.shape.half_extents.to_array()
+            o.extent()
         )
     }
 
@@ -200,13 +322,17 @@ impl Scene {
             let mut gap = f64::INFINITY;
             for (t_object_shape, shape) in solid.shapes() {
                 let pose = self.t_world_object * *t_object_shape;
-                let d = guarded(
+                guarded(
                     || self.describe_query(o),
-                    || distance(&pose, shape.as_ref(), &o.t_world_obstacle, &o.shape),
+                    || {
+                        o.any_piece(|t, piece| {
+                            if let Ok(d) = distance(&pose, shape.as_ref(), t, piece) {
+                                gap = gap.min(d.distance);
+                            }
+                            false
+                        })
+                    },
                 )?;
-                if let Ok(d) = d {
-                    gap = gap.min(d.distance);
-                }
             }
             gaps.push((o.name.as_str(), gap));
         }
@@ -252,14 +378,14 @@ mod tests {
 
     #[test]
     fn a_place_pose_inside_a_fixture_is_an_error() {
-        let block = BoxSpec {
-            name: "fixture".into(),
-            size: [0.1, 0.1, 0.1],
-            pose: PoseSpec {
+        let block = ObstacleSpec::new_box(
+            "fixture",
+            [0.1, 0.1, 0.1],
+            PoseSpec {
                 position: [0.3, 0.0, 0.05],
                 rpy_deg: [0.0; 3],
             },
-        };
+        );
         let scene = Scene::new(
             "place",
             Pose3::from_translation(Vector::new(0.3, 0.0, 0.05)),

@@ -11,7 +11,7 @@ use serde_json::Value as Json;
 use parry3d_f64::math::Pose3;
 
 use super::render::RenderOutput;
-use super::{PartParams, PartSpec, to_params};
+use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
 use crate::dataset::dexnet::{Datapoint, DatasetStats, SplitBy, TASK_LABELS, write_dataset};
@@ -227,7 +227,10 @@ impl Stage for BuildStage {
     }
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = vec![self.frames.input()];
-        inputs.extend(self.hold.as_ref().and_then(|h| h.part.mesh_input()));
+        if let Some(h) = &self.hold {
+            inputs.extend(h.part.mesh_input());
+            inputs.extend(obstacle_inputs(h.place.obstacles()));
+        }
         inputs
     }
     fn outputs(&self) -> Vec<String> {

@@ -11,7 +11,7 @@ use parry3d_f64::math::Vector;
 
 use super::{CameraSpec, Experiment, ModelSource, PartSpec};
 use crate::render::frames::Placement;
-use crate::scene::BoxSpec;
+use crate::scene::ObstacleSpec;
 use crate::spec::invalid::{Checked, Invalid, at_least, each, expect, lengths, within};
 
 impl Experiment {
@@ -21,6 +21,24 @@ impl Experiment {
     /// geometry).
     pub fn validate(&self) -> Checked {
         self.sampler.validate().map_err(|e| e.within("sampler"))?;
+        if let Some(a) = &self.assembly {
+            let single = [
+                ("part", self.part.is_some()),
+                ("pick", self.pick.is_some()),
+                ("place", self.place.is_some()),
+            ];
+            if let Some((key, _)) = single.iter().find(|(_, set)| *set) {
+                return Err(Invalid::new(
+                    *key,
+                    format!(
+                        "beside `assembly`: an experiment is one part (`part`, `pick`, `place`) \
+                         or an `assembly` of several, not both; `{key}` belongs to a part of \
+                         `assembly.parts`"
+                    ),
+                ));
+            }
+            a.validate().map_err(|e| e.within("assembly"))?;
+        }
         if let Some(PartSpec::Parts(parts)) = &self.part {
             each(parts, |p| p.pose.validate().map_err(|e| e.within("pose")))
                 .map_err(|e| e.within("part.parts"))?;
@@ -38,7 +56,7 @@ impl Experiment {
             p.part_pose
                 .validate()
                 .map_err(|e| e.within("place.part_pose"))?;
-            each(&p.obstacles, BoxSpec::validate).map_err(|e| e.within("place.obstacles"))?;
+            each(&p.obstacles, ObstacleSpec::validate).map_err(|e| e.within("place.obstacles"))?;
         }
         self.label
             .tolerance
@@ -149,6 +167,10 @@ impl Experiment {
 /// A placed part this far (m) from every obstacle rests on nothing.
 const SUPPORT_GAP: f64 = 0.005;
 
+/// How large (m, its longest side) a part a parallel-jaw hand picks may be: beyond it a mesh's
+/// unit is off by a factor of 1000 or so, a metre file read as millimetres or the reverse.
+const PART_SIDE_M: [f64; 2] = [0.001, 2.0];
+
 impl Experiment {
     /// The part, both scenes and the frames' region as the first stages will meet them: a
     /// hull, a few distance queries and some projections, so that `check` finds at their
@@ -164,6 +186,28 @@ impl Experiment {
             };
             Invalid::new(at, format!("{e:#}"))
         })?;
+        if let PartSpec::Mesh(m) = task.part {
+            let (lo, hi) = solid.aabb();
+            let side = (hi - lo).max_element();
+            let hint = if side > PART_SIDE_M[1] {
+                m.unit.smaller()
+            } else if side < PART_SIDE_M[0] {
+                m.unit.larger()
+            } else {
+                None
+            };
+            if let Some(unit) = hint {
+                return Err(Invalid::new(
+                    "part.mesh.unit",
+                    format!(
+                        "the mesh is {side:.4} m across read in `{}`, no part a hand picks: is \
+                         its unit `{}`?",
+                        m.unit.symbol(),
+                        unit.symbol()
+                    ),
+                ));
+            }
+        }
         if let Some(name) = &task.place.relative_to {
             let names = task.place.obstacles.iter().map(|o| o.name.as_str());
             if !task.place.obstacles.iter().any(|o| &o.name == name) {

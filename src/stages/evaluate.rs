@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::render::RenderOutput;
-use super::{PartParams, PartSpec, to_params};
+use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, summarise};
@@ -26,7 +26,7 @@ use crate::report::Reference;
 use crate::report::figure::{Canvas, DepthFrame, contact_sheet, trial_tile};
 use crate::robot::collision::Arm;
 use crate::robot::pick_place::RobotSpec;
-use crate::scene::{BoxSpec, Obstacle, Scene, SceneSpec};
+use crate::scene::{Obstacle, Scene, SceneSpec};
 use crate::spec::FilePath;
 use crate::spec::invalid::{Checked, expect};
 
@@ -234,6 +234,9 @@ impl Stage for EvaluateStage {
     fn inputs(&self) -> Vec<Input> {
         let mut inputs = vec![self.frames.input(), self.plans.input()];
         inputs.extend(self.part.mesh_input());
+        inputs.extend(obstacle_inputs(
+            self.place.obstacles().iter().chain(&self.robot.obstacles),
+        ));
         inputs
     }
     fn outputs(&self) -> Vec<String> {
@@ -262,7 +265,7 @@ impl Stage for EvaluateStage {
                 solid: &solid,
                 gripper: &self.gripper,
                 arm: &arm,
-                boxes: scene_boxes(&place, &self.robot),
+                boxes: scene_boxes(&place, &self.robot)?,
                 source: format!("{} on {}", self.model, self.set),
             },
         )?;
@@ -339,7 +342,10 @@ impl Stage for EvaluateStage {
 
 /// The boxes a recording draws: the place scene's (the table, the platform, the fixture)
 /// and the robot's obstacles, such as the camera's body.
-fn scene_boxes(place: &Scene, robot: &RobotSpec) -> Vec<Obstacle> {
-    let robot = robot.obstacles.iter().map(BoxSpec::obstacle);
-    place.obstacles.iter().cloned().chain(robot).collect()
+fn scene_boxes(place: &Scene, robot: &RobotSpec) -> Result<Vec<Obstacle>> {
+    let mut all = place.obstacles.clone();
+    for o in &robot.obstacles {
+        all.push(o.obstacle()?);
+    }
+    Ok(all)
 }

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::sample::SampleOutput;
-use super::{PartParams, PartSpec, to_params};
+use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::grasp::correspond::{Tolerance, closest_apart, dedupe, label, nearest_pairs};
@@ -241,10 +241,16 @@ impl Stage for LabelStage {
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        std::iter::once(self.pick.input())
+        let mut inputs: Vec<Input> = std::iter::once(self.pick.input())
             .chain(self.place.as_ref().map(Upstream::input))
             .chain(self.feasibility.as_ref().and_then(|f| f.part.mesh_input()))
-            .collect()
+            .collect();
+        if let Some(f) = &self.feasibility {
+            inputs.extend(obstacle_inputs(
+                f.place.obstacles().iter().chain(&f.robot.obstacles),
+            ));
+        }
+        inputs
     }
     fn outputs(&self) -> Vec<String> {
         let mut out = vec![LabelOutput::LABELS.declared()];

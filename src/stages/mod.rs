@@ -6,6 +6,7 @@
 //! `policy.<model>.<set>` (the worker again) and `evaluate.<model>.<set>`, gathered by
 //! `report`.
 
+mod assembly;
 mod build;
 mod checks;
 mod corpus;
@@ -37,9 +38,10 @@ use crate::render::frames::{CameraJitter, Placement};
 use crate::render::noise::NoiseSpec;
 use crate::robot::pick_place::RobotSpec;
 use crate::scene::mesh::{self, MeshSpec};
-use crate::scene::{BoxSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
+use crate::scene::{ObstacleSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 use crate::spec::invalid::{Checked, Invalid, at_least, expect, lengths};
 
+pub use assembly::{AssemblyPart, AssemblySpec};
 pub use build::{
     BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck,
 };
@@ -93,6 +95,10 @@ pub struct Experiment {
     /// experiment without them only pretrains.
     #[serde(default)]
     pub part: Option<PartSpec>,
+    /// Several parts in assembly order instead of one `part`: each step picks its part and
+    /// places it among the fixture and the parts before it.
+    #[serde(default)]
+    pub assembly: Option<AssemblySpec>,
     #[serde(default)]
     pub gripper: Gripper,
     /// Sampler settings shared by both scenes.
@@ -300,6 +306,18 @@ impl PartSpec {
     }
 }
 
+/// The mesh files of obstacles (a scene's fixtures, the robot's), as inputs: a stage that builds
+/// them reads them, so they enter its key by content.
+fn obstacle_inputs<'a>(obstacles: impl IntoIterator<Item = &'a ObstacleSpec>) -> Vec<Input> {
+    obstacles
+        .into_iter()
+        .filter_map(|o| {
+            o.mesh_file()
+                .map(|file| Input::file(&format!("obstacle.{}", o.name), file))
+        })
+        .collect()
+}
+
 /// A stage kind's parameters struct as the JSON its key covers.
 fn to_params(params: &impl Serialize) -> serde_json::Value {
     serde_json::to_value(params).expect("parameters are plain data")
@@ -381,7 +399,7 @@ pub struct PlaceSpec {
     pub relative_to: Option<String>,
     /// Platform and fixtures, as boxes in the world.
     #[serde(default)]
-    pub obstacles: Vec<BoxSpec>,
+    pub obstacles: Vec<ObstacleSpec>,
     pub sampling: Sampling,
 }
 

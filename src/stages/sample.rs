@@ -6,7 +6,7 @@ use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
 use serde_json::Value as Json;
 
-use super::{PartParams, PartSpec, Sampling, to_params};
+use super::{PartParams, PartSpec, Sampling, obstacle_inputs, to_params};
 use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Produces, Stage};
 use crate::grasp::gripper::Gripper;
@@ -101,7 +101,9 @@ impl Stage for SampleStage {
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        self.part.mesh_input().into_iter().collect()
+        let mut inputs: Vec<Input> = self.part.mesh_input().into_iter().collect();
+        inputs.extend(obstacle_inputs(self.scene.obstacles()));
+        inputs
     }
     fn outputs(&self) -> Vec<String> {
         vec![SampleOutput::GRASPS.declared()]

@@ -81,6 +81,10 @@ impl Pipeline for AssemblyPipeline {
         crate::spec::reference::reference::<ExperimentFile>()
     }
 
+    fn split(&self, e: &Experiment) -> Result<Vec<(String, Experiment)>> {
+        e.steps()
+    }
+
     fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {
         super::findings::findings(kind, out)
     }

@@ -7,7 +7,7 @@
 //! joint jump, a colliding pair) and written as the Task Constructor reports it ("eef in
 //! collision", "Collision between ...", "no IK found").
 
-use anyhow::{Result, bail};
+use anyhow::{Context as _, Result, bail};
 use parry3d_f64::math::{Pose3, Vector};
 use parry3d_f64::shape::{Shape, SharedShape};
 
@@ -15,7 +15,7 @@ use super::collision::{Arm, World, mounted};
 use super::ik::{SHOULDER_HEIGHT, q7_samples, reach, solve};
 use super::kinematics::{Joints, Q_MAX, Q_MIN, READY};
 use crate::grasp::gripper::Gripper;
-use crate::scene::{BoxSpec, Obstacle, Scene, Solid};
+use crate::scene::{Obstacle, ObstacleSpec, Scene, Solid};
 
 mod motion;
 mod outcome;
@@ -71,14 +71,18 @@ impl PickPlaceCheck {
                 );
             }
         }
-        let extra: Vec<Obstacle> = spec.obstacles.iter().map(BoxSpec::obstacle).collect();
+        let extra: Vec<Obstacle> = spec
+            .obstacles
+            .iter()
+            .map(ObstacleSpec::obstacle)
+            .collect::<Result<_>>()
+            .context("robot.obstacles")?;
         let world = |scene: &Scene, with_part: bool| {
             let mut w = World::default();
-            for o in &scene.obstacles {
-                w.add(&o.name, o.t_world_obstacle, SharedShape::new(o.shape));
-            }
-            for o in &extra {
-                w.add(&o.name, o.t_world_obstacle, SharedShape::new(o.shape));
+            for o in scene.obstacles.iter().chain(&extra) {
+                for (t_world_piece, piece) in o.pieces() {
+                    w.add(&o.name, t_world_piece, piece);
+                }
             }
             if with_part {
                 for (t_object_shape, shape) in solid.shapes() {

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::scene::{BoxSpec, PoseSpec};
+use crate::scene::{ObstacleSpec, PoseSpec};
 use crate::spec::invalid::{Checked, at_least, each, expect, non_negative, positive};
 
 /// The robot in an experiment file.
@@ -26,7 +26,7 @@ pub struct RobotSpec {
     pub motions: Motions,
     /// Further boxes the arm must avoid in both scenes, such as the camera's body.
     #[serde(default)]
-    pub obstacles: Vec<BoxSpec>,
+    pub obstacles: Vec<ObstacleSpec>,
 }
 
 fn default_q7() -> usize {
@@ -63,7 +63,7 @@ impl RobotSpec {
         non_negative("motions.lower", m.lower)?;
         non_negative("motions.retreat", m.retreat)?;
         positive("motions.step", m.step)?;
-        each(&self.obstacles, BoxSpec::validate).map_err(|e| e.within("obstacles"))
+        each(&self.obstacles, ObstacleSpec::validate).map_err(|e| e.within("obstacles"))
     }
 }
 

@@ -1,0 +1,111 @@
+# Three parts in assembly order, the paper's chained pick-and-place setups: the fixture block
+# (a mesh) onto the platform, the peg into the block's hole, then a collar slid over the peg's
+# top. Each step is an experiment of its own, labelled `assembly@<part>/...`: its part picked
+# from the table, placed among the platform and the parts placed before it (never the later
+# ones). The collar's grasps across one wall, a finger inside its hole, are valid alone and
+# not once the peg stands there.
+description: >-
+  A block, a peg and a collar assembled in order: per step sample, label, render, build,
+  fine-tune and evaluate, each place scene holding the fixture and the earlier parts.
+seed: 2023
+
+gripper: {opening: 0.08}
+
+sampler:
+  friction: 0.5
+  robust_samples: 25
+
+assembly:
+  # T_world_assembly: where the peg task's fixture stood.
+  pose: {position: [0.5, 0.3, 0.0]}
+  # In the assembly frame; every step's place scene holds it.
+  fixture:
+    - {name: platform, size: [0.20, 0.20, 0.10], pose: {position: [0, 0, 0.05]}}
+  parts:
+    # 60 x 60 x 70 mm with a 12 mm square hole along z, standing on the platform.
+    - name: block
+      part: {mesh: {file: parts/block.obj, unit: mm}}
+      pose: {position: [0, 0, 0.135]}
+      pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
+      place_sampling: {runs: 5, grasps_per_run: 40}
+    # The paper's peg, thin end down in the hole, as experiments/peg.yaml places it.
+    - name: peg
+      part: {include: parts/peg.yaml}
+      relative_to: block
+      pose: {position: [0, 0, 0.015], rpy_deg: [0, -90, 0]}
+      pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
+      place_sampling: {runs: 5, grasps_per_run: 40}
+    # A square ring, 40 mm outside, 22 mm inside (1 mm round the peg's thick part), 10 mm
+    # tall, on the block's top around the peg.
+    - name: collar
+      part:
+        parts:
+          - shape: {box: {size: [0.040, 0.009, 0.010]}}
+            pose: {position: [0, 0.0155, 0]}
+          - shape: {box: {size: [0.040, 0.009, 0.010]}}
+            pose: {position: [0, -0.0155, 0]}
+          - shape: {box: {size: [0.009, 0.022, 0.010]}}
+            pose: {position: [0.0155, 0, 0]}
+          - shape: {box: {size: [0.009, 0.022, 0.010]}}
+            pose: {position: [-0.0155, 0, 0]}
+      relative_to: block
+      pose: {position: [0, 0, 0.040]}
+      pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
+      place_sampling: {runs: 5, grasps_per_run: 40}
+
+label:
+  method: proximity
+  tolerance: {position_m: 0.005, angle_deg: 10}
+
+# The Panda of experiments/peg.yaml, level with the fixture.
+robot:
+  base: {position: [0.0, 0.3, 0.0]}
+  margin: 0.0
+  obstacles:
+    - {name: camera, size: [0.18, 0.04, 0.04], pose: {position: [0.5, 0.0, 0.72]}}
+
+cameras:
+  train:
+    intrinsics: primesense
+    extrinsics: {look_at: {position: [0.5, 0.0, 0.7], target: [0.5, 0.0, 0.0]}}
+  side:
+    intrinsics: primesense
+    extrinsics: {look_at: {position: [0.62, 0.1, 0.68], target: [0.5, 0.0, 0.0]}}
+
+render:
+  camera: train
+  frames: 20
+  placement: {x_range: [0.42, 0.58], y_range: [-0.08, 0.08]}
+
+# One network per step, each fine-tuned from the shipped base as experiments/peg.yaml does.
+finetune:
+  base_model: ../models/gqcnn-2.0-base
+  base_layer: conv2_2
+  optimize_base_layers: false
+  train:
+    epochs: 60
+    decay: {rate: 0.999, every_epochs: 0.66}
+
+evaluate:
+  policy:
+    approach: camera_ray
+    sampler: {friction: 0.5, depth_offsets_m: [0.0, 0.002]}
+  models:
+    - name: base
+      title: Pre-trained GQCNN-2.0 (shipped base)
+      model: {folder: ../models/gqcnn-2.0-base}
+      crop_size: 96
+    - name: finetuned
+      title: Fine-tuned GQCNN (this step)
+      model: finetuned
+  sets:
+    - name: same-camera
+      title: "The training camera's extrinsics (20 frames)"
+      camera: train
+      frames: 20
+      first_frame: 1000
+    - name: other-camera
+      title: "A different camera (20 frames)"
+      camera: side
+      frames: 20
+      first_frame: 2000

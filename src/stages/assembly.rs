@@ -1,0 +1,321 @@
+//! `assembly:` in an experiment file: a product's parts in assembly order, each picked from the
+//! table and placed where it belongs among the fixture and the parts placed before it, as the
+//! paper chains its pick-and-place setups. Each step is an experiment of its own (`part`,
+//! `pick`, `place`), wired apart under the label `<experiment>@<part>`; what steps share (the
+//! base model's plans on a frame, a step whose inputs did not change) shares keys.
+
+use parry3d_f64::math::Pose3;
+use serde::{Deserialize, Serialize};
+
+use super::{Experiment, PartSpec, PickSpec, PlaceSpec, Sampling};
+use crate::scene::{ObstacleSpec, PoseSpec};
+use crate::spec::invalid::{Checked, Invalid, each, join};
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AssemblySpec {
+    /// T_world_assembly: where the assembly's frame lies in the cell.
+    #[serde(default)]
+    pub pose: PoseSpec,
+    /// What every step's place scene holds besides the parts (a platform, a jig), in the
+    /// assembly's frame.
+    #[serde(default)]
+    pub fixture: Vec<ObstacleSpec>,
+    /// The parts, in assembly order: a step's place scene holds the fixture and every part
+    /// before it in its assembled pose, and none after it.
+    pub parts: Vec<AssemblyPart>,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AssemblyPart {
+    /// Names the step (`assembly@peg/...`) and the part where later steps meet it.
+    pub name: String,
+    /// Its model in its own (object) frame: `{parts: [...]}` or `{mesh: {file, unit}}`.
+    pub part: PartSpec,
+    /// Its assembled pose: T_assembly_part, or with `relative_to` T_other_part.
+    #[serde(default)]
+    pub pose: PoseSpec,
+    /// A fixture obstacle or an earlier part that `pose` is given relative to.
+    #[serde(default)]
+    pub relative_to: Option<String>,
+    /// Where it waits on the table, and how many pick grasps to look for there.
+    pub pick: PickSpec,
+    /// How many place grasps to look for in its place scene.
+    pub place_sampling: Sampling,
+}
+
+/// One step of an assembly: its part, picked and placed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    pub name: String,
+    pub part: PartSpec,
+    pub pick: PickSpec,
+    pub place: PlaceSpec,
+}
+
+impl AssemblySpec {
+    /// Each section's own ranges, and the names: unique, and a pose relative only to the
+    /// fixture or an earlier part.
+    pub fn validate(&self) -> Checked {
+        expect_some(&self.parts)?;
+        self.pose.validate().map_err(|e| e.within("pose"))?;
+        each(&self.fixture, ObstacleSpec::validate).map_err(|e| e.within("fixture"))?;
+        self.resolve().map(|_| ())?;
+        each(&self.parts, |p| {
+            p.pose.validate().map_err(|e| e.within("pose"))?;
+            p.pick
+                .sampling
+                .validate()
+                .map_err(|e| e.within("pick.sampling"))?;
+            crate::spec::invalid::lengths("pick.position", &p.pick.position)?;
+            p.place_sampling
+                .validate()
+                .map_err(|e| e.within("place_sampling"))
+        })
+        .map_err(|e| e.within("parts"))
+    }
+
+    /// T_assembly_part of every part, in order.
+    fn resolve(&self) -> Result<Vec<Pose3>, Invalid> {
+        let mut placed: Vec<(&str, Pose3)> = Vec::new();
+        for (i, p) in self.parts.iter().enumerate() {
+            let at = format!("parts[{i}]");
+            if placed.iter().any(|(n, _)| *n == p.name)
+                || self.fixture.iter().any(|o| o.name == p.name)
+            {
+                return Err(Invalid::new(
+                    join(&at, "name"),
+                    format!(
+                        "`{}` names another part or a fixture obstacle already",
+                        p.name
+                    ),
+                ));
+            }
+            let t_frame_part = p.pose.to_pose();
+            let t_assembly_part = match &p.relative_to {
+                None => t_frame_part,
+                Some(other) => {
+                    let earlier = placed.iter().find(|(n, _)| n == other).map(|(_, t)| *t);
+                    let fixture = self.fixture.iter().find(|o| o.name == *other);
+                    match (earlier, fixture) {
+                        (Some(t), _) => t * t_frame_part,
+                        (None, Some(o)) => o.pose.to_pose() * t_frame_part,
+                        (None, None) => {
+                            let later = self.parts[i..].iter().any(|q| q.name == *other);
+                            let known = placed
+                                .iter()
+                                .map(|(n, _)| *n)
+                                .chain(self.fixture.iter().map(|o| o.name.as_str()));
+                            let message = if later {
+                                format!(
+                                    "`{other}` comes at or after `{}` in the assembly order: \
+                                     a part is placed relative to the fixture or an earlier part",
+                                    p.name
+                                )
+                            } else {
+                                let near = crate::spec::did_you_mean(other, known.clone())
+                                    .map(|n| format!(" (did you mean `{n}`?)"))
+                                    .unwrap_or_default();
+                                let names: Vec<&str> = known.collect();
+                                format!(
+                                    "`{other}` is no fixture obstacle or earlier part{near}; \
+                                     there are: {}",
+                                    names.join(", ")
+                                )
+                            };
+                            return Err(Invalid::new(join(&at, "relative_to"), message));
+                        }
+                    }
+                }
+            };
+            placed.push((&p.name, t_assembly_part));
+        }
+        Ok(placed.into_iter().map(|(_, t)| t).collect())
+    }
+
+    /// The steps in assembly order: step k places its part among the fixture and parts
+    /// 0..k, all in the world frame.
+    pub fn steps(&self) -> Result<Vec<Step>, Invalid> {
+        let t_world_assembly = self.pose.to_pose();
+        let in_world =
+            |t_assembly_x: Pose3| PoseSpec::from_pose(&(t_world_assembly * t_assembly_x));
+        let fixture: Vec<ObstacleSpec> = self
+            .fixture
+            .iter()
+            .map(|o| ObstacleSpec {
+                pose: in_world(o.pose.to_pose()),
+                ..o.clone()
+            })
+            .collect();
+        let t_assembly_parts = self.resolve()?;
+        let mut steps = Vec::with_capacity(self.parts.len());
+        let mut obstacles = fixture;
+        for (p, t_assembly_part) in self.parts.iter().zip(&t_assembly_parts) {
+            let pose = in_world(*t_assembly_part);
+            steps.push(Step {
+                name: p.name.clone(),
+                part: p.part.clone(),
+                pick: p.pick.clone(),
+                place: PlaceSpec {
+                    part_pose: pose.clone(),
+                    relative_to: None,
+                    obstacles: obstacles.clone(),
+                    sampling: p.place_sampling.clone(),
+                },
+            });
+            obstacles.push(as_obstacle(&p.name, &p.part, pose));
+        }
+        Ok(steps)
+    }
+}
+
+fn expect_some(parts: &[AssemblyPart]) -> Checked {
+    crate::spec::invalid::expect("parts", !parts.is_empty(), || {
+        "an assembly needs at least one part".to_string()
+    })
+}
+
+/// A placed part as later steps meet it: an obstacle of its own shape.
+fn as_obstacle(name: &str, part: &PartSpec, pose: PoseSpec) -> ObstacleSpec {
+    let (mesh, parts) = match part {
+        PartSpec::Mesh(m) => (Some(m.clone()), None),
+        PartSpec::Parts(p) => (None, Some(p.clone())),
+    };
+    ObstacleSpec {
+        name: name.to_string(),
+        size: None,
+        mesh,
+        parts,
+        pose,
+    }
+}
+
+/// Where a step's own setting is written in the assembly's file: a step's `part`, `pick` and
+/// `place` are sections of `assembly.parts[i]`.
+pub fn step_path(index: usize, path: &str) -> String {
+    let at = format!("assembly.parts[{index}]");
+    let (head, rest) = path.split_once('.').unwrap_or((path, ""));
+    match (head, rest) {
+        ("part", _) | ("pick", _) => join(&at, path),
+        ("place", r) if r.starts_with("sampling") => join(&at, &format!("place_{r}")),
+        ("place", _) => join(&at, "pose"),
+        _ => path.to_string(),
+    }
+}
+
+impl Experiment {
+    /// The assembly's steps as experiments of their own, named by their parts; none for an
+    /// experiment of one part (or none). Each step is checked where the file writes it.
+    pub fn steps(&self) -> anyhow::Result<Vec<(String, Experiment)>> {
+        let Some(a) = &self.assembly else {
+            return Ok(Vec::new());
+        };
+        self.validate()?;
+        let steps = a.steps().map_err(|e| e.within("assembly"))?;
+        steps
+            .into_iter()
+            .enumerate()
+            .map(|(i, step)| {
+                let experiment = Experiment {
+                    assembly: None,
+                    part: Some(step.part),
+                    pick: Some(step.pick),
+                    place: Some(step.place),
+                    ..self.clone()
+                };
+                experiment
+                    .validate()
+                    .map_err(|e| Invalid::new(step_path(i, &e.path), e.message))?;
+                Ok((step.name, experiment))
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(text: &str) -> AssemblySpec {
+        crate::spec::from_tree(&crate::spec::parse_text(text, "a.yaml").unwrap()).unwrap()
+    }
+
+    const THREE: &str = "
+pose: {position: [0.5, 0.3, 0.0]}
+fixture: [{name: platform, size: [0.2, 0.2, 0.1], pose: {position: [0, 0, 0.05]}}]
+parts:
+  - name: base
+    part: {parts: [{shape: {box: {size: [0.06, 0.06, 0.02]}}}]}
+    pose: {position: [0, 0, 0.01]}
+    relative_to: platform
+    pick: {sampling: {runs: 1, grasps_per_run: 2}}
+    place_sampling: {runs: 1, grasps_per_run: 2}
+  - name: peg
+    part: {parts: [{shape: {box: {size: [0.01, 0.01, 0.05]}}}]}
+    pose: {position: [0, 0, 0.035]}
+    relative_to: base
+    pick: {sampling: {runs: 1, grasps_per_run: 2}}
+    place_sampling: {runs: 1, grasps_per_run: 2}
+  - name: cap
+    part: {parts: [{shape: {box: {size: [0.02, 0.02, 0.01]}}}]}
+    pose: {position: [0, 0, 0.03]}
+    relative_to: peg
+    pick: {sampling: {runs: 1, grasps_per_run: 2}}
+    place_sampling: {runs: 1, grasps_per_run: 2}
+";
+
+    #[test]
+    fn a_steps_place_scene_holds_the_fixture_and_exactly_the_earlier_parts() {
+        let steps = spec(THREE).steps().unwrap();
+        let names = |s: &Step| -> Vec<String> {
+            s.place.obstacles.iter().map(|o| o.name.clone()).collect()
+        };
+        assert_eq!(names(&steps[0]), ["platform"]);
+        assert_eq!(names(&steps[1]), ["platform", "base"]);
+        assert_eq!(names(&steps[2]), ["platform", "base", "peg"]);
+        // Poses chain: the platform at 0.05 above the assembly frame, the base 0.01 above the
+        // platform's centre, the peg 0.035 above the base, the cap 0.03 above the peg.
+        let z = |p: &PoseSpec| p.position[2];
+        assert!((z(&steps[0].place.part_pose) - 0.06).abs() < 1e-12);
+        assert!((z(&steps[2].place.part_pose) - 0.125).abs() < 1e-12);
+        assert!((steps[2].place.part_pose.position[0] - 0.5).abs() < 1e-12);
+        // An earlier part stands where its own step placed it, as its own shape.
+        let peg = &steps[2].place.obstacles[2];
+        assert_eq!(peg.pose, steps[1].place.part_pose);
+        assert!(peg.parts.is_some() && peg.size.is_none());
+    }
+
+    #[test]
+    fn a_pose_relative_to_a_later_or_unknown_part_is_refused_at_its_key() {
+        let later = spec(&THREE.replace("relative_to: platform", "relative_to: cap"));
+        let err = later.validate().unwrap_err();
+        assert_eq!(err.path, "parts[0].relative_to");
+        assert!(err.message.contains("comes at or after `base`"), "{err}");
+        let unknown = spec(&THREE.replace("relative_to: base", "relative_to: bse"));
+        let err = unknown.validate().unwrap_err();
+        assert_eq!(err.path, "parts[1].relative_to");
+        assert!(err.message.contains("did you mean `base`?"), "{err}");
+        let twice = spec(&THREE.replace("name: cap", "name: peg"));
+        assert_eq!(twice.validate().unwrap_err().path, "parts[2].name");
+    }
+
+    #[test]
+    fn a_steps_settings_are_reported_under_its_part() {
+        assert_eq!(
+            step_path(2, "pick.position"),
+            "assembly.parts[2].pick.position"
+        );
+        assert_eq!(
+            step_path(0, "part.mesh.unit"),
+            "assembly.parts[0].part.mesh.unit"
+        );
+        assert_eq!(step_path(1, "place.part_pose"), "assembly.parts[1].pose");
+        assert_eq!(step_path(1, "place.obstacles"), "assembly.parts[1].pose");
+        assert_eq!(
+            step_path(1, "place.sampling.runs"),
+            "assembly.parts[1].place_sampling.runs"
+        );
+        assert_eq!(step_path(1, "render.frames"), "render.frames");
+    }
+}
