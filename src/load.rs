@@ -89,15 +89,33 @@ pub fn load<P: Pipeline>(
             let stages = pipeline.stages(&v.experiment).map_err(|e| locate(v, e))?;
             staged.push((prefix.clone(), stages));
         }
-        for (name, part) in parts {
+        let first = staged.len();
+        for (name, part) in &parts {
             let stages = pipeline
-                .stages(&part)
+                .stages(part)
                 .map_err(|e| locate(v, e.context(format!("step `{name}`"))))?;
             staged.push((format!("{prefix}@{name}"), stages));
         }
+        if !parts.is_empty() {
+            let members: Vec<SweepVariant<'_, P::Experiment>> = parts
+                .iter()
+                .zip(&staged[first..])
+                .map(|((_, experiment), (label, stages))| SweepVariant {
+                    label,
+                    assignments: &v.assignments,
+                    experiment,
+                    stages,
+                })
+                .collect();
+            let combined = pipeline.combine(&members).map_err(|e| locate(v, e))?;
+            if !combined.is_empty() {
+                staged.push((prefix, combined));
+            }
+        }
     }
     // A sweep of an assembly has no sweep report yet: its members would be the steps.
-    let aggregates = if variants.len() > 1 && staged.len() == variants.len() {
+    let split = variants.len() != staged.len();
+    let aggregates = if variants.len() > 1 && !split {
         let sweep: Vec<SweepVariant<'_, P::Experiment>> = variants
             .iter()
             .zip(&staged)

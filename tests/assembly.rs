@@ -101,3 +101,49 @@ fn a_ten_part_assembly_loads_as_ten_steps() {
     assert!(steps.contains("ten@p9"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The three steps on little work (the digests fixture's sizes), then the episodes: each model
+/// and set has the assembly's row, under both criteria, consistent with the steps' own trials.
+#[test]
+fn the_episodes_chain_every_steps_trials_in_assembly_order() {
+    let cache = common::scratch("assembly-episodes");
+    let sets = [
+        "render.frames=4",
+        "finetune.train.epochs=1",
+        "finetune.base_model=tests/fixtures/tiny-gqcnn",
+        "evaluate.models=[{name: base, model: {folder: tests/fixtures/tiny-gqcnn}, crop_size: 64}, {name: tuned, model: finetuned}]",
+        "evaluate.sets=[{name: tiny, camera: train, frames: 3, first_frame: 1000}]",
+        "evaluate.policy.seed_samples=40",
+        "evaluate.policy.samples_per_iteration=10",
+        "evaluate.policy.iterations=1",
+    ];
+    let (dag, report) = common::run_file(Path::new(FILE), &sets, &cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let out = orchestrate::stages::EpisodesOutput::at(&common::out_dir(
+        &cache,
+        &dag,
+        "assembly/episodes",
+    ));
+    let entries = out.entries().unwrap();
+    assert_eq!(entries.len(), 4, "two models, one set, two criteria");
+    for e in &entries {
+        let steps: Vec<&str> = e.episodes.steps.iter().map(|(s, _)| s.as_str()).collect();
+        assert_eq!(steps, ["block", "peg", "collar"]);
+        assert_eq!(e.episodes.episodes.len(), 3);
+        let built = e.episodes.assembly.successes;
+        assert!(e.alone.iter().all(|(_, r)| r.successes >= built), "{e:?}");
+        for ep in &e.episodes.episodes {
+            assert_eq!(ep.frames, [1000 + ep.frames[0] - 1000; 3]);
+            assert_eq!(ep.failed_at.is_none(), ep.placed == 3, "{ep:?}");
+        }
+    }
+    let table = std::fs::read_to_string(
+        common::out_dir(&cache, &dag, "assembly/episodes").join("episodes.md"),
+    )
+    .unwrap();
+    assert!(
+        table.contains("| **the assembly** (every step, in order) |"),
+        "{table}"
+    );
+    let _ = std::fs::remove_dir_all(&cache);
+}

@@ -409,6 +409,12 @@ pub trait Pipeline: Sync {
         Ok(Vec::new())
     }
 
+    /// Stages over the experiments a variant was split into (an assembly's episodes), read
+    /// through [`Input::of_variant`] and labelled `<variant>/<name>`.
+    fn combine(&self, _parts: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Instance>> {
+        Ok(Vec::new())
+    }
+
     /// Stages over every variant of a sweep (its report), read through
     /// [`Input::of_variant`]; asked only when the experiment has more than one variant.
     fn aggregates(&self, _sweep: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Instance>> {

@@ -8,6 +8,8 @@
 //!
 //! And the rates over an evaluation set, with Wilson intervals, per criterion.
 
+pub mod episode;
+
 use std::collections::BTreeMap;
 
 use anyhow::Result;

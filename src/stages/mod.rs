@@ -10,6 +10,7 @@ mod assembly;
 mod build;
 mod checks;
 mod corpus;
+mod episodes;
 mod evaluate;
 mod findings;
 mod finetune;
@@ -46,6 +47,7 @@ pub use build::{
     BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck,
 };
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
+pub use episodes::{EpisodesEntry, EpisodesOutput, EpisodesStage};
 pub use evaluate::{
     EvalSet, EvaluateSpec, EvaluateStage, EvaluationOutput, EvaluationRecord, ModelSource,
     ModelVariant,

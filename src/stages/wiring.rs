@@ -11,9 +11,10 @@ use super::evaluate;
 use super::policy::PolicyModel;
 use super::report;
 use super::{
-    Assembly, BuildStage, CameraSpec, CorpusStage, EvaluateSpec, EvaluateStage, Experiment,
-    FinetuneStage, HoldCheck, LabelMethod, LabelStage, ModelSource, PolicyStage, RenderOutput,
-    RenderStage, ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
+    Assembly, BuildStage, CameraSpec, CorpusStage, EpisodesStage, EvaluateSpec, EvaluateStage,
+    Experiment, FinetuneStage, HoldCheck, LabelMethod, LabelStage, ModelSource, PolicyStage,
+    RenderOutput, RenderStage, ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage,
+    TrainStage,
 };
 use crate::engine::stage::SweepVariant;
 use crate::engine::{Instance, Pipeline, Produced};
@@ -32,6 +33,8 @@ pub mod names {
     pub const CORPUS: &str = "corpus";
     pub const PRETRAIN: &str = "pretrain";
     pub const REPORT: &str = "report";
+    /// An assembly's episodes over its steps.
+    pub const EPISODES: &str = "episodes";
     /// The report over every variant of a sweep.
     pub const SWEEP_REPORT: &str = "sweep-report";
 
@@ -83,6 +86,39 @@ impl Pipeline for AssemblyPipeline {
 
     fn split(&self, e: &Experiment) -> Result<Vec<(String, Experiment)>> {
         e.steps()
+    }
+
+    /// An assembly's episodes over its steps' evaluations, where the steps are evaluated.
+    fn combine(&self, steps: &[SweepVariant<'_, Experiment>]) -> Result<Vec<Instance>> {
+        let Some(ev) = steps.first().and_then(|s| s.experiment.evaluate.as_ref()) else {
+            return Ok(Vec::new());
+        };
+        let titled = |name: &String, title: &Option<String>| report::Titled {
+            name: name.clone(),
+            title: title.clone().unwrap_or_else(|| name.clone()),
+        };
+        Ok(vec![
+            Instance::new(
+                names::EPISODES,
+                EpisodesStage {
+                    steps: steps
+                        .iter()
+                        .map(|s| {
+                            let step = s.label.rsplit_once('@').map_or(s.label, |(_, n)| n);
+                            (s.label.to_string(), step.to_string())
+                        })
+                        .collect(),
+                    models: ev
+                        .models
+                        .iter()
+                        .map(|m| titled(&m.name, &m.title))
+                        .collect(),
+                    sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
+                    evaluation_task: names::evaluate,
+                },
+            )
+            .published(),
+        ])
     }
 
     fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {

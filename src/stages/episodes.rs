@@ -1,0 +1,217 @@
+//! `episodes`: an assembly built as a robot would build it, from every step's evaluation of
+//! every model on every set (`evaluate::episode`): the assembly's own row beside each step's,
+//! under both criteria, published to `reports/<experiment>/`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+use serde_json::Value as Json;
+
+use super::evaluate::EvaluationOutput;
+use super::report::Titled;
+use super::to_params;
+use crate::artifact::Record;
+use crate::engine::{Context, Input, Output, Stage};
+use crate::evaluate::episode::{Episodes, episodes};
+use crate::evaluate::{Criterion, Rate};
+
+/// `episodes.json` and the table `episodes.md`.
+pub struct EpisodesOutput {
+    dir: PathBuf,
+}
+
+impl Output for EpisodesOutput {
+    fn at(dir: &Path) -> Self {
+        EpisodesOutput {
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+/// A model's episodes on a set under one criterion.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodesEntry {
+    pub model: String,
+    pub set: String,
+    pub criterion: Criterion,
+    /// Each step's own task rate on the set, every frame counted.
+    pub alone: Vec<(String, Rate)>,
+    pub episodes: Episodes,
+}
+
+impl EpisodesOutput {
+    const RECORD: Record<Vec<EpisodesEntry>> =
+        Record::new("episodes.json", "the episodes of an assembly");
+    const TABLE: &'static str = "episodes.md";
+
+    pub fn entries(&self) -> Result<Vec<EpisodesEntry>> {
+        Self::RECORD.read(&self.dir)
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct EpisodesStage {
+    /// Each step's label prefix (`assembly@block`) and its part's name, in assembly order.
+    pub steps: Vec<(String, String)>,
+    pub models: Vec<Titled>,
+    pub sets: Vec<Titled>,
+    /// The evaluate stage instance of a model and a set, within a step.
+    pub evaluation_task: fn(model: &str, set: &str) -> String,
+}
+
+#[derive(Serialize)]
+struct Params<'a> {
+    steps: Vec<&'a str>,
+    models: &'a [Titled],
+    sets: &'a [Titled],
+}
+
+fn role(step: &str, model: &str, set: &str) -> String {
+    format!("{step}.{model}.{set}")
+}
+
+impl Stage for EpisodesStage {
+    fn kind(&self) -> &'static str {
+        "episodes"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        to_params(&Params {
+            steps: self.steps.iter().map(|(_, name)| name.as_str()).collect(),
+            models: &self.models,
+            sets: &self.sets,
+        })
+    }
+    fn inputs(&self) -> Vec<Input> {
+        let mut inputs = Vec::new();
+        for (variant, step) in &self.steps {
+            for m in &self.models {
+                for s in &self.sets {
+                    inputs.push(Input::of_variant(
+                        &role(step, &m.name, &s.name),
+                        variant,
+                        &(self.evaluation_task)(&m.name, &s.name),
+                    ));
+                }
+            }
+        }
+        inputs
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![
+            EpisodesOutput::RECORD.declared(),
+            EpisodesOutput::TABLE.to_string(),
+        ]
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let mut entries = Vec::new();
+        for s in &self.sets {
+            for m in &self.models {
+                let mut trials = Vec::new();
+                for (_, step) in &self.steps {
+                    let dir = ctx.input(&role(step, &m.name, &s.name))?;
+                    trials.push((step.clone(), EvaluationOutput::at(dir).record()?.trials));
+                }
+                for criterion in [Criterion::Geometric, Criterion::Physical] {
+                    let alone = trials
+                        .iter()
+                        .map(|(step, t)| {
+                            let ok = t
+                                .iter()
+                                .filter(|t| {
+                                    let v = t.verdict(criterion);
+                                    v.pick && v.place
+                                })
+                                .count();
+                            (step.clone(), Rate::new(ok, t.len()))
+                        })
+                        .collect();
+                    entries.push(EpisodesEntry {
+                        model: m.name.clone(),
+                        set: s.name.clone(),
+                        criterion,
+                        alone,
+                        episodes: episodes(&trials, criterion)?,
+                    });
+                }
+            }
+        }
+        let out = EpisodesOutput::at(ctx.out_dir());
+        std::fs::write(
+            out.dir.join(EpisodesOutput::TABLE),
+            table(&entries, &self.models, &self.sets),
+        )?;
+        EpisodesOutput::RECORD.write(&out.dir, &entries)
+    }
+}
+
+fn cell(r: &Rate) -> String {
+    format!(
+        "{:.2} [{:.2}, {:.2}] ({}/{})",
+        r.rate, r.ci95[0], r.ci95[1], r.successes, r.trials
+    )
+}
+
+/// Per set, a row per step (its own task rate) and the assembly's row (whole assemblies
+/// built), a column per model and criterion; where the episodes stopped below.
+fn table(entries: &[EpisodesEntry], models: &[Titled], sets: &[Titled]) -> String {
+    let mut md = String::new();
+    let criteria = [Criterion::Geometric, Criterion::Physical];
+    for s in sets {
+        let of = |m: &Titled, c: Criterion| {
+            entries
+                .iter()
+                .find(|e| e.model == m.name && e.set == s.name && e.criterion == c)
+                .expect("an entry per model, set and criterion")
+        };
+        let _ = writeln!(md, "### {}\n", s.title);
+        let mut head = "| task success |".to_string();
+        let mut rule = "|---|".to_string();
+        for m in models {
+            for c in criteria {
+                let _ = write!(head, " {} ({}) |", m.title, c.name());
+                rule.push_str("---|");
+            }
+        }
+        let _ = writeln!(md, "{head}\n{rule}");
+        let steps = &of(&models[0], criteria[0]).alone;
+        for (i, (step, _)) in steps.iter().enumerate() {
+            let mut row = format!("| step {}: {step}, alone |", i + 1);
+            for m in models {
+                for c in criteria {
+                    let _ = write!(row, " {} |", cell(&of(m, c).alone[i].1));
+                }
+            }
+            let _ = writeln!(md, "{row}");
+        }
+        let mut row = "| **the assembly** (every step, in order) |".to_string();
+        for m in models {
+            for c in criteria {
+                let _ = write!(row, " **{}** |", cell(&of(m, c).episodes.assembly));
+            }
+        }
+        let _ = writeln!(md, "{row}\n");
+        for m in models {
+            let stops: Vec<String> = of(m, Criterion::Physical)
+                .episodes
+                .failed_at
+                .iter()
+                .map(|(step, n)| format!("{n} at `{step}`"))
+                .collect();
+            if !stops.is_empty() {
+                let _ = writeln!(
+                    md,
+                    "{} (physical): episodes stopped {}.",
+                    m.title,
+                    stops.join(", ")
+                );
+            }
+        }
+        md.push('\n');
+    }
+    md
+}
