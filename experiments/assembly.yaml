@@ -56,6 +56,8 @@ assembly:
 label:
   method: proximity
   tolerance: {position_m: 0.005, angle_deg: 10}
+  # Each step labelled with its part alone too: what the earlier parts take away.
+  compare_isolated: true
 
 # The Panda of experiments/peg.yaml, level with the fixture.
 robot:

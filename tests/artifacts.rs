@@ -24,6 +24,8 @@ const OWNERS: &[(&str, &str)] = &[
     ("\"plans.json\"", "src/model/job.rs"),
     ("\"model\";", "src/model/job.rs"),
     ("\"evaluation.json\"", "src/stages/evaluate.rs"),
+    ("\"episodes.json\"", "src/stages/episodes.rs"),
+    ("\"episodes.md\"", "src/stages/episodes.rs"),
 ];
 
 /// Folder names that output types join on: spelled out, they would bypass them.

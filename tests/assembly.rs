@@ -34,8 +34,9 @@ fn each_step_samples_and_labels_its_part_among_the_fixture_and_the_earlier_parts
     assert!(report.ok(), "{:?}", report.outcomes);
     assert_eq!(
         report.built(),
-        9,
-        "sample.pick, sample.place and label of three steps"
+        18,
+        "sample.pick, sample.place, label, and alone sample.place, label and the isolation \
+         comparison, of three steps"
     );
     assert_eq!(place_obstacles(&dag, "block"), ["platform"]);
     assert_eq!(place_obstacles(&dag, "peg"), ["platform", "block"]);
@@ -59,6 +60,23 @@ fn each_step_samples_and_labels_its_part_among_the_fixture_and_the_earlier_parts
         .labels()
         .unwrap();
         assert!(!labels.valid.is_empty(), "{step}: no valid pick grasp");
+    }
+    // The same pick grasps with each part alone: the peg standing in the collar's hole takes
+    // away the collar's grasps with a finger inside it.
+    let cost = |step: &str| {
+        orchestrate::stages::IsolationOutput::at(&common::out_dir(
+            &cache,
+            &dag,
+            &format!("assembly@{step}/isolation"),
+        ))
+        .cost()
+        .unwrap()
+    };
+    let collar = cost("collar");
+    assert!(collar.taken_away.successes > 0, "{}", collar.sentence());
+    for step in ["block", "peg", "collar"] {
+        let c = cost(step);
+        assert!(c.valid_alone >= c.taken_away.successes, "{}", c.sentence());
     }
     let _ = std::fs::remove_dir_all(&cache);
 }
@@ -137,13 +155,137 @@ fn the_episodes_chain_every_steps_trials_in_assembly_order() {
             assert_eq!(ep.failed_at.is_none(), ep.placed == 3, "{ep:?}");
         }
     }
-    let table = std::fs::read_to_string(
-        common::out_dir(&cache, &dag, "assembly/episodes").join("episodes.md"),
-    )
-    .unwrap();
+    let table = out.table().unwrap();
     assert!(
         table.contains("| **the assembly** (every step, in order) |"),
         "{table}"
     );
     let _ = std::fs::remove_dir_all(&cache);
+}
+
+/// The world-frame bounding box of a part at `t_world_object`.
+fn world_box(
+    solid: &orchestrate::scene::Solid,
+    t_world_object: &parry3d_f64::math::Pose3,
+) -> [[f64; 3]; 2] {
+    let mut b = [[f64::INFINITY; 3], [f64::NEG_INFINITY; 3]];
+    for t in solid.surface_triangles(t_world_object) {
+        for v in t {
+            for k in 0..3 {
+                b[0][k] = b[0][k].min(v[k]);
+                b[1][k] = b[1][k].max(v[k]);
+            }
+        }
+    }
+    b
+}
+
+/// `experiments/assembly-cad.yaml` reads the three parts from one mesh each in the assembled
+/// frame; `experiments/assembly.yaml` writes them by hand (a mesh centred on its frame, and
+/// primitives posed relative to earlier parts). The steps agree: the same parts in the same
+/// order, each where the other puts it, on the table and in the assembly, among the same
+/// obstacles.
+#[test]
+fn a_cad_export_gives_the_poses_of_the_assembly_written_by_hand() {
+    use orchestrate::scene::{Resting, rest_on_table};
+    let steps = |file: &str| {
+        orchestrate::spec::load::<orchestrate::stages::Experiment>(Path::new(file), &[]).unwrap()[0]
+            .experiment
+            .steps()
+            .unwrap()
+    };
+    let by_hand = steps(FILE);
+    let exported = steps("experiments/assembly-cad.yaml");
+    let names = |s: &[(String, orchestrate::stages::Experiment)]| -> Vec<String> {
+        s.iter().map(|(n, _)| n.clone()).collect()
+    };
+    assert_eq!(names(&exported), names(&by_hand));
+    let near = |a: [[f64; 3]; 2], b: [[f64; 3]; 2], what: &str| {
+        for (x, y) in a.iter().flatten().zip(b.iter().flatten()) {
+            assert!((x - y).abs() < 1e-9, "{what}: {a:?} against {b:?}");
+        }
+    };
+    for ((name, hand), (_, cad)) in by_hand.iter().zip(&exported) {
+        let solid = |e: &orchestrate::stages::Experiment| e.part.as_ref().unwrap().solid().unwrap();
+        let (hand_solid, cad_solid) = (solid(hand), solid(cad));
+        fn place(e: &orchestrate::stages::Experiment) -> &orchestrate::stages::PlaceSpec {
+            e.place.as_ref().unwrap()
+        }
+        near(
+            world_box(&hand_solid, &place(hand).part_pose.to_pose()),
+            world_box(&cad_solid, &place(cad).part_pose.to_pose()),
+            &format!("{name} assembled"),
+        );
+        // On the table the yaw is a convention of the object frame; the face it rests on is
+        // not: the same bottom and top, and the centre of mass where the pick puts it.
+        let on_table = |s: &orchestrate::scene::Solid| {
+            let t = rest_on_table(s, &Resting::MostProbable, [0.5, 0.0]).unwrap();
+            let com = t * s.mass_properties().com;
+            let b = world_box(s, &t);
+            [[b[0][2], b[1][2], com.z], [com.x, com.y, 0.0]]
+        };
+        near(
+            on_table(&hand_solid),
+            on_table(&cad_solid),
+            &format!("{name} on the table (bottom, top, centre of mass)"),
+        );
+        let obstacles = |e: &orchestrate::stages::Experiment| -> Vec<String> {
+            place(e).obstacles.iter().map(|o| o.name.clone()).collect()
+        };
+        assert_eq!(obstacles(cad), obstacles(hand), "{name}");
+    }
+    // The mesh that is centred on its frame already assembles at exactly its hand-written pose.
+    assert_eq!(
+        exported[0].1.place.as_ref().unwrap().part_pose,
+        by_hand[0].1.place.as_ref().unwrap().part_pose
+    );
+}
+
+/// An export's mistakes are refused where they are written: a name that is no mesh of the
+/// folder, and a mesh of the folder that is in no step.
+#[test]
+fn a_cad_exports_order_is_checked_against_its_folder() {
+    let dir = common::scratch("assembly-cad-order");
+    let write = |name: &str, order: &str| {
+        let file = dir.join(name);
+        std::fs::write(
+            &file,
+            std::fs::read_to_string("experiments/assembly-cad.yaml")
+                .unwrap()
+                .replace(
+                    "include: assembly.yaml",
+                    &format!(
+                        "include: {}",
+                        std::fs::canonicalize(FILE).unwrap().display()
+                    ),
+                )
+                .replace(
+                    "folder: parts/assembly-export",
+                    &format!(
+                        "folder: {}",
+                        std::fs::canonicalize("experiments/parts/assembly-export")
+                            .unwrap()
+                            .display()
+                    ),
+                )
+                .replace("order: [block, peg, collar]", order),
+        )
+        .unwrap();
+        let err = orchestrate::spec::load::<orchestrate::stages::Experiment>(&file, &[])
+            .map_err(|e| e.to_string())
+            .and_then(|v| v[0].experiment.steps().map_err(|e| format!("{e:#}")))
+            .unwrap_err();
+        err
+    };
+    let misspelt = write("misspelt.yaml", "order: [block, pge, collar]");
+    assert!(
+        misspelt.contains("assembly.export.order[1]") && misspelt.contains("did you mean `peg`?"),
+        "{misspelt}"
+    );
+    let short = write("short.yaml", "order: [block, peg]");
+    assert!(
+        short.contains("assembly.export.order") && short.contains("the mesh `collar`"),
+        "{short}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

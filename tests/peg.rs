@@ -263,8 +263,8 @@ fn a_mesh_fixture_acts_as_its_box_and_enters_by_content() {
         by_mesh.outcomes
     );
     let grasps = |dag: &engine::Dag, cache: &Path, variant: &str| {
-        std::fs::read(out_dir(cache, dag, &format!("{variant}/sample.place")).join("grasps.json"))
-            .unwrap()
+        let out = SampleOutput::at(&out_dir(cache, dag, &format!("{variant}/sample.place")));
+        serde_json::to_vec(&out.grasps().unwrap()).unwrap()
     };
     assert!(
         grasps(&box_dag, &dir.join("box-cache"), "box") == grasps(&dag, &cache, "mesh"),

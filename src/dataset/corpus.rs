@@ -18,7 +18,7 @@ use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::render::camera::{Intrinsics, look_at};
 use crate::render::depth::{PART_ID, render_part};
 use crate::render::frames::{LabelledGrasp, project_grasps};
-use crate::scene::mesh::{self, MeshSpec};
+use crate::scene::mesh::MeshSpec;
 use crate::scene::procedural::{ObjectSpec, random_parts};
 use crate::scene::{Scene, Solid, stable_poses};
 use crate::spec::invalid::{
@@ -195,8 +195,7 @@ pub fn object(spec: &CorpusSpec, seed: u64, index: u32) -> Result<Solid> {
         }
         Some(m) => {
             let mesh = &spec.meshes[m];
-            Solid::from_mesh(mesh::load(mesh.file.as_path(), mesh.unit)?)
-                .with_context(|| format!("corpus.meshes[{m}]"))
+            Solid::from_mesh(mesh.load()?).with_context(|| format!("corpus.meshes[{m}]"))
         }
     }
 }

@@ -4,6 +4,7 @@
 pub mod correspond;
 pub mod gripper;
 pub mod hull6;
+pub mod order;
 pub mod quality;
 pub mod record;
 pub mod sampler;

@@ -17,6 +17,25 @@ pub struct MeshSpec {
     /// The unit the file's coordinates are in.
     #[serde(default)]
     pub unit: Unit,
+    /// Where the object frame's origin lies in the file's coordinates, in m (axes parallel to
+    /// the file's); the file's own origin when absent. An assembly read from a CAD export sets
+    /// it to each part's centre, since there every file is in the assembly's frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin: Option<[f64; 3]>,
+}
+
+impl MeshSpec {
+    /// The mesh in the object frame, in metres (see [`load`]).
+    pub fn load(&self) -> Result<TriangleMesh> {
+        let mut mesh = load(self.file.as_path(), self.unit)?;
+        if let Some(o) = self.origin {
+            let origin = Vector::new(o[0], o[1], o[2]);
+            for v in &mut mesh.vertices {
+                *v -= origin;
+            }
+        }
+        Ok(mesh)
+    }
 }
 
 #[derive(
@@ -70,14 +89,27 @@ impl Unit {
     }
 }
 
-/// A mesh as it enters a key: its unit, never where the file lies (the file enters by content,
-/// as the stage's input, so moving it reruns nothing).
-pub fn key_form<S: serde::Serializer>(mesh: &Option<MeshSpec>, s: S) -> Result<S::Ok, S::Error> {
-    #[derive(Serialize)]
-    struct Key {
-        unit: Unit,
+/// A mesh as it enters a key: its unit and origin, never where the file lies (the file enters
+/// by content, as the stage's input, so moving it reruns nothing).
+#[derive(Serialize)]
+pub struct KeyForm {
+    unit: Unit,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    origin: Option<[f64; 3]>,
+}
+
+impl From<&MeshSpec> for KeyForm {
+    fn from(m: &MeshSpec) -> Self {
+        KeyForm {
+            unit: m.unit,
+            origin: m.origin,
+        }
     }
-    mesh.as_ref().map(|m| Key { unit: m.unit }).serialize(s)
+}
+
+/// [`KeyForm`] for an optional mesh, as `serialize_with` asks.
+pub fn key_form<S: serde::Serializer>(mesh: &Option<MeshSpec>, s: S) -> Result<S::Ok, S::Error> {
+    mesh.as_ref().map(KeyForm::from).serialize(s)
 }
 
 /// Welded vertices (m) and triangles wound counter-clockwise seen from outside.

@@ -236,7 +236,7 @@ impl ObstacleSpec {
                 Body::Box(Cuboid::new(Vector::from(*size) / 2.0))
             }
             (None, Some(m), None) => {
-                let solid = Solid::from_mesh(mesh::load(m.file.as_path(), m.unit)?)
+                let solid = Solid::from_mesh(m.load()?)
                     .with_context(|| format!("obstacle `{}`", self.name))?;
                 Body::Solid(Arc::new(solid))
             }

@@ -4,11 +4,16 @@
 //! `pick`, `place`), wired apart under the label `<experiment>@<part>`; what steps share (the
 //! base model's plans on a frame, a step whose inputs did not change) shares keys.
 
+use std::borrow::Cow;
+use std::path::PathBuf;
+
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 
 use super::{Experiment, PartSpec, PickSpec, PlaceSpec, Sampling};
+use crate::scene::mesh::{MeshSpec, Unit};
 use crate::scene::{ObstacleSpec, PoseSpec};
+use crate::spec::FilePath;
 use crate::spec::invalid::{Checked, Invalid, each, join};
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -23,7 +28,135 @@ pub struct AssemblySpec {
     pub fixture: Vec<ObstacleSpec>,
     /// The parts, in assembly order: a step's place scene holds the fixture and every part
     /// before it in its assembled pose, and none after it.
+    #[serde(default)]
     pub parts: Vec<AssemblyPart>,
+    /// Instead of `parts`: a CAD export, one mesh per part in the assembly's frame.
+    #[serde(default)]
+    pub export: Option<CadExport>,
+}
+
+/// An assembly as CAD tools and assembly datasets export it: one mesh file per part, each in
+/// the assembled frame, so that a file's own coordinates are its part's assembled pose.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CadExport {
+    /// The folder of the meshes (`.stl`, `.obj`); each file is a part named by its stem.
+    pub folder: FilePath,
+    /// The unit of every file.
+    pub unit: Unit,
+    /// The parts by name (file stem) in assembly order: every mesh of the folder, once.
+    pub order: Vec<String>,
+    /// Where each part waits on the table and how many pick grasps to look for; its resting
+    /// pose comes from its mesh.
+    pub pick: PickSpec,
+    /// How many place grasps to look for in each step's place scene.
+    pub place_sampling: Sampling,
+}
+
+impl CadExport {
+    /// The parts in order, each a mesh whose object frame lies at its bounding box's centre
+    /// with the assembly's axes, assembled at that centre.
+    fn parts(&self) -> Result<Vec<AssemblyPart>, Invalid> {
+        let meshes = self.meshes()?;
+        let mut parts = Vec::with_capacity(self.order.len());
+        for (i, name) in self.order.iter().enumerate() {
+            let at = format!("order[{i}]");
+            if self.order[..i].contains(name) {
+                return Err(Invalid::new(
+                    at,
+                    format!("`{name}` comes twice in the order"),
+                ));
+            }
+            let Some((_, file)) = meshes.iter().find(|(stem, _)| stem == name) else {
+                let near = crate::spec::did_you_mean(name, meshes.iter().map(|(s, _)| s.as_str()))
+                    .map(|n| format!(" (did you mean `{n}`?)"))
+                    .unwrap_or_default();
+                return Err(Invalid::new(
+                    at,
+                    format!(
+                        "no mesh `{name}.stl` or `{name}.obj` in {}{near}",
+                        self.folder.as_path().display()
+                    ),
+                ));
+            };
+            let mut mesh = MeshSpec {
+                file: FilePath(file.clone()),
+                unit: self.unit,
+                origin: None,
+            };
+            let vertices = mesh
+                .load()
+                .map_err(|e| Invalid::new(&at, format!("{e:#}")))?
+                .vertices;
+            let centre: [f64; 3] = std::array::from_fn(|k| {
+                let (lo, hi) = vertices
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                        (lo.min(v[k]), hi.max(v[k]))
+                    });
+                (lo + hi) / 2.0
+            });
+            mesh.origin = Some(centre);
+            parts.push(AssemblyPart {
+                name: name.clone(),
+                part: PartSpec::Mesh(mesh),
+                pose: PoseSpec {
+                    position: centre,
+                    ..PoseSpec::default()
+                },
+                relative_to: None,
+                pick: self.pick.clone(),
+                place_sampling: self.place_sampling.clone(),
+            });
+        }
+        if let Some((stem, _)) = meshes.iter().find(|(stem, _)| !self.order.contains(stem)) {
+            return Err(Invalid::new(
+                "order",
+                format!(
+                    "the mesh `{stem}` of {} is in no step: name it in the order, or move it \
+                     out of the folder (an absent part would not stand in the later place scenes)",
+                    self.folder.as_path().display()
+                ),
+            ));
+        }
+        Ok(parts)
+    }
+
+    /// The folder's meshes by stem, in name order.
+    fn meshes(&self) -> Result<Vec<(String, PathBuf)>, Invalid> {
+        let folder = self.folder.as_path();
+        let entries = std::fs::read_dir(folder).map_err(|e| {
+            Invalid::new(
+                "folder",
+                format!(
+                    "cannot list {} ({e}); expected a folder of .stl or .obj meshes",
+                    folder.display()
+                ),
+            )
+        })?;
+        let mut meshes: Vec<(String, PathBuf)> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension()
+                    .is_some_and(|x| matches!(x.to_ascii_lowercase().to_str(), Some("stl" | "obj")))
+            })
+            .filter_map(|p| Some((p.file_stem()?.to_string_lossy().into_owned(), p)))
+            .collect();
+        meshes.sort();
+        if let Some(w) = meshes.windows(2).find(|w| w[0].0 == w[1].0) {
+            return Err(Invalid::new(
+                "folder",
+                format!(
+                    "two meshes are named `{}`: a part's name is its file's stem",
+                    w[0].0
+                ),
+            ));
+        }
+        crate::spec::invalid::expect("folder", !meshes.is_empty(), || {
+            format!("{} holds no .stl or .obj mesh", folder.display())
+        })?;
+        Ok(meshes)
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -58,11 +191,11 @@ impl AssemblySpec {
     /// Each section's own ranges, and the names: unique, and a pose relative only to the
     /// fixture or an earlier part.
     pub fn validate(&self) -> Checked {
-        expect_some(&self.parts)?;
+        let parts = self.parts()?;
         self.pose.validate().map_err(|e| e.within("pose"))?;
         each(&self.fixture, ObstacleSpec::validate).map_err(|e| e.within("fixture"))?;
-        self.resolve().map(|_| ())?;
-        each(&self.parts, |p| {
+        self.resolve(&parts)?;
+        each(&parts, |p| {
             p.pose.validate().map_err(|e| e.within("pose"))?;
             p.pick
                 .sampling
@@ -76,10 +209,26 @@ impl AssemblySpec {
         .map_err(|e| e.within("parts"))
     }
 
+    /// The parts in assembly order, as written or read from the export.
+    fn parts(&self) -> Result<Cow<'_, [AssemblyPart]>, Invalid> {
+        match (&self.export, self.parts.is_empty()) {
+            (None, false) => Ok(Cow::Borrowed(&self.parts)),
+            (Some(export), true) => Ok(Cow::Owned(export.parts().map_err(|e| e.within("export"))?)),
+            (Some(_), false) => Err(Invalid::new(
+                "export",
+                "an assembly has `parts` or an `export`, not both",
+            )),
+            (None, true) => Err(Invalid::new(
+                "parts",
+                "an assembly needs at least one part (or an `export` folder of meshes)",
+            )),
+        }
+    }
+
     /// T_assembly_part of every part, in order.
-    fn resolve(&self) -> Result<Vec<Pose3>, Invalid> {
+    fn resolve(&self, parts: &[AssemblyPart]) -> Result<Vec<Pose3>, Invalid> {
         let mut placed: Vec<(&str, Pose3)> = Vec::new();
-        for (i, p) in self.parts.iter().enumerate() {
+        for (i, p) in parts.iter().enumerate() {
             let at = format!("parts[{i}]");
             if placed.iter().any(|(n, _)| *n == p.name)
                 || self.fixture.iter().any(|o| o.name == p.name)
@@ -102,7 +251,7 @@ impl AssemblySpec {
                         (Some(t), _) => t * t_frame_part,
                         (None, Some(o)) => o.pose.to_pose() * t_frame_part,
                         (None, None) => {
-                            let later = self.parts[i..].iter().any(|q| q.name == *other);
+                            let later = parts[i..].iter().any(|q| q.name == *other);
                             let known = placed
                                 .iter()
                                 .map(|(n, _)| *n)
@@ -148,10 +297,11 @@ impl AssemblySpec {
                 ..o.clone()
             })
             .collect();
-        let t_assembly_parts = self.resolve()?;
-        let mut steps = Vec::with_capacity(self.parts.len());
+        let parts = self.parts()?;
+        let t_assembly_parts = self.resolve(&parts)?;
+        let mut steps = Vec::with_capacity(parts.len());
         let mut obstacles = fixture;
-        for (p, t_assembly_part) in self.parts.iter().zip(&t_assembly_parts) {
+        for (p, t_assembly_part) in parts.iter().zip(&t_assembly_parts) {
             let pose = in_world(*t_assembly_part);
             steps.push(Step {
                 name: p.name.clone(),
@@ -170,12 +320,6 @@ impl AssemblySpec {
     }
 }
 
-fn expect_some(parts: &[AssemblyPart]) -> Checked {
-    crate::spec::invalid::expect("parts", !parts.is_empty(), || {
-        "an assembly needs at least one part".to_string()
-    })
-}
-
 /// A placed part as later steps meet it: an obstacle of its own shape.
 fn as_obstacle(name: &str, part: &PartSpec, pose: PoseSpec) -> ObstacleSpec {
     let (mesh, parts) = match part {
@@ -192,10 +336,20 @@ fn as_obstacle(name: &str, part: &PartSpec, pose: PoseSpec) -> ObstacleSpec {
 }
 
 /// Where a step's own setting is written in the assembly's file: a step's `part`, `pick` and
-/// `place` are sections of `assembly.parts[i]`.
-pub fn step_path(index: usize, path: &str) -> String {
-    let at = format!("assembly.parts[{index}]");
+/// `place` are sections of `assembly.parts[i]`, or, read from an export, its mesh's name in
+/// `assembly.export.order[i]` and the export's shared settings.
+pub fn step_path(exported: bool, index: usize, path: &str) -> String {
     let (head, rest) = path.split_once('.').unwrap_or((path, ""));
+    if exported {
+        return match (head, rest) {
+            ("part", "mesh.unit") => "assembly.export.unit".to_string(),
+            ("pick", _) => join("assembly.export", path),
+            ("place", r) if r.starts_with("sampling") => format!("assembly.export.place_{r}"),
+            ("part" | "place", _) => format!("assembly.export.order[{index}]"),
+            _ => path.to_string(),
+        };
+    }
+    let at = format!("assembly.parts[{index}]");
     match (head, rest) {
         ("part", _) | ("pick", _) => join(&at, path),
         ("place", r) if r.starts_with("sampling") => join(&at, &format!("place_{r}")),
@@ -224,9 +378,9 @@ impl Experiment {
                     place: Some(step.place),
                     ..self.clone()
                 };
-                experiment
-                    .validate()
-                    .map_err(|e| Invalid::new(step_path(i, &e.path), e.message))?;
+                experiment.validate().map_err(|e| {
+                    Invalid::new(step_path(a.export.is_some(), i, &e.path), e.message)
+                })?;
                 Ok((step.name, experiment))
             })
             .collect()
@@ -302,20 +456,32 @@ parts:
 
     #[test]
     fn a_steps_settings_are_reported_under_its_part() {
+        let written = |i, path| step_path(false, i, path);
         assert_eq!(
-            step_path(2, "pick.position"),
+            written(2, "pick.position"),
             "assembly.parts[2].pick.position"
         );
         assert_eq!(
-            step_path(0, "part.mesh.unit"),
+            written(0, "part.mesh.unit"),
             "assembly.parts[0].part.mesh.unit"
         );
-        assert_eq!(step_path(1, "place.part_pose"), "assembly.parts[1].pose");
-        assert_eq!(step_path(1, "place.obstacles"), "assembly.parts[1].pose");
+        assert_eq!(written(1, "place.part_pose"), "assembly.parts[1].pose");
+        assert_eq!(written(1, "place.obstacles"), "assembly.parts[1].pose");
         assert_eq!(
-            step_path(1, "place.sampling.runs"),
+            written(1, "place.sampling.runs"),
             "assembly.parts[1].place_sampling.runs"
         );
-        assert_eq!(step_path(1, "render.frames"), "render.frames");
+        assert_eq!(written(1, "render.frames"), "render.frames");
+        let exported = |i, path| step_path(true, i, path);
+        assert_eq!(exported(2, "part.mesh.unit"), "assembly.export.unit");
+        assert_eq!(exported(2, "place.part_pose"), "assembly.export.order[2]");
+        assert_eq!(
+            exported(0, "pick.position"),
+            "assembly.export.pick.position"
+        );
+        assert_eq!(
+            exported(1, "place.sampling.runs"),
+            "assembly.export.place_sampling.runs"
+        );
     }
 }

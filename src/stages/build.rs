@@ -369,9 +369,37 @@ impl Stage for BuildStage {
             dataset,
             depths: hold.map(|_| depth_counts),
         };
-        for line in super::findings::built(&summary) {
+        for line in built(&summary) {
             ctx.log(line);
         }
         BuildOutput::RECORD.write(ctx.out_dir(), &summary)
     }
+}
+
+/// What `show` says of a build artifact.
+pub fn findings(out: &Path) -> Result<Vec<String>> {
+    Ok(built(&BuildOutput::at(out).record()?))
+}
+
+fn built(b: &BuildRecord) -> Vec<String> {
+    let d = &b.dataset;
+    let mut lines = vec![format!(
+        "{} frames, {} grasps in them: {} datapoints, {} positive ({:.2}%); {} to train, {} to \
+         validate",
+        b.frames,
+        b.grasps,
+        d.datapoints,
+        d.positives,
+        100.0 * d.positive_rate,
+        d.train,
+        d.val
+    )];
+    if let Some(depths) = &b.depths {
+        lines.push(format!(
+            "depth datapoints: {}, of which the hand holds the part in {}, {} of these clear of \
+             the place scene, and {} are valid",
+            depths.datapoints, depths.held, depths.held_and_placeable, depths.positives
+        ));
+    }
+    lines
 }

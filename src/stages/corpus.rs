@@ -6,7 +6,8 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
-use super::{MeshParams, to_params};
+use super::to_params;
+use crate::scene::mesh::KeyForm;
 
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::corpus::{CorpusSpec, ObjectRecord, corpus};
@@ -55,7 +56,7 @@ struct SpecParams<'a> {
     spec: &'a CorpusSpec,
     /// Left out when empty, so that corpora without meshes keep their keys.
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    meshes: Vec<MeshParams>,
+    meshes: Vec<KeyForm>,
 }
 
 pub struct CorpusStage {
@@ -97,7 +98,7 @@ impl Stage for CorpusStage {
             seed: self.seed,
             spec: SpecParams {
                 spec: &self.spec,
-                meshes: self.spec.meshes.iter().map(MeshParams::from).collect(),
+                meshes: self.spec.meshes.iter().map(KeyForm::from).collect(),
             },
         })
     }

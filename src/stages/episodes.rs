@@ -5,11 +5,12 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::evaluate::EvaluationOutput;
+use super::isolation::{self, IsolationOutput};
 use super::report::Titled;
 use super::to_params;
 use crate::artifact::Record;
@@ -49,6 +50,13 @@ impl EpisodesOutput {
     pub fn entries(&self) -> Result<Vec<EpisodesEntry>> {
         Self::RECORD.read(&self.dir)
     }
+
+    /// The tables, as Markdown.
+    pub fn table(&self) -> Result<String> {
+        let path = self.dir.join(Self::TABLE);
+        std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read the episodes' tables {}", path.display()))
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -59,6 +67,8 @@ pub struct EpisodesStage {
     pub sets: Vec<Titled>,
     /// The evaluate stage instance of a model and a set, within a step.
     pub evaluation_task: fn(model: &str, set: &str) -> String,
+    /// With `label.compare_isolated`, each step's isolation comparison, tabled first.
+    pub isolation_task: Option<&'static str>,
 }
 
 #[derive(Serialize)]
@@ -66,6 +76,11 @@ struct Params<'a> {
     steps: Vec<&'a str>,
     models: &'a [Titled],
     sets: &'a [Titled],
+    isolation: bool,
+}
+
+fn isolation_role(step: &str) -> String {
+    format!("{step}.isolation")
 }
 
 fn role(step: &str, model: &str, set: &str) -> String {
@@ -77,13 +92,14 @@ impl Stage for EpisodesStage {
         "episodes"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn params(&self) -> Json {
         to_params(&Params {
             steps: self.steps.iter().map(|(_, name)| name.as_str()).collect(),
             models: &self.models,
             sets: &self.sets,
+            isolation: self.isolation_task.is_some(),
         })
     }
     fn inputs(&self) -> Vec<Input> {
@@ -97,6 +113,9 @@ impl Stage for EpisodesStage {
                         &(self.evaluation_task)(&m.name, &s.name),
                     ));
                 }
+            }
+            if let Some(task) = self.isolation_task {
+                inputs.push(Input::of_variant(&isolation_role(step), variant, task));
             }
         }
         inputs
@@ -140,11 +159,24 @@ impl Stage for EpisodesStage {
                 }
             }
         }
+        let mut md = String::new();
+        if self.isolation_task.is_some() {
+            md.push_str(
+                "### What the assembly order takes away\n\nEach step's pick grasps labelled in \
+                 its place scene (the fixture and the parts placed before) and with the part \
+                 alone in its assembled pose (the paper's GraspIt! setup):\n\n",
+            );
+            md.push_str(isolation::HEAD);
+            for (i, (_, step)) in self.steps.iter().enumerate() {
+                let dir = ctx.input(&isolation_role(step))?;
+                let cost = IsolationOutput::at(dir).cost()?;
+                md.push_str(&isolation::row(&format!("{}: {step}", i + 1), &cost));
+            }
+            md.push('\n');
+        }
+        md.push_str(&table(&entries, &self.models, &self.sets));
         let out = EpisodesOutput::at(ctx.out_dir());
-        std::fs::write(
-            out.dir.join(EpisodesOutput::TABLE),
-            table(&entries, &self.models, &self.sets),
-        )?;
+        std::fs::write(out.dir.join(EpisodesOutput::TABLE), md)?;
         EpisodesOutput::RECORD.write(&out.dir, &entries)
     }
 }

@@ -14,7 +14,7 @@ use super::render::RenderOutput;
 use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
-use crate::evaluate::{Criterion, Evaluator, Frame, Summary, Trial, summarise};
+use crate::evaluate::{Criterion, Evaluator, Frame, Rate, Rates, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::PlansOutput;
@@ -348,4 +348,35 @@ fn scene_boxes(place: &Scene, robot: &RobotSpec) -> Result<Vec<Obstacle>> {
         all.push(o.obstacle()?);
     }
     Ok(all)
+}
+
+/// What `show` says of an evaluation artifact.
+pub fn findings(out: &Path) -> Result<Vec<String>> {
+    let s = EvaluationOutput::at(out).record()?.summary;
+    let mut lines = vec![
+        format!("geometric: {}", rates(&s.geometric)),
+        format!("physical:  {}", rates(&s.physical)),
+    ];
+    if let Some(q) = s.quality {
+        lines.push(format!(
+            "quality of the chosen grasps: mean {:.3}, {:.3} to {:.3}",
+            q.mean, q.min, q.max
+        ));
+    }
+    Ok(lines)
+}
+
+fn rates(r: &Rates) -> String {
+    let one = |name: &str, rate: &Rate| {
+        format!(
+            "{name} {:.2} ({}/{}, 95% [{:.2}, {:.2}])",
+            rate.rate, rate.successes, rate.trials, rate.ci95[0], rate.ci95[1]
+        )
+    };
+    format!(
+        "{}, {}, {}",
+        one("task", &r.task),
+        one("pick", &r.pick),
+        one("place", &r.place)
+    )
 }

@@ -129,3 +129,24 @@ impl Stage for FinetuneStage {
         run_job(ctx, Job::Finetune(job))
     }
 }
+
+/// What `show` says of a trained model (a fine-tune or a pretraining chunk).
+pub fn findings(out: &std::path::Path) -> Result<Vec<String>> {
+    trained(&TrainedOutput::at(out))
+}
+
+fn trained(out: &TrainedOutput) -> Result<Vec<String>> {
+    let curves = out.curves()?;
+    let Some(last) = curves.epochs.last() else {
+        return Ok(vec!["no epoch recorded".into()]);
+    };
+    let v = &last.val;
+    let auc = v
+        .roc_auc
+        .map_or("undefined (one class)".to_string(), |a| format!("{a:.3}"));
+    Ok(vec![format!(
+        "after epoch {} on {} datapoints: validation loss {:.3}, balanced accuracy {:.3}, ROC \
+         AUC {auc} ({} validation datapoints)",
+        last.epoch, curves.train_size, v.loss, v.balanced_accuracy, curves.val_size
+    )])
+}

@@ -326,13 +326,39 @@ impl Stage for LabelStage {
             valid: yes.len(),
             invalid: no.len(),
         };
-        ctx.log(super::findings::labelled(&counts));
+        ctx.log(labelled(&counts));
         let labels = Labels {
             valid: yes,
             invalid: no,
             counts,
         };
         LabelOutput::LABELS.write(ctx.out_dir(), &labels)
+    }
+}
+
+/// What `show` says of a label artifact.
+pub fn findings(out: &Path) -> Result<Vec<String>> {
+    Ok(vec![labelled(&LabelOutput::at(out).labels()?.counts)])
+}
+
+fn labelled(c: &LabelCounts) -> String {
+    let kept = c.pick_sampled - c.pick_duplicates_dropped;
+    format!(
+        "{} pick grasps ({} near-duplicates dropped), {} place grasps; {} of the {kept} kept \
+         pick grasps valid ({:.0}%)",
+        c.pick_sampled,
+        c.pick_duplicates_dropped,
+        c.place_sampled,
+        c.valid,
+        percent(c.valid, kept)
+    )
+}
+
+fn percent(part: usize, whole: usize) -> f64 {
+    if whole == 0 {
+        0.0
+    } else {
+        100.0 * part as f64 / whole as f64
     }
 }
 
@@ -361,5 +387,21 @@ mod tests {
         let elsewhere = no_corresponding_grasp(&picks, &[pose(0.05, 0.0)], &tol);
         assert!(elsewhere.contains("within 50.0 mm"), "{elsewhere}");
         assert!(!elsewhere.contains("sample more"), "{elsewhere}");
+    }
+
+    #[test]
+    fn label_counts_read_as_a_sentence() {
+        let c = LabelCounts {
+            pick_sampled: 30,
+            pick_duplicates_dropped: 8,
+            place_sampled: 200,
+            valid: 4,
+            invalid: 18,
+        };
+        assert_eq!(
+            labelled(&c),
+            "30 pick grasps (8 near-duplicates dropped), 200 place grasps; 4 of the 22 kept pick \
+             grasps valid (18%)"
+        );
     }
 }

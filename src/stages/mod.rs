@@ -12,8 +12,8 @@ mod checks;
 mod corpus;
 mod episodes;
 mod evaluate;
-mod findings;
 mod finetune;
+mod isolation;
 mod label;
 mod policy;
 mod render;
@@ -26,7 +26,7 @@ mod worker;
 
 use std::collections::BTreeMap;
 
-use anyhow::{Result, bail};
+use anyhow::{Context as _, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::crop::check_crop;
@@ -42,7 +42,7 @@ use crate::scene::mesh::{self, MeshSpec};
 use crate::scene::{ObstacleSpec, Part, PoseSpec, Resting, SceneSpec, Solid};
 use crate::spec::invalid::{Checked, Invalid, at_least, expect, lengths};
 
-pub use assembly::{AssemblyPart, AssemblySpec};
+pub use assembly::{AssemblyPart, AssemblySpec, CadExport};
 pub use build::{
     BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck,
 };
@@ -53,6 +53,7 @@ pub use evaluate::{
     ModelVariant,
 };
 pub use finetune::{FinetuneSpec, FinetuneStage};
+pub use isolation::{IsolationOutput, IsolationStage};
 pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage};
 pub use policy::{PolicyModel, PolicyStage, service_settings, training_depth_offsets};
 pub use render::{FramesRecord, RenderOutput, RenderStage};
@@ -180,7 +181,7 @@ impl Experiment {
         let assembly = self.assembly()?.ok_or_else(|| {
             anyhow::anyhow!("the experiment has no task (`part`, `pick`, `place`)")
         })?;
-        Ok(assembly.feasibility(self))
+        Ok(assembly.feasibility(self, assembly.place_scene()))
     }
 }
 
@@ -200,12 +201,32 @@ impl Assembly<'_> {
         }
     }
 
-    fn feasibility(&self, e: &Experiment) -> Feasibility {
+    /// The part alone in its assembled pose: the place scene without its obstacles (the table
+    /// stays, as in every scene).
+    pub fn isolated_place_scene(&self) -> Result<SceneSpec> {
+        let t_world_object = match &self.place.relative_to {
+            None => self.place.part_pose.to_pose(),
+            Some(name) => {
+                let fixture = self.place.obstacles.iter().find(|o| o.name == *name);
+                let fixture = fixture.with_context(|| {
+                    format!("the place pose is relative to `{name}`, which is not an obstacle")
+                })?;
+                fixture.pose.to_pose() * self.place.part_pose.to_pose()
+            }
+        };
+        Ok(SceneSpec::Place {
+            part_pose: PoseSpec::from_pose(&t_world_object),
+            relative_to: None,
+            obstacles: Vec::new(),
+        })
+    }
+
+    fn feasibility(&self, e: &Experiment, place: SceneSpec) -> Feasibility {
         Feasibility {
             part: self.part.clone(),
             gripper: e.gripper.clone(),
             pick: self.pick_scene(),
-            place: self.place_scene(),
+            place,
             robot: e.robot.clone(),
         }
     }
@@ -288,7 +309,7 @@ impl PartSpec {
     pub fn solid(&self) -> Result<Solid> {
         match self {
             PartSpec::Parts(parts) => Solid::new(parts),
-            PartSpec::Mesh(m) => Solid::from_mesh(mesh::load(m.file.as_path(), m.unit)?),
+            PartSpec::Mesh(m) => Solid::from_mesh(m.load()?),
         }
     }
 
@@ -331,19 +352,7 @@ fn to_params(params: &impl Serialize) -> serde_json::Value {
 #[serde(rename_all = "snake_case")]
 enum PartParams<'a> {
     Parts(&'a [Part]),
-    Mesh(MeshParams),
-}
-
-/// A mesh as it enters a key: everything but where the file lies.
-#[derive(Serialize)]
-struct MeshParams {
-    unit: mesh::Unit,
-}
-
-impl From<&MeshSpec> for MeshParams {
-    fn from(m: &MeshSpec) -> Self {
-        MeshParams { unit: m.unit }
-    }
+    Mesh(mesh::KeyForm),
 }
 
 /// How many grasps to look for in a scene.
@@ -413,6 +422,11 @@ pub struct LabelSpec {
     /// For `proximity`, and for dropping near-duplicate pick grasps with either method.
     #[serde(default)]
     pub tolerance: Tolerance,
+    /// Also label the pick grasps with the part alone in its assembled pose (the fixture and
+    /// the earlier parts removed, the paper's GraspIt! setup) and publish what the place
+    /// scene takes away (`isolation.json`; an assembly's in `episodes.md`).
+    #[serde(default)]
+    pub compare_isolated: bool,
 }
 
 #[derive(

@@ -286,3 +286,15 @@ pub fn service_settings(
     };
     Ok((settings, serde_json::from_value(field("numerics")?)?))
 }
+
+/// What `show` says of a policy artifact.
+pub fn findings(out: &std::path::Path) -> Result<Vec<String>> {
+    let p = PlansOutput::at(out).plans()?;
+    let planned = p.frames.iter().filter(|f| f.plan.is_some()).count();
+    Ok(vec![format!(
+        "{planned} of {} frames planned; mixture fits that fell back: {} (in {} frames)",
+        p.frames.len(),
+        p.fallbacks,
+        p.frames_with_fallbacks
+    )])
+}

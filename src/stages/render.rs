@@ -305,7 +305,7 @@ impl Stage for RenderStage {
                 }
             }
         }
-        ctx.log(super::findings::rendered(&record));
+        ctx.log(rendered(&record));
         out.write_record(&record)?;
         Ok(())
     }
@@ -329,4 +329,21 @@ fn read_labelled(ctx: &Context, from: &Upstream<LabelOutput>) -> Result<Vec<Labe
 
 fn is_zero(n: &u64) -> bool {
     *n == 0
+}
+
+/// What `show` says of a render artifact.
+pub fn findings(out: &Path) -> Result<Vec<String>> {
+    Ok(vec![rendered(&RenderOutput::at(out).record()?)])
+}
+
+fn rendered(r: &FramesRecord) -> String {
+    format!(
+        "{} frames with the part in view, {} without; {} labelled grasps in them ({} out of \
+         view, {} hidden)",
+        r.frames.len(),
+        r.invisible_frames.len(),
+        r.grasps.projected,
+        r.grasps.out_of_view,
+        r.grasps.hidden
+    )
 }

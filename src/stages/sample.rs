@@ -146,3 +146,23 @@ impl Stage for SampleStage {
         SampleOutput::GRASPS.write(ctx.out_dir(), &record)
     }
 }
+
+/// What `show` says of a sample artifact.
+pub fn findings(out: &Path) -> Result<Vec<String>> {
+    Ok(sampled(&SampleOutput::at(out).grasps()?))
+}
+
+fn sampled(g: &SceneGrasps) -> Vec<String> {
+    let sum =
+        |f: fn(&crate::grasp::sampler::SampleStats) -> usize| g.runs.iter().map(f).sum::<usize>();
+    vec![format!(
+        "scene `{}`: {} grasps kept in {} runs; of {} candidates, {} antipodal, {} with a \
+         collision-free approach",
+        g.scene,
+        g.grasps.len(),
+        g.runs.len(),
+        sum(|s| s.candidates),
+        sum(|s| s.antipodal),
+        sum(|s| s.collision_free),
+    )]
+}

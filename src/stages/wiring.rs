@@ -12,9 +12,9 @@ use super::policy::PolicyModel;
 use super::report;
 use super::{
     Assembly, BuildStage, CameraSpec, CorpusStage, EpisodesStage, EvaluateSpec, EvaluateStage,
-    Experiment, FinetuneStage, HoldCheck, LabelMethod, LabelStage, ModelSource, PolicyStage,
-    RenderOutput, RenderStage, ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage,
-    TrainStage,
+    Experiment, FinetuneStage, HoldCheck, IsolationStage, LabelMethod, LabelStage, ModelSource,
+    PolicyStage, RenderOutput, RenderStage, ReportStage, SampleStage, Sampling, SweepMember,
+    SweepReportStage, TrainStage,
 };
 use crate::engine::stage::SweepVariant;
 use crate::engine::{Instance, Pipeline, Produced};
@@ -27,6 +27,11 @@ pub mod names {
     pub const SAMPLE_PICK: &str = "sample.pick";
     pub const SAMPLE_PLACE: &str = "sample.place";
     pub const LABEL: &str = "label";
+    /// With `label.compare_isolated`: the place grasps and labels with the part alone, and
+    /// the comparison.
+    pub const SAMPLE_PLACE_ALONE: &str = "sample.place.alone";
+    pub const LABEL_ALONE: &str = "label.alone";
+    pub const ISOLATION: &str = "isolation";
     pub const RENDER: &str = "render";
     pub const BUILD: &str = "build";
     pub const FINETUNE: &str = "finetune";
@@ -115,6 +120,11 @@ impl Pipeline for AssemblyPipeline {
                         .collect(),
                     sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
                     evaluation_task: names::evaluate,
+                    isolation_task: steps[0]
+                        .experiment
+                        .label
+                        .compare_isolated
+                        .then_some(names::ISOLATION),
                 },
             )
             .published(),
@@ -122,7 +132,18 @@ impl Pipeline for AssemblyPipeline {
     }
 
     fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {
-        super::findings::findings(kind, out)
+        match kind {
+            "sample" => super::sample::findings(out),
+            "label" => super::label::findings(out),
+            "isolation" => super::isolation::findings(out),
+            "render" => super::render::findings(out),
+            "build" => super::build::findings(out),
+            "finetune" | "train" => super::finetune::findings(out),
+            "policy" => super::policy::findings(out),
+            "evaluate" => super::evaluate::findings(out),
+            // Reports and the corpus are read where they are published.
+            _ => Ok(Vec::new()),
+        }
     }
 
     fn stages(&self, e: &Experiment) -> Result<Vec<Instance>> {
@@ -228,28 +249,47 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
         sample(assembly.pick_scene(), &assembly.pick.sampling),
     );
     let mut stages = vec![instance];
-    let (feasibility, place) = match e.label.method {
-        // Place grasps are what proximity compares with; the robot check needs none.
-        LabelMethod::Proximity => {
-            let (instance, place) = Instance::produced(
-                names::SAMPLE_PLACE,
-                sample(assembly.place_scene(), &assembly.place.sampling),
-            );
-            stages.push(instance);
-            (None, Some(place.as_input("place")))
-        }
-        LabelMethod::Feasibility => (Some(assembly.feasibility(e)), None),
+    // Labels against a place scene: its grasps for proximity, the robot check for feasibility.
+    let mut label = |place_scene: SceneSpec, sample_name: &str, label_name: &str| {
+        let (feasibility, place) = match e.label.method {
+            LabelMethod::Proximity => {
+                let (instance, place) =
+                    Instance::produced(sample_name, sample(place_scene, &assembly.place.sampling));
+                stages.push(instance);
+                (None, Some(place.as_input("place")))
+            }
+            LabelMethod::Feasibility => (Some(assembly.feasibility(e, place_scene)), None),
+        };
+        let (instance, labels) = Instance::produced(
+            label_name,
+            LabelStage {
+                tolerance: e.label.tolerance,
+                feasibility,
+                pick: pick.as_input("pick"),
+                place,
+            },
+        );
+        stages.push(instance);
+        labels
     };
-    let (instance, labels) = Instance::produced(
-        names::LABEL,
-        LabelStage {
-            tolerance: e.label.tolerance,
-            feasibility,
-            pick: pick.as_input("pick"),
-            place,
-        },
-    );
-    stages.push(instance);
+    let labels = label(assembly.place_scene(), names::SAMPLE_PLACE, names::LABEL);
+    if e.label.compare_isolated {
+        let alone = label(
+            assembly.isolated_place_scene()?,
+            names::SAMPLE_PLACE_ALONE,
+            names::LABEL_ALONE,
+        );
+        stages.push(
+            Instance::new(
+                names::ISOLATION,
+                IsolationStage {
+                    in_scene: labels.as_input("in_scene"),
+                    alone: alone.as_input("alone"),
+                },
+            )
+            .published(),
+        );
+    }
     let mut training = None;
     let mut finetuned = None;
     if let Some(r) = &e.render {

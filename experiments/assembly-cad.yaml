@@ -1,0 +1,21 @@
+# experiments/assembly.yaml's three parts read from their CAD export instead of written by hand:
+# one mesh per part in experiments/parts/assembly-export/, each in the assembly's frame and in
+# mm, as CAD tools and assembly datasets export them. Each part's shape, its assembled pose (the
+# file's own coordinates) and its resting poses on the table (from the mesh) come from the
+# files; the order and the unit from here. Everything else (the cell, the cameras, the training
+# and the evaluation) is experiments/assembly.yaml's.
+include: assembly.yaml
+description: >-
+  A block, a peg and a collar from their CAD export, assembled in order: per step sample, label,
+  render, build, fine-tune and evaluate, each place scene holding the fixture and the earlier
+  parts.
+
+assembly:
+  # The included file's hand-written parts give way to the export.
+  parts: []
+  export:
+    folder: parts/assembly-export
+    unit: mm
+    order: [block, peg, collar]
+    pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
+    place_sampling: {runs: 5, grasps_per_run: 40}
