@@ -160,6 +160,37 @@ fn the_episodes_chain_every_steps_trials_in_assembly_order() {
         table.contains("| **the assembly** (every step, in order) |"),
         "{table}"
     );
+    assert!(
+        table.contains("### What the assembly order takes away"),
+        "{table}"
+    );
+    // The robot's episodes on one time line: per episode the steps it attempted, each trial
+    // starting with its depth image, the time never going back, and each step's log line
+    // naming its model and set.
+    for e in entries
+        .iter()
+        .filter(|e| e.criterion == orchestrate::evaluate::Criterion::Physical)
+    {
+        let bytes = std::fs::read(out.recording(&e.model, &e.set)).unwrap();
+        let (mut images, mut logs, mut last) = (0, 0, 0);
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            assert!(m.log_time >= last, "time goes back at {}", m.log_time);
+            last = m.log_time;
+            match m.channel.topic.as_str() {
+                "/camera/depth" => images += 1,
+                "/log" => logs += 1,
+                _ => {}
+            }
+        }
+        let attempted: usize = e
+            .episodes
+            .episodes
+            .iter()
+            .map(|ep| ep.placed + usize::from(ep.failed_at.is_some()))
+            .sum();
+        assert_eq!((images, logs), (attempted, attempted), "{}", e.model);
+    }
     let _ = std::fs::remove_dir_all(&cache);
 }
 

@@ -10,6 +10,7 @@
 //! chunks with a summary and indexes, single-threaded so that the bytes do not depend on the
 //! machine's cores.
 
+mod chain;
 mod messages;
 
 use std::collections::BTreeMap;
@@ -33,6 +34,7 @@ use crate::robot::collision::Arm;
 use crate::robot::pick_place::Motion;
 use crate::scene::{Obstacle, Solid};
 
+pub use chain::chain_episodes;
 pub use messages::{LINK_FRAMES, POINT_STRIDE_PX};
 
 /// The topics, in the order their channels are registered.

@@ -17,6 +17,7 @@ use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Stage};
 use crate::evaluate::episode::{Episodes, episodes};
 use crate::evaluate::{Criterion, Rate};
+use crate::recording::chain_episodes;
 
 /// `episodes.json` and the table `episodes.md`.
 pub struct EpisodesOutput {
@@ -46,6 +47,16 @@ impl EpisodesOutput {
     const RECORD: Record<Vec<EpisodesEntry>> =
         Record::new("episodes.json", "the episodes of an assembly");
     const TABLE: &'static str = "episodes.md";
+    const RECORDINGS: &'static str = "recordings";
+
+    /// Where a model's episodes on a set are recorded, on one time line (`recording::chain`).
+    fn recording_name(model: &str, set: &str) -> String {
+        format!("{}/{model}.{set}.mcap", Self::RECORDINGS)
+    }
+
+    pub fn recording(&self, model: &str, set: &str) -> PathBuf {
+        self.dir.join(Self::recording_name(model, set))
+    }
 
     pub fn entries(&self) -> Result<Vec<EpisodesEntry>> {
         Self::RECORD.read(&self.dir)
@@ -92,7 +103,9 @@ impl Stage for EpisodesStage {
         "episodes"
     }
     fn version(&self) -> u32 {
-        2
+        // 2: each step's isolation comparison.
+        // 3: the episodes recorded on one time line per model and set.
+        3
     }
     fn params(&self) -> Json {
         to_params(&Params {
@@ -121,10 +134,18 @@ impl Stage for EpisodesStage {
         inputs
     }
     fn outputs(&self) -> Vec<String> {
-        vec![
+        let recordings = self.sets.iter().flat_map(|s| {
+            self.models
+                .iter()
+                .map(|m| EpisodesOutput::recording_name(&m.name, &s.name))
+        });
+        [
             EpisodesOutput::RECORD.declared(),
             EpisodesOutput::TABLE.to_string(),
         ]
+        .into_iter()
+        .chain(recordings)
+        .collect()
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let mut entries = Vec::new();
@@ -135,6 +156,14 @@ impl Stage for EpisodesStage {
                     let dir = ctx.input(&role(step, &m.name, &s.name))?;
                     trials.push((step.clone(), EvaluationOutput::at(dir).record()?.trials));
                 }
+                let recordings: Vec<PathBuf> = self
+                    .steps
+                    .iter()
+                    .map(|(_, step)| {
+                        ctx.input(&role(step, &m.name, &s.name))
+                            .map(|dir| EvaluationOutput::at(dir).recording())
+                    })
+                    .collect::<Result<_>>()?;
                 for criterion in [Criterion::Geometric, Criterion::Physical] {
                     let alone = trials
                         .iter()
@@ -149,12 +178,31 @@ impl Stage for EpisodesStage {
                             (step.clone(), Rate::new(ok, t.len()))
                         })
                         .collect();
+                    let built = episodes(&trials, criterion)?;
+                    if criterion == Criterion::Physical {
+                        // The robot's episodes: the steps each attempted, the one it stopped
+                        // at included.
+                        let attempted: Vec<usize> = built
+                            .episodes
+                            .iter()
+                            .map(|ep| ep.placed + usize::from(ep.failed_at.is_some()))
+                            .collect();
+                        let out = EpisodesOutput::at(ctx.out_dir()).recording(&m.name, &s.name);
+                        std::fs::create_dir_all(out.parent().expect("in the recordings folder"))?;
+                        let messages = chain_episodes(&recordings, &attempted, &out)?;
+                        ctx.log(format!(
+                            "recording of {} on {}: {} episodes, {messages} messages",
+                            m.name,
+                            s.name,
+                            attempted.len()
+                        ));
+                    }
                     entries.push(EpisodesEntry {
                         model: m.name.clone(),
                         set: s.name.clone(),
                         criterion,
                         alone,
-                        episodes: episodes(&trials, criterion)?,
+                        episodes: built,
                     });
                 }
             }
