@@ -74,9 +74,25 @@ fn each_step_samples_and_labels_its_part_among_the_fixture_and_the_earlier_parts
     };
     let collar = cost("collar");
     assert!(collar.taken_away.successes > 0, "{}", collar.sentence());
+    // The comparison counts the two labellings it read: the step's own, and the one alone.
     for step in ["block", "peg", "collar"] {
         let c = cost(step);
-        assert!(c.valid_alone >= c.taken_away.successes, "{}", c.sentence());
+        let valid = |name: &str| {
+            orchestrate::stages::LabelOutput::at(&common::out_dir(
+                &cache,
+                &dag,
+                &format!("assembly@{step}/{name}"),
+            ))
+            .labels()
+            .unwrap()
+            .valid
+            .len()
+        };
+        assert_eq!(
+            (c.valid_in_scene, c.valid_alone),
+            (valid("label"), valid("label.alone")),
+            "{step}"
+        );
     }
     let _ = std::fs::remove_dir_all(&cache);
 }

@@ -47,6 +47,27 @@ impl SceneSpec {
         }
     }
 
+    /// The place scene with the part alone in its pose: its obstacles removed (the table
+    /// stays, as in every scene); the pick scene as it is.
+    pub fn isolated(&self) -> Result<SceneSpec> {
+        Ok(match self {
+            SceneSpec::Pick { .. } => self.clone(),
+            SceneSpec::Place {
+                part_pose,
+                relative_to,
+                obstacles,
+            } => SceneSpec::Place {
+                part_pose: PoseSpec::from_pose(&t_world_placed(
+                    part_pose,
+                    relative_to.as_deref(),
+                    obstacles,
+                )?),
+                relative_to: None,
+                obstacles: Vec::new(),
+            },
+        })
+    }
+
     /// The scene with the part placed, checked to overlap nothing.
     pub fn build(&self, solid: &Solid) -> Result<Scene> {
         let scene = match self {
@@ -57,27 +78,35 @@ impl SceneSpec {
                 part_pose,
                 relative_to,
                 obstacles,
-            } => {
-                let t_world_object = match relative_to {
-                    None => part_pose.to_pose(),
-                    Some(name) => {
-                        let Some(fixture) = obstacles.iter().find(|o| o.name == *name) else {
-                            let names: Vec<&str> =
-                                obstacles.iter().map(|o| o.name.as_str()).collect();
-                            bail!(
-                                "the place pose is relative to `{name}`, which is not an obstacle (there are: {})",
-                                names.join(", ")
-                            );
-                        };
-                        fixture.pose.to_pose() * part_pose.to_pose()
-                    }
-                };
-                Scene::new("place", t_world_object, obstacles)?
-            }
+            } => Scene::new(
+                "place",
+                t_world_placed(part_pose, relative_to.as_deref(), obstacles)?,
+                obstacles,
+            )?,
         };
         scene.check_part_is_free(solid)?;
         Ok(scene)
     }
+}
+
+/// A place scene's T_world_object: `part_pose` in the world, or relative to the obstacle
+/// `relative_to` names.
+fn t_world_placed(
+    part_pose: &PoseSpec,
+    relative_to: Option<&str>,
+    obstacles: &[ObstacleSpec],
+) -> Result<Pose3> {
+    let Some(name) = relative_to else {
+        return Ok(part_pose.to_pose());
+    };
+    let Some(fixture) = obstacles.iter().find(|o| o.name == name) else {
+        let names: Vec<&str> = obstacles.iter().map(|o| o.name.as_str()).collect();
+        bail!(
+            "the place pose is relative to `{name}`, which is not an obstacle (there are: {})",
+            names.join(", ")
+        );
+    };
+    Ok(fixture.pose.to_pose() * part_pose.to_pose())
 }
 
 /// An obstacle as written in experiment files: a box (`size`) or a closed mesh (`mesh`), posed;
@@ -355,6 +384,39 @@ mod tests {
             pose: PoseSpec::default(),
         }])
         .unwrap()
+    }
+
+    #[test]
+    fn the_isolated_place_scene_keeps_the_parts_world_pose_and_drops_the_obstacles() {
+        let platform = ObstacleSpec::new_box(
+            "platform",
+            [0.2, 0.2, 0.1],
+            PoseSpec {
+                position: [0.5, 0.3, 0.05],
+                ..PoseSpec::default()
+            },
+        );
+        let place = SceneSpec::Place {
+            part_pose: PoseSpec {
+                position: [0.0, 0.0, 0.07],
+                ..PoseSpec::default()
+            },
+            relative_to: Some("platform".into()),
+            obstacles: vec![platform],
+        };
+        let SceneSpec::Place {
+            part_pose,
+            relative_to,
+            obstacles,
+        } = place.isolated().unwrap()
+        else {
+            panic!("a place scene stays one");
+        };
+        assert!(relative_to.is_none() && obstacles.is_empty());
+        for (got, want) in part_pose.position.iter().zip([0.5, 0.3, 0.12]) {
+            assert!((got - want).abs() < 1e-12, "{part_pose:?}");
+        }
+        assert!(place.build(&cube()).is_ok());
     }
 
     #[test]

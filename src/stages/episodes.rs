@@ -11,7 +11,7 @@ use serde_json::Value as Json;
 
 use super::evaluate::EvaluationOutput;
 use super::isolation::{self, IsolationOutput};
-use super::report::Titled;
+use super::report::{Titled, recording_name};
 use super::to_params;
 use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Stage};
@@ -47,15 +47,10 @@ impl EpisodesOutput {
     const RECORD: Record<Vec<EpisodesEntry>> =
         Record::new("episodes.json", "the episodes of an assembly");
     const TABLE: &'static str = "episodes.md";
-    const RECORDINGS: &'static str = "recordings";
 
     /// Where a model's episodes on a set are recorded, on one time line (`recording::chain`).
-    fn recording_name(model: &str, set: &str) -> String {
-        format!("{}/{model}.{set}.mcap", Self::RECORDINGS)
-    }
-
     pub fn recording(&self, model: &str, set: &str) -> PathBuf {
-        self.dir.join(Self::recording_name(model, set))
+        self.dir.join(recording_name(model, set))
     }
 
     pub fn entries(&self) -> Result<Vec<EpisodesEntry>> {
@@ -134,11 +129,10 @@ impl Stage for EpisodesStage {
         inputs
     }
     fn outputs(&self) -> Vec<String> {
-        let recordings = self.sets.iter().flat_map(|s| {
-            self.models
-                .iter()
-                .map(|m| EpisodesOutput::recording_name(&m.name, &s.name))
-        });
+        let recordings = self
+            .sets
+            .iter()
+            .flat_map(|s| self.models.iter().map(|m| recording_name(&m.name, &s.name)));
         [
             EpisodesOutput::RECORD.declared(),
             EpisodesOutput::TABLE.to_string(),

@@ -26,7 +26,7 @@ mod worker;
 
 use std::collections::BTreeMap;
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::crop::check_crop;
@@ -199,26 +199,6 @@ impl Assembly<'_> {
             relative_to: self.place.relative_to.clone(),
             obstacles: self.place.obstacles.clone(),
         }
-    }
-
-    /// The part alone in its assembled pose: the place scene without its obstacles (the table
-    /// stays, as in every scene).
-    pub fn isolated_place_scene(&self) -> Result<SceneSpec> {
-        let t_world_object = match &self.place.relative_to {
-            None => self.place.part_pose.to_pose(),
-            Some(name) => {
-                let fixture = self.place.obstacles.iter().find(|o| o.name == *name);
-                let fixture = fixture.with_context(|| {
-                    format!("the place pose is relative to `{name}`, which is not an obstacle")
-                })?;
-                fixture.pose.to_pose() * self.place.part_pose.to_pose()
-            }
-        };
-        Ok(SceneSpec::Place {
-            part_pose: PoseSpec::from_pose(&t_world_object),
-            relative_to: None,
-            obstacles: Vec::new(),
-        })
     }
 
     fn feasibility(&self, e: &Experiment, place: SceneSpec) -> Feasibility {

@@ -46,7 +46,6 @@ impl ReportOutput {
     const SUMMARY: Record<Vec<SummaryEntry>> =
         Record::new("summary.json", "the summary of a report stage");
     const SHEETS: &'static str = "sheets";
-    const RECORDINGS: &'static str = "recordings";
 
     /// Every model's summary on every set, in the tables' order.
     pub fn summaries(&self) -> Result<Vec<SummaryEntry>> {
@@ -65,12 +64,16 @@ impl ReportOutput {
 
     /// The recording of a model's trials on a set.
     pub fn recording_file(&self, model: &str, set: &str) -> PathBuf {
-        self.dir.join(Self::recording(model, set))
+        self.dir.join(recording_name(model, set))
     }
+}
 
-    fn recording(model: &str, set: &str) -> String {
-        format!("{}/{model}.{set}.mcap", Self::RECORDINGS)
-    }
+/// The folder of a published output's recordings (a report's, an assembly's episodes').
+pub(super) const RECORDINGS: &str = "recordings";
+
+/// A model's recording on a set, relative to the output folder.
+pub(super) fn recording_name(model: &str, set: &str) -> String {
+    format!("{RECORDINGS}/{model}.{set}.mcap")
 }
 
 /// A stored file under a second name: a hard link, since the store never changes a file in
@@ -167,7 +170,7 @@ impl Stage for ReportStage {
             self.models.iter().flat_map(|m| {
                 [
                     ReportOutput::sheet(&m.name, &s.set.name),
-                    ReportOutput::recording(&m.name, &s.set.name),
+                    recording_name(&m.name, &s.set.name),
                 ]
             })
         });
@@ -176,7 +179,7 @@ impl Stage for ReportStage {
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let out = ctx.out_dir().to_path_buf();
         std::fs::create_dir_all(out.join(ReportOutput::SHEETS))?;
-        std::fs::create_dir_all(out.join(ReportOutput::RECORDINGS))?;
+        std::fs::create_dir_all(out.join(RECORDINGS))?;
         let mut summaries = Vec::new();
         for s in &self.sets {
             for m in &self.models {
@@ -185,7 +188,7 @@ impl Stage for ReportStage {
                 let sheet = ReportOutput::sheet(&m.name, &s.set.name);
                 std::fs::copy(evaluation.sheet(), out.join(&sheet))
                     .with_context(|| format!("copying {}", evaluation.sheet().display()))?;
-                let recording = out.join(ReportOutput::recording(&m.name, &s.set.name));
+                let recording = out.join(recording_name(&m.name, &s.set.name));
                 link_or_copy(&evaluation.recording(), &recording)?;
                 summaries.push((s, m, evaluation.record()?.summary, sheet));
             }

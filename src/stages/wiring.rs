@@ -275,7 +275,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
     let labels = label(assembly.place_scene(), names::SAMPLE_PLACE, names::LABEL);
     if e.label.compare_isolated {
         let alone = label(
-            assembly.isolated_place_scene()?,
+            assembly.place_scene().isolated()?,
             names::SAMPLE_PLACE_ALONE,
             names::LABEL_ALONE,
         );
