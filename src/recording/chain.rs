@@ -59,16 +59,31 @@ struct Copied {
     data: Vec<u8>,
 }
 
+/// One trial of a step's recording: its messages and how long it lasts.
+#[derive(Default)]
+struct TrialMessages {
+    start_ns: u64,
+    length_ns: u64,
+    messages: Vec<Copied>,
+}
+
+/// A topic's channel as the output registers it again.
+struct ChannelSchema {
+    name: String,
+    encoding: String,
+    data: Vec<u8>,
+    message_encoding: String,
+}
+
 /// A step's recording cut into its trials, each starting at its depth image.
 struct Trials {
-    trials: Vec<(Vec<Copied>, u64)>,
-    schemas: BTreeMap<String, (String, String, Vec<u8>, String)>,
+    trials: Vec<TrialMessages>,
+    schemas: BTreeMap<String, ChannelSchema>,
 }
 
 fn read_trials(path: &Path) -> Result<Trials> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut trials: Vec<(Vec<Copied>, u64)> = Vec::new();
-    let mut starts: Vec<u64> = Vec::new();
+    let mut trials: Vec<TrialMessages> = Vec::new();
     let mut schemas = BTreeMap::new();
     for message in mcap::MessageStream::new(&bytes)
         .with_context(|| format!("{} is no MCAP file", path.display()))?
@@ -81,28 +96,30 @@ fn read_trials(path: &Path) -> Result<Trials> {
             })?;
             schemas.insert(
                 channel.topic.clone(),
-                (
-                    schema.name.clone(),
-                    schema.encoding.clone(),
-                    schema.data.to_vec(),
-                    channel.message_encoding.clone(),
-                ),
+                ChannelSchema {
+                    name: schema.name.clone(),
+                    encoding: schema.encoding.clone(),
+                    data: schema.data.to_vec(),
+                    message_encoding: channel.message_encoding.clone(),
+                },
             );
         }
         if channel.topic == topic::DEPTH {
-            trials.push((Vec::new(), 0));
-            starts.push(m.log_time);
+            trials.push(TrialMessages {
+                start_ns: m.log_time,
+                ..TrialMessages::default()
+            });
         }
-        let (Some((messages, end)), Some(&start)) = (trials.last_mut(), starts.last()) else {
+        let Some(trial) = trials.last_mut() else {
             bail!(
                 "{}: a message on {} before the first trial's depth image",
                 path.display(),
                 channel.topic
             );
         };
-        let offset_ns = m.log_time - start;
-        *end = (*end).max(offset_ns);
-        messages.push(Copied {
+        let offset_ns = m.log_time - trial.start_ns;
+        trial.length_ns = trial.length_ns.max(offset_ns);
+        trial.messages.push(Copied {
             topic: channel.topic.clone(),
             offset_ns,
             data: m.data.into_owned(),
@@ -127,21 +144,19 @@ pub fn chain_episodes(steps: &[PathBuf], attempted: &[usize], out: &Path) -> Res
         .create(BufWriter::new(file))?;
     let mut channels: BTreeMap<String, u16> = BTreeMap::new();
     for name in topic::ALL {
-        if let Some((schema, encoding, data, message_encoding)) =
-            steps.iter().find_map(|s| s.schemas.get(name))
-        {
-            let schema_id = writer.add_schema(schema, encoding, data)?;
-            let id = writer.add_channel(schema_id, name, message_encoding, &BTreeMap::new())?;
+        if let Some(c) = steps.iter().find_map(|s| s.schemas.get(name)) {
+            let schema_id = writer.add_schema(&c.name, &c.encoding, &c.data)?;
+            let id = writer.add_channel(schema_id, name, &c.message_encoding, &BTreeMap::new())?;
             channels.insert(name.to_string(), id);
         }
     }
     let (mut clock_ns, mut sequence) = (0u64, 0u32);
     for (k, &n) in attempted.iter().enumerate() {
         for (j, step) in steps.iter().take(n).enumerate() {
-            let Some((messages, end)) = step.trials.get(k) else {
+            let Some(trial) = step.trials.get(k) else {
                 bail!("step {} has no trial {k} in its recording", j + 1);
             };
-            for m in messages {
+            for m in &trial.messages {
                 let log_time = clock_ns + m.offset_ns;
                 let data = restamp(&m.topic, &m.data, log_time)?;
                 writer.write_to_known_channel(
@@ -155,7 +170,7 @@ pub fn chain_episodes(steps: &[PathBuf], attempted: &[usize], out: &Path) -> Res
                 )?;
                 sequence += 1;
             }
-            clock_ns += end + SECOND_NS;
+            clock_ns += trial.length_ns + SECOND_NS;
         }
     }
     writer.finish()?;
