@@ -11,7 +11,7 @@ pretrain:
     max_samples: 10000000
     device: cuda
     # A GPU's sums are not the CPU's to the last bit: its model is keyed by its numerics class
-    # (README, Numerics), not the CPU's exact one.
+    # (docs/numerics.md), not the CPU's exact one.
     numerics: fast
   # One worker for the whole training: each chunk reloads the corpus (5 GB at this size).
   chunk_epochs: 10

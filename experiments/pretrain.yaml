@@ -3,7 +3,7 @@
 # images from Dex-Net's camera distribution, crops split by object), trained with gqcnn's
 # Dex-Net 2.0 recipe (SGD with momentum 0.9, lr 0.01 decaying 0.95 every 0.66 epochs, batches
 # of 64, L2 5e-4, symmetrised crops) but for two changes the learning curves chose
-# (experiments/pretrain-curves.yaml, README): batches half positive, and no Gamma or correlated
+# (experiments/pretrain-curves.yaml, docs/pretraining.md): batches half positive, and no Gamma or correlated
 # noise on the crops (the noise shifts a crop's depth by about 2 cm but not the grasp's, the
 # relation the label depends on). Two epochs (about 28 minutes here) as a chain of one-epoch
 # stages, so a longer training reuses the epochs built. models/gqcnn-2.0-base/ is its result

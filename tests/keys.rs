@@ -1,6 +1,6 @@
 //! The keys of the shipped experiments, against `tests/keys.json`: a refactor of the stage
 //! layer (schema, wiring, parameter types) must move no key, or every cache, the shipped
-//! model's manifest and the README's figures would be rebuilt. A change that is meant to move
+//! model's manifest and the results pages' figures would be rebuilt. A change that is meant to move
 //! keys (a version bump, a new parameter, an edited experiment) records them again with
 //! `ORCHESTRATE_RECORD_KEYS=1 cargo test --test keys`.
 

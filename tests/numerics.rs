@@ -4,7 +4,7 @@
 //! The libtorch stages (finetune, the pretraining chunk, the policies) run in exact numerics,
 //! whose bytes depend on their key alone: equal with every library capped below this machine's
 //! ISA in the environment the worker inherits, and on an emulated CPU of the other vendor
-//! (QEMU's user mode; without the pins, each of those settings moves them: the README's
+//! (QEMU's user mode; without the pins, each of those settings moves them: docs/numerics.md's
 //! "Numerics" table). As a control, a fast fine-tune, which on a 2-core AVX2 machine differs
 //! from exact only in the library of its fully connected layers (MKL's native branch instead of
 //! oneDNN), writes other bytes. Fast keys differ from exact ones and name the thread count.

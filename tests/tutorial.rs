@@ -1,4 +1,4 @@
-//! The README's tutorial ("Your own part"), run as written: every `$ orchestrate ...` line
+//! The tutorial (`docs/tutorial.md`, your own part), run as written: every `$ orchestrate ...` line
 //! between its markers runs with this build's binary on an empty cache, and every line shown
 //! under it must be in what the command prints (times aside, and in any order: stages that run
 //! at once finish in either order). The last command, the whole experiment, runs on tiny
@@ -9,6 +9,8 @@ use std::process::Command;
 
 mod common;
 
+/// The guide that holds the tutorial.
+const GUIDE: &str = "docs/tutorial.md";
 const BEGIN: &str = "<!-- tutorial:begin -->";
 const END: &str = "<!-- tutorial:end -->";
 
@@ -17,16 +19,16 @@ struct Step {
     shown: Vec<String>,
 }
 
-fn steps(readme: &str) -> Vec<Step> {
-    let start = readme
+fn steps(guide: &str) -> Vec<Step> {
+    let start = guide
         .find(BEGIN)
-        .expect("the README has the tutorial's begin marker");
-    let end = readme
+        .expect("the guide has the tutorial's begin marker");
+    let end = guide
         .find(END)
-        .expect("the README has the tutorial's end marker");
+        .expect("the guide has the tutorial's end marker");
     let mut steps: Vec<Step> = Vec::new();
     let mut in_console = false;
-    for line in readme[start..end].lines() {
+    for line in guide[start..end].lines() {
         if line.starts_with("```") {
             in_console = line == "```console";
             continue;
@@ -78,9 +80,9 @@ fn without_times(text: &str) -> String {
 }
 
 #[test]
-fn the_tutorial_runs_as_the_readme_shows_it() {
-    let readme = std::fs::read_to_string("README.md").unwrap();
-    let steps = steps(&readme);
+fn the_tutorial_runs_as_its_guide_shows_it() {
+    let guide = std::fs::read_to_string(GUIDE).unwrap();
+    let steps = steps(&guide);
     assert!(steps.len() >= 6, "{} tutorial commands", steps.len());
     let dir = common::scratch("tutorial");
     let (cache, reports) = (dir.join("cache"), dir.join("reports"));

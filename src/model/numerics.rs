@@ -4,7 +4,7 @@
 //! the same recipe gives other last bits on another machine or with another `-j`, and a
 //! training amplifies those bits into other weights and other tables. Each of the three
 //! libraries in the PyTorch wheel has its own switch (measured on PyTorch 2.11.0: each one
-//! alone changes the bytes; see the README's "Numerics"):
+//! alone changes the bytes; see docs/numerics.md):
 //! - ATen's own vectorised kernels (softmax, reductions, elementwise, the optimiser) dispatch
 //!   on `ATEN_CPU_CAPABILITY` (default, avx2, avx512);
 //! - oneDNN's convolutions JIT-compile for the best ISA up to `ONEDNN_MAX_CPU_ISA`;

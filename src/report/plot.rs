@@ -1,5 +1,5 @@
 //! The sweep report's figures, drawn with plotters once to SVG (inlined in the HTML page) and
-//! once to PNG (for the README and other documents). A figure is a grid of panels (small
+//! once to PNG (for the results pages and other documents). A figure is a grid of panels (small
 //! multiples: one per evaluation set and criterion) sharing one legend below them, so that no
 //! legend covers data; swept values are categories, evenly spaced and labelled at their
 //! centres; every text is measured and the figure sized to hold it.
