@@ -79,7 +79,8 @@ render:
   frames: 20
   placement: {x_range: [0.42, 0.58], y_range: [-0.08, 0.08]}
 
-# One network per step, each fine-tuned from the shipped base as experiments/peg.yaml does.
+# One network per step, each fine-tuned from the shipped base as experiments/peg.yaml does;
+# the model `one` below is the same fine-tune on every step's datasets together.
 finetune:
   base_model: ../models/gqcnn-2.0-base
   base_layer: conv2_2
@@ -100,6 +101,10 @@ evaluate:
     - name: finetuned
       title: Fine-tuned GQCNN (this step)
       model: finetuned
+    # The question beside it: one network fine-tuned on every step's data together.
+    - name: one
+      title: Fine-tuned GQCNN (one for every step)
+      model: assembly
   sets:
     - name: same-camera
       title: "The training camera's extrinsics (20 frames)"

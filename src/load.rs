@@ -107,7 +107,9 @@ pub fn load<P: Pipeline>(
                     stages,
                 })
                 .collect();
-            let combined = pipeline.combine(&members).map_err(|e| locate(v, e))?;
+            let combined = pipeline
+                .combine(&v.experiment, &members)
+                .map_err(|e| locate(v, e))?;
             if !combined.is_empty() {
                 staged.push((prefix, combined));
             }

@@ -145,7 +145,7 @@ fn the_episodes_chain_every_steps_trials_in_assembly_order() {
         "render.frames=4",
         "finetune.train.epochs=1",
         "finetune.base_model=tests/fixtures/tiny-gqcnn",
-        "evaluate.models=[{name: base, model: {folder: tests/fixtures/tiny-gqcnn}, crop_size: 64}, {name: tuned, model: finetuned}]",
+        "evaluate.models=[{name: base, model: {folder: tests/fixtures/tiny-gqcnn}, crop_size: 64}, {name: tuned, model: finetuned}, {name: one, model: assembly}]",
         "evaluate.sets=[{name: tiny, camera: train, frames: 3, first_frame: 1000}]",
         "evaluate.policy.seed_samples=40",
         "evaluate.policy.samples_per_iteration=10",
@@ -159,7 +159,47 @@ fn the_episodes_chain_every_steps_trials_in_assembly_order() {
         "assembly/episodes",
     ));
     let entries = out.entries().unwrap();
-    assert_eq!(entries.len(), 4, "two models, one set, two criteria");
+    assert_eq!(entries.len(), 6, "three models, one set, two criteria");
+    // One network over every step: trained on the steps' datasets together, each step's
+    // split kept, and planning at each step on that step's frames.
+    let build = |label: &str| {
+        orchestrate::stages::BuildOutput::at(&common::out_dir(&cache, &dag, label))
+            .record()
+            .unwrap()
+            .dataset
+    };
+    let merged = build("assembly/build.steps");
+    let steps = ["block", "peg", "collar"].map(|s| build(&format!("assembly@{s}/build")));
+    assert_eq!(
+        merged.datapoints,
+        steps.iter().map(|d| d.datapoints).sum::<usize>()
+    );
+    assert_eq!(merged.val, steps.iter().map(|d| d.val).sum::<usize>());
+    assert_eq!(
+        merged.positives,
+        steps.iter().map(|d| d.positives).sum::<usize>()
+    );
+    for step in ["block", "peg", "collar"] {
+        let label = format!("assembly/evaluate.one.tiny@{step}");
+        let task = dag
+            .graph
+            .node_weights()
+            .find(|t| t.labels.contains(&label))
+            .unwrap_or_else(|| panic!("no {label}"));
+        let inputs: Vec<String> = task
+            .inputs
+            .iter()
+            .filter_map(|i| match i.from {
+                orchestrate::engine::dag::InputFrom::Task(g) => Some(dag.graph[g].labels.clone()),
+                _ => None,
+            })
+            .flatten()
+            .collect();
+        assert!(
+            inputs.contains(&format!("assembly@{step}/render.tiny")),
+            "{inputs:?}"
+        );
+    }
     for e in &entries {
         let steps: Vec<&str> = e.episodes.steps.iter().map(|(s, _)| s.as_str()).collect();
         assert_eq!(steps, ["block", "peg", "collar"]);

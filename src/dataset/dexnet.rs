@@ -23,6 +23,10 @@ pub const IMAGE_FIELD: &str = "depth_ims_tf_table";
 pub const POSE_FIELD: &str = "hand_poses";
 /// The label field: 1 for a grasp that serves the task, 0 otherwise (gqcnn: a metric, threshold 0.5).
 pub const LABEL_FIELD: &str = "grasp_labels";
+/// Where each datapoint comes from: its image, its object, its stable pose.
+const FRAME_FIELD: &str = "image_labels";
+const OBJECT_FIELD: &str = "obj_labels";
+const STABLE_POSE_FIELD: &str = "pose_labels";
 
 /// One datapoint: a 32 x 32 crop, gqcnn's hand pose row, the label metric, and where it
 /// comes from (its image, object and stable pose).
@@ -100,6 +104,33 @@ pub fn write_dataset(
     seed: u64,
     val_fraction: f64,
 ) -> Result<DatasetStats> {
+    let mut groups: Vec<u64> = points.iter().map(|p| split_by.group(p)).collect();
+    groups.sort_unstable();
+    groups.dedup();
+    let mut shuffled = groups.clone();
+    shuffled.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let val_count = ((groups.len() as f64 * val_fraction).round() as usize).clamp(
+        usize::from(groups.len() > 1),
+        groups.len().saturating_sub(1),
+    );
+    let val_groups: std::collections::HashSet<u64> =
+        shuffled[..val_count].iter().copied().collect();
+    let validates: Vec<bool> = points
+        .iter()
+        .map(|p| val_groups.contains(&split_by.group(p)))
+        .collect();
+    write_split_dataset(dir, points, &validates, labelling, split_by)
+}
+
+/// Writes the dataset into `dir` with the split given: datapoint `i` validates where
+/// `validates[i]`.
+fn write_split_dataset(
+    dir: &Path,
+    points: &[Datapoint],
+    validates: &[bool],
+    labelling: Labelling,
+    split_by: SplitBy,
+) -> Result<DatasetStats> {
     let split_dir = dir.join("splits").join(split_by.folder());
     std::fs::create_dir_all(dir.join("tensors"))?;
     std::fs::create_dir_all(&split_dir)?;
@@ -115,23 +146,12 @@ pub fn write_dataset(
         write_npz(&t(IMAGE_FIELD), &images, &[n, CROP_OUT, CROP_OUT, 1])?;
         write_npz(&t(POSE_FIELD), &poses, &[n, 7])?;
         write_npz(&t(labelling.field), &labels, &[n])?;
-        write_npz(&t("image_labels"), &frames, &[n])?;
-        write_npz(&t("obj_labels"), &objects, &[n])?;
-        write_npz(&t("pose_labels"), &stable, &[n])?;
+        write_npz(&t(FRAME_FIELD), &frames, &[n])?;
+        write_npz(&t(OBJECT_FIELD), &objects, &[n])?;
+        write_npz(&t(STABLE_POSE_FIELD), &stable, &[n])?;
     }
-    let mut groups: Vec<u64> = points.iter().map(|p| split_by.group(p)).collect();
-    groups.sort_unstable();
-    groups.dedup();
-    let mut shuffled = groups.clone();
-    shuffled.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    let val_count = ((groups.len() as f64 * val_fraction).round() as usize).clamp(
-        usize::from(groups.len() > 1),
-        groups.len().saturating_sub(1),
-    );
-    let val_groups: std::collections::HashSet<u64> =
-        shuffled[..val_count].iter().copied().collect();
-    let (val, train): (Vec<i64>, Vec<i64>) = (0..points.len() as i64)
-        .partition(|&i| val_groups.contains(&split_by.group(&points[i as usize])));
+    let (val, train): (Vec<i64>, Vec<i64>) =
+        (0..points.len() as i64).partition(|&i| validates[i as usize]);
     write_npz(&split_dir.join("train_indices.npz"), &train, &[train.len()])?;
     write_npz(&split_dir.join("val_indices.npz"), &val, &[val.len()])?;
     let config = json!({
@@ -143,9 +163,9 @@ pub fn write_dataset(
             IMAGE_FIELD: {"dtype": "float32", "height": CROP_OUT, "width": CROP_OUT, "channels": 1},
             POSE_FIELD: {"dtype": "float32", "height": 7},
             labelling.field: {"dtype": "float32"},
-            "image_labels": {"dtype": "uint32"},
-            "obj_labels": {"dtype": "uint32"},
-            "pose_labels": {"dtype": "uint32"},
+            FRAME_FIELD: {"dtype": "uint32"},
+            OBJECT_FIELD: {"dtype": "uint32"},
+            STABLE_POSE_FIELD: {"dtype": "uint32"},
         },
     });
     std::fs::write(dir.join(CONFIG_FILE), serde_json::to_vec_pretty(&config)?)?;
@@ -153,6 +173,12 @@ pub fn write_dataset(
         .iter()
         .filter(|p| p.label > labelling.threshold)
         .count();
+    let mut val_groups: Vec<u64> = val
+        .iter()
+        .map(|&i| split_by.group(&points[i as usize]))
+        .collect();
+    val_groups.sort_unstable();
+    val_groups.dedup();
     Ok(DatasetStats {
         datapoints: points.len(),
         positives,
@@ -163,12 +189,84 @@ pub fn write_dataset(
         },
         train: train.len(),
         val: val.len(),
-        val_groups: {
-            let mut v: Vec<u64> = val_groups.into_iter().collect();
-            v.sort_unstable();
-            v
-        },
+        val_groups,
     })
+}
+
+/// Task datasets (the build stage's, 0/1 labels, split by image) as one, for one network over
+/// several of them (an assembly's steps): each part's datapoints in order, each keeping its
+/// side of its split, its images numbered after the parts' before it and its object the
+/// part's index, so that no image of two parts shares a number.
+pub fn merge_task_datasets(dir: &Path, parts: &[PathBuf]) -> Result<DatasetStats> {
+    let mut points = Vec::new();
+    let mut validates = Vec::new();
+    let mut first_frame = 0;
+    for (object, part) in parts.iter().enumerate() {
+        let (mut part_points, part_validates) = read_task_datapoints(part)?;
+        let frames = part_points.iter().map(|p| p.frame + 1).max().unwrap_or(0);
+        for p in &mut part_points {
+            p.frame += first_frame;
+            p.object = object as u32;
+        }
+        first_frame += frames;
+        points.extend(part_points);
+        validates.extend(part_validates);
+    }
+    write_split_dataset(dir, &points, &validates, TASK_LABELS, SplitBy::Image)
+}
+
+/// A task dataset's datapoints as written, and which of them validate.
+fn read_task_datapoints(dir: &Path) -> Result<(Vec<Datapoint>, Vec<bool>)> {
+    let d = read_dataset(dir, Some(SplitBy::Image.folder()))?;
+    let config: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join(CONFIG_FILE))?)?;
+    if config["target_metric_name"].as_str() != Some(TASK_LABELS.field) {
+        bail!(
+            "{}: labelled by `{}`, not by task labels (`{}`): only task datasets merge",
+            dir.display(),
+            config["target_metric_name"],
+            TASK_LABELS.field
+        );
+    }
+    let (poses, pose_shape) = read_field::<f32>(dir, POSE_FIELD)?;
+    if pose_shape[1..] != [7] {
+        bail!(
+            "{}: field `{POSE_FIELD}` has shape {pose_shape:?}, expected (N, 7)",
+            dir.display()
+        );
+    }
+    let (frames, _) = read_field::<u32>(dir, FRAME_FIELD)?;
+    let (objects, _) = read_field::<u32>(dir, OBJECT_FIELD)?;
+    let (stable, _) = read_field::<u32>(dir, STABLE_POSE_FIELD)?;
+    let n = d.len();
+    for (field, len) in [
+        (FRAME_FIELD, frames.len()),
+        (OBJECT_FIELD, objects.len()),
+        (STABLE_POSE_FIELD, stable.len()),
+    ] {
+        if len != n {
+            bail!(
+                "{}: field `{field}` has {len} entries, the labels {n}",
+                dir.display()
+            );
+        }
+    }
+    let points = (0..n)
+        .map(|i| Datapoint {
+            image: d.image(i).to_vec(),
+            hand_pose: poses[i * 7..(i + 1) * 7]
+                .try_into()
+                .expect("7 columns, checked above"),
+            label: f32::from(u8::from(d.labels[i])),
+            frame: u64::from(frames[i]),
+            object: objects[i],
+            pose: stable[i],
+        })
+        .collect();
+    let mut validates = vec![false; n];
+    for &i in &d.val {
+        validates[i] = true;
+    }
+    Ok((points, validates))
 }
 
 /// A Dex-Net dataset in memory, as a trainer reads it: the crops, the grasp depths (the one
@@ -398,5 +496,55 @@ mod tests {
         let val: std::collections::HashSet<u32> = d.val.iter().map(object).collect();
         assert!(train.is_disjoint(&val) && val.len() == 5 && train.len() == 15);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn merged_task_datasets_keep_each_parts_split_and_images_apart() {
+        let root = std::env::temp_dir().join(format!("orchestrate-merge-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let (a, b, merged) = (root.join("a"), root.join("b"), root.join("ab"));
+        let sa = write_dataset(&a, &points(1500), TASK_LABELS, SplitBy::Image, 1, 0.2).unwrap();
+        let sb = write_dataset(&b, &points(300), TASK_LABELS, SplitBy::Image, 2, 0.3).unwrap();
+        let stats = merge_task_datasets(&merged, &[a.clone(), b.clone()]).unwrap();
+        assert_eq!(stats.datapoints, 1800);
+        assert_eq!(stats.positives, sa.positives + sb.positives);
+        assert_eq!(
+            (stats.train, stats.val),
+            (sa.train + sb.train, sa.val + sb.val)
+        );
+        let (da, db, d) = (
+            read_dataset(&a, None).unwrap(),
+            read_dataset(&b, None).unwrap(),
+            read_dataset(&merged, None).unwrap(),
+        );
+        let shifted: Vec<usize> = db.val.iter().map(|i| i + 1500).collect();
+        assert_eq!(d.val, [da.val.clone(), shifted].concat());
+        assert_eq!(d.image(1500 + 7), db.image(7));
+        assert_eq!(d.labels[1500..], db.labels[..]);
+        // Part a's 375 images are 0..375, part b's follow them.
+        let (frames, _) = read_field::<u32>(&merged, FRAME_FIELD).unwrap();
+        assert_eq!((frames[1499], frames[1500], frames[1799]), (374, 375, 449));
+        let (objects, _) = read_field::<u32>(&merged, OBJECT_FIELD).unwrap();
+        assert_eq!((objects[0], objects[1500]), (0, 1));
+        assert_eq!(
+            stats.val_groups.iter().filter(|&&g| g >= 375).count(),
+            sb.val_groups.len()
+        );
+        let corpus = root.join("corpus");
+        write_dataset(
+            &corpus,
+            &points(10),
+            ROBUST_FERRARI_CANNY,
+            SplitBy::Image,
+            1,
+            0.2,
+        )
+        .unwrap();
+        let err = merge_task_datasets(&root.join("bad"), &[a, corpus]).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("only task datasets merge"),
+            "{err:#}"
+        );
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }

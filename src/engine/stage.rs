@@ -123,26 +123,27 @@ impl<T: Output> Produced<T> {
     /// The producer as the input `role` of a consumer.
     pub fn as_input(&self, role: &'static str) -> Upstream<T> {
         Upstream {
-            role,
-            task: self.task.clone(),
+            role: role.to_string(),
+            source: Source::Task(self.task.clone()),
             output: PhantomData,
         }
     }
 }
 
-/// An input of a consumer from a stage instance of its variant: its role, the producer's
-/// name, and (in the type) the producer's output type, which [`Context::read`] returns.
+/// An input of a consumer from another stage instance: its role, the producer (by name in the
+/// consumer's variant, or by label in another), and (in the type) the producer's output type,
+/// which [`Context::read`] returns.
 pub struct Upstream<T> {
-    role: &'static str,
-    task: String,
+    role: String,
+    source: Source,
     output: PhantomData<fn() -> T>,
 }
 
 impl<T> Clone for Upstream<T> {
     fn clone(&self) -> Self {
         Upstream {
-            role: self.role,
-            task: self.task.clone(),
+            role: self.role.clone(),
+            source: self.source.clone(),
             output: PhantomData,
         }
     }
@@ -150,24 +151,40 @@ impl<T> Clone for Upstream<T> {
 
 impl<T> PartialEq for Upstream<T> {
     fn eq(&self, other: &Self) -> bool {
-        (self.role, &self.task) == (other.role, &other.task)
+        (&self.role, &self.source) == (&other.role, &other.source)
     }
 }
 
 impl<T> std::fmt::Debug for Upstream<T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{} <- {}", self.role, self.task)
+        write!(f, "{} <- {:?}", self.role, self.source)
+    }
+}
+
+impl<T: Output> Upstream<T> {
+    /// Stage instance `task` of the variant labelled `variant`, whose output the caller
+    /// declares to be a `T` (as [`Input::of_variant`], typed): how the stages over an
+    /// assembly's steps read a step's instances.
+    pub fn of_variant(role: &str, variant: &str, task: &str) -> Self {
+        Upstream {
+            role: role.to_string(),
+            source: Input::of_variant(role, variant, task).source,
+            output: PhantomData,
+        }
     }
 }
 
 impl<T> Upstream<T> {
     /// The input the engine wires and keys.
     pub fn input(&self) -> Input {
-        Input::task(self.role, &self.task)
+        Input {
+            role: self.role.clone(),
+            source: self.source.clone(),
+        }
     }
 
-    pub fn role(&self) -> &'static str {
-        self.role
+    pub fn role(&self) -> &str {
+        &self.role
     }
 }
 
@@ -289,7 +306,7 @@ impl<'a> Context<'a> {
 
     /// The output of an input stage, as the producer's output type.
     pub fn read<T: Output>(&self, from: &Upstream<T>) -> Result<T> {
-        self.input(from.role).map(T::at)
+        self.input(&from.role).map(T::at)
     }
 
     /// The output folder of an input stage, or none where the run goes on without it: only an
@@ -409,9 +426,13 @@ pub trait Pipeline: Sync {
         Ok(Vec::new())
     }
 
-    /// Stages over the experiments a variant was split into (an assembly's episodes), read
+    /// Stages over the experiments `whole` was split into (an assembly's episodes), read
     /// through [`Input::of_variant`] and labelled `<variant>/<name>`.
-    fn combine(&self, _parts: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Instance>> {
+    fn combine(
+        &self,
+        _whole: &Self::Experiment,
+        _parts: &[SweepVariant<'_, Self::Experiment>],
+    ) -> Result<Vec<Instance>> {
         Ok(Vec::new())
     }
 

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 
-use super::{Experiment, PartSpec, PickSpec, PlaceSpec, Sampling};
+use super::{EvaluateSpec, Experiment, ModelSource, PartSpec, PickSpec, PlaceSpec, Sampling};
 use crate::scene::mesh::{MeshSpec, Unit};
 use crate::scene::{ObstacleSpec, PoseSpec};
 use crate::spec::FilePath;
@@ -376,6 +376,17 @@ impl Experiment {
                     part: Some(step.part),
                     pick: Some(step.pick),
                     place: Some(step.place),
+                    // The network over every step is the assembly's, wired by `combine`.
+                    evaluate: self.evaluate.as_ref().map(|ev| EvaluateSpec {
+                        models: ev
+                            .models
+                            .iter()
+                            .filter(|m| m.model != ModelSource::Assembly)
+                            .cloned()
+                            .collect(),
+                        ..ev.clone()
+                    }),
+                    step_of_assembly: true,
                     ..self.clone()
                 };
                 experiment.validate().map_err(|e| {

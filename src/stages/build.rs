@@ -14,7 +14,9 @@ use super::render::RenderOutput;
 use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
-use crate::dataset::dexnet::{Datapoint, DatasetStats, SplitBy, TASK_LABELS, write_dataset};
+use crate::dataset::dexnet::{
+    Datapoint, DatasetStats, SplitBy, TASK_LABELS, merge_task_datasets, write_dataset,
+};
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::grasp::gripper::{Gripper, TCP_DEPTH_REACH};
 use crate::grasp::sampler::{Sampler, SamplerConfig};
@@ -369,6 +371,68 @@ impl Stage for BuildStage {
             dataset,
             depths: hold.map(|_| depth_counts),
         };
+        for line in built(&summary) {
+            ctx.log(line);
+        }
+        BuildOutput::RECORD.write(ctx.out_dir(), &summary)
+    }
+}
+
+/// `merge`: several build stages' datasets as one, each keeping its split
+/// (`dataset::dexnet::merge_task_datasets`): what one network for a whole assembly trains on.
+pub struct MergeStage {
+    /// The builds in order (an assembly's steps'), each the input named by its step.
+    pub builds: Vec<Upstream<BuildOutput>>,
+}
+
+impl Produces for MergeStage {
+    type Output = BuildOutput;
+}
+
+impl Stage for MergeStage {
+    fn kind(&self) -> &'static str {
+        "merge"
+    }
+    fn expected_seconds(&self) -> f64 {
+        1.0
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn params(&self) -> Json {
+        // The inputs enter the key by role; the order they are merged in enters here.
+        let order: Vec<&str> = self.builds.iter().map(Upstream::role).collect();
+        serde_json::json!({ "order": order })
+    }
+    fn inputs(&self) -> Vec<Input> {
+        self.builds.iter().map(Upstream::input).collect()
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![BuildOutput::RECORD.declared(), DatasetFolder::declared()]
+    }
+    fn run(&self, ctx: &mut Context) -> Result<()> {
+        let mut datasets = Vec::new();
+        let mut summary = BuildRecord {
+            frames: 0,
+            grasps: 0,
+            dataset: DatasetStats::default(),
+            depths: None,
+        };
+        for build in &self.builds {
+            let out = ctx.read(build)?;
+            let record = out.record()?;
+            summary.frames += record.frames;
+            summary.grasps += record.grasps;
+            if let Some(d) = record.depths {
+                let sum = summary.depths.get_or_insert_with(DepthCounts::default);
+                sum.datapoints += d.datapoints;
+                sum.held += d.held;
+                sum.held_and_placeable += d.held_and_placeable;
+                sum.positives += d.positives;
+            }
+            datasets.push(out.dataset());
+        }
+        summary.dataset = merge_task_datasets(&DatasetFolder::at(ctx.out_dir()), &datasets)?;
         for line in built(&summary) {
             ctx.log(line);
         }

@@ -86,6 +86,14 @@ impl Experiment {
             ev.policy
                 .validate()
                 .map_err(|e| e.within("evaluate.policy"))?;
+            expect(
+                "evaluate.models",
+                !ev.models.is_empty() || self.step_of_assembly,
+                || "needs at least one entry".to_string(),
+            )?;
+            expect("evaluate.sets", !ev.sets.is_empty(), || {
+                "needs at least one entry".to_string()
+            })?;
             for (j, m) in ev.models.iter().enumerate() {
                 let at = format!("evaluate.models[{j}]");
                 match m.model {
@@ -95,6 +103,22 @@ impl Experiment {
                                 "model `{}` is the fine-tuned network, but the experiment has no \
                                  `finetune`; to stop before the fine-tune, name a target instead \
                                  (`orchestrate run FILE build`)",
+                                m.name
+                            )
+                        })?
+                    }
+                    ModelSource::Assembly => {
+                        expect(&format!("{at}.model"), self.assembly.is_some(), || {
+                            format!(
+                                "model `{}` is one network for an assembly's steps, but the \
+                                 experiment is one part (no `assembly`); use `finetuned`",
+                                m.name
+                            )
+                        })?;
+                        expect(&format!("{at}.model"), self.finetune.is_some(), || {
+                            format!(
+                                "model `{}` is fine-tuned on every step's data together, but \
+                                 the experiment has no `finetune` to say how",
                                 m.name
                             )
                         })?

@@ -73,8 +73,18 @@ pub struct EpisodesStage {
     pub sets: Vec<Titled>,
     /// The evaluate stage instance of a model and a set, within a step.
     pub evaluation_task: fn(model: &str, set: &str) -> String,
+    /// The models that are one network over every step (`model: assembly`), whose evaluations
+    /// are the episodes' siblings among the assembly's own stages.
+    pub over_steps: OverSteps,
     /// With `label.compare_isolated`, each step's isolation comparison, tabled first.
     pub isolation_task: Option<&'static str>,
+}
+
+/// Where the evaluations of the models over every step lie.
+#[derive(Clone, Debug)]
+pub struct OverSteps {
+    pub models: Vec<String>,
+    pub evaluation_task: fn(model: &str, set: &str, step: &str) -> String,
 }
 
 #[derive(Serialize)]
@@ -115,11 +125,13 @@ impl Stage for EpisodesStage {
         for (variant, step) in &self.steps {
             for m in &self.models {
                 for s in &self.sets {
-                    inputs.push(Input::of_variant(
-                        &role(step, &m.name, &s.name),
-                        variant,
-                        &(self.evaluation_task)(&m.name, &s.name),
-                    ));
+                    let role = role(step, &m.name, &s.name);
+                    inputs.push(if self.over_steps.models.contains(&m.name) {
+                        let task = (self.over_steps.evaluation_task)(&m.name, &s.name, step);
+                        Input::task(&role, &task)
+                    } else {
+                        Input::of_variant(&role, variant, &(self.evaluation_task)(&m.name, &s.name))
+                    });
                 }
             }
             if let Some(task) = self.isolation_task {

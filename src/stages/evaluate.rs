@@ -122,11 +122,13 @@ pub struct ModelVariant {
     pub crop_size: Option<usize>,
 }
 
-/// Which network plans: a model folder, or this experiment's fine-tuned one.
+/// Which network plans: a model folder, this experiment's fine-tuned one (in an assembly, each
+/// step's own), or in an assembly one network fine-tuned on every step's data together.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum ModelSource {
     Finetuned,
+    Assembly,
     Folder(FilePath),
 }
 

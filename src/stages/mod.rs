@@ -44,10 +44,10 @@ use crate::spec::invalid::{Checked, Invalid, at_least, expect, lengths};
 
 pub use assembly::{AssemblyPart, AssemblySpec, CadExport};
 pub use build::{
-    BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck,
+    BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck, MergeStage,
 };
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
-pub use episodes::{EpisodesEntry, EpisodesOutput, EpisodesStage};
+pub use episodes::{EpisodesEntry, EpisodesOutput, EpisodesStage, OverSteps};
 pub use evaluate::{
     EvalSet, EvaluateSpec, EvaluateStage, EvaluationOutput, EvaluationRecord, ModelSource,
     ModelVariant,
@@ -134,6 +134,11 @@ pub struct Experiment {
     /// Model variants planning grasps on unseen frames, checked on the robot task.
     #[serde(default)]
     pub evaluate: Option<EvaluateSpec>,
+    /// Set on an assembly's steps, never in a file: the models over every step are the
+    /// assembly's (`model: assembly`), so a step may be left with none of its own.
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub step_of_assembly: bool,
 }
 
 /// The assembly step an experiment describes: the part, and where it is picked and placed.

@@ -11,13 +11,13 @@ use super::evaluate;
 use super::policy::PolicyModel;
 use super::report;
 use super::{
-    Assembly, BuildStage, CameraSpec, CorpusStage, EpisodesStage, EvaluateSpec, EvaluateStage,
-    Experiment, FinetuneStage, HoldCheck, IsolationStage, LabelMethod, LabelStage, ModelSource,
-    PolicyStage, RenderOutput, RenderStage, ReportStage, SampleStage, Sampling, SweepMember,
-    SweepReportStage, TrainStage,
+    Assembly, BuildOutput, BuildStage, CameraSpec, CorpusStage, EpisodesStage, EvalSet,
+    EvaluateSpec, EvaluateStage, Experiment, FinetuneStage, HoldCheck, IsolationStage, LabelMethod,
+    LabelStage, MergeStage, ModelSource, ModelVariant, OverSteps, PolicyStage, RenderOutput,
+    RenderStage, ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
 };
 use crate::engine::stage::SweepVariant;
-use crate::engine::{Instance, Pipeline, Produced};
+use crate::engine::{Instance, Pipeline, Produced, Upstream};
 use crate::policy::cem::{DepthRange, PolicySpec};
 use crate::scene::SceneSpec;
 use crate::spec::Invalid;
@@ -62,6 +62,20 @@ pub mod names {
     pub fn evaluate(model: &str, set: &str) -> String {
         format!("evaluate.{model}.{set}")
     }
+
+    /// With a model over every step of an assembly (`model: assembly`), among the assembly's
+    /// own stages: the steps' datasets merged, the network trained on them, and its plans and
+    /// their robot check at each step.
+    pub const BUILD_OVER_STEPS: &str = "build.steps";
+    pub const FINETUNE_OVER_STEPS: &str = "finetune.steps";
+
+    pub fn policy_over_steps(model: &str, set: &str, step: &str) -> String {
+        format!("{}@{step}", policy(model, set))
+    }
+
+    pub fn evaluate_over_steps(model: &str, set: &str, step: &str) -> String {
+        format!("{}@{step}", evaluate(model, set))
+    }
 }
 
 /// The paper's method as a pipeline: an experiment's assembly task becomes the sample, label,
@@ -93,25 +107,97 @@ impl Pipeline for AssemblyPipeline {
         e.steps()
     }
 
-    /// An assembly's episodes over its steps' evaluations, where the steps are evaluated.
-    fn combine(&self, steps: &[SweepVariant<'_, Experiment>]) -> Result<Vec<Instance>> {
-        let Some(ev) = steps.first().and_then(|s| s.experiment.evaluate.as_ref()) else {
+    /// An assembly's episodes over its steps' evaluations, where the steps are evaluated, and
+    /// the stages of a network over every step (`model: assembly`).
+    fn combine(
+        &self,
+        whole: &Experiment,
+        steps: &[SweepVariant<'_, Experiment>],
+    ) -> Result<Vec<Instance>> {
+        let Some(ev) = whole.evaluate.as_ref() else {
             return Ok(Vec::new());
         };
+        let step_name = |s: &SweepVariant<'_, Experiment>| {
+            s.label
+                .rsplit_once('@')
+                .map_or(s.label, |(_, n)| n)
+                .to_string()
+        };
+        let mut stages = Vec::new();
+        let over_steps: Vec<(usize, &ModelVariant)> = ev
+            .models
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.model == ModelSource::Assembly)
+            .collect();
+        if let (false, Some(f)) = (over_steps.is_empty(), &whole.finetune) {
+            let (instance, dataset) = Instance::produced(
+                names::BUILD_OVER_STEPS,
+                MergeStage {
+                    builds: steps
+                        .iter()
+                        .map(|s| {
+                            Upstream::<BuildOutput>::of_variant(
+                                &step_name(s),
+                                s.label,
+                                names::BUILD,
+                            )
+                        })
+                        .collect(),
+                },
+            );
+            stages.push(instance);
+            let (instance, model) = Instance::produced(
+                names::FINETUNE_OVER_STEPS,
+                FinetuneStage {
+                    seed: whole.training_seed(),
+                    numerics: f.train.numerics().context("finetune.train")?,
+                    spec: f.clone(),
+                    dataset: dataset.as_input("dataset"),
+                },
+            );
+            stages.push(instance);
+            for s in steps {
+                let (e, step) = (s.experiment, step_name(s));
+                let assembly = e.assembly()?.expect("a step is one part");
+                for set in &ev.sets {
+                    for &(mi, m) in &over_steps {
+                        let planned = Planned {
+                            experiment: e,
+                            assembly,
+                            model: (mi, m),
+                            set,
+                            frames: Upstream::of_variant(
+                                "frames",
+                                s.label,
+                                &names::render_set(&set.name),
+                            ),
+                            trained: Some(model.as_input("model")),
+                            training: Some(Upstream::of_variant(
+                                "training",
+                                s.label,
+                                names::RENDER,
+                            )),
+                        };
+                        stages.extend(planned.stages(
+                            names::policy_over_steps(&m.name, &set.name, &step),
+                            names::evaluate_over_steps(&m.name, &set.name, &step),
+                        )?);
+                    }
+                }
+            }
+        }
         let titled = |name: &String, title: &Option<String>| report::Titled {
             name: name.clone(),
             title: title.clone().unwrap_or_else(|| name.clone()),
         };
-        Ok(vec![
+        stages.push(
             Instance::new(
                 names::EPISODES,
                 EpisodesStage {
                     steps: steps
                         .iter()
-                        .map(|s| {
-                            let step = s.label.rsplit_once('@').map_or(s.label, |(_, n)| n);
-                            (s.label.to_string(), step.to_string())
-                        })
+                        .map(|s| (s.label.to_string(), step_name(s)))
                         .collect(),
                     models: ev
                         .models
@@ -120,15 +206,16 @@ impl Pipeline for AssemblyPipeline {
                         .collect(),
                     sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
                     evaluation_task: names::evaluate,
-                    isolation_task: steps[0]
-                        .experiment
-                        .label
-                        .compare_isolated
-                        .then_some(names::ISOLATION),
+                    over_steps: OverSteps {
+                        models: over_steps.iter().map(|(_, m)| m.name.clone()).collect(),
+                        evaluation_task: names::evaluate_over_steps,
+                    },
+                    isolation_task: whole.label.compare_isolated.then_some(names::ISOLATION),
                 },
             )
             .published(),
-        ])
+        );
+        Ok(stages)
     }
 
     fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {
@@ -137,7 +224,7 @@ impl Pipeline for AssemblyPipeline {
             "label" => super::label::findings(out),
             "isolation" => super::isolation::findings(out),
             "render" => super::render::findings(out),
-            "build" => super::build::findings(out),
+            "build" | "merge" => super::build::findings(out),
             "finetune" | "train" => super::finetune::findings(out),
             "policy" => super::policy::findings(out),
             "evaluate" => super::evaluate::findings(out),
@@ -393,19 +480,6 @@ fn evaluate_stages(
     ev: &EvaluateSpec,
     trained: Trained<'_>,
 ) -> Result<Vec<Instance>> {
-    // The policy scores on the CPU.
-    let numerics = Numerics::resolve(ev.policy.numerics, DeviceSetting::Cpu)?;
-    for (list, empty) in [
-        ("models", ev.models.is_empty()),
-        ("sets", ev.sets.is_empty()),
-    ] {
-        if empty {
-            Err(Invalid::new(
-                format!("evaluate.{list}"),
-                "needs at least one entry",
-            ))?;
-        }
-    }
     let names = ev.models.iter().map(|m| ("models", &m.name));
     let names = names.chain(ev.sets.iter().map(|s| ("sets", &s.name)));
     let mut seen = std::collections::BTreeSet::new();
@@ -458,69 +532,29 @@ fn evaluate_stages(
         );
         stages.push(instance);
         for (mi, m) in ev.models.iter().enumerate() {
-            let at = |key: &str| format!("evaluate.models[{mi}].{key}");
-            let crop_size = match (&m.model, m.crop_size) {
-                (_, Some(c)) => c,
-                (ModelSource::Finetuned, None) => e.build.crop_size,
-                (ModelSource::Folder(_), None) => Err(Invalid::new(
-                    at("model"),
-                    "a model folder needs `crop_size`, the square (px) its training crops were \
-                     cut at",
-                ))?,
+            let planned = Planned {
+                experiment: e,
+                assembly,
+                model: (mi, m),
+                set,
+                frames: frames.as_input("frames"),
+                trained: trained.model.map(|p| p.as_input("model")),
+                training: trained.frames.map(|p| p.as_input("training")),
             };
-            let model = match (&m.model, trained.model) {
-                (ModelSource::Finetuned, Some(model)) => {
-                    PolicyModel::Trained(model.as_input("model"))
-                }
-                (ModelSource::Finetuned, None) => Err(Invalid::new(
-                    at("model"),
-                    "`finetuned`, but the experiment has no `finetune`",
-                ))?,
-                (ModelSource::Folder(dir), _) => PolicyModel::Folder(dir.clone()),
-            };
-            let training = match (ev.policy.depth_range, trained.frames) {
-                (DepthRange::Sampler, _) => None,
-                (DepthRange::Training, Some(frames)) => Some(frames.as_input("training")),
-                (DepthRange::Training, None) => Err(Invalid::new(
-                    "evaluate.policy.depth_range",
-                    "`training` takes the depths from the training frames, but the experiment \
-                     has no `render`; use `sampler`",
-                ))?,
-            };
-            let (instance, plans) = Instance::produced(
+            stages.extend(planned.stages(
                 names::policy(&m.name, &set.name),
-                PolicyStage {
-                    seed: e.seed,
-                    policy: ev.policy.clone(),
-                    numerics,
-                    crop_size,
-                    model,
-                    images: frames.as_input("frames"),
-                    frames: set.frames,
-                    training,
-                },
-            );
-            stages.push(instance);
-            stages.push(Instance::new(
                 names::evaluate(&m.name, &set.name),
-                EvaluateStage {
-                    model: m.name.clone(),
-                    set: set.name.clone(),
-                    part: assembly.part.clone(),
-                    gripper: e.gripper.clone(),
-                    sampler: e.sampler.clone(),
-                    place: assembly.place_scene(),
-                    robot: e.robot.clone(),
-                    frames: frames.as_input("frames"),
-                    plans: plans.as_input("plans"),
-                },
-            ));
+            )?);
         }
     }
     let titled = |name: &String, title: &Option<String>| report::Titled {
         name: name.clone(),
         title: title.clone().unwrap_or_else(|| name.clone()),
     };
+    if ev.models.is_empty() {
+        // A step whose every model is over all the steps: the assembly's episodes report it.
+        return Ok(stages);
+    }
     stages.push(
         Instance::new(
             names::REPORT,
@@ -544,4 +578,83 @@ fn evaluate_stages(
         .published(),
     );
     Ok(stages)
+}
+
+/// A model's plans on a set and their robot check: the inputs they are made from.
+struct Planned<'a> {
+    experiment: &'a Experiment,
+    assembly: Assembly<'a>,
+    /// Its index in `evaluate.models`, and the variant.
+    model: (usize, &'a ModelVariant),
+    set: &'a EvalSet,
+    frames: Upstream<RenderOutput>,
+    /// The network a `finetuned` or `assembly` model plans with.
+    trained: Option<Upstream<TrainedOutput>>,
+    /// The training frames, for `depth_range: training`.
+    training: Option<Upstream<RenderOutput>>,
+}
+
+impl Planned<'_> {
+    /// `policy` and `evaluate`, under these names.
+    fn stages(self, policy: String, evaluate: String) -> Result<[Instance; 2]> {
+        let e = self.experiment;
+        let ev = e.evaluate.as_ref().expect("a set to evaluate on");
+        let (mi, m) = self.model;
+        let at = |key: &str| format!("evaluate.models[{mi}].{key}");
+        let crop_size = match (&m.model, m.crop_size) {
+            (_, Some(c)) => c,
+            (ModelSource::Finetuned | ModelSource::Assembly, None) => e.build.crop_size,
+            (ModelSource::Folder(_), None) => Err(Invalid::new(
+                at("model"),
+                "a model folder needs `crop_size`, the square (px) its training crops were cut \
+                 at",
+            ))?,
+        };
+        let model = match (&m.model, self.trained) {
+            (ModelSource::Folder(dir), _) => PolicyModel::Folder(dir.clone()),
+            (_, Some(model)) => PolicyModel::Trained(model),
+            (_, None) => Err(Invalid::new(
+                at("model"),
+                "`finetuned`, but the experiment has no `finetune`",
+            ))?,
+        };
+        let training = match (ev.policy.depth_range, self.training) {
+            (DepthRange::Sampler, _) => None,
+            (DepthRange::Training, Some(frames)) => Some(frames),
+            (DepthRange::Training, None) => Err(Invalid::new(
+                "evaluate.policy.depth_range",
+                "`training` takes the depths from the training frames, but the experiment has \
+                 no `render`; use `sampler`",
+            ))?,
+        };
+        let (policy, plans) = Instance::produced(
+            policy,
+            PolicyStage {
+                seed: e.seed,
+                policy: ev.policy.clone(),
+                // The policy scores on the CPU.
+                numerics: Numerics::resolve(ev.policy.numerics, DeviceSetting::Cpu)?,
+                crop_size,
+                model,
+                images: self.frames.clone(),
+                frames: self.set.frames,
+                training,
+            },
+        );
+        let evaluate = Instance::new(
+            evaluate,
+            EvaluateStage {
+                model: m.name.clone(),
+                set: self.set.name.clone(),
+                part: self.assembly.part.clone(),
+                gripper: e.gripper.clone(),
+                sampler: e.sampler.clone(),
+                place: self.assembly.place_scene(),
+                robot: e.robot.clone(),
+                frames: self.frames,
+                plans: plans.as_input("plans"),
+            },
+        );
+        Ok([policy, evaluate])
+    }
 }
