@@ -97,6 +97,14 @@ fn main() -> ExitCode {
     if !std::env::args().any(|a| a == "--bench") {
         return ExitCode::SUCCESS;
     }
+    // What a user waits for is a process that loads no libtorch; one that did would measure
+    // libtorch's start (0.5 s), not the engine.
+    let libraries = testbed::elf::needed_libraries(&std::env::current_exe().unwrap());
+    assert!(
+        !testbed::elf::names_libtorch(&libraries),
+        "this bench's command line loads libtorch ({libraries:?}): build.rs must link benches \
+         as it links the binary"
+    );
     let dir = testbed::scratch("bench-engine");
     let p = |path: &Path| path.to_str().unwrap().to_string();
 

@@ -107,12 +107,12 @@ evaluate:
       model: assembly
   sets:
     - name: same-camera
-      title: "The training camera's extrinsics (20 frames)"
+      title: "The training camera's extrinsics ({frames} frames)"
       camera: train
       frames: 20
       first_frame: 1000
     - name: other-camera
-      title: "A different camera (20 frames)"
+      title: "A different camera ({frames} frames)"
       camera: side
       frames: 20
       first_frame: 2000

@@ -38,16 +38,16 @@ evaluate:
       model: {folder: ../models/gqcnn-2.0-base}
       crop_size: 96
     - name: finetuned
-      title: Fine-tuned GQCNN (bracket)
+      title: Fine-tuned GQCNN (this part)
       model: finetuned
   sets:
     - name: same-camera
-      title: "The training camera's extrinsics (100 frames)"
+      title: "The training camera's extrinsics ({frames} frames)"
       camera: train
       frames: 100
       first_frame: 1000
     - name: other-camera
-      title: "A different camera (100 frames)"
+      title: "A different camera ({frames} frames)"
       camera: side
       frames: 100
       first_frame: 2000

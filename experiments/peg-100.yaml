@@ -5,7 +5,7 @@ include: peg.yaml
 evaluate:
   sets:
     - name: same-camera
-      title: "Table 1: the training camera's extrinsics (100 frames)"
+      title: "Table 1: the training camera's extrinsics ({frames} frames)"
       camera: train
       frames: 100
       first_frame: 1000
@@ -13,7 +13,7 @@ evaluate:
         base: {task: 0.65, pick: 1.0, place: 0.65}
         finetuned: {task: 0.9, pick: 1.0, place: 0.9}
     - name: other-camera
-      title: "Table 2: a different camera (100 frames)"
+      title: "Table 2: a different camera ({frames} frames)"
       camera: side
       frames: 100
       first_frame: 2000

@@ -6,7 +6,8 @@
 #   camera's table hits (peg-holds-sweep.yaml, docs/results/holds.md).
 # - render.camera_jitter: the training frames from cameras moved about the training camera,
 #   the camera sweep's lever that made the other camera's picked parts place
-#   (peg-camera-sweep.yaml, docs/results/ablations.md, "Training camera and camera randomisation").
+#   (peg-camera-sweep.yaml; docs/results/ablations.md, its heading "Training camera and camera
+#   randomisation").
 include: peg-100.yaml
 render:
   camera_jitter: {position_m: 0.15, target_m: 0.05}

@@ -109,7 +109,7 @@ evaluate:
     # `paper`: the paper's Tables 1 and 2 (MoveIt Task Constructor, geometry only), printed
     # beside ours.
     - name: same-camera
-      title: "Table 1: the training camera's extrinsics (20 frames)"
+      title: "Table 1: the training camera's extrinsics ({frames} frames)"
       camera: train
       frames: 20
       first_frame: 1000
@@ -117,7 +117,7 @@ evaluate:
         base: {task: 0.65, pick: 1.0, place: 0.65}
         finetuned: {task: 0.9, pick: 1.0, place: 0.9}
     - name: other-camera
-      title: "Table 2: a different camera (40 frames)"
+      title: "Table 2: a different camera ({frames} frames)"
       camera: side
       frames: 40
       first_frame: 2000

@@ -8,6 +8,10 @@ use std::path::Path;
 use orchestrate::engine::FileHasher;
 use orchestrate::stages::AssemblyPipeline;
 
+#[path = "common/elf.rs"]
+mod elf;
+use elf::{names_libtorch, needed_libraries};
+
 /// The code of every file of the engine core, without comments and unit tests.
 fn engine_code() -> Vec<(String, String)> {
     let mut files: Vec<_> = std::fs::read_dir("src/engine")
@@ -82,33 +86,15 @@ fn the_engine_core_names_no_stage_kind() {
     }
 }
 
-/// The shared libraries an ELF binary names (its DT_NEEDED entries), by binutils' `readelf`.
-fn needed_libraries(binary: &str) -> Vec<String> {
-    let out = std::process::Command::new("readelf")
-        .args(["--dynamic", binary])
-        .output()
-        .expect("readelf (binutils, which gcc brings) runs");
-    assert!(out.status.success(), "readelf -d {binary} failed: {out:?}");
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .filter(|l| l.contains("(NEEDED)"))
-        .filter_map(|l| Some(l.split_once('[')?.1.trim_end_matches(']').to_string()))
-        .collect()
-}
-
 #[test]
 fn only_the_worker_binary_links_libtorch() {
     // ARCHITECTURE's invariant: loading libtorch costs a process about 0.3 s, and the
     // orchestrator starts for every command. The worker is the control: it must name them.
-    let libtorch = |libs: &[String]| {
-        libs.iter()
-            .any(|l| l.starts_with("libtorch") || l.starts_with("libc10"))
-    };
-    let orchestrator = needed_libraries(env!("CARGO_BIN_EXE_orchestrate"));
+    let orchestrator = needed_libraries(env!("CARGO_BIN_EXE_orchestrate").as_ref());
     assert!(
-        !orchestrator.is_empty() && !libtorch(&orchestrator),
+        !orchestrator.is_empty() && !names_libtorch(&orchestrator),
         "the orchestrate binary needs {orchestrator:?}"
     );
-    let worker = needed_libraries(env!("CARGO_BIN_EXE_orchestrate-torch"));
-    assert!(libtorch(&worker), "the worker needs only {worker:?}");
+    let worker = needed_libraries(env!("CARGO_BIN_EXE_orchestrate-torch").as_ref());
+    assert!(names_libtorch(&worker), "the worker needs only {worker:?}");
 }

@@ -216,3 +216,42 @@ fn an_absurd_number_in_any_numeric_field_is_refused_at_its_value() {
         wrong.join("\n")
     );
 }
+
+/// `check FILE --set ...`: what a newcomer met with the tutorial's part, each at the value
+/// they gave.
+#[test]
+fn a_newcomers_settings_are_located_and_explained() {
+    let cache = common::scratch("check-newcomer");
+    let hasher = FileHasher::open(cache.join("files.json"));
+    let file = Path::new("docs/tutorial/my-bracket.yaml");
+    let with = |set: &str| {
+        let sets = orchestrate::spec::parse_sets(&[set.to_string()]).unwrap();
+        orchestrate::load::load(&AssemblyPipeline, file, &sets, &hasher)
+    };
+    let error = |set: &str| format!("{:#}", with(set).err().expect(set));
+    // A mesh in millimetres declared in centimetres overlaps the fixture: the message names
+    // the size it was read at and the unit.
+    let e = error("part.mesh.unit=cm");
+    assert!(
+        e.contains("read in `cm`, is 800.0 x 300.0 x 560.0 mm")
+            && e.contains("`part.mesh.unit` is the likely cause"),
+        "{e}"
+    );
+    // A value given with --set inside a mapping of the included file: the error is at --set.
+    let e = error("place.part_pose.position=[0.5, 0.3, 0.0]");
+    assert!(e.starts_with("--set #1:1:26: place.part_pose: "), "{e}");
+    // The schema's own spelling of a list item, and a title that follows the frames.
+    let loaded = with("evaluate.sets[0].frames=2").unwrap();
+    let report = loaded
+        .dag
+        .graph
+        .node_weights()
+        .find(|t| t.stage.kind() == "report")
+        .unwrap();
+    let titles = report.params.to_string();
+    assert!(
+        titles.contains("(2 frames)") && !titles.contains("(100 frames)"),
+        "{titles}"
+    );
+    let _ = std::fs::remove_dir_all(&cache);
+}

@@ -145,3 +145,156 @@ fn anchors_follow_githubs_rule() {
     assert!(a.contains("numerics-the-same-key-the-same-bytes"), "{a:?}");
     assert!(a.contains("table-1") && a.contains("table-1-1") && !a.contains("not"));
 }
+
+/// The `orchestrate` command lines the pages show: in fenced code, a line that starts with the
+/// command; in prose, an inline code span that does. Each as its words, up to a comment.
+fn command_lines(text: &str) -> Vec<Vec<String>> {
+    let mut found = Vec::new();
+    let mut take = |line: &str| {
+        let line = line.trim_start().trim_start_matches("$ ");
+        let Some(rest) = line
+            .strip_prefix("./orchestrate ")
+            .or_else(|| line.strip_prefix("orchestrate "))
+        else {
+            return;
+        };
+        let rest = rest.split(" #").next().unwrap_or_default();
+        found.push(rest.split_whitespace().map(str::to_string).collect());
+    };
+    let mut fenced = false;
+    for line in text.lines() {
+        if line.starts_with("```") {
+            fenced = !fenced;
+        } else if fenced {
+            take(line);
+        } else {
+            for span in line.split('`').skip(1).step_by(2) {
+                take(span);
+            }
+        }
+    }
+    found
+}
+
+/// What `orchestrate [SUBCOMMAND] --help` lists: its subcommands (the top level's) and its
+/// long flags.
+/// None where there is no such subcommand (hidden ones, such as `build-key`, have help too).
+fn help(args: &[&str]) -> Option<(BTreeSet<String>, BTreeSet<String>)> {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_orchestrate"))
+        .args(args)
+        .arg("--help")
+        .output()
+        .unwrap();
+    if !out.status.success() {
+        return None;
+    }
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let mut commands = BTreeSet::new();
+    let mut in_commands = false;
+    for line in text.lines() {
+        if line.ends_with(':') && !line.starts_with(' ') {
+            in_commands = line == "Commands:";
+        } else if in_commands && let Some(word) = line.split_whitespace().next() {
+            commands.insert(word.to_string());
+        }
+    }
+    let flags = text
+        .split(|c: char| c.is_whitespace() || c == ',' || c == '=' || c == '[' || c == '<')
+        .filter(|w| w.starts_with("--") && w.len() > 2)
+        .map(str::to_string)
+        .collect();
+    Some((commands, flags))
+}
+
+#[test]
+fn every_command_and_flag_the_docs_show_exists() {
+    let (commands, global) = help(&[]).unwrap();
+    assert!(
+        commands.contains("run") && global.contains("--set"),
+        "{commands:?} {global:?}"
+    );
+    let mut wrong = Vec::new();
+    let mut shown = 0;
+    for page in pages() {
+        let text = std::fs::read_to_string(&page).unwrap();
+        for words in command_lines(&text) {
+            let Some(command) = words.first() else {
+                continue;
+            };
+            shown += 1;
+            let Some((_, flags)) = help(&[command]) else {
+                wrong.push(format!(
+                    "{}: `orchestrate {command}`: no such command",
+                    page.display()
+                ));
+                continue;
+            };
+            for flag in words.iter().filter(|w| w.starts_with("--")) {
+                let flag = flag
+                    .split('=')
+                    .next()
+                    .unwrap()
+                    .trim_end_matches([']', '`', ',']);
+                if !flags.contains(flag) && !global.contains(flag) {
+                    wrong.push(format!(
+                        "{}: `orchestrate {command} {flag}`: no such flag",
+                        page.display()
+                    ));
+                }
+            }
+        }
+    }
+    assert!(shown >= 30, "only {shown} command lines found");
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}
+
+/// The experiment files a page names, as paths from the repository's root.
+fn named_experiments(text: &str) -> BTreeSet<PathBuf> {
+    let mut found = BTreeSet::new();
+    for prefix in ["experiments/", "docs/tutorial/"] {
+        for (at, _) in text.match_indices(prefix) {
+            let name: String = text[at..]
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || "/_.-".contains(*c))
+                .collect();
+            if let Some(file) = name.strip_suffix('.').map_or(Some(name.as_str()), Some)
+                && file.ends_with(".yaml")
+            {
+                found.insert(PathBuf::from(file));
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn every_experiment_a_page_names_exists_and_passes_check() {
+    let files = orchestrate::engine::FileHasher::open(
+        std::env::temp_dir().join(format!("orchestrate-docs-{}.json", std::process::id())),
+    );
+    let mut named = BTreeSet::new();
+    for page in pages() {
+        named.extend(named_experiments(&std::fs::read_to_string(&page).unwrap()));
+    }
+    assert!(named.len() >= 10, "{named:?}");
+    let mut wrong = Vec::new();
+    for file in &named {
+        let stem = file.file_stem().unwrap().to_string_lossy();
+        if stem.chars().all(|c| c.is_ascii_uppercase() || c == '_') {
+            continue; // a placeholder: `experiments/SWEEP.yaml`
+        }
+        if file.starts_with("experiments/parts") {
+            // A part's file, which experiments include.
+            if !file.exists() {
+                wrong.push(format!("{}: no such file", file.display()));
+            }
+            continue;
+        }
+        if let Err(e) =
+            orchestrate::load::load(&orchestrate::stages::AssemblyPipeline, file, &[], &files)
+        {
+            wrong.push(format!("{}: {e:#}", file.display()));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}

@@ -278,12 +278,28 @@ fn gc_beside_a_run_never_takes_its_staging_folder() {
     }
 }
 
+/// This binary stands in for `orchestrate` (here and in `cargo bench --bench engine`), so it
+/// must start as lightly: build.rs links tests and benches as it links the binary.
+fn the_testbed_command_line_loads_no_libtorch() {
+    let me = std::env::current_exe().unwrap();
+    let libraries = testbed::elf::needed_libraries(&me);
+    assert!(
+        !libraries.is_empty() && !testbed::elf::names_libtorch(&libraries),
+        "{} needs {libraries:?}",
+        me.display()
+    );
+}
+
 fn main() -> ExitCode {
     if std::env::var_os(CHILD_ENV).is_some() {
         let args = std::iter::once("orchestrate".into()).chain(std::env::args_os().skip(1));
         return orchestrate::main_with(&Testbed, args);
     }
-    let tests: [(&str, fn()); 4] = [
+    let tests: [(&str, fn()); 5] = [
+        (
+            "the_testbed_command_line_loads_no_libtorch",
+            the_testbed_command_line_loads_no_libtorch,
+        ),
         (
             "sigkill_in_the_middle_of_a_stage_leaves_no_artifact",
             sigkill_in_the_middle_of_a_stage_leaves_no_artifact,

@@ -28,10 +28,19 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use crate::engine::{self, Pipeline, Store};
 use crate::spec::{self, Override};
 
+/// The crate's version and the commit it was built from (`build.rs`), as Rust tools print it:
+/// `0.3.0 (fbb5d13 2026-12-22)`.
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (",
+    env!("ORCHESTRATE_COMMIT"),
+    ")"
+);
+
 #[derive(Parser, Debug)]
 #[command(
     name = "orchestrate",
-    version,
+    version = VERSION,
     about = "Task-specific grasp data, GQCNN fine-tuning and evaluation as a cached DAG"
 )]
 pub struct Cli {

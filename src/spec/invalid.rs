@@ -143,9 +143,32 @@ pub fn locate(tree: &Node, invalid: &Invalid) -> SpecError {
             None => break,
         }
     }
+    // A setting made of several values, some given with `--set`: the user's own value is the
+    // likelier cause than the file's line of the mapping it went into.
+    let origin = given_on_the_command_line(node).unwrap_or(&node.origin);
     SpecError::new(invalid.message.clone())
-        .at(node.origin.clone())
+        .at(origin.clone())
         .in_path(&invalid.path)
+}
+
+/// The origin of the first value within `node` that `--set` gave, if `node` is not one itself.
+fn given_on_the_command_line(node: &Node) -> Option<&super::tree::Origin> {
+    let from_set = |n: &Node| n.origin.source.starts_with(super::overrides::SET_SOURCE);
+    if from_set(node) {
+        return None;
+    }
+    let children: Vec<&Node> = match &node.value {
+        super::tree::Value::Map(entries) => entries.iter().map(|e| &e.value).collect(),
+        super::tree::Value::Seq(items) => items.iter().collect(),
+        _ => Vec::new(),
+    };
+    children.into_iter().find_map(|c| {
+        if from_set(c) {
+            Some(&c.origin)
+        } else {
+            given_on_the_command_line(c)
+        }
+    })
 }
 
 enum Segment<'a> {

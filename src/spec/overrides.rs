@@ -6,6 +6,9 @@ use super::error::SpecError;
 use super::include::join;
 use super::tree::{Entry, Node, Origin, Value, parse};
 
+/// What the origin of a value given with `--set` names as its source, before its index.
+pub const SET_SOURCE: &str = "--set #";
+
 /// `path.to.key=value` from the command line, the value in YAML syntax.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Override {
@@ -15,7 +18,7 @@ pub struct Override {
 
 /// Parses the `index`-th `--set` argument (1-based, so errors can say which one).
 pub fn parse_set(arg: &str, index: usize) -> Result<Override, SpecError> {
-    let source: Arc<str> = Arc::from(format!("--set #{index}"));
+    let source: Arc<str> = Arc::from(format!("{SET_SOURCE}{index}"));
     let at = |column: usize| Origin::new(&source, 1, column as u32 + 1);
     let Some((path, value)) = arg.split_once('=') else {
         return Err(
@@ -38,7 +41,9 @@ fn path_len(arg: &str) -> usize {
     arg.find('=').unwrap_or(arg.len())
 }
 
-/// Splits `a.b.c` into segments; an error gives the column of the fault.
+/// Splits `a.b.c` into segments, a list item by its index as the schema writes it
+/// (`sets[0].frames`) or as a segment of its own (`sets.0.frames`); an error gives the column
+/// of the fault.
 pub fn parse_path(text: &str) -> Result<Vec<String>, (usize, String)> {
     let mut segments = Vec::new();
     let mut column = 0;
@@ -49,13 +54,31 @@ pub fn parse_path(text: &str) -> Result<Vec<String>, (usize, String)> {
                 "empty key in the path (two dots, or a dot at an end)".into(),
             ));
         }
-        if let Some(bad) = segment
+        let (key, mut indices) = segment.split_at(segment.find('[').unwrap_or(segment.len()));
+        if let Some(bad) = key
             .chars()
             .find(|c| !(c.is_alphanumeric() || *c == '_' || *c == '-'))
         {
-            return Err((column, format!("`{bad}` cannot be part of a key")));
+            let at = column + key.find(bad).unwrap_or(0);
+            return Err((at, format!("`{bad}` cannot be part of a key")));
         }
-        segments.push(segment.to_string());
+        if key.is_empty() {
+            return Err((column, "an index needs its list's key before it".into()));
+        }
+        segments.push(key.to_string());
+        let mut at = column + key.len();
+        while !indices.is_empty() {
+            let index = indices
+                .strip_prefix('[')
+                .and_then(|rest| rest.split_once(']'))
+                .filter(|(i, _)| !i.is_empty() && i.chars().all(|c| c.is_ascii_digit()));
+            let Some((index, rest)) = index else {
+                return Err((at, "a list index is written `[N]`, N a number".into()));
+            };
+            segments.push(index.to_string());
+            at += index.len() + 2;
+            indices = rest;
+        }
         column += segment.len() + 1;
     }
     Ok(segments)
@@ -159,6 +182,31 @@ mod tests {
         assert_eq!(&*err.origin.clone().unwrap().source, "--set #3", "{err}");
         let err = parse_set("a b=1", 4).unwrap_err();
         assert!(err.message.contains("` ` cannot be part of a key"), "{err}");
+    }
+
+    #[test]
+    fn a_list_item_is_addressed_as_the_schema_writes_it_or_by_a_segment() {
+        let path = |t| parse_path(t).map_err(|(c, m)| format!("{c}: {m}"));
+        assert_eq!(path("sets[0].frames").unwrap(), ["sets", "0", "frames"]);
+        assert_eq!(path("sets.0.frames").unwrap(), ["sets", "0", "frames"]);
+        assert_eq!(path("m[1][2]").unwrap(), ["m", "1", "2"]);
+        assert_eq!(
+            path("sets[x].frames").unwrap_err(),
+            "4: a list index is written `[N]`, N a number"
+        );
+        assert_eq!(
+            path("sets[0.frames").unwrap_err(),
+            "4: a list index is written `[N]`, N a number"
+        );
+        assert!(path("[0]").unwrap_err().contains("needs its list's key"));
+        assert_eq!(path("a.b$c").unwrap_err(), "3: `$` cannot be part of a key");
+        let mut root = tree("l: [{x: 1}, {x: 2}]\n");
+        let o = parse_set("l[1].x=5", 1).unwrap();
+        set(&mut root, &o.path, o.value).unwrap();
+        let Value::Seq(items) = &root.get("l").unwrap().value else {
+            panic!()
+        };
+        assert_eq!(items[1].get("x").unwrap().value, Value::Int(5));
     }
 
     #[test]

@@ -94,6 +94,18 @@ impl Experiment {
             expect("evaluate.sets", !ev.sets.is_empty(), || {
                 "needs at least one entry".to_string()
             })?;
+            let titles = ev.models.iter().map(|m| ("models", &m.title, None));
+            let titles = titles.chain(ev.sets.iter().map(|s| ("sets", &s.title, Some(s.frames))));
+            let mut index = BTreeMap::<&str, usize>::new();
+            for (list, title, frames) in titles {
+                let i = index.entry(list).or_default();
+                let at = format!("evaluate.{list}[{i}].title");
+                *i += 1;
+                if let Some(t) = title {
+                    super::evaluate::expand_title(t, frames, "part")
+                        .map_err(|e| Invalid::new(at, e))?;
+                }
+            }
             for (j, m) in ev.models.iter().enumerate() {
                 let at = format!("evaluate.models[{j}]");
                 match m.model {
@@ -210,9 +222,21 @@ impl Experiment {
             };
             Invalid::new(at, format!("{e:#}"))
         })?;
+        // A mesh of another unit than declared is no longer the part's size: a scene refusal
+        // of it names its size and the unit it was read in.
+        let mut size_note = String::new();
         if let PartSpec::Mesh(m) = task.part {
             let (lo, hi) = solid.aabb();
-            let side = (hi - lo).max_element();
+            let extent = hi - lo;
+            size_note = format!(
+                " (the part, read in `{}`, is {:.1} x {:.1} x {:.1} mm; if that is not its \
+                 size, `part.mesh.unit` is the likely cause)",
+                m.unit.symbol(),
+                extent.x * 1e3,
+                extent.y * 1e3,
+                extent.z * 1e3
+            );
+            let side = extent.max_element();
             let hint = if side > PART_SIDE_M[1] {
                 m.unit.smaller()
             } else if side < PART_SIDE_M[0] {
@@ -251,11 +275,11 @@ impl Experiment {
         let pick = task
             .pick_scene()
             .build(&solid)
-            .map_err(|e| Invalid::new("pick.resting", format!("{e:#}")))?;
+            .map_err(|e| Invalid::new("pick.resting", format!("{e:#}{size_note}")))?;
         let place = task
             .place_scene()
             .build(&solid)
-            .map_err(|e| Invalid::new("place.part_pose", format!("{e:#}")))?;
+            .map_err(|e| Invalid::new("place.part_pose", format!("{e:#}{size_note}")))?;
         if let Some((name, gap)) = place
             .nearest_obstacle(&solid)
             .map_err(|e| Invalid::new("place.obstacles", format!("{e:#}")))?
@@ -266,7 +290,7 @@ impl Experiment {
                 format!(
                     "the part touches nothing in its place pose: the nearest obstacle, \
                      `{name}`, is {:.1} mm away, so the part would fall when the hand lets go; \
-                     set it on its support (at most {:.0} mm above)",
+                     set it on its support (at most {:.0} mm above){size_note}",
                     gap * 1e3,
                     SUPPORT_GAP * 1e3
                 ),

@@ -112,7 +112,8 @@ pub struct EvaluateSpec {
 pub struct ModelVariant {
     /// Names the stages (`policy.<name>.<set>`); letters, digits, `-` and `_`.
     pub name: String,
-    /// The row's label in the tables [default: the name].
+    /// The row's label in the tables [default: the name]; `{part}` is the part's name (its
+    /// mesh file's stem).
     #[serde(default)]
     pub title: Option<String>,
     pub model: ModelSource,
@@ -137,7 +138,8 @@ pub enum ModelSource {
 pub struct EvalSet {
     /// Names the stages (`render.<name>`); letters, digits, `-` and `_`.
     pub name: String,
-    /// The table's heading [default: the name].
+    /// The table's heading [default: the name]; `{frames}` is the set's frame count, `{part}`
+    /// the part's name.
     #[serde(default)]
     pub title: Option<String>,
     /// A camera setup in `cameras`.
@@ -154,6 +156,36 @@ pub struct EvalSet {
     /// The paper's rates on this set by model name, printed beside ours.
     #[serde(default)]
     pub paper: BTreeMap<String, Reference>,
+}
+
+/// A title as the tables print it, `{frames}` (a set's frame count) and `{part}` (the part's
+/// name) filled in, so that a file including another and changing them keeps its titles true.
+pub fn expand_title(template: &str, frames: Option<u64>, part: &str) -> Result<String, String> {
+    let mut out = String::new();
+    let mut rest = template;
+    while let Some(open) = rest.find('{') {
+        out.push_str(&rest[..open]);
+        let Some(close) = rest[open..].find('}') else {
+            return Err(format!("`{template}`: a `{{` without its `}}`"));
+        };
+        match (&rest[open + 1..open + close], frames) {
+            ("part", _) => out.push_str(part),
+            ("frames", Some(n)) => out.push_str(&n.to_string()),
+            (name, _) => {
+                let known = if frames.is_some() {
+                    "`{frames}` (the set's frame count) and `{part}` (the part's name)"
+                } else {
+                    "`{part}` (the part's name)"
+                };
+                return Err(format!(
+                    "`{{{name}}}` is not known here; a title may hold {known}"
+                ));
+            }
+        }
+        rest = &rest[open + close + 1..];
+    }
+    out.push_str(rest);
+    Ok(out)
 }
 
 /// A name that can sit between the dots of a stage name.
@@ -381,4 +413,28 @@ fn rates(r: &Rates) -> String {
         one("pick", &r.pick),
         one("place", &r.place)
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_title_states_the_settings_it_is_given() {
+        let set = |t| expand_title(t, Some(2), "my-part");
+        assert_eq!(
+            set("A camera ({frames} frames)").unwrap(),
+            "A camera (2 frames)"
+        );
+        assert_eq!(set("Fine-tuned ({part})").unwrap(), "Fine-tuned (my-part)");
+        assert_eq!(set("no braces").unwrap(), "no braces");
+        assert!(
+            set("({frame} frames)")
+                .unwrap_err()
+                .contains("`{frame}` is not known")
+        );
+        assert!(set("({frames frames)").unwrap_err().contains("without its"));
+        let model = expand_title("({frames})", None, "p").unwrap_err();
+        assert!(model.contains("may hold `{part}`"), "{model}");
+    }
 }

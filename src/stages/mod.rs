@@ -298,6 +298,18 @@ impl PartSpec {
         }
     }
 
+    /// What a title's `{part}` says: a mesh's file stem, else "part".
+    pub fn name(&self) -> String {
+        match self {
+            PartSpec::Mesh(m) => m
+                .file
+                .as_path()
+                .file_stem()
+                .map_or("part".into(), |s| s.to_string_lossy().into_owned()),
+            PartSpec::Parts(_) => "part".into(),
+        }
+    }
+
     fn params(&self) -> PartParams<'_> {
         match self {
             PartSpec::Parts(parts) => PartParams::Parts(parts),

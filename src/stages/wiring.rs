@@ -187,10 +187,8 @@ impl Pipeline for AssemblyPipeline {
                 }
             }
         }
-        let titled = |name: &String, title: &Option<String>| report::Titled {
-            name: name.clone(),
-            title: title.clone().unwrap_or_else(|| name.clone()),
-        };
+        // An assembly's titles speak of all its parts.
+        let (models, sets) = titles(ev, "every part")?;
         stages.push(
             Instance::new(
                 names::EPISODES,
@@ -199,12 +197,8 @@ impl Pipeline for AssemblyPipeline {
                         .iter()
                         .map(|s| (s.label.to_string(), step_name(s)))
                         .collect(),
-                    models: ev
-                        .models
-                        .iter()
-                        .map(|m| titled(&m.name, &m.title))
-                        .collect(),
-                    sets: ev.sets.iter().map(|s| titled(&s.name, &s.title)).collect(),
+                    models,
+                    sets,
                     evaluation_task: names::evaluate,
                     over_steps: OverSteps {
                         models: over_steps.iter().map(|(_, m)| m.name.clone()).collect(),
@@ -547,10 +541,7 @@ fn evaluate_stages(
             )?);
         }
     }
-    let titled = |name: &String, title: &Option<String>| report::Titled {
-        name: name.clone(),
-        title: title.clone().unwrap_or_else(|| name.clone()),
-    };
+    let (models, sets) = titles(ev, &assembly.part.name())?;
     if ev.models.is_empty() {
         // A step whose every model is over all the steps: the assembly's episodes report it.
         return Ok(stages);
@@ -559,16 +550,13 @@ fn evaluate_stages(
         Instance::new(
             names::REPORT,
             ReportStage {
-                models: ev
-                    .models
-                    .iter()
-                    .map(|m| titled(&m.name, &m.title))
-                    .collect(),
+                models,
                 sets: ev
                     .sets
                     .iter()
-                    .map(|s| report::ReportSet {
-                        set: titled(&s.name, &s.title),
+                    .zip(sets)
+                    .map(|(s, set)| report::ReportSet {
+                        set,
                         paper: s.paper.clone(),
                     })
                     .collect(),
@@ -578,6 +566,28 @@ fn evaluate_stages(
         .published(),
     );
     Ok(stages)
+}
+
+/// The tables' titles of the models and the sets, their `{frames}` and `{part}` filled in.
+fn titles(ev: &EvaluateSpec, part: &str) -> Result<(Vec<report::Titled>, Vec<report::Titled>)> {
+    let titled = |list: &str, i: usize, name: &String, title: &Option<String>, frames| {
+        let title = match title {
+            Some(t) => evaluate::expand_title(t, frames, part)
+                .map_err(|e| Invalid::new(format!("evaluate.{list}[{i}].title"), e))?,
+            None => name.clone(),
+        };
+        Ok::<_, Invalid>(report::Titled {
+            name: name.clone(),
+            title,
+        })
+    };
+    let models = (ev.models.iter().enumerate())
+        .map(|(i, m)| titled("models", i, &m.name, &m.title, None))
+        .collect::<Result<_, _>>()?;
+    let sets = (ev.sets.iter().enumerate())
+        .map(|(i, s)| titled("sets", i, &s.name, &s.title, Some(s.frames)))
+        .collect::<Result<_, _>>()?;
+    Ok((models, sets))
 }
 
 /// A model's plans on a set and their robot check: the inputs they are made from.

@@ -12,6 +12,8 @@
 //! that a killed run leaves something half-written behind in staging.
 #![allow(dead_code)]
 
+#[path = "../common/elf.rs"]
+pub mod elf;
 #[path = "../common/scratch.rs"]
 mod scratch;
 #[allow(unused_imports)] // `scratch_in` is the benchmark's.
