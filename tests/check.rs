@@ -250,7 +250,7 @@ fn a_newcomers_settings_are_located_and_explained() {
         .unwrap();
     let titles = report.params.to_string();
     assert!(
-        titles.contains("(2 frames)") && !titles.contains("(100 frames)"),
+        titles.contains("extrinsics (2 frames)") && titles.contains("camera (100 frames)"),
         "{titles}"
     );
     let _ = std::fs::remove_dir_all(&cache);
