@@ -181,6 +181,20 @@ fn plan_show_gc_and_status_speak_json_and_text() {
         text.contains("\"stage\": \"step\"") && text.contains("log:"),
         "{text}"
     );
+    // The label `plan` prints names the artifact last built for it.
+    let label = plan["tasks"][0]["label"].as_str().unwrap().to_string();
+    let by_label = String::from_utf8(output(&["show", &label, "--cache", c]).stdout).unwrap();
+    assert_eq!(by_label, text, "show {label}");
+    let unknown = Command::new(std::env::current_exe().unwrap())
+        .env(CHILD_ENV, "1")
+        .args(["show", "exp/nothing", "--cache", c])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&unknown.stderr);
+    assert!(
+        !unknown.status.success() && err.contains("no artifact was built for `exp/nothing`"),
+        "{err}"
+    );
 
     let graph =
         String::from_utf8(output(&["graph", path(&file), "--format", "mermaid"]).stdout).unwrap();

@@ -135,7 +135,8 @@ enum Command {
     },
     /// Show an artifact's manifest and where its log and outputs are
     Show {
-        /// The key, or a unique prefix of at least 4 hex digits
+        /// The key (a unique prefix of at least 4 hex digits), or a stage instance's label as
+        /// `plan` prints it (`peg/sample.place`): the artifact last built for it
         key: String,
     },
     /// Delete every artifact that none of the given experiments reaches
@@ -256,6 +257,41 @@ struct Global {
     set_args: Vec<String>,
 }
 
+impl Global {
+    /// `orchestrate COMMAND FILE` as this command was given it: the same folders and `--set`s,
+    /// so that a suggestion to run it builds what this command looked at.
+    fn command_line(&self, command: &str, file: &std::path::Path) -> String {
+        let mut words = vec![
+            "orchestrate".to_string(),
+            command.to_string(),
+            shell_word(&file.display().to_string()),
+        ];
+        for (flag, dir, default) in [
+            ("--cache", &self.cache, "cache"),
+            ("--reports", &self.reports, "reports"),
+        ] {
+            if dir.as_path() != std::path::Path::new(default) {
+                words.extend([flag.to_string(), shell_word(&dir.display().to_string())]);
+            }
+        }
+        for set in &self.set_args {
+            words.extend(["--set".to_string(), shell_word(set)]);
+        }
+        words.join(" ")
+    }
+}
+
+/// `word` as a POSIX shell reads it back: as it is when nothing in it is special, else in
+/// single quotes.
+fn shell_word(word: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || "_-./=:,@+%".contains(c);
+    if !word.is_empty() && word.chars().all(plain) {
+        word.to_string()
+    } else {
+        format!("'{}'", word.replace('\'', r"'\''"))
+    }
+}
+
 fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
     let global = Global {
         cache: cli.cache.clone().unwrap_or_else(|| PathBuf::from("cache")),
@@ -355,6 +391,24 @@ mod tests {
         assert_eq!(
             Cli::try_parse_from(&args).unwrap().sets(),
             vec!["finetune=null", "evaluate=null", "seed=3"]
+        );
+    }
+
+    #[test]
+    fn a_suggested_command_keeps_the_folders_and_sets_given() {
+        let global = Global {
+            cache: PathBuf::from("/tmp/my cache"),
+            reports: PathBuf::from("reports"),
+            sets: Vec::new(),
+            set_args: vec![
+                "render.frames=2".into(),
+                "evaluate.sets[0].title=It's".into(),
+            ],
+        };
+        assert_eq!(
+            global.command_line("run", std::path::Path::new("my-part.yaml")),
+            "orchestrate run my-part.yaml --cache '/tmp/my cache' --set render.frames=2 --set \
+             'evaluate.sets[0].title=It'\\''s'"
         );
     }
 }

@@ -18,8 +18,8 @@ pub(super) fn report<P: Pipeline>(pipeline: &P, global: &Global, file: &Path) ->
         return Ok(ExitCode::SUCCESS);
     }
     eprintln!(
-        "still missing (`orchestrate run {}` builds them):",
-        file.display()
+        "still missing (`{}` builds them):",
+        global.command_line("run", file)
     );
     for line in &missing {
         eprintln!("  {line}");

@@ -1,4 +1,4 @@
-//! `show KEY`: what an artifact's stage found, its manifest, and where its files are.
+//! `show KEY|LABEL`: what an artifact's stage found, its manifest, and where its files are.
 
 use anyhow::{Context as _, Result};
 
@@ -7,7 +7,17 @@ use crate::engine::{Pipeline, Store};
 
 pub(super) fn show<P: Pipeline>(pipeline: &P, global: &Global, key: &str) -> Result<()> {
     let store = Store::open(&global.cache)?;
-    let key = store.resolve_prefix(key)?;
+    let key = if key.chars().all(|c| c.is_ascii_hexdigit()) {
+        store.resolve_prefix(key)?
+    } else {
+        store.last_key(key).with_context(|| {
+            format!(
+                "no artifact was built for `{key}` in {} (give a stage instance's label as \
+                 `plan` prints it, or a key)",
+                store.root().display()
+            )
+        })?
+    };
     let manifest = store.manifest(&key)?;
     println!(
         "{} ({} v{}), built in {:.1} s",

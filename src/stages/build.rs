@@ -449,14 +449,16 @@ fn built(b: &BuildRecord) -> Vec<String> {
     let d = &b.dataset;
     let mut lines = vec![format!(
         "{} frames, {} grasps in them: {} datapoints, {} positive ({:.2}%); {} to train, {} to \
-         validate",
+         validate: every datapoint of {} whole frames (the split holds out `build.val_fraction` \
+         of the frames that have datapoints, rounded, at least one)",
         b.frames,
         b.grasps,
         d.datapoints,
         d.positives,
         100.0 * d.positive_rate,
         d.train,
-        d.val
+        d.val,
+        d.val_groups.len()
     )];
     if let Some(depths) = &b.depths {
         lines.push(format!(

@@ -88,12 +88,42 @@ pub struct AssemblyPipeline;
 #[derive(schemars::JsonSchema)]
 #[expect(dead_code, reason = "never built: only its schema is read")]
 struct ExperimentFile {
+    /// Files merged under this mapping in order, key by key, this file's own keys winning: a
+    /// path or a list of paths, relative to this file. Any mapping may have one (`part:
+    /// {include: parts/peg.yaml}`).
+    #[serde(default)]
+    include: Option<Include>,
+    /// Variants of this experiment, each the file with other values at key paths (the spec
+    /// layer expands them before anything else is read).
+    #[serde(default)]
+    sweep: Option<Sweep>,
     #[serde(flatten)]
     experiment: Experiment,
     /// How `run --executor slurm` submits the stages (partition, account, resources); no
     /// part of any key, and the same for every variant of a sweep.
     #[serde(default)]
     executor: crate::slurm::SlurmSpec,
+}
+
+#[derive(schemars::JsonSchema)]
+#[serde(untagged)]
+#[expect(dead_code, reason = "never built: only its schema is read")]
+enum Include {
+    One(String),
+    Many(Vec<String>),
+}
+
+#[derive(schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+#[expect(dead_code, reason = "never built: only its schema is read")]
+struct Sweep {
+    /// Every combination of the lists' values: `build.crop_size: [64, 128]`, a key path to a
+    /// list of values (a list item by its index, `evaluate.sets[0].frames`).
+    #[serde(default)]
+    grid: std::collections::BTreeMap<String, Vec<serde_json::Value>>,
+    /// Lists of one length in lockstep: the i-th values of every key go together.
+    #[serde(default)]
+    zip: std::collections::BTreeMap<String, Vec<serde_json::Value>>,
 }
 
 impl Pipeline for AssemblyPipeline {
