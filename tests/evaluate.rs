@@ -79,6 +79,15 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         "{tables}"
     );
     assert!(reports.join("peg/sheets/base.tiny.png").is_file());
+    // The same as a page for a browser: the tables as HTML, the sheet shown.
+    let page = std::fs::read_to_string(reports.join("peg/index.html")).unwrap();
+    assert!(
+        page.starts_with("<!DOCTYPE html>")
+            && page.contains("<h3>Two frames</h3>")
+            && page.contains("<td>Shipped base</td>")
+            && page.contains("<img src=\"sheets/base.tiny.png\" alt=\"Shipped base\""),
+        "{page}"
+    );
     let csv = std::fs::read_to_string(reports.join("peg/tables.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 2 * 3);
 

@@ -150,8 +150,11 @@ pub fn contact_sheet(tiles: &[Canvas], columns: usize) -> Canvas {
     sheet
 }
 
-/// The side of a trial's tile (px): the part and the hand's opening fit at the peg's depths.
+/// The side of the image region a trial's tile shows (px): the part and the hand's opening
+/// fit at the peg's depths.
 pub const TILE: usize = 160;
+/// Each image pixel is this many tile pixels a side, so the part and the jaw can be seen.
+const ZOOM: usize = 2;
 
 /// A frame's depth image, its mask and the camera that took it.
 pub struct DepthFrame<'a> {
@@ -194,14 +197,16 @@ pub fn trial_tile(frame: &DepthFrame, trial: &Trial, opening: f64) -> Canvas {
         .filter(|p| p.1 == PART_ID)
         .map(|p| p.0)
         .fold(far - 0.02, f64::min);
-    let mut tile = Canvas::new(TILE, TILE);
-    for y in 0..TILE {
-        for x in 0..TILE {
-            if let Some((d, _)) = at(x, y) {
+    let side = TILE * ZOOM;
+    let mut tile = Canvas::new(side, side);
+    for y in 0..side {
+        for x in 0..side {
+            if let Some((d, _)) = at(x / ZOOM, y / ZOOM) {
                 tile.set(x as i64, y as i64, depth_colour(d, near, far));
             }
         }
     }
+    let zoom = ZOOM as f64;
     let colour = match trial.standing() {
         Standing::Both => GREEN,
         Standing::GeometricOnly => AMBER,
@@ -209,38 +214,46 @@ pub fn trial_tile(frame: &DepthFrame, trial: &Trial, opening: f64) -> Canvas {
     };
     if let Some(g) = trial.grasp {
         let (c, s) = (g.angle.cos(), g.angle.sin());
-        let (u, v) = (g.u - x0 as f64, g.v - y0 as f64);
+        // Pixel centres, in the zoomed tile.
+        let (u, v) = (
+            (g.u - x0 as f64 + 0.5) * zoom,
+            (g.v - y0 as f64 + 0.5) * zoom,
+        );
         let along = |m: f64| {
             let (pu, pv) = g.jaw_pixel(frame.intrinsics.fx, m);
-            (pu - x0 as f64, pv - y0 as f64)
+            ((pu - x0 as f64 + 0.5) * zoom, (pv - y0 as f64 + 0.5) * zoom)
         };
-        tile.line(along(-opening / 2.0), along(opening / 2.0), 2, colour);
+        tile.line(along(-opening / 2.0), along(opening / 2.0), 3, colour);
         if let Some(width) = trial.width {
             for side in [-1.0, 1.0] {
                 let (px, py) = along(side * width / 2.0);
-                let tick = 5.0;
+                let tick = 5.0 * zoom;
                 tile.line(
                     (px - tick * s, py + tick * c),
                     (px + tick * s, py - tick * c),
-                    2,
+                    3,
                     colour,
                 );
             }
         }
-        tile.disc((u, v), 3.0, WHITE);
+        tile.disc((u, v), 3.0 * zoom, WHITE);
     }
-    tile.text(2, 2, &format!("{}", trial.frame), WHITE);
-    let step = |v: &Verdict| v.failed.map_or_else(|| "ok".to_string(), |s| s.name());
+    tile.text(4, 4, &format!("frame {}", trial.frame), WHITE);
+    let verdict = |v: &Verdict| {
+        v.failed
+            .map_or_else(|| "ok".to_string(), |s| format!("fails at {}", s.name()))
+    };
+    let bottom = side as i64;
     tile.text(
-        2,
-        TILE as i64 - 21,
-        &format!("geo {}", step(&trial.geometric)),
+        4,
+        bottom - 24,
+        &format!("geometric: {}", verdict(&trial.geometric)),
         colour,
     );
     tile.text(
-        2,
-        TILE as i64 - 10,
-        &format!("phy {}", step(&trial.physical)),
+        4,
+        bottom - 12,
+        &format!("physical: {}", verdict(&trial.physical)),
         colour,
     );
     tile
@@ -289,6 +302,39 @@ mod tests {
         assert_eq!(depth_colour(0.7, 0.6, 0.7), [48, 18, 59]);
         assert_eq!(depth_colour(0.9, 0.6, 0.7), [48, 18, 59]);
         assert_eq!(depth_colour(0.65, 0.6, 0.7), [220, 220, 70]);
+    }
+
+    #[test]
+    fn a_trial_tile_is_zoomed_and_spells_its_verdicts() {
+        let (rows, cols) = (200, 240);
+        let depth = vec![0.7f32; rows * cols];
+        let mask = vec![0u8; rows * cols];
+        let k = Intrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 120.0,
+            cy: 100.0,
+            width: cols as u32,
+            height: rows as u32,
+        };
+        let frame = DepthFrame {
+            depth: &depth,
+            shape: [rows, cols],
+            mask: &mask,
+            intrinsics: &k,
+        };
+        let tile = trial_tile(&frame, &crate::evaluate::Trial::unplanned(1003), 0.08);
+        assert_eq!((tile.width, tile.height), (TILE * ZOOM, TILE * ZOOM));
+        // "frame 1003" on top, the two criteria below, in the trial's colour (red: neither).
+        let lit = |y: usize, c: Colour| (0..tile.width).filter(|&x| tile.get(x, y) == c).count();
+        assert!(lit(8, WHITE) > 0);
+        let bottom = tile.height;
+        assert!(lit(bottom - 20, RED) > 0 && lit(bottom - 8, RED) > 0);
+        // "geometric: fails at plan" is 24 glyphs wide, about 192 px of the 320.
+        let last = (0..tile.width)
+            .rev()
+            .find(|&x| tile.get(x, bottom - 20) == RED);
+        assert!(last.is_some_and(|x| (150..220).contains(&x)), "{last:?}");
     }
 
     #[test]

@@ -121,6 +121,27 @@ pub fn markdown(tables: &[Table]) -> String {
     out
 }
 
+/// The style of the reports' HTML pages (an experiment's and a sweep's).
+pub(crate) const PAGE_STYLE: &str = "body{font-family:sans-serif;margin:2em;max-width:80em}\
+    table{border-collapse:collapse;font-size:90%}\
+    td,th{border:1px solid #bbb;padding:.25em .5em;text-align:left}\
+    .missing{color:#a33} figure{display:inline-block;margin:.5em}\
+    img.sheet{max-width:100%}";
+
+/// `index.html`: an experiment's tables as one page a browser opens offline, made from their
+/// Markdown (so the two say the same), the contact sheets beside it.
+pub fn html_page(title: &str, markdown: &str) -> String {
+    use pulldown_cmark::{Options, Parser, html};
+    let page = format!("# {title}\n\n{markdown}");
+    let mut body = String::new();
+    html::push_html(&mut body, Parser::new_ext(&page, Options::ENABLE_TABLES));
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>orchestrate: \
+         the evaluation</title><style>{PAGE_STYLE} img{{max-width:100%}}</style></head><body>\n\
+         {body}</body></html>\n"
+    )
+}
+
 /// A criterion's failures, most frequent cause first: `place: left finger - block 3, ...`.
 fn causes(summary: &Summary, criterion: Criterion) -> String {
     let mut causes: Vec<(&String, &usize)> = summary.rates(criterion).causes.iter().collect();

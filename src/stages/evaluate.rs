@@ -54,7 +54,7 @@ impl EvaluationOutput {
     const SHEET: &'static str = "sheet.png";
     const RECORDING: &'static str = "trials.mcap";
     /// Tiles per row of the contact sheet: two rows for the paper's 20 frames.
-    const SHEET_COLUMNS: usize = 10;
+    const SHEET_COLUMNS: usize = 5;
 
     fn declared() -> Vec<String> {
         vec![
@@ -252,7 +252,8 @@ impl Stage for EvaluateStage {
         // 4: the trials' recording, trials.mcap (its log lines name the model and the set,
         //    which the key therefore covers).
         // 5: the plans of exact numerics.
-        5
+        // 6: trial pictures zoomed twice, their verdicts spelt out; sheets 5 tiles wide.
+        6
     }
     fn params(&self) -> Json {
         to_params(&EvaluateParams {

@@ -16,7 +16,7 @@ use crate::evaluate::Summary;
 use crate::report::{self, Reference, Row, Table};
 
 /// The report's output folder, which the CLI copies to `reports/<experiment>/` as it is:
-/// `tables.md`, `tables.csv`, `summary.json`, each set's contact sheets under `sheets/` and
+/// `tables.md`, `index.html`, `tables.csv`, `summary.json`, each set's contact sheets under `sheets/` and
 /// its recordings under `recordings/`.
 pub struct ReportOutput {
     dir: PathBuf,
@@ -43,6 +43,8 @@ pub struct SummaryEntry {
 impl ReportOutput {
     const TABLES_MD: &'static str = "tables.md";
     const TABLES_CSV: &'static str = "tables.csv";
+    /// The tables and the contact sheets as one page for a browser.
+    pub const PAGE: &'static str = "index.html";
     const SUMMARY: Record<Vec<SummaryEntry>> =
         Record::new("summary.json", "the summary of a report stage");
     const SHEETS: &'static str = "sheets";
@@ -139,7 +141,8 @@ impl Stage for ReportStage {
         // 4: the titles of models and sets in summary.json, for the sweep report.
         // 5: the evaluations' recordings.
         // 6: the rates of exact numerics.
-        6
+        // 7: index.html, the tables as a page.
+        7
     }
     fn params(&self) -> Json {
         to_params(&ReportParams {
@@ -163,6 +166,7 @@ impl Stage for ReportStage {
     fn outputs(&self) -> Vec<String> {
         let tables = [
             ReportOutput::TABLES_MD.to_string(),
+            ReportOutput::PAGE.to_string(),
             ReportOutput::TABLES_CSV.to_string(),
             ReportOutput::SUMMARY.declared(),
         ];
@@ -210,7 +214,12 @@ impl Stage for ReportStage {
                     .collect(),
             })
             .collect();
-        std::fs::write(out.join(ReportOutput::TABLES_MD), report::markdown(&tables))?;
+        let markdown = report::markdown(&tables);
+        std::fs::write(
+            out.join(ReportOutput::PAGE),
+            report::html_page("Task success of every model on every set", &markdown),
+        )?;
+        std::fs::write(out.join(ReportOutput::TABLES_MD), markdown)?;
         std::fs::write(out.join(ReportOutput::TABLES_CSV), report::csv(&tables))?;
         let entries: Vec<SummaryEntry> = summaries
             .into_iter()

@@ -55,7 +55,8 @@ impl Stage for SweepReportStage {
     fn version(&self) -> u32 {
         // 2: figures of small multiples (a panel per set and criterion) over categorical axes,
         //    legends below the panels, short labels; the page checks its plots' layout.
-        2
+        // 3: the variants' contact sheets as evaluate 6 draws them.
+        3
     }
     fn params(&self) -> Json {
         to_params(&Params {

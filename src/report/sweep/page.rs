@@ -47,13 +47,9 @@ pub fn html(
     let _ = write!(
         out,
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-         <title>{0}: sweep report</title><style>\
-         body{{font-family:sans-serif;margin:2em;max-width:80em}}\
-         table{{border-collapse:collapse;font-size:90%}}\
-         td,th{{border:1px solid #bbb;padding:.25em .5em;text-align:left}}\
-         .missing{{color:#a33}} figure{{display:inline-block;margin:.5em}}\
-         img.sheet{{max-width:100%}}</style></head><body>\n<h1>{0}</h1>\n",
-        escape(experiment)
+         <title>{0}: sweep report</title><style>{1}</style></head><body>\n<h1>{0}</h1>\n",
+        escape(experiment),
+        crate::report::PAGE_STYLE
     );
     let missing = missing(variants);
     let _ = writeln!(
