@@ -106,6 +106,7 @@ fn main() {
             &view,
             &k,
             policy,
+            None,
             &mut ChaCha8Rng::seed_from_u64(i),
             &mut |g| Ok(quality(g)),
         )

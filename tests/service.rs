@@ -1,6 +1,8 @@
 //! `orchestrate grasp` and `orchestrate serve` as a robot cell uses them, against real
 //! processes on loopback: on a rendered peg frame, `grasp` gives the policy stage's own plan,
-//! the Python client (`examples/grasp_client.py`) gets the same answer from the server, and a
+//! the Python client (`examples/grasp_client.py`) gets the same answer from the server, the
+//! cell's loop (`examples/cell_loop.py`) moves to the server's grasp, on a structured-light
+//! sensor's frames the Franka hand's grasp is on the part above the table, and a
 //! battery of bad requests each gets a 4xx naming its field while the server keeps serving;
 //! SIGTERM ends it cleanly.
 
@@ -10,6 +12,7 @@ use std::process::Command;
 use base64::Engine as _;
 use orchestrate::dataset::npz::npy;
 use orchestrate::engine::Output;
+use orchestrate::grasp::record::PoseRecord;
 use orchestrate::model::job::PlansOutput;
 use orchestrate::stages::RenderOutput;
 use serde_json::{Value, json};
@@ -42,8 +45,17 @@ fn timeless(mut answer: Value) -> Value {
     answer
 }
 
-/// A rendered peg frame (1000) with the plan the policy stage made on it.
-fn rendered_frame(cache: &Path) -> (PathBuf, PathBuf, Value) {
+/// `--pose`'s text for a pose.
+fn pose_arg(pose: &PoseRecord) -> String {
+    let (p, q) = (pose.position, pose.quaternion_xyzw);
+    format!(
+        "{},{},{},{},{},{},{}",
+        p[0], p[1], p[2], q[0], q[1], q[2], q[3]
+    )
+}
+
+/// A rendered peg frame (1000) with the plan the policy stage made on it and the camera's pose.
+fn rendered_frame(cache: &Path) -> (PathBuf, PathBuf, Value, PoseRecord) {
     let (dag, outcomes) = common::run_file(
         Path::new("experiments/peg.yaml"),
         &common::TINY_EVALUATION,
@@ -55,17 +67,20 @@ fn rendered_frame(cache: &Path) -> (PathBuf, PathBuf, Value) {
         .plans()
         .unwrap();
     let plan = plans.frames.iter().find(|f| f.frame == 1000).unwrap();
+    let record = frames.record().unwrap();
+    let shot = record.frames.iter().find(|f| f.index == 1000).unwrap();
     (
         frames.depth_path(1000),
         frames.mask_path(1000),
         serde_json::to_value(plan).unwrap(),
+        shot.camera_pose.clone(),
     )
 }
 
 #[test]
 fn grasp_gives_the_policy_stages_plan_and_the_python_client_gets_it_from_the_server() {
     let cache = common::scratch("service-cache");
-    let (depth, mask, stage) = rendered_frame(&cache);
+    let (depth, mask, stage, camera) = rendered_frame(&cache);
     let answer = json_output(frame_args(
         orchestrate(&cache).args([
             "grasp",
@@ -107,6 +122,39 @@ fn grasp_gives_the_policy_stages_plan_and_the_python_client_gets_it_from_the_ser
         &mask,
     ));
     assert_eq!(timeless(served), timeless(answer));
+
+    // The cell's loop moves the TCP to the grasp the server gives for its capture.
+    let moved = Command::new(python)
+        .arg("examples/cell_loop.py")
+        .arg("--url")
+        .arg(format!("http://{}", server.addr))
+        .arg("--pose")
+        .arg(pose_arg(&camera))
+        .arg(&depth)
+        .output()
+        .unwrap();
+    assert!(
+        moved.status.success(),
+        "{}",
+        String::from_utf8_lossy(&moved.stderr)
+    );
+    let targets: Vec<Value> = String::from_utf8(moved.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let (_, direct) = server.grasp(&json!({
+        "depth": {"npz": b64(&std::fs::read(&depth).unwrap())},
+        "t_world_camera": camera,
+        "frame": 0,
+    }));
+    let world = &direct["grasp"]["world"]["pose"];
+    assert_eq!(targets.len(), 3, "{targets:?}");
+    assert_eq!(targets[1]["target"], "grasp");
+    assert_eq!(targets[1]["position"], world["position"]);
+    assert_eq!(targets[1]["orientation"], world["orientation"]);
+    let z = |t: &Value| t["position"]["z"].as_f64().unwrap();
+    assert!(z(&targets[0]) > z(&targets[1]) && z(&targets[2]) > z(&targets[1]));
     assert!(server.stop().success());
     let _ = std::fs::remove_dir_all(&cache);
 }
@@ -130,8 +178,9 @@ fn bad_requests_get_a_4xx_naming_the_field_and_the_server_keeps_serving() {
         json!({"fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480});
     let table = |depth: &[f32], shape: &[usize]| json!({"npy": b64(&npy(depth, shape).unwrap())});
     let flat = vec![0.7f32; 480 * 640];
-    let mut nan = flat.clone();
-    nan[100] = f32::NAN;
+    // A NaN is a hole the planner fills; an infinity is no depth at all.
+    let mut infinite = flat.clone();
+    infinite[100] = f32::INFINITY;
     let cases: Vec<(&str, Value, u16, &str)> = vec![
         ("malformed JSON", json!("not json"), 400, "body"),
         ("no depth", json!({"intrinsics": k}), 400, "body"),
@@ -142,8 +191,8 @@ fn bad_requests_get_a_4xx_naming_the_field_and_the_server_keeps_serving() {
             "depth.npy",
         ),
         (
-            "NaNs",
-            json!({"depth": table(&nan, &[480, 640]), "intrinsics": k}),
+            "an infinite depth",
+            json!({"depth": table(&infinite, &[480, 640]), "intrinsics": k}),
             422,
             "depth",
         ),
@@ -201,5 +250,86 @@ fn bad_requests_get_a_4xx_naming_the_field_and_the_server_keeps_serving() {
         server.stop().success(),
         "SIGTERM ends the server with status 0"
     );
+    let _ = std::fs::remove_dir_all(&cache);
+}
+
+/// A 10 x 20 px patch of the bare table, 80 px clear of the part: where a sensor hole must not
+/// draw the grasp.
+fn bare_patch(mask: &[bool], width: usize, height: usize) -> [usize; 2] {
+    let clear = |u0: usize, v0: usize| {
+        (v0.saturating_sub(80)..(v0 + 90).min(height))
+            .all(|v| (u0.saturating_sub(80)..(u0 + 100).min(width)).all(|u| !mask[v * width + u]))
+    };
+    (40..height - 50)
+        .step_by(10)
+        .flat_map(|v| (40..width - 60).step_by(10).map(move |u| [u, v]))
+        .find(|&[u, v]| clear(u, v))
+        .expect("a bare patch of table")
+}
+
+#[test]
+fn on_a_structured_light_sensors_frames_the_franka_grasp_is_on_the_part_above_the_table() {
+    let cache = common::scratch("service-sensor");
+    let mut sets = common::TINY_EVALUATION.to_vec();
+    sets.extend([
+        "evaluate.sets=[{name: tiny, title: Sensor, camera: train, frames: 4, first_frame: 1000, \
+         noise: {axial: {a: 0.0012, b: 0.0019, c: 0.4}, structured_light: {}}}]",
+    ]);
+    let (dag, outcomes) = common::run_file(Path::new("experiments/peg.yaml"), &sets, &cache);
+    assert!(outcomes.ok(), "{:?}", outcomes.outcomes);
+    let frames = RenderOutput::at(&common::out_dir(&cache, &dag, "peg/render.tiny"));
+    let record = frames.record().unwrap();
+    assert_eq!(record.frames.len(), 4);
+    for f in &record.frames {
+        let (mut depth, [height, width]) = frames.depth(f.index).unwrap();
+        let part = frames.part_mask(f.index).unwrap();
+        let sensor_holes = depth.iter().filter(|&&d| d == 0.0).count();
+        assert!(
+            sensor_holes > 500,
+            "frame {}: {sensor_holes} holes",
+            f.index
+        );
+        let [pu, pv] = bare_patch(&part, width, height);
+        for v in pv..pv + 10 {
+            depth[v * width + pu..v * width + pu + 20].fill(0.0);
+        }
+        let holed = cache.join(format!("holed_{}.npy", f.index));
+        std::fs::write(&holed, npy(&depth, &[height, width]).unwrap()).unwrap();
+        let (p, q) = (f.camera_pose.position, f.camera_pose.quaternion_xyzw);
+        let pose = format!(
+            "{},{},{},{},{},{},{}",
+            p[0], p[1], p[2], q[0], q[1], q[2], q[3]
+        );
+        for masked in [true, false] {
+            let mut command = server::orchestrate(&cache, &[]);
+            command.args(["grasp", "--model", "models/gqcnn-2.0-base"]);
+            command.args(["--intrinsics", "primesense", "--pose", &pose, "--depth"]);
+            command.arg(&holed);
+            if masked {
+                command.arg("--mask").arg(frames.mask_path(f.index));
+            }
+            let answer = json_output(&mut command);
+            let what = format!("frame {} (mask: {masked}): {answer}", f.index);
+            assert!(
+                answer["policy"]["holes_filled"].as_u64().unwrap() >= 200,
+                "{what}"
+            );
+            let grasp = &answer["grasp"];
+            let [u, v] = [0, 1].map(|i| grasp["center_px"][i].as_f64().unwrap());
+            // On the part: within 3 px of one of its pixels, so not on the patch.
+            let near_part = (-3i64..=3).any(|dv| {
+                (-3i64..=3).any(|du| {
+                    let (x, y) = (u.round() as i64 + du, v.round() as i64 + dv);
+                    part[y as usize * width + x as usize]
+                })
+            });
+            assert!(near_part, "{what}");
+            // The fingertips, 8.8 mm past the TCP down the approach, above the table (z = 0).
+            let world = &grasp["world"];
+            let tcp_z = world["pose"]["position"]["z"].as_f64().unwrap();
+            let down = world["approach_axis"][2].as_f64().unwrap();
+            assert!(tcp_z + 0.0088 * down > 0.0, "{what}");
+        }
+    }
     let _ = std::fs::remove_dir_all(&cache);
 }

@@ -102,10 +102,14 @@ fn resolve(global: &Global, args: &ModelArgs) -> Result<(Settings, Numerics)> {
             }
             let model = model_folder(&global.cache, &args.model)?;
             let settings = Settings {
-                source: format!("{} with Dex-Net 2.0's policy", model.display()),
+                source: format!(
+                    "{} with Dex-Net 2.0's search for the Franka hand (its reach, the open \
+                     fingers checked against the image)",
+                    model.display()
+                ),
                 model,
                 crop_size: args.crop_size,
-                policy: PolicySpec::default(),
+                policy: PolicySpec::franka(),
                 seed: 0,
                 intrinsics: None,
                 t_world_camera: None,

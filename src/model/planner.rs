@@ -25,7 +25,8 @@ pub struct Frame<'a> {
     pub intrinsics: &'a Intrinsics,
     pub width: usize,
     pub height: usize,
-    /// Row-major depths (m) along the optical axis.
+    /// Row-major depths (m) along the optical axis; 0 or NaN where the sensor saw nothing
+    /// (filled before planning, `policy::holes`).
     pub depth: &'a [f32],
     /// The part's pixels; none keeps every pixel.
     pub mask: Option<&'a [bool]>,
@@ -72,16 +73,18 @@ impl Planner {
     /// The best grasp the search finds on `frame` and T_camera_grasp by the policy's approach;
     /// none when the image offers no antipodal grasp.
     pub fn plan(&mut self, frame: &Frame) -> Result<Option<(Plan, Pose3)>> {
+        let filled = crate::policy::holes::fill(frame.depth, frame.width, frame.height);
+        let depth = filled.as_deref().unwrap_or(frame.depth);
         let view = DepthView {
             width: frame.width,
             height: frame.height,
-            depth: frame.depth,
+            depth,
             mask: frame.mask,
         };
         let image = DepthImage {
             width: frame.width,
             height: frame.height,
-            depth: frame.depth,
+            depth,
         };
         let (net, crop_size) = (&self.net, self.crop_size);
         let mut quality = |grasps: &[ImageGrasp]| -> Result<Vec<f32>> {
@@ -96,10 +99,15 @@ impl Planner {
             &format!("policy/{}", self.seed),
             frame.index,
         )));
+        let table_up = frame
+            .t_world_camera
+            .as_ref()
+            .map(crate::policy::hand::table_up);
         let Some(plan) = plan(
             &view,
             frame.intrinsics,
             &self.policy,
+            table_up,
             &mut rng,
             &mut quality,
         )?

@@ -61,7 +61,7 @@ impl Augmentation {
         (self.gamma_shape.is_some() || self.correlated.is_some()).then(|| NoiseSpec {
             gamma_shape: self.gamma_shape,
             correlated: self.correlated.clone(),
-            axial: None,
+            ..NoiseSpec::default()
         })
     }
 }

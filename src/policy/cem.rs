@@ -19,13 +19,16 @@ use linfa::traits::Fit as _;
 use linfa_clustering::GaussianMixtureModel;
 use linfa_linalg::cholesky::Cholesky;
 use ndarray::{Array2, ArrayView1};
+use parry3d_f64::math::Vector;
 use rand::Rng;
 use rand_xoshiro::Xoshiro256Plus;
 use rand_xoshiro::rand_core::SeedableRng as _;
 use serde::{Deserialize, Serialize};
 
+use super::hand::{HandCheck, HandSpec};
 use super::sampler::{self, DepthView, SamplerSpec};
 use super::{Approach, ImageGrasp};
+use crate::grasp::gripper::{MAX_OPENING, TCP_DEPTH_REACH};
 use crate::model::numerics::Mode;
 use crate::random::gaussian;
 use crate::render::camera::Intrinsics;
@@ -63,6 +66,11 @@ pub struct PolicySpec {
     /// while exact, the stage's numerics class covers it.
     #[serde(skip_serializing_if = "is_exact")]
     pub numerics: Mode,
+    /// Keep only the candidates whose open fingers, at the grasp and on the approach, pass
+    /// through no surface the depth image shows (`policy::hand`); off by default (Dex-Net 2.0's
+    /// policy has no such check), left out of the key's text while off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand: Option<HandSpec>,
 }
 
 /// The TCP depths under the nearest surface on the jaw line that the search proposes.
@@ -104,11 +112,27 @@ impl Default for PolicySpec {
             sampler: SamplerSpec::default(),
             depth_range: DepthRange::Sampler,
             numerics: Mode::Exact,
+            hand: None,
         }
     }
 }
 
 impl PolicySpec {
+    /// Dex-Net 2.0's search for the Franka hand, what `grasp` and `serve` plan with without an
+    /// experiment: jaws up to its opening, TCP depths within its fingers' reach under the
+    /// nearest surface (Dex-Net's 5-40 mm are a longer hand's), and the hand check.
+    pub fn franka() -> PolicySpec {
+        PolicySpec {
+            sampler: SamplerSpec {
+                gripper_width_m: MAX_OPENING,
+                depth_offsets_m: TCP_DEPTH_REACH,
+                ..SamplerSpec::default()
+            },
+            hand: Some(HandSpec::default()),
+            ..PolicySpec::default()
+        }
+    }
+
     /// Each setting in its range, named by its key under `evaluate.policy`.
     pub fn validate(&self) -> Checked {
         at_least("seed_samples", self.seed_samples as u64, 1)?;
@@ -125,6 +149,9 @@ impl PolicySpec {
         fraction("elite_fraction", self.elite_fraction)?;
         fraction("gmm_component_fraction", self.gmm_component_fraction)?;
         positive("gmm_reg_covar", self.gmm_reg_covar)?;
+        if let Some(h) = &self.hand {
+            h.validate().map_err(|e| e.within("hand"))?;
+        }
         self.sampler.validate().map_err(|e| e.within("sampler"))
     }
 }
@@ -139,6 +166,13 @@ pub struct Plan {
     pub seeds: usize,
     /// The rounds whose mixture could not be fit as asked.
     pub fallbacks: Vec<Fallback>,
+    /// Candidates the hand check refused (seeds and draws), with `hand` set.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub refused_by_hand: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// A round whose requested mixture failed to fit, what failed and what was drawn from instead.
@@ -182,11 +216,14 @@ impl std::fmt::Display for Fit {
 }
 
 /// Plans one grasp on `view`, scoring candidates with `quality` (one call per round, all of
-/// the round's candidates at once). `None` when the image offers no antipodal grasp.
+/// the round's candidates at once); `table_up` is the table's normal in the camera frame,
+/// which the hand check needs for the table-normal approach. `None` when the image offers no
+/// antipodal grasp (none the hand can execute, with the hand check).
 pub fn plan(
     view: &DepthView,
     k: &Intrinsics,
     spec: &PolicySpec,
+    table_up: Option<Vector>,
     rng: &mut impl Rng,
     quality: &mut dyn FnMut(&[ImageGrasp]) -> Result<Vec<f32>>,
 ) -> Result<Option<Plan>> {
@@ -201,7 +238,34 @@ pub fn plan(
         &masked
     };
     let width_px = sampler::max_width_px(view, k, spec.sampler.gripper_width_m);
-    let mut grasps = sampler::sample_within(view, width_px, &spec.sampler, spec.seed_samples, rng);
+    let hand = match (&spec.hand, table_up, spec.approach) {
+        (None, ..) => None,
+        (Some(_), None, Approach::TableNormal) => bail!(
+            "the hand check with the table-normal approach needs the table's normal (the \
+             camera's pose), and the frame has none"
+        ),
+        (Some(h), up, approach) => Some(HandCheck {
+            spec: h,
+            intrinsics: k,
+            approach,
+            table_up: up.unwrap_or(Vector::new(0.0, 0.0, -1.0)),
+            width_px,
+        }),
+    };
+    let mut refused_by_hand = 0;
+    let mut executable = |g: &ImageGrasp| {
+        let clear = hand.as_ref().is_none_or(|h| h.clear(view, g));
+        refused_by_hand += usize::from(!clear);
+        clear
+    };
+    let mut grasps = sampler::sample_within(
+        view,
+        width_px,
+        &spec.sampler,
+        spec.seed_samples,
+        rng,
+        &mut executable,
+    );
     let seeds = grasps.len();
     if grasps.is_empty() {
         return Ok(None);
@@ -230,6 +294,7 @@ pub fn plan(
                 if next.len() < spec.samples_per_iteration
                     && view.admits(&g, 0.0)
                     && sampler::depth_admissible(view, &g, width_px, &spec.sampler)
+                    && executable(&g)
                 {
                     next.push(g);
                 }
@@ -253,6 +318,7 @@ pub fn plan(
         scored,
         seeds,
         fallbacks,
+        refused_by_hand,
     }))
 }
 
@@ -497,6 +563,7 @@ mod tests {
             &view,
             &k,
             &spec,
+            None,
             &mut ChaCha8Rng::seed_from_u64(5),
             &mut quality,
         )
@@ -529,6 +596,7 @@ mod tests {
             &view,
             &k,
             &spec,
+            None,
             &mut ChaCha8Rng::seed_from_u64(2),
             &mut quality,
         )
@@ -537,6 +605,7 @@ mod tests {
             &view,
             &k,
             &spec,
+            None,
             &mut ChaCha8Rng::seed_from_u64(2),
             &mut quality,
         )
@@ -548,10 +617,69 @@ mod tests {
             &view,
             &k,
             &spec,
+            None,
             &mut ChaCha8Rng::seed_from_u64(2),
             &mut quality,
         );
         assert_eq!(none.unwrap(), None);
+    }
+
+    #[test]
+    fn with_the_hand_check_the_fingertips_stay_out_of_the_table() {
+        let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+        let (depth, mask) = two_bars();
+        let view = vga_view(&depth, Some(&mask));
+        // A network that likes grasps deep, the TCP 20 mm under the bars' tops: at the
+        // table, so the fingertips would end 8.8 mm in it.
+        let mut deep = |gs: &[ImageGrasp]| -> Result<Vec<f32>> {
+            Ok(gs.iter().map(|g| (g.depth - 0.68) as f32).collect())
+        };
+        let mut spec = PolicySpec::default();
+        let unchecked = plan(
+            &view,
+            &k,
+            &spec,
+            None,
+            &mut ChaCha8Rng::seed_from_u64(3),
+            &mut deep,
+        )
+        .unwrap()
+        .unwrap();
+        let table = 0.70;
+        let tip = |p: &Plan| p.grasp.depth + 0.0088;
+        assert!(tip(&unchecked) > table + 0.005, "{unchecked:?}");
+        assert_eq!(unchecked.refused_by_hand, 0);
+        spec.hand = Some(HandSpec::default());
+        let checked = plan(
+            &view,
+            &k,
+            &spec,
+            None,
+            &mut ChaCha8Rng::seed_from_u64(3),
+            &mut deep,
+        )
+        .unwrap()
+        .unwrap();
+        assert!(tip(&checked) <= table + 0.002 + 1e-9, "{checked:?}");
+        assert!(
+            checked.refused_by_hand > 0 && checked.seeds > 0,
+            "{checked:?}"
+        );
+        // The table-normal approach needs the table.
+        spec.approach = Approach::TableNormal;
+        let err = plan(
+            &view,
+            &k,
+            &spec,
+            None,
+            &mut ChaCha8Rng::seed_from_u64(3),
+            &mut deep,
+        );
+        assert!(
+            err.unwrap_err()
+                .to_string()
+                .contains("needs the table's normal")
+        );
     }
 
     #[test]
@@ -564,6 +692,7 @@ mod tests {
             &view,
             &k,
             &PolicySpec::default(),
+            None,
             &mut ChaCha8Rng::seed_from_u64(2),
             &mut short,
         )

@@ -7,6 +7,8 @@
 //! Knows nothing of networks or stages: the quality function is a closure over a batch.
 
 pub mod cem;
+pub mod hand;
+pub mod holes;
 pub mod sampler;
 
 use parry3d_f64::math::{Mat3, Pose3, Rot3, Vector};

@@ -146,16 +146,18 @@ pub fn sample(
     rng: &mut impl Rng,
 ) -> Vec<ImageGrasp> {
     let max_width = max_width_px(view, k, spec.gripper_width_m);
-    sample_within(view, max_width, spec, n, rng)
+    sample_within(view, max_width, spec, n, rng, &mut |_| true)
 }
 
-/// [`sample`] with the widest jaw (px) known: the policy needs it again for its features.
+/// [`sample`] with the widest jaw (px) known (the policy needs it again for its features),
+/// keeping only the grasps `keep` admits (the policy's hand check).
 pub fn sample_within(
     view: &DepthView,
     max_width: f64,
     spec: &SamplerSpec,
     n: usize,
     rng: &mut impl Rng,
+    keep: &mut dyn FnMut(&ImageGrasp) -> bool,
 ) -> Vec<ImageGrasp> {
     let edges = edges(view, spec);
     let cos_cone = spec.friction.atan().cos();
@@ -187,7 +189,7 @@ pub fn sample_within(
         let [lo, hi] = spec.depth_offsets_m;
         let depth = nearest + lo + (hi - lo) * rng.random::<f64>();
         let g = ImageGrasp::new(u, v, (b[1] - a[1]).atan2(b[0] - a[0]), depth);
-        if view.admits(&g, spec.border_px) {
+        if view.admits(&g, spec.border_px) && keep(&g) {
             grasps.push(g);
         }
     }

@@ -101,8 +101,22 @@ pub struct Planned {
     pub frame: u64,
     /// TCP depths under the nearest surface on the jaw line that the search proposed (m).
     pub depth_offsets_m: [f64; 2],
+    /// The widest jaw the search proposed (m).
+    pub gripper_width_m: f64,
+    /// The open fingers checked against the image (`policy.hand`), if they were.
+    pub hand: Option<crate::policy::hand::HandSpec>,
     /// Candidates the network scored.
     pub scored: usize,
+    /// Candidates the hand check refused.
+    pub refused_by_hand: usize,
+    /// Pixels without depth (0 or NaN) filled before planning.
+    pub holes_filled: usize,
+}
+
+/// Which frame an answer is for, and how many of its pixels had no depth.
+pub struct Framed {
+    pub index: u64,
+    pub holes: usize,
 }
 
 /// `POST /grasp`'s answer and `orchestrate grasp`'s output.
@@ -130,11 +144,12 @@ impl Answer {
         t_world_camera: Option<&Pose3>,
         width_px: f64,
         settings: &Settings,
-        frame: u64,
+        frame: &Framed,
         seconds: f64,
     ) -> Answer {
         let policy = &settings.policy;
         let scored = planned.as_ref().map_or(0, |(p, _)| p.scored);
+        let refused_by_hand = planned.as_ref().map_or(0, |(p, _)| p.refused_by_hand);
         let grasp = planned.map(|(plan, t_camera_tcp)| {
             let camera = Placed::from(&t_camera_tcp);
             Grasp {
@@ -158,9 +173,13 @@ impl Answer {
                 approach: policy.approach,
                 crop_size: settings.crop_size,
                 seed: settings.seed,
-                frame,
+                frame: frame.index,
                 depth_offsets_m: policy.sampler.depth_offsets_m,
+                gripper_width_m: policy.sampler.gripper_width_m,
+                hand: policy.hand.clone(),
                 scored,
+                refused_by_hand,
+                holes_filled: frame.holes,
             },
             seconds,
         }

@@ -105,7 +105,10 @@ impl Service {
             frame.t_world_camera.as_ref(),
             width_px,
             &self.settings,
-            frame.frame,
+            &answer::Framed {
+                index: frame.frame,
+                holes: crate::policy::holes::count(&frame.depth),
+            },
             start.elapsed().as_secs_f64(),
         ))
     }

@@ -17,7 +17,8 @@ pub const MIN_SIDE: usize = 32;
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Request {
-    /// Depths (m) along the optical axis; 0 where the sensor saw nothing.
+    /// Depths (m) along the optical axis; 0 or NaN where the sensor saw nothing (holes are
+    /// filled before planning, as gqcnn inpaints).
     pub depth: Image,
     /// The part's pixels (non-zero); without one, every pixel may hold the grasp's centre.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -225,13 +226,13 @@ fn image_shape(field: &str, shape: &[usize]) -> Result<[usize; 2], Problem> {
 }
 
 fn check_depths(depth: &[f32]) -> Result<(), Problem> {
-    let bad = depth.iter().filter(|d| !d.is_finite()).count();
-    if bad > 0 {
+    let infinite = depth.iter().filter(|d| d.is_infinite()).count();
+    if infinite > 0 {
         return Err(Problem::new(
             "depth",
             format!(
-                "finite depths in metres, found {bad} NaN or infinite pixels (send 0 where the \
-                 sensor saw nothing)"
+                "finite depths in metres, found {infinite} infinite pixels (send 0 or NaN where \
+                 the sensor saw nothing)"
             ),
         ));
     }
@@ -242,10 +243,10 @@ fn check_depths(depth: &[f32]) -> Result<(), Problem> {
             format!("depths of at least 0 m, found {negative} negative pixels"),
         ));
     }
-    if depth.iter().all(|&d| d == 0.0) {
+    if depth.iter().all(|&d| crate::policy::holes::is_hole(d)) {
         return Err(Problem::new(
             "depth",
-            "an image with depths, found every pixel 0 (nothing seen)",
+            "an image with depths, found every pixel 0 or NaN (nothing seen)",
         ));
     }
     Ok(())
@@ -498,12 +499,21 @@ mod tests {
                 .expected
                 .contains("single-channel")
         );
-        // NaNs, all zero.
+        // A NaN is a hole, as a 0 is; an infinity is no depth; all holes is nothing seen.
         let mut nan = vec![0.7f32; 480 * 640];
         nan[7] = f32::NAN;
+        assert!(
+            decode(
+                &request(Image::Npy(b64(&npy(&nan, &[480, 640]).unwrap()))),
+                None,
+                false
+            )
+            .is_ok()
+        );
+        nan[8] = f32::INFINITY;
         let p = problem(&request(Image::Npy(b64(&npy(&nan, &[480, 640]).unwrap()))));
         assert_eq!(p.field, "depth");
-        assert!(p.expected.contains("1 NaN"), "{p}");
+        assert!(p.expected.contains("1 infinite"), "{p}");
         let zeros = npy(&vec![0.0f32; 480 * 640], &[480, 640]).unwrap();
         assert!(
             problem(&request(Image::Npy(b64(&zeros))))

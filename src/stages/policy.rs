@@ -291,10 +291,20 @@ pub fn service_settings(
 pub fn findings(out: &std::path::Path) -> Result<Vec<String>> {
     let p = PlansOutput::at(out).plans()?;
     let planned = p.frames.iter().filter(|f| f.plan.is_some()).count();
-    Ok(vec![format!(
+    let mut lines = vec![format!(
         "{planned} of {} frames planned; mixture fits that fell back: {} (in {} frames)",
         p.frames.len(),
         p.fallbacks,
         p.frames_with_fallbacks
-    )])
+    )];
+    let refused: usize = (p.frames.iter().filter_map(|f| f.plan.as_ref()))
+        .map(|plan| plan.refused_by_hand)
+        .sum();
+    if refused > 0 {
+        lines.push(format!(
+            "the hand check refused {refused} candidates whose open fingers would pass \
+             through a surface the image shows"
+        ));
+    }
+    Ok(lines)
 }

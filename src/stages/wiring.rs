@@ -667,11 +667,16 @@ impl Planned<'_> {
                  no `render`; use `sampler`",
             ))?,
         };
+        let mut settings = ev.policy.clone();
+        if let Some(hand) = &mut settings.hand {
+            // The fingers are checked as the robot opens them.
+            hand.opening_m = e.gripper.opening;
+        }
         let (policy, plans) = Instance::produced(
             policy,
             PolicyStage {
                 seed: e.seed,
-                policy: ev.policy.clone(),
+                policy: settings,
                 // The policy scores on the CPU.
                 numerics: Numerics::resolve(ev.policy.numerics, DeviceSetting::Cpu)?,
                 crop_size,
