@@ -1,7 +1,8 @@
 //! `cargo bench --bench policy`: planning one grasp on a 640 x 480 depth frame of the peg with
 //! the shipped GQCNN-2.0 (models/gqcnn-2.0-base) and the peg experiment's policy: the whole
 //! plan (sampler, 3 rounds of mixture refits, 400 crops scored), and its parts, the antipodal
-//! sampler alone and one batch of 400 crops through the network. Medians over 10 frames, the
+//! sampler alone and one batch of 400 crops through the network, and the whole plan again with
+//! the open fingers checked against the image (`policy.hand`). Medians over 10 frames, the
 //! part at a new pose in each, in this process, in exact numerics and then in fast
 //! (`support/modes.rs`). Last, the ranking that bfloat16 convolutions keep: Spearman's correlation of
 //! the last frame's crops' qualities in bf16 and fp32 (whatever the CPU; where it lacks bf16
@@ -14,8 +15,10 @@ use orchestrate::dataset::crop::{DepthImage, grasp_crop};
 use orchestrate::model::Gqcnn;
 use orchestrate::model::job::SCORING_BATCH;
 use orchestrate::policy::ImageGrasp;
-use orchestrate::policy::cem::plan;
+use orchestrate::policy::cem::{PolicySpec, plan};
+use orchestrate::policy::hand::HandSpec;
 use orchestrate::policy::sampler::{DepthView, sample};
+use orchestrate::policy::table::Plane;
 use orchestrate::render::depth::{Drawable, TABLE_ID, render};
 use orchestrate::render::frames::{POSE, frame_pose, frame_rng};
 use orchestrate::scene::rest_on_table;
@@ -61,7 +64,12 @@ fn main() {
         k.width,
         k.height
     );
+    let with_hand = PolicySpec {
+        hand: Some(HandSpec::default()),
+        ..policy.clone()
+    };
     let (mut whole, mut sampling, mut scoring) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut whole_with_hand, mut refused) = (Vec::new(), 0);
     let mut scored = 0;
     let mut by_batch = vec![Vec::new(); BATCHES.len()];
     let mut last_crops = (Vec::new(), Vec::new());
@@ -116,6 +124,20 @@ fn main() {
         scored = p.scored;
 
         let start = Instant::now();
+        let checked = plan(
+            &view,
+            &k,
+            &with_hand,
+            Some(Plane::from_pose(&t_world_camera).up),
+            &mut ChaCha8Rng::seed_from_u64(i),
+            &mut |g| Ok(quality(g)),
+        )
+        .unwrap()
+        .expect("the peg has grasps the hand can execute");
+        whole_with_hand.push(start.elapsed().as_secs_f64());
+        refused += checked.refused_by_hand;
+
+        let start = Instant::now();
         let seeds = sample(
             &view,
             &k,
@@ -142,9 +164,15 @@ fn main() {
             batch.iter().map(|g| g.depth as f32).collect(),
         );
     }
+    let (plain, checked) = (median(whole), median(whole_with_hand));
     println!(
         "plan: median {:.3} s per frame ({scored} candidates scored; target 1 s)",
-        median(whole)
+        plain
+    );
+    println!(
+        "plan with the hand check: median {checked:.3} s per frame, {:.2}x without it (target \
+         1.2x); {refused} candidates refused over the {FRAMES} frames",
+        checked / plain
     );
     println!(
         "  antipodal sampler: median {:.3} s; {scored} crops through GQCNN-2.0 in batches of \

@@ -14,6 +14,7 @@ use super::numerics::Numerics;
 use crate::dataset::crop::{DepthImage, grasp_crop};
 use crate::policy::cem::{Plan, PolicySpec, plan};
 use crate::policy::sampler::{self, DepthView};
+use crate::policy::table;
 use crate::policy::{Approach, ImageGrasp, Table};
 use crate::render::camera::Intrinsics;
 use crate::render::frames::frame_rng;
@@ -75,12 +76,29 @@ impl Planner {
     pub fn plan(&mut self, frame: &Frame) -> Result<Option<(Plan, Pose3)>> {
         let filled = crate::policy::holes::fill(frame.depth, frame.width, frame.height);
         let depth = filled.as_deref().unwrap_or(frame.depth);
-        let view = DepthView {
+        let mut view = DepthView {
             width: frame.width,
             height: frame.height,
             depth,
             mask: frame.mask,
         };
+        // The table from the camera's pose; fitted to the image only where it is needed, to
+        // find what stands on it.
+        let unmasked = self.policy.objects.is_some() && frame.mask.is_none();
+        let table = match frame.t_world_camera.as_ref() {
+            Some(t) => Some(table::Plane::from_pose(t)),
+            None if unmasked => table::fit(&view, frame.intrinsics),
+            None => None,
+        };
+        let objects = match (&self.policy.objects, frame.mask, table) {
+            (Some(spec), None, Some(plane)) => {
+                Some(table::standing_on(&view, frame.intrinsics, &plane, spec))
+            }
+            _ => None,
+        };
+        if let Some(o) = &objects {
+            view.mask = Some(o);
+        }
         let image = DepthImage {
             width: frame.width,
             height: frame.height,
@@ -99,10 +117,7 @@ impl Planner {
             &format!("policy/{}", self.seed),
             frame.index,
         )));
-        let table_up = frame
-            .t_world_camera
-            .as_ref()
-            .map(crate::policy::hand::table_up);
+        let table_up = table.map(|p| p.up);
         let Some(plan) = plan(
             &view,
             frame.intrinsics,

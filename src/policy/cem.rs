@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use super::hand::{HandCheck, HandSpec};
 use super::sampler::{self, DepthView, SamplerSpec};
+use super::table::ObjectsSpec;
 use super::{Approach, ImageGrasp};
 use crate::grasp::gripper::{MAX_OPENING, TCP_DEPTH_REACH};
 use crate::model::numerics::Mode;
@@ -71,6 +72,11 @@ pub struct PolicySpec {
     /// policy has no such check), left out of the key's text while off.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hand: Option<HandSpec>,
+    /// Without a mask, grasp only what stands on the table (`policy::table`): the table from
+    /// the camera's pose, or fitted to the image without one. Off by default; the service's
+    /// own search without an experiment has it on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objects: Option<ObjectsSpec>,
 }
 
 /// The TCP depths under the nearest surface on the jaw line that the search proposes.
@@ -113,6 +119,7 @@ impl Default for PolicySpec {
             depth_range: DepthRange::Sampler,
             numerics: Mode::Exact,
             hand: None,
+            objects: None,
         }
     }
 }
@@ -120,7 +127,8 @@ impl Default for PolicySpec {
 impl PolicySpec {
     /// Dex-Net 2.0's search for the Franka hand, what `grasp` and `serve` plan with without an
     /// experiment: jaws up to its opening, TCP depths within its fingers' reach under the
-    /// nearest surface (Dex-Net's 5-40 mm are a longer hand's), and the hand check.
+    /// nearest surface (Dex-Net's 5-40 mm are a longer hand's), the hand check, and without a
+    /// mask only what stands on the table.
     pub fn franka() -> PolicySpec {
         PolicySpec {
             sampler: SamplerSpec {
@@ -129,6 +137,7 @@ impl PolicySpec {
                 ..SamplerSpec::default()
             },
             hand: Some(HandSpec::default()),
+            objects: Some(ObjectsSpec::default()),
             ..PolicySpec::default()
         }
     }
@@ -151,6 +160,9 @@ impl PolicySpec {
         positive("gmm_reg_covar", self.gmm_reg_covar)?;
         if let Some(h) = &self.hand {
             h.validate().map_err(|e| e.within("hand"))?;
+        }
+        if let Some(o) = &self.objects {
+            o.validate().map_err(|e| e.within("objects"))?;
         }
         self.sampler.validate().map_err(|e| e.within("sampler"))
     }

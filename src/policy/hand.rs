@@ -5,7 +5,7 @@
 //! front of every surface the depth image shows (the space behind an observed surface is
 //! taken as occupied: the camera cannot tell it is free).
 
-use parry3d_f64::math::{Pose3, Vector};
+use parry3d_f64::math::Vector;
 use serde::{Deserialize, Serialize};
 
 use super::sampler::{DepthView, nearest_depth_on_jaw};
@@ -25,7 +25,8 @@ pub struct HandSpec {
     /// axis over this distance.
     pub approach_m: f64,
     /// How far behind an observed surface a finger may reach before it counts as passing
-    /// through it (m): the sensor's depth noise.
+    /// through it (m) [default: 0: on the peg's frames 2 mm let 10 of 11 "open hand hits
+    /// table" failures through]; a noisy sensor's spread keeps more candidates.
     pub clearance_m: f64,
 }
 
@@ -34,7 +35,7 @@ impl Default for HandSpec {
         HandSpec {
             opening_m: MAX_OPENING,
             approach_m: 0.10,
-            clearance_m: 0.002,
+            clearance_m: 0.0,
         }
     }
 }
@@ -135,12 +136,6 @@ impl HandCheck<'_> {
     }
 }
 
-/// T_camera_world's rotation applied to the world's up: the table's normal in the camera
-/// frame, for a camera at `t_world_camera`.
-pub fn table_up(t_world_camera: &Pose3) -> Vector {
-    t_world_camera.rotation.inverse() * Vector::Z
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -183,9 +178,15 @@ mod tests {
         // The TCP 1 mm under the top: the tips 9.8 mm under it, above the table.
         let shallow = ImageGrasp::new(k.cx, k.cy, 0.0, 0.691);
         assert!(hand.clear(&view, &shallow));
-        // Within the sensor's clearance: the tips 1 mm into the table.
+        // The tips 1 mm into the table: refused, unless the clearance allows for that much
+        // sensor noise.
         let touching = ImageGrasp::new(k.cx, k.cy, 0.0, 0.7 - 0.0088 + 0.001);
-        assert!(hand.clear(&view, &touching));
+        assert!(!hand.clear(&view, &touching));
+        let noisy = HandSpec {
+            clearance_m: 0.002,
+            ..HandSpec::default()
+        };
+        assert!(check(&noisy, &k).clear(&view, &touching));
     }
 
     #[test]

@@ -107,6 +107,9 @@ pub struct Planned {
     pub hand: Option<crate::policy::hand::HandSpec>,
     /// Candidates the network scored.
     pub scored: usize,
+    /// Without a mask, the grasp kept to what stands on the table (`policy.objects`): the
+    /// table from the camera's pose, or fitted to the image.
+    pub objects: Option<crate::policy::table::ObjectsSpec>,
     /// Candidates the hand check refused.
     pub refused_by_hand: usize,
     /// Pixels without depth (0 or NaN) filled before planning.
@@ -177,6 +180,7 @@ impl Answer {
                 depth_offsets_m: policy.sampler.depth_offsets_m,
                 gripper_width_m: policy.sampler.gripper_width_m,
                 hand: policy.hand.clone(),
+                objects: policy.objects.clone(),
                 scored,
                 refused_by_hand,
                 holes_filled: frame.holes,

@@ -99,11 +99,11 @@ impl Experiment {
             let mut index = BTreeMap::<&str, usize>::new();
             for (list, title, frames) in titles {
                 let i = index.entry(list).or_default();
-                let at = format!("evaluate.{list}[{i}].title");
+                let at = format!("{list}[{i}].title");
                 *i += 1;
                 if let Some(t) = title {
                     super::evaluate::expand_title(t, frames, "part")
-                        .map_err(|e| Invalid::new(at, e))?;
+                        .map_err(|e| Invalid::new(at, e).within("evaluate"))?;
                 }
             }
             for (j, m) in ev.models.iter().enumerate() {
