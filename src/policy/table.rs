@@ -1,6 +1,6 @@
 //! The table in a depth image: its plane, from the camera's pose or fitted to the image, and
 //! the pixels that stand on it. A request without a mask lets a grasp fall anywhere, and a
-//! real image holds more than the part (the robot's own fingers near the camera, a bin's rim);
+//! real image holds more than the part (something near the camera at its edge, a bin's rim);
 //! what stands on the table clear of the image's border is what a cell means to pick.
 
 use std::collections::VecDeque;
