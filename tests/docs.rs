@@ -146,6 +146,38 @@ fn anchors_follow_githubs_rule() {
     assert!(a.contains("table-1") && a.contains("table-1-1") && !a.contains("not"));
 }
 
+/// The lines of `text`'s fenced code blocks, each up to its comment and trimmed.
+fn fenced_lines(text: &str) -> Vec<&str> {
+    let mut fenced = false;
+    let mut found = Vec::new();
+    for line in text.lines() {
+        if line.starts_with("```") {
+            fenced = !fenced;
+        } else if fenced {
+            found.push(line.split(" #").next().unwrap_or_default().trim());
+        }
+    }
+    found
+}
+
+#[test]
+fn ci_runs_the_readmes_test_command() {
+    let readme = std::fs::read_to_string("README.md").unwrap();
+    let ci = std::fs::read_to_string(".ci/run").unwrap();
+    // The first command after the shell's own setup is the test command.
+    let first = ci
+        .lines()
+        .map(str::trim)
+        .find(|l| {
+            !l.is_empty() && !l.starts_with('#') && !l.starts_with("set ") && !l.starts_with("cd ")
+        })
+        .expect(".ci/run runs a command");
+    assert!(
+        fenced_lines(&readme).contains(&first),
+        ".ci/run's first command `{first}` is not a command line of README.md's code blocks"
+    );
+}
+
 /// The `orchestrate` command lines the pages show: in fenced code, a line that starts with the
 /// command; in prose, an inline code span that does. Each as its words, up to a comment.
 fn command_lines(text: &str) -> Vec<Vec<String>> {
