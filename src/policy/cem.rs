@@ -560,6 +560,24 @@ mod tests {
         (-d).exp() as f32
     }
 
+    /// A plan seeded by `seed`, without a table.
+    fn planned(
+        view: &DepthView,
+        k: &Intrinsics,
+        spec: &PolicySpec,
+        seed: u64,
+        quality: &mut dyn FnMut(&[ImageGrasp]) -> Result<Vec<f32>>,
+    ) -> Result<Option<Plan>> {
+        plan(
+            view,
+            k,
+            spec,
+            None,
+            &mut ChaCha8Rng::seed_from_u64(seed),
+            quality,
+        )
+    }
+
     #[test]
     fn the_policy_finds_the_one_clearly_best_grasp() {
         let k = IntrinsicsSpec::Primesense.resolve().unwrap();
@@ -571,16 +589,9 @@ mod tests {
             batches.push(gs.len());
             Ok(gs.iter().map(known_quality).collect())
         };
-        let plan = plan(
-            &view,
-            &k,
-            &spec,
-            None,
-            &mut ChaCha8Rng::seed_from_u64(5),
-            &mut quality,
-        )
-        .unwrap()
-        .expect("the bars have antipodal grasps");
+        let plan = planned(&view, &k, &spec, 5, &mut quality)
+            .unwrap()
+            .expect("the bars have antipodal grasps");
         // One batch per round: the seeds, then each round's draws.
         assert_eq!(batches.len(), spec.iterations + 1, "{batches:?}");
         assert_eq!(batches[0], 250);
@@ -604,35 +615,12 @@ mod tests {
         let view = vga_view(&depth, Some(&mask));
         let spec = PolicySpec::default();
         let mut quality = |gs: &[ImageGrasp]| Ok(gs.iter().map(known_quality).collect());
-        let a = plan(
-            &view,
-            &k,
-            &spec,
-            None,
-            &mut ChaCha8Rng::seed_from_u64(2),
-            &mut quality,
-        )
-        .unwrap();
-        let b = plan(
-            &view,
-            &k,
-            &spec,
-            None,
-            &mut ChaCha8Rng::seed_from_u64(2),
-            &mut quality,
-        )
-        .unwrap();
+        let a = planned(&view, &k, &spec, 2, &mut quality).unwrap();
+        let b = planned(&view, &k, &spec, 2, &mut quality).unwrap();
         assert_eq!(a, b);
         let flat = vec![0.7f32; 640 * 480];
         let view = vga_view(&flat, None);
-        let none = plan(
-            &view,
-            &k,
-            &spec,
-            None,
-            &mut ChaCha8Rng::seed_from_u64(2),
-            &mut quality,
-        );
+        let none = planned(&view, &k, &spec, 2, &mut quality);
         assert_eq!(none.unwrap(), None);
     }
 
@@ -647,31 +635,13 @@ mod tests {
             Ok(gs.iter().map(|g| (g.depth - 0.68) as f32).collect())
         };
         let mut spec = PolicySpec::default();
-        let unchecked = plan(
-            &view,
-            &k,
-            &spec,
-            None,
-            &mut ChaCha8Rng::seed_from_u64(3),
-            &mut deep,
-        )
-        .unwrap()
-        .unwrap();
+        let unchecked = planned(&view, &k, &spec, 3, &mut deep).unwrap().unwrap();
         let table = 0.70;
         let tip = |p: &Plan| p.grasp.depth + 0.0088;
         assert!(tip(&unchecked) > table + 0.005, "{unchecked:?}");
         assert_eq!(unchecked.refused_by_hand, 0);
         spec.hand = Some(HandSpec::default());
-        let checked = plan(
-            &view,
-            &k,
-            &spec,
-            None,
-            &mut ChaCha8Rng::seed_from_u64(3),
-            &mut deep,
-        )
-        .unwrap()
-        .unwrap();
+        let checked = planned(&view, &k, &spec, 3, &mut deep).unwrap().unwrap();
         assert!(tip(&checked) <= table + 0.002 + 1e-9, "{checked:?}");
         assert!(
             checked.refused_by_hand > 0 && checked.seeds > 0,
@@ -679,14 +649,7 @@ mod tests {
         );
         // The table-normal approach needs the table.
         spec.approach = Approach::TableNormal;
-        let err = plan(
-            &view,
-            &k,
-            &spec,
-            None,
-            &mut ChaCha8Rng::seed_from_u64(3),
-            &mut deep,
-        );
+        let err = planned(&view, &k, &spec, 3, &mut deep);
         assert!(
             err.unwrap_err()
                 .to_string()

@@ -68,7 +68,7 @@ impl Table {
         width_px: f64,
     ) -> Table {
         Table {
-            up: t_world_camera.rotation.inverse() * Vector::Z,
+            up: table::Plane::from_pose(t_world_camera).up,
             nearest_depth: sampler::nearest_depth_on_jaw(view, g, width_px).unwrap_or(g.depth),
         }
     }

@@ -218,6 +218,7 @@ pub fn standing_on(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::policy::sampler::vga_view;
     use crate::render::camera::IntrinsicsSpec;
 
     /// A table tilted 20 degrees about the camera's x axis, 0.7 m away on the optical axis,
@@ -255,12 +256,7 @@ mod tests {
     #[test]
     fn the_fitted_table_is_the_tables_plane() {
         let (depth, k, table) = scene();
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &depth,
-            mask: None,
-        };
+        let view = vga_view(&depth, None);
         let fitted = fit(&view, &k).unwrap();
         assert!((fitted.up - table.up).length() < 1e-3, "{fitted:?}");
         assert!((fitted.offset - table.offset).abs() < 1e-3, "{fitted:?}");
@@ -282,12 +278,7 @@ mod tests {
     #[test]
     fn what_stands_on_the_table_is_the_block_not_the_border_blob() {
         let (depth, k, table) = scene();
-        let view = DepthView {
-            width: 640,
-            height: 480,
-            depth: &depth,
-            mask: None,
-        };
+        let view = vga_view(&depth, None);
         let objects = standing_on(&view, &k, &table, &ObjectsSpec::default());
         let count = objects.iter().filter(|&&o| o).count();
         assert_eq!(count, 40 * 40);
