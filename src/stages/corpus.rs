@@ -87,8 +87,8 @@ impl Stage for CorpusStage {
         super::PLANNING
     }
     fn expected_seconds(&self) -> f64 {
-        // About 6 s per object and 12 images per pose on one core of this machine.
-        6.0 * self.spec.total_objects() as f64
+        let s = &self.spec;
+        super::cost::corpus_seconds(s.total_objects(), s.stable_poses, s.images_per_pose)
     }
     fn version(&self) -> u32 {
         1

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
 use super::build::BuildOutput;
+use super::cost::{self, DatasetSize};
 use super::to_params;
 use super::worker::run_job;
 use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
@@ -60,6 +61,9 @@ pub struct FinetuneStage {
     pub spec: FinetuneSpec,
     /// The dataset it trains on.
     pub dataset: Upstream<BuildOutput>,
+    /// The most that dataset can hold, for the estimate (not a parameter: the dataset comes in
+    /// as the input).
+    pub size: DatasetSize,
 }
 
 impl Produces for FinetuneStage {
@@ -77,9 +81,13 @@ impl Stage for FinetuneStage {
         super::LEARNING
     }
     fn expected_seconds(&self) -> f64 {
-        // The peg's 5720 datapoints, frozen convolutions: 163 s for 60 epochs on 2 cores, the
-        // frozen prefix included.
-        2.7 * self.spec.train.epochs as f64
+        let t = &self.spec.train;
+        cost::finetune_seconds(
+            self.size,
+            t.epochs,
+            if t.augment.symmetrize { 4 } else { 1 },
+            !self.spec.optimize_base_layers,
+        )
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).

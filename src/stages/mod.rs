@@ -10,6 +10,7 @@ mod assembly;
 mod build;
 mod checks;
 mod corpus;
+mod cost;
 mod episodes;
 mod evaluate;
 mod finetune;

@@ -73,8 +73,7 @@ impl Stage for PolicyStage {
         super::PLANNING
     }
     fn expected_seconds(&self) -> f64 {
-        // About 1 s per frame with the peg's search on 2 cores (0.9-1.0 s measured).
-        1.0 * self.frames as f64
+        super::cost::policy_seconds(self.frames)
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution; mixture fallbacks, counted in plans.json.

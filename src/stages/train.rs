@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
 
 use super::corpus::CorpusOutput;
+use super::cost::{self, DatasetSize};
 use super::to_params;
 use super::worker::run_job;
 use crate::dataset::corpus::CorpusSpec;
@@ -75,6 +76,10 @@ pub struct TrainStage {
     pub dataset: Upstream<CorpusOutput>,
     /// The chunk it resumes, none for the first.
     pub resume: Option<Upstream<TrainedOutput>>,
+    /// The corpus's size as its settings bound it, and the epochs trained before this chunk,
+    /// for the estimate.
+    pub corpus: DatasetSize,
+    pub first_epoch: usize,
 }
 
 impl Produces for TrainStage {
@@ -92,13 +97,16 @@ impl Stage for TrainStage {
         super::LEARNING
     }
     fn expected_seconds(&self) -> f64 {
-        // About 100 samples/s on 2 cores, some 100,000 per epoch of the shipped recipe.
-        let samples = 100_000.0 * self.train.epochs as f64;
-        let samples = self
-            .train
-            .max_samples
-            .map_or(samples, |budget| samples.min(budget as f64));
-        samples / 100.0
+        let t = &self.train;
+        let before = self.corpus.train * self.first_epoch as f64;
+        let samples = t.max_samples.map_or(f64::INFINITY, |b| b as f64 - before);
+        let samples = (self.corpus.train * t.epochs as f64).min(samples).max(0.0);
+        let val = self.corpus.datapoints - self.corpus.train;
+        let curve = t.curve.as_ref().map_or(0.0, |c| {
+            (samples / c.every_samples as f64).floor()
+                * c.val_datapoints.map_or(val, |n| val.min(n as f64))
+        });
+        cost::pretrain_seconds(samples, curve + val * t.epochs as f64)
     }
     fn version(&self) -> u32 {
         // 2: LRN as a banded 1x1 convolution (the same sums, other last bits).

@@ -7,6 +7,7 @@ use crate::model::device::DeviceSetting;
 use crate::model::job::TrainedOutput;
 use crate::model::numerics::Numerics;
 
+use super::cost::DatasetSize;
 use super::evaluate;
 use super::policy::PolicyModel;
 use super::report;
@@ -16,6 +17,7 @@ use super::{
     LabelStage, MergeStage, ModelSource, ModelVariant, OverSteps, PolicyStage, RenderOutput,
     RenderStage, ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
 };
+use crate::dataset::crop::negative_offsets_deg;
 use crate::engine::stage::SweepVariant;
 use crate::engine::{Instance, Pipeline, Produced, Upstream};
 use crate::policy::cem::{DepthRange, PolicySpec};
@@ -184,6 +186,13 @@ impl Pipeline for AssemblyPipeline {
                     numerics: f.train.numerics().context("finetune.train")?,
                     spec: f.clone(),
                     dataset: dataset.as_input("dataset"),
+                    size: steps
+                        .iter()
+                        .map(|s| {
+                            let assembly = s.experiment.assembly()?.expect("a step is one part");
+                            Ok(dataset_size(s.experiment, &assembly))
+                        })
+                        .sum::<Result<DatasetSize>>()?,
                 },
             );
             stages.push(instance);
@@ -269,6 +278,14 @@ impl Pipeline for AssemblyPipeline {
                 },
             );
             stages.push(instance);
+            let c = &p.corpus;
+            let corpus_size = DatasetSize::of_corpus(
+                c.total_objects(),
+                c.stable_poses,
+                c.grasps_per_pose,
+                c.images_per_pose,
+                c.val_fraction,
+            );
             let chunks = p.chunks();
             let mut resume = None;
             for (i, &(first, epochs)) in chunks.iter().enumerate() {
@@ -288,6 +305,8 @@ impl Pipeline for AssemblyPipeline {
                         train,
                         dataset: corpus.as_input("dataset"),
                         resume: resume.take(),
+                        corpus: corpus_size,
+                        first_epoch: first,
                     },
                 );
                 stages.push(instance);
@@ -343,6 +362,18 @@ impl Pipeline for AssemblyPipeline {
             .published(),
         ])
     }
+}
+
+/// The most a step's build can hold, for its fine-tune's estimate.
+fn dataset_size(e: &Experiment, assembly: &Assembly) -> DatasetSize {
+    let sampling = &assembly.pick.sampling;
+    let depths = e.build.depths.as_ref().map_or(0, |d| d.offsets_m.len());
+    DatasetSize::of_build(
+        e.render.as_ref().map_or(0, |r| r.frames as usize),
+        sampling.runs * sampling.grasps_per_run,
+        1 + negative_offsets_deg().len() + depths,
+        e.build.val_fraction,
+    )
 }
 
 /// sample, label, and with `render` render, build and finetune.
@@ -454,6 +485,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
                     numerics: f.train.numerics().context("finetune.train")?,
                     spec: f.clone(),
                     dataset: dataset.as_input("dataset"),
+                    size: dataset_size(e, &assembly),
                 },
             );
             stages.push(instance);
