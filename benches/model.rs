@@ -5,6 +5,8 @@
 //! - train: samples per second of a full training step (batch 64, SGD with momentum) in tch,
 //!   side by side with the same network in PyTorch eager (benches/gqcnn_pytorch.py, the
 //!   project's venv), interleaved round by round so that both see the same machine load;
+//! - batches: tch's training step at batches of 16, 32 and 64, interleaved round by round (what
+//!   a recipe's batch size costs per sample on this CPU's caches);
 //! - infer: the same at batch 256 without gradients;
 //! - finetune: 60 epochs on a 6357-datapoint dataset (the paper's size, 1.57% positive) with
 //!   the convolutions frozen, from files in the Dex-Net layout.
@@ -46,6 +48,9 @@ fn main() {
     if wanted("train") {
         side_by_side("train", 64, 10, &numerics);
     }
+    if wanted("batches") {
+        batch_sizes(&[16, 32, 64], &numerics);
+    }
     if wanted("infer") {
         side_by_side("infer", 256, 5, &numerics);
     }
@@ -71,6 +76,22 @@ fn side_by_side(mode: &str, batch: usize, steps: usize, numerics: &Numerics) {
          samples/s (rounds {theirs:.1?}); ratio tch / PyTorch {:.2}",
         a / b
     );
+}
+
+fn batch_sizes(batches: &[usize], numerics: &Numerics) {
+    let mut rounds = vec![Vec::new(); batches.len()];
+    for _ in 0..ROUNDS {
+        for (b, r) in batches.iter().zip(&mut rounds) {
+            // About the same samples per round whatever the batch.
+            r.push(tch_rate("train", *b, 640 / b, numerics));
+        }
+    }
+    let rates: Vec<String> = batches
+        .iter()
+        .zip(rounds)
+        .map(|(b, r)| format!("batch {b} {:.1} samples/s (rounds {r:.1?})", median(r.clone())))
+        .collect();
+    println!("train, tch only: {}", rates.join("; "));
 }
 
 /// Median samples per second over `steps` steps after 3 warm-up steps.
