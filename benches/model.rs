@@ -89,7 +89,12 @@ fn batch_sizes(batches: &[usize], numerics: &Numerics) {
     let rates: Vec<String> = batches
         .iter()
         .zip(rounds)
-        .map(|(b, r)| format!("batch {b} {:.1} samples/s (rounds {r:.1?})", median(r.clone())))
+        .map(|(b, r)| {
+            format!(
+                "batch {b} {:.1} samples/s (rounds {r:.1?})",
+                median(r.clone())
+            )
+        })
         .collect();
     println!("train, tch only: {}", rates.join("; "));
 }

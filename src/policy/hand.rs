@@ -24,10 +24,12 @@ pub struct HandSpec {
     /// How far before the grasp the approach starts (m): the fingers sweep down the approach
     /// axis over this distance.
     pub approach_m: f64,
-    /// How far behind an observed surface a finger may reach before it counts as passing
-    /// through it (m) [default: 0: on the peg's frames 2 mm let 10 of 11 "open hand hits
-    /// table" failures through]; a noisy sensor's spread keeps more candidates.
-    pub clearance_m: f64,
+    /// How far in front of every observed surface the fingers must stay (m) [default: 0.002:
+    /// a depth pixel sees the table 1.3 mm wide at 0.7 m, so a finger that the image puts on
+    /// the surface may be a fraction of a millimetre in it; on the peg's other camera one
+    /// finger 0.1 mm into the table passed a margin of 0]. Negative lets a finger reach that
+    /// far behind a surface: a noisy sensor's spread.
+    pub margin_m: f64,
 }
 
 impl Default for HandSpec {
@@ -35,7 +37,7 @@ impl Default for HandSpec {
         HandSpec {
             opening_m: MAX_OPENING,
             approach_m: 0.10,
-            clearance_m: 0.0,
+            margin_m: 0.002,
         }
     }
 }
@@ -53,7 +55,13 @@ impl HandSpec {
             },
         )?;
         non_negative("approach_m", self.approach_m)?;
-        non_negative("clearance_m", self.clearance_m)
+        expect("margin_m", self.margin_m.abs() <= 0.05, || {
+            format!(
+                "a margin of {} m is not one a finger's check can hold: give a few millimetres \
+                 (negative: how far a finger may reach behind a surface)",
+                self.margin_m
+            )
+        })
     }
 }
 
@@ -99,7 +107,7 @@ impl HandCheck<'_> {
         }
         let seen = f64::from(view.depth[y as usize * view.width + x as usize]);
         // A hole (0, or not finite) shows nothing to pass through.
-        !(seen.is_finite() && seen > 0.0) || p.z <= seen + self.spec.clearance_m
+        !(seen.is_finite() && seen > 0.0) || p.z <= seen - self.spec.margin_m
     }
 
     /// Both fingers' surfaces in the grasp frame, each finger swept back up the approach
@@ -175,15 +183,23 @@ mod tests {
         // tips 13.8 mm under it: 3.8 mm into the table.
         let deep = ImageGrasp::new(k.cx, k.cy, 0.0, 0.695);
         assert!(!hand.clear(&view, &deep));
-        // The TCP 1 mm under the top: the tips 9.8 mm under it, above the table.
-        let shallow = ImageGrasp::new(k.cx, k.cy, 0.0, 0.691);
+        // The TCP 1 mm above the top: the tips 7.8 mm under it, 2.2 mm above the table.
+        let shallow = ImageGrasp::new(k.cx, k.cy, 0.0, 0.689);
         assert!(hand.clear(&view, &shallow));
-        // The tips 1 mm into the table: refused, unless the clearance allows for that much
+        // The tips 1 mm above the table: inside the 2 mm margin, refused; with no margin kept.
+        let skimming = ImageGrasp::new(k.cx, k.cy, 0.0, 0.7 - 0.0088 - 0.001);
+        assert!(!hand.clear(&view, &skimming));
+        let bare = HandSpec {
+            margin_m: 0.0,
+            ..HandSpec::default()
+        };
+        assert!(check(&bare, &k).clear(&view, &skimming));
+        // The tips 1 mm into the table: refused, unless the margin is negative by that much
         // sensor noise.
         let touching = ImageGrasp::new(k.cx, k.cy, 0.0, 0.7 - 0.0088 + 0.001);
-        assert!(!hand.clear(&view, &touching));
+        assert!(!check(&bare, &k).clear(&view, &touching));
         let noisy = HandSpec {
-            clearance_m: 0.002,
+            margin_m: -0.002,
             ..HandSpec::default()
         };
         assert!(check(&noisy, &k).clear(&view, &touching));
@@ -202,12 +218,12 @@ mod tests {
         let view = vga_view(&depth, None);
         let spec = HandSpec::default();
         let hand = check(&spec, &k);
-        let across_v = ImageGrasp::new(k.cx, k.cy, std::f64::consts::FRAC_PI_2 - 1e-9, 0.691);
-        let across_u = ImageGrasp::new(k.cx, k.cy, 0.0, 0.691);
+        let across_v = ImageGrasp::new(k.cx, k.cy, std::f64::consts::FRAC_PI_2 - 1e-9, 0.689);
+        let across_u = ImageGrasp::new(k.cx, k.cy, 0.0, 0.689);
         assert!(!hand.clear(&view, &across_v));
         assert!(hand.clear(&view, &across_u));
         // Without the approach's sweep the finger's own 53.8 mm still meets the neighbour's top
-        // (30 mm above the grasp); a sensor hole there shows nothing to hit.
+        // (29 mm above the grasp); a sensor hole there shows nothing to hit.
         for y in at(38.0)..at(60.0) {
             for x in (k.cx as usize - 20)..(k.cx as usize + 20) {
                 depth[y * 640 + x] = 0.0;
