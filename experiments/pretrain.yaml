@@ -34,7 +34,7 @@ pretrain:
     crop_size: 96
     val_fraction: 0.2
   train:
-    epochs: 8
+    epochs: 3
     batch_size: 64
     base_lr: 0.01
     momentum: 0.9
