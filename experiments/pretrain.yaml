@@ -2,25 +2,23 @@
 # in their stable poses, antipodal grasps labelled by robust Ferrari-Canny above 0.002, depth
 # images from Dex-Net's camera distribution, crops split by object), trained with gqcnn's
 # Dex-Net 2.0 recipe (SGD with momentum 0.9, lr 0.01 decaying 0.95 every 0.66 epochs, batches
-# of 64, L2 5e-4, symmetrised crops) but for three changes the learning curves chose
-# (docs/pretraining.md): batches half positive and no Gamma or correlated noise on the crops
-# (experiments/pretrain-curves.yaml: the noise shifts a crop's depth by about 2 cm but not the
-# grasp's, the relation the label depends on), and the corpus spread over 960 objects seen twice
-# per pose rather than 160 seen 12 times (experiments/pretrain-corpus.yaml: the same size, a
-# higher held-out AUC on the same budget). A chain of one-epoch stages, so that a longer
-# training reuses the epochs built and a stopped one resumes after its last epoch.
-# models/gqcnn-2.0-base/ is its result (scripts/ship-base-model).
+# of 64, L2 5e-4, symmetrised crops) but for two changes the learning curves chose
+# (experiments/pretrain-curves.yaml, docs/pretraining.md): batches half positive, and no Gamma or correlated
+# noise on the crops (the noise shifts a crop's depth by about 2 cm but not the grasp's, the
+# relation the label depends on). Two epochs (about 28 minutes here) as a chain of one-epoch
+# stages, so a longer training reuses the epochs built. models/gqcnn-2.0-base/ is its result
+# (scripts/ship-base-model).
 description: >-
   Pretraining a task-agnostic base GQCNN-2.0 on procedural objects (no peg in the corpus).
 seed: 20170707
 
 pretrain:
   corpus:
-    objects: 960
+    objects: 160
     shapes: {primitives: [1, 4], thickness_m: [0.015, 0.045], longest_m: 0.15}
     stable_poses: 3
     grasps_per_pose: 30
-    images_per_pose: 2
+    images_per_pose: 12
     gripper_opening: 0.05
     sampler: {friction: 0.5, robust_samples: 25}
     max_approach_angle_deg: 15
@@ -34,7 +32,7 @@ pretrain:
     crop_size: 96
     val_fraction: 0.2
   train:
-    epochs: 3
+    epochs: 2
     batch_size: 64
     base_lr: 0.01
     momentum: 0.9
