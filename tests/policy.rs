@@ -106,3 +106,51 @@ fn the_policy_plans_500_frames_without_a_numerical_failure() {
     eprintln!("500 frames planned; {fallbacks} mixture fits fell back");
     std::fs::remove_dir_all(&cache).unwrap();
 }
+
+#[test]
+fn the_table_normal_approach_without_a_pose_goes_down_the_fitted_table() {
+    use orchestrate::model::device::DeviceSetting;
+    use orchestrate::model::numerics::{Mode, Numerics};
+    use orchestrate::model::planner::{Frame, Planner};
+    use orchestrate::policy::Approach;
+    use orchestrate::policy::cem::PolicySpec;
+    use orchestrate::render::camera::IntrinsicsSpec;
+    use parry3d_f64::math::Vector;
+    let k = IntrinsicsSpec::Primesense.resolve().unwrap();
+    // A table 0.7 m away along its normal, seen by a camera tilted 15 degrees, with a block
+    // 20 mm nearer at the image's centre; the table's up in the camera frame:
+    let tilt = 15f64.to_radians();
+    let up = Vector::new(0.0, -tilt.sin(), -tilt.cos());
+    let (w, h) = (k.width as usize, k.height as usize);
+    let mut depth = vec![0f32; w * h];
+    for v in 0..h {
+        for u in 0..w {
+            let ray = Vector::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+            let block = (u as f64 - k.cx).abs() < 40.0 && (v as f64 - k.cy).abs() < 20.0;
+            depth[v * w + u] = (-0.7 / up.dot(ray) - if block { 0.02 } else { 0.0 }) as f32;
+        }
+    }
+    let policy = PolicySpec {
+        approach: Approach::TableNormal,
+        ..PolicySpec::franka()
+    };
+    let numerics = Numerics::resolve(Mode::Exact, DeviceSetting::Cpu).unwrap();
+    let model = Path::new("models/gqcnn-2.0-base");
+    let mut planner = Planner::load(model, &numerics, 96, policy, 1).unwrap();
+    let frame = Frame {
+        index: 0,
+        intrinsics: &k,
+        width: w,
+        height: h,
+        depth: &depth,
+        mask: None,
+        t_world_camera: None,
+    };
+    let (_, t_camera_grasp) = planner.plan(&frame).unwrap().expect("a grasp on the block");
+    let approach = t_camera_grasp.rotation * Vector::Z;
+    assert!(
+        approach.dot(-up) > 1f64.to_radians().cos(),
+        "approach {approach:?}, table down {:?}",
+        -up
+    );
+}

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use parry3d_f64::math::{Pose3, Rot3};
+use parry3d_f64::math::Pose3;
 use rand::SeedableRng as _;
 
 use super::job::SCORING_BATCH;
@@ -31,7 +31,8 @@ pub struct Frame<'a> {
     pub depth: &'a [f32],
     /// The part's pixels; none keeps every pixel.
     pub mask: Option<&'a [bool]>,
-    /// Where the camera is; the table-normal approach needs it (the table's normal).
+    /// Where the camera is: the table's normal, for the table-normal approach and for what
+    /// stands on the table; without it the table is fitted to the image.
     pub t_world_camera: Option<Pose3>,
 }
 
@@ -82,12 +83,13 @@ impl Planner {
             depth,
             mask: frame.mask,
         };
-        // The table from the camera's pose; fitted to the image only where it is needed, to
-        // find what stands on it.
+        // The table from the camera's pose; fitted to the image only where it is needed: to
+        // find what stands on it, or to approach down its normal.
         let unmasked = self.policy.objects.is_some() && frame.mask.is_none();
+        let table_normal = self.policy.approach == Approach::TableNormal;
         let table = match frame.t_world_camera.as_ref() {
             Some(t) => Some(table::Plane::from_pose(t)),
-            None if unmasked => table::fit(&view, frame.intrinsics),
+            None if unmasked || table_normal => table::fit(&view, frame.intrinsics),
             None => None,
         };
         let objects = match (&self.policy.objects, frame.mask, table) {
@@ -129,17 +131,17 @@ impl Planner {
         else {
             return Ok(None);
         };
-        let t_world_camera = match (frame.t_world_camera, self.policy.approach) {
-            (Some(t), _) => t,
-            (None, Approach::TableNormal) => anyhow::bail!(
-                "the table-normal approach needs the camera's pose (the table's normal), and \
-                 the frame has none"
+        let up = match (table, table_normal) {
+            (Some(plane), _) => plane.up,
+            (None, true) => anyhow::bail!(
+                "the table-normal approach needs the table's normal: the frame has no camera pose \
+                 and no plane could be fitted to it (too little of the image lies on one)"
             ),
             // The other approaches do not read the table.
-            (None, _) => Pose3::from_rotation(Rot3::from_rotation_x(std::f64::consts::PI)),
+            (None, false) => parry3d_f64::math::Vector::new(0.0, 0.0, -1.0),
         };
         let width_px = self.jaw_px(&view, frame.intrinsics);
-        let table = Table::under(&t_world_camera, &view, &plan.grasp, width_px);
+        let table = Table::on(up, &view, &plan.grasp, width_px);
         let t_camera_grasp =
             plan.grasp
                 .t_camera_grasp(frame.intrinsics, self.policy.approach, &table);

@@ -67,8 +67,18 @@ impl Table {
         g: &ImageGrasp,
         width_px: f64,
     ) -> Table {
+        Table::on(
+            table::Plane::from_pose(t_world_camera).up,
+            view,
+            g,
+            width_px,
+        )
+    }
+
+    /// The table whose upward normal (camera frame) is `up`, for grasp `g` as [`Table::under`].
+    pub fn on(up: Vector, view: &sampler::DepthView, g: &ImageGrasp, width_px: f64) -> Table {
         Table {
-            up: table::Plane::from_pose(t_world_camera).up,
+            up,
             nearest_depth: sampler::nearest_depth_on_jaw(view, g, width_px).unwrap_or(g.depth),
         }
     }

@@ -23,9 +23,9 @@ use serde::{Deserialize, Serialize};
 use crate::grasp::record::PoseRecord;
 use crate::model::numerics::Numerics;
 use crate::model::planner::{Frame, Planner};
+use crate::policy::ImageGrasp;
 use crate::policy::cem::PolicySpec;
 use crate::policy::sampler::DepthView;
-use crate::policy::{Approach, ImageGrasp};
 use crate::render::camera::Intrinsics;
 pub use answer::Answer;
 pub use request::{Decoded, Problem, Request};
@@ -53,8 +53,7 @@ impl Settings {
     /// The request's frame, checked, with the server's camera where it sends none.
     pub fn decode(&self, request: &Request) -> Result<Decoded, Problem> {
         let default_pose = self.t_world_camera.as_ref().map(Pose3::from);
-        let needs_pose = self.policy.approach == Approach::TableNormal && default_pose.is_none();
-        let mut decoded = request::decode(request, self.intrinsics.as_ref(), needs_pose)?;
+        let mut decoded = request::decode(request, self.intrinsics.as_ref())?;
         decoded.t_world_camera = decoded.t_world_camera.or(default_pose);
         Ok(decoded)
     }

@@ -98,11 +98,7 @@ pub struct Decoded {
 }
 
 /// Decodes and checks `request`; `camera` is the server's own, for requests without one.
-pub fn decode(
-    request: &Request,
-    camera: Option<&Intrinsics>,
-    needs_pose: bool,
-) -> Result<Decoded, Problem> {
+pub fn decode(request: &Request, camera: Option<&Intrinsics>) -> Result<Decoded, Problem> {
     let (depth, [height, width]) = decode_depth(&request.depth)?;
     check_depths(&depth)?;
     if width < MIN_SIDE || height < MIN_SIDE {
@@ -143,17 +139,12 @@ pub fn decode(
         }
     };
     check_intrinsics(&intrinsics, width, height, request.intrinsics.is_some())?;
-    let t_world_camera = match &request.t_world_camera {
-        Some(pose) => Some(check_pose(pose)?),
-        None if needs_pose => {
-            return Err(Problem::new(
-                "t_world_camera",
-                "the camera's pose {position, quaternion_xyzw} in the world: the policy's \
-                 approach is `table_normal`, which needs the table's normal",
-            ));
-        }
-        None => None,
-    };
+    // Without a pose the table is fitted to the image where the policy needs it.
+    let t_world_camera = request
+        .t_world_camera
+        .as_ref()
+        .map(check_pose)
+        .transpose()?;
     Ok(Decoded {
         width,
         height,
@@ -439,12 +430,12 @@ mod tests {
     }
 
     fn problem(request: &Request) -> Problem {
-        decode(request, None, false).unwrap_err()
+        decode(request, None).unwrap_err()
     }
 
     #[test]
     fn a_good_npy_request_decodes_to_its_pixels() {
-        let d = decode(&request(Image::Npy(b64(&table_npy()))), None, false).unwrap();
+        let d = decode(&request(Image::Npy(b64(&table_npy()))), None).unwrap();
         assert_eq!((d.width, d.height), (640, 480));
         assert_eq!(d.depth[240 * 640 + 320], 0.66);
         assert!(d.mask.is_none() && d.t_world_camera.is_none());
@@ -470,7 +461,7 @@ mod tests {
             height: 48,
             ..primesense()
         });
-        let d = decode(&r, None, false).unwrap();
+        let d = decode(&r, None).unwrap();
         assert!(d.depth.iter().all(|&x| (x - 0.7).abs() < 1e-6));
     }
 
@@ -505,8 +496,7 @@ mod tests {
         assert!(
             decode(
                 &request(Image::Npy(b64(&npy(&nan, &[480, 640]).unwrap()))),
-                None,
-                false
+                None
             )
             .is_ok()
         );
@@ -545,16 +535,12 @@ mod tests {
             ..primesense()
         };
         assert!(
-            decode(&r, Some(&small), false)
+            decode(&r, Some(&small))
                 .unwrap_err()
                 .expected
                 .contains("send `intrinsics`")
         );
-        // The table-normal approach without the camera's pose; a pose that is not one.
-        assert_eq!(
-            decode(&good(), None, true).unwrap_err().field,
-            "t_world_camera"
-        );
+        // A pose that is not one.
         let mut r = good();
         r.t_world_camera = Some(PoseRecord {
             position: [0.0; 3],
