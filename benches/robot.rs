@@ -51,7 +51,11 @@ fn main() {
     // The peg's pick grasps, sampled and de-duplicated by the pipeline itself.
     let cache = common::scratch("bench-robot");
     let file = Path::new("experiments/peg.yaml");
-    let (dag, report) = common::run_file(file, &["render=null", "finetune=null"], &cache);
+    let (dag, report) = common::run_file(
+        file,
+        &["render=null", "finetune=null", "evaluate=null"],
+        &cache,
+    );
     assert!(report.ok());
     let labels = LabelOutput::at(&common::out_dir(&cache, &dag, "peg/label"))
         .labels()
