@@ -19,3 +19,10 @@ assembly:
     order: [block, peg, collar]
     pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
     place_sampling: {runs: 5, grasps_per_run: 40}
+
+# The export's parts lie on the table in their meshes' most probable stable pose, the same faces
+# down as the hand-written file's, but at another yaw (an object frame's convention): the peg
+# lies the other way round, its thick end towards the Panda, and the robot check
+# (assembly.yaml's `feasibility`) finds no pick grasp of it that the arm can also place thin
+# end down. Its grasps are labelled as the paper labels them, by a matching place grasp.
+label: {method: proximity}

@@ -2,8 +2,8 @@
 # (a mesh) onto the platform, the peg into the block's hole, then a collar slid over the peg's
 # top. Each step is an experiment of its own, labelled `assembly@<part>/...`: its part picked
 # from the table, placed among the platform and the parts placed before it (never the later
-# ones). The collar's grasps across one wall, a finger inside its hole, are valid alone and
-# not once the peg stands there.
+# ones). The peg standing in the block's hole takes away most of its own grasps that were valid
+# with the peg alone; the block, on the platform, loses those that reach below its bottom.
 description: >-
   A block, a peg and a collar assembled in order: per step sample, label, render, build,
   fine-tune and evaluate, each place scene holding the fixture and the earlier parts.
@@ -35,26 +35,31 @@ assembly:
       pose: {position: [0, 0, 0.015], rpy_deg: [0, -90, 0]}
       pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
       place_sampling: {runs: 5, grasps_per_run: 40}
-    # A square ring, 40 mm outside, 22 mm inside (1 mm round the peg's thick part), 10 mm
-    # tall, on the block's top around the peg.
+    # A square ring, 40 mm outside, 22 mm inside (1 mm round the peg's thick part), 25 mm
+    # tall (the fingers grasp its outside above the block), on the block's top around the peg.
     - name: collar
       part:
         parts:
-          - shape: {box: {size: [0.040, 0.009, 0.010]}}
+          - shape: {box: {size: [0.040, 0.009, 0.025]}}
             pose: {position: [0, 0.0155, 0]}
-          - shape: {box: {size: [0.040, 0.009, 0.010]}}
+          - shape: {box: {size: [0.040, 0.009, 0.025]}}
             pose: {position: [0, -0.0155, 0]}
-          - shape: {box: {size: [0.009, 0.022, 0.010]}}
+          - shape: {box: {size: [0.009, 0.022, 0.025]}}
             pose: {position: [0.0155, 0, 0]}
-          - shape: {box: {size: [0.009, 0.022, 0.010]}}
+          - shape: {box: {size: [0.009, 0.022, 0.025]}}
             pose: {position: [-0.0155, 0, 0]}
       relative_to: block
-      pose: {position: [0, 0, 0.040]}
+      pose: {position: [0, 0, 0.0475]}
       pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
       place_sampling: {runs: 5, grasps_per_run: 40}
 
+# Each pick grasp judged by the robot check at its place pose rather than matched against
+# sampled place grasps (the paper's `proximity`): place grasps sampled with the part alone
+# spread over approaches the scene would block, so matching them undercounts what is valid
+# alone, and the comparison below would find grasps "valid only in the scene". Checked, every
+# grasp valid in the scene is valid alone.
 label:
-  method: proximity
+  method: feasibility
   tolerance: {position_m: 0.005, angle_deg: 10}
   # Each step labelled with its part alone too: what the earlier parts take away.
   compare_isolated: true

@@ -10,12 +10,13 @@ mod common;
 
 const FILE: &str = "experiments/assembly.yaml";
 
-/// The names of the obstacles in a step's place scene, as its `sample.place` key covers them.
+/// The names of the obstacles in a step's place scene, as its `label` key covers them (the
+/// example labels by the robot check, which stands in the place scene itself).
 fn place_obstacles(dag: &orchestrate::engine::Dag, step: &str) -> Vec<String> {
-    let label = format!("assembly@{step}/sample.place");
+    let label = format!("assembly@{step}/label");
     let task = dag.task(dag.by_label(&label).unwrap_or_else(|| panic!("no {label}")));
     let params = task.stage.params();
-    params["scene"]["place"]["obstacles"]
+    params["feasibility"]["place"]["place"]["obstacles"]
         .as_array()
         .unwrap()
         .iter()
@@ -34,9 +35,9 @@ fn each_step_samples_and_labels_its_part_among_the_fixture_and_the_earlier_parts
     assert!(report.ok(), "{:?}", report.outcomes);
     assert_eq!(
         report.built(),
-        18,
-        "sample.pick, sample.place, label, and alone sample.place, label and the isolation \
-         comparison, of three steps"
+        12,
+        "sample.pick, label, label.alone and the isolation comparison, of three steps (the \
+         robot check samples no place grasps)"
     );
     assert_eq!(place_obstacles(&dag, "block"), ["platform"]);
     assert_eq!(place_obstacles(&dag, "peg"), ["platform", "block"]);
@@ -45,7 +46,7 @@ fn each_step_samples_and_labels_its_part_among_the_fixture_and_the_earlier_parts
         ["platform", "block", "peg"]
     );
     // The block is a mesh: its file enters the later steps' place scenes by content.
-    let peg_place = dag.task(dag.by_label("assembly@peg/sample.place").unwrap());
+    let peg_place = dag.task(dag.by_label("assembly@peg/label").unwrap());
     assert!(
         peg_place.inputs.iter().any(|i| i.role == "obstacle.block"),
         "{:?}",
@@ -62,7 +63,7 @@ fn each_step_samples_and_labels_its_part_among_the_fixture_and_the_earlier_parts
         assert!(!labels.valid.is_empty(), "{step}: no valid pick grasp");
     }
     // The same pick grasps with each part alone: the peg standing in the collar's hole takes
-    // away the collar's grasps with a finger inside it.
+    // away a grasp of the collar with a finger inside it.
     let cost = |step: &str| {
         orchestrate::stages::IsolationOutput::at(&common::out_dir(
             &cache,
@@ -74,6 +75,11 @@ fn each_step_samples_and_labels_its_part_among_the_fixture_and_the_earlier_parts
     };
     let collar = cost("collar");
     assert!(collar.taken_away.successes > 0, "{}", collar.sentence());
+    // Judged by the robot check, the scene only adds bodies: what is valid in it is valid alone.
+    for step in ["block", "peg", "collar"] {
+        let c = cost(step);
+        assert_eq!(c.valid_only_in_scene, 0, "{step}: {}", c.sentence());
+    }
     // The comparison counts the two labellings it read: the step's own, and the one alone.
     for step in ["block", "peg", "collar"] {
         let c = cost(step);
