@@ -67,8 +67,18 @@ fn snakefile() -> String {
     s
 }
 
+/// `$SNAKEMAKE`, else the one `scripts/setup --snakemake` put in the project's environment,
+/// else the one on PATH.
 fn snakemake() -> Option<String> {
-    let exe = std::env::var("SNAKEMAKE").unwrap_or_else(|_| "snakemake".into());
+    let venv = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/snakemake");
+    let exe = std::env::var("SNAKEMAKE").unwrap_or_else(|_| {
+        if Path::new(venv).exists() {
+            venv
+        } else {
+            "snakemake"
+        }
+        .into()
+    });
     Command::new(&exe)
         .arg("--version")
         .output()
@@ -224,7 +234,7 @@ fn main() -> ExitCode {
         );
     } else {
         println!(
-            "  (snakemake not found: put it on PATH or set $SNAKEMAKE for a side-by-side reference)"
+            "  (snakemake not found: `scripts/setup --snakemake`, put it on PATH or set $SNAKEMAKE for a side-by-side reference)"
         );
     }
     let _ = std::fs::remove_dir_all(&dir);

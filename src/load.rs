@@ -2,6 +2,7 @@
 //! [`Pipeline`] turns each variant into stage instances (and a sweep into its aggregates), the
 //! engine wires and keys them. What every command that reads an experiment shares.
 
+use std::ops::Range;
 use std::path::Path;
 
 use anyhow::{Context as _, Result};
@@ -56,6 +57,25 @@ pub fn variant_prefix(file: &Path, name: &str) -> String {
     }
 }
 
+/// A split variant's parts as the pipeline's combining and aggregate stages see them.
+fn members<'a, E>(
+    parts: &'a [(String, E)],
+    staged: &'a [(String, Vec<Instance>)],
+    assignments: &'a [(String, serde_json::Value)],
+) -> Vec<SweepVariant<'a, E>> {
+    parts
+        .iter()
+        .zip(staged)
+        .map(|((_, experiment), (label, stages))| SweepVariant {
+            label,
+            assignments,
+            experiment,
+            stages,
+            parts: Vec::new(),
+        })
+        .collect()
+}
+
 /// Reads an experiment, expands it and builds its DAG.
 pub fn load<P: Pipeline>(
     pipeline: &P,
@@ -82,13 +102,13 @@ pub fn load<P: Pipeline>(
         }
     };
     let mut staged: Vec<(String, Vec<Instance>)> = Vec::new();
+    let mut split = Vec::with_capacity(variants.len());
+    // Where each variant's groups lie in `staged`: its parts' (none when it is one experiment),
+    // then its own (its stages, or those combining its parts, when there are any).
+    let mut placed: Vec<(Range<usize>, Option<usize>)> = Vec::with_capacity(variants.len());
     for v in &variants {
         let prefix = variant_prefix(file, &v.name);
         let parts = pipeline.split(&v.experiment).map_err(|e| locate(v, e))?;
-        if parts.is_empty() {
-            let stages = pipeline.stages(&v.experiment).map_err(|e| locate(v, e))?;
-            staged.push((prefix.clone(), stages));
-        }
         let first = staged.len();
         for (name, part) in &parts {
             let stages = pipeline
@@ -96,36 +116,35 @@ pub fn load<P: Pipeline>(
                 .map_err(|e| locate(v, e.context(format!("step `{name}`"))))?;
             staged.push((format!("{prefix}@{name}"), stages));
         }
-        if !parts.is_empty() {
-            let members: Vec<SweepVariant<'_, P::Experiment>> = parts
-                .iter()
-                .zip(&staged[first..])
-                .map(|((_, experiment), (label, stages))| SweepVariant {
-                    label,
-                    assignments: &v.assignments,
-                    experiment,
-                    stages,
-                })
-                .collect();
-            let combined = pipeline
-                .combine(&v.experiment, &members)
-                .map_err(|e| locate(v, e))?;
-            if !combined.is_empty() {
-                staged.push((prefix, combined));
-            }
-        }
+        let range = first..staged.len();
+        let own = if parts.is_empty() {
+            pipeline.stages(&v.experiment).map_err(|e| locate(v, e))?
+        } else {
+            let steps = members(&parts, &staged[range.clone()], &v.assignments);
+            pipeline
+                .combine(&v.experiment, &steps)
+                .map_err(|e| locate(v, e))?
+        };
+        let own = (parts.is_empty() || !own.is_empty()).then(|| {
+            staged.push((prefix, own));
+            staged.len() - 1
+        });
+        placed.push((range, own));
+        split.push(parts);
     }
-    // A sweep of an assembly has no sweep report yet: its members would be the steps.
-    let split = variants.len() != staged.len();
-    let aggregates = if variants.len() > 1 && !split {
-        let sweep: Vec<SweepVariant<'_, P::Experiment>> = variants
+    let aggregates = if variants.len() > 1 {
+        let prefixes: Vec<String> = variants
             .iter()
-            .zip(&staged)
-            .map(|(v, (label, stages))| SweepVariant {
+            .map(|v| variant_prefix(file, &v.name))
+            .collect();
+        let sweep: Vec<SweepVariant<'_, P::Experiment>> = (variants.iter().zip(&prefixes))
+            .zip(placed.iter().zip(&split))
+            .map(|((v, label), ((range, own), parts))| SweepVariant {
                 label,
                 assignments: &v.assignments,
                 experiment: &v.experiment,
-                stages,
+                stages: own.map_or(&[][..], |i| &staged[i].1),
+                parts: members(parts, &staged[range.clone()], &v.assignments),
             })
             .collect();
         let stages = pipeline

@@ -382,3 +382,113 @@ fn a_cad_exports_order_is_checked_against_its_folder() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A sweep over an assembly: its report has a row per step of every variant, each that step's
+/// own report, and the whole assembly's row, its episodes.
+#[test]
+fn a_sweep_of_an_assembly_reports_every_step_and_the_whole_assembly() {
+    let cache = common::scratch("assembly-sweep");
+    let sets = [
+        "finetune=null",
+        "label.compare_isolated=false",
+        "evaluate.models=[{name: base, title: Tiny base, model: {folder: tests/fixtures/tiny-gqcnn}, crop_size: 64}]",
+        "evaluate.sets=[{name: tiny, camera: train, frames: 2, first_frame: 1000}]",
+        "evaluate.policy.seed_samples=40",
+        "evaluate.policy.samples_per_iteration=10",
+        "sweep={grid: {evaluate.policy.iterations: [1, 2]}}",
+    ];
+    let (dag, report) = common::run_file(Path::new(FILE), &sets, &cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let page = common::out_dir(&cache, &dag, "assembly/sweep-report");
+    let csv = std::fs::read_to_string(page.join("sweep.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert_eq!(
+        header[..7],
+        [
+            "variant",
+            "evaluate.policy.iterations",
+            "step",
+            "set",
+            "model",
+            "criterion",
+            "measure"
+        ]
+    );
+    // (variant, step, criterion, measure) -> (successes, trials)
+    let rows: Vec<(String, String, String, String, (usize, usize))> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let n = |i: usize| f[i].parse().unwrap();
+            (
+                f[0].into(),
+                f[2].into(),
+                f[5].into(),
+                f[6].into(),
+                (n(7), n(8)),
+            )
+        })
+        .collect();
+    for iterations in [1, 2] {
+        let variant = format!("assembly[iterations={iterations}]");
+        let row = |step: &str, criterion: &str, measure: &str| {
+            let label = if step == "the assembly" {
+                variant.clone()
+            } else {
+                format!("{variant}@{step}")
+            };
+            let found: Vec<_> = rows
+                .iter()
+                .filter(|r| r.0 == label && r.1 == step && r.2 == criterion && r.3 == measure)
+                .collect();
+            assert_eq!(
+                found.len(),
+                1,
+                "{label} {step} {criterion} {measure}: {csv}"
+            );
+            found[0].4
+        };
+        for step in ["block", "peg", "collar"] {
+            let own = orchestrate::stages::ReportOutput::at(&common::out_dir(
+                &cache,
+                &dag,
+                &format!("{variant}@{step}/report"),
+            ))
+            .summaries()
+            .unwrap();
+            let g = &own[0].summary.geometric;
+            for (measure, rate) in [("task", &g.task), ("pick", &g.pick), ("place", &g.place)] {
+                assert_eq!(
+                    row(step, "geometric", measure),
+                    (rate.successes, rate.trials)
+                );
+            }
+        }
+        let episodes = orchestrate::stages::EpisodesOutput::at(&common::out_dir(
+            &cache,
+            &dag,
+            &format!("{variant}/episodes"),
+        ))
+        .entries()
+        .unwrap();
+        for e in &episodes {
+            let built = e.episodes.assembly;
+            assert_eq!(
+                row("the assembly", e.criterion.name(), "task"),
+                (built.successes, built.trials)
+            );
+        }
+        // A whole assembly has no pick or place rate of its own.
+        assert!(
+            !rows.iter().any(|r| r.1 == "the assembly" && r.3 != "task"),
+            "{csv}"
+        );
+    }
+    let md = std::fs::read_to_string(page.join("sweep.md")).unwrap();
+    assert!(
+        md.contains("| 1 | the assembly | tiny | Tiny base |") && md.contains("| - | - |"),
+        "{md}"
+    );
+    let _ = std::fs::remove_dir_all(&cache);
+}

@@ -126,7 +126,7 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
 #[test]
 fn a_two_by_two_sweep_page_reads_at_1400_px() {
     use orchestrate::evaluate::{Rate, Rates, Summary};
-    use orchestrate::report::sweep::{self, Built, Row, VariantResult};
+    use orchestrate::report::sweep::{self, Built, Outcome, Row, VariantResult};
     use serde_json::json;
 
     let rates = |k: usize, n: usize| Rates {
@@ -181,7 +181,7 @@ fn a_two_by_two_sweep_page_reads_at_1400_px() {
                         model_name: model.into(),
                         set: title.to_string(),
                         model: model_title.into(),
-                        summary: summary(g.min(*n), p, *n),
+                        outcome: Outcome::Trials(summary(g.min(*n), p, *n)),
                         sheet: None,
                     });
                 }

@@ -437,7 +437,8 @@ pub trait Pipeline: Sync {
     }
 
     /// Stages over every variant of a sweep (its report), read through
-    /// [`Input::of_variant`]; asked only when the experiment has more than one variant.
+    /// [`Input::of_variant`]; asked only when the experiment has more than one variant. A
+    /// variant that was split brings its parts.
     fn aggregates(&self, _sweep: &[SweepVariant<'_, Self::Experiment>]) -> Result<Vec<Instance>> {
         Ok(Vec::new())
     }
@@ -461,6 +462,10 @@ pub struct SweepVariant<'a, E> {
     /// The swept keys as written and this variant's values.
     pub assignments: &'a [(String, serde_json::Value)],
     pub experiment: &'a E,
-    /// Its stage instances, by the names the pipeline gave them.
+    /// Its stage instances, by the names the pipeline gave them: for a variant split into
+    /// parts, the stages combining them.
     pub stages: &'a [Instance],
+    /// The experiments it was split into ([`Pipeline::split`]), each under
+    /// `<label>@<name>`; none when it is one.
+    pub parts: Vec<SweepVariant<'a, E>>,
 }

@@ -198,18 +198,23 @@ pub(crate) fn rate_fields(summary: &Summary) -> Vec<[String; 7]> {
     for criterion in Criterion::ALL {
         let r = summary.rates(criterion);
         for (measure, rate) in [("task", &r.task), ("pick", &r.pick), ("place", &r.place)] {
-            records.push([
-                criterion.name().to_string(),
-                measure.to_string(),
-                rate.successes.to_string(),
-                rate.trials.to_string(),
-                format!("{:.4}", rate.rate),
-                format!("{:.4}", rate.ci95[0]),
-                format!("{:.4}", rate.ci95[1]),
-            ]);
+            records.push(rate_record(criterion, measure, rate));
         }
     }
     records
+}
+
+/// One rate's CSV fields under [`RATE_COLUMNS`].
+pub(crate) fn rate_record(criterion: Criterion, measure: &str, rate: &Rate) -> [String; 7] {
+    [
+        criterion.name().to_string(),
+        measure.to_string(),
+        rate.successes.to_string(),
+        rate.trials.to_string(),
+        format!("{:.4}", rate.rate),
+        format!("{:.4}", rate.ci95[0]),
+        format!("{:.4}", rate.ci95[1]),
+    ]
 }
 
 pub(crate) fn field_strs(fields: &[String]) -> impl Iterator<Item = &str> {

@@ -60,7 +60,7 @@ pub use policy::{PolicyModel, PolicyStage, service_settings, training_depth_offs
 pub use render::{FramesRecord, RenderOutput, RenderStage};
 pub use report::{ReportOutput, ReportSet, ReportStage, SummaryEntry, Titled};
 pub use sample::{SampleOutput, SampleStage};
-pub use sweep::{SweepMember, SweepReportStage};
+pub use sweep::{SweepEpisodes, SweepMember, SweepReportStage};
 pub use train::{PretrainSpec, TrainStage};
 pub use wiring::{AssemblyPipeline, names};
 pub use worker::{WORKER, WORKER_ENV, worker_path};

@@ -1,16 +1,18 @@
 //! `sweep-report`: one report over every variant of a sweep, an aggregate stage whose inputs
-//! are each variant's `report` (and `finetune`, for its curves); published to
-//! `reports/<experiment>/`.
+//! are each variant's `report` (and `finetune`, for its curves), for an assembly each step's
+//! and its `episodes`; published to `reports/<experiment>/`.
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use serde::Serialize;
 use serde_json::Value as Json;
 
-use super::report::ReportOutput;
+use super::episodes::{EpisodesEntry, EpisodesOutput};
+use super::report::{ReportOutput, Titled};
 use super::to_params;
 use crate::engine::{Context, Input, Output, Stage};
+use crate::evaluate::Criterion;
 use crate::model::job::TrainedOutput;
-use crate::report::sweep::{self, Built, Row, VariantResult};
+use crate::report::sweep::{self, Built, Outcome, Row, VariantResult};
 
 /// A variant as the sweep report reads it.
 #[derive(Clone, Debug)]
@@ -21,6 +23,15 @@ pub struct SweepMember {
     /// Its report and finetune instances, where it has them.
     pub report_task: Option<String>,
     pub finetune_task: Option<String>,
+    /// For a whole assembly: its episodes, whose rows take the models' and sets' titles.
+    pub episodes: Option<SweepEpisodes>,
+}
+
+#[derive(Clone, Debug)]
+pub struct SweepEpisodes {
+    pub task: String,
+    pub models: Vec<Titled>,
+    pub sets: Vec<Titled>,
 }
 
 pub struct SweepReportStage {
@@ -35,6 +46,9 @@ struct Params<'a> {
     experiment: &'a str,
     /// Each variant's label and swept values.
     members: Vec<(&'a str, &'a [(String, Json)])>,
+    /// The titles of the whole assemblies' rows, by member.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    episodes: Vec<(usize, &'a [Titled], &'a [Titled])>,
 }
 
 fn report_role(i: usize) -> String {
@@ -43,6 +57,51 @@ fn report_role(i: usize) -> String {
 
 fn finetune_role(i: usize) -> String {
     format!("finetune.{i}")
+}
+
+fn episodes_role(i: usize) -> String {
+    format!("episodes.{i}")
+}
+
+/// A whole assembly's rows: per set and model, the episodes that built it under each criterion.
+fn assembly_rows(entries: &[EpisodesEntry], e: &SweepEpisodes) -> Result<Vec<Row>> {
+    let rate = |set: &Titled, model: &Titled, criterion: Criterion| {
+        entries
+            .iter()
+            .find(|x| x.set == set.name && x.model == model.name && x.criterion == criterion)
+            .map(|x| x.episodes.assembly)
+            .with_context(|| {
+                format!(
+                    "no episodes of `{}` on `{}`, {}",
+                    model.name,
+                    set.name,
+                    criterion.name()
+                )
+            })
+    };
+    let mut rows = Vec::new();
+    for set in &e.sets {
+        for model in &e.models {
+            if !entries
+                .iter()
+                .any(|x| x.set == set.name && x.model == model.name)
+            {
+                continue;
+            }
+            rows.push(Row {
+                set_name: set.name.clone(),
+                model_name: model.name.clone(),
+                set: set.title.clone(),
+                model: model.title.clone(),
+                outcome: Outcome::Assemblies {
+                    geometric: rate(set, model, Criterion::Geometric)?,
+                    physical: rate(set, model, Criterion::Physical)?,
+                },
+                sheet: None,
+            });
+        }
+    }
+    Ok(rows)
 }
 
 impl Stage for SweepReportStage {
@@ -66,6 +125,12 @@ impl Stage for SweepReportStage {
                 .iter()
                 .map(|m| (m.label.as_str(), m.assignments.as_slice()))
                 .collect(),
+            episodes: (self.members.iter().enumerate())
+                .filter_map(|(i, m)| {
+                    let e = m.episodes.as_ref()?;
+                    Some((i, e.models.as_slice(), e.sets.as_slice()))
+                })
+                .collect(),
         })
     }
     fn inputs(&self) -> Vec<Input> {
@@ -76,6 +141,9 @@ impl Stage for SweepReportStage {
             }
             if let Some(t) = &m.finetune_task {
                 inputs.push(Input::of_variant(&finetune_role(i), &m.label, t));
+            }
+            if let Some(e) = &m.episodes {
+                inputs.push(Input::of_variant(&episodes_role(i), &m.label, &e.task));
             }
         }
         inputs
@@ -91,9 +159,14 @@ impl Stage for SweepReportStage {
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let mut variants = Vec::with_capacity(self.members.len());
         for (i, m) in self.members.iter().enumerate() {
-            let built = match ctx.try_input(&report_role(i)) {
-                None => None,
-                Some(dir) => {
+            let episodes = m.episodes.as_ref().zip(ctx.try_input(&episodes_role(i)));
+            let built = match (ctx.try_input(&report_role(i)), episodes) {
+                (_, Some((e, dir))) => Some(Built {
+                    rows: assembly_rows(&EpisodesOutput::at(dir).entries()?, e)?,
+                    curve: None,
+                }),
+                (None, None) => None,
+                (Some(dir), None) => {
                     let report = ReportOutput::at(dir);
                     let rows = report
                         .summaries()?
@@ -104,7 +177,7 @@ impl Stage for SweepReportStage {
                             model_name: e.model.clone(),
                             set: e.set_title,
                             model: e.model_title,
-                            summary: e.summary,
+                            outcome: Outcome::Trials(e.summary),
                         })
                         .collect();
                     let curve = match ctx.try_input(&finetune_role(i)) {

@@ -2,6 +2,7 @@
 //! which inputs. Instance names are made here only and handed to the stages that read them.
 
 use anyhow::{Context as _, Result};
+use serde_json::Value as Json;
 
 use crate::model::device::DeviceSetting;
 use crate::model::job::TrainedOutput;
@@ -15,7 +16,8 @@ use super::{
     Assembly, BuildOutput, BuildStage, CameraSpec, CorpusStage, EpisodesStage, EvalSet,
     EvaluateSpec, EvaluateStage, Experiment, FinetuneStage, HoldCheck, IsolationStage, LabelMethod,
     LabelStage, MergeStage, ModelSource, ModelVariant, OverSteps, PolicyStage, RenderOutput,
-    RenderStage, ReportStage, SampleStage, Sampling, SweepMember, SweepReportStage, TrainStage,
+    RenderStage, ReportStage, SampleStage, Sampling, SweepEpisodes, SweepMember, SweepReportStage,
+    TrainStage,
 };
 use crate::dataset::crop::negative_offsets_deg;
 use crate::engine::stage::SweepVariant;
@@ -149,12 +151,7 @@ impl Pipeline for AssemblyPipeline {
         let Some(ev) = whole.evaluate.as_ref() else {
             return Ok(Vec::new());
         };
-        let step_name = |s: &SweepVariant<'_, Experiment>| {
-            s.label
-                .rsplit_once('@')
-                .map_or(s.label, |(_, n)| n)
-                .to_string()
-        };
+        let step_name = |s: &SweepVariant<'_, Experiment>| step_name(s.label).to_string();
         let mut stages = Vec::new();
         let over_steps: Vec<(usize, &ModelVariant)> = ev
             .models
@@ -325,7 +322,9 @@ impl Pipeline for AssemblyPipeline {
         Ok(stages)
     }
 
-    /// A sweep's report over every variant that has a report.
+    /// A sweep's report over every variant that has a report. A variant that is an assembly
+    /// counts its steps as members, the step a swept value (`step`), and its episodes as one
+    /// more member, the whole assembly.
     fn aggregates(&self, sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<Instance>> {
         let has = |v: &SweepVariant<'_, Experiment>, name: &str| {
             v.stages
@@ -333,16 +332,37 @@ impl Pipeline for AssemblyPipeline {
                 .any(|s| s.name == name)
                 .then(|| name.to_string())
         };
-        let members: Vec<SweepMember> = sweep
+        let member = |v: &SweepVariant<'_, Experiment>, step: Option<&str>| SweepMember {
+            label: v.label.to_string(),
+            assignments: match step {
+                None => v.assignments.to_vec(),
+                Some(step) => (v.assignments.iter().cloned())
+                    .chain([(STEP_AXIS.to_string(), Json::from(step))])
+                    .collect(),
+            },
+            report_task: has(v, names::REPORT),
+            finetune_task: has(v, names::FINETUNE),
+            episodes: None,
+        };
+        let mut members = Vec::new();
+        for v in sweep {
+            if v.parts.is_empty() {
+                members.push(member(v, None));
+                continue;
+            }
+            members.extend(v.parts.iter().map(|p| member(p, Some(step_name(p.label)))));
+            if let (Some(task), Some(ev)) = (has(v, names::EPISODES), &v.experiment.evaluate) {
+                let (models, sets) = titles(ev, "every part")?;
+                members.push(SweepMember {
+                    episodes: Some(SweepEpisodes { task, models, sets }),
+                    ..member(v, Some(WHOLE_ASSEMBLY))
+                });
+            }
+        }
+        if members
             .iter()
-            .map(|v| SweepMember {
-                label: v.label.to_string(),
-                assignments: v.assignments.to_vec(),
-                report_task: has(v, names::REPORT),
-                finetune_task: has(v, names::FINETUNE),
-            })
-            .collect();
-        if members.iter().all(|m| m.report_task.is_none()) {
+            .all(|m| m.report_task.is_none() && m.episodes.is_none())
+        {
             return Ok(Vec::new());
         }
         let experiment = sweep[0]
@@ -362,6 +382,16 @@ impl Pipeline for AssemblyPipeline {
             .published(),
         ])
     }
+}
+
+/// The swept value that tells an assembly's steps apart in a sweep's report, and its value for
+/// the whole assembly.
+const STEP_AXIS: &str = "step";
+const WHOLE_ASSEMBLY: &str = "the assembly";
+
+/// A step's name, from its label `<variant>@<name>`.
+fn step_name(label: &str) -> &str {
+    label.rsplit_once('@').map_or(label, |(_, n)| n)
 }
 
 /// The most a step's build can hold, for its fine-tune's estimate.

@@ -77,10 +77,7 @@ fn measured(variants: &[VariantResult]) -> Vec<Measured<'_>> {
             .map(|(i, (_, x))| (i, x))
             .collect();
         for r in &b.rows {
-            let task: Vec<Rate> = Criterion::ALL
-                .iter()
-                .map(|&c| r.summary.rates(c).task)
-                .collect();
+            let task: Vec<Rate> = Criterion::ALL.iter().map(|&c| *r.outcome.task(c)).collect();
             let same = out
                 .iter_mut()
                 .find(|m| m.setting == setting && m.set == r.set_name && m.model == r.model_name);

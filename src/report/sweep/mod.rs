@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::Value as Json;
 
-use super::{RATE_COLUMNS, cell, csv_text, field_strs, rate_fields};
+use super::{RATE_COLUMNS, cell, csv_text, field_strs, rate_fields, rate_record};
 use crate::evaluate::{Criterion, Rate, Summary};
 
 mod charts;
@@ -47,9 +47,56 @@ pub struct Row {
     /// Their titles, for the tables.
     pub set: String,
     pub model: String,
-    pub summary: Summary,
+    pub outcome: Outcome,
     /// The contact sheet of the trials, a PNG file.
     pub sheet: Option<std::path::PathBuf>,
+}
+
+/// What a row measured.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    /// An evaluation's trials: the task, the pick and the place.
+    Trials(Summary),
+    /// Whole assemblies built, an episode counted when every step succeeded: a task rate per
+    /// criterion, with no pick or place of its own.
+    Assemblies { geometric: Rate, physical: Rate },
+}
+
+impl Outcome {
+    pub fn task(&self, criterion: Criterion) -> &Rate {
+        match (self, criterion) {
+            (Outcome::Trials(s), c) => &s.rates(c).task,
+            (Outcome::Assemblies { geometric, .. }, Criterion::Geometric) => geometric,
+            (Outcome::Assemblies { physical, .. }, Criterion::Physical) => physical,
+        }
+    }
+
+    /// The pick and the place rates, which only trials have.
+    pub fn pick_place(&self, criterion: Criterion) -> Option<(&Rate, &Rate)> {
+        match self {
+            Outcome::Trials(s) => Some((&s.rates(criterion).pick, &s.rates(criterion).place)),
+            Outcome::Assemblies { .. } => None,
+        }
+    }
+
+    /// The cells of a table's pick and place columns under `criterion`.
+    fn pick_place_cells(&self, criterion: Criterion) -> [String; 2] {
+        match self.pick_place(criterion) {
+            Some((pick, place)) => [cell(pick), cell(place)],
+            None => ["-".to_string(), "-".to_string()],
+        }
+    }
+
+    /// Its CSV records, one per criterion and measure.
+    fn fields(&self) -> Vec<[String; 7]> {
+        match self {
+            Outcome::Trials(s) => rate_fields(s),
+            Outcome::Assemblies { .. } => Criterion::ALL
+                .iter()
+                .map(|&c| rate_record(c, "task", self.task(c)))
+                .collect(),
+        }
+    }
 }
 
 /// The swept keys, in the sweep's order (the first variant's).
@@ -76,6 +123,20 @@ pub fn missing(variants: &[VariantResult]) -> Vec<&str> {
         .collect()
 }
 
+/// How many variants the sweep has and how many are built: an assembly's steps
+/// (`<variant>@<step>`) and its whole row (`<variant>`) are one variant, built when all are.
+fn counts(variants: &[VariantResult]) -> (usize, usize) {
+    let mut seen: Vec<(&str, bool)> = Vec::new();
+    for v in variants {
+        let name = v.label.split_once('@').map_or(v.label.as_str(), |(n, _)| n);
+        match seen.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, built)) => *built &= v.built.is_some(),
+            None => seen.push((name, v.built.is_some())),
+        }
+    }
+    (seen.len(), seen.iter().filter(|(_, b)| *b).count())
+}
+
 /// One setting's task rate pooled over its built replicates.
 pub struct Pooled {
     /// The other swept keys and their values.
@@ -92,7 +153,7 @@ pub struct Pooled {
 /// the spread of the chosen grasps' predicted qualities, which independent trainings do not
 /// repeat.
 fn same_trials(a: &Row, b: &Row) -> bool {
-    a.summary == b.summary
+    a.outcome == b.outcome
 }
 
 /// The settings of a sweep over `replicate`, each pooled over its replicates, in the order the
@@ -133,7 +194,7 @@ pub fn pooled(variants: &[VariantResult]) -> Vec<Pooled> {
             task: Criterion::ALL
                 .iter()
                 .map(|&c| {
-                    let each: Vec<&Rate> = rows.iter().map(|r| &r.summary.rates(c).task).collect();
+                    let each: Vec<&Rate> = rows.iter().map(|r| r.outcome.task(c)).collect();
                     let pooled = Rate::new(
                         each.iter().map(|r| r.successes).sum(),
                         each.iter().map(|r| r.trials).sum(),
@@ -184,11 +245,8 @@ const POOLED_NOTE: &str = "Pooled: the successes and trials of every replicate o
 
 pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
     let axes = axes(variants);
-    let mut out = format!(
-        "## {experiment}: {} variants, {} built\n\n",
-        variants.len(),
-        variants.len() - missing(variants).len()
-    );
+    let (all, built) = counts(variants);
+    let mut out = format!("## {experiment}: {all} variants, {built} built\n\n");
     let pooled = pooled(variants);
     if !pooled.is_empty() {
         let (header, rows) = pooled_table(&pooled);
@@ -219,17 +277,15 @@ pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
             }
             Some(b) => {
                 for r in &b.rows {
-                    let (g, p) = (&r.summary.geometric, &r.summary.physical);
+                    let [pick, place] = r.outcome.pick_place_cells(Criterion::Geometric);
                     let _ = writeln!(
                         out,
-                        "| {} | {} | {} | {} | {} | {} | {} |",
+                        "| {} | {} | {} | {} | {} | {pick} | {place} |",
                         values.join(" | "),
                         r.set,
                         r.model,
-                        cell(&g.task),
-                        cell(&p.task),
-                        cell(&g.pick),
-                        cell(&g.place)
+                        cell(r.outcome.task(Criterion::Geometric)),
+                        cell(r.outcome.task(Criterion::Physical)),
                     );
                 }
             }
@@ -255,7 +311,7 @@ pub fn csv(variants: &[VariantResult]) -> String {
             let Some(b) = &v.built else { continue };
             let values: Vec<String> = v.assignments.iter().map(|(_, x)| value_text(x)).collect();
             for r in &b.rows {
-                for fields in rate_fields(&r.summary) {
+                for fields in r.outcome.fields() {
                     let who = [v.label.as_str()].into_iter().chain(field_strs(&values));
                     let whose = who.chain([r.set.as_str(), r.model.as_str()]);
                     w.write_record(whose.chain(field_strs(&fields)))?;
@@ -307,7 +363,7 @@ mod tests {
                     model_name: "finetuned".into(),
                     set: "Same camera".into(),
                     model: "Fine-tuned".into(),
-                    summary: summary(p, 20 - p, 20),
+                    outcome: Outcome::Trials(summary(p, 20 - p, 20)),
                     sheet: None,
                 }],
                 curve: Some(vec![(1.0, 0.6, 0.5), (2.0, 0.4, 0.7)]),
@@ -337,6 +393,60 @@ mod tests {
         );
         // Two built variants, two criteria, three measures.
         assert_eq!(csv.lines().count(), 1 + 2 * 2 * 3);
+    }
+
+    /// An assembly's step (`e[crop_size=64]@peg`) or its whole row (`step: the assembly`).
+    fn assembly_row(crop: i64, step: &str, outcome: Option<Outcome>) -> VariantResult {
+        let mut v = variant(crop, Some(10));
+        if step != "the assembly" {
+            v.label = format!("{}@{step}", v.label);
+        }
+        v.assignments.push(("step".into(), Json::from(step)));
+        match outcome {
+            Some(o) => v.built.as_mut().unwrap().rows[0].outcome = o,
+            None => v.built = None,
+        }
+        v
+    }
+
+    #[test]
+    fn an_assembly_counts_as_one_variant_and_its_whole_row_has_no_pick_or_place() {
+        let whole = Outcome::Assemblies {
+            geometric: Rate::new(3, 20),
+            physical: Rate::new(1, 20),
+        };
+        let variants = [
+            assembly_row(64, "block", Some(Outcome::Trials(summary(10, 10, 20)))),
+            assembly_row(64, "peg", Some(Outcome::Trials(summary(12, 8, 20)))),
+            assembly_row(64, "the assembly", Some(whole.clone())),
+            assembly_row(128, "block", Some(Outcome::Trials(summary(9, 11, 20)))),
+            assembly_row(128, "peg", None),
+            assembly_row(128, "the assembly", None),
+        ];
+        assert_eq!(counts(&variants), (2, 1));
+        let md = markdown("e", &variants);
+        assert!(md.starts_with("## e: 2 variants, 1 built"), "{md}");
+        assert!(
+            md.contains(
+                "| 64 | the assembly | Same camera | Fine-tuned | 0.15 (3/20) [0.05, 0.36] | \
+                 0.05 (1/20) [0.01, 0.24] | - | - |"
+            ),
+            "{md}"
+        );
+        let csv = csv(&variants);
+        let whole_rows: Vec<&str> = csv
+            .lines()
+            .filter(|l| l.contains(",the assembly,"))
+            .collect();
+        assert_eq!(
+            whole_rows,
+            [
+                "e[crop_size=64],64,the assembly,Same camera,Fine-tuned,geometric,task,3,20,0.1500,0.0524,0.3604",
+                "e[crop_size=64],64,the assembly,Same camera,Fine-tuned,physical,task,1,20,0.0500,0.0089,0.2361",
+            ]
+        );
+        assert_eq!(whole.task(Criterion::Physical).successes, 1);
+        assert!(whole.pick_place(Criterion::Geometric).is_none());
     }
 
     #[test]
@@ -377,7 +487,7 @@ mod tests {
                     model_name: "base".into(),
                     set: "Same camera".into(),
                     model: "Base".into(),
-                    summary: summary(7, 0, 20),
+                    outcome: Outcome::Trials(summary(7, 0, 20)),
                     sheet: None,
                 });
                 out.push(v);
@@ -516,7 +626,7 @@ mod tests {
                 model_name: "base".into(),
                 set: "Same camera".into(),
                 model: "Base".into(),
-                summary: summary(7, 13, 20),
+                outcome: Outcome::Trials(summary(7, 13, 20)),
                 sheet: None,
             });
         }

@@ -6,7 +6,8 @@ use anyhow::Result;
 use base64::Engine as _;
 
 use super::charts::short_name;
-use super::{POOLED_NOTE, VariantResult, axes, missing, pooled, pooled_table, value_text};
+use super::{POOLED_NOTE, VariantResult, axes, counts, missing, pooled, pooled_table, value_text};
+use crate::evaluate::Criterion;
 use crate::report::cell;
 
 /// A file-name-safe form of a key or title.
@@ -52,11 +53,10 @@ pub fn html(
         crate::report::PAGE_STYLE
     );
     let missing = missing(variants);
+    let (all, built) = counts(variants);
     let _ = writeln!(
         out,
-        "<p>{} variants, {} built.{}</p>",
-        variants.len(),
-        variants.len() - missing.len(),
+        "<p>{all} variants, {built} built.{}</p>",
         if missing.is_empty() {
             String::new()
         } else {
@@ -110,16 +110,14 @@ pub fn html(
             }
             Some(b) => {
                 for r in &b.rows {
-                    let (g, p) = (&r.summary.geometric, &r.summary.physical);
+                    let [pick, place] = r.outcome.pick_place_cells(Criterion::Geometric);
                     let _ = writeln!(
                         out,
-                        "<tr>{values}<td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                        "<tr>{values}<td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{pick}</td><td>{place}</td></tr>",
                         escape(&r.set),
                         escape(&r.model),
-                        cell(&g.task),
-                        cell(&p.task),
-                        cell(&g.pick),
-                        cell(&g.place)
+                        cell(r.outcome.task(Criterion::Geometric)),
+                        cell(r.outcome.task(Criterion::Physical)),
                     );
                 }
             }
