@@ -186,8 +186,10 @@ fn a_two_by_two_sweep_page_reads_at_1400_px() {
                     });
                 }
             }
+            let label = format!("peg[crop_size={crop},camera_jitter={j}]");
             variants.push(VariantResult {
-                label: format!("peg[crop_size={crop},camera_jitter={j}]"),
+                variant: label.clone(),
+                label,
                 assignments: vec![
                     ("build.crop_size".into(), json!(crop)),
                     ("render.camera_jitter".into(), jitter),

@@ -17,8 +17,11 @@ use crate::report::sweep::{self, Built, Outcome, Row, VariantResult};
 /// A variant as the sweep report reads it.
 #[derive(Clone, Debug)]
 pub struct SweepMember {
-    /// The label prefix of its stage instances: `experiment[crop_size=64]`.
+    /// The label prefix of its stage instances: `experiment[crop_size=64]`, or an assembly's
+    /// step's `experiment[crop_size=64]@peg`.
     pub label: String,
+    /// The sweep's variant it belongs to (an assembly's, for its steps and its episodes).
+    pub variant: String,
     pub assignments: Vec<(String, Json)>,
     /// Its report and finetune instances, where it has them.
     pub report_task: Option<String>,
@@ -196,6 +199,7 @@ impl Stage for SweepReportStage {
             };
             variants.push(VariantResult {
                 label: m.label.clone(),
+                variant: m.variant.clone(),
                 assignments: m.assignments.clone(),
                 built,
             });

@@ -1,7 +1,7 @@
 //! The pipeline's wiring: which stage instances an experiment makes, under which names, with
 //! which inputs. Instance names are made here only and handed to the stages that read them.
 
-use anyhow::{Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use serde_json::Value as Json;
 
 use crate::model::device::DeviceSetting;
@@ -223,8 +223,7 @@ impl Pipeline for AssemblyPipeline {
                 }
             }
         }
-        // An assembly's titles speak of all its parts.
-        let (models, sets) = titles(ev, "every part")?;
+        let (models, sets) = assembly_titles(ev)?;
         stages.push(
             Instance::new(
                 names::EPISODES,
@@ -332,8 +331,12 @@ impl Pipeline for AssemblyPipeline {
                 .any(|s| s.name == name)
                 .then(|| name.to_string())
         };
-        let member = |v: &SweepVariant<'_, Experiment>, step: Option<&str>| SweepMember {
+        // `v`'s own stages, as a member of `of`, the sweep's variant.
+        let member = |v: &SweepVariant<'_, Experiment>,
+                      of: &SweepVariant<'_, Experiment>,
+                      step: Option<&str>| SweepMember {
             label: v.label.to_string(),
+            variant: of.label.to_string(),
             assignments: match step {
                 None => v.assignments.to_vec(),
                 Some(step) => (v.assignments.iter().cloned())
@@ -344,18 +347,35 @@ impl Pipeline for AssemblyPipeline {
             finetune_task: has(v, names::FINETUNE),
             episodes: None,
         };
+        // Its columns are the first variant's swept values: a `step` for some would not fit.
+        if let (Some(one), Some(assembly)) = (
+            sweep.iter().find(|v| v.parts.is_empty()),
+            sweep.iter().find(|v| !v.parts.is_empty()),
+        ) {
+            bail!(
+                "sweep variant `{}` is an assembly and `{}` a single part: a sweep's variants \
+                 are all assemblies or all single parts",
+                assembly.label,
+                one.label
+            );
+        }
         let mut members = Vec::new();
         for v in sweep {
             if v.parts.is_empty() {
-                members.push(member(v, None));
+                members.push(member(v, v, None));
                 continue;
             }
-            members.extend(v.parts.iter().map(|p| member(p, Some(step_name(p.label)))));
+            for p in &v.parts {
+                let step = (p.label.strip_prefix(v.label))
+                    .and_then(|s| s.strip_prefix('@'))
+                    .expect("a step's label is its variant's and its name");
+                members.push(member(p, v, Some(step)));
+            }
             if let (Some(task), Some(ev)) = (has(v, names::EPISODES), &v.experiment.evaluate) {
-                let (models, sets) = titles(ev, "every part")?;
+                let (models, sets) = assembly_titles(ev)?;
                 members.push(SweepMember {
                     episodes: Some(SweepEpisodes { task, models, sets }),
-                    ..member(v, Some(WHOLE_ASSEMBLY))
+                    ..member(v, v, Some(WHOLE_ASSEMBLY))
                 });
             }
         }
@@ -388,6 +408,11 @@ impl Pipeline for AssemblyPipeline {
 /// the whole assembly.
 const STEP_AXIS: &str = "step";
 const WHOLE_ASSEMBLY: &str = "the assembly";
+
+/// The titles of an assembly's models and sets, which speak of all its parts.
+fn assembly_titles(ev: &EvaluateSpec) -> Result<(Vec<report::Titled>, Vec<report::Titled>)> {
+    titles(ev, "every part")
+}
 
 /// A step's name, from its label `<variant>@<name>`.
 fn step_name(label: &str) -> &str {

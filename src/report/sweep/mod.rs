@@ -23,8 +23,11 @@ pub const REPLICATE: &str = "replicate";
 
 /// One variant of the sweep and, when it is built, what it gave.
 pub struct VariantResult {
-    /// `experiment[crop_size=64]`.
+    /// `experiment[crop_size=64]`, or an assembly's step `experiment[crop_size=64]@peg`.
     pub label: String,
+    /// The variant of the sweep it belongs to: its label, or for an assembly's step and its
+    /// whole row, the assembly's.
+    pub variant: String,
     pub assignments: Vec<(String, Json)>,
     /// None: not built yet.
     pub built: Option<Built>,
@@ -123,12 +126,12 @@ pub fn missing(variants: &[VariantResult]) -> Vec<&str> {
         .collect()
 }
 
-/// How many variants the sweep has and how many are built: an assembly's steps
-/// (`<variant>@<step>`) and its whole row (`<variant>`) are one variant, built when all are.
+/// How many variants the sweep has and how many are built: an assembly's steps and its whole
+/// row are one variant, built when all are.
 fn counts(variants: &[VariantResult]) -> (usize, usize) {
     let mut seen: Vec<(&str, bool)> = Vec::new();
     for v in variants {
-        let name = v.label.split_once('@').map_or(v.label.as_str(), |(n, _)| n);
+        let name = v.variant.as_str();
         match seen.iter_mut().find(|(n, _)| *n == name) {
             Some((_, built)) => *built &= v.built.is_some(),
             None => seen.push((name, v.built.is_some())),
@@ -356,6 +359,7 @@ mod tests {
     fn variant(crop: i64, placed: Option<usize>) -> VariantResult {
         VariantResult {
             label: format!("e[crop_size={crop}]"),
+            variant: format!("e[crop_size={crop}]"),
             assignments: vec![("build.crop_size".into(), Json::from(crop))],
             built: placed.map(|p| Built {
                 rows: vec![Row {
@@ -397,10 +401,13 @@ mod tests {
 
     /// An assembly's step (`e[crop_size=64]@peg`) or its whole row (`step: the assembly`).
     fn assembly_row(crop: i64, step: &str, outcome: Option<Outcome>) -> VariantResult {
+        // An `@` in the variant's own name is no step.
         let mut v = variant(crop, Some(10));
-        if step != "the assembly" {
-            v.label = format!("{}@{step}", v.label);
-        }
+        v.variant = format!("e@2[crop_size={crop}]");
+        v.label = match step {
+            "the assembly" => v.variant.clone(),
+            _ => format!("{}@{step}", v.variant),
+        };
         v.assignments.push(("step".into(), Json::from(step)));
         match outcome {
             Some(o) => v.built.as_mut().unwrap().rows[0].outcome = o,
@@ -441,8 +448,8 @@ mod tests {
         assert_eq!(
             whole_rows,
             [
-                "e[crop_size=64],64,the assembly,Same camera,Fine-tuned,geometric,task,3,20,0.1500,0.0524,0.3604",
-                "e[crop_size=64],64,the assembly,Same camera,Fine-tuned,physical,task,1,20,0.0500,0.0089,0.2361",
+                "e@2[crop_size=64],64,the assembly,Same camera,Fine-tuned,geometric,task,3,20,0.1500,0.0524,0.3604",
+                "e@2[crop_size=64],64,the assembly,Same camera,Fine-tuned,physical,task,1,20,0.0500,0.0089,0.2361",
             ]
         );
         assert_eq!(whole.task(Criterion::Physical).successes, 1);
@@ -511,6 +518,7 @@ mod tests {
         ]
         .map(|(l, x)| VariantResult {
             label: l.into(),
+            variant: l.into(),
             assignments: vec![("render.camera_jitter".into(), x)],
             built: None,
         });
