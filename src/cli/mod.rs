@@ -29,7 +29,7 @@ use crate::engine::{self, Pipeline, Store};
 use crate::spec::{self, Override};
 
 /// The crate's version and the commit it was built from (`build.rs`), as Rust tools print it:
-/// `0.3.0 (fbb5d13 2026-12-22)`.
+/// `0.4.0 (fbb5d13 2026-12-22)`.
 const VERSION: &str = concat!(
     env!("CARGO_PKG_VERSION"),
     " (",
