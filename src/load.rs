@@ -57,6 +57,16 @@ pub fn variant_prefix(file: &Path, name: &str) -> String {
     }
 }
 
+/// Where a variant's stage groups lie in the staged list: its parts' (none when it is one
+/// experiment), then its own (its stages, or those combining its parts, when there are any).
+struct Placed<E> {
+    /// The prefix of its labels.
+    prefix: String,
+    parts: Vec<(String, E)>,
+    steps: Range<usize>,
+    own: Option<usize>,
+}
+
 /// A split variant's parts as the pipeline's combining and aggregate stages see them.
 fn members<'a, E>(
     parts: &'a [(String, E)],
@@ -102,10 +112,7 @@ pub fn load<P: Pipeline>(
         }
     };
     let mut staged: Vec<(String, Vec<Instance>)> = Vec::new();
-    let mut split = Vec::with_capacity(variants.len());
-    // Where each variant's groups lie in `staged`: its parts' (none when it is one experiment),
-    // then its own (its stages, or those combining its parts, when there are any).
-    let mut placed: Vec<(Range<usize>, Option<usize>)> = Vec::with_capacity(variants.len());
+    let mut placed: Vec<Placed<P::Experiment>> = Vec::with_capacity(variants.len());
     for v in &variants {
         let prefix = variant_prefix(file, &v.name);
         let parts = pipeline.split(&v.experiment).map_err(|e| locate(v, e))?;
@@ -116,35 +123,34 @@ pub fn load<P: Pipeline>(
                 .map_err(|e| locate(v, e.context(format!("step `{name}`"))))?;
             staged.push((format!("{prefix}@{name}"), stages));
         }
-        let range = first..staged.len();
+        let steps = first..staged.len();
         let own = if parts.is_empty() {
             pipeline.stages(&v.experiment).map_err(|e| locate(v, e))?
         } else {
-            let steps = members(&parts, &staged[range.clone()], &v.assignments);
+            let members = members(&parts, &staged[steps.clone()], &v.assignments);
             pipeline
-                .combine(&v.experiment, &steps)
+                .combine(&v.experiment, &members)
                 .map_err(|e| locate(v, e))?
         };
         let own = (parts.is_empty() || !own.is_empty()).then(|| {
-            staged.push((prefix, own));
+            staged.push((prefix.clone(), own));
             staged.len() - 1
         });
-        placed.push((range, own));
-        split.push(parts);
+        placed.push(Placed {
+            prefix,
+            parts,
+            steps,
+            own,
+        });
     }
     let aggregates = if variants.len() > 1 {
-        let prefixes: Vec<String> = variants
-            .iter()
-            .map(|v| variant_prefix(file, &v.name))
-            .collect();
-        let sweep: Vec<SweepVariant<'_, P::Experiment>> = (variants.iter().zip(&prefixes))
-            .zip(placed.iter().zip(&split))
-            .map(|((v, label), ((range, own), parts))| SweepVariant {
-                label,
+        let sweep: Vec<SweepVariant<'_, P::Experiment>> = (variants.iter().zip(&placed))
+            .map(|(v, p)| SweepVariant {
+                label: &p.prefix,
                 assignments: &v.assignments,
                 experiment: &v.experiment,
-                stages: own.map_or(&[][..], |i| &staged[i].1),
-                parts: members(parts, &staged[range.clone()], &v.assignments),
+                stages: p.own.map_or(&[][..], |i| &staged[i].1),
+                parts: members(&p.parts, &staged[p.steps.clone()], &v.assignments),
             })
             .collect();
         let stages = pipeline

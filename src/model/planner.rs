@@ -138,7 +138,7 @@ impl Planner {
                  and no plane could be fitted to it (too little of the image lies on one)"
             ),
             // The other approaches do not read the table.
-            (None, false) => parry3d_f64::math::Vector::new(0.0, 0.0, -1.0),
+            (None, false) => table::FACING_THE_CAMERA,
         };
         let width_px = self.jaw_px(&view, frame.intrinsics);
         let table = Table::on(up, &view, &plan.grasp, width_px);

@@ -254,13 +254,13 @@ pub fn plan(
         (None, ..) => None,
         (Some(_), None, Approach::TableNormal) => bail!(
             "the hand check with the table-normal approach needs the table's normal (the \
-             camera's pose), and the frame has none"
+             camera's pose, or a plane fitted to the image), and the frame has neither"
         ),
         (Some(h), up, approach) => Some(HandCheck {
             spec: h,
             intrinsics: k,
             approach,
-            table_up: up.unwrap_or(Vector::new(0.0, 0.0, -1.0)),
+            table_up: up.unwrap_or(super::table::FACING_THE_CAMERA),
             width_px,
         }),
     };

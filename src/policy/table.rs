@@ -42,6 +42,10 @@ impl ObjectsSpec {
     }
 }
 
+/// The table's upward normal (camera frame) taken where none is known: facing a camera that
+/// looks straight down. Only what does not depend on the table reads it.
+pub const FACING_THE_CAMERA: Vector = Vector::new(0.0, 0.0, -1.0);
+
 /// A plane in the camera frame: the points p with `up . p = offset`, `up` towards the camera.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Plane {
