@@ -10,6 +10,7 @@ mod gc;
 mod graph;
 mod grasp;
 mod plan;
+mod poses;
 mod progress;
 mod publish;
 mod report;
@@ -170,6 +171,14 @@ enum Command {
     Grasp(grasp::GraspArgs),
     /// Serve `grasp` over HTTP: POST /grasp with a JSON request, GET /health
     Serve(grasp::ServeArgs),
+    /// List each part's stable resting poses, the most probable first, and how many pick
+    /// grasps the label stage finds valid in each (built up to `label`, cached)
+    Poses {
+        #[command(flatten)]
+        sets: Sets,
+        #[command(flatten)]
+        args: poses::PosesArgs,
+    },
 }
 
 /// Where `run` runs the stages.
@@ -241,7 +250,8 @@ impl Cli {
             | Command::Status { sets, .. }
             | Command::Gc { sets, .. }
             | Command::Check { sets, .. }
-            | Command::Report { sets, .. } => sets.sets.as_slice(),
+            | Command::Report { sets, .. }
+            | Command::Poses { sets, .. } => sets.sets.as_slice(),
             Command::Show { .. } | Command::Schema | Command::Grasp(_) | Command::Serve(_) => &[],
         };
         self.sets.sets.iter().chain(after).cloned().collect()
@@ -351,6 +361,7 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
         Command::Show { key } => show::show(pipeline, &global, key).map(done),
         Command::Grasp(args) => grasp::grasp(&global, args),
         Command::Serve(args) => grasp::serve(&global, args),
+        Command::Poses { args, .. } => poses::poses(&global, args),
         Command::Gc {
             files: experiments,
             dry_run,

@@ -223,27 +223,59 @@ pub struct Judged {
     pub motion: Motion,
 }
 
-impl Evaluator<'_> {
-    /// The grasp T_object_tcp on the part lying at T_world_object, under both criteria.
-    pub fn judge(&self, t_world_object: Pose3, t_object_tcp: &Pose3) -> Result<Judged> {
-        let pick = Scene::new("pick", t_world_object, &[])?;
-        let com: Vector = self.solid.mass_properties().com;
-        let sampler = Sampler::new(self.solid, com, &pick, self.gripper, self.sampler);
-        let width = sampler.jaw_width(t_object_tcp);
-        let check = PickPlaceCheck::new(self.robot, self.gripper, self.solid, &pick, self.place)?;
-        let (outcome, motion) = check.check_with_motion(t_object_tcp, width);
+/// The checks of one pick scene, built once for every grasp judged on it (a frame's trial,
+/// or the many datapoints a dataset labels on one frame).
+pub struct OnFrame<'a> {
+    sampler: Sampler<'a>,
+    check: PickPlaceCheck,
+}
+
+impl OnFrame<'_> {
+    /// The grasp T_object_tcp under both criteria.
+    pub fn judge(&self, t_object_tcp: &Pose3) -> Judged {
+        let width = self.sampler.jaw_width(t_object_tcp);
+        let (outcome, motion) = self.check.check_with_motion(t_object_tcp, width);
         let geometric = Verdict::of(&outcome);
-        let physical = match sampler.close(t_object_tcp) {
+        let physical = match self.sampler.close(t_object_tcp) {
             // Held: the pads stop where `jaw_width` found them, so the robot check is the same.
             Ok(_) => geometric.clone(),
             Err(failure) => Verdict::failed(Step::CLOSE, failure.cause(), failure.to_string()),
         };
-        Ok(Judged {
+        Judged {
             width,
             geometric,
             physical,
             motion,
+        }
+    }
+
+    /// Whether the grasp succeeds under the physical criterion: the hand holds the part and
+    /// the robot picks and places it. The same answer as `judge(..).physical`, without the
+    /// robot check where the hand does not hold, and without the motion.
+    pub fn holds_and_places(&self, t_object_tcp: &Pose3) -> bool {
+        self.sampler.close(t_object_tcp).is_ok()
+            && self
+                .check
+                .check(t_object_tcp, self.sampler.jaw_width(t_object_tcp))
+                .is_placed()
+    }
+}
+
+impl Evaluator<'_> {
+    /// The judge of grasps on the part lying in `pick` (the table and the part at its
+    /// T_world_object).
+    pub fn on_frame<'s>(&'s self, pick: &'s Scene) -> Result<OnFrame<'s>> {
+        let com: Vector = self.solid.mass_properties().com;
+        Ok(OnFrame {
+            sampler: Sampler::new(self.solid, com, pick, self.gripper, self.sampler),
+            check: PickPlaceCheck::new(self.robot, self.gripper, self.solid, pick, self.place)?,
         })
+    }
+
+    /// The grasp T_object_tcp on the part lying at T_world_object, under both criteria.
+    pub fn judge(&self, t_world_object: Pose3, t_object_tcp: &Pose3) -> Result<Judged> {
+        let pick = Scene::new("pick", t_world_object, &[])?;
+        Ok(self.on_frame(&pick)?.judge(t_object_tcp))
     }
 
     /// The frame's trial, and the motion of its robot check (none without a plan).

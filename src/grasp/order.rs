@@ -55,7 +55,8 @@ impl OrderCost {
         format!(
             "of {} pick grasps, {} are valid with the part alone ({} place grasps) and {} in the \
              place scene ({} place grasps): the scene takes away {} of the {} ({:.0}%, 95% \
-             [{:.0}%, {:.0}%]); {} valid only in the scene",
+             [{:.0}%, {:.0}%]); {} valid only in the scene (a matching place grasp sampled in one \
+             scene and not the other: nothing the scene adds makes a grasp valid)",
             self.pick_grasps,
             self.valid_alone,
             self.place_grasps_alone,

@@ -5,14 +5,17 @@
 //! base model's plans on a frame, a step whose inputs did not change) shares keys.
 
 use std::borrow::Cow;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 
-use super::{EvaluateSpec, Experiment, ModelSource, PartSpec, PickSpec, PlaceSpec, Sampling};
+use super::{
+    EvaluateSpec, Experiment, ModelSource, PartSpec, PickSpec, PlaceSpec, Sampling, WrittenKeys,
+};
 use crate::scene::mesh::{MeshSpec, Unit};
-use crate::scene::{ObstacleSpec, PoseSpec};
+use crate::scene::{ObstacleSpec, PoseSpec, Resting};
 use crate::spec::FilePath;
 use crate::spec::invalid::{Checked, Invalid, each, join};
 
@@ -51,6 +54,63 @@ pub struct CadExport {
     pub pick: PickSpec,
     /// How many place grasps to look for in each step's place scene.
     pub place_sampling: Sampling,
+    /// Settings of single parts by name, in place of the shared ones: a part that lies upside
+    /// down in its most probable stable pose gets `{cap: {pick: {resting: {stable: 1}}}}`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub parts: BTreeMap<String, ExportPart>,
+}
+
+/// One exported part's own settings; what it leaves out is the export's.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ExportPart {
+    #[serde(default)]
+    pub pick: PickOverride,
+    /// How many place grasps to look for in this part's place scene.
+    #[serde(default)]
+    pub place_sampling: Option<Sampling>,
+}
+
+/// A part's pick settings over the export's `pick`, each optional.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PickOverride {
+    /// Its resting pose on the table (`most_probable`, `{stable: N}` with N from
+    /// `orchestrate poses`, or `{orientation: {rpy_deg: [...]}}`).
+    #[serde(default)]
+    pub resting: Option<Resting>,
+    /// Where on the table (x, y in m) its centre of mass is.
+    #[serde(default)]
+    pub position: Option<[f64; 2]>,
+    /// How many pick grasps to look for.
+    #[serde(default)]
+    pub sampling: Option<Sampling>,
+}
+
+impl PickOverride {
+    /// Whether it sets `key` (`resting`, `position`, `sampling`) for its part.
+    fn sets(&self, key: &str) -> bool {
+        match key {
+            "resting" => self.resting.is_some(),
+            "position" => self.position.is_some(),
+            "sampling" => self.sampling.is_some(),
+            _ => false,
+        }
+    }
+
+    fn over(&self, shared: &PickSpec) -> PickSpec {
+        PickSpec {
+            resting: self
+                .resting
+                .clone()
+                .unwrap_or_else(|| shared.resting.clone()),
+            position: self.position.unwrap_or(shared.position),
+            sampling: self
+                .sampling
+                .clone()
+                .unwrap_or_else(|| shared.sampling.clone()),
+        }
+    }
 }
 
 impl CadExport {
@@ -58,6 +118,18 @@ impl CadExport {
     /// with the assembly's axes, assembled at that centre.
     fn parts(&self) -> Result<Vec<AssemblyPart>, Invalid> {
         let meshes = self.meshes()?;
+        if let Some(name) = self.parts.keys().find(|n| !self.order.contains(n)) {
+            let near = crate::spec::did_you_mean(name, self.order.iter().map(String::as_str))
+                .map(|n| format!(" (did you mean `{n}`?)"))
+                .unwrap_or_default();
+            return Err(Invalid::new(
+                join("parts", name),
+                format!(
+                    "`{name}` is no part of the order{near}; the parts are: {}",
+                    self.order.join(", ")
+                ),
+            ));
+        }
         let mut parts = Vec::with_capacity(self.order.len());
         for (i, name) in self.order.iter().enumerate() {
             let at = format!("order[{i}]");
@@ -97,6 +169,7 @@ impl CadExport {
                 (lo + hi) / 2.0
             });
             mesh.origin = Some(centre);
+            let own = self.parts.get(name).cloned().unwrap_or_default();
             parts.push(AssemblyPart {
                 name: name.clone(),
                 part: PartSpec::Mesh(mesh),
@@ -105,8 +178,11 @@ impl CadExport {
                     ..PoseSpec::default()
                 },
                 relative_to: None,
-                pick: self.pick.clone(),
-                place_sampling: self.place_sampling.clone(),
+                pick: own.pick.over(&self.pick),
+                place_sampling: own
+                    .place_sampling
+                    .clone()
+                    .unwrap_or_else(|| self.place_sampling.clone()),
             });
         }
         if let Some((stem, _)) = meshes.iter().find(|(stem, _)| !self.order.contains(stem)) {
@@ -194,19 +270,49 @@ impl AssemblySpec {
         let parts = self.parts()?;
         self.pose.validate().map_err(|e| e.within("pose"))?;
         each(&self.fixture, ObstacleSpec::validate).map_err(|e| e.within("fixture"))?;
-        self.resolve(&parts)?;
-        each(&parts, |p| {
-            p.pose.validate().map_err(|e| e.within("pose"))?;
-            p.pick
-                .sampling
-                .validate()
-                .map_err(|e| e.within("pick.sampling"))?;
-            crate::spec::invalid::lengths("pick.position", &p.pick.position)?;
-            p.place_sampling
-                .validate()
-                .map_err(|e| e.within("place_sampling"))
-        })
-        .map_err(|e| e.within("parts"))
+        let checked = self.resolve(&parts).and_then(|_| {
+            each(&parts, |p| {
+                p.pose.validate().map_err(|e| e.within("pose"))?;
+                p.pick
+                    .sampling
+                    .validate()
+                    .map_err(|e| e.within("pick.sampling"))?;
+                crate::spec::invalid::lengths("pick.position", &p.pick.position)?;
+                p.place_sampling
+                    .validate()
+                    .map_err(|e| e.within("place_sampling"))
+            })
+            .map_err(|e| e.within("parts"))
+        });
+        match &self.export {
+            None => checked,
+            // The parts were made from the export: the error goes where the user wrote them.
+            Some(export) => checked.map_err(|e| {
+                let index = e.path.strip_prefix("parts[").and_then(|r| {
+                    let (i, rest) = r.split_once(']')?;
+                    Some((i.parse().ok()?, rest.trim_start_matches('.')))
+                });
+                let Some((i, rest)) = index else { return e };
+                let path = match rest.split_once('.').map_or(rest, |(h, _)| h) {
+                    "pose" | "pick" | "place_sampling" => {
+                        step_path(Some(export), i, &as_step_path(rest))
+                    }
+                    _ => format!("assembly.export.order[{i}]"),
+                };
+                let path = path.strip_prefix("assembly.").unwrap_or(&path).to_string();
+                let why = if path == "export.unit" {
+                    format!(
+                        " (`{}`'s assembled pose is its mesh's coordinates read in {}: is that \
+                         the unit the CAD tool wrote?)",
+                        export.order[i],
+                        export.unit.symbol()
+                    )
+                } else {
+                    String::new()
+                };
+                Invalid::new(path, format!("{}{why}", e.message))
+            }),
+        }
     }
 
     /// The parts in assembly order, as written or read from the export.
@@ -337,23 +443,53 @@ fn as_obstacle(name: &str, part: &PartSpec, pose: PoseSpec) -> ObstacleSpec {
 
 /// Where a step's own setting is written in the assembly's file: a step's `part`, `pick` and
 /// `place` are sections of `assembly.parts[i]`, or, read from an export, its mesh's name in
-/// `assembly.export.order[i]` and the export's shared settings.
-pub fn step_path(exported: bool, index: usize, path: &str) -> String {
+/// `assembly.export.order[i]`, its own `assembly.export.parts.<name>` where it sets the key, and
+/// the export's shared settings. An exported part's assembled pose is its mesh's coordinates in
+/// the export's unit, so a pose out of range is the unit's (or the mesh's) mistake.
+pub fn step_path(export: Option<&CadExport>, index: usize, path: &str) -> String {
     let (head, rest) = path.split_once('.').unwrap_or((path, ""));
-    if exported {
+    let Some(export) = export else {
+        let at = format!("assembly.parts[{index}]");
         return match (head, rest) {
-            ("part", "mesh.unit") => "assembly.export.unit".to_string(),
-            ("pick", _) => join("assembly.export", path),
-            ("place", r) if r.starts_with("sampling") => format!("assembly.export.place_{r}"),
-            ("part" | "place", _) => format!("assembly.export.order[{index}]"),
+            ("part", _) | ("pick", _) => join(&at, path),
+            ("place", r) if r.starts_with("sampling") => join(&at, &format!("place_{r}")),
+            ("place", _) => join(&at, "pose"),
             _ => path.to_string(),
         };
-    }
-    let at = format!("assembly.parts[{index}]");
+    };
+    let name = export
+        .order
+        .get(index)
+        .map(String::as_str)
+        .unwrap_or_default();
+    let own = export.parts.get(name);
+    let part_at = format!("assembly.export.parts.{name}");
+    let key = rest.split(['.', '[']).next().unwrap_or_default();
     match (head, rest) {
-        ("part", _) | ("pick", _) => join(&at, path),
-        ("place", r) if r.starts_with("sampling") => join(&at, &format!("place_{r}")),
-        ("place", _) => join(&at, "pose"),
+        ("part", "mesh.unit") => "assembly.export.unit".to_string(),
+        ("place", r) if r.starts_with("part_pose") => "assembly.export.unit".to_string(),
+        ("pick", _) if own.is_some_and(|p| p.pick.sets(key)) => join(&part_at, path),
+        ("pick", _) => join("assembly.export", path),
+        ("place", r) if r.starts_with("sampling") => {
+            let at = if own.is_some_and(|p| p.place_sampling.is_some()) {
+                part_at
+            } else {
+                "assembly.export".to_string()
+            };
+            join(&at, &format!("place_{r}"))
+        }
+        ("part" | "place", _) => format!("assembly.export.order[{index}]"),
+        _ => path.to_string(),
+    }
+}
+
+/// A check of `AssemblySpec::validate` on `parts[i].<path>`, in a step's terms
+/// (`pose` is its place pose, `place_sampling` its place scene's sampling).
+fn as_step_path(path: &str) -> String {
+    let (head, rest) = path.split_once('.').unwrap_or((path, ""));
+    match head {
+        "pose" => join("place.part_pose", rest),
+        "place_sampling" => join("place.sampling", rest),
         _ => path.to_string(),
     }
 }
@@ -387,10 +523,20 @@ impl Experiment {
                         ..ev.clone()
                     }),
                     step_of_assembly: true,
+                    written: {
+                        let at = |path| step_path(a.export.as_ref(), i, path);
+                        WrittenKeys {
+                            resting: at("pick.resting"),
+                            place_pose: at("place.part_pose"),
+                            fixtures: "assembly.fixture".into(),
+                            pick_sampling: at("pick.sampling"),
+                            place_sampling: at("place.sampling"),
+                        }
+                    },
                     ..self.clone()
                 };
                 experiment.validate().map_err(|e| {
-                    Invalid::new(step_path(a.export.is_some(), i, &e.path), e.message)
+                    Invalid::new(step_path(a.export.as_ref(), i, &e.path), e.message)
                 })?;
                 Ok((step.name, experiment))
             })
@@ -467,7 +613,7 @@ parts:
 
     #[test]
     fn a_steps_settings_are_reported_under_its_part() {
-        let written = |i, path| step_path(false, i, path);
+        let written = |i, path| step_path(None, i, path);
         assert_eq!(
             written(2, "pick.position"),
             "assembly.parts[2].pick.position"
@@ -483,9 +629,27 @@ parts:
             "assembly.parts[1].place_sampling.runs"
         );
         assert_eq!(written(1, "render.frames"), "render.frames");
-        let exported = |i, path| step_path(true, i, path);
+        let export: CadExport = crate::spec::from_tree(
+            &crate::spec::parse_text(
+                "{folder: x, unit: mm, order: [a, b, c], pick: {sampling: {runs: 1, grasps_per_run: 2}}, place_sampling: {runs: 1, \
+                 grasps_per_run: 2}, parts: {b: {pick: {resting: {stable: 1}}}}}",
+                "a.yaml",
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        let exported = |i, path| step_path(Some(&export), i, path);
         assert_eq!(exported(2, "part.mesh.unit"), "assembly.export.unit");
-        assert_eq!(exported(2, "place.part_pose"), "assembly.export.order[2]");
+        assert_eq!(exported(2, "place.part_pose"), "assembly.export.unit");
+        assert_eq!(exported(2, "place.obstacles"), "assembly.export.order[2]");
+        assert_eq!(
+            exported(1, "pick.resting"),
+            "assembly.export.parts.b.pick.resting"
+        );
+        assert_eq!(
+            exported(1, "pick.position"),
+            "assembly.export.pick.position"
+        );
         assert_eq!(
             exported(0, "pick.position"),
             "assembly.export.pick.position"

@@ -1,16 +1,19 @@
 //! `build`: the Dex-Net 2.0 dataset from the rendered frames: a grasp-aligned crop per grasp
-//! plus 12 turned negatives, and optionally the same grasp at other TCP depths, labelled by
-//! whether the closed hand holds the part there.
+//! plus 12 turned copies, and optionally the same grasp at other TCP depths. Labelled as the
+//! paper did (the grasp's own label, every turned copy negative) or each datapoint checked as
+//! the evaluation judges the grasp it stands for (`build.labels: checked`).
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::{Context as _, Result, bail};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use parry3d_f64::math::Pose3;
 
-use super::render::RenderOutput;
+use super::render::{FrameRecord, RenderOutput};
 use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
@@ -18,11 +21,14 @@ use crate::dataset::dexnet::{
     Datapoint, DatasetStats, SplitBy, TASK_LABELS, merge_task_datasets, write_dataset,
 };
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
+use crate::evaluate::Evaluator;
 use crate::grasp::gripper::{Gripper, TCP_DEPTH_REACH};
 use crate::grasp::sampler::{Sampler, SamplerConfig};
 use crate::policy::sampler::{DepthView, max_width_px};
 use crate::policy::{Approach, ImageGrasp, Table};
-use crate::scene::{Scene, SceneSpec};
+use crate::render::camera::Intrinsics;
+use crate::robot::pick_place::RobotSpec;
+use crate::scene::{Scene, SceneSpec, Solid};
 use crate::spec::invalid::{Checked, expect};
 
 /// The build stage's output folder: `build.json` and the dataset folder.
@@ -63,6 +69,37 @@ pub struct BuildSpec {
     /// Datapoints that teach depth; none by default (left out of the key's text then).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depths: Option<DepthSpec>,
+    /// How the datapoints are labelled; the paper's way by default (left out of the key's text
+    /// then).
+    #[serde(default, skip_serializing_if = "DatapointLabels::is_paper")]
+    pub labels: DatapointLabels,
+}
+
+/// How a datapoint gets its label.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum DatapointLabels {
+    /// The paper's: a grasp's crop takes the label stage's label, its 12 turned copies are
+    /// negatives, a depth datapoint is valid where the grasp is and the hand holds there.
+    /// A part that is grasped as well turned (a square post by 90 degrees, a round pin by
+    /// any angle) is then shown the same image as valid and as invalid.
+    #[default]
+    Paper,
+    /// Every datapoint, the grasp's own crop, its turned copies and its depths, executed as
+    /// the evaluation's policy executes an image grasp (its approach) and labelled valid
+    /// exactly where the evaluation's physical criterion would succeed: the closed hand
+    /// holds the part on the table (both pads on it, force closure at `sampler.friction`)
+    /// and the robot picks it and places it. A grasp the label stage found valid that does
+    /// not hold as executed is no positive; a turned copy that holds and places is one.
+    Checked,
+}
+
+impl DatapointLabels {
+    fn is_paper(&self) -> bool {
+        *self == DatapointLabels::Paper
+    }
 }
 
 /// Every labelled grasp once more at each TCP offset under the nearest surface on its jaw
@@ -130,6 +167,7 @@ impl Default for BuildSpec {
             crop_size: default_crop(),
             val_fraction: default_val(),
             depths: None,
+            labels: DatapointLabels::Paper,
         }
     }
 }
@@ -139,7 +177,7 @@ impl Default for BuildSpec {
 struct Params<'a> {
     seed: u64,
     spec: &'a BuildSpec,
-    /// Only with `depths`, so that keys without it stay.
+    /// Only with `depths` or checked labels, so that keys without them stay.
     #[serde(skip_serializing_if = "Option::is_none")]
     hold: Option<HoldParams<'a>>,
 }
@@ -152,10 +190,14 @@ struct HoldParams<'a> {
     sampler: &'a SamplerConfig,
     approach: Approach,
     gripper_width_m: f64,
+    /// Only with checked labels, so that depth-only keys stay.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    robot: Option<&'a RobotSpec>,
 }
 
-/// What the depth datapoints' hold check needs: the part, the place scene, the hand, the
-/// friction it holds with, and how the policy turns an image grasp into a TCP pose.
+/// What the datapoints' checks need: the part, the place scene, the hand, the friction it
+/// holds with, how the policy turns an image grasp into a TCP pose, and for checked labels
+/// the robot.
 #[derive(Clone, Debug)]
 pub struct HoldCheck {
     pub part: PartSpec,
@@ -167,6 +209,8 @@ pub struct HoldCheck {
     pub approach: Approach,
     /// The policy's widest jaw (m), which sets the jaw line the nearest surface is taken on.
     pub gripper_width_m: f64,
+    /// The robot that picks and places: set exactly when the labels are checked.
+    pub robot: Option<RobotSpec>,
 }
 
 pub struct BuildStage {
@@ -174,7 +218,7 @@ pub struct BuildStage {
     pub spec: BuildSpec,
     /// The training frames it crops.
     pub frames: Upstream<RenderOutput>,
-    /// Set exactly when `spec.depths` is.
+    /// Set exactly when `spec.depths` is or the labels are checked.
     pub hold: Option<HoldCheck>,
 }
 
@@ -186,6 +230,33 @@ pub struct BuildRecord {
     pub dataset: DatasetStats,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depths: Option<DepthCounts>,
+    /// With checked labels: how many of each kind of datapoint the checks found valid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checked: Option<CheckedCounts>,
+}
+
+/// Checked labels beside the label stage's: of the grasps it labelled valid, how many hold and
+/// place as the policy executes them; of those it labelled invalid, how many do; and how many
+/// turned copies do.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CheckedCounts {
+    pub labelled_valid: usize,
+    pub labelled_valid_checked_valid: usize,
+    pub labelled_invalid: usize,
+    pub labelled_invalid_checked_valid: usize,
+    pub turned: usize,
+    pub turned_valid: usize,
+}
+
+impl CheckedCounts {
+    fn add(&mut self, o: &CheckedCounts) {
+        self.labelled_valid += o.labelled_valid;
+        self.labelled_valid_checked_valid += o.labelled_valid_checked_valid;
+        self.labelled_invalid += o.labelled_invalid;
+        self.labelled_invalid_checked_valid += o.labelled_invalid_checked_valid;
+        self.turned += o.turned;
+        self.turned_valid += o.turned_valid;
+    }
 }
 
 /// The depth datapoints: how many, how many the hand holds, how many of those leave the hand
@@ -196,6 +267,15 @@ pub struct DepthCounts {
     pub held: usize,
     pub held_and_placeable: usize,
     pub positives: usize,
+}
+
+impl DepthCounts {
+    fn add(&mut self, o: &DepthCounts) {
+        self.datapoints += o.datapoints;
+        self.held += o.held;
+        self.held_and_placeable += o.held_and_placeable;
+        self.positives += o.positives;
+    }
 }
 
 impl Produces for BuildStage {
@@ -211,6 +291,7 @@ impl Stage for BuildStage {
     }
     fn version(&self) -> u32 {
         // 2: obj_labels and pose_labels written.
+        // (checked labels are new keys: `labels` enters the key's text only when set.)
         2
     }
     fn params(&self) -> Json {
@@ -224,6 +305,7 @@ impl Stage for BuildStage {
                 sampler: &h.sampler,
                 approach: h.approach,
                 gripper_width_m: h.gripper_width_m,
+                robot: h.robot.as_ref(),
             }),
         })
     }
@@ -231,7 +313,8 @@ impl Stage for BuildStage {
         let mut inputs = vec![self.frames.input()];
         if let Some(h) = &self.hold {
             inputs.extend(h.part.mesh_input());
-            inputs.extend(obstacle_inputs(h.place.obstacles()));
+            let robot = h.robot.iter().flat_map(|r| &r.obstacles);
+            inputs.extend(obstacle_inputs(h.place.obstacles().iter().chain(robot)));
         }
         inputs
     }
@@ -244,108 +327,32 @@ impl Stage for BuildStage {
         let k = record.intrinsics;
         check_crop(self.spec.crop_size, k.width as usize, k.height as usize)
             .context("build.crop_size")?;
-        let mut points = Vec::new();
-        let mut grasps = 0;
-        let hold = match (&self.hold, &self.spec.depths) {
-            (Some(h), Some(d)) => {
-                let solid = h.part.solid().context("part")?;
-                let place = h.place.build(&solid).context("place")?;
-                Some((h, d, solid, place))
-            }
-            _ => None,
+        let checks = match &self.hold {
+            Some(h) => Some(Checks::new(h, &self.spec)?),
+            None => None,
         };
+        let finished = AtomicU64::new(0);
+        let progress = &*ctx;
+        let total = record.frames.len() as u64;
+        // Frames are independent: on the stage's threads, the datapoints in frame order.
+        let per_frame: Vec<FrameDatapoints> = record
+            .frames
+            .par_iter()
+            .map(|frame| {
+                let out = frame_datapoints(&frames, &k, frame, &self.spec, checks.as_ref());
+                progress.progress(finished.fetch_add(1, Ordering::Relaxed) + 1, total);
+                out
+            })
+            .collect::<Result<_>>()?;
+        let mut points = Vec::new();
         let mut depth_counts = DepthCounts::default();
-        for (done, frame) in record.frames.iter().enumerate() {
-            let (depth, [height, width]) = frames.depth(frame.index)?;
-            let image = DepthImage {
-                width,
-                height,
-                depth: &depth,
-            };
-            let mask = match hold {
-                Some(_) => frames.part_mask(frame.index)?,
-                None => Vec::new(),
-            };
-            let view = DepthView {
-                width,
-                height,
-                depth: &depth,
-                mask: Some(&mask),
-            };
-            let t_world_camera = Pose3::from(&frame.camera_pose);
-            let t_world_object = Pose3::from(&frame.object_pose);
-            let scene = Scene::new("pick", t_world_object, &[])?;
-            let hand = hold.as_ref().map(|(h, d, solid, place)| {
-                let com = solid.mass_properties().com;
-                (
-                    *h,
-                    *d,
-                    Sampler::new(solid, com, &scene, &h.gripper, &h.sampler),
-                    Sampler::new(solid, com, place, &h.gripper, &h.sampler),
-                    max_width_px(&view, &k, h.gripper_width_m),
-                )
-            });
-            for g in &frame.grasps {
-                grasps += 1;
-                let pose_at = |angle: f64, depth: f64| {
-                    [
-                        g.v as f32,
-                        g.u as f32,
-                        depth as f32,
-                        angle as f32,
-                        (g.v - k.cy) as f32,
-                        (g.u - k.cx) as f32,
-                        g.width_px as f32,
-                    ]
-                };
-                let pose = |angle: f64| pose_at(angle, g.depth);
-                let crop = grasp_crop(&image, g.u, g.v, g.angle, self.spec.crop_size);
-                if let Some((h, d, pick, place, width_px)) = &hand {
-                    let planar = ImageGrasp::new(g.u, g.v, g.angle, g.depth);
-                    let table = Table::under(&t_world_camera, &view, &planar, *width_px);
-                    for &offset in &d.offsets_m {
-                        let at = ImageGrasp::new(g.u, g.v, g.angle, table.nearest_depth + offset);
-                        let t_world_tcp =
-                            t_world_camera * at.t_camera_grasp(&k, h.approach, &table);
-                        let t_object_tcp = t_world_object.inverse() * t_world_tcp;
-                        let held = pick.close(&t_object_tcp).is_ok();
-                        let placeable = held && place.close(&t_object_tcp).is_ok();
-                        let valid = placeable && g.valid;
-                        depth_counts.datapoints += 1;
-                        depth_counts.held += usize::from(held);
-                        depth_counts.held_and_placeable += usize::from(placeable);
-                        depth_counts.positives += usize::from(valid);
-                        points.push(Datapoint {
-                            image: crop.clone(),
-                            hand_pose: pose_at(g.angle, at.depth),
-                            label: if valid { 1.0 } else { 0.0 },
-                            frame: frame.index,
-                            object: 0,
-                            pose: 0,
-                        });
-                    }
-                }
-                points.push(Datapoint {
-                    image: crop,
-                    hand_pose: pose(g.angle),
-                    label: if g.valid { 1.0 } else { 0.0 },
-                    frame: frame.index,
-                    object: 0,
-                    pose: 0,
-                });
-                for offset in negative_offsets_deg() {
-                    let angle = g.angle + offset.to_radians();
-                    points.push(Datapoint {
-                        image: grasp_crop(&image, g.u, g.v, angle, self.spec.crop_size),
-                        hand_pose: pose(angle),
-                        label: 0.0,
-                        frame: frame.index,
-                        object: 0,
-                        pose: 0,
-                    });
-                }
-            }
-            ctx.progress(done as u64 + 1, record.frames.len() as u64);
+        let mut checked_counts = CheckedCounts::default();
+        let mut grasps = 0;
+        for f in per_frame {
+            grasps += f.grasps;
+            depth_counts.add(&f.depths);
+            checked_counts.add(&f.checked);
+            points.extend(f.points);
         }
         if !points.iter().any(|p| p.label > 0.0) {
             bail!(
@@ -369,13 +376,193 @@ impl Stage for BuildStage {
             frames: record.frames.len(),
             grasps,
             dataset,
-            depths: hold.map(|_| depth_counts),
+            depths: self.spec.depths.as_ref().map(|_| depth_counts),
+            checked: (self.spec.labels == DatapointLabels::Checked).then_some(checked_counts),
         };
         for line in built(&summary) {
             ctx.log(line);
         }
         BuildOutput::RECORD.write(ctx.out_dir(), &summary)
     }
+}
+
+/// The checks a frame's datapoints need, built once per stage: the part, its place scene, and
+/// with checked labels the evaluation's judge.
+struct Checks<'a> {
+    hold: &'a HoldCheck,
+    offsets_m: &'a [f64],
+    solid: Solid,
+    place: Scene,
+    labels: DatapointLabels,
+}
+
+impl<'a> Checks<'a> {
+    fn new(hold: &'a HoldCheck, spec: &'a BuildSpec) -> Result<Checks<'a>> {
+        let solid = hold.part.solid().context("part")?;
+        let place = hold.place.build(&solid).context("place")?;
+        Ok(Checks {
+            hold,
+            offsets_m: spec.depths.as_ref().map_or(&[], |d| &d.offsets_m),
+            solid,
+            place,
+            labels: spec.labels,
+        })
+    }
+}
+
+/// One frame's datapoints and what its checks counted.
+struct FrameDatapoints {
+    points: Vec<Datapoint>,
+    grasps: usize,
+    depths: DepthCounts,
+    checked: CheckedCounts,
+}
+
+/// Every datapoint of a frame: for each grasp its depth datapoints, its own crop, then its
+/// turned copies (the order the dataset's bytes depend on).
+fn frame_datapoints(
+    frames: &RenderOutput,
+    k: &Intrinsics,
+    frame: &FrameRecord,
+    spec: &BuildSpec,
+    checks: Option<&Checks>,
+) -> Result<FrameDatapoints> {
+    let (depth, [height, width]) = frames.depth(frame.index)?;
+    let image = DepthImage {
+        width,
+        height,
+        depth: &depth,
+    };
+    let mask = match checks {
+        Some(_) => frames.part_mask(frame.index)?,
+        None => Vec::new(),
+    };
+    let view = DepthView {
+        width,
+        height,
+        depth: &depth,
+        mask: Some(&mask),
+    };
+    let t_world_camera = Pose3::from(&frame.camera_pose);
+    let t_world_object = Pose3::from(&frame.object_pose);
+    let scene = Scene::new("pick", t_world_object, &[])?;
+    let evaluator = checks.and_then(|c| {
+        c.hold.robot.as_ref().map(|robot| Evaluator {
+            solid: &c.solid,
+            gripper: &c.hold.gripper,
+            sampler: &c.hold.sampler,
+            robot,
+            place: &c.place,
+        })
+    });
+    let judge = match &evaluator {
+        Some(e) => Some(e.on_frame(&scene).with_context(|| {
+            format!("frame {}: the robot check of the part there", frame.index)
+        })?),
+        None => None,
+    };
+    let hand = checks.map(|c| {
+        let com = c.solid.mass_properties().com;
+        (
+            c,
+            Sampler::new(&c.solid, com, &scene, &c.hold.gripper, &c.hold.sampler),
+            Sampler::new(&c.solid, com, &c.place, &c.hold.gripper, &c.hold.sampler),
+            max_width_px(&view, k, c.hold.gripper_width_m),
+        )
+    });
+    // T_object_tcp of an image grasp as the policy executes it.
+    let executed = |at: &ImageGrasp, table: &Table, approach: Approach| {
+        t_world_object.inverse() * t_world_camera * at.t_camera_grasp(k, approach, table)
+    };
+    let mut out = FrameDatapoints {
+        points: Vec::new(),
+        grasps: 0,
+        depths: DepthCounts::default(),
+        checked: CheckedCounts::default(),
+    };
+    for g in &frame.grasps {
+        out.grasps += 1;
+        let pose_at = |angle: f64, depth: f64| {
+            [
+                g.v as f32,
+                g.u as f32,
+                depth as f32,
+                angle as f32,
+                (g.v - k.cy) as f32,
+                (g.u - k.cx) as f32,
+                g.width_px as f32,
+            ]
+        };
+        let datapoint = |image: Vec<f32>, angle: f64, depth: f64, valid: bool| Datapoint {
+            image,
+            hand_pose: pose_at(angle, depth),
+            label: if valid { 1.0 } else { 0.0 },
+            frame: frame.index,
+            object: 0,
+            pose: 0,
+        };
+        // With checked labels: whether the image grasp at `angle` and `depth` succeeds under
+        // the evaluation's physical criterion.
+        let checked = |angle: f64, depth: f64| {
+            let (c, _, _, width_px) = hand.as_ref()?;
+            let judge = judge.as_ref()?;
+            let at = ImageGrasp::new(g.u, g.v, angle, depth);
+            let table = Table::under(&t_world_camera, &view, &at, *width_px);
+            Some(judge.holds_and_places(&executed(&at, &table, c.hold.approach)))
+        };
+        let crop = grasp_crop(&image, g.u, g.v, g.angle, spec.crop_size);
+        if let Some((c, pick, place, width_px)) = &hand {
+            let planar = ImageGrasp::new(g.u, g.v, g.angle, g.depth);
+            let table = Table::under(&t_world_camera, &view, &planar, *width_px);
+            for &offset in c.offsets_m {
+                let at = ImageGrasp::new(g.u, g.v, g.angle, table.nearest_depth + offset);
+                let t_object_tcp = executed(&at, &table, c.hold.approach);
+                let held = pick.close(&t_object_tcp).is_ok();
+                let placeable = held && place.close(&t_object_tcp).is_ok();
+                let valid = match (c.labels, &judge) {
+                    (DatapointLabels::Checked, Some(judge)) => {
+                        judge.holds_and_places(&t_object_tcp)
+                    }
+                    _ => placeable && g.valid,
+                };
+                out.depths.datapoints += 1;
+                out.depths.held += usize::from(held);
+                out.depths.held_and_placeable += usize::from(placeable);
+                out.depths.positives += usize::from(valid);
+                out.points
+                    .push(datapoint(crop.clone(), g.angle, at.depth, valid));
+            }
+        }
+        let own = match checked(g.angle, g.depth) {
+            Some(valid) => {
+                let c = &mut out.checked;
+                if g.valid {
+                    c.labelled_valid += 1;
+                    c.labelled_valid_checked_valid += usize::from(valid);
+                } else {
+                    c.labelled_invalid += 1;
+                    c.labelled_invalid_checked_valid += usize::from(valid);
+                }
+                valid
+            }
+            None => g.valid,
+        };
+        out.points.push(datapoint(crop, g.angle, g.depth, own));
+        for offset in negative_offsets_deg() {
+            let angle = g.angle + offset.to_radians();
+            let valid = checked(angle, g.depth).inspect(|&valid| {
+                out.checked.turned += 1;
+                out.checked.turned_valid += usize::from(valid);
+            });
+            out.points.push(datapoint(
+                grasp_crop(&image, g.u, g.v, angle, spec.crop_size),
+                angle,
+                g.depth,
+                valid.unwrap_or(false),
+            ));
+        }
+    }
+    Ok(out)
 }
 
 /// `merge`: several build stages' datasets as one, each keeping its split
@@ -417,6 +604,7 @@ impl Stage for MergeStage {
             grasps: 0,
             dataset: DatasetStats::default(),
             depths: None,
+            checked: None,
         };
         for build in &self.builds {
             let out = ctx.read(build)?;
@@ -424,11 +612,10 @@ impl Stage for MergeStage {
             summary.frames += record.frames;
             summary.grasps += record.grasps;
             if let Some(d) = record.depths {
-                let sum = summary.depths.get_or_insert_with(DepthCounts::default);
-                sum.datapoints += d.datapoints;
-                sum.held += d.held;
-                sum.held_and_placeable += d.held_and_placeable;
-                sum.positives += d.positives;
+                summary.depths.get_or_insert_with(Default::default).add(&d);
+            }
+            if let Some(c) = record.checked {
+                summary.checked.get_or_insert_with(Default::default).add(&c);
             }
             datasets.push(out.dataset());
         }
@@ -465,6 +652,19 @@ fn built(b: &BuildRecord) -> Vec<String> {
             "depth datapoints: {}, of which the hand holds the part in {}, {} of these clear of \
              the place scene, and {} are valid",
             depths.datapoints, depths.held, depths.held_and_placeable, depths.positives
+        ));
+    }
+    if let Some(c) = &b.checked {
+        lines.push(format!(
+            "checked labels (each datapoint executed as the policy executes it, valid where the \
+             hand holds the part and the robot places it): {} of the {} grasps the label stage \
+             found valid, {} of the {} it found invalid, {} of their {} turned copies",
+            c.labelled_valid_checked_valid,
+            c.labelled_valid,
+            c.labelled_invalid_checked_valid,
+            c.labelled_invalid,
+            c.turned_valid,
+            c.turned
         ));
     }
     lines

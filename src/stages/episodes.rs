@@ -110,7 +110,8 @@ impl Stage for EpisodesStage {
     fn version(&self) -> u32 {
         // 2: each step's isolation comparison.
         // 3: the episodes recorded on one time line per model and set.
-        3
+        // 4: the isolation table's legend.
+        4
     }
     fn params(&self) -> Json {
         to_params(&Params {
@@ -227,6 +228,7 @@ impl Stage for EpisodesStage {
                 md.push_str(&isolation::row(&format!("{}: {step}", i + 1), &cost));
             }
             md.push('\n');
+            md.push_str(isolation::LEGEND);
         }
         md.push_str(&table(&entries, &self.models, &self.sets));
         let out = EpisodesOutput::at(ctx.out_dir());

@@ -63,6 +63,13 @@ impl Produces for IsolationStage {
 pub const HEAD: &str = "| step | pick grasps | valid alone | valid in the scene | taken away by the \
 scene (95% CI) | valid only in the scene |\n|---|---|---|---|---|---|\n";
 
+/// What [`HEAD`]'s columns mean, printed under the table.
+pub const LEGEND: &str = "*Taken away*: of the grasps valid with the part alone, the share the \
+place scene makes invalid (the fixture or an earlier part in the way of the fingers, the hand or \
+the arm). *Valid only in the scene*: grasps labelled valid in the scene but not alone; nothing a \
+scene adds can make a grasp valid, so these come from sampling (a matching place grasp found in \
+one scene's sample and not the other's) and are 0 under `label.method: feasibility`.\n\n";
+
 /// A step's comparison as a row of [`HEAD`]'s table.
 pub fn row(step: &str, c: &OrderCost) -> String {
     let t = &c.taken_away;

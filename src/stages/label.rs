@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::sample::SampleOutput;
-use super::{PartParams, PartSpec, obstacle_inputs, to_params};
+use super::{PartParams, PartSpec, WrittenKeys, obstacle_inputs, to_params};
 use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::grasp::correspond::{Tolerance, closest_apart, dedupe, label, nearest_pairs};
@@ -58,6 +58,8 @@ pub struct LabelStage {
     /// none) in the place scene.
     pub pick: Upstream<SampleOutput>,
     pub place: Option<Upstream<SampleOutput>>,
+    /// The keys its remedies name; not in the key, as they change no label.
+    pub written: WrittenKeys,
 }
 
 /// What a label stage's key covers.
@@ -100,8 +102,14 @@ impl Feasibility {
     }
 }
 
-const WHAT_TO_CHANGE: &str = "change the part's resting pose (`pick.resting`), its place \
-pose (`place.part_pose`) or the fixtures (`place.obstacles`)";
+/// The settings that decide which pick grasps the place admits, as the file writes them.
+fn what_to_change(keys: &WrittenKeys) -> String {
+    format!(
+        "change the part's resting pose (`{}`; `orchestrate poses FILE` lists its stable poses \
+         and the valid grasps of each), its place pose (`{}`) or the fixtures (`{}`)",
+        keys.resting, keys.place_pose, keys.fixtures
+    )
+}
 
 /// Within this many tolerances the nearest pair is a matter of sampling density: more grasps
 /// on both sides put one nearer. Beyond it the scenes' grasps are on other parts of the part
@@ -110,7 +118,13 @@ const NEAR_MISS: f64 = 2.0;
 
 /// Why proximity labelled no pick grasp valid: the counts, the nearest pairs, and what can
 /// help given how they miss.
-fn no_corresponding_grasp(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) -> String {
+fn no_corresponding_grasp(
+    picks: &[Pose3],
+    places: &[Pose3],
+    tol: &Tolerance,
+    keys: &WrittenKeys,
+) -> String {
+    let what_to_change = what_to_change(keys);
     let pairs = nearest_pairs(picks, places, tol);
     let nearest: Vec<String> = pairs
         .iter()
@@ -132,8 +146,10 @@ fn no_corresponding_grasp(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) ->
     let help = if near {
         format!(
             "the nearest pair misses by less than {NEAR_MISS} tolerances, so more grasps can \
-             close it: sample more in both scenes (`pick.sampling`, `place.sampling`; {} and {} \
-             now), or {WHAT_TO_CHANGE}",
+             close it: sample more in both scenes (`{}`, `{}`; {} and {} now), or \
+             {what_to_change}",
+            keys.pick_sampling,
+            keys.place_sampling,
             picks.len(),
             places.len()
         )
@@ -141,14 +157,15 @@ fn no_corresponding_grasp(picks: &[Pose3], places: &[Pose3], tol: &Tolerance) ->
         format!(
             "pick and place grasps meet the part at the same places but at least {angle:.0} deg \
              apart in direction, which more grasps will not close: the pick scene's approaches \
-             (the resting pose, `pick.sampling.max_approach_angle_deg`) are not the ones the \
-             place leaves free; {WHAT_TO_CHANGE}"
+             (the resting pose, `{}.max_approach_angle_deg`) are not the ones the place \
+             leaves free; {what_to_change}",
+            keys.pick_sampling
         )
     } else {
         format!(
             "no place grasp comes within {:.1} mm of a pick grasp, so the place scene leaves \
              free other parts of the part than the pick scene reaches, and more grasps will not \
-             meet; {WHAT_TO_CHANGE}",
+             meet; {what_to_change}",
             distance * 1e3
         )
     };
@@ -179,7 +196,8 @@ fn upper_first(s: &str) -> String {
 }
 
 /// Why feasibility labelled no pick grasp valid: the failing steps, counted.
-fn no_feasible_grasp(outcomes: &[PickPlaceOutcome]) -> String {
+fn no_feasible_grasp(outcomes: &[PickPlaceOutcome], keys: &WrittenKeys) -> String {
+    let what_to_change = what_to_change(keys);
     let failures: Vec<&Failure> = outcomes.iter().filter_map(|o| o.failure()).collect();
     let mut by_step = std::collections::BTreeMap::<PickPlaceStep, usize>::new();
     for f in &failures {
@@ -196,9 +214,10 @@ fn no_feasible_grasp(outcomes: &[PickPlaceOutcome]) -> String {
         "no pick grasp is valid: the robot task failed for all {} pick grasps (after dropping \
          near-duplicates), by step: {} (for example: {example}; the stage's log has every \
          outcome). A fine-tune on a dataset without a positive would learn nothing; \
-         {WHAT_TO_CHANGE}, or sample more pick grasps (`pick.sampling`)",
+         {what_to_change}, or sample more pick grasps (`{}`)",
         outcomes.len(),
         steps.join(", "),
+        keys.pick_sampling
     )
 }
 
@@ -278,7 +297,8 @@ impl Stage for LabelStage {
                     bail!(no_corresponding_grasp(
                         &kept_poses,
                         &place_poses,
-                        &self.tolerance
+                        &self.tolerance,
+                        &self.written
                     ));
                 }
                 (valid, places.len())
@@ -303,7 +323,7 @@ impl Stage for LabelStage {
                     for (i, f) in outcomes.iter().filter_map(|o| o.failure()).enumerate() {
                         ctx.log(format!("pick grasp {i}: {:?}: {f}", f.step));
                     }
-                    bail!(no_feasible_grasp(&outcomes));
+                    bail!(no_feasible_grasp(&outcomes, &self.written));
                 }
                 (
                     outcomes.iter().map(PickPlaceOutcome::is_placed).collect(),
@@ -379,12 +399,15 @@ mod tests {
     fn a_near_miss_suggests_more_grasps_and_a_far_one_does_not() {
         let tol = Tolerance::default();
         let picks = [pose(0.0, 0.0)];
-        let near = no_corresponding_grasp(&picks, &[pose(0.007, 0.0)], &tol);
+        let near =
+            no_corresponding_grasp(&picks, &[pose(0.007, 0.0)], &tol, &WrittenKeys::default());
         assert!(near.contains("more grasps can close it"), "{near}");
-        let turned = no_corresponding_grasp(&picks, &[pose(0.001, 60.0)], &tol);
+        let turned =
+            no_corresponding_grasp(&picks, &[pose(0.001, 60.0)], &tol, &WrittenKeys::default());
         assert!(turned.contains("at least 60 deg apart"), "{turned}");
         assert!(!turned.contains("sample more"), "{turned}");
-        let elsewhere = no_corresponding_grasp(&picks, &[pose(0.05, 0.0)], &tol);
+        let elsewhere =
+            no_corresponding_grasp(&picks, &[pose(0.05, 0.0)], &tol, &WrittenKeys::default());
         assert!(elsewhere.contains("within 50.0 mm"), "{elsewhere}");
         assert!(!elsewhere.contains("sample more"), "{elsewhere}");
     }

@@ -45,7 +45,8 @@ use crate::spec::invalid::{Checked, Invalid, at_least, expect, lengths};
 
 pub use assembly::{AssemblyPart, AssemblySpec, CadExport};
 pub use build::{
-    BuildOutput, BuildRecord, BuildSpec, BuildStage, DepthCounts, DepthSpec, HoldCheck, MergeStage,
+    BuildOutput, BuildRecord, BuildSpec, BuildStage, CheckedCounts, DatapointLabels, DepthCounts,
+    DepthSpec, HoldCheck, MergeStage,
 };
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
 pub use episodes::{EpisodesEntry, EpisodesOutput, EpisodesStage, OverSteps};
@@ -140,6 +141,33 @@ pub struct Experiment {
     #[serde(skip)]
     #[schemars(skip)]
     pub step_of_assembly: bool,
+    /// Where the file writes the settings a failing stage's remedy names: a step of an
+    /// assembly writes its part's under `assembly.parts[i]` or `assembly.export`.
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub written: WrittenKeys,
+}
+
+/// The keys a remedy names, as the experiment's file accepts them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WrittenKeys {
+    pub resting: String,
+    pub place_pose: String,
+    pub fixtures: String,
+    pub pick_sampling: String,
+    pub place_sampling: String,
+}
+
+impl Default for WrittenKeys {
+    fn default() -> Self {
+        WrittenKeys {
+            resting: "pick.resting".into(),
+            place_pose: "place.part_pose".into(),
+            fixtures: "place.obstacles".into(),
+            pick_sampling: "pick.sampling".into(),
+            place_sampling: "place.sampling".into(),
+        }
+    }
 }
 
 /// The assembly step an experiment describes: the part, and where it is picked and placed.

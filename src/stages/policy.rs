@@ -1,7 +1,7 @@
 //! `policy.<model>.<set>`: a model plans one grasp on each unseen frame of a set, in the
 //! libtorch worker (gqcnn's cross-entropy planner).
 
-use anyhow::{Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use serde::Serialize;
 use serde_json::Value as Json;
 
@@ -158,6 +158,24 @@ impl Stage for PolicyStage {
 /// valid grasps show, measured as the policy's sampler measures its own.
 pub fn training_depth_offsets(training: &RenderOutput, gripper_width_m: f64) -> Result<[f64; 2]> {
     let record = training.record()?;
+    let widths: Vec<f64> = record
+        .frames
+        .iter()
+        .flat_map(|f| &f.grasps)
+        .filter(|g| g.valid)
+        .map(|g| g.width_px * g.depth / record.intrinsics.fx)
+        .collect();
+    let narrowest = widths.iter().copied().reduce(f64::min);
+    if let Some(narrowest) = narrowest.filter(|&w| w > gripper_width_m) {
+        bail!(
+            "evaluate.policy.sampler.gripper_width_m: {:.0} mm, narrower than every valid grasp \
+             of the training frames (the narrowest spans {:.0} mm at its contacts): the policy \
+             would plan none of them, and every trial would fail with `no grasp planned`. Set \
+             it to the hand's opening (`gripper.opening`) or at least the part's width",
+            gripper_width_m * 1e3,
+            narrowest * 1e3
+        );
+    }
     let mut offsets = Vec::new();
     for f in &record.frames {
         let grasps: Vec<ImageGrasp> = f

@@ -339,7 +339,8 @@ pub fn findings(out: &Path) -> Result<Vec<String>> {
 fn rendered(r: &FramesRecord) -> String {
     format!(
         "{} frames with the part in view, {} without; {} labelled grasps in them ({} out of \
-         view, {} hidden)",
+         view, {} hidden: their centre pixel sees something else, the table through a hole or \
+         another face in front, so the image shows no grasp there)",
         r.frames.len(),
         r.invisible_frames.len(),
         r.grasps.projected,

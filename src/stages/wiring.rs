@@ -13,11 +13,11 @@ use super::evaluate;
 use super::policy::PolicyModel;
 use super::report;
 use super::{
-    Assembly, BuildOutput, BuildStage, CameraSpec, CorpusStage, EpisodesStage, EvalSet,
-    EvaluateSpec, EvaluateStage, Experiment, FinetuneStage, HoldCheck, IsolationStage, LabelMethod,
-    LabelStage, MergeStage, ModelSource, ModelVariant, OverSteps, PolicyStage, RenderOutput,
-    RenderStage, ReportStage, SampleStage, Sampling, SweepEpisodes, SweepMember, SweepReportStage,
-    TrainStage,
+    Assembly, BuildOutput, BuildStage, CameraSpec, CorpusStage, DatapointLabels, EpisodesStage,
+    EvalSet, EvaluateSpec, EvaluateStage, Experiment, FinetuneStage, HoldCheck, IsolationStage,
+    LabelMethod, LabelStage, MergeStage, ModelSource, ModelVariant, OverSteps, PolicyStage,
+    RenderOutput, RenderStage, ReportStage, SampleStage, Sampling, SweepEpisodes, SweepMember,
+    SweepReportStage, TrainStage,
 };
 use crate::dataset::crop::negative_offsets_deg;
 use crate::engine::stage::SweepVariant;
@@ -464,6 +464,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
                 feasibility,
                 pick: pick.as_input("pick"),
                 place,
+                written: e.written.clone(),
             },
         );
         stages.push(instance);
@@ -507,15 +508,16 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
             },
         );
         stages.push(instance);
+        let checked = e.build.labels == DatapointLabels::Checked;
         let (instance, dataset) = Instance::produced(
             names::BUILD,
             BuildStage {
                 seed: e.seed,
                 spec: e.build.clone(),
                 frames: frames.as_input("frames"),
-                hold: e.build.depths.as_ref().map(|_| {
-                    // The depth datapoints are executed as the evaluation's policy executes
-                    // its grasps.
+                hold: (e.build.depths.is_some() || checked).then(|| {
+                    // The datapoints are executed as the evaluation's policy executes its
+                    // grasps.
                     let policy = e.evaluate.as_ref().map(|ev| &ev.policy);
                     HoldCheck {
                         part: assembly.part.clone(),
@@ -527,6 +529,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
                             || PolicySpec::default().sampler.gripper_width_m,
                             |p| p.sampler.gripper_width_m,
                         ),
+                        robot: checked.then(|| e.robot.clone()),
                     }
                 }),
             },

@@ -5,6 +5,8 @@ use std::path::Path;
 
 #[allow(dead_code)] // Only the tests that compare bytes use it.
 pub mod digest;
+#[allow(dead_code)] // Only the guides' tests run walk-throughs.
+pub mod guide;
 mod scratch;
 #[allow(dead_code)] // Only the service's test and bench start servers.
 pub mod server;

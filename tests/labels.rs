@@ -1,0 +1,113 @@
+//! `build.labels: checked`: every datapoint of the dataset, the grasp's own crop and its turned
+//! copies, labelled by the evaluation's physical criterion applied to the grasp it stands for,
+//! executed as the policy executes an image grasp; never by assumption.
+
+use std::path::Path;
+
+use orchestrate::dataset::crop::negative_offsets_deg;
+use orchestrate::dataset::dexnet::read_dataset;
+use orchestrate::engine::Output;
+use orchestrate::evaluate::Evaluator;
+use orchestrate::grasp::sampler::Sampler;
+use orchestrate::policy::sampler::{DepthView, max_width_px};
+use orchestrate::policy::{Approach, ImageGrasp, Table};
+use orchestrate::scene::Scene;
+use orchestrate::stages::{BuildOutput, Experiment, RenderOutput};
+use parry3d_f64::math::Pose3;
+
+mod common;
+use common::out_dir;
+
+/// The peg's first frames, its datapoints checked along the camera ray (the paper's approach).
+const CHECKED: [&str; 5] = [
+    "finetune=null",
+    "evaluate=null",
+    "render.frames=3",
+    "build.labels=checked",
+    "render.camera=side",
+];
+
+#[test]
+fn checked_labels_are_the_evaluations_verdict_on_every_datapoint() {
+    let cache = common::scratch("checked-labels");
+    let file = Path::new("experiments/peg.yaml");
+    let (dag, report) = common::run_file(file, &CHECKED, &cache);
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let build_dir = out_dir(&cache, &dag, "peg/build");
+    let record = BuildOutput::at(&build_dir).record().unwrap();
+    let counts = record.checked.clone().expect("checked labels are counted");
+    assert_eq!(counts.turned, 12 * record.grasps);
+    // Turned copies that hold and place exist on the peg (a jaw turned by 15 degrees across
+    // the thick part is still inside the friction cone), and the paper calls them negative.
+    assert!(counts.turned_valid > 0, "{counts:?}");
+    // And grasps the label stage calls valid that, executed from the image, do not hold.
+    assert!(
+        counts.labelled_valid_checked_valid < counts.labelled_valid,
+        "{counts:?}"
+    );
+
+    // Every row of the first frame against the evaluation's own judge.
+    let peg = &orchestrate::spec::load::<Experiment>(file, &[])
+        .unwrap()
+        .remove(0)
+        .experiment;
+    let feasibility = peg.feasibility().unwrap();
+    let solid = peg.part.as_ref().unwrap().solid().unwrap();
+    let place = feasibility.place.build(&solid).unwrap();
+    let evaluator = Evaluator {
+        solid: &solid,
+        gripper: &peg.gripper,
+        sampler: &peg.sampler,
+        robot: &feasibility.robot,
+        place: &place,
+    };
+    let renders = RenderOutput::at(&out_dir(&cache, &dag, "peg/render"));
+    let frames = renders.record().unwrap();
+    let frame = &frames.frames[0];
+    let k = frames.intrinsics;
+    let (depth, [height, width]) = renders.depth(frame.index).unwrap();
+    let mask = renders.part_mask(frame.index).unwrap();
+    let view = DepthView {
+        width,
+        height,
+        depth: &depth,
+        mask: Some(&mask),
+    };
+    let t_world_object = Pose3::from(&frame.object_pose);
+    let t_world_camera = Pose3::from(&frame.camera_pose);
+    let pick = Scene::new("pick", t_world_object, &[]).unwrap();
+    let hand = Sampler::new(
+        &solid,
+        solid.mass_properties().com,
+        &pick,
+        &peg.gripper,
+        &peg.sampler,
+    );
+    let width_px = max_width_px(&view, &k, 0.05);
+    let dataset = read_dataset(&BuildOutput::at(&build_dir).dataset(), None).unwrap();
+    let angles = std::iter::once(0.0).chain(negative_offsets_deg());
+    let mut turned_valid = 0;
+    for (i, g) in frame.grasps.iter().enumerate() {
+        for (j, offset) in angles.clone().enumerate() {
+            let at = ImageGrasp::new(g.u, g.v, g.angle + f64::to_radians(offset), g.depth);
+            let table = Table::under(&t_world_camera, &view, &at, width_px);
+            let t_object_tcp = t_world_object.inverse()
+                * t_world_camera
+                * at.t_camera_grasp(&k, Approach::OpticalAxis, &table);
+            let judged = evaluator.judge(t_world_object, &t_object_tcp).unwrap();
+            let label = dataset.labels[13 * i + j];
+            assert_eq!(
+                label, judged.physical.place,
+                "grasp {i}, turned {offset} deg"
+            );
+            // A positive holds: the hand closed there keeps the part.
+            assert!(!label || hand.close(&t_object_tcp).is_ok());
+            turned_valid += usize::from(label && j > 0);
+        }
+    }
+    assert!(
+        turned_valid > 0,
+        "a turned copy in the first frame is valid"
+    );
+    let _ = std::fs::remove_dir_all(&cache);
+}

@@ -1,0 +1,95 @@
+//! docs/assemblies.md's tutorial: a product of your own (a plate with a hole, a pin standing in
+//! it, a cap on the pin) from its CAD export to the episodes. The export's meshes are made
+//! here, in the assembled frame and in mm as a CAD tool writes them, and must be the files in
+//! `experiments/parts/product-export/` (`ORCHESTRATE_WRITE_PRODUCT=1` rewrites them); then the
+//! guide's commands run as written (see `common::guide`).
+
+mod common;
+
+const EXPORT: &str = "experiments/parts/product-export";
+
+/// A box `outer` (x, y in mm) from `z0` up to `z1` with a square hole `hole` wide along z from
+/// its bottom up to `hole_top` (`z1`: through), centred on the z axis, as OBJ.
+fn holed_box(comment: &str, outer: [f64; 2], z: [f64; 2], hole: Option<(f64, f64)>) -> String {
+    let [sx, sy] = outer.map(|s| s / 2.0);
+    let [z0, z1] = z;
+    let square = |hx: f64, hy: f64, z: f64| {
+        [[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]].map(|[x, y]| format!("v {x} {y} {z}\n"))
+    };
+    let mut obj = format!("{comment}\n\n");
+    obj.extend(square(sx, sy, z0));
+    obj.extend(square(sx, sy, z1));
+    // Outer walls, each quad counter-clockwise seen from outside.
+    let mut faces = vec!["1 2 6 5", "2 3 7 6", "3 4 8 7", "4 1 5 8"];
+    match hole {
+        None => faces.extend(["1 4 3 2", "5 6 7 8"]),
+        Some((width, top)) => {
+            let h = width / 2.0;
+            obj.extend(square(h, h, z0));
+            obj.extend(square(h, h, top));
+            // The bottom ring and the hole's walls.
+            faces.extend(["1 9 10 2", "2 10 11 3", "3 11 12 4", "4 12 9 1"]);
+            faces.extend(["10 9 13 14", "11 10 14 15", "12 11 15 16", "9 12 16 13"]);
+            if top >= z1 {
+                faces.extend(["5 6 14 13", "6 7 15 14", "7 8 16 15", "8 5 13 16"]);
+            } else {
+                faces.extend(["5 6 7 8", "13 16 15 14"]);
+            }
+        }
+    }
+    for f in faces {
+        obj.push_str(&format!("f {f}\n"));
+    }
+    obj
+}
+
+/// The product, assembled on a platform whose top is at z = 100 mm.
+fn product() -> Vec<(&'static str, String)> {
+    vec![
+        (
+            "plate",
+            holed_box(
+                "# The plate: 70 x 40 x 10 mm with a 10.5 mm square hole through it.",
+                [70.0, 40.0],
+                [100.0, 110.0],
+                Some((10.5, 110.0)),
+            ),
+        ),
+        (
+            "pin",
+            holed_box(
+                "# The pin: a 10 mm square post, 40 mm tall, standing in the plate's hole.",
+                [10.0, 10.0],
+                [100.0, 140.0],
+                None,
+            ),
+        ),
+        (
+            "cap",
+            holed_box(
+                "# The cap: 20 x 20 x 12 mm with a blind 10.5 mm hole, 8 mm deep, on the pin's top.",
+                [20.0, 20.0],
+                [132.0, 144.0],
+                Some((10.5, 140.0)),
+            ),
+        ),
+    ]
+}
+
+#[test]
+fn the_export_is_the_generated_product() {
+    for (name, obj) in product() {
+        let path = std::path::Path::new(EXPORT).join(format!("{name}.obj"));
+        if std::env::var_os("ORCHESTRATE_WRITE_PRODUCT").is_some() {
+            std::fs::create_dir_all(EXPORT).unwrap();
+            std::fs::write(&path, &obj).unwrap();
+        }
+        let committed = std::fs::read_to_string(&path).unwrap_or_default();
+        assert_eq!(
+            committed,
+            obj,
+            "{} is not the generated mesh (ORCHESTRATE_WRITE_PRODUCT=1 rewrites it)",
+            path.display()
+        );
+    }
+}
