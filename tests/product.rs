@@ -93,3 +93,24 @@ fn the_export_is_the_generated_product() {
         );
     }
 }
+
+#[test]
+fn the_product_walk_through_reaches_its_episodes() {
+    let dir = common::scratch("product");
+    let reports = common::guide::run(
+        "docs/assemblies.md",
+        "product",
+        5,
+        &[
+            "render.frames=4",
+            "finetune.train.epochs=1",
+            "evaluate.sets=[{name: same-camera, camera: train, frames: 2, first_frame: 1000}, {name: other-camera, camera: side, frames: 2, first_frame: 2000}]",
+        ],
+        &dir,
+    );
+    let episodes = std::fs::read_to_string(reports.join("product/episodes.md")).unwrap();
+    for step in ["1: plate", "2: pin", "3: cap", "**the assembly**"] {
+        assert!(episodes.contains(step), "no `{step}` in:\n{episodes}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -157,7 +157,10 @@ fn valid_grasps(
         });
     if let Some((j, error)) = failed {
         let stage = dag.task(petgraph::graph::NodeIndex::new(j)).stage.kind();
+        // The error's first sentence: what failed and how often; its remedies are the ones
+        // this command answers.
         let first = error.lines().next().unwrap_or_default();
+        let first = first.split(". ").next().unwrap_or(first);
         return Ok(format!("none ({stage}: {first})"));
     }
     let labels = LabelOutput::at(&store.out_dir(&dag.task(i).key)).labels()?;

@@ -527,7 +527,11 @@ impl Experiment {
                         let at = |path| step_path(a.export.as_ref(), i, path);
                         WrittenKeys {
                             resting: at("pick.resting"),
-                            place_pose: at("place.part_pose"),
+                            // An exported part's place pose is its mesh's coordinates.
+                            place_pose: match &a.export {
+                                Some(_) => "assembly.export.folder".into(),
+                                None => at("place.part_pose"),
+                            },
                             fixtures: "assembly.fixture".into(),
                             pick_sampling: at("pick.sampling"),
                             place_sampling: at("place.sampling"),
