@@ -83,6 +83,14 @@ render:
   camera: train
   frames: 20
   placement: {x_range: [0.42, 0.58], y_range: [-0.08, 0.08]}
+  # experiments/peg-holds.yaml's camera randomisation: the training frames from cameras moved
+  # about the training camera, so that a network does not learn one viewpoint's image only.
+  camera_jitter: {position_m: 0.15, target_m: 0.05}
+
+# Every datapoint labelled by executing it (docs/assemblies.md): a grasp valid for the task
+# that the hand does not hold is a negative, a turned copy that holds and places a positive.
+build:
+  labels: checked
 
 # One network per step, each fine-tuned from the shipped base as experiments/peg.yaml does;
 # the model `one` below is the same fine-tune on every step's datasets together.
@@ -94,10 +102,15 @@ finetune:
     epochs: 60
     decay: {rate: 0.999, every_epochs: 0.66}
 
+# The policy as experiments/peg-holds.yaml plans: the hand brought in along the table normal,
+# the search's depths taken from each step's own training frames (a part's height is its own;
+# one fixed range fits no three parts), and the Panda's 80 mm opening as the widest grasp it
+# looks for (the policy's default, 50 mm, is narrower than the 60 mm block).
 evaluate:
   policy:
-    approach: camera_ray
-    sampler: {friction: 0.5, depth_offsets_m: [0.0, 0.002]}
+    approach: table_normal
+    depth_range: training
+    sampler: {friction: 0.5, gripper_width_m: 0.08}
   models:
     - name: base
       title: Pre-trained GQCNN-2.0 (shipped base)
