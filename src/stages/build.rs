@@ -386,14 +386,13 @@ impl Stage for BuildStage {
     }
 }
 
-/// The checks a frame's datapoints need, built once per stage: the part, its place scene, and
-/// with checked labels the evaluation's judge.
+/// The checks a frame's datapoints need, built once per stage: the part and its place scene
+/// (with checked labels the hold check's robot makes the evaluation's judge of them).
 struct Checks<'a> {
     hold: &'a HoldCheck,
     offsets_m: &'a [f64],
     solid: Solid,
     place: Scene,
-    labels: DatapointLabels,
 }
 
 impl<'a> Checks<'a> {
@@ -405,7 +404,6 @@ impl<'a> Checks<'a> {
             offsets_m: spec.depths.as_ref().map_or(&[], |d| &d.offsets_m),
             solid,
             place,
-            labels: spec.labels,
         })
     }
 }
@@ -519,11 +517,9 @@ fn frame_datapoints(
                 let t_object_tcp = executed(&at, &table, c.hold.approach);
                 let held = pick.close(&t_object_tcp).is_ok();
                 let placeable = held && place.close(&t_object_tcp).is_ok();
-                let valid = match (c.labels, &judge) {
-                    (DatapointLabels::Checked, Some(judge)) => {
-                        judge.holds_and_places(&t_object_tcp)
-                    }
-                    _ => placeable && g.valid,
+                let valid = match &judge {
+                    Some(judge) => judge.holds_and_places(&t_object_tcp),
+                    None => placeable && g.valid,
                 };
                 out.depths.datapoints += 1;
                 out.depths.held += usize::from(held);
