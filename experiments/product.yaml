@@ -16,9 +16,3 @@ assembly:
     order: [plate, pin, cap]
     pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
     place_sampling: {runs: 5, grasps_per_run: 40}
-    # Their most probable stable poses admit no grasp that can also be placed (the cap on its
-    # top, open side up; the pin on a face whose grasps the platform blocks at the place):
-    # `orchestrate poses experiments/product.yaml` lists each part's poses and their grasps.
-    parts:
-      pin: {pick: {resting: {stable: 1}}}
-      cap: {pick: {resting: {stable: 1}}}

@@ -114,3 +114,70 @@ fn the_product_walk_through_reaches_its_episodes() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The cap lies on its top in its most probable stable pose, and none of its grasps there can
+/// be placed (the hand meets the platform): `first_valid`, an export part's default, passes
+/// that pose over and takes the next, where the labels, the training frames and the evaluation
+/// frames are those of the pose set by hand.
+#[test]
+fn an_exported_part_whose_most_probable_pose_admits_nothing_takes_the_next_that_does() {
+    use orchestrate::engine::Output as _;
+    use orchestrate::stages::{LabelOutput, RenderOutput};
+    let cache = common::scratch("product-first-valid");
+    let file = std::path::Path::new("experiments/product.yaml");
+    let small = [
+        "render.frames=2",
+        "evaluate.sets=[{name: same-camera, camera: train, frames: 2, first_frame: 1000}]",
+    ];
+    let targets = [
+        "product@cap/label.alone",
+        "product@cap/render",
+        "product@cap/render.same-camera",
+    ];
+    let build = |resting: Option<&str>| {
+        let mut sets = small.to_vec();
+        sets.extend(resting);
+        let (dag, outcomes) = common::run_targets(file, &sets, &cache, 2, &targets);
+        assert_eq!(outcomes.failed(), 0, "{:?}", outcomes.outcomes);
+        let dir = |label: &str| common::out_dir(&cache, &dag, label);
+        let labels = |label: &str| LabelOutput::at(&dir(label)).labels().unwrap();
+        let poses = |label: &str| -> Vec<_> {
+            let frames = RenderOutput::at(&dir(label)).record().unwrap();
+            frames.frames.into_iter().map(|f| f.object_pose).collect()
+        };
+        (
+            labels("product@cap/label"),
+            labels("product@cap/label.alone"),
+            poses("product@cap/render"),
+            poses("product@cap/render.same-camera"),
+        )
+    };
+    let (first_valid, alone, training, evaluation) = build(None);
+    let chosen = first_valid
+        .resting
+        .clone()
+        .expect("the pose first_valid took");
+    assert_eq!(chosen.stable, 1);
+    let passed: Vec<usize> = chosen.passed_over.iter().map(|p| p.stable).collect();
+    assert_eq!(passed, [0]);
+    assert!(
+        chosen.passed_over[0].reason.contains("hand - platform"),
+        "{}",
+        chosen.passed_over[0].reason
+    );
+    assert_eq!(alone.resting.as_ref().map(|c| c.stable), Some(1));
+    let (by_hand, _, hand_training, hand_evaluation) =
+        build(Some("assembly.export.parts.cap.pick.resting={stable: 1}"));
+    assert_eq!(by_hand.resting, None);
+    assert_eq!(
+        (
+            &first_valid.valid,
+            &first_valid.invalid,
+            &first_valid.counts
+        ),
+        (&by_hand.valid, &by_hand.invalid, &by_hand.counts)
+    );
+    assert_eq!(training, hand_training);
+    assert_eq!(evaluation, hand_evaluation);
+    let _ = std::fs::remove_dir_all(&cache);
+}

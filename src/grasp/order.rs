@@ -103,6 +103,7 @@ mod tests {
                 valid: valid.len(),
                 invalid: invalid.len(),
             },
+            resting: None,
         }
     }
 

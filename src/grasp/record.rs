@@ -103,6 +103,27 @@ pub struct Labels {
     pub valid: Vec<GraspRecord>,
     pub invalid: Vec<GraspRecord>,
     pub counts: LabelCounts,
+    /// Under `resting: first_valid`: the stable pose the grasps were sampled in, and the more
+    /// probable ones passed over. Absent otherwise, so that other labels keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resting: Option<ChosenPose>,
+}
+
+/// The stable pose `first_valid` took: the most probable that admits a valid pick grasp.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ChosenPose {
+    /// Its index among the part's stable poses, most probable first.
+    pub stable: usize,
+    pub probability: f64,
+    /// The more probable poses, each with why it admits no valid grasp.
+    pub passed_over: Vec<PassedOver>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PassedOver {
+    pub stable: usize,
+    pub probability: f64,
+    pub reason: String,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -34,6 +34,24 @@ pub enum Resting {
     Stable(usize),
     /// Rotated by roll, pitch, yaw (degrees) and lowered onto the table.
     Orientation { rpy_deg: [f64; 3] },
+    /// The most probable stable pose that admits a valid pick grasp: the label stage tries the
+    /// poses in order of probability (at most `FIRST_VALID_TRIES`) and says which it took.
+    FirstValid,
+}
+
+impl Resting {
+    /// How many stable poses `first_valid` tries, the most probable first: the faces a part is
+    /// likely to land on, and few enough that a part no pose works for fails in seconds with
+    /// each pose's reason.
+    pub const FIRST_VALID_TRIES: usize = 8;
+
+    /// The pose a check before any stage runs sees: `first_valid`'s first candidate.
+    pub fn first_tried(&self) -> Resting {
+        match self {
+            Resting::FirstValid => Resting::Stable(0),
+            r => r.clone(),
+        }
+    }
 }
 
 /// T_world_object for the part resting on the table (top at z = 0) as `resting` says, its
@@ -58,6 +76,12 @@ pub fn rest_on_table(solid: &Solid, resting: &Resting, xy: [f64; 2]) -> Result<P
                 ),
             }
         }
+        // Only a stage that reads the label stage's choice may meet it, and it asks for that
+        // pose instead.
+        Resting::FirstValid => bail!(
+            "`resting: first_valid` is decided by the label stage, which tries the stable poses \
+             in order; ask its labels for the pose it took"
+        ),
         Resting::Orientation { rpy_deg } => {
             let rotation = PoseSpec {
                 position: [0.0; 3],

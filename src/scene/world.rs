@@ -47,6 +47,17 @@ impl SceneSpec {
         }
     }
 
+    /// The pick scene with the part resting as `resting` says; the place scene as it is.
+    pub fn with_resting(&self, resting: Resting) -> SceneSpec {
+        match self {
+            SceneSpec::Pick { position, .. } => SceneSpec::Pick {
+                resting,
+                position: *position,
+            },
+            SceneSpec::Place { .. } => self.clone(),
+        }
+    }
+
     /// The place scene with the part alone in its pose: its obstacles removed (the table
     /// stays, as in every scene); the pick scene as it is.
     pub fn isolated(&self) -> Result<SceneSpec> {

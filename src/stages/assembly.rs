@@ -50,12 +50,12 @@ pub struct CadExport {
     /// The parts by name (file stem) in assembly order: every mesh of the folder, once.
     pub order: Vec<String>,
     /// Where each part waits on the table and how many pick grasps to look for; its resting
-    /// pose comes from its mesh.
+    /// pose comes from its mesh (`first_valid` unless set).
     pub pick: PickSpec,
     /// How many place grasps to look for in each step's place scene.
     pub place_sampling: Sampling,
-    /// Settings of single parts by name, in place of the shared ones: a part that lies upside
-    /// down in its most probable stable pose gets `{cap: {pick: {resting: {stable: 1}}}}`.
+    /// Settings of single parts by name, in place of the shared ones: a part to be picked from
+    /// a pose of the user's choosing gets `{cap: {pick: {resting: {stable: 1}}}}`.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub parts: BTreeMap<String, ExportPart>,
 }
@@ -75,8 +75,9 @@ pub struct ExportPart {
 #[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PickOverride {
-    /// Its resting pose on the table (`most_probable`, `{stable: N}` with N from
-    /// `orchestrate poses`, or `{orientation: {rpy_deg: [...]}}`).
+    /// Its resting pose on the table (`first_valid` when neither it nor the export's `pick`
+    /// sets one, `most_probable`, `{stable: N}` with N from `orchestrate poses`, or
+    /// `{orientation: {rpy_deg: [...]}}`).
     #[serde(default)]
     pub resting: Option<Resting>,
     /// Where on the table (x, y in m) its centre of mass is.
@@ -100,10 +101,13 @@ impl PickOverride {
 
     fn over(&self, shared: &PickSpec) -> PickSpec {
         PickSpec {
-            resting: self
-                .resting
-                .clone()
-                .unwrap_or_else(|| shared.resting.clone()),
+            // A part's mesh says nothing of which face its designer meant to be down.
+            resting: Some(
+                (self.resting.as_ref())
+                    .or(shared.resting.as_ref())
+                    .cloned()
+                    .unwrap_or(Resting::FirstValid),
+            ),
             position: self.position.unwrap_or(shared.position),
             sampling: self
                 .sampling

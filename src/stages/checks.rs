@@ -273,7 +273,7 @@ impl Experiment {
             }
         }
         let pick = task
-            .pick_scene()
+            .pick_scene_resting(task.pick.resting().first_tried())
             .build(&solid)
             .map_err(|e| Invalid::new("pick.resting", format!("{e:#}{size_note}")))?;
         let place = task

@@ -3,22 +3,22 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Context as _, Result};
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
-use super::sample::SampleOutput;
+use super::sample::{SampleOutput, SampleStage};
 use super::{PartParams, PartSpec, WrittenKeys, obstacle_inputs, to_params};
 use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::grasp::correspond::{Tolerance, closest_apart, dedupe, label, nearest_pairs};
 use crate::grasp::gripper::Gripper;
-use crate::grasp::record::{GraspRecord, LabelCounts, Labels};
+use crate::grasp::record::{ChosenPose, GraspRecord, LabelCounts, Labels, PassedOver};
 use crate::robot::pick_place::{
     Failure, OutcomeRecord, PickPlaceCheck, PickPlaceOutcome, PickPlaceStep, RobotSpec,
 };
-use crate::scene::SceneSpec;
+use crate::scene::{Resting, SceneSpec, stable_poses};
 
 /// The label stage's output folder: `labels.json`, and with `method: feasibility`
 /// `feasibility.json`.
@@ -44,6 +44,25 @@ impl LabelOutput {
         Self::LABELS.read(&self.dir)
     }
 
+    /// The pose `first_valid` took.
+    pub fn chosen_pose(&self) -> Result<ChosenPose> {
+        Self::LABELS.read(&self.dir)?.resting.with_context(|| {
+            format!(
+                "{}: labels without the pose `resting: first_valid` took",
+                self.dir.display()
+            )
+        })
+    }
+
+    /// How the part rests on the table: `asked`, or under `first_valid` the pose these labels
+    /// took.
+    pub fn resting(&self, asked: &Resting) -> Result<Resting> {
+        Ok(match asked {
+            Resting::FirstValid => Resting::Stable(self.chosen_pose()?.stable),
+            r => r.clone(),
+        })
+    }
+
     /// With `method: feasibility`: each kept pick grasp with the robot check's outcome.
     pub fn feasibility(&self) -> Result<Vec<CheckedGrasp>> {
         Self::FEASIBILITY.read(&self.dir)
@@ -56,10 +75,23 @@ pub struct LabelStage {
     pub feasibility: Option<Feasibility>,
     /// The grasps sampled in the pick scene, and (for proximity, exactly when `feasibility` is
     /// none) in the place scene.
-    pub pick: Upstream<SampleOutput>,
+    pub pick: Picks,
     pub place: Option<Upstream<SampleOutput>>,
     /// The keys its remedies name; not in the key, as they change no label.
     pub written: WrittenKeys,
+}
+
+/// Where a label stage's pick grasps come from.
+pub enum Picks {
+    /// A sample stage's, in the resting pose the file gives.
+    Sampled(Upstream<SampleOutput>),
+    /// `resting: first_valid`: sampled here, as `sample` samples them, in the stable poses most
+    /// probable first until a pose admits a valid grasp; with `chosen_by`, in the pose that
+    /// label stage took (the part alone of the isolation comparison).
+    Posed {
+        sample: SampleStage,
+        chosen_by: Option<Upstream<LabelOutput>>,
+    },
 }
 
 /// What a label stage's key covers.
@@ -68,6 +100,9 @@ struct Params<'a> {
     tolerance: &'a Tolerance,
     #[serde(skip_serializing_if = "Option::is_none")]
     feasibility: Option<FeasibilityParams<'a>>,
+    /// The sampling of `Picks::Posed`; absent for sampled picks, whose key is an input.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    posed: Option<Json>,
 }
 
 #[derive(Serialize)]
@@ -90,6 +125,13 @@ pub struct Feasibility {
 }
 
 impl Feasibility {
+    fn resting(&self, resting: Resting) -> Feasibility {
+        Feasibility {
+            pick: self.pick.with_resting(resting),
+            ..self.clone()
+        }
+    }
+
     pub fn pick_place_check(&self) -> Result<PickPlaceCheck> {
         let solid = self.part.solid()?;
         PickPlaceCheck::new(
@@ -257,12 +299,24 @@ impl Stage for LabelStage {
                 place: &f.place,
                 robot: &f.robot,
             }),
+            posed: match &self.pick {
+                Picks::Sampled(_) => None,
+                Picks::Posed { sample, .. } => Some(sample.params()),
+            },
         })
     }
     fn inputs(&self) -> Vec<Input> {
-        let mut inputs: Vec<Input> = std::iter::once(self.pick.input())
+        let (picks, part) = match &self.pick {
+            Picks::Sampled(pick) => (Some(pick.input()), None),
+            Picks::Posed { sample, chosen_by } => {
+                (chosen_by.as_ref().map(Upstream::input), Some(&sample.part))
+            }
+        };
+        let part = part.or(self.feasibility.as_ref().map(|f| &f.part));
+        let mut inputs: Vec<Input> = picks
+            .into_iter()
             .chain(self.place.as_ref().map(Upstream::input))
-            .chain(self.feasibility.as_ref().and_then(|f| f.part.mesh_input()))
+            .chain(part.and_then(PartSpec::mesh_input))
             .collect();
         if let Some(f) = &self.feasibility {
             inputs.extend(obstacle_inputs(
@@ -279,12 +333,41 @@ impl Stage for LabelStage {
         out
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
-        let picks = ctx.read(&self.pick)?.grasps()?.in_object_frame();
+        let attempt = match &self.pick {
+            Picks::Sampled(pick) => {
+                let picks = ctx.read(pick)?.grasps()?.in_object_frame();
+                self.label(ctx, picks, self.feasibility.as_ref())?
+            }
+            Picks::Posed { sample, chosen_by } => self.first_valid(ctx, sample, chosen_by)?,
+        };
+        if let Some(checked) = &attempt.checked {
+            LabelOutput::FEASIBILITY.write(ctx.out_dir(), checked)?;
+        }
+        let labels = attempt.labels.map_err(anyhow::Error::msg)?;
+        LabelOutput::LABELS.write(ctx.out_dir(), &labels)
+    }
+}
+
+/// One pose's labelling: the robot check's outcomes (feasibility), and the labels or why none
+/// is valid.
+struct Attempt {
+    checked: Option<Vec<CheckedGrasp>>,
+    labels: Result<Labels, String>,
+}
+
+impl LabelStage {
+    /// `picks` (object frame) labelled by proximity, or by `feasibility`'s robot check.
+    fn label(
+        &self,
+        ctx: &mut Context,
+        picks: Vec<GraspRecord>,
+        feasibility: Option<&Feasibility>,
+    ) -> Result<Attempt> {
         let pose = |g: &GraspRecord| Pose3::from(&g.pose);
         let pick_poses: Vec<Pose3> = picks.iter().map(pose).collect();
         let kept = dedupe(&pick_poses, &self.tolerance);
         let kept_poses: Vec<Pose3> = kept.iter().map(|&i| pick_poses[i]).collect();
-        let (valid, places) = match &self.feasibility {
+        let (valid, places, checked) = match feasibility {
             None => {
                 let place = self
                     .place
@@ -294,14 +377,18 @@ impl Stage for LabelStage {
                 let place_poses: Vec<Pose3> = places.iter().map(pose).collect();
                 let valid = label(&kept_poses, &place_poses, &self.tolerance);
                 if !valid.contains(&true) {
-                    bail!(no_corresponding_grasp(
+                    let why = no_corresponding_grasp(
                         &kept_poses,
                         &place_poses,
                         &self.tolerance,
-                        &self.written
-                    ));
+                        &self.written,
+                    );
+                    return Ok(Attempt {
+                        checked: None,
+                        labels: Err(why),
+                    });
                 }
-                (valid, places.len())
+                (valid, places.len(), None)
             }
             Some(f) => {
                 let check = f.pick_place_check()?;
@@ -318,17 +405,17 @@ impl Stage for LabelStage {
                         outcome: outcome.into(),
                     })
                     .collect();
-                LabelOutput::FEASIBILITY.write(ctx.out_dir(), &checked)?;
                 if !outcomes.iter().any(PickPlaceOutcome::is_placed) {
                     for (i, f) in outcomes.iter().filter_map(|o| o.failure()).enumerate() {
                         ctx.log(format!("pick grasp {i}: {:?}: {f}", f.step));
                     }
-                    bail!(no_feasible_grasp(&outcomes, &self.written));
+                    return Ok(Attempt {
+                        checked: Some(checked),
+                        labels: Err(no_feasible_grasp(&outcomes, &self.written)),
+                    });
                 }
-                (
-                    outcomes.iter().map(PickPlaceOutcome::is_placed).collect(),
-                    0,
-                )
+                let valid = outcomes.iter().map(PickPlaceOutcome::is_placed).collect();
+                (valid, 0, Some(checked))
             }
         };
         let (mut yes, mut no) = (Vec::new(), Vec::new());
@@ -347,18 +434,155 @@ impl Stage for LabelStage {
             invalid: no.len(),
         };
         ctx.log(labelled(&counts));
-        let labels = Labels {
-            valid: yes,
-            invalid: no,
-            counts,
-        };
-        LabelOutput::LABELS.write(ctx.out_dir(), &labels)
+        Ok(Attempt {
+            checked,
+            labels: Ok(Labels {
+                valid: yes,
+                invalid: no,
+                counts,
+                resting: None,
+            }),
+        })
     }
+
+    /// `resting: first_valid`: the part's stable poses tried most probable first, each sampled
+    /// as `sample` samples and labelled, until one admits a valid grasp; with `chosen_by` the
+    /// pose that label stage took alone.
+    fn first_valid(
+        &self,
+        ctx: &mut Context,
+        sample: &SampleStage,
+        chosen_by: &Option<Upstream<LabelOutput>>,
+    ) -> Result<Attempt> {
+        let solid = sample.part.solid().context("part")?;
+        let poses = stable_poses(solid.hull_points(), solid.mass_properties().com)?;
+        let candidates: Vec<usize> = match chosen_by {
+            Some(by) => vec![ctx.read(by)?.chosen_pose()?.stable],
+            None => (0..poses.len().min(Resting::FIRST_VALID_TRIES)).collect(),
+        };
+        let mut passed_over = Vec::new();
+        for stable in candidates {
+            let probability = poses[stable].probability;
+            ctx.log(format!(
+                "stable pose {stable} (probability {probability:.3})"
+            ));
+            let posed = SampleStage {
+                scene: sample.scene.with_resting(Resting::Stable(stable)),
+                ..sample.clone()
+            };
+            let attempt = match posed.sample_as_read(ctx)? {
+                Err(why) => Attempt {
+                    checked: None,
+                    labels: Err(why),
+                },
+                Ok(grasps) => {
+                    let feasibility =
+                        (self.feasibility.as_ref()).map(|f| f.resting(Resting::Stable(stable)));
+                    self.label(ctx, grasps.in_object_frame(), feasibility.as_ref())?
+                }
+            };
+            match attempt.labels {
+                Ok(mut labels) => {
+                    labels.resting = Some(ChosenPose {
+                        stable,
+                        probability,
+                        passed_over,
+                    });
+                    return Ok(Attempt {
+                        checked: attempt.checked,
+                        labels: Ok(labels),
+                    });
+                }
+                // The pose the in-scene labels took admits nothing alone: that reason, not a
+                // search over poses this stage was not asked to make.
+                Err(why) if chosen_by.is_some() => {
+                    return Ok(Attempt {
+                        checked: attempt.checked,
+                        labels: Err(why),
+                    });
+                }
+                Err(why) => {
+                    ctx.log(format!("stable pose {stable} passed over: {why}"));
+                    passed_over.push(PassedOver {
+                        stable,
+                        probability,
+                        reason: why,
+                    });
+                }
+            }
+        }
+        Ok(Attempt {
+            checked: None,
+            labels: Err(no_pose_admits(poses.len(), &passed_over, &self.written)),
+        })
+    }
+}
+
+/// A reason's first sentence: what failed and how often, without its remedies.
+fn first_sentence(reason: &str) -> &str {
+    reason.split(". ").next().unwrap_or(reason)
+}
+
+/// Why `first_valid` found no pose: each pose tried, with why it admits no valid grasp.
+fn no_pose_admits(poses: usize, tried: &[PassedOver], keys: &WrittenKeys) -> String {
+    let each: Vec<String> = tried
+        .iter()
+        .map(|p| {
+            format!(
+                "pose {} (probability {:.3}): {}",
+                p.stable,
+                p.probability,
+                first_sentence(&p.reason)
+            )
+        })
+        .collect();
+    format!(
+        "no stable pose admits a valid pick grasp: of the part's {poses} stable poses the {} most \
+         probable were tried ({}; the stage's log has each pose's full reason). Set the part's \
+         resting pose yourself (`{}: {{orientation: {{rpy_deg: [...]}}}}`), or change its place \
+         pose (`{}`) or the fixtures (`{}`)",
+        tried.len(),
+        each.join("; "),
+        keys.resting,
+        keys.place_pose,
+        keys.fixtures
+    )
 }
 
 /// What `show` says of a label artifact.
 pub fn findings(out: &Path) -> Result<Vec<String>> {
-    Ok(vec![labelled(&LabelOutput::at(out).labels()?.counts)])
+    let labels = LabelOutput::at(out).labels()?;
+    let mut lines = vec![labelled(&labels.counts)];
+    lines.extend(labels.resting.as_ref().map(taken));
+    Ok(lines)
+}
+
+/// What `first_valid` took and why.
+fn taken(c: &ChosenPose) -> String {
+    let passed: Vec<String> = c
+        .passed_over
+        .iter()
+        .map(|p| {
+            format!(
+                "pose {} ({:.3}): {}",
+                p.stable,
+                p.probability,
+                first_sentence(&p.reason)
+            )
+        })
+        .collect();
+    let why = if passed.is_empty() {
+        "the most probable".to_string()
+    } else {
+        format!(
+            "the most probable that admits a valid grasp; passed over: {}",
+            passed.join("; ")
+        )
+    };
+    format!(
+        "resting in stable pose {} (probability {:.3}), {why}",
+        c.stable, c.probability
+    )
 }
 
 fn labelled(c: &LabelCounts) -> String {
@@ -410,6 +634,45 @@ mod tests {
             no_corresponding_grasp(&picks, &[pose(0.05, 0.0)], &tol, &WrittenKeys::default());
         assert!(elsewhere.contains("within 50.0 mm"), "{elsewhere}");
         assert!(!elsewhere.contains("sample more"), "{elsewhere}");
+    }
+
+    #[test]
+    fn first_valid_says_each_pose_it_passed_over_by_the_first_sentence_of_its_reason() {
+        let passed = |stable, reason: &str| PassedOver {
+            stable,
+            probability: 0.25,
+            reason: reason.to_string(),
+        };
+        let tried = [
+            passed(
+                0,
+                "no pick grasp is valid: 17 fail. A fine-tune would learn nothing",
+            ),
+            passed(1, "the pick scene kept no grasp"),
+        ];
+        let none = no_pose_admits(6, &tried, &WrittenKeys::default());
+        assert!(none.starts_with("no stable pose admits a valid pick grasp: of the part's 6 stable poses the 2 most probable were tried (pose 0 (probability 0.250): no pick grasp is valid: 17 fail; pose 1"), "{none}");
+        assert!(!none.contains("learn nothing"), "{none}");
+        assert!(none.contains("`pick.resting: {orientation"), "{none}");
+        let chosen = ChosenPose {
+            stable: 2,
+            probability: 0.1,
+            passed_over: tried.to_vec(),
+        };
+        assert_eq!(
+            taken(&chosen),
+            "resting in stable pose 2 (probability 0.100), the most probable that admits a \
+             valid grasp; passed over: pose 0 (0.250): no pick grasp is valid: 17 fail; pose 1 \
+             (0.250): the pick scene kept no grasp"
+        );
+        let first = ChosenPose {
+            passed_over: Vec::new(),
+            ..chosen
+        };
+        assert_eq!(
+            taken(&first),
+            "resting in stable pose 2 (probability 0.100), the most probable"
+        );
     }
 
     #[test]

@@ -56,7 +56,7 @@ pub use evaluate::{
 };
 pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use isolation::{IsolationOutput, IsolationStage};
-pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage};
+pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage, Picks};
 pub use policy::{PolicyModel, PolicyStage, service_settings, training_depth_offsets};
 pub use render::{FramesRecord, RenderOutput, RenderStage};
 pub use report::{ReportOutput, ReportSet, ReportStage, SummaryEntry, Titled};
@@ -221,8 +221,13 @@ impl Experiment {
 
 impl Assembly<'_> {
     pub fn pick_scene(&self) -> SceneSpec {
+        self.pick_scene_resting(self.pick.resting())
+    }
+
+    /// The pick scene with the part resting as `resting` says, at the file's position.
+    pub fn pick_scene_resting(&self, resting: Resting) -> SceneSpec {
         SceneSpec::Pick {
-            resting: self.pick.resting.clone(),
+            resting,
             position: self.pick.position,
         }
     }
@@ -409,16 +414,21 @@ impl Sampling {
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PickSpec {
-    #[serde(default = "most_probable")]
-    pub resting: Resting,
+    /// How the part lies on the table: `most_probable` when left out, and for a CAD export's
+    /// parts `first_valid` (the most probable stable pose that admits a valid grasp).
+    #[serde(default)]
+    pub resting: Option<Resting>,
     /// Where on the table (x, y in m) the part's centre of mass is.
     #[serde(default = "table_centre")]
     pub position: [f64; 2],
     pub sampling: Sampling,
 }
 
-fn most_probable() -> Resting {
-    Resting::MostProbable
+impl PickSpec {
+    /// Its resting pose, `most_probable` where the file leaves it out.
+    pub fn resting(&self) -> Resting {
+        self.resting.clone().unwrap_or(Resting::MostProbable)
+    }
 }
 
 fn table_centre() -> [f64; 2] {

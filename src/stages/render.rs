@@ -15,7 +15,7 @@ use crate::artifact::{Record, write_json};
 use crate::dataset::npz::{read_npz, write_npz};
 use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
-use crate::grasp::record::PoseRecord;
+use crate::grasp::record::{Labels, PoseRecord};
 use crate::render::camera::Intrinsics;
 use crate::render::depth::{PART_ID, TABLE_ID, render_part};
 use crate::render::frames::{
@@ -106,9 +106,12 @@ pub struct RenderStage {
     pub placement: Placement,
     pub camera_jitter: Option<CameraJitter>,
     pub noise: NoiseSpec,
-    /// The labelled grasps carried into the frames (training), or none for the part alone
-    /// (evaluation).
+    /// The label stage's output: its grasps are carried into the frames when
+    /// `carries_grasps` (training), and under `resting: first_valid` it says the pose.
     pub labels: Option<Upstream<LabelOutput>>,
+    /// Whether the frames carry the labelled grasps (training) or show the part alone
+    /// (evaluation).
+    pub carries_grasps: bool,
     /// The training replicate: 0 renders every frame as it always was, another number draws
     /// each frame's streams anew (`render::frames::in_replicate`).
     pub replicate: u64,
@@ -182,7 +185,7 @@ impl Stage for RenderStage {
             camera_jitter: &self.camera_jitter,
             noise: &self.noise,
             replicate: self.replicate,
-            labelled: self.labels.is_none().then_some(false),
+            labelled: (!self.carries_grasps).then_some(false),
         })
     }
     fn inputs(&self) -> Vec<Input> {
@@ -208,11 +211,15 @@ impl Stage for RenderStage {
             .resolve()
             .context("camera extrinsics")?;
         let solid = self.part.solid().context("part")?;
-        let t_table_object = rest_on_table(&solid, &self.resting, [0.0, 0.0])?;
-        let grasps = if let Some(labels) = &self.labels {
-            read_labelled(ctx, labels)?
-        } else {
-            Vec::new()
+        let labels = self.labels.as_ref().map(|l| ctx.read(l)).transpose()?;
+        let resting = match &labels {
+            Some(l) => l.resting(&self.resting)?,
+            None => self.resting.clone(),
+        };
+        let t_table_object = rest_on_table(&solid, &resting, [0.0, 0.0])?;
+        let grasps = match &labels {
+            Some(l) if self.carries_grasps => labelled(&l.labels()?),
+            _ => Vec::new(),
         };
         let out_dir = ctx.out_dir().to_path_buf();
         let out = RenderOutput::at(&out_dir);
@@ -312,9 +319,9 @@ impl Stage for RenderStage {
 }
 
 /// The label stage's grasps, valid and not, in the object frame.
-fn read_labelled(ctx: &Context, from: &Upstream<LabelOutput>) -> Result<Vec<LabelledGrasp>> {
-    let labels = ctx.read(from)?.labels()?;
-    Ok(labels
+/// The labelled grasps, valid and not, as the frames carry them.
+fn labelled(labels: &Labels) -> Vec<LabelledGrasp> {
+    labels
         .valid
         .iter()
         .map(|g| (g, true))
@@ -324,7 +331,7 @@ fn read_labelled(ctx: &Context, from: &Upstream<LabelOutput>) -> Result<Vec<Labe
             width: g.width,
             valid,
         })
-        .collect())
+        .collect()
 }
 
 fn is_zero(n: &u64) -> bool {

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Context as _, Result};
 use serde::Serialize;
 use serde_json::Value as Json;
 
@@ -109,6 +109,15 @@ impl Stage for SampleStage {
         vec![SampleOutput::GRASPS.declared()]
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
+        let record = self.sample(ctx)?.map_err(anyhow::Error::msg)?;
+        SampleOutput::GRASPS.write(ctx.out_dir(), &record)
+    }
+}
+
+impl SampleStage {
+    /// The scene's grasps, or why sampling kept none: the label stage's `first_valid` tries
+    /// another pose for that, where any other failure is the run's.
+    pub fn sample(&self, ctx: &mut Context) -> Result<Result<SceneGrasps, String>> {
         self.gripper.validate()?;
         let solid = self.part.solid().context("part")?;
         let com = solid.mass_properties().com;
@@ -134,16 +143,26 @@ impl Stage for SampleStage {
             // An empty grasp set would be built and cached, and fail two stages later
             // without saying which scene came up empty or why.
             let key = format!("{}.sampling.max_approach_angle_deg", scene.name);
-            bail!(nothing_kept(
+            return Ok(Err(nothing_kept(
                 &scene.name,
                 &stats,
                 &config,
                 self.gripper.opening,
                 config.max_approach_angle_deg.map(|_| key.as_str()),
-            ));
+            )));
         }
         let record = SceneGrasps::new(&scene.name, &scene.t_world_object, &grasps, stats);
-        SampleOutput::GRASPS.write(ctx.out_dir(), &record)
+        Ok(Ok(record))
+    }
+
+    /// The grasps as the label stage reads them from this stage's file: serde_json parses a
+    /// float to within its last bit, not always exactly, and labels sampled in the label stage
+    /// (`first_valid`) must be those of the same pose sampled here.
+    pub fn sample_as_read(&self, ctx: &mut Context) -> Result<Result<SceneGrasps, String>> {
+        Ok(match self.sample(ctx)? {
+            Ok(record) => Ok(serde_json::from_slice(&serde_json::to_vec(&record)?)?),
+            Err(why) => Err(why),
+        })
     }
 }
 

@@ -15,15 +15,15 @@ use super::report;
 use super::{
     Assembly, BuildOutput, BuildStage, CameraSpec, CorpusStage, DatapointLabels, EpisodesStage,
     EvalSet, EvaluateSpec, EvaluateStage, Experiment, FinetuneStage, HoldCheck, IsolationStage,
-    LabelMethod, LabelStage, MergeStage, ModelSource, ModelVariant, OverSteps, PolicyStage,
-    RenderOutput, RenderStage, ReportStage, SampleStage, Sampling, SweepEpisodes, SweepMember,
-    SweepReportStage, TrainStage,
+    LabelMethod, LabelOutput, LabelStage, MergeStage, ModelSource, ModelVariant, OverSteps, Picks,
+    PolicyStage, RenderOutput, RenderStage, ReportStage, SampleStage, Sampling, SweepEpisodes,
+    SweepMember, SweepReportStage, TrainStage,
 };
 use crate::dataset::crop::negative_offsets_deg;
 use crate::engine::stage::SweepVariant;
 use crate::engine::{Instance, Pipeline, Produced, Upstream};
 use crate::policy::cem::{DepthRange, PolicySpec};
-use crate::scene::SceneSpec;
+use crate::scene::{Resting, SceneSpec};
 use crate::spec::Invalid;
 
 /// The stage instance names of the paper's pipeline.
@@ -441,13 +441,27 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
         sampling: sampling.clone(),
         scene,
     };
-    let (instance, pick) = Instance::produced(
-        names::SAMPLE_PICK,
-        sample(assembly.pick_scene(), &assembly.pick.sampling),
-    );
-    let mut stages = vec![instance];
+    let sample_pick = sample(assembly.pick_scene(), &assembly.pick.sampling);
+    let mut stages = Vec::new();
+    // Under `first_valid` the label stage samples the pick scene itself, in each pose it tries.
+    let first_valid = assembly.pick.resting() == Resting::FirstValid;
+    let pick = (!first_valid).then(|| {
+        let (instance, pick) = Instance::produced(names::SAMPLE_PICK, sample_pick.clone());
+        stages.push(instance);
+        pick
+    });
+    let picks = |chosen_by: Option<&Produced<LabelOutput>>| match &pick {
+        Some(pick) => Picks::Sampled(pick.as_input("pick")),
+        None => Picks::Posed {
+            sample: sample_pick.clone(),
+            chosen_by: chosen_by.map(|l| l.as_input("chosen_by")),
+        },
+    };
     // Labels against a place scene: its grasps for proximity, the robot check for feasibility.
-    let mut label = |place_scene: SceneSpec, sample_name: &str, label_name: &str| {
+    let mut label = |place_scene: SceneSpec,
+                     sample_name: &str,
+                     label_name: &str,
+                     chosen_by: Option<&Produced<LabelOutput>>| {
         let (feasibility, place) = match e.label.method {
             LabelMethod::Proximity => {
                 let (instance, place) =
@@ -462,7 +476,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
             LabelStage {
                 tolerance: e.label.tolerance,
                 feasibility,
-                pick: pick.as_input("pick"),
+                pick: picks(chosen_by),
                 place,
                 written: e.written.clone(),
             },
@@ -470,12 +484,19 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
         stages.push(instance);
         labels
     };
-    let labels = label(assembly.place_scene(), names::SAMPLE_PLACE, names::LABEL);
+    let labels = label(
+        assembly.place_scene(),
+        names::SAMPLE_PLACE,
+        names::LABEL,
+        None,
+    );
     if e.label.compare_isolated {
+        // The part alone is picked in the pose the scene's labels took.
         let alone = label(
             assembly.place_scene().isolated()?,
             names::SAMPLE_PLACE_ALONE,
             names::LABEL_ALONE,
+            Some(&labels),
         );
         stages.push(
             Instance::new(
@@ -496,7 +517,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
             names::RENDER,
             RenderStage {
                 part: assembly.part.clone(),
-                resting: assembly.pick.resting.clone(),
+                resting: assembly.pick.resting(),
                 camera: camera.clone(),
                 first_frame: r.first_frame,
                 frames: r.frames,
@@ -504,6 +525,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
                 camera_jitter: r.camera_jitter.clone(),
                 noise: r.noise.clone(),
                 labels: Some(labels.as_input("labels")),
+                carries_grasps: true,
                 replicate: e.replicate,
             },
         );
@@ -560,6 +582,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
         let trained = Trained {
             frames: training.as_ref(),
             model: finetuned.as_ref(),
+            resting_from: first_valid.then_some(&labels),
         };
         stages.extend(evaluate_stages(e, assembly, ev, trained)?);
     }
@@ -584,6 +607,8 @@ fn camera<'a>(e: &'a Experiment, name: &str) -> Result<&'a CameraSpec> {
 struct Trained<'a> {
     frames: Option<&'a Produced<RenderOutput>>,
     model: Option<&'a Produced<TrainedOutput>>,
+    /// The labels that say the resting pose `first_valid` took.
+    resting_from: Option<&'a Produced<LabelOutput>>,
 }
 
 /// Per set `render.<set>`; per model and set `policy.<model>.<set>` and
@@ -628,7 +653,7 @@ fn evaluate_stages(
             names::render_set(&set.name),
             RenderStage {
                 part: assembly.part.clone(),
-                resting: assembly.pick.resting.clone(),
+                resting: assembly.pick.resting(),
                 camera: camera.clone(),
                 first_frame: set.first_frame,
                 frames: set.frames,
@@ -639,7 +664,8 @@ fn evaluate_stages(
                     .clone()
                     .or_else(|| e.render.as_ref().map(|r| r.noise.clone()))
                     .unwrap_or_default(),
-                labels: None,
+                labels: trained.resting_from.map(|l| l.as_input("labels")),
+                carries_grasps: false,
                 // The evaluation frames are the same for every replicate.
                 replicate: 0,
             },

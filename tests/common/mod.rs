@@ -44,9 +44,25 @@ pub fn run_file_jobs(
     cache: &Path,
     jobs: usize,
 ) -> (engine::Dag, engine::Outcomes) {
+    run_targets(file, sets, cache, jobs, &[])
+}
+
+/// The same, only the stage instances `targets` name and what they need (all for none).
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn run_targets(
+    file: &Path,
+    sets: &[&str],
+    cache: &Path,
+    jobs: usize,
+    targets: &[&str],
+) -> (engine::Dag, engine::Outcomes) {
     let files = FileHasher::open(cache.join("files.json"));
-    let dag = load(file, sets, &files).unwrap().dag;
+    let mut dag = load(file, sets, &files).unwrap().dag;
     files.save().unwrap();
+    if !targets.is_empty() {
+        let targets: Vec<String> = targets.iter().map(|t| t.to_string()).collect();
+        dag = dag.select(&targets).unwrap();
+    }
     let store = Store::open(cache).unwrap();
     let opts = Options {
         jobs,
