@@ -4,6 +4,7 @@
 pub mod artifact;
 mod cli;
 pub mod dataset;
+pub mod dynamics;
 pub mod engine;
 pub mod evaluate;
 pub mod grasp;

@@ -151,7 +151,7 @@ const FINGER_Z: (f64, f64) = (0.0584, 0.1122);
 /// TCP, just reaching it, to the fingers' whole length in it (their base 45 mm behind the TCP).
 pub const TCP_DEPTH_REACH: [f64; 2] = [TCP_OFFSET - FINGER_Z.1, TCP_OFFSET - FINGER_Z.0];
 const FINGER_HALF_WIDTH: f64 = 0.00875;
-const FINGER_THICKNESS: f64 = 0.0152;
+pub const FINGER_THICKNESS: f64 = 0.0152;
 
 #[cfg(test)]
 mod tests {
