@@ -1,9 +1,9 @@
 //! `cargo bench --bench recording`: what a trial's MCAP recording costs beside the trial.
 //!
 //! The peg's 20 rendered frames (640 x 480) each take a pick grasp of the label stage, judged
-//! as the evaluate stage judges a planned one (both criteria, the robot check's motion), then
-//! recorded: the depth image, calibration, point cloud, annotations, the frames and the hand
-//! at every waypoint, zstd-compressed. Medians over 5 rounds of the 20 trials, per trial: the
+//! as the evaluate stage judges a planned one (every criterion, the robot check's motion and
+//! the simulation), then recorded: the depth image, calibration, point cloud, annotations, the
+//! frames and the hand at every waypoint, the simulated bodies, zstd-compressed. Medians over 5 rounds of the 20 trials, per trial: the
 //! judging (the reference the recording is set beside) and the recording, with the bytes.
 
 use std::hint::black_box;
@@ -11,6 +11,7 @@ use std::io::Cursor;
 use std::path::Path;
 use std::time::Instant;
 
+use orchestrate::dynamics::DynamicsSpec;
 use orchestrate::engine::Output;
 use orchestrate::evaluate::{Evaluator, Trial};
 use orchestrate::policy::ImageGrasp;
@@ -48,12 +49,14 @@ fn main() {
     let assembly = e.assembly().unwrap().unwrap();
     let solid = assembly.part.solid().unwrap();
     let place = assembly.place_scene().build(&solid).unwrap();
+    let dynamics = DynamicsSpec::default().with_task_friction(e.sampler.friction);
     let evaluator = Evaluator {
         solid: &solid,
         gripper: &e.gripper,
         sampler: &e.sampler,
         robot: &e.robot,
         place: &place,
+        dynamics: Some(&dynamics),
     };
     let k = &record.intrinsics;
     let judge = |i: usize| {
@@ -74,10 +77,15 @@ fn main() {
             quality: Some(0.5),
             t_world_tcp: Some((&t_world_tcp).into()),
             width: Some(judged.width),
-            geometric: judged.geometric,
-            physical: judged.physical,
+            verdicts: judged.verdicts,
         };
-        (trial, judged.motion, t_world_camera, t_world_object)
+        (
+            trial,
+            judged.motion,
+            judged.simulated,
+            t_world_camera,
+            t_world_object,
+        )
     };
     let arm = Arm::new(e.robot.base.to_pose(), e.robot.margin);
     let boxes = place.obstacles.clone();
@@ -98,13 +106,14 @@ fn main() {
         let start = Instant::now();
         let mut out = Cursor::new(Vec::new());
         let mut recorder = Recorder::new(&mut out, setup).unwrap();
-        for ((trial, motion, t_world_camera, t_world_object), (depth, shape)) in
+        for ((trial, motion, simulated, t_world_camera, t_world_object), (depth, shape)) in
             trials.iter().zip(&depths)
         {
             recorder
                 .record(&TrialView {
                     trial,
                     motion,
+                    simulated,
                     depth,
                     shape: *shape,
                     t_world_camera: *t_world_camera,

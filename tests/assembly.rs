@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use orchestrate::engine::{FileHasher, Output};
+use orchestrate::evaluate::Criterion;
 
 mod common;
 
@@ -457,7 +458,7 @@ fn a_sweep_of_an_assembly_reports_every_step_and_the_whole_assembly() {
             ))
             .summaries()
             .unwrap();
-            let g = &own[0].summary.geometric;
+            let g = &own[0].summary.rates(Criterion::Geometric);
             for (measure, rate) in [("task", &g.task), ("pick", &g.pick), ("place", &g.place)] {
                 assert_eq!(
                     row(step, "geometric", measure),

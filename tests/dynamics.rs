@@ -90,7 +90,7 @@ fn a_grasp_across_the_thick_part_holds_through_every_tug_and_the_aligned_peg_goe
 fn without_friction_the_same_grasp_slips_at_the_lift() {
     let peg = peg();
     let spec = DynamicsSpec {
-        friction: 0.0,
+        friction: Some(0.0),
         ..DynamicsSpec::default()
     };
     let outcome = peg.run(&spec, &peg.aligned());
@@ -110,7 +110,7 @@ fn a_grip_too_weak_for_the_parts_weight_slips_at_the_lift_or_the_tugs() {
     // the part must also not pivot, and the first tug, along the approach axis, doubles the
     // load.
     let weight = peg.solid.mass_properties().volume * spec.density_kg_m3 * 9.81;
-    let lifts = weight / (2.0 * spec.friction);
+    let lifts = weight / (2.0 * spec.friction());
     for (force, phases) in [
         (0.8 * lifts, &[Phase::Lift][..]),
         (1.5 * lifts, &[Phase::Lift, Phase::Tug][..]),

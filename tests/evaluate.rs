@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use orchestrate::engine::Outcome;
 use orchestrate::engine::Output;
+use orchestrate::evaluate::Criterion;
 use orchestrate::evaluate::{Step, summarise};
 use orchestrate::stages::{EvaluationOutput, RenderOutput, training_depth_offsets};
 use parry3d_f64::math::{Pose3, Vector};
@@ -41,12 +42,18 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         assert!((1000..1002).contains(&t.frame));
         // The physical criterion asks more: it never passes where the geometric one fails.
         for (physical, geometric) in [
-            (t.physical.pick, t.geometric.pick),
-            (t.physical.place, t.geometric.place),
+            (
+                t.verdict(Criterion::Physical).pick,
+                t.verdict(Criterion::Geometric).pick,
+            ),
+            (
+                t.verdict(Criterion::Physical).place,
+                t.verdict(Criterion::Geometric).place,
+            ),
         ] {
             assert!(!physical || geometric, "{t:?}");
         }
-        match t.geometric.failed {
+        match t.verdict(Criterion::Geometric).failed {
             Some(Step::PLAN) => assert!(t.grasp.is_none()),
             failed => {
                 let tcp = t.t_world_tcp.as_ref().expect("a planned grasp has a pose");
@@ -55,8 +62,11 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
                 let p = Vector::from(tcp.position);
                 assert!(p.x > 0.35 && p.x < 0.65 && p.y.abs() < 0.15, "{p:?}");
                 assert!(p.z > 0.0 && p.z < 0.05, "{p:?}");
-                assert_eq!(t.geometric.pick, failed.is_none_or(|s| !s.is_pick()));
-                assert_eq!(t.geometric.place, failed.is_none());
+                assert_eq!(
+                    t.verdict(Criterion::Geometric).pick,
+                    failed.is_none_or(|s| !s.is_pick())
+                );
+                assert_eq!(t.verdict(Criterion::Geometric).place, failed.is_none());
                 let picture = EvaluationOutput::at(&evaluation_dir).trial_picture(t.frame);
                 assert!(picture.is_file(), "{}", picture.display());
                 assert!(t.quality.is_some_and(|q| (0.0..=1.0).contains(&q)));
@@ -65,7 +75,10 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
     }
     let tables = std::fs::read_to_string(reports.join("peg/tables.md")).unwrap();
     assert!(tables.contains("### Two frames"), "{tables}");
-    let (g, p) = (&record.summary.geometric, &record.summary.physical);
+    let (g, p) = (
+        &record.summary.rates(Criterion::Geometric),
+        &record.summary.rates(Criterion::Physical),
+    );
     assert!(
         tables.contains(&format!(
             "| Shipped base | {:.2} ({}/2)",

@@ -7,6 +7,7 @@ use std::path::Path;
 use orchestrate::dataset::crop::negative_offsets_deg;
 use orchestrate::dataset::dexnet::read_dataset;
 use orchestrate::engine::Output;
+use orchestrate::evaluate::Criterion;
 use orchestrate::evaluate::Evaluator;
 use orchestrate::grasp::sampler::Sampler;
 use orchestrate::policy::sampler::{DepthView, max_width_px};
@@ -60,6 +61,7 @@ fn checked_labels_are_the_evaluations_verdict_on_every_datapoint() {
         sampler: &peg.sampler,
         robot: &feasibility.robot,
         place: &place,
+        dynamics: None,
     };
     let renders = RenderOutput::at(&out_dir(&cache, &dag, "peg/render"));
     let frames = renders.record().unwrap();
@@ -97,7 +99,8 @@ fn checked_labels_are_the_evaluations_verdict_on_every_datapoint() {
             let judged = evaluator.judge(t_world_object, &t_object_tcp).unwrap();
             let label = dataset.labels[13 * i + j];
             assert_eq!(
-                label, judged.physical.place,
+                label,
+                judged.verdict(Criterion::Physical).place,
                 "grasp {i}, turned {offset} deg"
             );
             // A positive holds: the hand closed there keeps the part.

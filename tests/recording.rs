@@ -6,6 +6,7 @@ use std::path::Path;
 use std::process::{Command, ExitCode};
 
 use orchestrate::engine::Output;
+use orchestrate::evaluate::Criterion;
 use orchestrate::evaluate::Trial;
 use orchestrate::grasp::gripper::Gripper;
 use orchestrate::recording::{Recorder, Setup, TrialView, topic};
@@ -79,11 +80,18 @@ fn the_tiny_evaluation_is_recorded_trial_by_trial_and_reads_back() {
         assert!(log.starts_with(&start), "{log}");
         assert!(log.contains(&trial.describe()), "{log}");
         // foxglove.Log's levels: 2 info, 3 warning.
-        assert_eq!(r["level"], if trial.geometric.place { 2 } else { 3 });
+        assert_eq!(
+            r["level"],
+            if trial.verdict(Criterion::Geometric).place {
+                2
+            } else {
+                3
+            }
+        );
         let annotations = r["counts"]["/camera/annotations"].as_u64().unwrap_or(0);
         assert_eq!(annotations, u64::from(trial.grasp.is_some()));
         let waypoints = r["waypoints"].as_u64().unwrap() as usize;
-        if trial.geometric.place {
+        if trial.verdict(Criterion::Geometric).place {
             assert_eq!(waypoints, placed_waypoints(), "{r}");
         } else {
             assert!(waypoints < placed_waypoints(), "{r}");
@@ -184,13 +192,14 @@ fn an_empty_set_and_a_trial_without_a_plan_record_validly() {
     assert_eq!(found["trials"], serde_json::json!([]));
 
     let unplanned = dir.join("unplanned.mcap");
-    let trial = Trial::unplanned(7);
+    let trial = Trial::unplanned(7, &Criterion::ALL);
     let mut recorder = Recorder::create(&unplanned, setup(&k, &solid, &gripper, &arm)).unwrap();
     let depth = vec![0.7f32; 48];
     recorder
         .record(&TrialView {
             trial: &trial,
             motion: &Motion::default(),
+            simulated: &[],
             depth: &depth,
             shape: [6, 8],
             t_world_camera: Pose3::identity(),

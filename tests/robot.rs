@@ -5,6 +5,7 @@ use std::path::Path;
 
 use orchestrate::engine;
 use orchestrate::engine::Output;
+use orchestrate::evaluate::Criterion;
 use orchestrate::evaluate::{Evaluator, Step, Verdict};
 use orchestrate::grasp::record::GraspRecord;
 use orchestrate::grasp::sampler::SamplerConfig;
@@ -136,6 +137,7 @@ fn judged(labels: &[&GraspRecord], friction: f64) -> Vec<(GraspRecord, Verdict, 
         sampler: &sampler,
         robot: &e.robot,
         place: &place,
+        dynamics: None,
     };
     labels
         .iter()
@@ -143,7 +145,11 @@ fn judged(labels: &[&GraspRecord], friction: f64) -> Vec<(GraspRecord, Verdict, 
             let j = evaluator
                 .judge(pick.t_world_object, &Pose3::from(&g.pose))
                 .unwrap();
-            ((*g).clone(), j.geometric, j.physical)
+            (
+                (*g).clone(),
+                j.verdict(Criterion::Geometric).clone(),
+                j.verdict(Criterion::Physical).clone(),
+            )
         })
         .collect()
 }

@@ -6,6 +6,7 @@ use std::path::Path;
 use std::process::{Command, ExitCode};
 
 use orchestrate::engine::Output;
+use orchestrate::evaluate::Criterion;
 use orchestrate::stages::ReportOutput;
 
 mod common;
@@ -75,8 +76,8 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
         assert_eq!(entries.len(), 1);
         let e = &entries[0];
         for (criterion, rates) in [
-            ("geometric", &e.summary.geometric),
-            ("physical", &e.summary.physical),
+            ("geometric", &e.summary.rates(Criterion::Geometric)),
+            ("physical", &e.summary.rates(Criterion::Physical)),
         ] {
             for (measure, rate) in [
                 ("task", &rates.task),
@@ -138,8 +139,11 @@ fn a_two_by_two_sweep_page_reads_at_1400_px() {
     };
     let summary = |geometric: usize, physical: usize, n: usize| Summary {
         frames: n,
-        geometric: rates(geometric, n),
-        physical: rates(physical, n),
+        rates: [
+            (Criterion::Geometric, rates(geometric, n)),
+            (Criterion::Physical, rates(physical, n)),
+        ]
+        .into(),
         quality: None,
     };
     let sets = [

@@ -37,9 +37,9 @@ pub const HAND_FORCE_N: f64 = 70.0;
 #[serde(deny_unknown_fields)]
 pub struct DynamicsSpec {
     /// Coulomb friction between every pair of bodies (the fingers' pads, the part, the table,
-    /// the fixture); the task's antipodal friction by default.
-    #[serde(default = "default_friction")]
-    pub friction: f64,
+    /// the fixture) [default: the task's, `sampler.friction`].
+    #[serde(default)]
+    pub friction: Option<f64>,
     /// The part's density (kg/m^3); printed PLA by default.
     #[serde(default = "default_density")]
     pub density_kg_m3: f64,
@@ -67,9 +67,8 @@ pub struct PlaceTolerance {
     pub angle_deg: f64,
 }
 
-fn default_friction() -> f64 {
-    0.5
-}
+/// The friction where neither the experiment nor the task says one: the sampler's default.
+const DEFAULT_FRICTION: f64 = 0.5;
 fn default_density() -> f64 {
     1240.0
 }
@@ -101,7 +100,7 @@ impl Default for PlaceTolerance {
 impl Default for DynamicsSpec {
     fn default() -> Self {
         DynamicsSpec {
-            friction: default_friction(),
+            friction: None,
             density_kg_m3: default_density(),
             grip_force_n: default_grip_force(),
             tolerance: PlaceTolerance::default(),
@@ -112,8 +111,22 @@ impl Default for DynamicsSpec {
 }
 
 impl DynamicsSpec {
+    pub fn friction(&self) -> f64 {
+        self.friction.unwrap_or(DEFAULT_FRICTION)
+    }
+
+    /// The spec with the task's friction where it gives none.
+    pub fn with_task_friction(&self, friction: f64) -> DynamicsSpec {
+        DynamicsSpec {
+            friction: Some(self.friction.unwrap_or(friction)),
+            ..self.clone()
+        }
+    }
+
     pub fn validate(&self) -> Checked {
-        within("friction", self.friction, 0.0, 10.0)?;
+        if let Some(f) = self.friction {
+            within("friction", f, 0.0, 10.0)?;
+        }
         positive("density_kg_m3", self.density_kg_m3)?;
         if !(self.grip_force_n > 0.0 && self.grip_force_n <= HAND_FORCE_N) {
             return Err(Invalid::new(
@@ -441,7 +454,7 @@ mod tests {
             s.validate().unwrap_err().path
         };
         assert!(DynamicsSpec::default().validate().is_ok());
-        assert_eq!(bad(|s| s.friction = -0.1), "friction");
+        assert_eq!(bad(|s| s.friction = Some(-0.1)), "friction");
         assert_eq!(bad(|s| s.density_kg_m3 = -1.0), "density_kg_m3");
         assert_eq!(bad(|s| s.grip_force_n = 140.0), "grip_force_n");
         assert_eq!(

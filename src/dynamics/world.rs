@@ -102,7 +102,7 @@ impl World {
         // hand carried away: it crept 2 mm in the fingers over the carry, enough to miss a
         // hole with a millimetre of clearance.
         p.contact_recycling = false;
-        let mu = spec.friction;
+        let mu = spec.friction();
         let mut bodies = Vec::new();
         for o in trial.obstacles {
             for (t, shape) in o.pieces() {

@@ -105,8 +105,7 @@ mod tests {
             quality: None,
             t_world_tcp: None,
             width: None,
-            geometric: verdict.clone(),
-            physical: verdict,
+            verdicts: Criterion::ALL.map(|c| (c, verdict.clone())).into(),
         }
     }
 

@@ -1,13 +1,19 @@
-//! Whether a planned grasp does the assembly step, judged twice:
+//! Whether a planned grasp does the assembly step, judged by each criterion of
+//! [`Criterion::ALL`]:
 //!
 //! - **geometric**, the paper's criterion (MoveIt Task Constructor on geometry alone): the
 //!   pick-and-place check with the part attached where the pads stop, the hand allowed to
 //!   touch the part at the grasp; no holding test;
 //! - **physical**: the same, after the hand, closed at the grasp, holds the part (its approach
-//!   clear of the part and the table, both pads on the part, force closure at the friction).
+//!   clear of the part and the table, both pads on the part, force closure at the friction);
+//! - **dynamic** ([`dynamic`]): where the robot can move as the geometric check planned, the
+//!   pick, the carry and the insertion simulated with contacts.
 //!
-//! And the rates over an evaluation set, with Wilson intervals, per criterion.
+//! And the rates over an evaluation set, with Wilson intervals, per criterion. A trial and a
+//! summary hold their criteria as data (a map by criterion), so that every table, sheet and
+//! episode shows them all without code of its own per criterion.
 
+pub mod dynamic;
 pub mod episode;
 
 use std::collections::BTreeMap;
@@ -16,6 +22,7 @@ use anyhow::Result;
 use parry3d_f64::math::{Pose3, Vector};
 use serde::{Deserialize, Serialize};
 
+use crate::dynamics::{DynamicsSpec, Sample};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::PoseRecord;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
@@ -33,6 +40,22 @@ use crate::scene::{Scene, Solid};
 pub enum Step {
     Trial(TrialStep),
     Robot(PickPlaceStep),
+    Held(HeldStep),
+}
+
+/// The steps of the dynamic criterion's protocol that neither the trial nor the robot check
+/// has (its close and lift are theirs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeldStep {
+    /// Pulled at the part's weight along five directions, lifted.
+    Tug,
+    /// Carried to above its place.
+    Carry,
+    /// Lowered into its place.
+    Insert,
+    /// Let go of at its place.
+    Release,
 }
 
 /// The steps of a trial before the robot moves.
@@ -52,8 +75,9 @@ impl Step {
     /// Steps up to the lift pick the part; the rest place it.
     pub fn is_pick(self) -> bool {
         match self {
-            Step::Trial(_) => true,
+            Step::Trial(_) | Step::Held(HeldStep::Tug) => true,
             Step::Robot(s) => s.is_pick(),
+            Step::Held(_) => false,
         }
     }
 
@@ -65,26 +89,39 @@ impl Step {
     }
 }
 
-/// The two criteria a trial is judged by.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+/// The criteria a trial is judged by, in the order every table shows them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Criterion {
     /// The paper's: collisions and reachability only.
     Geometric,
     /// The geometric criterion after the closed hand holds the part.
     Physical,
+    /// The pick, the carry and the insertion simulated with contacts.
+    Dynamic,
 }
 
 impl Criterion {
-    pub const ALL: [Criterion; 2] = [Criterion::Geometric, Criterion::Physical];
+    pub const ALL: [Criterion; 3] = [
+        Criterion::Geometric,
+        Criterion::Physical,
+        Criterion::Dynamic,
+    ];
+    /// The criterion closest to what a robot meets: an assembly's recorded episodes are the
+    /// robot's under it.
+    pub const EXECUTED: Criterion = Criterion::Dynamic;
 
     pub fn name(self) -> &'static str {
         match self {
             Criterion::Geometric => "geometric",
             Criterion::Physical => "physical",
+            Criterion::Dynamic => "dynamic",
         }
     }
 }
+
+/// A trial's verdict under each criterion it was judged by.
+pub type Verdicts = BTreeMap<Criterion, Verdict>;
 
 /// A trial under one criterion: whether the part was picked and placed, and where and why
 /// not.
@@ -130,28 +167,37 @@ pub struct Trial {
     pub t_world_tcp: Option<PoseRecord>,
     /// Where the pads stop on the part (m): the width the part is attached at.
     pub width: Option<f64>,
-    pub geometric: Verdict,
-    pub physical: Verdict,
+    /// By criterion: `geometric`, `physical`, ... beside the fields above.
+    #[serde(flatten)]
+    pub verdicts: Verdicts,
 }
 
-/// How a trial stands under the two criteria (the physical one implies the geometric).
+/// How a trial stands under its criteria.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Standing {
-    Both,
-    GeometricOnly,
-    Neither,
+    /// Placed under every criterion.
+    Placed,
+    /// Placed under some, not all.
+    Partly,
+    Failed,
 }
 
 impl Trial {
+    /// The trial's verdict under `criterion`; a trial not judged by it failed it (a
+    /// criterion can only be missing where nothing was judged).
     pub fn verdict(&self, criterion: Criterion) -> &Verdict {
-        match criterion {
-            Criterion::Geometric => &self.geometric,
-            Criterion::Physical => &self.physical,
-        }
+        static UNJUDGED: std::sync::LazyLock<Verdict> = std::sync::LazyLock::new(|| Verdict {
+            pick: false,
+            place: false,
+            failed: None,
+            cause: Some("not judged".to_string()),
+            reason: Some("not judged by this criterion".to_string()),
+        });
+        self.verdicts.get(&criterion).unwrap_or(&UNJUDGED)
     }
 
-    /// A frame on which the policy found no grasp: both criteria fail at `plan`.
-    pub fn unplanned(frame: u64) -> Trial {
+    /// A frame on which the policy found no grasp: every criterion fails at `plan`.
+    pub fn unplanned(frame: u64, criteria: &[Criterion]) -> Trial {
         let none = Verdict::failed(
             Step::PLAN,
             "no grasp planned".to_string(),
@@ -163,45 +209,44 @@ impl Trial {
             quality: None,
             t_world_tcp: None,
             width: None,
-            geometric: none.clone(),
-            physical: none,
+            verdicts: criteria.iter().map(|&c| (c, none.clone())).collect(),
         }
     }
 
     pub fn standing(&self) -> Standing {
-        match (self.physical.place, self.geometric.place) {
-            (true, _) => Standing::Both,
-            (false, true) => Standing::GeometricOnly,
-            (false, false) => Standing::Neither,
+        let placed = self.verdicts.values().filter(|v| v.place).count();
+        match placed {
+            0 => Standing::Failed,
+            n if n == self.verdicts.len() => Standing::Placed,
+            _ => Standing::Partly,
         }
     }
 
-    /// Both verdicts in a line: "geometric placed; physical failed at close: ...".
+    /// The verdicts in a line: "geometric placed; physical failed at close: ...".
     pub fn describe(&self) -> String {
-        let verdict = |c: Criterion| {
-            let v = self.verdict(c);
-            match (&v.failed, &v.reason) {
+        let verdicts: Vec<String> = self
+            .verdicts
+            .iter()
+            .map(|(c, v)| match (&v.failed, &v.reason) {
                 (Some(step), Some(reason)) => {
                     format!("{} failed at {}: {reason}", c.name(), step.name())
                 }
                 _ => format!("{} placed", c.name()),
-            }
-        };
-        format!(
-            "{}; {}",
-            verdict(Criterion::Geometric),
-            verdict(Criterion::Physical)
-        )
+            })
+            .collect();
+        verdicts.join("; ")
     }
 }
 
 /// The part, the hand and the robot, and the place scene; the pick scene is each frame's.
+/// Without `dynamics` a grasp is judged by the geometric and physical criteria only.
 pub struct Evaluator<'a> {
     pub solid: &'a Solid,
     pub gripper: &'a Gripper,
     pub sampler: &'a SamplerConfig,
     pub robot: &'a RobotSpec,
     pub place: &'a Scene,
+    pub dynamics: Option<&'a DynamicsSpec>,
 }
 
 /// Where the frame's camera and part were, and what the policy planned there (with its
@@ -213,14 +258,21 @@ pub struct Frame<'a> {
     pub plan: Option<(&'a Plan, Pose3)>,
 }
 
-/// A grasp judged by both criteria, the width the part is attached at, and the robot's
-/// motion the geometric check visited.
+/// A grasp judged by each criterion, the width the part is attached at, the robot's motion
+/// the geometric check visited, and the bodies over time where the trial was simulated.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Judged {
     pub width: f64,
-    pub geometric: Verdict,
-    pub physical: Verdict,
+    pub verdicts: Verdicts,
     pub motion: Motion,
+    pub simulated: Vec<Sample>,
+}
+
+impl Judged {
+    /// Its verdict under `criterion`, which the judge judged by.
+    pub fn verdict(&self, criterion: Criterion) -> &Verdict {
+        &self.verdicts[&criterion]
+    }
 }
 
 /// The checks of one pick scene, built once for every grasp judged on it (a frame's trial,
@@ -228,11 +280,18 @@ pub struct Judged {
 pub struct OnFrame<'a> {
     sampler: Sampler<'a>,
     check: PickPlaceCheck,
+    evaluator: &'a Evaluator<'a>,
+    pick: &'a Scene,
 }
 
 impl OnFrame<'_> {
-    /// The grasp T_object_tcp under both criteria.
-    pub fn judge(&self, t_object_tcp: &Pose3) -> Judged {
+    /// The criteria this judge judges by.
+    pub fn criteria(&self) -> Vec<Criterion> {
+        self.evaluator.criteria()
+    }
+
+    /// The grasp T_object_tcp under each criterion.
+    pub fn judge(&self, t_object_tcp: &Pose3) -> Result<Judged> {
         let width = self.sampler.jaw_width(t_object_tcp);
         let (outcome, motion) = self.check.check_with_motion(t_object_tcp, width);
         let geometric = Verdict::of(&outcome);
@@ -241,12 +300,33 @@ impl OnFrame<'_> {
             Ok(_) => geometric.clone(),
             Err(failure) => Verdict::failed(Step::CLOSE, failure.cause(), failure.to_string()),
         };
-        Judged {
-            width,
-            geometric,
-            physical,
-            motion,
+        let mut verdicts = Verdicts::from([
+            (Criterion::Geometric, geometric),
+            (Criterion::Physical, physical),
+        ]);
+        let mut simulated = Vec::new();
+        if let Some(spec) = self.evaluator.dynamics {
+            let e = self.evaluator;
+            let judged = dynamic::judge(
+                spec,
+                &dynamic::Setup {
+                    solid: e.solid,
+                    gripper: e.gripper,
+                    pick: self.pick,
+                    place: e.place,
+                },
+                t_object_tcp,
+                &verdicts[&Criterion::Geometric],
+            )?;
+            verdicts.insert(Criterion::Dynamic, judged.verdict);
+            simulated = judged.samples;
         }
+        Ok(Judged {
+            width,
+            verdicts,
+            motion,
+            simulated,
+        })
     }
 
     /// Whether the grasp succeeds under the physical criterion: the hand holds the part and
@@ -261,35 +341,47 @@ impl OnFrame<'_> {
     }
 }
 
-impl Evaluator<'_> {
+impl<'a> Evaluator<'a> {
+    /// The criteria it judges by, in [`Criterion::ALL`]'s order.
+    pub fn criteria(&self) -> Vec<Criterion> {
+        Criterion::ALL
+            .into_iter()
+            .filter(|c| *c != Criterion::Dynamic || self.dynamics.is_some())
+            .collect()
+    }
+
     /// The judge of grasps on the part lying in `pick` (the table and the part at its
     /// T_world_object).
-    pub fn on_frame<'s>(&'s self, pick: &'s Scene) -> Result<OnFrame<'s>> {
+    pub fn on_frame(&'a self, pick: &'a Scene) -> Result<OnFrame<'a>> {
         let com: Vector = self.solid.mass_properties().com;
         Ok(OnFrame {
             sampler: Sampler::new(self.solid, com, pick, self.gripper, self.sampler),
             check: PickPlaceCheck::new(self.robot, self.gripper, self.solid, pick, self.place)?,
+            evaluator: self,
+            pick,
         })
     }
 
-    /// The grasp T_object_tcp on the part lying at T_world_object, under both criteria.
+    /// The grasp T_object_tcp on the part lying at T_world_object, under each criterion.
     pub fn judge(&self, t_world_object: Pose3, t_object_tcp: &Pose3) -> Result<Judged> {
         let pick = Scene::new("pick", t_world_object, &[])?;
-        Ok(self.on_frame(&pick)?.judge(t_object_tcp))
+        self.on_frame(&pick)?.judge(t_object_tcp)
     }
 
-    /// The frame's trial, and the motion of its robot check (none without a plan).
-    pub fn trial(&self, frame: &Frame) -> Result<(Trial, Motion)> {
+    /// The frame's trial, the motion of its robot check and its simulation (none without a
+    /// plan).
+    pub fn trial(&self, frame: &Frame) -> Result<(Trial, Motion, Vec<Sample>)> {
         let Some((plan, t_camera_grasp)) = frame.plan else {
-            return Ok((Trial::unplanned(frame.index), Motion::default()));
+            let trial = Trial::unplanned(frame.index, &self.criteria());
+            return Ok((trial, Motion::default(), Vec::new()));
         };
         let t_world_tcp = frame.t_world_camera * t_camera_grasp;
         let t_object_tcp = frame.t_world_object.inverse() * t_world_tcp;
         let Judged {
             width,
-            geometric,
-            physical,
+            verdicts,
             motion,
+            simulated,
         } = self.judge(frame.t_world_object, &t_object_tcp)?;
         let trial = Trial {
             frame: frame.index,
@@ -297,10 +389,9 @@ impl Evaluator<'_> {
             quality: Some(plan.quality),
             t_world_tcp: Some((&t_world_tcp).into()),
             width: Some(width),
-            geometric,
-            physical,
+            verdicts,
         };
-        Ok((trial, motion))
+        Ok((trial, motion, simulated))
     }
 }
 
@@ -353,12 +444,13 @@ pub struct Rates {
     pub causes: BTreeMap<String, usize>,
 }
 
-/// An evaluation set's rates under both criteria.
+/// An evaluation set's rates under each criterion.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub frames: usize,
-    pub geometric: Rates,
-    pub physical: Rates,
+    /// By criterion: `geometric`, `physical`, ... beside the fields here.
+    #[serde(flatten)]
+    pub rates: BTreeMap<Criterion, Rates>,
     /// The network's quality of the grasps it chose, over the frames it planned on: a ranking
     /// network spreads it, one that learned only the class prior does not.
     pub quality: Option<Spread>,
@@ -382,11 +474,15 @@ impl Spread {
 }
 
 impl Summary {
+    /// The rates under `criterion`: of no trials where the set was not judged by it.
     pub fn rates(&self, criterion: Criterion) -> &Rates {
-        match criterion {
-            Criterion::Geometric => &self.geometric,
-            Criterion::Physical => &self.physical,
-        }
+        static UNJUDGED: std::sync::LazyLock<Rates> =
+            std::sync::LazyLock::new(|| rates(std::iter::empty()));
+        self.rates.get(&criterion).unwrap_or(&UNJUDGED)
+    }
+
+    pub fn criteria(&self) -> impl Iterator<Item = Criterion> + '_ {
+        self.rates.keys().copied()
     }
 }
 
@@ -419,10 +515,16 @@ pub fn summarise(trials: &[Trial]) -> Summary {
         .iter()
         .filter_map(|t| t.quality.map(f64::from))
         .collect();
+    let criteria: std::collections::BTreeSet<Criterion> = trials
+        .iter()
+        .flat_map(|t| t.verdicts.keys().copied())
+        .collect();
     Summary {
         frames: trials.len(),
-        geometric: rates(trials.iter().map(|t| &t.geometric)),
-        physical: rates(trials.iter().map(|t| &t.physical)),
+        rates: criteria
+            .into_iter()
+            .map(|c| (c, rates(trials.iter().map(|t| t.verdict(c)))))
+            .collect(),
         quality: Spread::of(&qualities),
     }
 }
@@ -465,8 +567,10 @@ mod tests {
             quality: Some(0.5),
             t_world_tcp: None,
             width: None,
-            geometric,
-            physical,
+            verdicts: Verdicts::from([
+                (Criterion::Geometric, geometric),
+                (Criterion::Physical, physical),
+            ]),
         }
     }
 
@@ -481,11 +585,11 @@ mod tests {
             trial(ok.clone(), ok.clone()),
         ];
         let s = summarise(&trials);
-        let g = &s.geometric;
+        let g = s.rates(Criterion::Geometric);
         assert_eq!((g.task.successes, g.task.trials), (3, 4));
         assert_eq!((g.pick.successes, g.pick.trials), (4, 4));
         assert_eq!((g.place.successes, g.place.trials), (3, 4));
-        let p = &s.physical;
+        let p = s.rates(Criterion::Physical);
         assert_eq!((p.task.successes, p.pick.successes), (2, 3));
         assert_eq!((p.place.successes, p.place.trials), (2, 3));
         assert_eq!(p.failures[&Step::CLOSE], 1);
@@ -497,9 +601,14 @@ mod tests {
 
     #[test]
     fn steps_are_written_by_name_and_read_back() {
-        let steps = [Step::PLAN, Step::CLOSE, Step::Robot(PickPlaceStep::Retreat)];
+        let steps = [
+            Step::PLAN,
+            Step::CLOSE,
+            Step::Robot(PickPlaceStep::Retreat),
+            Step::Held(HeldStep::Insert),
+        ];
         let json = serde_json::to_string(&steps).unwrap();
-        assert_eq!(json, r#"["plan","close","retreat"]"#);
+        assert_eq!(json, r#"["plan","close","retreat","insert"]"#);
         assert_eq!(serde_json::from_str::<Vec<Step>>(&json).unwrap(), steps);
         let by_step: BTreeMap<Step, usize> = steps.iter().map(|&s| (s, 1)).collect();
         let json = serde_json::to_string(&by_step).unwrap();

@@ -11,7 +11,8 @@ use parry3d_f64::math::{Pose3, Rot3, Vector};
 use parry3d_f64::shape::{Capsule, Cuboid};
 
 use super::{SECOND_NS, Setup};
-use crate::evaluate::{Standing, Trial};
+use crate::dynamics::Sample;
+use crate::evaluate::{Criterion, Standing, Trial};
 use crate::grasp::gripper::Gripper;
 use crate::render::camera::Intrinsics;
 use crate::robot::collision::Arm;
@@ -46,6 +47,11 @@ pub const LINK_FRAMES: [&str; 10] = [
 pub const POINT_STRIDE_PX: usize = 2;
 
 const PART: &str = "part";
+/// The simulated bodies' frames and entities: the part, the hand at its TCP, the fingers.
+const SIM_PART: &str = "sim/part";
+const SIM_TCP: &str = "sim/tcp";
+const SIM_FINGERS: [&str; 2] = ["sim/left finger", "sim/right finger"];
+const SIM_PART_COLOUR: Color = rgba(0.55, 0.3, 0.85, 1.0);
 const HAND: &str = "hand/";
 const GHOST: &str = "grasp/";
 
@@ -60,12 +66,12 @@ const fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
     Color { r, g, b, a }
 }
 
-/// The colours of the trial tiles: both criteria pass, only the geometric, neither.
+/// The colours of the trial tiles: every criterion passes, some, none.
 fn standing_colour(standing: Standing, alpha: f64) -> Color {
     match standing {
-        Standing::Both => rgba(0.16, 0.78, 0.24, alpha),
-        Standing::GeometricOnly => rgba(0.94, 0.67, 0.12, alpha),
-        Standing::Neither => rgba(0.9, 0.16, 0.16, alpha),
+        Standing::Placed => rgba(0.16, 0.78, 0.24, alpha),
+        Standing::Partly => rgba(0.94, 0.67, 0.12, alpha),
+        Standing::Failed => rgba(0.9, 0.16, 0.16, alpha),
     }
 }
 
@@ -460,10 +466,45 @@ pub fn in_world(t_world_tcp: &Pose3) -> (&'static str, &Pose3) {
     (WORLD, t_world_tcp)
 }
 
+/// Where the simulation had its bodies at one sample, each a child of `world`.
+pub fn sim_frames(sample: &Sample, stamp: Timestamp) -> FrameTransforms {
+    let mut transforms = vec![
+        transform(WORLD, SIM_PART, &sample.t_world_object, stamp),
+        transform(WORLD, SIM_TCP, &sample.t_world_tcp, stamp),
+    ];
+    for (name, t) in SIM_FINGERS.iter().zip(&sample.t_world_fingers) {
+        transforms.push(transform(WORLD, name, t, stamp));
+    }
+    FrameTransforms { transforms }
+}
+
+/// The simulated bodies, each locked to its frame of [`sim_frames`]: the part, the hand's
+/// palm at the TCP and the fingers (their boxes at their centres).
+pub fn sim_scene(solid: &Solid, gripper: &Gripper, stamp: Timestamp) -> SceneUpdate {
+    let mut part = entity(SIM_PART, SIM_PART, stamp);
+    part.triangles
+        .push(triangles(solid, &Pose3::identity(), SIM_PART_COLOUR));
+    let mut entities = vec![part];
+    for b in gripper.boxes(gripper.opening) {
+        let (frame, t_frame_box) = match b.name {
+            "hand" => (SIM_TCP, b.t_grasp_box),
+            "left finger" => (SIM_FINGERS[0], Pose3::identity()),
+            _ => (SIM_FINGERS[1], Pose3::identity()),
+        };
+        let mut e = entity(&format!("sim/{}", b.name), frame, stamp);
+        e.cubes.push(cube(&t_frame_box, &b.shape, HAND_COLOUR));
+        entities.push(e);
+    }
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities,
+    }
+}
+
 /// The trial's outcome after `source` (the model and the set): info when the geometric
 /// check placed the part, a warning otherwise.
 pub fn log_line(source: &str, trial: &Trial, stamp: Timestamp) -> Log {
-    let level = if trial.geometric.place {
+    let level = if trial.verdict(Criterion::Geometric).place {
         log::Level::Info
     } else {
         log::Level::Warning

@@ -1,11 +1,13 @@
 //! Recordings of an evaluation's trials in MCAP with Foxglove's message types, for its 3D
 //! and image panels: per trial the depth image the policy saw with its calibration and the
 //! planned grasp drawn on it, the depth as a point cloud, the scene, the hand and the arm's
-//! link capsules, the frames of every link at each pose the robot check visited, and the
-//! outcome as a log line.
+//! link capsules, the frames of every link at each pose the robot check visited, the outcome
+//! as a log line, and where the trial was simulated the part, the hand and the fingers as the
+//! simulation moved them (`/sim/tf`, `/sim/scene`).
 //!
 //! The time line is the recording's own: trial after trial, each starting with its image and
-//! scene, then one second of log time per pick-and-place step (its poses spread over it).
+//! scene, then one second of log time per pick-and-place step (its poses spread over it),
+//! then the simulation in its own time (sampled about 30 times a second).
 //! Messages are protobuf with the schemas' descriptors, written by the `mcap` crate in zstd
 //! chunks with a summary and indexes, single-threaded so that the bytes do not depend on the
 //! machine's cores.
@@ -27,6 +29,7 @@ use foxglove::messages::{
 use mcap::records::MessageHeader;
 use parry3d_f64::math::Pose3;
 
+use crate::dynamics::Sample;
 use crate::evaluate::Trial;
 use crate::grasp::gripper::Gripper;
 use crate::render::camera::Intrinsics;
@@ -46,7 +49,19 @@ pub mod topic {
     pub const TF: &str = "/tf";
     pub const SCENE: &str = "/scene";
     pub const LOG: &str = "/log";
-    pub const ALL: [&str; 7] = [DEPTH, CALIBRATION, POINTS, ANNOTATIONS, TF, SCENE, LOG];
+    pub const SIM_TF: &str = "/sim/tf";
+    pub const SIM_SCENE: &str = "/sim/scene";
+    pub const ALL: [&str; 9] = [
+        DEPTH,
+        CALIBRATION,
+        POINTS,
+        ANNOTATIONS,
+        TF,
+        SCENE,
+        LOG,
+        SIM_TF,
+        SIM_SCENE,
+    ];
 }
 
 /// Log time between a trial's start (its image and scene) and its first step, and after its
@@ -65,11 +80,13 @@ pub struct Setup<'a> {
     pub source: String,
 }
 
-/// One trial to record: its verdicts, the motion its robot check visited, the depth image
-/// the policy saw (rows x cols, metres) and where the camera and the part were.
+/// One trial to record: its verdicts, the motion its robot check visited, its simulation
+/// (none where it was not simulated), the depth image the policy saw (rows x cols, metres)
+/// and where the camera and the part were.
 pub struct TrialView<'a> {
     pub trial: &'a Trial,
     pub motion: &'a Motion,
+    pub simulated: &'a [Sample],
     pub depth: &'a [f32],
     pub shape: [usize; 2],
     pub t_world_camera: Pose3,
@@ -86,6 +103,8 @@ struct Channels {
     tf: u16,
     scene: u16,
     log: u16,
+    sim_tf: u16,
+    sim_scene: u16,
 }
 
 /// Writes trials one after another into an MCAP file.
@@ -125,6 +144,8 @@ impl<'a, W: Write + Seek> Recorder<'a, W> {
             tf: channel::<FrameTransforms, _>(&mut writer, topic::TF)?,
             scene: channel::<SceneUpdate, _>(&mut writer, topic::SCENE)?,
             log: channel::<Log, _>(&mut writer, topic::LOG)?,
+            sim_tf: channel::<FrameTransforms, _>(&mut writer, topic::SIM_TF)?,
+            sim_scene: channel::<SceneUpdate, _>(&mut writer, topic::SIM_SCENE)?,
         };
         let statics = messages::static_entities(&setup, messages::timestamp(0));
         Ok(Recorder {
@@ -209,6 +230,17 @@ impl<'a, W: Write + Seek> Recorder<'a, W> {
             let hand = messages::hand_scene(&self.statics, gripper, *opening, at, collision, stamp);
             self.write(ch.scene, end, &hand)?;
             end += SECOND_NS;
+        }
+        if let Some(last) = view.simulated.last() {
+            let stamp = messages::timestamp(end);
+            let bodies = messages::sim_scene(self.setup.solid, gripper, stamp);
+            self.write(ch.sim_scene, end, &bodies)?;
+            for sample in view.simulated {
+                let at = end + (sample.t * 1e9).round() as u64;
+                let frames = messages::sim_frames(sample, messages::timestamp(at));
+                self.write(ch.sim_tf, at, &frames)?;
+            }
+            end += (last.t * 1e9).round() as u64;
         }
         self.clock_ns = end + SECOND_NS;
         self.trials += 1;

@@ -208,9 +208,9 @@ pub fn trial_tile(frame: &DepthFrame, trial: &Trial, opening: f64) -> Canvas {
     }
     let zoom = ZOOM as f64;
     let colour = match trial.standing() {
-        Standing::Both => GREEN,
-        Standing::GeometricOnly => AMBER,
-        Standing::Neither => RED,
+        Standing::Placed => GREEN,
+        Standing::Partly => AMBER,
+        Standing::Failed => RED,
     };
     if let Some(g) = trial.grasp {
         let (c, s) = (g.angle.cos(), g.angle.sin());
@@ -243,19 +243,13 @@ pub fn trial_tile(frame: &DepthFrame, trial: &Trial, opening: f64) -> Canvas {
         v.failed
             .map_or_else(|| "ok".to_string(), |s| format!("fails at {}", s.name()))
     };
-    let bottom = side as i64;
-    tile.text(
-        4,
-        bottom - 24,
-        &format!("geometric: {}", verdict(&trial.geometric)),
-        colour,
-    );
-    tile.text(
-        4,
-        bottom - 12,
-        &format!("physical: {}", verdict(&trial.physical)),
-        colour,
-    );
+    // One line per criterion, the last at the bottom.
+    let lines = trial.verdicts.len() as i64;
+    for (i, (criterion, v)) in trial.verdicts.iter().enumerate() {
+        let y = side as i64 - 12 * (lines - i as i64);
+        let line = format!("{}: {}", criterion.name(), verdict(v));
+        tile.text(4, y, &line, colour);
+    }
     tile
 }
 
@@ -323,7 +317,11 @@ mod tests {
             mask: &mask,
             intrinsics: &k,
         };
-        let tile = trial_tile(&frame, &crate::evaluate::Trial::unplanned(1003), 0.08);
+        let tile = trial_tile(
+            &frame,
+            &crate::evaluate::Trial::unplanned(1003, &crate::evaluate::Criterion::ALL),
+            0.08,
+        );
         assert_eq!((tile.width, tile.height), (TILE * ZOOM, TILE * ZOOM));
         // "frame 1003" on top, the two criteria below, in the trial's colour (red: neither).
         let lit = |y: usize, c: Colour| (0..tile.width).filter(|&x| tile.get(x, y) == c).count();

@@ -43,7 +43,7 @@ pub(crate) fn cell(r: &Rate) -> String {
     )
 }
 
-/// The paper's tables (Task, Pick, Place under its geometric criterion) with the physical
+/// The paper's tables (Task, Pick, Place under its geometric criterion) with every other
 /// criterion's task rate and the paper's numbers beside; then per set why the trials failed,
 /// and the contact sheets.
 pub fn markdown(tables: &[Table]) -> String {
@@ -55,25 +55,34 @@ pub fn markdown(tables: &[Table]) -> String {
 ",
             t.title
         );
-        out.push_str(
-            "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) | \
-             Task, physical | Paper: Task / Pick / Place |\n\
-             |---|---|---|---|---|---|\n",
+        let others = &Criterion::ALL[1..];
+        let _ = writeln!(
+            out,
+            "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) | {}\
+             Paper: Task / Pick / Place |\n|---|---|---|---|{}---|",
+            others
+                .iter()
+                .map(|c| format!("Task, {} | ", c.name()))
+                .collect::<String>(),
+            "---|".repeat(others.len())
         );
         for row in &t.rows {
-            let g = &row.summary.geometric;
+            let g = row.summary.rates(Criterion::Geometric);
             let paper = row.paper.map_or_else(
                 || "-".to_string(),
                 |p| format!("{:.2} / {:.2} / {:.2}", p.task, p.pick, p.place),
             );
+            let tasks: String = others
+                .iter()
+                .map(|&c| format!("{} | ", cell(&row.summary.rates(c).task)))
+                .collect();
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {} | {} | {paper} |",
+                "| {} | {} | {} | {} | {tasks}{paper} |",
                 row.model,
                 cell(&g.task),
                 cell(&g.pick),
                 cell(&g.place),
-                cell(&row.summary.physical.task),
             );
         }
         out.push_str("\nWhy the trials failed (trials per step and cause):\n\n");
@@ -114,9 +123,11 @@ pub fn markdown(tables: &[Table]) -> String {
         "Rates with successes/trials and 95% Wilson intervals. The first three columns are the \
          paper's criterion (geometric: collisions and reachability, the part attached where \
          the pads stop); Task, physical also asks that the closed hand holds the part (both \
-         pads on it, force closure). Place counts among the frames whose pick succeeded; Task \
-         is pick and place. In the contact sheets the jaw is green where both criteria pass, \
-         amber where only the geometric one does, red where neither.\n",
+         pads on it, force closure); Task, dynamic simulates, where the robot can move, the \
+         pick, five tugs, the carry and the insertion with contacts and friction, the part \
+         to come to rest at its place. Place counts among the frames whose pick succeeded; \
+         Task is pick and place. In the contact sheets the jaw is green where every criterion \
+         passes, amber where some do, red where none.\n",
     );
     out
 }
@@ -272,8 +283,12 @@ mod tests {
                     quality: Some(0.25 + 0.5 * i as f32 / n as f32),
                     t_world_tcp: None,
                     width: None,
-                    geometric,
-                    physical,
+                    // The dynamic criterion as the physical one here.
+                    verdicts: crate::evaluate::Verdicts::from([
+                        (Criterion::Geometric, geometric),
+                        (Criterion::Dynamic, physical.clone()),
+                        (Criterion::Physical, physical),
+                    ]),
                 }
             })
             .collect();
@@ -308,13 +323,14 @@ mod tests {
         let md = markdown(&tables);
         assert!(md.contains(
             "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) | \
-             Task, physical | Paper: Task / Pick / Place |"
-        ));
-        // Geometric: 13 placed (10 + 3 not held), 20 picked; physical: 10 placed.
+             Task, physical | Task, dynamic | Paper: Task / Pick / Place |\n|---|---|---|---|---|---|---|"
+        ), "{md}");
+        // Geometric: 13 placed (10 + 3 not held), 20 picked; physical and dynamic: 10 placed.
         assert!(
             md.contains(
                 "| base | 0.65 (13/20) [0.43, 0.82] | 1.00 (20/20) [0.84, 1.00] | 0.65 (13/20) \
-                 [0.43, 0.82] | 0.50 (10/20) [0.30, 0.70] | 0.65 / 1.00 / 0.65 |"
+                 [0.43, 0.82] | 0.50 (10/20) [0.30, 0.70] | 0.50 (10/20) [0.30, 0.70] | \
+                 0.65 / 1.00 / 0.65 |"
             ),
             "{md}"
         );
@@ -332,7 +348,7 @@ mod tests {
         // Qualities 0.25 + i / 40 for i in 0..20: mean 0.4875, from 0.25 to 0.725.
         assert!(md.contains("| base | 0.487 (0.250 - 0.725) |"), "{md}");
         let csv = csv(&tables);
-        assert_eq!(csv.lines().count(), 1 + 2 * 2 * 3 + 3);
+        assert_eq!(csv.lines().count(), 1 + 2 * 3 * 3 + 3);
         assert!(
             csv.contains("Same camera,\"fine-tuned, peg\",geometric,task,18,20,0.9000"),
             "{csv}"

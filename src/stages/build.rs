@@ -451,6 +451,7 @@ fn frame_datapoints(
             sampler: &c.hold.sampler,
             robot,
             place: &c.place,
+            dynamics: None,
         })
     });
     let judge = match &evaluator {

@@ -86,6 +86,9 @@ impl Experiment {
             ev.policy
                 .validate()
                 .map_err(|e| e.within("evaluate.policy"))?;
+            ev.dynamics
+                .validate()
+                .map_err(|e| e.within("evaluate.dynamics"))?;
             expect(
                 "evaluate.models",
                 !ev.models.is_empty() || self.step_of_assembly,

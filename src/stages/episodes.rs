@@ -111,7 +111,9 @@ impl Stage for EpisodesStage {
         // 2: each step's isolation comparison.
         // 3: the episodes recorded on one time line per model and set.
         // 4: the isolation table's legend.
-        4
+        // 5: every criterion's columns and stops (the dynamic one's too); the recorded
+        //    episodes are the robot's under the dynamic criterion.
+        5
     }
     fn params(&self) -> Json {
         to_params(&Params {
@@ -171,7 +173,7 @@ impl Stage for EpisodesStage {
                             .map(|dir| EvaluationOutput::at(dir).recording())
                     })
                     .collect::<Result<_>>()?;
-                for criterion in [Criterion::Geometric, Criterion::Physical] {
+                for criterion in Criterion::ALL {
                     let alone = trials
                         .iter()
                         .map(|(step, t)| {
@@ -186,7 +188,7 @@ impl Stage for EpisodesStage {
                         })
                         .collect();
                     let built = episodes(&trials, criterion)?;
-                    if criterion == Criterion::Physical {
+                    if criterion == Criterion::EXECUTED {
                         // The robot's episodes: the steps each attempted, the one it stopped
                         // at included.
                         let attempted: Vec<usize> = built
@@ -248,7 +250,7 @@ fn cell(r: &Rate) -> String {
 /// built), a column per model and criterion; where the episodes stopped below.
 fn table(entries: &[EpisodesEntry], models: &[Titled], sets: &[Titled]) -> String {
     let mut md = String::new();
-    let criteria = [Criterion::Geometric, Criterion::Physical];
+    let criteria = Criterion::ALL;
     for s in sets {
         let of = |m: &Titled, c: Criterion| {
             entries
@@ -284,19 +286,22 @@ fn table(entries: &[EpisodesEntry], models: &[Titled], sets: &[Titled]) -> Strin
         }
         let _ = writeln!(md, "{row}\n");
         for m in models {
-            let stops: Vec<String> = of(m, Criterion::Physical)
-                .episodes
-                .failed_at
-                .iter()
-                .map(|(step, n)| format!("{n} at `{step}`"))
-                .collect();
-            if !stops.is_empty() {
-                let _ = writeln!(
-                    md,
-                    "{} (physical): episodes stopped {}.",
-                    m.title,
-                    stops.join(", ")
-                );
+            for c in criteria {
+                let stops: Vec<String> = of(m, c)
+                    .episodes
+                    .failed_at
+                    .iter()
+                    .map(|(step, n)| format!("{n} at `{step}`"))
+                    .collect();
+                if !stops.is_empty() {
+                    let _ = writeln!(
+                        md,
+                        "{} ({}): episodes stopped {}.",
+                        m.title,
+                        c.name(),
+                        stops.join(", ")
+                    );
+                }
             }
         }
         md.push('\n');

@@ -13,8 +13,9 @@ use serde_json::Value as Json;
 use super::render::RenderOutput;
 use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::Record;
+use crate::dynamics::DynamicsSpec;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
-use crate::evaluate::{Criterion, Evaluator, Frame, Rate, Rates, Summary, Trial, summarise};
+use crate::evaluate::{Evaluator, Frame, Rate, Rates, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::PlansOutput;
@@ -105,6 +106,9 @@ pub struct EvaluateSpec {
     pub models: Vec<ModelVariant>,
     /// One table each, in order.
     pub sets: Vec<EvalSet>,
+    /// The physics of the dynamic criterion's simulation.
+    #[serde(default)]
+    pub dynamics: DynamicsSpec,
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -218,6 +222,8 @@ pub struct EvaluateStage {
     pub sampler: SamplerConfig,
     pub place: SceneSpec,
     pub robot: RobotSpec,
+    /// The dynamic criterion's physics, its friction resolved to the task's.
+    pub dynamics: DynamicsSpec,
     /// The set's frames, and the policy's grasp on each.
     pub frames: Upstream<RenderOutput>,
     pub plans: Upstream<PlansOutput>,
@@ -233,6 +239,7 @@ struct EvaluateParams<'a> {
     sampler: &'a SamplerConfig,
     place: &'a SceneSpec,
     robot: &'a RobotSpec,
+    dynamics: &'a DynamicsSpec,
 }
 
 impl Produces for EvaluateStage {
@@ -253,7 +260,9 @@ impl Stage for EvaluateStage {
         //    which the key therefore covers).
         // 5: the plans of exact numerics.
         // 6: trial pictures zoomed twice, their verdicts spelt out; sheets 5 tiles wide.
-        6
+        // 7: the dynamic criterion (each trial simulated with contacts, its bodies on their
+        //    own topic of the recording); parry's math through libm.
+        7
     }
     fn params(&self) -> Json {
         to_params(&EvaluateParams {
@@ -264,6 +273,7 @@ impl Stage for EvaluateStage {
             sampler: &self.sampler,
             place: &self.place,
             robot: &self.robot,
+            dynamics: &self.dynamics,
         })
     }
     fn inputs(&self) -> Vec<Input> {
@@ -289,6 +299,7 @@ impl Stage for EvaluateStage {
             sampler: &self.sampler,
             robot: &self.robot,
             place: &place,
+            dynamics: Some(&self.dynamics),
         };
         let arm = Arm::new(self.robot.base.to_pose(), self.robot.margin);
         let out_dir = ctx.out_dir().to_path_buf();
@@ -323,7 +334,7 @@ impl Stage for EvaluateStage {
                 t_world_object: Pose3::from(&f.object_pose),
                 plan,
             };
-            let (trial, motion) = evaluator.trial(&frame)?;
+            let (trial, motion, simulated) = evaluator.trial(&frame)?;
             ctx.log(format!("frame {}: {}", f.index, trial.describe()));
             let (depth, shape) = frames.depth(f.index)?;
             let (mask, _) = read_gray_png(&frames.mask_path(f.index))?;
@@ -338,6 +349,7 @@ impl Stage for EvaluateStage {
             recorder.record(&TrialView {
                 trial: &trial,
                 motion: &motion,
+                simulated: &simulated,
                 depth: &depth,
                 shape,
                 t_world_camera: frame.t_world_camera,
@@ -358,8 +370,7 @@ impl Stage for EvaluateStage {
             recording_time.as_secs_f64()
         ));
         let summary = summarise(&trials);
-        for criterion in Criterion::ALL {
-            let r = summary.rates(criterion);
+        for (criterion, r) in &summary.rates {
             ctx.log(format!(
                 "{}: task {}/{}, pick {}/{}, place {}/{}",
                 criterion.name(),
@@ -388,10 +399,19 @@ fn scene_boxes(place: &Scene, robot: &RobotSpec) -> Result<Vec<Obstacle>> {
 /// What `show` says of an evaluation artifact.
 pub fn findings(out: &Path) -> Result<Vec<String>> {
     let s = EvaluationOutput::at(out).record()?.summary;
-    let mut lines = vec![
-        format!("geometric: {}", rates(&s.geometric)),
-        format!("physical:  {}", rates(&s.physical)),
-    ];
+    let width = s.criteria().map(|c| c.name().len()).max().unwrap_or(0);
+    let mut lines: Vec<String> = s
+        .rates
+        .iter()
+        .map(|(c, r)| {
+            format!(
+                "{:<width$} {}",
+                format!("{}:", c.name()),
+                rates(r),
+                width = width + 1
+            )
+        })
+        .collect();
     if let Some(q) = s.quality {
         lines.push(format!(
             "quality of the chosen grasps: mean {:.3}, {:.3} to {:.3}",

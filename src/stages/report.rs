@@ -142,7 +142,8 @@ impl Stage for ReportStage {
         // 5: the evaluations' recordings.
         // 6: the rates of exact numerics.
         // 7: index.html, the tables as a page.
-        7
+        // 8: the dynamic criterion's columns and failures.
+        8
     }
     fn params(&self) -> Json {
         to_params(&ReportParams {

@@ -96,10 +96,12 @@ fn assembly_rows(entries: &[EpisodesEntry], e: &SweepEpisodes) -> Result<Vec<Row
                 model_name: model.name.clone(),
                 set: set.title.clone(),
                 model: model.title.clone(),
-                outcome: Outcome::Assemblies {
-                    geometric: rate(set, model, Criterion::Geometric)?,
-                    physical: rate(set, model, Criterion::Physical)?,
-                },
+                outcome: Outcome::Assemblies(
+                    Criterion::ALL
+                        .into_iter()
+                        .map(|c| Ok((c, rate(set, model, c)?)))
+                        .collect::<Result<_>>()?,
+                ),
                 sheet: None,
             });
         }
@@ -118,7 +120,8 @@ impl Stage for SweepReportStage {
         // 2: figures of small multiples (a panel per set and criterion) over categorical axes,
         //    legends below the panels, short labels; the page checks its plots' layout.
         // 3: the variants' contact sheets as evaluate 6 draws them.
-        3
+        // 4: every criterion's columns and panels, the dynamic one's too.
+        4
     }
     fn params(&self) -> Json {
         to_params(&Params {

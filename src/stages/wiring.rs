@@ -812,6 +812,7 @@ impl Planned<'_> {
                 sampler: e.sampler.clone(),
                 place: self.assembly.place_scene(),
                 robot: e.robot.clone(),
+                dynamics: ev.dynamics.with_task_friction(e.sampler.friction),
                 frames: self.frames,
                 plans: plans.as_input("plans"),
             },

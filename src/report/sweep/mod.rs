@@ -1,7 +1,8 @@
-//! A sweep's report: every variant's task rates with their Wilson intervals under both
-//! criteria, the swept values as columns, as Markdown, CSV and one self-contained HTML page
+//! A sweep's report: every variant's task rates with their Wilson intervals under every
+//! criterion, the swept values as columns, as Markdown, CSV and one self-contained HTML page
 //! (plots inlined as SVG, contact sheets as data URIs: the page makes no request).
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -62,23 +63,31 @@ pub enum Outcome {
     Trials(Summary),
     /// Whole assemblies built, an episode counted when every step succeeded: a task rate per
     /// criterion, with no pick or place of its own.
-    Assemblies { geometric: Rate, physical: Rate },
+    Assemblies(BTreeMap<Criterion, Rate>),
 }
 
 impl Outcome {
     pub fn task(&self, criterion: Criterion) -> &Rate {
-        match (self, criterion) {
-            (Outcome::Trials(s), c) => &s.rates(c).task,
-            (Outcome::Assemblies { geometric, .. }, Criterion::Geometric) => geometric,
-            (Outcome::Assemblies { physical, .. }, Criterion::Physical) => physical,
+        static UNJUDGED: Rate = Rate {
+            successes: 0,
+            trials: 0,
+            rate: 0.0,
+            ci95: [0.0, 1.0],
+        };
+        match self {
+            Outcome::Trials(s) => &s.rates(criterion).task,
+            Outcome::Assemblies(by) => by.get(&criterion).unwrap_or(&UNJUDGED),
         }
     }
 
     /// The pick and the place rates, which only trials have.
     pub fn pick_place(&self, criterion: Criterion) -> Option<(&Rate, &Rate)> {
         match self {
-            Outcome::Trials(s) => Some((&s.rates(criterion).pick, &s.rates(criterion).place)),
-            Outcome::Assemblies { .. } => None,
+            Outcome::Trials(s) => {
+                let r = s.rates(criterion);
+                Some((&r.pick, &r.place))
+            }
+            Outcome::Assemblies(_) => None,
         }
     }
 
@@ -94,12 +103,32 @@ impl Outcome {
     fn fields(&self) -> Vec<[String; 7]> {
         match self {
             Outcome::Trials(s) => rate_fields(s),
-            Outcome::Assemblies { .. } => Criterion::ALL
+            Outcome::Assemblies(_) => Criterion::ALL
                 .iter()
                 .map(|&c| rate_record(c, "task", self.task(c)))
                 .collect(),
         }
     }
+}
+
+/// The columns of a variant's row after its swept values: the set, the model, the task
+/// under every criterion, then the pick and the place under the paper's.
+pub(super) fn variant_header() -> Vec<String> {
+    let mut header = vec!["Set".to_string(), "Model".to_string()];
+    header.extend(Criterion::ALL.iter().map(|c| format!("Task, {}", c.name())));
+    header.extend([
+        "Pick, geometric".to_string(),
+        "Place, geometric".to_string(),
+    ]);
+    header
+}
+
+/// A row's cells under [`variant_header`].
+pub(super) fn variant_cells(r: &Row) -> Vec<String> {
+    let mut cells = vec![r.set.clone(), r.model.clone()];
+    cells.extend(Criterion::ALL.iter().map(|&c| cell(r.outcome.task(c))));
+    cells.extend(r.outcome.pick_place_cells(Criterion::Geometric));
+    cells
 }
 
 /// The swept keys, in the sweep's order (the first variant's).
@@ -261,12 +290,9 @@ pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
         }
         let _ = writeln!(out, "\n{POOLED_NOTE}\n\n### Every variant\n");
     }
-    let _ = writeln!(
-        out,
-        "| {} | Set | Model | Task, geometric | Task, physical | Pick, geometric | Place, geometric |",
-        axes.join(" | ")
-    );
-    let _ = writeln!(out, "|{}", "---|".repeat(axes.len() + 6));
+    let header = variant_header();
+    let _ = writeln!(out, "| {} | {} |", axes.join(" | "), header.join(" | "));
+    let _ = writeln!(out, "|{}", "---|".repeat(axes.len() + header.len()));
     for v in variants {
         let values: Vec<String> = v.assignments.iter().map(|(_, x)| value_text(x)).collect();
         match &v.built {
@@ -275,21 +301,13 @@ pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
                     out,
                     "| {} | not built yet |{}",
                     values.join(" | "),
-                    " |".repeat(5)
+                    " |".repeat(header.len() - 1)
                 );
             }
             Some(b) => {
                 for r in &b.rows {
-                    let [pick, place] = r.outcome.pick_place_cells(Criterion::Geometric);
-                    let _ = writeln!(
-                        out,
-                        "| {} | {} | {} | {} | {} | {pick} | {place} |",
-                        values.join(" | "),
-                        r.set,
-                        r.model,
-                        cell(r.outcome.task(Criterion::Geometric)),
-                        cell(r.outcome.task(Criterion::Physical)),
-                    );
+                    let cells = variant_cells(r);
+                    let _ = writeln!(out, "| {} | {} |", values.join(" | "), cells.join(" | "));
                 }
             }
         }
@@ -395,8 +413,8 @@ mod tests {
             csv.contains("e[crop_size=64],64,Same camera,Fine-tuned,geometric,task,10,20,0.5000"),
             "{csv}"
         );
-        // Two built variants, two criteria, three measures.
-        assert_eq!(csv.lines().count(), 1 + 2 * 2 * 3);
+        // Two built variants, three criteria, three measures.
+        assert_eq!(csv.lines().count(), 1 + 2 * 3 * 3);
     }
 
     /// An assembly's step (`e[crop_size=64]@peg`) or its whole row (`step: the assembly`).
@@ -418,10 +436,11 @@ mod tests {
 
     #[test]
     fn an_assembly_counts_as_one_variant_and_its_whole_row_has_no_pick_or_place() {
-        let whole = Outcome::Assemblies {
-            geometric: Rate::new(3, 20),
-            physical: Rate::new(1, 20),
-        };
+        let whole = Outcome::Assemblies(BTreeMap::from([
+            (Criterion::Geometric, Rate::new(3, 20)),
+            (Criterion::Physical, Rate::new(1, 20)),
+            (Criterion::Dynamic, Rate::new(0, 20)),
+        ]));
         let variants = [
             assembly_row(64, "block", Some(Outcome::Trials(summary(10, 10, 20)))),
             assembly_row(64, "peg", Some(Outcome::Trials(summary(12, 8, 20)))),
@@ -436,7 +455,7 @@ mod tests {
         assert!(
             md.contains(
                 "| 64 | the assembly | Same camera | Fine-tuned | 0.15 (3/20) [0.05, 0.36] | \
-                 0.05 (1/20) [0.01, 0.24] | - | - |"
+                 0.05 (1/20) [0.01, 0.24] | 0.00 (0/20) [0.00, 0.16] | - | - |"
             ),
             "{md}"
         );
@@ -450,6 +469,7 @@ mod tests {
             [
                 "e@2[crop_size=64],64,the assembly,Same camera,Fine-tuned,geometric,task,3,20,0.1500,0.0524,0.3604",
                 "e@2[crop_size=64],64,the assembly,Same camera,Fine-tuned,physical,task,1,20,0.0500,0.0089,0.2361",
+                "e@2[crop_size=64],64,the assembly,Same camera,Fine-tuned,dynamic,task,0,20,0.0000,0.0000,0.1611",
             ]
         );
         assert_eq!(whole.task(Criterion::Physical).successes, 1);
@@ -465,7 +485,14 @@ mod tests {
         let figure = &charts[0].1;
         assert_eq!(figure.legend, ["finetuned"]);
         let titles: Vec<&str> = figure.panels.iter().map(|p| p.title.as_str()).collect();
-        assert_eq!(titles, ["same-camera, geometric", "same-camera, physical"]);
+        assert_eq!(
+            titles,
+            [
+                "same-camera, geometric",
+                "same-camera, physical",
+                "same-camera, dynamic"
+            ]
+        );
         let PanelKind::Categories {
             categories, series, ..
         } = &figure.panels[0].kind

@@ -6,9 +6,10 @@ use anyhow::Result;
 use base64::Engine as _;
 
 use super::charts::short_name;
-use super::{POOLED_NOTE, VariantResult, axes, counts, missing, pooled, pooled_table, value_text};
-use crate::evaluate::Criterion;
-use crate::report::cell;
+use super::{
+    POOLED_NOTE, VariantResult, axes, counts, missing, pooled, pooled_table, value_text,
+    variant_cells, variant_header,
+};
 
 /// A file-name-safe form of a key or title.
 pub(super) fn slug(s: &str) -> String {
@@ -91,10 +92,11 @@ pub fn html(
     for a in &axes {
         let _ = write!(out, "<th>{}</th>", escape(a));
     }
-    out.push_str(
-        "<th>Set</th><th>Model</th><th>Task, geometric</th><th>Task, physical</th>\
-         <th>Pick</th><th>Place</th></tr>\n",
-    );
+    let header = variant_header();
+    for h in &header {
+        let _ = write!(out, "<th>{}</th>", escape(h));
+    }
+    out.push_str("</tr>\n");
     for v in variants {
         let values: String = v
             .assignments
@@ -105,20 +107,17 @@ pub fn html(
             None => {
                 let _ = writeln!(
                     out,
-                    "<tr>{values}<td colspan=\"6\" class=\"missing\">not built yet</td></tr>"
+                    "<tr>{values}<td colspan=\"{}\" class=\"missing\">not built yet</td></tr>",
+                    header.len()
                 );
             }
             Some(b) => {
                 for r in &b.rows {
-                    let [pick, place] = r.outcome.pick_place_cells(Criterion::Geometric);
-                    let _ = writeln!(
-                        out,
-                        "<tr>{values}<td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{pick}</td><td>{place}</td></tr>",
-                        escape(&r.set),
-                        escape(&r.model),
-                        cell(r.outcome.task(Criterion::Geometric)),
-                        cell(r.outcome.task(Criterion::Physical)),
-                    );
+                    let cells: String = variant_cells(r)
+                        .iter()
+                        .map(|c| format!("<td>{}</td>", escape(c)))
+                        .collect();
+                    let _ = writeln!(out, "<tr>{values}{cells}</tr>");
                 }
             }
         }
