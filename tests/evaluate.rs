@@ -53,6 +53,16 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         ] {
             assert!(!physical || geometric, "{t:?}");
         }
+        // The dynamic criterion is judged on every trial; where the robot cannot move it
+        // fails where the geometric check stopped.
+        let (dynamic, geometric) = (
+            t.verdict(Criterion::Dynamic),
+            t.verdict(Criterion::Geometric),
+        );
+        assert!(t.verdicts.contains_key(&Criterion::Dynamic), "{t:?}");
+        if !geometric.place {
+            assert_eq!(dynamic, geometric);
+        }
         match t.verdict(Criterion::Geometric).failed {
             Some(Step::PLAN) => assert!(t.grasp.is_none()),
             failed => {
@@ -102,7 +112,9 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         "{page}"
     );
     let csv = std::fs::read_to_string(reports.join("peg/tables.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 2 * 3);
+    // A record per criterion and measure.
+    assert_eq!(csv.lines().count(), 1 + 3 * 3);
+    assert!(tables.contains("Task, dynamic"), "{tables}");
 
     // A safety margin on the arm changes the check, not the plans.
     let mut margin = TINY.to_vec();
@@ -117,6 +129,19 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         .collect();
     assert_eq!(rebuilt.len(), 2, "{rebuilt:?}");
     assert!(rebuilt.contains(&"peg/evaluate.base.tiny") && rebuilt.contains(&"peg/report"));
+
+    // So does the dynamic criterion's physics; the task's friction, its default, is the same
+    // physics said twice, which moves nothing.
+    for (set, rebuilds) in [
+        ("evaluate.dynamics.grip_force_n=20", 2),
+        ("evaluate.dynamics.friction=0.5", 0),
+    ] {
+        let mut physics = TINY.to_vec();
+        physics.push(set);
+        let (_, report) = common::run_file(Path::new("experiments/peg.yaml"), &physics, &cache);
+        assert!(report.ok(), "{:?}", report.outcomes);
+        assert_eq!(report.built(), rebuilds, "{set}: {:?}", report.outcomes);
+    }
 
     // The table-normal approach: every hand straight down, whatever the camera,
     // with its jaw in the table plane, the plans and the check run again.

@@ -61,8 +61,11 @@ pub struct DynamicsSpec {
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlaceTolerance {
+    /// How far from its place pose the part may come to rest (m); also how far it may slip
+    /// in the fingers while carried.
     #[serde(default = "default_position_m")]
     pub position_m: f64,
+    /// How far turned from it (degrees).
     #[serde(default = "default_angle_deg")]
     pub angle_deg: f64,
 }
