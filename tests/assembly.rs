@@ -166,7 +166,7 @@ fn the_episodes_chain_every_steps_trials_in_assembly_order() {
         "assembly/episodes",
     ));
     let entries = out.entries().unwrap();
-    assert_eq!(entries.len(), 6, "three models, one set, two criteria");
+    assert_eq!(entries.len(), 9, "three models, one set, three criteria");
     // One network over every step: trained on the steps' datasets together, each step's
     // split kept, and planning at each step on that step's frames.
     let build = |label: &str| {
@@ -223,6 +223,9 @@ fn the_episodes_chain_every_steps_trials_in_assembly_order() {
         table.contains("| **the assembly** (every step, in order) |"),
         "{table}"
     );
+    for c in Criterion::ALL {
+        assert!(table.contains(&format!("({}) |", c.name())), "{table}");
+    }
     assert!(
         table.contains("### What the assembly order takes away"),
         "{table}"
@@ -232,7 +235,7 @@ fn the_episodes_chain_every_steps_trials_in_assembly_order() {
     // naming its model and set.
     for e in entries
         .iter()
-        .filter(|e| e.criterion == orchestrate::evaluate::Criterion::Physical)
+        .filter(|e| e.criterion == Criterion::EXECUTED)
     {
         let bytes = std::fs::read(out.recording(&e.model, &e.set)).unwrap();
         let (mut images, mut logs, mut last) = (0, 0, 0);

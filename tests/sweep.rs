@@ -66,8 +66,8 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     let counts = csv_counts(&std::fs::read_to_string(page_dir.join("sweep.csv")).unwrap());
     assert_eq!(
         counts.len(),
-        2 * 2 * 3,
-        "2 variants x 2 criteria x 3 measures"
+        2 * Criterion::ALL.len() * 3,
+        "2 variants x every criterion x 3 measures"
     );
     for iterations in [1, 2] {
         let variant = format!("peg[iterations={iterations}]");
@@ -75,10 +75,7 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
         let entries = ReportOutput::at(&out).summaries().unwrap();
         assert_eq!(entries.len(), 1);
         let e = &entries[0];
-        for (criterion, rates) in [
-            ("geometric", &e.summary.rates(Criterion::Geometric)),
-            ("physical", &e.summary.rates(Criterion::Physical)),
-        ] {
+        for (criterion, rates) in Criterion::ALL.map(|c| (c.name(), e.summary.rates(c))) {
             for (measure, rate) in [
                 ("task", &rates.task),
                 ("pick", &rates.pick),
@@ -145,6 +142,7 @@ fn a_two_by_two_sweep_page_reads_at_1400_px() {
         ]
         .into(),
         quality: None,
+        disagreements: Default::default(),
     };
     let sets = [
         (

@@ -454,6 +454,10 @@ pub struct Summary {
     /// The network's quality of the grasps it chose, over the frames it planned on: a ranking
     /// network spreads it, one that learned only the class prior does not.
     pub quality: Option<Spread>,
+    /// Trials that two criteria judge differently, among the criteria after the paper's
+    /// (which each of them refines), by what failed: `"physical placed, dynamic failed at
+    /// insert: jammed at the insertion"`.
+    pub disagreements: BTreeMap<String, usize>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -510,6 +514,39 @@ fn rates<'a>(verdicts: impl Iterator<Item = &'a Verdict> + Clone) -> Rates {
     }
 }
 
+/// Per pair of criteria after the paper's, the trials one places and the other does not, by
+/// the other's failing step and cause.
+fn disagreements(
+    trials: &[Trial],
+    criteria: &std::collections::BTreeSet<Criterion>,
+) -> BTreeMap<String, usize> {
+    let refining: Vec<Criterion> = criteria
+        .iter()
+        .copied()
+        .filter(|&c| c != Criterion::Geometric)
+        .collect();
+    let mut out = BTreeMap::new();
+    for t in trials {
+        for &a in &refining {
+            for &b in &refining {
+                let (va, vb) = (t.verdict(a), t.verdict(b));
+                if a == b || !va.place || vb.place {
+                    continue;
+                }
+                let failed = vb.failed.map_or("?".to_string(), Step::name);
+                let cause = vb.cause.as_deref().unwrap_or("unknown");
+                let key = format!(
+                    "{} placed, {} failed at {failed}: {cause}",
+                    a.name(),
+                    b.name()
+                );
+                *out.entry(key).or_insert(0) += 1;
+            }
+        }
+    }
+    out
+}
+
 pub fn summarise(trials: &[Trial]) -> Summary {
     let qualities: Vec<f64> = trials
         .iter()
@@ -521,6 +558,7 @@ pub fn summarise(trials: &[Trial]) -> Summary {
         .collect();
     Summary {
         frames: trials.len(),
+        disagreements: disagreements(trials, &criteria),
         rates: criteria
             .into_iter()
             .map(|c| (c, rates(trials.iter().map(|t| t.verdict(c)))))
@@ -597,6 +635,38 @@ mod tests {
         assert_eq!(g.causes["place: a cause"], 1);
         assert!(Step::Robot(PickPlaceStep::Lift).is_pick());
         assert!(!Step::Robot(PickPlaceStep::Place).is_pick());
+    }
+
+    #[test]
+    fn criteria_after_the_papers_that_disagree_are_counted_by_what_failed() {
+        let ok = verdict(true, true, None);
+        let jammed = verdict(true, false, Some(Step::Held(HeldStep::Insert)));
+        let not_held = verdict(false, false, Some(Step::CLOSE));
+        let judged = |physical: &Verdict, dynamic: &Verdict| Trial {
+            verdicts: Verdicts::from([
+                (Criterion::Geometric, ok.clone()),
+                (Criterion::Physical, physical.clone()),
+                (Criterion::Dynamic, dynamic.clone()),
+            ]),
+            ..trial(ok.clone(), ok.clone())
+        };
+        let trials = [
+            judged(&ok, &jammed),
+            judged(&ok, &jammed),
+            judged(&not_held, &ok),
+            judged(&ok, &ok),
+        ];
+        let d = summarise(&trials).disagreements;
+        assert_eq!(d.len(), 2, "{d:?}");
+        assert_eq!(d["physical placed, dynamic failed at insert: a cause"], 2);
+        assert_eq!(d["dynamic placed, physical failed at close: a cause"], 1);
+        // The paper's criterion is refined by the others, not set against them.
+        assert!(
+            summarise(&trials[..1])
+                .disagreements
+                .keys()
+                .all(|k| !k.contains("geometric"))
+        );
     }
 
     #[test]

@@ -40,10 +40,10 @@ fn restamp(topic: &str, data: &[u8], ns: u64) -> Result<Vec<u8>> {
             m.points.iter_mut().for_each(|p| p.timestamp = t);
             m.texts.iter_mut().for_each(|x| x.timestamp = t);
         }),
-        topic::TF => re(data, |m: &mut FrameTransforms| {
+        topic::TF | topic::SIM_TF => re(data, |m: &mut FrameTransforms| {
             m.transforms.iter_mut().for_each(|x| x.timestamp = t);
         }),
-        topic::SCENE => re(data, |m: &mut SceneUpdate| {
+        topic::SCENE | topic::SIM_SCENE => re(data, |m: &mut SceneUpdate| {
             m.entities.iter_mut().for_each(|e| e.timestamp = t);
             m.deletions.iter_mut().for_each(|d| d.timestamp = t);
         }),

@@ -99,6 +99,21 @@ pub fn markdown(tables: &[Table]) -> String {
             }
         }
         out.push_str(
+            "\nWhere the criteria after the paper's disagree (trials one places and the other \
+             does not, by what failed):\n\n| Model | Disagreements |\n|---|---|\n",
+        );
+        for row in &t.rows {
+            let mut d: Vec<(&String, &usize)> = row.summary.disagreements.iter().collect();
+            d.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+            let cell = if d.is_empty() {
+                "none".to_string()
+            } else {
+                let parts: Vec<String> = d.iter().map(|(k, n)| format!("{k} {n}")).collect();
+                parts.join("; ")
+            };
+            let _ = writeln!(out, "| {} | {cell} |", row.model);
+        }
+        out.push_str(
             "\nThe quality the network gave the grasps it chose (mean, min - max):\n\n\
              | Model | Quality |\n|---|---|\n",
         );
