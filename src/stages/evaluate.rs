@@ -5,15 +5,19 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use anyhow::{Context as _, Result};
 use parry3d_f64::math::Pose3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::render::RenderOutput;
 use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::Record;
-use crate::dynamics::DynamicsSpec;
+use crate::dynamics::{DynamicsSpec, Sample};
+use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::evaluate::{Evaluator, Frame, Rate, Rates, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
@@ -26,7 +30,7 @@ use crate::render::noise::NoiseSpec;
 use crate::report::Reference;
 use crate::report::figure::{Canvas, DepthFrame, contact_sheet, trial_tile};
 use crate::robot::collision::Arm;
-use crate::robot::pick_place::RobotSpec;
+use crate::robot::pick_place::{Motion, RobotSpec};
 use crate::scene::{Obstacle, Scene, SceneSpec};
 use crate::spec::FilePath;
 use crate::spec::invalid::{Checked, expect};
@@ -253,6 +257,10 @@ impl Stage for EvaluateStage {
     fn expected_seconds(&self) -> f64 {
         0.5
     }
+    fn threads(&self) -> usize {
+        // A trial per thread.
+        ALL_THREADS
+    }
     fn version(&self) -> u32 {
         // 2: two criteria (geometric, physical) per trial with causes; trial pictures.
         // 3: the chosen grasps' quality as mean, min and max.
@@ -315,29 +323,44 @@ impl Stage for EvaluateStage {
                 source: format!("{} on {}", self.model, self.set),
             },
         )?;
+        // Trials are independent (each simulation steps on one thread): judged on the stage's
+        // threads, then drawn and recorded in frame order.
+        let finished = AtomicU64::new(0);
+        let progress = &*ctx;
+        let total = record.frames.len() as u64;
+        let judged: Vec<(Frame, (Trial, Motion, Vec<Sample>))> = record
+            .frames
+            .par_iter()
+            .map(|f| {
+                let planned = plans
+                    .frames
+                    .iter()
+                    .find(|p| p.frame == f.index)
+                    .with_context(|| format!("the plans have no frame {}", f.index))?;
+                let plan = match (&planned.plan, &planned.t_camera_grasp) {
+                    (Some(p), Some(t)) => Some((p, Pose3::from(t))),
+                    _ => None,
+                };
+                let frame = Frame {
+                    index: f.index,
+                    t_world_camera: Pose3::from(&f.camera_pose),
+                    t_world_object: Pose3::from(&f.object_pose),
+                    plan,
+                };
+                let judged = evaluator
+                    .trial(&frame)
+                    .with_context(|| format!("frame {}", f.index))?;
+                progress.progress(finished.fetch_add(1, Ordering::Relaxed) + 1, total);
+                Ok((frame, judged))
+            })
+            .collect::<Result<_>>()?;
         let mut recording_time = std::time::Duration::ZERO;
-        let mut trials = Vec::with_capacity(record.frames.len());
-        let mut tiles = Vec::with_capacity(record.frames.len());
-        for (done, f) in record.frames.iter().enumerate() {
-            let planned = plans
-                .frames
-                .iter()
-                .find(|p| p.frame == f.index)
-                .with_context(|| format!("the plans have no frame {}", f.index))?;
-            let plan = match (&planned.plan, &planned.t_camera_grasp) {
-                (Some(p), Some(t)) => Some((p, Pose3::from(t))),
-                _ => None,
-            };
-            let frame = Frame {
-                index: f.index,
-                t_world_camera: Pose3::from(&f.camera_pose),
-                t_world_object: Pose3::from(&f.object_pose),
-                plan,
-            };
-            let (trial, motion, simulated) = evaluator.trial(&frame)?;
-            ctx.log(format!("frame {}: {}", f.index, trial.describe()));
-            let (depth, shape) = frames.depth(f.index)?;
-            let (mask, _) = read_gray_png(&frames.mask_path(f.index))?;
+        let mut trials = Vec::with_capacity(judged.len());
+        let mut tiles = Vec::with_capacity(judged.len());
+        for (frame, (trial, motion, simulated)) in judged {
+            ctx.log(format!("frame {}: {}", frame.index, trial.describe()));
+            let (depth, shape) = frames.depth(frame.index)?;
+            let (mask, _) = read_gray_png(&frames.mask_path(frame.index))?;
             let depth_frame = DepthFrame {
                 depth: &depth,
                 shape,
@@ -357,7 +380,6 @@ impl Stage for EvaluateStage {
             })?;
             recording_time += started.elapsed();
             trials.push(trial);
-            ctx.progress(done as u64 + 1, record.frames.len() as u64);
         }
         let started = std::time::Instant::now();
         recorder.finish()?;
