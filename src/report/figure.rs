@@ -323,7 +323,7 @@ mod tests {
             0.08,
         );
         assert_eq!((tile.width, tile.height), (TILE * ZOOM, TILE * ZOOM));
-        // "frame 1003" on top, the two criteria below, in the trial's colour (red: neither).
+        // "frame 1003" on top, a line per criterion below, in the trial's colour (red: none).
         let lit = |y: usize, c: Colour| (0..tile.width).filter(|&x| tile.get(x, y) == c).count();
         assert!(lit(8, WHITE) > 0);
         let bottom = tile.height;

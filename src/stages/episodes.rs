@@ -1,6 +1,6 @@
 //! `episodes`: an assembly built as a robot would build it, from every step's evaluation of
 //! every model on every set (`evaluate::episode`): the assembly's own row beside each step's,
-//! under both criteria, published to `reports/<experiment>/`.
+//! under every criterion, published to `reports/<experiment>/`.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
