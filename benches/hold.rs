@@ -105,7 +105,7 @@ fn main() {
     let solid = assembly.part.solid().unwrap();
     let com = solid.mass_properties().com;
     let gripper: &Gripper = &exp.gripper;
-    let t_table_object = rest_on_table(&solid, &assembly.pick.resting, [0.0, 0.0]).unwrap();
+    let t_table_object = rest_on_table(&solid, &assembly.pick.resting(), [0.0, 0.0]).unwrap();
     println!(
         "gqcnn's image sampler ({CANDIDATES} candidates per frame, {FRAMES} frames, approach \
          {:?}, depth offsets {:?} m) against the 3D sampler; friction {}",

@@ -54,7 +54,7 @@ fn main() {
     let k = camera.intrinsics.resolve().unwrap();
     let t_world_camera = camera.extrinsics.resolve().unwrap();
     let solid = assembly.part.solid().unwrap();
-    let t_table_object = rest_on_table(&solid, &assembly.pick.resting, [0.0, 0.0]).unwrap();
+    let t_table_object = rest_on_table(&solid, &assembly.pick.resting(), [0.0, 0.0]).unwrap();
     let (mut net, _) = Gqcnn::load(Path::new("models/gqcnn-2.0-base")).unwrap();
     net.set_numerics(&numerics);
     let crop_size = 96;
