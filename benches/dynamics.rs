@@ -7,11 +7,8 @@
 //! outcomes by failing phase.
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
-use orchestrate::dynamics::{DynamicsSpec, Trial, simulate};
-use orchestrate::engine::Output;
-use orchestrate::stages::LabelOutput;
+use orchestrate::dynamics::{DynamicsSpec, PartBody, Trial, simulate};
 use parry3d_f64::math::Pose3;
 
 #[path = "../tests/common/mod.rs"]
@@ -33,24 +30,13 @@ fn main() {
     if !std::env::args().any(|a| a == "--bench") {
         return;
     }
-    let cache = common::scratch("bench-dynamics");
-    let file = Path::new("experiments/peg.yaml");
-    let (dag, report) = common::run_file(
-        file,
-        &["render=null", "finetune=null", "evaluate=null"],
-        &cache,
-    );
-    assert!(report.ok());
-    let labels = LabelOutput::at(&common::out_dir(&cache, &dag, "peg/label"))
-        .labels()
-        .unwrap();
-    let _ = std::fs::remove_dir_all(&cache);
-
+    let labels = common::peg_labels("bench-dynamics");
     let exp = common::peg();
     let assembly = exp.assembly().unwrap().unwrap();
     let solid = assembly.part.solid().unwrap();
     let pick = assembly.pick_scene().build(&solid).unwrap();
     let place = assembly.place_scene().build(&solid).unwrap();
+    let body = PartBody::of(&solid).unwrap();
     let spec = DynamicsSpec::default();
     // Every labelled grasp, and again from the start until there are 40 trials: the peg has
     // fewer distinct ones.
@@ -66,7 +52,7 @@ fn main() {
     for g in &grasps {
         let t_object_tcp = Pose3::from(&g.pose);
         let trial = Trial {
-            solid: &solid,
+            part: &body,
             t_world_object_pick: pick.t_world_object,
             t_world_tcp: pick.t_world_object * t_object_tcp,
             opening: exp.gripper.opening,

@@ -11,7 +11,7 @@ use std::io::Cursor;
 use std::path::Path;
 use std::time::Instant;
 
-use orchestrate::dynamics::DynamicsSpec;
+use orchestrate::dynamics::{DynamicsSpec, PartBody};
 use orchestrate::engine::Output;
 use orchestrate::evaluate::{Evaluator, Trial};
 use orchestrate::policy::ImageGrasp;
@@ -50,13 +50,14 @@ fn main() {
     let solid = assembly.part.solid().unwrap();
     let place = assembly.place_scene().build(&solid).unwrap();
     let dynamics = DynamicsSpec::default().with_task_friction(e.sampler.friction);
+    let part_body = PartBody::of(&solid).unwrap();
     let evaluator = Evaluator {
         solid: &solid,
         gripper: &e.gripper,
         sampler: &e.sampler,
         robot: &e.robot,
         place: &place,
-        dynamics: Some(&dynamics),
+        dynamics: Some((&dynamics, &part_body)),
     };
     let k = &record.intrinsics;
     let judge = |i: usize| {

@@ -9,11 +9,10 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Instant;
 
-use orchestrate::engine::Output;
 use orchestrate::robot::ik::solve;
 use orchestrate::robot::kinematics::{Joints, Q_MAX, Q_MIN, tcp};
 use orchestrate::spec;
-use orchestrate::stages::{Experiment, LabelOutput};
+use orchestrate::stages::Experiment;
 use parry3d_f64::math::Pose3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -49,19 +48,11 @@ fn main() {
     );
 
     // The peg's pick grasps, sampled and de-duplicated by the pipeline itself.
-    let cache = common::scratch("bench-robot");
-    let file = Path::new("experiments/peg.yaml");
-    let (dag, report) = common::run_file(
-        file,
-        &["render=null", "finetune=null", "evaluate=null"],
-        &cache,
-    );
-    assert!(report.ok());
-    let labels = LabelOutput::at(&common::out_dir(&cache, &dag, "peg/label"))
-        .labels()
-        .unwrap();
-    let _ = std::fs::remove_dir_all(&cache);
-    let e: Experiment = spec::load(file, &[]).unwrap().remove(0).experiment;
+    let labels = common::peg_labels("bench-robot");
+    let e: Experiment = spec::load(Path::new("experiments/peg.yaml"), &[])
+        .unwrap()
+        .remove(0)
+        .experiment;
     let check = e.feasibility().unwrap().pick_place_check().unwrap();
     let grasps: Vec<_> = labels.valid.iter().chain(&labels.invalid).collect();
     let mut per_grasp = Vec::new();

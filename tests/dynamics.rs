@@ -3,7 +3,7 @@
 //! aligned with its hole, goes in; without friction, or with too little grip, it slips; tilted
 //! 10 degrees it jams at the hole's edge.
 
-use orchestrate::dynamics::{DynamicsSpec, Outcome, Phase, Trial, simulate};
+use orchestrate::dynamics::{DynamicsSpec, Outcome, PartBody, Phase, Trial, simulate};
 use orchestrate::scene::{Scene, Solid};
 use parry3d_f64::math::{Matrix, Pose3, Rot3, Vector};
 
@@ -11,6 +11,7 @@ mod common;
 
 struct Peg {
     solid: Solid,
+    body: PartBody,
     pick: Scene,
     place: Scene,
 }
@@ -22,6 +23,7 @@ fn peg() -> Peg {
     Peg {
         pick: assembly.pick_scene().build(&solid).unwrap(),
         place: assembly.place_scene().build(&solid).unwrap(),
+        body: PartBody::of(&solid).unwrap(),
         solid,
     }
 }
@@ -48,7 +50,7 @@ impl Peg {
     fn trial(&self, t_world_tcp_place: Pose3) -> Trial<'_> {
         let t_object_tcp = self.t_object_tcp();
         Trial {
-            solid: &self.solid,
+            part: &self.body,
             t_world_object_pick: self.pick.t_world_object,
             t_world_tcp: self.pick.t_world_object * t_object_tcp,
             opening: 0.08,

@@ -16,9 +16,10 @@
 mod path;
 mod world;
 
-use anyhow::Result;
+use anyhow::{Result, bail};
 use parry3d_f64::math::{Pose3, Vector};
 use parry3d_f64::query;
+use parry3d_f64::shape::SharedShape;
 use serde::{Deserialize, Serialize};
 
 use crate::grasp::gripper::MAX_OPENING;
@@ -26,7 +27,7 @@ use crate::robot::kinematics;
 use crate::scene::{Obstacle, Solid};
 use crate::spec::invalid::{Checked, Invalid, positive, within};
 
-pub use path::TcpPath;
+use path::TcpPath;
 use world::{Sim, World};
 
 /// The Franka hand's continuous grasping force (N); it peaks at 140 N.
@@ -203,18 +204,46 @@ pub struct Outcome {
     pub samples: Vec<Sample>,
 }
 
-impl Outcome {
-    pub fn is_placed(&self) -> bool {
-        self.failure.is_none()
-    }
-    pub fn is_picked(&self) -> bool {
-        self.failure.as_ref().is_none_or(|f| !f.phase.is_pick())
+/// A part as the simulation holds it, made once for all its trials: its collision shapes (its
+/// primitives as they are, a mesh as its convex decomposition, since a triangle mesh has no
+/// inside for a moving body to be pushed out of), and what scales a density over pieces that
+/// may overlap (a union's parts count their overlap twice) to the union's mass.
+pub struct PartBody {
+    shapes: Vec<(Pose3, SharedShape)>,
+    density_scale: f64,
+}
+
+impl PartBody {
+    pub fn of(solid: &Solid) -> Result<PartBody> {
+        let shapes: Vec<(Pose3, SharedShape)> = solid
+            .shapes()
+            .iter()
+            .map(|(t, shape)| match shape.as_trimesh() {
+                Some(mesh) => (
+                    *t,
+                    SharedShape::convex_decomposition(mesh.vertices(), mesh.indices()),
+                ),
+                None => (*t, shape.clone()),
+            })
+            .collect();
+        let pieces_volume: f64 = shapes
+            .iter()
+            .map(|(_, s)| s.mass_properties(1.0).mass())
+            .sum();
+        let volume = solid.mass_properties().volume;
+        if !(pieces_volume > 0.0 && volume > 0.0) {
+            bail!("the part has no volume to simulate");
+        }
+        Ok(PartBody {
+            shapes,
+            density_scale: volume / pieces_volume,
+        })
     }
 }
 
 /// One trial's setup: the part on the table, the grasp, and the place among its obstacles.
 pub struct Trial<'a> {
-    pub solid: &'a Solid,
+    pub part: &'a PartBody,
     pub t_world_object_pick: Pose3,
     /// The grasp: TCP pose at the pick, and how far the fingers open before closing (m).
     pub t_world_tcp: Pose3,
@@ -423,7 +452,7 @@ fn clear_height(trial: &Trial) -> f64 {
     let pieces: Vec<_> = trial.obstacles.iter().flat_map(|o| o.pieces()).collect();
     let clear_at = |h: f64| {
         let t_world_object = raised(h) * trial.t_world_object_place;
-        trial.solid.shapes().iter().all(|(t, shape)| {
+        trial.part.shapes.iter().all(|(t, shape)| {
             let t_world_shape = t_world_object * *t;
             pieces.iter().all(|(tp, piece)| {
                 query::distance(&t_world_shape, shape.as_ref(), tp, piece.as_ref())

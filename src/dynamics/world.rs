@@ -1,7 +1,7 @@
 //! The rapier world of one trial: fixed obstacles, the part, the hand and its two fingers; and
 //! the stepping of it along the hand's path.
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use parry3d_f64::math::{Pose3, Vector};
 use parry3d_f64::query;
 use parry3d_f64::shape::SharedShape;
@@ -70,23 +70,6 @@ struct Start {
     bodies: Vec<(String, Pose3, SharedShape)>,
 }
 
-/// The part's collision shapes: its primitives as they are, a mesh as its convex decomposition
-/// (a triangle mesh has no inside for a moving body to be pushed out of).
-fn part_shapes(trial: &Trial) -> Vec<(Pose3, SharedShape)> {
-    trial
-        .solid
-        .shapes()
-        .iter()
-        .map(|(t, shape)| match shape.as_trimesh() {
-            Some(mesh) => (
-                *t,
-                SharedShape::convex_decomposition(mesh.vertices(), mesh.indices()),
-            ),
-            None => (*t, shape.clone()),
-        })
-        .collect()
-}
-
 impl World {
     pub fn new(spec: &DynamicsSpec, trial: &Trial, opening: f64) -> Result<World> {
         let mut physics = PhysicsWorld::new();
@@ -116,18 +99,8 @@ impl World {
                 bodies.push((o.name.clone(), t, shape));
             }
         }
-        // The part: its mass from its union's volume at the density, spread over pieces that
-        // may overlap (a union's parts count their overlap twice).
-        let shapes = part_shapes(trial);
-        let pieces_volume: f64 = shapes
-            .iter()
-            .map(|(_, s)| s.mass_properties(1.0).mass())
-            .sum();
-        let volume = trial.solid.mass_properties().volume;
-        if !(pieces_volume > 0.0 && volume > 0.0) {
-            bail!("the part has no volume to simulate");
-        }
-        let density = spec.density_kg_m3 * volume / pieces_volume;
+        let shapes = &trial.part.shapes;
+        let density = spec.density_kg_m3 * trial.part.density_scale;
         let part = physics.insert_body(
             RigidBodyBuilder::dynamic()
                 .pose(trial.t_world_object_pick)

@@ -6,14 +6,14 @@ use anyhow::Result;
 use parry3d_f64::math::Pose3;
 
 use super::{HeldStep, Step, TrialStep, Verdict};
-use crate::dynamics::{self, DynamicsSpec, Phase, Sample};
+use crate::dynamics::{self, DynamicsSpec, PartBody, Phase, Sample};
 use crate::grasp::gripper::Gripper;
 use crate::robot::pick_place::PickPlaceStep;
-use crate::scene::{Scene, Solid};
+use crate::scene::Scene;
 
 /// The part, the hand and the trial's two scenes.
 pub struct Setup<'a> {
-    pub solid: &'a Solid,
+    pub part: &'a PartBody,
     pub gripper: &'a Gripper,
     pub pick: &'a Scene,
     pub place: &'a Scene,
@@ -52,7 +52,7 @@ pub fn judge(
         });
     }
     let trial = dynamics::Trial {
-        solid: setup.solid,
+        part: setup.part,
         t_world_object_pick: setup.pick.t_world_object,
         t_world_tcp: setup.pick.t_world_object * *t_object_tcp,
         opening: setup.gripper.opening,

@@ -22,7 +22,7 @@ use anyhow::Result;
 use parry3d_f64::math::{Pose3, Vector};
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::{DynamicsSpec, Sample};
+use crate::dynamics::{DynamicsSpec, PartBody, Sample};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::PoseRecord;
 use crate::grasp::sampler::{Sampler, SamplerConfig};
@@ -239,14 +239,15 @@ impl Trial {
 }
 
 /// The part, the hand and the robot, and the place scene; the pick scene is each frame's.
-/// Without `dynamics` a grasp is judged by the geometric and physical criteria only.
+/// Without `dynamics` (its physics, and the part as the simulation holds it) a grasp is judged
+/// by the geometric and physical criteria only.
 pub struct Evaluator<'a> {
     pub solid: &'a Solid,
     pub gripper: &'a Gripper,
     pub sampler: &'a SamplerConfig,
     pub robot: &'a RobotSpec,
     pub place: &'a Scene,
-    pub dynamics: Option<&'a DynamicsSpec>,
+    pub dynamics: Option<(&'a DynamicsSpec, &'a PartBody)>,
 }
 
 /// Where the frame's camera and part were, and what the policy planned there (with its
@@ -305,12 +306,12 @@ impl OnFrame<'_> {
             (Criterion::Physical, physical),
         ]);
         let mut simulated = Vec::new();
-        if let Some(spec) = self.evaluator.dynamics {
+        if let Some((spec, part)) = self.evaluator.dynamics {
             let e = self.evaluator;
             let judged = dynamic::judge(
                 spec,
                 &dynamic::Setup {
-                    solid: e.solid,
+                    part,
                     gripper: e.gripper,
                     pick: self.pick,
                     place: e.place,

@@ -16,7 +16,7 @@ use serde_json::Value as Json;
 use super::render::RenderOutput;
 use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::Record;
-use crate::dynamics::{DynamicsSpec, Sample};
+use crate::dynamics::{DynamicsSpec, PartBody, Sample};
 use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::evaluate::{Evaluator, Frame, Rate, Rates, Summary, Trial, summarise};
@@ -301,13 +301,14 @@ impl Stage for EvaluateStage {
         let plans = ctx.read(&self.plans)?.plans()?;
         let solid = self.part.solid().context("part")?;
         let place = self.place.build(&solid).context("place scene")?;
+        let part_body = PartBody::of(&solid).context("part")?;
         let evaluator = Evaluator {
             solid: &solid,
             gripper: &self.gripper,
             sampler: &self.sampler,
             robot: &self.robot,
             place: &place,
-            dynamics: Some(&self.dynamics),
+            dynamics: Some((&self.dynamics, &part_body)),
         };
         let arm = Arm::new(self.robot.base.to_pose(), self.robot.margin);
         let out_dir = ctx.out_dir().to_path_buf();

@@ -218,3 +218,22 @@ impl Drop for LocalSlurm {
         self.stop();
     }
 }
+
+/// The peg's labelled pick grasps, sampled and labelled by the pipeline itself in a scratch
+/// cache (removed after), for the benches that take them.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn peg_labels(scratch_name: &str) -> orchestrate::grasp::record::Labels {
+    use orchestrate::engine::Output;
+    let cache = scratch(scratch_name);
+    let (dag, report) = run_file(
+        Path::new("experiments/peg.yaml"),
+        &["render=null", "finetune=null", "evaluate=null"],
+        &cache,
+    );
+    assert!(report.ok());
+    let labels = orchestrate::stages::LabelOutput::at(&out_dir(&cache, &dag, "peg/label"))
+        .labels()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&cache);
+    labels
+}
