@@ -70,6 +70,30 @@ fn the_shipped_experiments_pass() {
     let _ = std::fs::remove_dir_all(&cache);
 }
 
+/// A user's round pin that includes `experiments/peg.yaml` for everything else inherits the
+/// policy's depth range written for the peg's boxes; `check` refuses it where it was written,
+/// with the depths that do close on the pin.
+#[test]
+fn a_depth_range_inherited_for_another_part_is_refused_where_it_was_written() {
+    let dir = common::scratch("check-inherited");
+    let bad = std::fs::read_to_string("tests/bad/policy-depth-range-other-part.yaml").unwrap();
+    let peg = std::fs::canonicalize("experiments/peg.yaml").unwrap();
+    // The bad file without its own range: the peg's is the one left.
+    let pin: String = bad
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("evaluate:"))
+        .map(|l| l.replace("../../experiments/peg.yaml", peg.to_str().unwrap()) + "\n")
+        .collect();
+    let file = dir.join("pin.yaml");
+    std::fs::write(&file, pin).unwrap();
+    let hasher = FileHasher::open(dir.join("files.json"));
+    let got = check_error(&file, &hasher).expect("refused");
+    let written = format!("{}:98:", peg.display());
+    assert!(got.contains(&written), "{got}");
+    assert!(got.contains("3.2 to 11.1 mm under its top"), "{got}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 const SCHEMA_PAGE: &str = "docs/schema.md";
 
 #[test]

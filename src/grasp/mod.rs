@@ -8,5 +8,6 @@ pub mod order;
 pub mod quality;
 pub mod record;
 pub mod sampler;
+pub mod top_down;
 
 pub use quality::{Contact, ContactModel, ferrari_canny_l1, force_closure};

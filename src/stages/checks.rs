@@ -10,8 +10,12 @@ use std::collections::BTreeMap;
 use parry3d_f64::math::Vector;
 
 use super::{CameraSpec, Experiment, ModelSource, PartSpec};
+use crate::grasp::gripper::TCP_DEPTH_REACH;
+use crate::grasp::sampler::Sampler;
+use crate::grasp::top_down::TopDown;
+use crate::policy::cem::{DepthRange, PolicySpec};
 use crate::render::frames::Placement;
-use crate::scene::ObstacleSpec;
+use crate::scene::{ObstacleSpec, Scene, Solid};
 use crate::spec::invalid::{Checked, Invalid, at_least, each, expect, lengths, within};
 
 impl Experiment {
@@ -299,6 +303,9 @@ impl Experiment {
                 ),
             ));
         }
+        if let Some(ev) = &self.evaluate {
+            self.policy_depths_fit(&ev.policy, &solid, &pick)?;
+        }
         // Frames put the part's resting pose anywhere in the placement region.
         let com_height = (pick.t_world_object * solid.mass_properties().com).z;
         if let Some(r) = &self.render {
@@ -322,6 +329,96 @@ impl Experiment {
         }
         Ok(())
     }
+}
+
+impl Experiment {
+    /// A depth range set by hand (`depth_range: sampler`) against the part it plans on: where
+    /// straight-down grasps close on the part as it lies at some TCP depth under its top but
+    /// at none within the range, every planned grasp would fail to hold, so the range was
+    /// written for another part (often inherited through `include`). Nothing closing at any
+    /// depth is the labels' to report, with their reasons.
+    fn policy_depths_fit(&self, policy: &PolicySpec, solid: &Solid, pick: &Scene) -> Checked {
+        // A range its own section refuses is that check's to report.
+        if policy.depth_range != DepthRange::Sampler || policy.sampler.validate().is_err() {
+            return Ok(());
+        }
+        let at = "evaluate.policy.sampler.depth_offsets_m";
+        let com = solid.mass_properties().com;
+        let sampler = Sampler::new(solid, com, pick, &self.gripper, &self.sampler);
+        let jaw = policy.sampler.gripper_width_m;
+        let top_down = TopDown::new(&sampler, solid, pick.t_world_object, jaw);
+        let [lo, hi] = policy.sampler.depth_offsets_m;
+        let within = spread(lo, hi, DEPTHS_TRIED);
+        let mut causes = BTreeMap::<String, usize>::new();
+        for d in &within {
+            match top_down.closes_at(*d) {
+                Ok(()) => return Ok(()),
+                Err(c) => c
+                    .into_iter()
+                    .for_each(|(k, n)| *causes.entry(k).or_default() += n),
+            }
+        }
+        let [min, max] = TCP_DEPTH_REACH;
+        let reach = spread(min, max, REACH_STEPS);
+        let closing = runs(&reach, |d| top_down.closes_at(d).is_ok());
+        if closing.is_empty() {
+            return Ok(());
+        }
+        let closing: Vec<String> = closing
+            .iter()
+            .map(|[a, b]| format!("{:.1} to {:.1}", a * 1e3, b * 1e3))
+            .collect();
+        let (cause, n) = causes
+            .iter()
+            .max_by_key(|(_, n)| **n)
+            .expect("a failed depth counts its jaw lines");
+        let tried: usize = causes.values().sum();
+        Err(Invalid::new(
+            at,
+            format!(
+                "{:?} puts the TCP {:.1} to {:.1} mm under the part's top, where no grasp \
+                 straight down onto the part as it lies holds it ({n} of {tried} tried: \
+                 {cause}), so every planned grasp would fail; this part closes with the TCP \
+                 {} mm under its top. Set `{at}` within that for this part, or \
+                 `evaluate.policy.depth_range: training` to take the depths from its training \
+                 frames",
+                policy.sampler.depth_offsets_m,
+                lo * 1e3,
+                hi * 1e3,
+                closing.join(" or ")
+            ),
+        ))
+    }
+}
+
+/// Depths tried within a hand-set range, and across the hand's whole reach for the remedy.
+const DEPTHS_TRIED: usize = 3;
+const REACH_STEPS: usize = 28;
+
+/// `n` evenly spread values from `lo` to `hi` (one, `lo`, where they are equal).
+fn spread(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    if hi <= lo {
+        return vec![lo];
+    }
+    (0..n)
+        .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+        .collect()
+}
+
+/// The runs of consecutive `values` that `keep` holds for, each as its first and last.
+fn runs(values: &[f64], keep: impl Fn(f64) -> bool) -> Vec<[f64; 2]> {
+    let mut runs: Vec<[f64; 2]> = Vec::new();
+    let mut open = false;
+    for &v in values {
+        let kept = keep(v);
+        match (kept, open) {
+            (true, true) => runs.last_mut().expect("an open run")[1] = v,
+            (true, false) => runs.push([v, v]),
+            (false, _) => {}
+        }
+        open = kept;
+    }
+    runs
 }
 
 /// Whether the part's centre of mass at every corner of the placement region is in the
@@ -358,4 +455,22 @@ fn in_view(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn depths_spread_over_a_range_and_closing_ones_group_into_runs() {
+        assert_eq!(spread(0.0, 0.002, 3), [0.0, 0.001, 0.002]);
+        assert_eq!(spread(0.003, 0.003, 3), [0.003]);
+        let values = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        assert_eq!(
+            runs(&values, |v| v != 3.0 && v != 4.0),
+            [[1.0, 2.0], [5.0, 6.0]]
+        );
+        assert_eq!(runs(&values, |v| v == 4.0), [[4.0, 4.0]]);
+        assert!(runs(&values, |_| false).is_empty());
+    }
 }
