@@ -223,7 +223,7 @@ fn the_episodes_chain_every_steps_trials_in_assembly_order() {
         table.contains("| **the assembly** (every step, in order) |"),
         "{table}"
     );
-    for c in Criterion::ALL {
+    for c in Criterion::all() {
         assert!(table.contains(&format!("({}) |", c.name())), "{table}");
     }
     assert!(
@@ -461,7 +461,7 @@ fn a_sweep_of_an_assembly_reports_every_step_and_the_whole_assembly() {
             ))
             .summaries()
             .unwrap();
-            let g = &own[0].summary.rates(Criterion::Geometric);
+            let g = &own[0].summary.rates(Criterion::GEOMETRIC);
             for (measure, rate) in [("task", &g.task), ("pick", &g.pick), ("place", &g.place)] {
                 assert_eq!(
                     row(step, "geometric", measure),

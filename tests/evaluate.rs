@@ -43,12 +43,12 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         // The physical criterion asks more: it never passes where the geometric one fails.
         for (physical, geometric) in [
             (
-                t.verdict(Criterion::Physical).pick,
-                t.verdict(Criterion::Geometric).pick,
+                t.verdict(Criterion::PHYSICAL).pick,
+                t.verdict(Criterion::GEOMETRIC).pick,
             ),
             (
-                t.verdict(Criterion::Physical).place,
-                t.verdict(Criterion::Geometric).place,
+                t.verdict(Criterion::PHYSICAL).place,
+                t.verdict(Criterion::GEOMETRIC).place,
             ),
         ] {
             assert!(!physical || geometric, "{t:?}");
@@ -56,14 +56,14 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         // The dynamic criterion is judged on every trial; where the robot cannot move it
         // fails where the geometric check stopped.
         let (dynamic, geometric) = (
-            t.verdict(Criterion::Dynamic),
-            t.verdict(Criterion::Geometric),
+            t.verdict(Criterion::DYNAMIC),
+            t.verdict(Criterion::GEOMETRIC),
         );
-        assert!(t.verdicts.contains_key(&Criterion::Dynamic), "{t:?}");
+        assert!(t.verdicts.contains_key(&Criterion::DYNAMIC), "{t:?}");
         if !geometric.place {
             assert_eq!(dynamic, geometric);
         }
-        match t.verdict(Criterion::Geometric).failed {
+        match t.verdict(Criterion::GEOMETRIC).failed {
             Some(Step::PLAN) => assert!(t.grasp.is_none()),
             failed => {
                 let tcp = t.t_world_tcp.as_ref().expect("a planned grasp has a pose");
@@ -73,10 +73,10 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
                 assert!(p.x > 0.35 && p.x < 0.65 && p.y.abs() < 0.15, "{p:?}");
                 assert!(p.z > 0.0 && p.z < 0.05, "{p:?}");
                 assert_eq!(
-                    t.verdict(Criterion::Geometric).pick,
+                    t.verdict(Criterion::GEOMETRIC).pick,
                     failed.is_none_or(|s| !s.is_pick())
                 );
-                assert_eq!(t.verdict(Criterion::Geometric).place, failed.is_none());
+                assert_eq!(t.verdict(Criterion::GEOMETRIC).place, failed.is_none());
                 let picture = EvaluationOutput::at(&evaluation_dir).trial_picture(t.frame);
                 assert!(picture.is_file(), "{}", picture.display());
                 assert!(t.quality.is_some_and(|q| (0.0..=1.0).contains(&q)));
@@ -86,8 +86,8 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
     let tables = std::fs::read_to_string(reports.join("peg/tables.md")).unwrap();
     assert!(tables.contains("### Two frames"), "{tables}");
     let (g, p) = (
-        &record.summary.rates(Criterion::Geometric),
-        &record.summary.rates(Criterion::Physical),
+        &record.summary.rates(Criterion::GEOMETRIC),
+        &record.summary.rates(Criterion::PHYSICAL),
     );
     assert!(
         tables.contains(&format!(

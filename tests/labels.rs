@@ -100,7 +100,7 @@ fn checked_labels_are_the_evaluations_verdict_on_every_datapoint() {
             let label = dataset.labels[13 * i + j];
             assert_eq!(
                 label,
-                judged.verdict(Criterion::Physical).place,
+                judged.verdict(Criterion::PHYSICAL).place,
                 "grasp {i}, turned {offset} deg"
             );
             // A positive holds: the hand closed there keeps the part.

@@ -82,7 +82,7 @@ fn the_tiny_evaluation_is_recorded_trial_by_trial_and_reads_back() {
         // foxglove.Log's levels: 2 info, 3 warning.
         assert_eq!(
             r["level"],
-            if trial.verdict(Criterion::Geometric).place {
+            if trial.verdict(Criterion::GEOMETRIC).place {
                 2
             } else {
                 3
@@ -91,7 +91,7 @@ fn the_tiny_evaluation_is_recorded_trial_by_trial_and_reads_back() {
         let annotations = r["counts"]["/camera/annotations"].as_u64().unwrap_or(0);
         assert_eq!(annotations, u64::from(trial.grasp.is_some()));
         let waypoints = r["waypoints"].as_u64().unwrap() as usize;
-        if trial.verdict(Criterion::Geometric).place {
+        if trial.verdict(Criterion::GEOMETRIC).place {
             assert_eq!(waypoints, placed_waypoints(), "{r}");
         } else {
             assert!(waypoints < placed_waypoints(), "{r}");
@@ -192,7 +192,7 @@ fn an_empty_set_and_a_trial_without_a_plan_record_validly() {
     assert_eq!(found["trials"], serde_json::json!([]));
 
     let unplanned = dir.join("unplanned.mcap");
-    let trial = Trial::unplanned(7, &Criterion::ALL);
+    let trial = Trial::unplanned(7, &Criterion::all());
     let mut recorder = Recorder::create(&unplanned, setup(&k, &solid, &gripper, &arm)).unwrap();
     let depth = vec![0.7f32; 48];
     recorder

@@ -147,8 +147,8 @@ fn judged(labels: &[&GraspRecord], friction: f64) -> Vec<(GraspRecord, Verdict, 
                 .unwrap();
             (
                 (*g).clone(),
-                j.verdict(Criterion::Geometric).clone(),
-                j.verdict(Criterion::Physical).clone(),
+                j.verdict(Criterion::GEOMETRIC).clone(),
+                j.verdict(Criterion::PHYSICAL).clone(),
             )
         })
         .collect()

@@ -66,7 +66,7 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     let counts = csv_counts(&std::fs::read_to_string(page_dir.join("sweep.csv")).unwrap());
     assert_eq!(
         counts.len(),
-        2 * Criterion::ALL.len() * 3,
+        2 * Criterion::all().len() * 3,
         "2 variants x every criterion x 3 measures"
     );
     for iterations in [1, 2] {
@@ -75,7 +75,10 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
         let entries = ReportOutput::at(&out).summaries().unwrap();
         assert_eq!(entries.len(), 1);
         let e = &entries[0];
-        for (criterion, rates) in Criterion::ALL.map(|c| (c.name(), e.summary.rates(c))) {
+        for (criterion, rates) in Criterion::all()
+            .into_iter()
+            .map(|c| (c.name(), e.summary.rates(c)))
+        {
             for (measure, rate) in [
                 ("task", &rates.task),
                 ("pick", &rates.pick),
@@ -137,8 +140,8 @@ fn a_two_by_two_sweep_page_reads_at_1400_px() {
     let summary = |geometric: usize, physical: usize, n: usize| Summary {
         frames: n,
         rates: [
-            (Criterion::Geometric, rates(geometric, n)),
-            (Criterion::Physical, rates(physical, n)),
+            (Criterion::GEOMETRIC, rates(geometric, n)),
+            (Criterion::PHYSICAL, rates(physical, n)),
         ]
         .into(),
         quality: None,

@@ -3,26 +3,31 @@
 //! robot never moves, and the trial fails where the geometric check stopped.
 
 use anyhow::Result;
-use parry3d_f64::math::Pose3;
 
-use super::{HeldStep, Step, TrialStep, Verdict};
-use crate::dynamics::{self, DynamicsSpec, PartBody, Phase, Sample};
-use crate::grasp::gripper::Gripper;
+use super::criterion::{Criterion, Grasp, Judge, Judgement};
+use super::{Evaluator, HeldStep, Step, TrialStep, Verdict, Verdicts};
+use crate::dynamics::{self, DynamicsSpec, PartBody, Phase};
 use crate::robot::pick_place::PickPlaceStep;
-use crate::scene::Scene;
 
-/// The part, the hand and the trial's two scenes.
-pub struct Setup<'a> {
-    pub part: &'a PartBody,
-    pub gripper: &'a Gripper,
-    pub pick: &'a Scene,
-    pub place: &'a Scene,
-}
+pub struct Dynamic;
 
-/// A trial under the dynamic criterion, and the bodies over time where it was simulated.
-pub struct Judged {
-    pub verdict: Verdict,
-    pub samples: Vec<Sample>,
+impl Judge for Dynamic {
+    fn criterion(&self) -> Criterion {
+        Criterion::DYNAMIC
+    }
+
+    fn applies(&self, evaluator: &Evaluator) -> bool {
+        evaluator.dynamics.is_some()
+    }
+
+    fn judge(&self, grasp: &Grasp, before: &Verdicts) -> Result<Judgement> {
+        let (spec, part) = grasp
+            .on
+            .evaluator
+            .dynamics
+            .expect("judged only where it applies");
+        judge(spec, part, grasp, &before[&Criterion::GEOMETRIC])
+    }
 }
 
 /// The step a failing phase of the protocol counts as: the close and the lift are the trial's
@@ -38,27 +43,25 @@ pub fn step(phase: Phase) -> Step {
     }
 }
 
-/// The grasp T_object_tcp judged dynamically, after its geometric verdict.
-pub fn judge(
+/// The grasp judged dynamically, after its geometric verdict.
+fn judge(
     spec: &DynamicsSpec,
-    setup: &Setup,
-    t_object_tcp: &Pose3,
+    part: &PartBody,
+    grasp: &Grasp,
     geometric: &Verdict,
-) -> Result<Judged> {
+) -> Result<Judgement> {
     if !geometric.place {
-        return Ok(Judged {
-            verdict: geometric.clone(),
-            samples: Vec::new(),
-        });
+        return Ok(geometric.clone().into());
     }
+    let (pick, place) = (grasp.on.pick, grasp.on.evaluator.place);
     let trial = dynamics::Trial {
-        part: setup.part,
-        t_world_object_pick: setup.pick.t_world_object,
-        t_world_tcp: setup.pick.t_world_object * *t_object_tcp,
-        opening: setup.gripper.opening,
-        t_world_object_place: setup.place.t_world_object,
-        t_world_tcp_place: setup.place.t_world_object * *t_object_tcp,
-        obstacles: &setup.place.obstacles,
+        part,
+        t_world_object_pick: pick.t_world_object,
+        t_world_tcp: pick.t_world_object * *grasp.t_object_tcp,
+        opening: grasp.on.evaluator.gripper.opening,
+        t_world_object_place: place.t_world_object,
+        t_world_tcp_place: place.t_world_object * *grasp.t_object_tcp,
+        obstacles: &place.obstacles,
     };
     let outcome = dynamics::simulate(spec, &trial)?;
     let verdict = match outcome.failure {
@@ -77,7 +80,7 @@ pub fn judge(
             reason: Some(f.reason),
         },
     };
-    Ok(Judged {
+    Ok(Judgement {
         verdict,
         samples: outcome.samples,
     })

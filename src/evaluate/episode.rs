@@ -105,7 +105,10 @@ mod tests {
             quality: None,
             t_world_tcp: None,
             width: None,
-            verdicts: Criterion::ALL.map(|c| (c, verdict.clone())).into(),
+            verdicts: Criterion::all()
+                .into_iter()
+                .map(|c| (c, verdict.clone()))
+                .collect(),
         }
     }
 
@@ -125,7 +128,7 @@ mod tests {
                 vec![trial(1000, true), trial(1001, true), trial(1002, true)],
             ),
         ];
-        let e = episodes(&steps, Criterion::Geometric).unwrap();
+        let e = episodes(&steps, Criterion::GEOMETRIC).unwrap();
         assert_eq!(e.assembly.successes, 1);
         assert_eq!(e.assembly.trials, 3);
         let placed: Vec<usize> = e.episodes.iter().map(|x| x.placed).collect();
@@ -140,6 +143,6 @@ mod tests {
             steps[0].clone(),
             ("peg".to_string(), vec![trial(1000, true)]),
         ];
-        assert!(episodes(&short, Criterion::Geometric).is_err());
+        assert!(episodes(&short, Criterion::GEOMETRIC).is_err());
     }
 }

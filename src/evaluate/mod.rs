@@ -1,11 +1,8 @@
-//! Whether a planned grasp does the assembly step, judged by each criterion of
-//! [`Criterion::ALL`]:
+//! Whether a planned grasp does the assembly step, judged by each registered criterion
+//! ([`criterion`]: a criterion is data, a name with a judge behind it):
 //!
-//! - **geometric**, the paper's criterion (MoveIt Task Constructor on geometry alone): the
-//!   pick-and-place check with the part attached where the pads stop, the hand allowed to
-//!   touch the part at the grasp; no holding test;
-//! - **physical**: the same, after the hand, closed at the grasp, holds the part (its approach
-//!   clear of the part and the table, both pads on the part, force closure at the friction);
+//! - **geometric** and **physical** ([`geometric`]): the paper's robot check on geometry
+//!   alone, and the same after the closed hand holds the part;
 //! - **dynamic** ([`dynamic`]): where the robot can move as the geometric check planned, the
 //!   pick, the carry and the insertion simulated with contacts.
 //!
@@ -13,8 +10,12 @@
 //! summary hold their criteria as data (a map by criterion), so that every table, sheet and
 //! episode shows them all without code of its own per criterion.
 
+pub mod criterion;
 pub mod dynamic;
 pub mod episode;
+pub mod geometric;
+
+pub use criterion::{Criterion, Grasp, Judge, Judgement, register};
 
 use std::collections::BTreeMap;
 
@@ -89,37 +90,6 @@ impl Step {
     }
 }
 
-/// The criteria a trial is judged by, in the order every table shows them.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Criterion {
-    /// The paper's: collisions and reachability only.
-    Geometric,
-    /// The geometric criterion after the closed hand holds the part.
-    Physical,
-    /// The pick, the carry and the insertion simulated with contacts.
-    Dynamic,
-}
-
-impl Criterion {
-    pub const ALL: [Criterion; 3] = [
-        Criterion::Geometric,
-        Criterion::Physical,
-        Criterion::Dynamic,
-    ];
-    /// The criterion closest to what a robot meets: an assembly's recorded episodes are the
-    /// robot's under it.
-    pub const EXECUTED: Criterion = Criterion::Dynamic;
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Criterion::Geometric => "geometric",
-            Criterion::Physical => "physical",
-            Criterion::Dynamic => "dynamic",
-        }
-    }
-}
-
 /// A trial's verdict under each criterion it was judged by.
 pub type Verdicts = BTreeMap<Criterion, Verdict>;
 
@@ -136,7 +106,7 @@ pub struct Verdict {
 }
 
 impl Verdict {
-    fn failed(step: Step, cause: String, reason: String) -> Verdict {
+    pub(crate) fn failed(step: Step, cause: String, reason: String) -> Verdict {
         Verdict {
             pick: false,
             place: false,
@@ -146,7 +116,7 @@ impl Verdict {
         }
     }
 
-    fn of(outcome: &PickPlaceOutcome) -> Verdict {
+    pub(crate) fn of(outcome: &PickPlaceOutcome) -> Verdict {
         let failure = outcome.failure();
         Verdict {
             pick: outcome.is_picked(),
@@ -291,36 +261,25 @@ impl OnFrame<'_> {
         self.evaluator.criteria()
     }
 
-    /// The grasp T_object_tcp under each criterion.
+    /// The grasp T_object_tcp under each criterion, judged in their order; the bodies over
+    /// time are the executed criterion's.
     pub fn judge(&self, t_object_tcp: &Pose3) -> Result<Judged> {
         let width = self.sampler.jaw_width(t_object_tcp);
         let (outcome, motion) = self.check.check_with_motion(t_object_tcp, width);
-        let geometric = Verdict::of(&outcome);
-        let physical = match self.sampler.close(t_object_tcp) {
-            // Held: the pads stop where `jaw_width` found them, so the robot check is the same.
-            Ok(_) => geometric.clone(),
-            Err(failure) => Verdict::failed(Step::CLOSE, failure.cause(), failure.to_string()),
+        let grasp = Grasp {
+            t_object_tcp,
+            width,
+            outcome: &outcome,
+            on: self,
         };
-        let mut verdicts = Verdicts::from([
-            (Criterion::Geometric, geometric),
-            (Criterion::Physical, physical),
-        ]);
+        let mut verdicts = Verdicts::new();
         let mut simulated = Vec::new();
-        if let Some((spec, part)) = self.evaluator.dynamics {
-            let e = self.evaluator;
-            let judged = dynamic::judge(
-                spec,
-                &dynamic::Setup {
-                    part,
-                    gripper: e.gripper,
-                    pick: self.pick,
-                    place: e.place,
-                },
-                t_object_tcp,
-                &verdicts[&Criterion::Geometric],
-            )?;
-            verdicts.insert(Criterion::Dynamic, judged.verdict);
-            simulated = judged.samples;
+        for judge in self.evaluator.judges() {
+            let judged = judge.judge(&grasp, &verdicts)?;
+            if judge.criterion() == Criterion::EXECUTED {
+                simulated = judged.samples;
+            }
+            verdicts.insert(judge.criterion(), judged.verdict);
         }
         Ok(Judged {
             width,
@@ -343,12 +302,17 @@ impl OnFrame<'_> {
 }
 
 impl<'a> Evaluator<'a> {
-    /// The criteria it judges by, in [`Criterion::ALL`]'s order.
-    pub fn criteria(&self) -> Vec<Criterion> {
-        Criterion::ALL
+    /// The registered judges that apply to it, in their order.
+    fn judges(&self) -> Vec<&'static dyn Judge> {
+        criterion::judges()
             .into_iter()
-            .filter(|c| *c != Criterion::Dynamic || self.dynamics.is_some())
+            .filter(|j| j.applies(self))
             .collect()
+    }
+
+    /// The criteria it judges by, in their order.
+    pub fn criteria(&self) -> Vec<Criterion> {
+        self.judges().iter().map(|j| j.criterion()).collect()
     }
 
     /// The judge of grasps on the part lying in `pick` (the table and the part at its
@@ -524,7 +488,7 @@ fn disagreements(
     let refining: Vec<Criterion> = criteria
         .iter()
         .copied()
-        .filter(|&c| c != Criterion::Geometric)
+        .filter(|&c| c != Criterion::GEOMETRIC)
         .collect();
     let mut out = BTreeMap::new();
     for t in trials {
@@ -607,8 +571,8 @@ mod tests {
             t_world_tcp: None,
             width: None,
             verdicts: Verdicts::from([
-                (Criterion::Geometric, geometric),
-                (Criterion::Physical, physical),
+                (Criterion::GEOMETRIC, geometric),
+                (Criterion::PHYSICAL, physical),
             ]),
         }
     }
@@ -624,11 +588,11 @@ mod tests {
             trial(ok.clone(), ok.clone()),
         ];
         let s = summarise(&trials);
-        let g = s.rates(Criterion::Geometric);
+        let g = s.rates(Criterion::GEOMETRIC);
         assert_eq!((g.task.successes, g.task.trials), (3, 4));
         assert_eq!((g.pick.successes, g.pick.trials), (4, 4));
         assert_eq!((g.place.successes, g.place.trials), (3, 4));
-        let p = s.rates(Criterion::Physical);
+        let p = s.rates(Criterion::PHYSICAL);
         assert_eq!((p.task.successes, p.pick.successes), (2, 3));
         assert_eq!((p.place.successes, p.place.trials), (2, 3));
         assert_eq!(p.failures[&Step::CLOSE], 1);
@@ -645,9 +609,9 @@ mod tests {
         let not_held = verdict(false, false, Some(Step::CLOSE));
         let judged = |physical: &Verdict, dynamic: &Verdict| Trial {
             verdicts: Verdicts::from([
-                (Criterion::Geometric, ok.clone()),
-                (Criterion::Physical, physical.clone()),
-                (Criterion::Dynamic, dynamic.clone()),
+                (Criterion::GEOMETRIC, ok.clone()),
+                (Criterion::PHYSICAL, physical.clone()),
+                (Criterion::DYNAMIC, dynamic.clone()),
             ]),
             ..trial(ok.clone(), ok.clone())
         };

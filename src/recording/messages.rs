@@ -504,7 +504,7 @@ pub fn sim_scene(solid: &Solid, gripper: &Gripper, stamp: Timestamp) -> SceneUpd
 /// The trial's outcome after `source` (the model and the set): info when the geometric
 /// check placed the part, a warning otherwise.
 pub fn log_line(source: &str, trial: &Trial, stamp: Timestamp) -> Log {
-    let level = if trial.verdict(Criterion::Geometric).place {
+    let level = if trial.verdict(Criterion::GEOMETRIC).place {
         log::Level::Info
     } else {
         log::Level::Warning

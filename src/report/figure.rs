@@ -319,7 +319,7 @@ mod tests {
         };
         let tile = trial_tile(
             &frame,
-            &crate::evaluate::Trial::unplanned(1003, &crate::evaluate::Criterion::ALL),
+            &crate::evaluate::Trial::unplanned(1003, &crate::evaluate::Criterion::all()),
             0.08,
         );
         assert_eq!((tile.width, tile.height), (TILE * ZOOM, TILE * ZOOM));

@@ -55,7 +55,7 @@ pub fn markdown(tables: &[Table]) -> String {
 ",
             t.title
         );
-        let others = &Criterion::ALL[1..];
+        let others = &Criterion::all()[1..];
         let _ = writeln!(
             out,
             "| Model | Success Rate (Task) | Success Rate (Pick) | Success Rate (Place) | {}\
@@ -67,7 +67,7 @@ pub fn markdown(tables: &[Table]) -> String {
             "---|".repeat(others.len())
         );
         for row in &t.rows {
-            let g = row.summary.rates(Criterion::Geometric);
+            let g = row.summary.rates(Criterion::GEOMETRIC);
             let paper = row.paper.map_or_else(
                 || "-".to_string(),
                 |p| format!("{:.2} / {:.2} / {:.2}", p.task, p.pick, p.place),
@@ -88,7 +88,7 @@ pub fn markdown(tables: &[Table]) -> String {
         out.push_str("\nWhy the trials failed (trials per step and cause):\n\n");
         out.push_str("| Model | Criterion | Failures |\n|---|---|---|\n");
         for row in &t.rows {
-            for criterion in Criterion::ALL {
+            for criterion in Criterion::all() {
                 let _ = writeln!(
                     out,
                     "| {} | {} | {} |",
@@ -221,7 +221,7 @@ pub(crate) const RATE_COLUMNS: [&str; 7] = [
 /// A summary's rates as CSV fields, one record per criterion and measure (task, pick, place).
 pub(crate) fn rate_fields(summary: &Summary) -> Vec<[String; 7]> {
     let mut records = Vec::new();
-    for criterion in Criterion::ALL {
+    for criterion in Criterion::all() {
         let r = summary.rates(criterion);
         for (measure, rate) in [("task", &r.task), ("pick", &r.pick), ("place", &r.place)] {
             records.push(rate_record(criterion, measure, rate));
@@ -300,9 +300,9 @@ mod tests {
                     width: None,
                     // The dynamic criterion as the physical one here.
                     verdicts: crate::evaluate::Verdicts::from([
-                        (Criterion::Geometric, geometric),
-                        (Criterion::Dynamic, physical.clone()),
-                        (Criterion::Physical, physical),
+                        (Criterion::GEOMETRIC, geometric),
+                        (Criterion::DYNAMIC, physical.clone()),
+                        (Criterion::PHYSICAL, physical),
                     ]),
                 }
             })

@@ -173,7 +173,7 @@ impl Stage for EpisodesStage {
                             .map(|dir| EvaluationOutput::at(dir).recording())
                     })
                     .collect::<Result<_>>()?;
-                for criterion in Criterion::ALL {
+                for criterion in Criterion::all() {
                     let alone = trials
                         .iter()
                         .map(|(step, t)| {
@@ -250,7 +250,7 @@ fn cell(r: &Rate) -> String {
 /// built), a column per model and criterion; where the episodes stopped below.
 fn table(entries: &[EpisodesEntry], models: &[Titled], sets: &[Titled]) -> String {
     let mut md = String::new();
-    let criteria = Criterion::ALL;
+    let criteria = Criterion::all();
     for s in sets {
         let of = |m: &Titled, c: Criterion| {
             entries
@@ -262,7 +262,7 @@ fn table(entries: &[EpisodesEntry], models: &[Titled], sets: &[Titled]) -> Strin
         let mut head = "| task success |".to_string();
         let mut rule = "|---|".to_string();
         for m in models {
-            for c in criteria {
+            for &c in &criteria {
                 let _ = write!(head, " {} ({}) |", m.title, c.name());
                 rule.push_str("---|");
             }
@@ -272,7 +272,7 @@ fn table(entries: &[EpisodesEntry], models: &[Titled], sets: &[Titled]) -> Strin
         for (i, (step, _)) in steps.iter().enumerate() {
             let mut row = format!("| step {}: {step}, alone |", i + 1);
             for m in models {
-                for c in criteria {
+                for &c in &criteria {
                     let _ = write!(row, " {} |", cell(&of(m, c).alone[i].1));
                 }
             }
@@ -280,13 +280,13 @@ fn table(entries: &[EpisodesEntry], models: &[Titled], sets: &[Titled]) -> Strin
         }
         let mut row = "| **the assembly** (every step, in order) |".to_string();
         for m in models {
-            for c in criteria {
+            for &c in &criteria {
                 let _ = write!(row, " **{}** |", cell(&of(m, c).episodes.assembly));
             }
         }
         let _ = writeln!(md, "{row}\n");
         for m in models {
-            for c in criteria {
+            for &c in &criteria {
                 let stops: Vec<String> = of(m, c)
                     .episodes
                     .failed_at

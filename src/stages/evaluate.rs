@@ -19,7 +19,7 @@ use crate::artifact::Record;
 use crate::dynamics::{DynamicsSpec, PartBody, Sample};
 use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
-use crate::evaluate::{Evaluator, Frame, Rate, Rates, Summary, Trial, summarise};
+use crate::evaluate::{Evaluator, Frame, Rate, Rates, Summary, Trial, criterion, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::PlansOutput;
@@ -244,6 +244,10 @@ struct EvaluateParams<'a> {
     place: &'a SceneSpec,
     robot: &'a RobotSpec,
     dynamics: &'a DynamicsSpec,
+    /// Criteria registered beyond the built-in ones (`evaluate::register`), which the trials
+    /// then hold too; absent (keys as before) without.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    criteria: Vec<&'static str>,
 }
 
 impl Produces for EvaluateStage {
@@ -282,6 +286,7 @@ impl Stage for EvaluateStage {
             place: &self.place,
             robot: &self.robot,
             dynamics: &self.dynamics,
+            criteria: criterion::registered_beyond_built_in(),
         })
     }
     fn inputs(&self) -> Vec<Input> {

@@ -97,7 +97,7 @@ fn assembly_rows(entries: &[EpisodesEntry], e: &SweepEpisodes) -> Result<Vec<Row
                 set: set.title.clone(),
                 model: model.title.clone(),
                 outcome: Outcome::Assemblies(
-                    Criterion::ALL
+                    Criterion::all()
                         .into_iter()
                         .map(|c| Ok((c, rate(set, model, c)?)))
                         .collect::<Result<_>>()?,

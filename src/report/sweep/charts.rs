@@ -57,7 +57,7 @@ struct Measured<'a> {
     setting: Vec<(usize, &'a Json)>,
     set: &'a str,
     model: &'a str,
-    /// In [`Criterion::ALL`]'s order.
+    /// In [`Criterion::all`]'s order.
     task: Vec<Rate>,
     /// The rows pooled, so that a shared evaluation counts once.
     rows: Vec<&'a Row>,
@@ -77,7 +77,10 @@ fn measured(variants: &[VariantResult]) -> Vec<Measured<'_>> {
             .map(|(i, (_, x))| (i, x))
             .collect();
         for r in &b.rows {
-            let task: Vec<Rate> = Criterion::ALL.iter().map(|&c| *r.outcome.task(c)).collect();
+            let task: Vec<Rate> = Criterion::all()
+                .iter()
+                .map(|&c| *r.outcome.task(c))
+                .collect();
             let same = out
                 .iter_mut()
                 .find(|m| m.setting == setting && m.set == r.set_name && m.model == r.model_name);
@@ -158,7 +161,7 @@ pub fn charts(variants: &[VariantResult]) -> Vec<(String, Figure)> {
                     lines.push((
                         m.model,
                         rest,
-                        vec![Vec::new(); sets.len() * Criterion::ALL.len()],
+                        vec![Vec::new(); sets.len() * Criterion::all().len()],
                     ));
                     lines.len() - 1
                 }
@@ -196,7 +199,7 @@ pub fn charts(variants: &[VariantResult]) -> Vec<(String, Figure)> {
             }
         }
         let mut panels = Vec::new();
-        for (c, criterion) in Criterion::ALL.iter().enumerate() {
+        for (c, criterion) in Criterion::all().iter().enumerate() {
             for (s, set) in sets.iter().enumerate() {
                 panels.push(Panel {
                     title: format!("{set}, {}", criterion.name()),
@@ -242,7 +245,7 @@ pub fn charts(variants: &[VariantResult]) -> Vec<(String, Figure)> {
                         .map(|m| m.task[c].rate)
                 };
                 let mut panels = Vec::new();
-                for (c, criterion) in Criterion::ALL.iter().enumerate() {
+                for (c, criterion) in Criterion::all().iter().enumerate() {
                     for set in &sets {
                         panels.push(Panel {
                             title: format!("{set}, {}", criterion.name()),

@@ -103,7 +103,7 @@ impl Outcome {
     fn fields(&self) -> Vec<[String; 7]> {
         match self {
             Outcome::Trials(s) => rate_fields(s),
-            Outcome::Assemblies(_) => Criterion::ALL
+            Outcome::Assemblies(_) => Criterion::all()
                 .iter()
                 .map(|&c| rate_record(c, "task", self.task(c)))
                 .collect(),
@@ -115,7 +115,11 @@ impl Outcome {
 /// under every criterion, then the pick and the place under the paper's.
 pub(super) fn variant_header() -> Vec<String> {
     let mut header = vec!["Set".to_string(), "Model".to_string()];
-    header.extend(Criterion::ALL.iter().map(|c| format!("Task, {}", c.name())));
+    header.extend(
+        Criterion::all()
+            .iter()
+            .map(|c| format!("Task, {}", c.name())),
+    );
     header.extend([
         "Pick, geometric".to_string(),
         "Place, geometric".to_string(),
@@ -126,8 +130,8 @@ pub(super) fn variant_header() -> Vec<String> {
 /// A row's cells under [`variant_header`].
 pub(super) fn variant_cells(r: &Row) -> Vec<String> {
     let mut cells = vec![r.set.clone(), r.model.clone()];
-    cells.extend(Criterion::ALL.iter().map(|&c| cell(r.outcome.task(c))));
-    cells.extend(r.outcome.pick_place_cells(Criterion::Geometric));
+    cells.extend(Criterion::all().iter().map(|&c| cell(r.outcome.task(c))));
+    cells.extend(r.outcome.pick_place_cells(Criterion::GEOMETRIC));
     cells
 }
 
@@ -176,7 +180,7 @@ pub struct Pooled {
     pub set: String,
     pub model: String,
     pub replicates: usize,
-    /// Per criterion, in [`Criterion::ALL`]'s order: the task rate over every replicate's
+    /// Per criterion, in [`Criterion::all`]'s order: the task rate over every replicate's
     /// trials, and the lowest and highest replicate's rate.
     pub task: Vec<(Rate, [f64; 2])>,
 }
@@ -223,7 +227,7 @@ pub fn pooled(variants: &[VariantResult]) -> Vec<Pooled> {
             set: first.set.clone(),
             model: first.model.clone(),
             replicates: rows.len(),
-            task: Criterion::ALL
+            task: Criterion::all()
                 .iter()
                 .map(|&c| {
                     let each: Vec<&Rate> = rows.iter().map(|r| r.outcome.task(c)).collect();
@@ -250,7 +254,7 @@ fn pooled_table(pooled: &[Pooled]) -> (Vec<String>, Vec<Vec<String>>) {
         .map(|p| p.setting.iter().map(|(k, _)| k.clone()).collect())
         .unwrap_or_default();
     header.extend(["Set", "Model", "Replicates"].map(String::from));
-    for c in Criterion::ALL {
+    for c in Criterion::all() {
         header.push(format!("Task, {}, pooled", c.name()));
         header.push(format!("Replicates' {} range", c.name()));
     }
@@ -437,9 +441,9 @@ mod tests {
     #[test]
     fn an_assembly_counts_as_one_variant_and_its_whole_row_has_no_pick_or_place() {
         let whole = Outcome::Assemblies(BTreeMap::from([
-            (Criterion::Geometric, Rate::new(3, 20)),
-            (Criterion::Physical, Rate::new(1, 20)),
-            (Criterion::Dynamic, Rate::new(0, 20)),
+            (Criterion::GEOMETRIC, Rate::new(3, 20)),
+            (Criterion::PHYSICAL, Rate::new(1, 20)),
+            (Criterion::DYNAMIC, Rate::new(0, 20)),
         ]));
         let variants = [
             assembly_row(64, "block", Some(Outcome::Trials(summary(10, 10, 20)))),
@@ -472,8 +476,8 @@ mod tests {
                 "e@2[crop_size=64],64,the assembly,Same camera,Fine-tuned,dynamic,task,0,20,0.0000,0.0000,0.1611",
             ]
         );
-        assert_eq!(whole.task(Criterion::Physical).successes, 1);
-        assert!(whole.pick_place(Criterion::Geometric).is_none());
+        assert_eq!(whole.task(Criterion::PHYSICAL).successes, 1);
+        assert!(whole.pick_place(Criterion::GEOMETRIC).is_none());
     }
 
     #[test]
