@@ -392,15 +392,7 @@ fn a_cad_exports_order_is_checked_against_its_folder() {
 #[test]
 fn a_sweep_of_an_assembly_reports_every_step_and_the_whole_assembly() {
     let cache = common::scratch("assembly-sweep");
-    let sets = [
-        "finetune=null",
-        "label.compare_isolated=false",
-        "evaluate.models=[{name: base, title: Tiny base, model: {folder: tests/fixtures/tiny-gqcnn}, crop_size: 64}]",
-        "evaluate.sets=[{name: tiny, camera: train, frames: 2, first_frame: 1000}]",
-        "evaluate.policy.seed_samples=40",
-        "evaluate.policy.samples_per_iteration=10",
-        "sweep={grid: {evaluate.policy.iterations: [1, 2]}}",
-    ];
+    let sets = common::ASSEMBLY_SWEEP;
     let (dag, report) = common::run_file(Path::new(FILE), &sets, &cache);
     assert!(report.ok(), "{:?}", report.outcomes);
     let page = common::out_dir(&cache, &dag, "assembly/sweep-report");

@@ -39,18 +39,6 @@ impl Judge for Narrow {
     }
 }
 
-/// The assembly's three steps, evaluated on two frames by the tiny base, swept over the
-/// policy's iterations: trials, reports, episodes and the sweep's page in one run.
-const SETS: [&str; 7] = [
-    "finetune=null",
-    "label.compare_isolated=false",
-    "evaluate.models=[{name: base, title: Tiny base, model: {folder: tests/fixtures/tiny-gqcnn}, crop_size: 64}]",
-    "evaluate.sets=[{name: tiny, camera: train, frames: 2, first_frame: 1000}]",
-    "evaluate.policy.seed_samples=40",
-    "evaluate.policy.samples_per_iteration=10",
-    "sweep={grid: {evaluate.policy.iterations: [1, 2]}}",
-];
-
 fn read(dir: &Path, file: &str) -> String {
     std::fs::read_to_string(dir.join(file))
         .unwrap_or_else(|e| panic!("{}: {e}", dir.join(file).display()))
@@ -71,7 +59,7 @@ fn logs(recording: &Path) -> Vec<String> {
 fn a_registered_judge_is_judged_on_every_trial_and_shown_by_every_output() {
     let file = Path::new("experiments/assembly.yaml");
     let cache = common::scratch("criteria");
-    let (dag, before) = common::run_file(file, &SETS, &cache);
+    let (dag, before) = common::run_file(file, &common::ASSEMBLY_SWEEP, &cache);
     assert!(before.ok(), "{:?}", before.outcomes);
     let out = |dag: &orchestrate::engine::Dag, label: &str| common::out_dir(&cache, dag, label);
     let evaluations: Vec<String> = dag
@@ -98,7 +86,7 @@ fn a_registered_judge_is_judged_on_every_trial_and_shown_by_every_output() {
 
     orchestrate::evaluate::register(&Narrow);
     assert_eq!(Criterion::all().last(), Some(&NARROW));
-    let (dag, after) = common::run_file(file, &SETS, &cache);
+    let (dag, after) = common::run_file(file, &common::ASSEMBLY_SWEEP, &cache);
     assert!(after.ok(), "{:?}", after.outcomes);
     let rebuilt: BTreeSet<&str> = dag
         .graph

@@ -18,6 +18,20 @@ use orchestrate::stages::{AssemblyPipeline, Experiment};
 
 #[allow(dead_code)] // Used by `run_file`, which not every test binary uses.
 
+/// `experiments/assembly.yaml`'s three steps, evaluated on two frames by the tiny base,
+/// swept over the policy's iterations: trials, reports, episodes and a sweep's page in one
+/// small run.
+#[allow(dead_code)] // Only the assembly's and the criteria's tests sweep it.
+pub const ASSEMBLY_SWEEP: [&str; 7] = [
+    "finetune=null",
+    "label.compare_isolated=false",
+    "evaluate.models=[{name: base, title: Tiny base, model: {folder: tests/fixtures/tiny-gqcnn}, crop_size: 64}]",
+    "evaluate.sets=[{name: tiny, camera: train, frames: 2, first_frame: 1000}]",
+    "evaluate.policy.seed_samples=40",
+    "evaluate.policy.samples_per_iteration=10",
+    "sweep={grid: {evaluate.policy.iterations: [1, 2]}}",
+];
+
 /// `file` with `--set`s as the binary's pipeline loads it.
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn load(
