@@ -26,6 +26,14 @@ const OWNERS: &[(&str, &str)] = &[
     ("\"evaluation.json\"", "src/stages/evaluate.rs"),
     ("\"episodes.json\"", "src/stages/episodes.rs"),
     ("\"episodes.md\"", "src/stages/episodes.rs"),
+    ("\"isolation.json\"", "src/stages/isolation.rs"),
+    ("\"sheet.png\"", "src/stages/evaluate.rs"),
+    ("\"trials.mcap\"", "src/stages/evaluate.rs"),
+    ("\"tables.md\"", "src/stages/report.rs"),
+    ("\"tables.csv\"", "src/stages/report.rs"),
+    ("\"summary.json\"", "src/stages/report.rs"),
+    ("\"sweep.md\"", "src/report/sweep/mod.rs"),
+    ("\"sweep.csv\"", "src/report/sweep/mod.rs"),
 ];
 
 /// Folder names that output types join on: spelled out, they would bypass them.

@@ -396,7 +396,7 @@ fn a_sweep_of_an_assembly_reports_every_step_and_the_whole_assembly() {
     let (dag, report) = common::run_file(Path::new(FILE), &sets, &cache);
     assert!(report.ok(), "{:?}", report.outcomes);
     let page = common::out_dir(&cache, &dag, "assembly/sweep-report");
-    let csv = std::fs::read_to_string(page.join("sweep.csv")).unwrap();
+    let csv = std::fs::read_to_string(page.join(orchestrate::report::sweep::CSV)).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     assert_eq!(
         header[..7],
@@ -481,7 +481,7 @@ fn a_sweep_of_an_assembly_reports_every_step_and_the_whole_assembly() {
             "{csv}"
         );
     }
-    let md = std::fs::read_to_string(page.join("sweep.md")).unwrap();
+    let md = std::fs::read_to_string(page.join(orchestrate::report::sweep::MARKDOWN)).unwrap();
     assert!(
         md.contains("| 1 | the assembly | tiny | Tiny base |") && md.contains("| - | - |"),
         "{md}"

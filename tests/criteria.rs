@@ -9,7 +9,8 @@ use std::path::Path;
 use orchestrate::engine::Output;
 use orchestrate::engine::scheduler::Outcome;
 use orchestrate::evaluate::{Criterion, Grasp, Judge, Judgement, Step, Verdict, Verdicts};
-use orchestrate::stages::{EpisodesOutput, EvaluationOutput};
+use orchestrate::report::sweep;
+use orchestrate::stages::{EpisodesOutput, EvaluationOutput, ReportOutput};
 
 mod common;
 
@@ -39,9 +40,8 @@ impl Judge for Narrow {
     }
 }
 
-fn read(dir: &Path, file: &str) -> String {
-    std::fs::read_to_string(dir.join(file))
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.join(file).display()))
+fn read(file: &Path) -> String {
+    std::fs::read_to_string(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()))
 }
 
 /// The messages on `/log` in a recording.
@@ -77,11 +77,11 @@ fn a_registered_judge_is_judged_on_every_trial_and_shown_by_every_output() {
     let variant = "assembly[iterations=1]";
     let report_label = format!("{variant}@block/report");
     let sweep_label = "assembly/sweep-report";
-    for (label, file) in [
-        (report_label.as_str(), "tables.md"),
-        (sweep_label, "sweep.md"),
-    ] {
-        assert!(!read(&out(&dag, label), file).contains("narrow"), "{label}");
+    let tables = ReportOutput::at(&out(&dag, &report_label)).tables_file();
+    let sweep_md = out(&dag, sweep_label).join(sweep::MARKDOWN);
+    for file in [tables, sweep_md] {
+        let text = std::fs::read_to_string(&file).unwrap();
+        assert!(!text.contains("narrow"), "{}", file.display());
     }
 
     orchestrate::evaluate::register(&Narrow);
@@ -122,11 +122,11 @@ fn a_registered_judge_is_judged_on_every_trial_and_shown_by_every_output() {
             "{label}'s recording: {logs:?}"
         );
     }
-    let report = out(&dag, &report_label);
-    assert!(read(&report, "tables.md").contains("Task, narrow"));
-    assert!(read(&report, "tables.md").contains("| Tiny base | narrow |"));
-    assert!(read(&report, "tables.csv").contains(",narrow,task,"));
-    assert!(read(&report, "index.html").contains("Task, narrow"));
+    let report = ReportOutput::at(&out(&dag, &report_label));
+    assert!(read(&report.tables_file()).contains("Task, narrow"));
+    assert!(read(&report.tables_file()).contains("| Tiny base | narrow |"));
+    assert!(read(&report.csv_file()).contains(",narrow,task,"));
+    assert!(read(&report.page_file()).contains("Task, narrow"));
 
     let episodes = EpisodesOutput::at(&out(&dag, &format!("{variant}/episodes")));
     assert!(
@@ -140,10 +140,10 @@ fn a_registered_judge_is_judged_on_every_trial_and_shown_by_every_output() {
     assert!(episodes.table().unwrap().contains("(narrow) |"));
 
     let sweep = out(&dag, sweep_label);
-    for page in ["sweep.md", "index.html"] {
-        assert!(read(&sweep, page).contains("Task, narrow"), "{page}");
+    for page in [sweep::MARKDOWN, sweep::HTML] {
+        assert!(read(&sweep.join(page)).contains("Task, narrow"), "{page}");
     }
-    assert!(read(&sweep, "sweep.csv").contains(",narrow,task,"));
+    assert!(read(&sweep.join(sweep::CSV)).contains(",narrow,task,"));
     let plots: Vec<String> = std::fs::read_dir(sweep.join("plots"))
         .unwrap()
         .map(|e| e.unwrap().path())

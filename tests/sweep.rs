@@ -7,6 +7,7 @@ use std::process::{Command, ExitCode};
 
 use orchestrate::engine::Output;
 use orchestrate::evaluate::Criterion;
+use orchestrate::report::sweep;
 use orchestrate::stages::ReportOutput;
 
 mod common;
@@ -49,7 +50,7 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     );
     assert_eq!(cli(&cache, &reports, BOTH, "run"), ExitCode::SUCCESS);
     let page_dir = reports.join("peg");
-    for f in ["sweep.md", "sweep.csv", "index.html"] {
+    for f in [sweep::MARKDOWN, sweep::CSV, sweep::HTML] {
         assert!(page_dir.join(f).is_file(), "{f}");
     }
     for ext in ["svg", "png"] {
@@ -63,7 +64,7 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     let dag = common::load(Path::new("experiments/peg.yaml"), &sets, &files)
         .unwrap()
         .dag;
-    let counts = csv_counts(&std::fs::read_to_string(page_dir.join("sweep.csv")).unwrap());
+    let counts = csv_counts(&std::fs::read_to_string(page_dir.join(sweep::CSV)).unwrap());
     assert_eq!(
         counts.len(),
         2 * Criterion::all().len() * 3,

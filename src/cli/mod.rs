@@ -274,31 +274,23 @@ impl Global {
         let mut words = vec![
             "orchestrate".to_string(),
             command.to_string(),
-            shell_word(&file.display().to_string()),
+            crate::slurm::shell_word(&file.display().to_string()),
         ];
         for (flag, dir, default) in [
             ("--cache", &self.cache, "cache"),
             ("--reports", &self.reports, "reports"),
         ] {
             if dir.as_path() != std::path::Path::new(default) {
-                words.extend([flag.to_string(), shell_word(&dir.display().to_string())]);
+                words.extend([
+                    flag.to_string(),
+                    crate::slurm::shell_word(&dir.display().to_string()),
+                ]);
             }
         }
         for set in &self.set_args {
-            words.extend(["--set".to_string(), shell_word(set)]);
+            words.extend(["--set".to_string(), crate::slurm::shell_word(set)]);
         }
         words.join(" ")
-    }
-}
-
-/// `word` as a POSIX shell reads it back: as it is when nothing in it is special, else in
-/// single quotes.
-fn shell_word(word: &str) -> String {
-    let plain = |c: char| c.is_ascii_alphanumeric() || "_-./=:,@+%".contains(c);
-    if !word.is_empty() && word.chars().all(plain) {
-        word.to_string()
-    } else {
-        format!("'{}'", word.replace('\'', r"'\''"))
     }
 }
 

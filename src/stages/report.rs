@@ -54,6 +54,19 @@ impl ReportOutput {
         Self::SUMMARY.read(&self.dir)
     }
 
+    /// The tables in Markdown, `tables.csv` beside them, and the page for a browser.
+    pub fn tables_file(&self) -> PathBuf {
+        self.dir.join(Self::TABLES_MD)
+    }
+
+    pub fn csv_file(&self) -> PathBuf {
+        self.dir.join(Self::TABLES_CSV)
+    }
+
+    pub fn page_file(&self) -> PathBuf {
+        self.dir.join(Self::PAGE)
+    }
+
     /// The contact sheet of a model on a set.
     pub fn sheet_file(&self, model: &str, set: &str) -> PathBuf {
         self.dir.join(Self::sheet(model, set))
