@@ -10,6 +10,7 @@ pub mod evaluate;
 pub mod grasp;
 pub mod load;
 pub mod model;
+pub mod numerics;
 pub mod policy;
 pub mod random;
 pub mod recording;
@@ -21,6 +22,7 @@ pub mod service;
 pub mod slurm;
 pub mod spec;
 pub mod stages;
+pub mod stats;
 
 /// The command line, with a pipeline's stages: what `main` runs (with [`stages::AssemblyPipeline`]), and
 /// what the engine's tests and benches run with stages of their own.

@@ -12,7 +12,17 @@ use orchestrate::stages::AssemblyPipeline;
 mod elf;
 use elf::{names_libtorch, needed_libraries};
 
-/// The code of every file of the engine core, without comments and unit tests.
+/// A file's code without its comments and unit tests.
+fn code_of(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let code = text.split("#[cfg(test)]").next().unwrap();
+    code.lines()
+        .filter(|l| !l.trim_start().starts_with("//"))
+        .map(|l| format!("{l}\n"))
+        .collect()
+}
+
+/// The code of every file of the engine core.
 fn engine_code() -> Vec<(String, String)> {
     let mut files: Vec<_> = std::fs::read_dir("src/engine")
         .unwrap()
@@ -21,17 +31,56 @@ fn engine_code() -> Vec<(String, String)> {
     files.sort();
     files
         .into_iter()
-        .map(|path| {
-            let text = std::fs::read_to_string(&path).unwrap();
-            let code = text.split("#[cfg(test)]").next().unwrap();
-            let code: String = code
-                .lines()
-                .filter(|l| !l.trim_start().starts_with("//"))
-                .map(|l| format!("{l}\n"))
-                .collect();
-            (path.display().to_string(), code)
-        })
+        .map(|path| (path.display().to_string(), code_of(&path)))
         .collect()
+}
+
+/// Every `.rs` file under `path` (itself, if a file).
+fn rust_files(path: &Path, out: &mut Vec<std::path::PathBuf>) {
+    if path.is_dir() {
+        for entry in std::fs::read_dir(path).unwrap() {
+            rust_files(&entry.unwrap().path(), out);
+        }
+    } else if path.extension().is_some_and(|e| e == "rs") {
+        out.push(path.to_path_buf());
+    }
+}
+
+/// Layers, not a web: of the crate's top-level modules, no two use each other (a type both
+/// need lives below both: `stats::Rate`, `numerics::Mode`, `render::frames::Jaw`), so that
+/// each can become a crate of its own.
+#[test]
+fn no_two_modules_import_each_other() {
+    use std::collections::{BTreeMap, BTreeSet};
+    let mut uses: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for entry in std::fs::read_dir("src").unwrap() {
+        let path = entry.unwrap().path();
+        let module = path.file_stem().unwrap().to_string_lossy().into_owned();
+        let mut files = Vec::new();
+        rust_files(&path, &mut files);
+        for file in files {
+            let code = code_of(&file);
+            for (at, _) in code.match_indices("crate::") {
+                let name: String = code[at + 7..]
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
+                if name != module {
+                    uses.entry(module.clone()).or_default().insert(name);
+                }
+            }
+        }
+    }
+    let mut both = Vec::new();
+    for (a, used) in &uses {
+        for b in used {
+            if a < b && uses.get(b).is_some_and(|u| u.contains(a)) {
+                both.push(format!("{a} <-> {b}"));
+            }
+        }
+    }
+    assert!(uses.len() > 15, "{uses:?}");
+    assert!(both.is_empty(), "modules that use each other: {both:?}");
 }
 
 #[test]

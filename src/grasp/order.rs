@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::record::{GraspRecord, Labels};
-use crate::evaluate::Rate;
+use crate::stats::Rate;
 
 /// Two labellings of one set of pick grasps compared.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

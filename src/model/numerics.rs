@@ -27,19 +27,7 @@ use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
 use super::device::{DeviceSetting, driver_present};
-
-/// The `numerics` setting of a training (`train.numerics`) or a policy (`policy.numerics`).
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, schemars::JsonSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum Mode {
-    /// Bit for bit the same bytes on every x86-64 machine with AVX2 and at any `-j`.
-    #[default]
-    Exact,
-    /// Whatever this machine does fastest; the key names the machine's class.
-    Fast,
-}
+pub use crate::numerics::Mode;
 
 /// Intra-op threads of every exact-mode libtorch stage: part of the recipe, so that a 16-core
 /// node splits its sums as a 2-core laptop does. Two is what this project's machines have.

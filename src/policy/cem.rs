@@ -30,7 +30,7 @@ use super::sampler::{self, DepthView, SamplerSpec};
 use super::table::ObjectsSpec;
 use super::{Approach, ImageGrasp};
 use crate::grasp::gripper::{MAX_OPENING, TCP_DEPTH_REACH};
-use crate::model::numerics::Mode;
+use crate::numerics::Mode;
 use crate::random::gaussian;
 use crate::render::camera::Intrinsics;
 use crate::spec::invalid::{Checked, at_least, expect, positive};

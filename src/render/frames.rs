@@ -244,14 +244,22 @@ pub fn write_closeup(path: &Path, frame: &Frame, grasps: &[Grasp2d]) -> Result<(
     write_rgb_png(path, image.width, image.height, &image.rgb)
 }
 
-/// A depth image in grey (nearer is lighter, 0 black) with `grasp` drawn as a jaw `width_px`
-/// wide: what `orchestrate grasp --draw` writes.
+/// A planar grasp's jaw on an image: its centre, the jaw axis' angle from the image's u axis
+/// (rad) and how wide it opens (px).
+pub struct Jaw {
+    pub centre_px: [f64; 2],
+    pub angle: f64,
+    pub width_px: f64,
+}
+
+/// A depth image in grey (nearer is lighter, 0 black) with `jaw` drawn on it: what
+/// `orchestrate grasp --draw` writes.
 pub fn write_depth_with_grasp(
     path: &Path,
     width: usize,
     height: usize,
     depth: &[f32],
-    grasp: Option<(&crate::policy::ImageGrasp, f64)>,
+    jaw: Option<&Jaw>,
 ) -> Result<()> {
     let seen = depth.iter().copied().filter(|&d| d > 0.0);
     let (near, far) = seen.fold((f32::INFINITY, 0.0f32), |(n, f), d| (n.min(d), f.max(d)));
@@ -267,13 +275,11 @@ pub fn write_depth_with_grasp(
         })
         .collect();
     let mut image = Rgb::grey(width, height, &shade);
-    if let Some((g, width_px)) = grasp {
-        let (c, s) = (g.angle.cos(), g.angle.sin());
-        let half = (width_px / 2.0).max(4.0);
-        let (a, b) = (
-            (g.u - c * half, g.v - s * half),
-            (g.u + c * half, g.v + s * half),
-        );
+    if let Some(jaw) = jaw {
+        let (c, s) = (jaw.angle.cos(), jaw.angle.sin());
+        let half = (jaw.width_px / 2.0).max(4.0);
+        let [u, v] = jaw.centre_px;
+        let (a, b) = ((u - c * half, v - s * half), (u + c * half, v + s * half));
         image.jaw(a, b, (c, s), 4.0, [40, 220, 40]);
     }
     write_rgb_png(path, width, height, &image.rgb)

@@ -23,10 +23,10 @@ use serde::{Deserialize, Serialize};
 use crate::grasp::record::PoseRecord;
 use crate::model::numerics::Numerics;
 use crate::model::planner::{Frame, Planner};
-use crate::policy::ImageGrasp;
 use crate::policy::cem::PolicySpec;
 use crate::policy::sampler::DepthView;
 use crate::render::camera::Intrinsics;
+use crate::render::frames::Jaw;
 pub use answer::Answer;
 pub use request::{Decoded, Problem, Request};
 
@@ -132,17 +132,17 @@ impl GraspJob {
         let frame = service.settings().decode(&self.request)?;
         let answer = service.answer(&frame)?;
         if let Some(path) = &self.draw {
-            let grasp = answer
-                .grasp
-                .as_ref()
-                .map(|g| ImageGrasp::new(g.center_px[0], g.center_px[1], g.angle, g.depth));
-            let width_px = answer.grasp.as_ref().map_or(0.0, |g| g.width_px);
+            let jaw = answer.grasp.as_ref().map(|g| Jaw {
+                centre_px: g.center_px,
+                angle: g.angle,
+                width_px: g.width_px,
+            });
             crate::render::frames::write_depth_with_grasp(
                 path,
                 frame.width,
                 frame.height,
                 &frame.depth,
-                grasp.as_ref().map(|g| (g, width_px)),
+                jaw.as_ref(),
             )?;
         }
         std::fs::write(&self.out, serde_json::to_vec_pretty(&answer)?)
