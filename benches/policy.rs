@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use orchestrate::dataset::crop::{DepthImage, grasp_crop};
 use orchestrate::model::Gqcnn;
-use orchestrate::model::job::SCORING_BATCH;
+use orchestrate::model::planner::SCORING_BATCH;
 use orchestrate::policy::ImageGrasp;
 use orchestrate::policy::cem::{PolicySpec, plan};
 use orchestrate::policy::hand::HandSpec;

@@ -83,6 +83,61 @@ fn no_two_modules_import_each_other() {
     assert!(both.is_empty(), "modules that use each other: {both:?}");
 }
 
+/// The same one level down: of the files of a module's folder, no two use each other through
+/// `super::` (a shared item lives in the folder's `mod.rs`, or in one of the two).
+#[test]
+fn no_two_sibling_modules_import_each_other() {
+    use std::collections::BTreeSet;
+    let mut dirs = Vec::new();
+    let mut files = Vec::new();
+    rust_files(Path::new("src"), &mut files);
+    for f in &files {
+        let dir = f.parent().unwrap().to_path_buf();
+        if !dirs.contains(&dir) {
+            dirs.push(dir);
+        }
+    }
+    let mut both = Vec::new();
+    for dir in dirs {
+        let siblings: Vec<(String, String)> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "rs") && !p.ends_with("mod.rs"))
+            .map(|p| {
+                (
+                    p.file_stem().unwrap().to_string_lossy().into_owned(),
+                    code_of(&p),
+                )
+            })
+            .collect();
+        // `super::name` or a name in a group, `super::{a, name, ...}`.
+        let uses = |code: &str, name: &str| {
+            let word = |rest: &str| !rest.starts_with(|c: char| c.is_alphanumeric() || c == '_');
+            let direct = code
+                .match_indices(&format!("super::{name}"))
+                .any(|(at, m)| word(&code[at + m.len()..]));
+            let grouped = code.match_indices("super::{").any(|(at, m)| {
+                let group = &code[at + m.len()..];
+                let group = &group[..group.find('}').unwrap_or(group.len())];
+                group.split(',').any(|item| item.trim() == name)
+            });
+            direct || grouped
+        };
+        let mut seen = BTreeSet::new();
+        for (a, code_a) in &siblings {
+            for (b, code_b) in &siblings {
+                if a < b && uses(code_a, b) && uses(code_b, a) && seen.insert((a, b)) {
+                    both.push(format!("{}: {a} <-> {b}", dir.display()));
+                }
+            }
+        }
+    }
+    assert!(
+        both.is_empty(),
+        "sibling modules that use each other: {both:?}"
+    );
+}
+
 #[test]
 fn the_engine_core_imports_only_itself() {
     // did_you_mean is a string utility the target and input errors share with the spec's.

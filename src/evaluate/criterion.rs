@@ -1,5 +1,5 @@
 //! The criteria as data: a criterion is a name with a [`Judge`] behind it, registered once in
-//! [`JUDGES`]; trials and summaries hold their verdicts in maps by criterion, and every table,
+//! [`JUDGES`](super::JUDGES); trials and summaries hold their verdicts in maps by criterion, and every table,
 //! plot, sheet, sweep and episode iterates [`Criterion::all`], so a new criterion is its judge's
 //! module and one line in that list. A judge from outside the crate (a test's, a study's)
 //! joins with [`register`].
@@ -11,17 +11,9 @@ use anyhow::Result;
 use parry3d_f64::math::Pose3;
 use serde::{Deserialize, Serialize};
 
-use super::{Evaluator, OnFrame, Verdict, Verdicts, dynamic, geometric};
+use super::{Evaluator, JUDGES, OnFrame, Verdict, Verdicts};
 use crate::dynamics::Sample;
 use crate::robot::pick_place::PickPlaceOutcome;
-
-/// Every built-in criterion's judge, in the order tables show them. Each judges after those
-/// before it (a judge may refine an earlier verdict), so the paper's comes first.
-const JUDGES: [&dyn Judge; 3] = [
-    &geometric::Geometric,
-    &geometric::Physical,
-    &dynamic::Dynamic,
-];
 
 /// A way of judging a trial, by its name: the key in `trials.json` and `summary.json`, the word
 /// after "Task, " in the tables. Criteria order as their judges are registered.

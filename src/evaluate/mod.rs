@@ -18,6 +18,15 @@ pub mod geometric;
 pub use crate::stats::Rate;
 pub use criterion::{Criterion, Grasp, Judge, Judgement, register};
 
+/// Every built-in criterion's judge, in the order tables show them: a new criterion is its
+/// judge's module and a line here. Each judges after those before it (a judge may refine an
+/// earlier verdict), so the paper's comes first.
+const JUDGES: [&dyn Judge; 3] = [
+    &geometric::Geometric,
+    &geometric::Physical,
+    &dynamic::Dynamic,
+];
+
 use std::collections::BTreeMap;
 
 use anyhow::Result;

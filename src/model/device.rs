@@ -12,7 +12,13 @@ use std::sync::OnceLock;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-use super::numerics::Device;
+/// Where the work runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Device {
+    Cpu,
+    Cuda,
+}
 
 /// The `device` of the training settings. It enters a stage's key through the numerics class
 /// it resolves to (`model::numerics`): exact numerics run on the CPU whatever it says.

@@ -23,10 +23,6 @@ use crate::render::camera::Intrinsics;
 use crate::render::depth::TABLE_ID;
 use crate::render::frames::read_gray_png;
 
-/// Candidates per forward pass when planning: on 2 cores, batches of 16-32 crops ran 25% faster
-/// than one of 400 (`cargo bench --bench policy`).
-pub const SCORING_BATCH: usize = 32;
-
 /// The output folder of a training job (finetune, pretrain): the model folder `model/` and the
 /// learning curves `curves.json`; a pretraining adds the optimiser's state
 /// `optimizer.safetensors`, from which the next one resumes. The only code that knows those

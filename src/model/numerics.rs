@@ -26,7 +26,7 @@ use std::collections::BTreeSet;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-use super::device::{DeviceSetting, driver_present};
+use super::device::{Device, DeviceSetting, driver_present};
 pub use crate::numerics::Mode;
 
 /// Intra-op threads of every exact-mode libtorch stage: part of the recipe, so that a 16-core
@@ -113,14 +113,6 @@ pub enum Precision {
     Fp32,
     /// bfloat16 convolutions (oneDNN's AMX or AVX512-BF16 kernels), fp32 everywhere else.
     Bf16,
-}
-
-/// Where the work runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Device {
-    Cpu,
-    Cuda,
 }
 
 /// The numerics class a libtorch stage runs under: with the recipe, everything that decides

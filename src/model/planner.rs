@@ -8,7 +8,6 @@ use anyhow::{Context, Result};
 use parry3d_f64::math::Pose3;
 use rand::SeedableRng as _;
 
-use super::job::SCORING_BATCH;
 use super::net::Gqcnn;
 use super::numerics::Numerics;
 use crate::dataset::crop::{DepthImage, grasp_crop};
@@ -18,6 +17,10 @@ use crate::policy::table;
 use crate::policy::{Approach, ImageGrasp, Table};
 use crate::render::camera::Intrinsics;
 use crate::render::frames::frame_rng;
+
+/// Candidates per forward pass when planning: on 2 cores, batches of 16-32 crops ran 25% faster
+/// than one of 400 (`cargo bench --bench policy`).
+pub const SCORING_BATCH: usize = 32;
 
 /// A depth frame to plan on.
 pub struct Frame<'a> {

@@ -1,6 +1,29 @@
 use std::fmt;
+use std::sync::Arc;
 
-use super::tree::Origin;
+/// Where a node was written: a file (or a command-line argument) and a 1-based line and column.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Origin {
+    pub source: Arc<str>,
+    pub line: u32,
+    pub column: u32,
+}
+
+impl Origin {
+    pub fn new(source: &Arc<str>, line: u32, column: u32) -> Self {
+        Origin {
+            source: Arc::clone(source),
+            line,
+            column,
+        }
+    }
+}
+
+impl fmt::Display for Origin {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}", self.source, self.line, self.column)
+    }
+}
 
 /// An error in an experiment file or a `--set` argument.
 ///

@@ -3,8 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
+use super::error::Origin;
 use super::error::SpecError;
-use super::tree::{Node, Origin, Value, merge, parse_file};
+use super::tree::{Node, Value, merge, parse_file};
 
 pub const INCLUDE_KEY: &str = "include";
 

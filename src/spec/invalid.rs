@@ -152,7 +152,7 @@ pub fn locate(tree: &Node, invalid: &Invalid) -> SpecError {
 }
 
 /// The origin of the first value within `node` that `--set` gave, if `node` is not one itself.
-fn given_on_the_command_line(node: &Node) -> Option<&super::tree::Origin> {
+fn given_on_the_command_line(node: &Node) -> Option<&super::error::Origin> {
     let from_set = |n: &Node| n.origin.source.starts_with(super::overrides::SET_SOURCE);
     if from_set(node) {
         return None;

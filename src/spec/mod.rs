@@ -20,11 +20,12 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer, Serialize};
 
+pub use error::Origin;
 pub use error::{SpecError, did_you_mean};
 pub use invalid::{Checked, Invalid, locate};
 pub use overrides::{Override, parse_set};
 pub use sweep::BASE_VARIANT;
-pub use tree::{Node, Origin, Value};
+pub use tree::{Node, Value};
 
 /// One variant of an experiment, typed, with the tree it was read from (to locate the errors
 /// of later checks).

@@ -2,9 +2,10 @@
 
 use std::sync::Arc;
 
+use super::error::Origin;
 use super::error::SpecError;
 use super::include::join;
-use super::tree::{Entry, Node, Origin, Value, parse};
+use super::tree::{Entry, Node, Value, parse};
 
 /// What the origin of a value given with `--set` names as its source, before its index.
 pub const SET_SOURCE: &str = "--set #";

@@ -3,8 +3,7 @@
 
 use serde_json::Value as Json;
 
-use super::page::slug;
-use super::{Curve, REPLICATE, Row, VariantResult, axes, same_trials, value_text};
+use super::{Curve, REPLICATE, Row, VariantResult, axes, same_trials, slug, value_text};
 use crate::evaluate::{Criterion, Rate};
 use crate::report::plot::{Figure, Panel, PanelKind, Series};
 

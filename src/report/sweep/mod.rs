@@ -143,6 +143,23 @@ fn axes(variants: &[VariantResult]) -> Vec<&str> {
         .unwrap_or_default()
 }
 
+/// A file-name-safe form of a key or title.
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect::<String>()
+        .split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
 fn value_text(v: &Json) -> String {
     match v {
         Json::String(s) => s.clone(),
