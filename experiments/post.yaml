@@ -13,6 +13,12 @@ part:
   parts:
     - shape: {box: {size: [0.10, 0.0127, 0.0127]}}
 
+# Picked standing on its end (stable pose 4, `orchestrate poses` lists the others), where the
+# camera sees it as a square: turned by 90 degrees about the table normal a grasp is the same
+# grasp. Lying on a face (`most_probable`) a turned grasp is another grasp.
+pick:
+  resting: {stable: 4}
+
 # Standing in the hole (its axis along the world's z), 30 mm of it above the block.
 place:
   part_pose: {position: [0.5, 0.3, 0.15], rpy_deg: [0, -90, 0]}
