@@ -532,6 +532,43 @@ fn a_scene_that_keeps_no_grasp_fails_its_sample_stage_with_the_counts() {
     let pick = dag.by_label("peg/sample.pick").unwrap();
     let store = engine::Store::open(&cache).unwrap();
     assert!(!store.contains(&dag.task(pick).key));
+    // `show` says what failed, and the end of its log.
+    let show = || {
+        let out = common::server::orchestrate(&cache, &[])
+            .args(["show", "peg/sample.pick"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{out:?}");
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let shown = show();
+    for part in [
+        "peg/sample.pick FAILED (key ",
+        "scene `pick` kept no grasp",
+        "log.txt (its last ",
+    ] {
+        assert!(shown.contains(part), "{part:?} in {shown}");
+    }
+    assert!(
+        shown
+            .lines()
+            .any(|l| l.starts_with("  | ") && l.contains("failed after ")),
+        "{shown}"
+    );
+    // Built since, it is the build that `show` shows.
+    let (_, report) = common::run_targets(
+        Path::new("experiments/peg.yaml"),
+        &["finetune=null", "evaluate=null"],
+        &cache,
+        2,
+        &["peg/sample.pick"],
+    );
+    assert!(report.ok(), "{:?}", report.outcomes);
+    let shown = show();
+    assert!(
+        !shown.contains("FAILED") && shown.starts_with("peg/sample.pick (sample v"),
+        "{shown}"
+    );
     let _ = std::fs::remove_dir_all(&cache);
 }
 

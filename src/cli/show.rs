@@ -3,20 +3,57 @@
 use anyhow::{Context as _, Result};
 
 use super::Global;
+use crate::engine::trace::FailureTrace;
 use crate::engine::{Pipeline, Store};
+
+/// How much of a failed build's log `show` prints.
+const LOG_TAIL_LINES: usize = 20;
+
+/// A failed build: its error, and the end of its log where the staging folder still holds it.
+fn print_failure(f: &FailureTrace) {
+    println!("{} FAILED (key {})\n  {}", f.label, f.key.hex(), f.error);
+    match std::fs::read_to_string(&f.log) {
+        Ok(log) => {
+            let lines: Vec<&str> = log.lines().collect();
+            let tail = &lines[lines.len().saturating_sub(LOG_TAIL_LINES)..];
+            println!(
+                "log:      {} (its last {} lines)",
+                f.log.display(),
+                tail.len()
+            );
+            for line in tail {
+                println!("  | {line}");
+            }
+        }
+        Err(_) => println!(
+            "log:      {} is gone (the key was rebuilt since, or `gc` removed it)",
+            f.log.display()
+        ),
+    }
+}
 
 pub(super) fn show<P: Pipeline>(pipeline: &P, global: &Global, key: &str) -> Result<()> {
     let store = Store::open(&global.cache)?;
     let key = if key.chars().all(|c| c.is_ascii_hexdigit()) {
         store.resolve_prefix(key)?
     } else {
-        store.last_key(key).with_context(|| {
-            format!(
+        let failed = store.last_failure(key);
+        if let Some(f) = &failed {
+            print_failure(f);
+        }
+        match (store.last_key(key), failed) {
+            (Some(built), Some(_)) => {
+                println!("\nthe last build of `{key}` that succeeded, under another key:\n");
+                built
+            }
+            (Some(built), None) => built,
+            (None, Some(_)) => return Ok(()),
+            (None, None) => anyhow::bail!(
                 "no artifact was built for `{key}` in {} (give a stage instance's label as \
                  `plan` prints it, or a key)",
                 store.root().display()
-            )
-        })?
+            ),
+        }
     };
     let manifest = store.manifest(&key)?;
     println!(

@@ -581,8 +581,10 @@ fn build(
     let cpu_seconds = own_cpu + ctx.child_cpu_seconds();
     if let Err(e) = result {
         ctx.log(format!("failed after {seconds:.3} s: {e:#}"));
+        let error = format!("{e:#}");
+        store.record_failure(&task.labels, &task.key, &error, &log_path)?;
         return Ok(Outcome::Failed {
-            error: format!("{e:#}"),
+            error,
             log: Some(log_path),
         });
     }

@@ -6,6 +6,7 @@
 //!   staging/<key>/        an artifact being built; renamed into objects/ when complete
 //!   locks/<key>.lock      flock(2) held while a key is being built
 //!   traces/<label>.json   the last key built for each stage instance (for `plan`'s reasons)
+//!   traces/<label>.failed.json  its last failed build, until one succeeds (for `show`)
 //!   files.json            the file-hash memo
 //! ```
 //! The rename from `staging/` is atomic, so an artifact is either complete or absent; a run
@@ -19,7 +20,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 
 use super::key::Key;
-use super::trace::{LabelTrace, Manifest};
+use super::trace::{FailureTrace, LabelTrace, Manifest};
 use serde_json::Value as Json;
 
 pub const MANIFEST: &str = "manifest.json";
@@ -179,8 +180,43 @@ impl Store {
                 seconds: Some(manifest.seconds),
             };
             write_atomically(&self.trace_path(label), &serde_json::to_vec(&trace)?)?;
+            match fs::remove_file(self.failure_path(label)) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e)?,
+                _ => {}
+            }
         }
         Ok(())
+    }
+
+    /// Keeps what a failed build of `key` said, for each of its labels, until one builds.
+    pub fn record_failure(
+        &self,
+        labels: &[String],
+        key: &Key,
+        error: &str,
+        log: &Path,
+    ) -> Result<()> {
+        for label in labels {
+            let trace = FailureTrace {
+                label: label.clone(),
+                key: *key,
+                error: error.to_string(),
+                log: log.to_path_buf(),
+            };
+            write_atomically(&self.failure_path(label), &serde_json::to_vec(&trace)?)?;
+        }
+        Ok(())
+    }
+
+    /// The last failed build of a stage instance label since its last successful one.
+    pub fn last_failure(&self, label: &str) -> Option<FailureTrace> {
+        let bytes = fs::read(self.failure_path(label)).ok()?;
+        let trace: FailureTrace = serde_json::from_slice(&bytes).ok()?;
+        (trace.label == label).then_some(trace)
+    }
+
+    fn failure_path(&self, label: &str) -> PathBuf {
+        self.trace_path(label).with_extension("failed.json")
     }
 
     pub fn manifest(&self, key: &Key) -> Result<Manifest> {

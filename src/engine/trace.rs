@@ -57,6 +57,18 @@ pub struct LabelTrace {
     pub seconds: Option<f64>,
 }
 
+/// The last build of a label that failed, kept until one succeeds: what `show` says of a stage
+/// that has no artifact.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct FailureTrace {
+    pub label: String,
+    pub key: Key,
+    pub error: String,
+    /// Its log, in the staging folder the failure left behind (until the next build of the key
+    /// or `gc` removes it).
+    pub log: std::path::PathBuf,
+}
+
 /// This machine's name, asked once per process.
 pub fn hostname() -> String {
     static NAME: std::sync::OnceLock<String> = std::sync::OnceLock::new();
