@@ -144,10 +144,7 @@ impl Events {
         self.last = Some(now);
         let done = ((p.epoch - 1) * p.steps + p.step) as u64;
         let total = (p.epochs * p.steps) as u64;
-        let status = format!(
-            "epoch {}/{} loss {:.4} {:.0} samples/s",
-            p.epoch, p.epochs, p.loss, p.samples_per_s
-        );
+        let status = p.status();
         self.emit(done, total, &status);
         if epoch_done {
             eprintln!("{status}");

@@ -17,6 +17,17 @@ pub struct Progress {
     pub samples_per_s: f64,
 }
 
+impl Progress {
+    /// The line a progress bar and a stage's log show: the batch it is at, so that two updates
+    /// within an epoch do not read as the same epoch with two losses.
+    pub fn status(&self) -> String {
+        format!(
+            "epoch {}/{}, batch {}/{}: batch loss {:.4}, {:.0} samples/s",
+            self.epoch, self.epochs, self.step, self.steps, self.loss, self.samples_per_s
+        )
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpochRecord {
     pub epoch: usize,
@@ -71,4 +82,25 @@ pub struct Timings {
 pub struct Checkpoint {
     pub curves: Curves,
     pub optimizer: OptimizerState,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_progress_line_names_its_batch_within_the_epoch() {
+        let p = Progress {
+            epoch: 1,
+            epochs: 1,
+            step: 37,
+            steps: 92,
+            loss: 0.04519,
+            samples_per_s: 3104.4,
+        };
+        assert_eq!(
+            p.status(),
+            "epoch 1/1, batch 37/92: batch loss 0.0452, 3104 samples/s"
+        );
+    }
 }
