@@ -48,7 +48,10 @@ impl Criterion {
     /// Where it is registered; one read back from a file that no judge of this build names
     /// comes after every registered one.
     fn rank(self) -> usize {
-        judges()
+        // Read in place: every map by criterion compares through this.
+        REGISTRY
+            .read()
+            .expect("the judges' registry")
             .iter()
             .position(|j| j.criterion() == self)
             .unwrap_or(usize::MAX)

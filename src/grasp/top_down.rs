@@ -14,6 +14,7 @@ use parry3d_f64::math::{Mat3, Pose3, Rot3, Vector};
 
 use super::sampler::Sampler;
 use crate::scene::Solid;
+use crate::scene::solid::bounds;
 
 /// Jaw-line centres per side of the footprint's grid and jaw directions per half turn: 5 x 5 x
 /// 8 lines, enough to meet a part's graspable sections without making `check` slow.
@@ -114,16 +115,12 @@ impl<'a> TopDown<'a> {
 
 /// The part's bounding box in the world, from its hull.
 fn world_bounds(solid: &Solid, t_world_object: &Pose3) -> (Vector, Vector) {
-    solid.hull_points().iter().fold(
-        (
-            Vector::splat(f64::INFINITY),
-            Vector::splat(f64::NEG_INFINITY),
-        ),
-        |(lo, hi), p| {
-            let w = t_world_object.transform_point(*p);
-            (lo.min(w), hi.max(w))
-        },
-    )
+    let hull: Vec<Vector> = solid
+        .hull_points()
+        .iter()
+        .map(|p| t_world_object.transform_point(*p))
+        .collect();
+    bounds(&hull)
 }
 
 #[cfg(test)]

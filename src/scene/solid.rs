@@ -407,7 +407,8 @@ impl Solid {
     }
 }
 
-fn bounds(points: &[Vector]) -> (Vector, Vector) {
+/// The axis-aligned box of `points`, as (min, max).
+pub fn bounds(points: &[Vector]) -> (Vector, Vector) {
     points.iter().fold(
         (
             Vector::splat(f64::INFINITY),
