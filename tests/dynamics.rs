@@ -1,7 +1,8 @@
 //! The hand-made cases the contact simulation must get right, on the paper's peg
 //! (experiments/peg.yaml): a grasp across the thick part holds through every tug and the peg,
 //! aligned with its hole, goes in; without friction, or with too little grip, it slips; tilted
-//! 10 degrees it jams at the hole's edge.
+//! 10 degrees it jams at the hole's edge. And on a light part held at its end, the standing
+//! post (experiments/post.yaml): the 70 N squeeze must not let it creep in the fingers.
 
 use orchestrate::dynamics::{DynamicsSpec, Outcome, PartBody, Phase, Trial, simulate};
 use orchestrate::scene::{Scene, Solid};
@@ -17,7 +18,10 @@ struct Peg {
 }
 
 fn peg() -> Peg {
-    let exp = common::peg();
+    case(common::peg())
+}
+
+fn case(exp: orchestrate::stages::Experiment) -> Peg {
     let assembly = exp.assembly().unwrap().unwrap();
     let solid = assembly.part.solid().unwrap();
     Peg {
@@ -48,7 +52,10 @@ impl Peg {
     }
 
     fn trial(&self, t_world_tcp_place: Pose3) -> Trial<'_> {
-        let t_object_tcp = self.t_object_tcp();
+        self.trial_with(self.t_object_tcp(), t_world_tcp_place)
+    }
+
+    fn trial_with(&self, t_object_tcp: Pose3, t_world_tcp_place: Pose3) -> Trial<'_> {
         Trial {
             part: &self.body,
             t_world_object_pick: self.pick.t_world_object,
@@ -146,4 +153,39 @@ fn tilted_ten_degrees_the_peg_jams_at_the_holes_edge() {
         "{:?}",
         outcome.failure
     );
+}
+
+#[test]
+fn a_light_post_held_near_its_top_does_not_creep_in_the_fingers_and_goes_in() {
+    let post = case(common::experiment("experiments/post.yaml"));
+    // Standing on its end, grasped from above across a face, from 6 to 26 mm under its top
+    // (the fingers clear the fixture at the place).
+    let t = post.pick.t_world_object;
+    let top = t.translation + Vector::new(0.0, 0.0, 0.05);
+    let approach = Vector::new(0.0, 0.0, -1.0);
+    let closing = t.rotation * Vector::Y;
+    assert!(closing.z.abs() < 1e-6, "the post stands: {closing:?}");
+    for under_mm in [6.0, 10.0, 14.0, 18.0, 22.0, 26.0] {
+        let t_world_tcp = Pose3::from_parts(
+            top - Vector::new(0.0, 0.0, under_mm * 1e-3),
+            Rot3::from_mat3(&Matrix::from_cols(
+                closing.cross(approach),
+                closing,
+                approach,
+            )),
+        );
+        let t_object_tcp = t.inverse() * t_world_tcp;
+        let trial = post.trial_with(t_object_tcp, post.place.t_world_object * t_object_tcp);
+        let outcome = post.run(&DynamicsSpec::default(), &trial);
+        assert_eq!(
+            outcome.failure, None,
+            "{under_mm} mm: {:?}",
+            outcome.failure
+        );
+        let (moved, turned) = outcome.placed_error.unwrap();
+        assert!(
+            moved < 0.002 && turned < 2.0,
+            "{under_mm} mm: {moved} m, {turned} deg"
+        );
+    }
 }

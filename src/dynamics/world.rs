@@ -27,6 +27,11 @@ const OVERLAP_M: f64 = 0.001;
 /// Near-rigid contacts hold the squeeze to a fraction of a millimetre.
 const CONTACT_HZ: f64 = 1000.0;
 const SOLVER_ITERATIONS: usize = 8;
+/// A light part squeezed between 0.2 kg fingers creeps: rapier's single pass that pushes
+/// penetrations out per iteration moved a 20 g post standing in the fingers 5 mm down at the
+/// lift (tests/dynamics.rs). A second pass holds it within 0.2 mm for 1.5x the CPU time; 16
+/// iterations held it for 2x, a 480 Hz step for 2.5x.
+const STABILIZATION_ITERATIONS: usize = 2;
 /// The fingers' drive: each a stiff spring (N/m), critically damped for a finger's mass
 /// (N s/m), towards the gear's closure. The gear closes at the hand's speed (m/s) until the
 /// springs press with the grip force, then stops: the squeeze is a spring's, never a saturated
@@ -85,6 +90,7 @@ impl World {
         // hand carried away: it crept 2 mm in the fingers over the carry, enough to miss a
         // hole with a millimetre of clearance.
         p.contact_recycling = false;
+        p.num_internal_stabilization_iterations = STABILIZATION_ITERATIONS;
         let mu = spec.friction();
         let mut bodies = Vec::new();
         for o in trial.obstacles {

@@ -274,7 +274,8 @@ impl Stage for EvaluateStage {
         // 6: trial pictures zoomed twice, their verdicts spelt out; sheets 5 tiles wide.
         // 7: the dynamic criterion (each trial simulated with contacts, its bodies on their
         //    own topic of the recording); parry's math through libm.
-        7
+        // 8: the simulation's second stabilization pass (a light part no longer creeps).
+        8
     }
     fn params(&self) -> Json {
         to_params(&EvaluateParams {

@@ -140,7 +140,13 @@ pub const CUBE_MM: &str = "v 0 0 0\nv 40 0 0\nv 40 40 0\nv 0 40 0\nv 0 0 40\nv 4
 /// The paper's peg experiment as typed, read from `experiments/peg.yaml`.
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn peg() -> Experiment {
-    orchestrate::spec::load::<Experiment>(Path::new("experiments/peg.yaml"), &[]).unwrap()[0]
+    experiment("experiments/peg.yaml")
+}
+
+/// An experiment file's first experiment as typed.
+#[allow(dead_code)]
+pub fn experiment(file: &str) -> Experiment {
+    orchestrate::spec::load::<Experiment>(Path::new(file), &[]).unwrap()[0]
         .experiment
         .clone()
 }
