@@ -21,17 +21,19 @@ pub struct Loaded {
     pub executor: SlurmSpec,
 }
 
-/// The store, and the experiment's DAG with its files' content keys memoised there.
+/// The store, and the experiment's DAG with its files' content keys memoised there, its labels
+/// those of the named variant `variation` when there is one.
 pub fn open<P: Pipeline>(
     pipeline: &P,
     cache: &Path,
     file: &Path,
     sets: &[Override],
+    variation: Option<&str>,
     targets: &[String],
 ) -> Result<(Store, Loaded)> {
     let store = Store::open(cache)?;
     let files = FileHasher::open(store.file_memo_path());
-    let mut loaded = load(pipeline, file, sets, &files)?;
+    let mut loaded = load_variation(pipeline, file, sets, variation, &files)?;
     files.save()?;
     if !targets.is_empty() {
         loaded.dag = loaded
@@ -48,13 +50,101 @@ fn stem(file: &Path) -> String {
         .unwrap_or_else(|| "experiment".into())
 }
 
-/// The prefix of variant `name`'s instance labels: `peg`, `peg-crop-sweep[crop_size=64]`.
-pub fn variant_prefix(file: &Path, name: &str) -> String {
-    if name == BASE_VARIANT {
-        stem(file)
-    } else {
-        format!("{}[{name}]", stem(file))
+/// The stem of an experiment's labels and report folders: the file's (`peg`), or a named
+/// variation's of it (`peg+render.frames=2`), so that a run with `--set` builds under labels
+/// of its own and never publishes over the file's reports.
+pub fn labels_stem(file: &Path, variation: Option<&str>) -> String {
+    match variation {
+        Some(name) => format!("{}{VARIATION_MARK}{name}", stem(file)),
+        None => stem(file),
     }
+}
+
+/// What joins a variation's name to the file's stem in its labels.
+pub const VARIATION_MARK: char = '+';
+
+/// A label split after its stem: `peg+x` and `@pin/label` of `peg+x@pin/label`.
+fn split_stem(label: &str) -> (&str, &str) {
+    label.split_at(label.find(['[', '@', '/']).unwrap_or(label.len()))
+}
+
+/// A label of the file's own build as the named variation's: `peg@pin/label` becomes
+/// `peg+render.frames=2@pin/label`; a label that names a variation already stays as it is.
+pub fn label_in_variation(label: &str, variation: &str) -> String {
+    match split_stem(label) {
+        (stem, _) if stem.contains(VARIATION_MARK) => label.to_string(),
+        (stem, rest) => format!("{stem}{VARIATION_MARK}{variation}{rest}"),
+    }
+}
+
+/// The file's own label of a variation's: `peg@pin/label` of `peg+render.frames=2@pin/label`.
+pub fn without_variation(label: &str) -> Option<String> {
+    let (stem, rest) = split_stem(label);
+    let (file, _) = stem.split_once(VARIATION_MARK)?;
+    Some(format!("{file}{rest}"))
+}
+
+/// The variation a label names, if any: `render.frames=2` of `peg+render.frames=2/label`.
+pub fn variation_of(label: &str) -> Option<&str> {
+    split_stem(label)
+        .0
+        .split_once(VARIATION_MARK)
+        .map(|(_, v)| v)
+}
+
+/// The prefix of sweep variant `variant`'s instance labels under a labels stem
+/// ([`labels_stem`]): `peg`, `peg-crop-sweep[crop_size=64]`.
+pub fn variant_prefix(stem: &str, variant: &str) -> String {
+    if variant == BASE_VARIANT {
+        stem.to_string()
+    } else {
+        format!("{stem}[{variant}]")
+    }
+}
+
+/// What a variation's name is written in.
+fn name_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || "._=-".contains(c)
+}
+
+/// How long a variation's name may grow from its settings before it is cut and told apart by
+/// a digest.
+const MAX_VARIATION_NAME: usize = 64;
+
+/// The name of the variation that a command line's `--set`s make of a file: `--name` as
+/// given, else the settings as written, each `KEY=VALUE`, joined by `+`, with what a label, a
+/// target pattern, a CSV field or a folder name reserves replaced (`parts[0].x` becomes
+/// `parts.0.x`); none without either.
+pub fn variation_name(name: Option<&str>, sets: &[String]) -> Result<Option<String>> {
+    if let Some(name) = name {
+        if name.is_empty() || !name.chars().all(name_char) {
+            anyhow::bail!(
+                "--name `{name}`: expected letters, digits and `._=-` only (it names the \
+                 variation's labels and its reports folder)"
+            );
+        }
+        return Ok(Some(name.to_string()));
+    }
+    if sets.is_empty() {
+        return Ok(None);
+    }
+    let written = sets.join("\n");
+    let mut slug = String::with_capacity(written.len());
+    for c in written.chars() {
+        match c {
+            c if name_char(c) => slug.push(c),
+            '\n' => slug.push(VARIATION_MARK),
+            '[' => slug.push('.'),
+            ']' | '\'' | '"' | ' ' => {}
+            _ => slug.push('_'),
+        }
+    }
+    if slug.len() > MAX_VARIATION_NAME {
+        let digest = blake3::hash(written.as_bytes()).to_hex();
+        slug.truncate(MAX_VARIATION_NAME - 9);
+        slug = format!("{slug}-{}", &digest[..8]);
+    }
+    Ok(Some(slug))
 }
 
 /// Where a variant's stage groups lie in the staged list: its parts' (none when it is one
@@ -86,16 +176,28 @@ fn members<'a, E>(
         .collect()
 }
 
-/// Reads an experiment, expands it and builds its DAG.
+/// Reads an experiment, expands it and builds its DAG, under the file's own labels.
 pub fn load<P: Pipeline>(
     pipeline: &P,
     file: &Path,
     sets: &[Override],
     files: &FileHasher,
 ) -> Result<Loaded> {
+    load_variation(pipeline, file, sets, None, files)
+}
+
+/// [`load`], the labels those of the named variation when there is one
+/// ([`labels_stem`]); the keys are the same either way.
+pub fn load_variation<P: Pipeline>(
+    pipeline: &P,
+    file: &Path,
+    sets: &[Override],
+    variation: Option<&str>,
+    files: &FileHasher,
+) -> Result<Loaded> {
     let ExperimentFile { variants, executor } =
         spec::load_file::<P::Experiment, SlurmSpec>(file, sets)?;
-    let stem = stem(file);
+    let stem = labels_stem(file, variation);
     let locate = |v: &spec::Variant<P::Experiment>, e: anyhow::Error| {
         // A setting out of range: point at it in the file.
         match e.downcast::<spec::Invalid>() {
@@ -114,7 +216,7 @@ pub fn load<P: Pipeline>(
     let mut staged: Vec<(String, Vec<Instance>)> = Vec::new();
     let mut placed: Vec<Placed<P::Experiment>> = Vec::with_capacity(variants.len());
     for v in &variants {
-        let prefix = variant_prefix(file, &v.name);
+        let prefix = variant_prefix(&stem, &v.name);
         let parts = pipeline.split(&v.experiment).map_err(|e| locate(v, e))?;
         let first = staged.len();
         for (name, part) in &parts {
@@ -160,11 +262,76 @@ pub fn load<P: Pipeline>(
     } else {
         None
     };
-    let dag = Dag::build(&staged, aggregates.as_ref(), files)
+    let mut dag = Dag::build(&staged, aggregates.as_ref(), files)
         .with_context(|| format!("{}", file.display()))?;
+    if variation.is_some() {
+        dag.set_baselines(|label| without_variation(label));
+    }
     Ok(Loaded {
         variants: variants.len(),
         dag,
         executor: executor.unwrap_or_default(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_variation_is_named_by_its_settings_in_characters_a_label_allows() {
+        let sets = |s: &[&str]| s.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(variation_name(None, &[]).unwrap(), None);
+        assert_eq!(
+            variation_name(
+                None,
+                &sets(&["assembly.parts[0].pick.sampling.runs=9", "a=b c"])
+            )
+            .unwrap()
+            .as_deref(),
+            Some("assembly.parts.0.pick.sampling.runs=9+a=bc")
+        );
+        let long = variation_name(None, &sets(&[&format!("x={}", "1".repeat(100))])).unwrap();
+        let long = long.unwrap();
+        assert_eq!(long.len(), MAX_VARIATION_NAME);
+        assert_ne!(
+            long,
+            variation_name(None, &sets(&[&format!("x={}2", "1".repeat(100))]))
+                .unwrap()
+                .unwrap(),
+            "cut names stay apart"
+        );
+        assert_eq!(
+            variation_name(Some("frames-2"), &sets(&["render.frames=2"]))
+                .unwrap()
+                .as_deref(),
+            Some("frames-2")
+        );
+        for bad in ["a/b", "a+b", "a,b", ""] {
+            let err = variation_name(Some(bad), &[]).unwrap_err().to_string();
+            assert!(err.contains(&format!("--name `{bad}`: expected")), "{err}");
+        }
+    }
+
+    #[test]
+    fn a_variations_labels_carry_its_name_after_the_files_stem() {
+        assert_eq!(
+            labels_stem(Path::new("experiments/peg.yaml"), Some("x=1")),
+            "peg+x=1"
+        );
+        for (own, varied) in [
+            ("peg/label", "peg+x=1/label"),
+            ("assembly@pin/label", "assembly+x=1@pin/label"),
+            (
+                "sweep[crop_size=64]/report",
+                "sweep+x=1[crop_size=64]/report",
+            ),
+        ] {
+            assert_eq!(label_in_variation(own, "x=1"), varied);
+            assert_eq!(label_in_variation(varied, "y=2"), varied);
+            assert_eq!(without_variation(varied).as_deref(), Some(own));
+            assert_eq!(variation_of(varied), Some("x=1"));
+            assert_eq!((without_variation(own), variation_of(own)), (None, None));
+        }
+    }
 }

@@ -83,7 +83,10 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
             }
         }
     }
-    let tables = std::fs::read_to_string(reports.join("peg/tables.md")).unwrap();
+    // Published as the variant the `--set`s make, beside where the file's own would go.
+    let published = reports.join(common::peg_variant(&TINY));
+    assert!(!reports.join("peg").exists());
+    let tables = std::fs::read_to_string(published.join("tables.md")).unwrap();
     assert!(tables.contains("### Two frames"), "{tables}");
     let (g, p) = (
         &record.summary.rates(Criterion::GEOMETRIC),
@@ -101,9 +104,9 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         tables.contains("![Shipped base](sheets/base.tiny.png)"),
         "{tables}"
     );
-    assert!(reports.join("peg/sheets/base.tiny.png").is_file());
+    assert!(published.join("sheets/base.tiny.png").is_file());
     // The same as a page for a browser: the tables as HTML, the sheet shown.
-    let page = std::fs::read_to_string(reports.join("peg/index.html")).unwrap();
+    let page = std::fs::read_to_string(published.join("index.html")).unwrap();
     assert!(
         page.starts_with("<!DOCTYPE html>")
             && page.contains("<h3>Two frames</h3>")
@@ -111,7 +114,7 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
             && page.contains("<img src=\"sheets/base.tiny.png\" alt=\"Shipped base\""),
         "{page}"
     );
-    let csv = std::fs::read_to_string(reports.join("peg/tables.csv")).unwrap();
+    let csv = std::fs::read_to_string(published.join("tables.csv")).unwrap();
     // A record per criterion and measure.
     assert_eq!(csv.lines().count(), 1 + 3 * 3);
     assert!(tables.contains("Task, dynamic"), "{tables}");

@@ -168,8 +168,10 @@ fn plan_show_gc_and_status_speak_json_and_text() {
         "stages.a.params.n=2",
     ]);
     let text = String::from_utf8(changed.stdout).unwrap();
+    // A `--set` variant's first build is explained against the file's own.
     assert!(
-        text.contains("run     exp/a") && text.contains("because param params.n: 1 -> 2"),
+        text.contains("run     exp+stages.a.params.n=2/a")
+            && text.contains("because param params.n: 1 -> 2"),
         "{text}"
     );
     assert!(text.contains("because input a changed"), "{text}");
@@ -184,7 +186,13 @@ fn plan_show_gc_and_status_speak_json_and_text() {
     // The label `plan` prints names the artifact last built for it.
     let label = plan["tasks"][0]["label"].as_str().unwrap().to_string();
     let by_label = String::from_utf8(output(&["show", &label, "--cache", c]).stdout).unwrap();
-    assert_eq!(by_label, text, "show {label}");
+    // ... under the file's own settings, which its first line says.
+    let (first, rest) = by_label.split_once('\n').unwrap();
+    assert_eq!(rest, text, "show {label}");
+    assert!(
+        first.contains("the experiment file's own settings"),
+        "{first}"
+    );
     let unknown = Command::new(std::env::current_exe().unwrap())
         .env(CHILD_ENV, "1")
         .args(["show", "exp/nothing", "--cache", c])
@@ -203,13 +211,15 @@ fn plan_show_gc_and_status_speak_json_and_text() {
         "{graph}"
     );
 
-    // gc against the changed experiment keeps nothing of the old one.
+    // gc against the changed experiment, forgetting the recorded run, keeps nothing of the
+    // old one.
     let dry = output(&[
         "gc",
         path(&file),
         "--cache",
         c,
         "--dry-run",
+        "--forget-runs",
         "--set",
         "stages.a.params.n=2",
     ]);
@@ -225,6 +235,7 @@ fn plan_show_gc_and_status_speak_json_and_text() {
             path(&file),
             "--cache",
             c,
+            "--forget-runs",
             "--set",
             "stages.a.params.n=2"
         ])
@@ -249,6 +260,95 @@ fn plan_show_gc_and_status_speak_json_and_text() {
             .unwrap()
             .contains("bad.yaml:1:23: stages.a.work_ms")
     );
+}
+
+fn text(args: &[&str]) -> String {
+    let out = output(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// The line of `show`'s output that names the artifact's key.
+fn shown_key(show: &str) -> String {
+    show.lines()
+        .find(|l| l.contains("\"key\""))
+        .unwrap_or_else(|| panic!("no key in {show}"))
+        .to_string()
+}
+
+fn a_set_run_is_a_variant_beside_the_files_own() {
+    let Fixture { dir, file, cache } = fixture(
+        "variants",
+        "stages:\n  a: {params: {n: 1}}\n  b: {after: [a], publish: true}\n",
+    );
+    let (f, c) = (path(&file), path(&cache));
+    let reports = dir.join("reports");
+    let r = path(&reports);
+    let set = ["--set", "stages.a.params.n=2"];
+    text(&["run", f, "--cache", c, "--reports", r]);
+    let own = std::fs::read(reports.join("exp").join(VALUE)).unwrap();
+    let shown = text(&["show", "exp/b", "--cache", c]);
+    assert!(
+        shown.contains("the experiment file's own settings"),
+        "{shown}"
+    );
+
+    // The `--set` run publishes to a folder of its own and leaves the file's report and
+    // `show`'s answer as they were.
+    text(&[&["run", f, "--cache", c, "--reports", r][..], &set].concat());
+    let varied = std::fs::read(reports.join("exp+stages.a.params.n=2").join(VALUE)).unwrap();
+    assert_ne!(varied, own);
+    assert_eq!(std::fs::read(reports.join("exp").join(VALUE)).unwrap(), own);
+    let again = text(&["show", "exp/b", "--cache", c]);
+    assert_eq!(shown_key(&again), shown_key(&shown));
+    let variant = text(&[&["show", "exp/b", "--cache", c][..], &set].concat());
+    assert!(
+        variant.contains("`exp+stages.a.params.n=2/b`: the variant `stages.a.params.n=2`"),
+        "{variant}"
+    );
+    assert_ne!(shown_key(&variant), shown_key(&shown));
+    let named = text(&["show", "exp+stages.a.params.n=2/b", "--cache", c]);
+    assert_eq!(shown_key(&named), shown_key(&variant));
+
+    // `runs` tables both, a column each; `status` lists them.
+    let runs = text(&["runs", f, "--cache", c]);
+    let header = runs.lines().next().unwrap();
+    assert_eq!(header, "| | exp | exp+stages.a.params.n=2 |", "{runs}");
+    assert!(
+        runs.contains("| settings | (the file's own) | stages.a.params.n=2 |")
+            && runs.contains("| /b: value |"),
+        "{runs}"
+    );
+    let status = text(&["status", f, "--cache", c]);
+    assert!(
+        status.contains("exp+stages.a.params.n=2 (") && status.contains("2/2 in the cache"),
+        "{status}"
+    );
+
+    // gc keeps what the recorded runs built, and says why.
+    let dry = text(&["gc", f, "--cache", c, "--dry-run"]);
+    assert!(!dry.contains("would delete"), "{dry}");
+    assert!(
+        dry.contains("would keep 4 artifacts:")
+            && dry.contains(&format!("2  {f} reaches"))
+            && dry.contains("2  the recorded run exp+stages.a.params.n=2 ("),
+        "{dry}"
+    );
+    text(&["gc", f, "--cache", c]);
+    assert_eq!(Store::open(&cache).unwrap().keys().unwrap().len(), 4);
+    // Told to forget the other runs, it keeps only what the file reaches.
+    let forgot = text(&["gc", f, "--cache", c, "--forget-runs"]);
+    assert!(
+        forgot.contains("forgot the run exp+stages.a.params.n=2"),
+        "{forgot}"
+    );
+    assert_eq!(Store::open(&cache).unwrap().keys().unwrap().len(), 2);
+    let runs = text(&["runs", f, "--cache", c]);
+    assert!(!runs.contains("exp+stages"), "{runs}");
 }
 
 fn gc_beside_a_run_never_takes_its_staging_folder() {
@@ -309,7 +409,7 @@ fn main() -> ExitCode {
         let args = std::iter::once("orchestrate".into()).chain(std::env::args_os().skip(1));
         return orchestrate::main_with(&Testbed, args);
     }
-    let tests: [(&str, fn()); 5] = [
+    let tests: [(&str, fn()); 6] = [
         (
             "the_testbed_command_line_loads_no_libtorch",
             the_testbed_command_line_loads_no_libtorch,
@@ -325,6 +425,10 @@ fn main() -> ExitCode {
         (
             "plan_show_gc_and_status_speak_json_and_text",
             plan_show_gc_and_status_speak_json_and_text,
+        ),
+        (
+            "a_set_run_is_a_variant_beside_the_files_own",
+            a_set_run_is_a_variant_beside_the_files_own,
         ),
         (
             "gc_beside_a_run_never_takes_its_staging_folder",

@@ -66,7 +66,8 @@ fn the_tiny_evaluation_is_recorded_trial_by_trial_and_reads_back() {
     let trials = evaluation.record().unwrap().trials;
 
     // Published beside the tables, the same bytes as the evaluation's.
-    let published = ReportOutput::at(&reports.join("peg")).recording_file("base", "tiny");
+    let published = ReportOutput::at(&reports.join(common::peg_variant(&TINY_EVALUATION)))
+        .recording_file("base", "tiny");
     assert_eq!(
         std::fs::read(&published).unwrap(),
         std::fs::read(evaluation.recording()).unwrap()

@@ -15,8 +15,11 @@ use common::TINY_EVALUATION;
 
 /// The tiny evaluation with `sweep`.
 fn cli(cache: &Path, reports: &Path, sweep: &str, command: &str) -> ExitCode {
-    let sets: Vec<&str> = TINY_EVALUATION.iter().copied().chain([sweep]).collect();
-    common::peg_cli(cache, reports, &sets, command)
+    common::peg_cli(cache, reports, &sets(sweep), command)
+}
+
+fn sets(sweep: &str) -> Vec<&str> {
+    TINY_EVALUATION.iter().copied().chain([sweep]).collect()
 }
 
 const BOTH: &str = "sweep={grid: {evaluate.policy.iterations: [1, 2]}}";
@@ -49,7 +52,9 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
         common::scratch("sweep-reports"),
     );
     assert_eq!(cli(&cache, &reports, BOTH, "run"), ExitCode::SUCCESS);
-    let page_dir = reports.join("peg");
+    // The `--set`s make a variant of the file: its labels and reports carry their name.
+    let stem = common::peg_variant(&sets(BOTH));
+    let page_dir = reports.join(&stem);
     for f in [sweep::MARKDOWN, sweep::CSV, sweep::HTML] {
         assert!(page_dir.join(f).is_file(), "{f}");
     }
@@ -59,9 +64,8 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
     }
 
     // Every row of the sweep's table is its variant's own summary.
-    let sets: Vec<&str> = TINY_EVALUATION.iter().copied().chain([BOTH]).collect();
     let files = orchestrate::engine::FileHasher::open(cache.join("files.json"));
-    let dag = common::load(Path::new("experiments/peg.yaml"), &sets, &files)
+    let dag = common::load(Path::new("experiments/peg.yaml"), &sets(BOTH), &files)
         .unwrap()
         .dag;
     let counts = csv_counts(&std::fs::read_to_string(page_dir.join(sweep::CSV)).unwrap());
@@ -71,8 +75,12 @@ fn a_sweep_has_one_report_that_agrees_with_its_variants_and_opens_offline() {
         "2 variants x every criterion x 3 measures"
     );
     for iterations in [1, 2] {
-        let variant = format!("peg[iterations={iterations}]");
-        let out = common::out_dir(&cache, &dag, &format!("{variant}/report"));
+        let variant = format!("{stem}[iterations={iterations}]");
+        let out = common::out_dir(
+            &cache,
+            &dag,
+            &format!("peg[iterations={iterations}]/report"),
+        );
         let entries = ReportOutput::at(&out).summaries().unwrap();
         assert_eq!(entries.len(), 1);
         let e = &entries[0];
@@ -326,19 +334,27 @@ fn report_on_a_sweep_built_in_part_names_what_is_missing_and_writes_what_exists(
         common::scratch("partial-cache"),
         common::scratch("partial-reports"),
     );
-    // One variant of the two, under the label the full sweep gives it.
+    // One variant of the two, under the key the full sweep gives it.
     assert_eq!(cli(&cache, &reports, FIRST, "run"), ExitCode::SUCCESS);
     let _ = std::fs::remove_dir_all(&reports);
     let store = orchestrate::engine::Store::open(&cache).unwrap();
     let before = store.keys().unwrap().len();
     assert_eq!(cli(&cache, &reports, BOTH, "report"), ExitCode::from(1));
-    let md = std::fs::read_to_string(reports.join("peg/sweep.md")).unwrap();
+    let stem = common::peg_variant(&sets(BOTH));
+    let md = std::fs::read_to_string(reports.join(&stem).join("sweep.md")).unwrap();
     assert!(md.contains("2 variants, 1 built"), "{md}");
-    assert!(md.contains("Not built yet: peg[iterations=2]."), "{md}");
+    assert!(
+        md.contains(&format!("Not built yet: {stem}[iterations=2].")),
+        "{md}"
+    );
     assert!(md.contains("| 1 | Two frames | Shipped base |"), "{md}");
     // The built variant's own tables are published; nothing else ran.
-    assert!(reports.join("peg[iterations=1]/tables.md").is_file());
-    assert!(!reports.join("peg[iterations=2]").exists());
+    assert!(
+        reports
+            .join(format!("{stem}[iterations=1]/tables.md"))
+            .is_file()
+    );
+    assert!(!reports.join(format!("{stem}[iterations=2]")).exists());
     assert_eq!(store.keys().unwrap().len(), before, "report runs no stage");
     let _ = std::fs::remove_dir_all(&cache);
     let _ = std::fs::remove_dir_all(&reports);

@@ -16,7 +16,7 @@ pub(super) fn build_key<P: Pipeline>(
     key: &str,
     threads: usize,
 ) -> Result<ExitCode> {
-    let (store, loaded) = crate::load::open(pipeline, &global.cache, file, &global.sets, &[])?;
+    let (store, loaded) = global.open(pipeline, file, &[])?;
     let dag = loaded.dag;
     let i = dag
         .graph

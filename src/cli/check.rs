@@ -9,7 +9,7 @@ use crate::engine::{FileHasher, Pipeline};
 
 pub(super) fn check<P: Pipeline>(pipeline: &P, global: &Global, file: &Path) -> Result<()> {
     let files = FileHasher::open(global.cache.join("files.json"));
-    let loaded = crate::load::load(pipeline, file, &global.sets, &files)?;
+    let loaded = global.load(pipeline, file, &files)?;
     let variants = loaded.variants;
     println!(
         "{}: ok ({} variant{}, {} stage instances, {} distinct)",

@@ -1,43 +1,88 @@
-//! `gc FILE...`: deletes every artifact that none of the experiments reaches, and the staging
-//! folders that failed or interrupted stages left.
+//! `gc [FILE...]`: deletes every artifact that neither the given experiments nor a recorded run
+//! reaches, and the staging folders that failed or interrupted stages left.
 
+use std::collections::HashSet;
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 
-use crate::engine::{FileHasher, Pipeline, Store};
-use crate::spec::Override;
+use super::Global;
+use crate::engine::trace::RunTrace;
+use crate::engine::{FileHasher, Key, Pipeline, Store};
+
+/// Why artifacts are kept: an experiment given, or a recorded run, and how many of the
+/// artifacts kept it adds to those before it.
+struct Root {
+    what: String,
+    added: usize,
+}
 
 pub(super) fn gc<P: Pipeline>(
     pipeline: &P,
+    global: &Global,
     store: &Store,
     experiments: &[PathBuf],
-    sets: &[Override],
+    forget_runs: bool,
     dry_run: bool,
 ) -> Result<()> {
+    let stored: HashSet<Key> = store.keys()?.into_iter().collect();
+    let mut live = HashSet::new();
+    let mut roots = Vec::new();
+    let mut keep = |what: String, keys: &mut dyn Iterator<Item = Key>, live: &mut HashSet<Key>| {
+        let added = keys
+            .filter(|k| stored.contains(k) && live.insert(*k))
+            .count();
+        roots.push(Root { what, added });
+    };
     let files = FileHasher::open(store.file_memo_path());
-    let mut live = std::collections::HashSet::new();
+    let mut given = HashSet::new();
     for file in experiments {
-        let dag = crate::load::load(pipeline, file, sets, &files)?.dag;
-        live.extend(dag.graph.node_weights().map(|t| t.key));
+        let dag = global.load(pipeline, file, &files)?.dag;
+        given.insert(run_id(
+            &file.display().to_string(),
+            &global.labels_stem(file),
+        ));
+        keep(
+            format!("{} reaches", file.display()),
+            &mut dag.graph.node_weights().map(|t| t.key),
+            &mut live,
+        );
     }
-    if live.is_empty() {
-        bail!("the given experiments have no stages; refusing to treat every artifact as garbage");
+    let mut forgotten = Vec::new();
+    for run in store.runs()? {
+        if forget_runs && !given.contains(&run_id(&run.file, &run.stem)) {
+            forgotten.push(run);
+            continue;
+        }
+        keep(
+            format!("the recorded run {}", describe(&run)),
+            &mut run.tasks.iter().map(|t| t.key),
+            &mut live,
+        );
+    }
+    if roots.is_empty() {
+        bail!(
+            "no experiment given and no run recorded in {}: refusing to treat every artifact as \
+             garbage (give the experiment files whose artifacts to keep)",
+            store.root().display()
+        );
     }
     let mut removed = 0;
     let mut freed = 0u64;
-    for key in store.keys()? {
-        if live.contains(&key) {
+    let mut sorted: Vec<&Key> = stored.iter().collect();
+    sorted.sort();
+    for key in sorted {
+        if live.contains(key) {
             continue;
         }
-        let size = store.size_of(&key);
+        let size = store.size_of(key);
         let what = store
-            .manifest(&key)
+            .manifest(key)
             .map(|m| m.labels.join(", "))
             .unwrap_or_else(|_| "(unreadable manifest)".into());
         if dry_run {
             println!("would delete {}  {what}", key.short());
-        } else if !store.remove(&key)? {
+        } else if !store.remove(key)? {
             println!("kept {} (being built by another run)", key.short());
             continue;
         } else {
@@ -45,6 +90,19 @@ pub(super) fn gc<P: Pipeline>(
         }
         removed += 1;
         freed += size;
+    }
+    for run in &forgotten {
+        if dry_run {
+            println!("would forget the run {}", describe(run));
+        } else {
+            store.forget_run(run)?;
+            println!("forgot the run {}", describe(run));
+        }
+    }
+    let verb = if dry_run { "would keep" } else { "kept" };
+    println!("{verb} {} artifacts:", live.len());
+    for root in &roots {
+        println!("  {:>5}  {}", root.added, root.what);
     }
     let abandoned = if dry_run {
         store.abandoned_staging()?
@@ -58,4 +116,19 @@ pub(super) fn gc<P: Pipeline>(
         freed as f64 / 1e6
     );
     Ok(())
+}
+
+/// A run as one file and labels stem, wherever the file was named from.
+fn run_id(file: &str, stem: &str) -> (PathBuf, String) {
+    let path = std::path::absolute(file).unwrap_or_else(|_| PathBuf::from(file));
+    (path, stem.to_string())
+}
+
+/// `peg+render.frames=2 (experiments/peg.yaml --set render.frames=2, finished ...)`.
+pub(super) fn describe(run: &RunTrace) -> String {
+    let sets: String = run.sets.iter().map(|s| format!(" --set {s}")).collect();
+    format!(
+        "{} ({}{sets}, finished {})",
+        run.stem, run.file, run.finished
+    )
 }

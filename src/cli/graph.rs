@@ -14,7 +14,7 @@ pub(super) fn graph<P: Pipeline>(
     format: GraphFormat,
 ) -> Result<()> {
     let files = FileHasher::open(global.cache.join("files.json"));
-    let dag = crate::load::load(pipeline, file, &global.sets, &files)?.dag;
+    let dag = global.load(pipeline, file, &files)?.dag;
     print!(
         "{}",
         match format {

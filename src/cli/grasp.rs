@@ -91,9 +91,8 @@ pub(super) struct ServeArgs {
 fn resolve(global: &Global, args: &ModelArgs) -> Result<(Settings, Numerics)> {
     let (mut settings, numerics) = match &args.experiment {
         Some(file) => {
-            let (store, loaded) =
-                crate::load::open(&AssemblyPipeline, &global.cache, file, &global.sets, &[])?;
-            let label = policy_label(file, &global.sets, &args.model, args.camera.as_deref())?;
+            let (store, loaded) = global.open(&AssemblyPipeline, file, &[])?;
+            let label = policy_label(global, file, &args.model, args.camera.as_deref())?;
             service_settings(file, &loaded.dag, &store, &label)?
         }
         None => {
@@ -125,13 +124,8 @@ fn resolve(global: &Global, args: &ModelArgs) -> Result<(Settings, Numerics)> {
 
 /// The policy stage instance of the experiment's first variant that plans with `model` on `set`
 /// (without one, the first of `evaluate.sets`).
-fn policy_label(
-    file: &Path,
-    sets: &[crate::spec::Override],
-    model: &str,
-    set: Option<&str>,
-) -> Result<String> {
-    let variants = crate::spec::load::<crate::stages::Experiment>(file, sets)?;
+fn policy_label(global: &Global, file: &Path, model: &str, set: Option<&str>) -> Result<String> {
+    let variants = crate::spec::load::<crate::stages::Experiment>(file, &global.sets)?;
     let first = variants.first().context("an experiment without variants")?;
     let set = match set {
         Some(set) => set.to_string(),
@@ -145,7 +139,7 @@ fn policy_label(
     };
     Ok(format!(
         "{}/{}",
-        crate::load::variant_prefix(file, &first.name),
+        crate::load::variant_prefix(&global.labels_stem(file), &first.name),
         crate::stages::names::policy(model, &set)
     ))
 }

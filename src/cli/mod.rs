@@ -15,6 +15,7 @@ mod progress;
 mod publish;
 mod report;
 mod run;
+mod runs;
 mod show;
 mod status;
 
@@ -54,6 +55,10 @@ pub struct Cli {
     reports: Option<PathBuf>,
     #[command(flatten)]
     sets: Sets,
+    /// The name of the variant that `--set`s make [default: the settings as written]: its
+    /// labels are `<file>+<name>/...` and its reports go to `reports/<file>+<name>/`
+    #[arg(long, global = true, value_name = "NAME")]
+    name: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -136,16 +141,29 @@ enum Command {
     },
     /// Show an artifact's manifest and where its log and outputs are
     Show {
+        #[command(flatten)]
+        sets: Sets,
         /// The key (a unique prefix of at least 4 hex digits), or a stage instance's label as
-        /// `plan` prints it (`peg/sample.place`): the artifact last built for it
+        /// `plan` prints it (`peg/sample.place`): the artifact last built for it, under the
+        /// file's own settings unless `--set`s or `--name` name a variant
         key: String,
     },
-    /// Delete every artifact that none of the given experiments reaches
+    /// Table the recorded runs of an experiment side by side: the file's own and each variant
+    /// that `--set`s made, with their settings and headline results
+    Runs {
+        /// Only the runs of this experiment file
+        file: Option<PathBuf>,
+    },
+    /// Delete every artifact that neither the given experiments nor a recorded run reaches
+    /// (every `run` is recorded, with its `--set`s: `runs` lists them)
     Gc {
         #[command(flatten)]
         sets: Sets,
-        #[arg(required = true)]
         files: Vec<PathBuf>,
+        /// Keep only what the given experiments reach, and forget the other recorded runs
+        #[arg(long)]
+        forget_runs: bool,
+        /// Say what would be deleted and kept, and why, deleting nothing
         #[arg(long)]
         dry_run: bool,
     },
@@ -251,23 +269,60 @@ impl Cli {
             | Command::Gc { sets, .. }
             | Command::Check { sets, .. }
             | Command::Report { sets, .. }
+            | Command::Show { sets, .. }
             | Command::Poses { sets, .. } => sets.sets.as_slice(),
-            Command::Show { .. } | Command::Schema | Command::Grasp(_) | Command::Serve(_) => &[],
+            Command::Runs { .. } | Command::Schema | Command::Grasp(_) | Command::Serve(_) => &[],
         };
         self.sets.sets.iter().chain(after).cloned().collect()
     }
 }
 
-/// What every command shares: the folders and the parsed `--set`s.
+/// What every command shares: the folders, the parsed `--set`s and the variant they make.
 struct Global {
     cache: PathBuf,
     reports: PathBuf,
     sets: Vec<Override>,
     /// The `--set`s as written, for the commands of Slurm jobs.
     set_args: Vec<String>,
+    /// `--name` as given, and the variant's name (`--name`, else from the `--set`s; none for
+    /// the file's own settings).
+    name_arg: Option<String>,
+    variation: Option<String>,
 }
 
 impl Global {
+    /// The store, and the experiment's DAG under this command line's settings and labels.
+    fn open<P: Pipeline>(
+        &self,
+        pipeline: &P,
+        file: &std::path::Path,
+        targets: &[String],
+    ) -> Result<(Store, crate::load::Loaded)> {
+        crate::load::open(
+            pipeline,
+            &self.cache,
+            file,
+            &self.sets,
+            self.variation.as_deref(),
+            targets,
+        )
+    }
+
+    /// The experiment's DAG under this command line's settings and labels.
+    fn load<P: Pipeline>(
+        &self,
+        pipeline: &P,
+        file: &std::path::Path,
+        files: &crate::engine::FileHasher,
+    ) -> Result<crate::load::Loaded> {
+        crate::load::load_variation(pipeline, file, &self.sets, self.variation.as_deref(), files)
+    }
+
+    /// The stem of the experiment's labels under this command line's settings.
+    fn labels_stem(&self, file: &std::path::Path) -> String {
+        crate::load::labels_stem(file, self.variation.as_deref())
+    }
+
     /// `orchestrate COMMAND FILE` as this command was given it: the same folders and `--set`s,
     /// so that a suggestion to run it builds what this command looked at.
     fn command_line(&self, command: &str, file: &std::path::Path) -> String {
@@ -290,6 +345,9 @@ impl Global {
         for set in &self.set_args {
             words.extend(["--set".to_string(), crate::slurm::shell_word(set)]);
         }
+        if let Some(name) = &self.name_arg {
+            words.extend(["--name".to_string(), crate::slurm::shell_word(name)]);
+        }
         words.join(" ")
     }
 }
@@ -303,6 +361,8 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
             .unwrap_or_else(|| PathBuf::from("reports")),
         sets: spec::parse_sets(&cli.sets())?,
         set_args: cli.sets(),
+        name_arg: cli.name.clone(),
+        variation: crate::load::variation_name(cli.name.as_deref(), &cli.sets())?,
     };
     let done = |()| ExitCode::SUCCESS;
     match &cli.command {
@@ -344,23 +404,33 @@ fn execute<P: Pipeline>(pipeline: &P, cli: &Cli) -> Result<ExitCode> {
         }
         Command::Status { file, .. } => {
             let store = Store::open(&global.cache)?;
-            status::status(pipeline, &store, file.as_deref(), &global.sets).map(done)
+            status::status(pipeline, &global, &store, file.as_deref()).map(done)
         }
         Command::Report { file, .. } => report::report(pipeline, &global, file),
         Command::BuildKey {
             file, key, threads, ..
         } => build_key::build_key(pipeline, &global, file, key, *threads),
-        Command::Show { key } => show::show(pipeline, &global, key).map(done),
+        Command::Show { key, .. } => show::show(pipeline, &global, key).map(done),
+        Command::Runs { file } => runs::runs(pipeline, &global, file.as_deref()).map(done),
         Command::Grasp(args) => grasp::grasp(&global, args),
         Command::Serve(args) => grasp::serve(&global, args),
         Command::Poses { args, .. } => poses::poses(&global, args),
         Command::Gc {
             files: experiments,
+            forget_runs,
             dry_run,
             ..
         } => {
             let store = Store::open(&global.cache)?;
-            gc::gc(pipeline, &store, experiments, &global.sets, *dry_run).map(done)
+            gc::gc(
+                pipeline,
+                &global,
+                &store,
+                experiments,
+                *forget_runs,
+                *dry_run,
+            )
+            .map(done)
         }
     }
 }
@@ -407,11 +477,13 @@ mod tests {
                 "render.frames=2".into(),
                 "evaluate.sets[0].title=It's".into(),
             ],
+            name_arg: Some("two frames".into()),
+            variation: Some("two frames".into()),
         };
         assert_eq!(
             global.command_line("run", std::path::Path::new("my-part.yaml")),
             "orchestrate run my-part.yaml --cache '/tmp/my cache' --set render.frames=2 --set \
-             'evaluate.sets[0].title=It'\\''s'"
+             'evaluate.sets[0].title=It'\\''s' --name 'two frames'"
         );
     }
 }

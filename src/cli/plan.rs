@@ -17,7 +17,7 @@ pub(super) fn plan<P: Pipeline>(
     targets: &[String],
     json: bool,
 ) -> Result<()> {
-    let (store, loaded) = crate::load::open(pipeline, &global.cache, file, &global.sets, targets)?;
+    let (store, loaded) = global.open(pipeline, file, targets)?;
     print_plan(&loaded.dag, &store, json)
 }
 

@@ -28,25 +28,24 @@ pub struct PosesArgs {
     max: usize,
 }
 
-/// A part of the experiment: its step's label prefix, its model, and the key its resting pose
-/// is set at.
+/// A part of the experiment: its name, its step's part of the labels (`@block`; none for a
+/// single part), its model, and the key its resting pose is set at.
 struct PosedPart {
     name: String,
-    label: String,
+    step: String,
     part: PartSpec,
     resting_key: String,
 }
 
 fn parts(file: &Path, e: &Experiment) -> Result<Vec<PosedPart>> {
-    let stem = crate::load::variant_prefix(file, spec::BASE_VARIANT);
     let Some(assembly) = &e.assembly else {
         let part = e
             .part
             .clone()
             .context("the experiment has no part (`part`, or an `assembly`)")?;
         return Ok(vec![PosedPart {
-            name: stem.clone(),
-            label: stem,
+            name: crate::load::labels_stem(file, None),
+            step: String::new(),
             part,
             resting_key: "pick.resting".to_string(),
         }]);
@@ -58,7 +57,7 @@ fn parts(file: &Path, e: &Experiment) -> Result<Vec<PosedPart>> {
         .into_iter()
         .enumerate()
         .map(|(i, step)| PosedPart {
-            label: format!("{stem}@{}", step.name),
+            step: format!("@{}", step.name),
             resting_key: match &assembly.export {
                 Some(_) => format!("assembly.export.parts.{}.pick.resting", step.name),
                 None => format!("assembly.parts[{i}].pick.resting"),
@@ -119,7 +118,8 @@ pub(super) fn poses(global: &Global, args: &PosesArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The part in stable pose `index`, built to its label stage: "8 of 21", or why none.
+/// The part in stable pose `index`, built to its label stage: "8 of 21", or why none. Built
+/// as the variant that its `--set` makes, so that it never stands for the file's own build.
 fn valid_grasps(
     global: &Global,
     store: &engine::Store,
@@ -127,14 +127,15 @@ fn valid_grasps(
     p: &PosedPart,
     index: usize,
 ) -> Result<String> {
-    let mut sets: Vec<Override> = global.sets.clone();
-    sets.extend(spec::parse_sets(&[format!(
-        "{}={{stable: {index}}}",
-        p.resting_key
-    )])?);
-    let target = format!("{}/label", p.label);
+    let mut written = global.set_args.clone();
+    written.push(format!("{}={{stable: {index}}}", p.resting_key));
+    let sets: Vec<Override> = spec::parse_sets(&written)?;
+    let variation = crate::load::variation_name(None, &written)?;
+    let stem = crate::load::labels_stem(file, variation.as_deref());
+    let target = format!("{stem}{}/label", p.step);
     let files = engine::FileHasher::open(store.file_memo_path());
-    let loaded = crate::load::load(&AssemblyPipeline, file, &sets, &files)?;
+    let loaded =
+        crate::load::load_variation(&AssemblyPipeline, file, &sets, variation.as_deref(), &files)?;
     files.save()?;
     let dag = loaded.dag.select(std::slice::from_ref(&target))?;
     let opts = engine::Options {

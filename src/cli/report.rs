@@ -9,7 +9,7 @@ use super::{Global, publish};
 use crate::engine::Pipeline;
 
 pub(super) fn report<P: Pipeline>(pipeline: &P, global: &Global, file: &Path) -> Result<ExitCode> {
-    let (store, loaded) = crate::load::open(pipeline, &global.cache, file, &global.sets, &[])?;
+    let (store, loaded) = global.open(pipeline, file, &[])?;
     let missing = publish::rebuild_reports(&loaded.dag, &store, &global.reports)?;
     for path in publish::publish(&loaded.dag, &store, &global.reports)? {
         eprintln!("report: {}", path.display());

@@ -9,6 +9,7 @@ use anyhow::{Context as _, Result};
 use serde_json::json;
 
 use super::{ExecutorKind, Global, Schedule, cores, print_json, progress, publish};
+use crate::engine::trace::{RunTask, RunTrace};
 use crate::engine::{self, Dag, Pipeline};
 use crate::slurm::{Slurm, SlurmSpec};
 
@@ -28,8 +29,7 @@ pub(super) fn run<P: Pipeline>(
     file: &Path,
     args: RunArgs<'_>,
 ) -> Result<ExitCode> {
-    let (store, loaded) =
-        crate::load::open(pipeline, &global.cache, file, &global.sets, args.targets)?;
+    let (store, loaded) = global.open(pipeline, file, args.targets)?;
     let dag = loaded.dag;
     let observer = progress::for_terminal(args.json);
     let mut opts = engine::Options {
@@ -41,7 +41,7 @@ pub(super) fn run<P: Pipeline>(
         ExecutorKind::Local => engine::scheduler::run(&dag, &store, &opts, observer.as_ref()),
         ExecutorKind::Slurm => {
             opts.jobs = args.jobs.unwrap_or(256);
-            let slurm = slurm_executor(loaded.executor, file, &global.set_args, &global.cache)?;
+            let slurm = slurm_executor(loaded.executor, file, global)?;
             let report = engine::scheduler::run_on(&dag, &store, &opts, observer.as_ref(), &*slurm);
             eprintln!("slurm: {}", slurm.summary());
             // Its jobs have ended: a signal from here on has nothing to cancel.
@@ -50,6 +50,14 @@ pub(super) fn run<P: Pipeline>(
         }
     };
     observer.finish(&dag, &report);
+    record_run(
+        &store,
+        global,
+        file,
+        &dag,
+        &report,
+        !args.targets.is_empty(),
+    )?;
     for path in publish::publish(&dag, &store, &global.reports)? {
         if !args.json {
             eprintln!("report: {}", path.display());
@@ -65,14 +73,51 @@ pub(super) fn run<P: Pipeline>(
     })
 }
 
-/// The run's Slurm executor: each job runs this binary's `build-key` on the same experiment,
-/// `--set`s and cache. Ctrl-C or SIGTERM cancels the jobs it submitted before exiting.
-fn slurm_executor(
-    spec: SlurmSpec,
+/// Keeps what the run built under its file and variant, for `gc` and `runs`; a run of some
+/// targets adds to the last record rather than replacing it.
+fn record_run(
+    store: &engine::Store,
+    global: &Global,
     file: &Path,
-    set_args: &[String],
-    cache: &Path,
-) -> Result<Arc<Slurm>> {
+    dag: &Dag,
+    report: &engine::Outcomes,
+    partial: bool,
+) -> Result<()> {
+    let file = file.display().to_string();
+    let stem = global.labels_stem(std::path::Path::new(&file));
+    let mut tasks: Vec<RunTask> = dag
+        .order()
+        .into_iter()
+        .map(|i| {
+            let t = dag.task(i);
+            RunTask {
+                label: t.label().to_string(),
+                stage: t.stage.kind().to_string(),
+                key: t.key,
+            }
+        })
+        .collect();
+    let mut ok = report.ok();
+    if partial && let Some(last) = store.run_of(&file, &stem) {
+        let new: std::collections::HashSet<String> =
+            tasks.iter().map(|t| t.label.clone()).collect();
+        tasks.extend(last.tasks.into_iter().filter(|t| !new.contains(&t.label)));
+        ok &= last.ok;
+    }
+    store.record_run(&RunTrace {
+        file,
+        stem,
+        variation: global.variation.clone(),
+        sets: global.set_args.clone(),
+        finished: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
+        ok,
+        tasks,
+    })
+}
+
+/// The run's Slurm executor: each job runs this binary's `build-key` on the same experiment,
+/// `--set`s, `--name` and cache. Ctrl-C or SIGTERM cancels the jobs it submitted before exiting.
+fn slurm_executor(spec: SlurmSpec, file: &Path, global: &Global) -> Result<Arc<Slurm>> {
     let started = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default()
@@ -82,18 +127,22 @@ fn slurm_executor(
     let absolute = |p: &Path| {
         std::fs::canonicalize(p).with_context(|| format!("cannot resolve {}", p.display()))
     };
-    let (file, cache) = (absolute(file)?, absolute(cache)?);
+    let (file, cache) = (absolute(file)?, absolute(&global.cache)?);
     let logs = cache.join("slurm").join(&run);
-    let set_args = set_args.to_vec();
+    let mut variant_args: Vec<String> = Vec::new();
+    for s in &global.set_args {
+        variant_args.extend(["--set".to_string(), s.clone()]);
+    }
+    if let Some(name) = &global.name_arg {
+        variant_args.extend(["--name".to_string(), name.clone()]);
+    }
     let command = Box::new(move |key: &engine::Key, cpus: usize| {
         let mut words = vec![
             exe.display().to_string(),
             "--cache".to_string(),
             cache.display().to_string(),
         ];
-        for s in &set_args {
-            words.extend(["--set".to_string(), s.clone()]);
-        }
+        words.extend(variant_args.iter().cloned());
         words.extend([
             "build-key".to_string(),
             file.display().to_string(),

@@ -37,6 +37,20 @@ pub(super) fn show<P: Pipeline>(pipeline: &P, global: &Global, key: &str) -> Res
     let key = if key.chars().all(|c| c.is_ascii_hexdigit()) {
         store.resolve_prefix(key)?
     } else {
+        let label = match &global.variation {
+            Some(v) => crate::load::label_in_variation(key, v),
+            None => key.to_string(),
+        };
+        let key = label.as_str();
+        match crate::load::variation_of(key) {
+            Some(v) => {
+                println!("`{key}`: the variant `{v}` (a run with `--set`; `runs` lists them)")
+            }
+            None => println!(
+                "`{key}`: the experiment file's own settings (a run with `--set` builds under \
+                 its own labels: give its `--set`s or `--name`, or `runs` to list them)"
+            ),
+        }
         let failed = store.last_failure(key);
         if let Some(f) = &failed {
             print_failure(f);

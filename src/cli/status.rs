@@ -1,17 +1,18 @@
-//! `status [FILE]`: the cache's size, and an experiment's stages cached by kind.
+//! `status [FILE]`: the cache's size, and an experiment's stages cached by kind, with the
+//! builds its recorded runs (the file's own settings and each `--set` variant) still have.
 
 use std::path::Path;
 
 use anyhow::Result;
 
+use super::Global;
 use crate::engine::{FileHasher, Pipeline, Store};
-use crate::spec::Override;
 
 pub(super) fn status<P: Pipeline>(
     pipeline: &P,
+    global: &Global,
     store: &Store,
     file: Option<&Path>,
-    sets: &[Override],
 ) -> Result<()> {
     let keys = store.keys()?;
     let bytes: u64 = keys.iter().map(|k| store.size_of(k)).sum();
@@ -30,7 +31,7 @@ pub(super) fn status<P: Pipeline>(
     }
     if let Some(file) = file {
         let files = FileHasher::open(store.file_memo_path());
-        let dag = crate::load::load(pipeline, file, sets, &files)?.dag;
+        let dag = global.load(pipeline, file, &files)?.dag;
         let mut by_kind: std::collections::BTreeMap<&str, (usize, usize)> = Default::default();
         for t in dag.graph.node_weights() {
             let e = by_kind.entry(t.stage.kind()).or_default();
@@ -39,9 +40,28 @@ pub(super) fn status<P: Pipeline>(
                 e.0 += 1;
             }
         }
-        println!("{}:", file.display());
+        println!("{} as {}:", file.display(), global.labels_stem(file));
         for (kind, (cached, total)) in by_kind {
             println!("  {kind:<12} {cached}/{total} cached");
+        }
+        let wanted = std::path::absolute(file)?;
+        let runs: Vec<_> = store
+            .runs()?
+            .into_iter()
+            .filter(|r| std::path::absolute(&r.file).is_ok_and(|f| f == wanted))
+            .collect();
+        if !runs.is_empty() {
+            println!(
+                "recorded runs (`runs` tables them; `show LABEL --set ...` shows a variant's):"
+            );
+        }
+        for run in &runs {
+            let built = run.tasks.iter().filter(|t| store.contains(&t.key)).count();
+            println!(
+                "  {}: {built}/{} in the cache",
+                super::gc::describe(run),
+                run.tasks.len()
+            );
         }
     }
     Ok(())

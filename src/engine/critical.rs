@@ -16,8 +16,7 @@ pub fn durations(dag: &Dag, store: &Store, runs: &[bool]) -> Vec<f64> {
                 return 0.0;
             }
             let task = dag.task(NodeIndex::new(i));
-            task.labels
-                .iter()
+            task.history_labels()
                 .find_map(|l| store.last_seconds(l))
                 .unwrap_or_else(|| task.stage.expected_seconds())
         })

@@ -28,12 +28,20 @@ pub struct Task {
     pub labels: Vec<String>,
     /// The variants that publish this task's outputs as reports.
     pub published: Vec<String>,
+    /// Labels whose builds stand in for this task's own history while it has none: a
+    /// variant's first build is explained and timed against the instances it varies.
+    pub baselines: Vec<String>,
 }
 
 impl Task {
     /// The name people see: the first label.
     pub fn label(&self) -> &str {
         &self.labels[0]
+    }
+
+    /// Its labels, then its baselines: where to look for the last build like it.
+    pub fn history_labels(&self) -> impl Iterator<Item = &String> {
+        self.labels.iter().chain(&self.baselines)
     }
 }
 
@@ -72,6 +80,13 @@ impl Dag {
 
     pub fn find(&self, key: &Key) -> Option<NodeIndex> {
         self.by_key.get(key).copied()
+    }
+
+    /// Gives each task the baselines `of` names for its labels ([`Task::baselines`]).
+    pub fn set_baselines(&mut self, of: impl Fn(&str) -> Option<String>) {
+        for task in self.graph.node_weights_mut() {
+            task.baselines = task.labels.iter().filter_map(|l| of(l)).collect();
+        }
     }
 
     /// Tasks in an order where every task comes after its inputs.
@@ -171,6 +186,7 @@ impl Dag {
                 inputs,
                 labels: task.labels.clone(),
                 published: task.published.clone(),
+                baselines: task.baselines.clone(),
             });
             for source in dag.graph[new]
                 .inputs
@@ -332,6 +348,7 @@ impl Dag {
                         } else {
                             Vec::new()
                         },
+                        baselines: Vec::new(),
                     });
                     for source in sources {
                         self.graph.update_edge(source, node, ());

@@ -76,9 +76,9 @@ pub fn decide(store: &Store, task: &Task) -> Decision {
     }
 }
 
-/// Why `task` must run, relative to the last build of its first label.
+/// Why `task` must run, relative to the last build of its first label (or baseline).
 pub fn reasons(store: &Store, task: &Task) -> Vec<Reason> {
-    let Some(last) = task.labels.iter().find_map(|l| store.last_key(l)) else {
+    let Some(last) = task.history_labels().find_map(|l| store.last_key(l)) else {
         return vec![Reason::New];
     };
     if last == task.key {

@@ -453,6 +453,12 @@ pub trait Pipeline: Sync {
     fn findings(&self, _kind: &str, _out: &std::path::Path) -> Result<Vec<String>> {
         Ok(Vec::new())
     }
+
+    /// The headline results of an artifact of stage kind `kind`, by name, from its output
+    /// folder: what `runs` tables side by side across an experiment's runs.
+    fn metrics(&self, _kind: &str, _out: &std::path::Path) -> Result<Vec<(String, String)>> {
+        Ok(Vec::new())
+    }
 }
 
 /// One variant of a sweep, as an aggregate stage sees it.

@@ -7,6 +7,7 @@
 //!   locks/<key>.lock      flock(2) held while a key is being built
 //!   traces/<label>.json   the last key built for each stage instance (for `plan`'s reasons)
 //!   traces/<label>.failed.json  its last failed build, until one succeeds (for `show`)
+//!   runs/<file+variation>.json  the last run of an experiment file and variation (`gc`, `runs`)
 //!   files.json            the file-hash memo
 //! ```
 //! The rename from `staging/` is atomic, so an artifact is either complete or absent; a run
@@ -20,12 +21,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 
 use super::key::Key;
-use super::trace::{FailureTrace, LabelTrace, Manifest};
+use super::trace::{FailureTrace, LabelTrace, Manifest, RunTrace};
 use serde_json::Value as Json;
 
 pub const MANIFEST: &str = "manifest.json";
 pub const LOG: &str = "log.txt";
 pub const OUT: &str = "out";
+const RUNS: &str = "runs";
 
 pub struct Store {
     root: PathBuf,
@@ -58,7 +60,7 @@ impl Store {
         let root: PathBuf = root.into();
         let root = std::path::absolute(&root)
             .with_context(|| format!("cannot tell where the cache folder {} is", root.display()))?;
-        for sub in ["objects", "staging", "locks", "traces"] {
+        for sub in ["objects", "staging", "locks", "traces", RUNS] {
             fs::create_dir_all(root.join(sub)).with_context(|| {
                 format!(
                     "cannot create the cache folder {}",
@@ -249,6 +251,60 @@ impl Store {
         self.root
             .join("traces")
             .join(format!("{}.json", &name[..32]))
+    }
+
+    /// Keeps a run's record, replacing the last of the same experiment file and variation.
+    pub fn record_run(&self, run: &RunTrace) -> Result<()> {
+        write_atomically(
+            &self.run_path(&run.file, &run.stem),
+            &serde_json::to_vec_pretty(run)?,
+        )
+    }
+
+    /// Where the run of an experiment file (wherever it was named from) under a labels stem is
+    /// kept.
+    fn run_path(&self, file: &str, stem: &str) -> PathBuf {
+        let file = std::path::absolute(file).unwrap_or_else(|_| PathBuf::from(file));
+        let id = blake3::hash(format!("{}\n{stem}", file.display()).as_bytes()).to_hex();
+        self.root.join(RUNS).join(format!("{}.json", &id[..32]))
+    }
+
+    /// The last recorded run of an experiment file under a labels stem, if it is readable.
+    pub fn run_of(&self, file: &str, stem: &str) -> Option<RunTrace> {
+        let bytes = fs::read(self.run_path(file, stem)).ok()?;
+        serde_json::from_slice(&bytes).ok()
+    }
+
+    /// Every recorded run, the earliest finished first.
+    pub fn runs(&self) -> Result<Vec<RunTrace>> {
+        let dir = self.root.join(RUNS);
+        let mut runs = Vec::new();
+        for entry in fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))? {
+            let path = entry?.path();
+            if path.extension().is_none_or(|e| e != "json") {
+                continue;
+            }
+            let bytes =
+                fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+            let run: RunTrace = serde_json::from_slice(&bytes).with_context(|| {
+                format!(
+                    "corrupt run record {}: expected the JSON `run` writes; delete it to forget \
+                     that run",
+                    path.display()
+                )
+            })?;
+            runs.push(run);
+        }
+        runs.sort_by(|a, b| (&a.finished, &a.stem).cmp(&(&b.finished, &b.stem)));
+        Ok(runs)
+    }
+
+    /// Forgets a recorded run.
+    pub fn forget_run(&self, run: &RunTrace) -> Result<()> {
+        match fs::remove_file(self.run_path(&run.file, &run.stem)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e.into()),
+            _ => Ok(()),
+        }
     }
 
     /// The key last built for a stage instance label, if any.

@@ -85,3 +85,27 @@ fn ask_hostname() -> String {
     let end = buf.iter().position(|b| *b == 0).unwrap_or(buf.len());
     String::from_utf8_lossy(&buf[..end]).into_owned()
 }
+
+/// A run of an experiment as `run` recorded it, one per experiment file and variation, the
+/// latest kept: the roots `gc` keeps (as Nix keeps its GC roots) and the columns `runs` tables.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunTrace {
+    /// The experiment file as given.
+    pub file: String,
+    /// The stem of its labels (`peg`, `peg+render.frames=2`) and its variation's name.
+    pub stem: String,
+    pub variation: Option<String>,
+    /// Its `--set`s as written.
+    pub sets: Vec<String>,
+    pub finished: String,
+    pub ok: bool,
+    /// Every task the run's DAG held: its first label, its kind and its key.
+    pub tasks: Vec<RunTask>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunTask {
+    pub label: String,
+    pub stage: String,
+    pub key: Key,
+}

@@ -65,6 +65,25 @@ impl EpisodesOutput {
     }
 }
 
+/// Each model's whole assemblies built on each set under each criterion, for `runs`.
+pub fn metrics(out: &Path) -> Result<Vec<(String, String)>> {
+    Ok(EpisodesOutput::at(out)
+        .entries()?
+        .iter()
+        .map(|e| {
+            (
+                format!(
+                    "{} on {}, {}: whole assemblies",
+                    e.model,
+                    e.set,
+                    e.criterion.name()
+                ),
+                super::report::rate_cell(&e.episodes.assembly),
+            )
+        })
+        .collect())
+}
+
 #[derive(Clone, Debug)]
 pub struct EpisodesStage {
     /// Each step's label prefix (`assembly@block`) and its part's name, in assembly order.

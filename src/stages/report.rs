@@ -83,6 +83,25 @@ impl ReportOutput {
     }
 }
 
+/// Each model's task success on each set under each criterion, for `runs`.
+pub fn metrics(out: &Path) -> Result<Vec<(String, String)>> {
+    let mut metrics = Vec::new();
+    for entry in ReportOutput::at(out).summaries()? {
+        for (criterion, rates) in &entry.summary.rates {
+            metrics.push((
+                format!("{} on {}, {}", entry.model, entry.set, criterion.name()),
+                rate_cell(&rates.task),
+            ));
+        }
+    }
+    Ok(metrics)
+}
+
+/// A rate as `runs` shows it: `0.90 (18/20)`.
+pub(super) fn rate_cell(r: &crate::stats::Rate) -> String {
+    format!("{:.2} ({}/{})", r.rate, r.successes, r.trials)
+}
+
 /// The folder of a published output's recordings (a report's, an assembly's episodes').
 pub(super) const RECORDINGS: &str = "recordings";
 

@@ -262,6 +262,14 @@ impl Pipeline for AssemblyPipeline {
         }
     }
 
+    fn metrics(&self, kind: &str, out: &std::path::Path) -> Result<Vec<(String, String)>> {
+        match kind {
+            "report" => super::report::metrics(out),
+            "episodes" => super::episodes::metrics(out),
+            _ => Ok(Vec::new()),
+        }
+    }
+
     fn stages(&self, e: &Experiment) -> Result<Vec<Instance>> {
         e.validate()?;
         let mut stages = Vec::new();

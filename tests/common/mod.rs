@@ -121,6 +121,15 @@ pub fn peg_cli(
     orchestrate::main_with(&AssemblyPipeline, args)
 }
 
+/// The stem of the labels and the reports folder of `experiments/peg.yaml` run with these
+/// `--set`s: the variant they make (`peg+...`), or `peg` without any.
+#[allow(dead_code)] // Not every test binary that includes this module uses it.
+pub fn peg_variant(sets: &[&str]) -> String {
+    let written: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let variation = orchestrate::load::variation_name(None, &written).unwrap();
+    orchestrate::load::labels_stem(Path::new("experiments/peg.yaml"), variation.as_deref())
+}
+
 /// The output folder of the stage instance `label` (`variant/stage`).
 #[allow(dead_code)] // Not every test binary that includes this module uses it.
 pub fn out_dir(cache: &Path, dag: &engine::Dag, label: &str) -> std::path::PathBuf {

@@ -55,6 +55,9 @@ pub struct TestStage {
     /// change a result).
     #[serde(default = "one")]
     pub threads: usize,
+    /// Its value published to `reports/<variant>/`.
+    #[serde(default)]
+    pub publish: bool,
 }
 
 fn one() -> usize {
@@ -91,16 +94,27 @@ impl Pipeline for Testbed {
             .stages
             .iter()
             .map(|(name, s)| {
-                Instance::new(
+                let instance = Instance::new(
                     name.clone(),
                     Step {
                         name: name.clone(),
                         spec: s.clone(),
                         runlog: exp.runlog.as_ref().map(|p| p.0.clone()),
                     },
-                )
+                );
+                if s.publish {
+                    instance.published()
+                } else {
+                    instance
+                }
             })
             .collect())
+    }
+
+    /// A step's value, its first 8 digits.
+    fn metrics(&self, _kind: &str, out: &Path) -> Result<Vec<(String, String)>> {
+        let value = std::fs::read_to_string(out.join(VALUE))?;
+        Ok(vec![("value".to_string(), value[..8].to_string())])
     }
 }
 
