@@ -255,3 +255,67 @@ fn bad_evaluations_are_named() {
         "{err}"
     );
 }
+
+#[test]
+fn report_beside_a_failed_evaluation_writes_what_built_and_names_the_failure() {
+    let (cache, reports) = (
+        common::scratch("half-failed-cache"),
+        common::scratch("half-failed-reports"),
+    );
+    // A second model whose weights are cut short: its plans fail in the worker.
+    let broken = cache.join("broken-model");
+    std::fs::create_dir_all(&broken).unwrap();
+    for f in ["manifest.json", "model.json"] {
+        std::fs::copy(Path::new("models/gqcnn-2.0-base").join(f), broken.join(f)).unwrap();
+    }
+    std::fs::write(
+        broken.join("weights.safetensors"),
+        b"not a safetensors file",
+    )
+    .unwrap();
+    let models = format!(
+        "evaluate.models=[{{name: base, title: Shipped base, model: {{folder: \
+         models/gqcnn-2.0-base}}, crop_size: 96}}, {{name: broken, title: Broken, model: \
+         {{folder: {}}}, crop_size: 96}}]",
+        broken.display()
+    );
+    let mut sets: Vec<&str> = TINY.to_vec();
+    sets[1] = &models;
+    let orchestrate = |command: &str, extra: &[&str]| {
+        common::server::orchestrate(&cache, &sets)
+            .arg("--reports")
+            .arg(&reports)
+            .args([command, "experiments/peg.yaml"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let run = orchestrate("run", &["--keep-going"]);
+    assert_eq!(run.status.code(), Some(1), "{run:?}");
+    let report = orchestrate("report", &[]);
+    let err = String::from_utf8_lossy(&report.stderr);
+    assert_eq!(report.status.code(), Some(1), "{err}");
+    let stem = common::peg_variant(&sets);
+    assert!(
+        err.contains(&format!(
+            "{stem}/report is partial, without: {stem}/evaluate.broken.tiny"
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!("{stem}/policy.broken.tiny FAILED: ")) && err.contains("log: "),
+        "{err}"
+    );
+    assert!(!err.contains("builds them"), "{err}");
+    // What built is tabled, and the page names what did not.
+    let tables = std::fs::read_to_string(reports.join(&stem).join("tables.md")).unwrap();
+    assert!(
+        tables.contains("| Shipped base |")
+            && !tables.contains("| Broken |")
+            && tables.contains("**Not built yet**: Broken on Two frames."),
+        "{tables}"
+    );
+    assert!(reports.join(&stem).join("sheets/base.tiny.png").is_file());
+    let _ = std::fs::remove_dir_all(&cache);
+    let _ = std::fs::remove_dir_all(&reports);
+}

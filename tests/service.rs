@@ -106,9 +106,13 @@ fn grasp_gives_the_policy_stages_plan_and_the_python_client_gets_it_from_the_ser
     assert_eq!(json!([x, y, z]), stage["t_camera_grasp"]["position"]);
     // The experiment's camera is the set's: the world pose comes with it.
     assert!(grasp["world"]["pose"]["position"]["z"].as_f64().unwrap() < 0.1);
+    // Its `--set`s make a variant of the file, whose policy stage it names.
     assert_eq!(
         answer["policy"]["source"],
-        "experiments/peg.yaml: peg/policy.base.tiny"
+        format!(
+            "experiments/peg.yaml: {}/policy.base.tiny",
+            common::peg_variant(&common::TINY_EVALUATION)
+        )
     );
 
     let server = Server::peg(&cache, &common::TINY_EVALUATION, "base");
@@ -157,6 +161,73 @@ fn grasp_gives_the_policy_stages_plan_and_the_python_client_gets_it_from_the_ser
     assert!(z(&targets[0]) > z(&targets[1]) && z(&targets[2]) > z(&targets[1]));
     assert!(server.stop().success());
     let _ = std::fs::remove_dir_all(&cache);
+}
+
+#[test]
+fn the_grasp_command_says_what_is_wrong_in_its_own_flags() {
+    let dir = common::scratch("grasp-words");
+    let image = |name: &str, value: f32, [w, h]: [usize; 2]| {
+        let path = dir.join(name);
+        std::fs::write(&path, npy(&vec![value; w * h], &[h, w]).unwrap()).unwrap();
+        path
+    };
+    let small = image("small.npy", 0.7, [100, 50]);
+    let millimetres = image("mm.npy", 700.0, [640, 480]);
+    let refused = |args: &[&str], depth: &Path| {
+        let out = orchestrate(&dir.join("cache"))
+            .arg("grasp")
+            .args(args)
+            .arg("--depth")
+            .arg(depth)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {out:?}");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let peg = ["--experiment", "experiments/peg.yaml", "--model", "base"];
+    // Nothing is built for these: each is refused before any model is looked for.
+    let folder = ["--model", "models/gqcnn-2.0-base"];
+    for (args, depth, says) in [
+        (
+            &folder[..],
+            &small,
+            "--intrinsics: the camera's intrinsics, `--intrinsics fx,fy,cx,cy,width,height` \
+             (pixels) or `--intrinsics primesense`: without `--experiment` there is no camera",
+        ),
+        (
+            &[&folder[..], &["--intrinsics", "primesense"]].concat(),
+            &small,
+            "--depth: an image of the given (`--intrinsics`, else the experiment's) camera, \
+             640 x 480 pixels, found 100 x 50: give `--intrinsics fx,fy,cx,cy,100,50` for the \
+             camera that took it",
+        ),
+        (
+            &[&folder[..], &["--intrinsics", "primesense"]].concat(),
+            &millimetres,
+            "--depth: depths in metres, found a median of 700 m",
+        ),
+        (
+            &[&peg[..], &["--camera", "train"]].concat(),
+            &small,
+            "--camera train: expected a set of experiments/peg.yaml's `evaluate.sets`: `tiny` \
+             (camera `train`); `train` is the camera of set `tiny`",
+        ),
+        (
+            &[
+                "--experiment",
+                "experiments/peg.yaml",
+                "--model",
+                "finetuned",
+            ],
+            &small,
+            "--model finetuned: expected a model of experiments/peg.yaml's `evaluate.models`: \
+             base",
+        ),
+    ] {
+        let err = refused(args, depth);
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

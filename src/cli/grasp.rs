@@ -43,6 +43,9 @@ pub(super) struct ModelArgs {
     /// Without `--experiment`: the square (image px) the model's training crops were cut at
     #[arg(long, default_value_t = 96)]
     crop_size: usize,
+    /// A grasp of lower quality is answered with a `warning`
+    #[arg(long, default_value_t = crate::service::DEFAULT_MIN_QUALITY)]
+    min_quality: f64,
 }
 
 /// `orchestrate grasp`'s own arguments.
@@ -112,6 +115,7 @@ fn resolve(global: &Global, args: &ModelArgs) -> Result<(Settings, Numerics)> {
                 seed: 0,
                 intrinsics: None,
                 t_world_camera: None,
+                min_quality: crate::service::DEFAULT_MIN_QUALITY,
             };
             (settings, Numerics::EXACT)
         }
@@ -119,6 +123,13 @@ fn resolve(global: &Global, args: &ModelArgs) -> Result<(Settings, Numerics)> {
     if let Some(text) = &args.intrinsics {
         settings.intrinsics = Some(parse_intrinsics(text)?);
     }
+    if !(0.0..=1.0).contains(&args.min_quality) {
+        bail!(
+            "--min-quality {}: expected a quality between 0 and 1",
+            args.min_quality
+        );
+    }
+    settings.min_quality = args.min_quality;
     Ok((settings, numerics))
 }
 
@@ -127,16 +138,40 @@ fn resolve(global: &Global, args: &ModelArgs) -> Result<(Settings, Numerics)> {
 fn policy_label(global: &Global, file: &Path, model: &str, set: Option<&str>) -> Result<String> {
     let variants = crate::spec::load::<crate::stages::Experiment>(file, &global.sets)?;
     let first = variants.first().context("an experiment without variants")?;
+    let evaluate = first
+        .experiment
+        .evaluate
+        .as_ref()
+        .filter(|e| !e.sets.is_empty())
+        .with_context(|| format!("{}: no `evaluate.sets` to plan as", file.display()))?;
     let set = match set {
-        Some(set) => set.to_string(),
-        None => first
-            .experiment
-            .evaluate
-            .as_ref()
-            .and_then(|e| e.sets.first())
-            .map(|s| s.name.clone())
-            .with_context(|| format!("{}: no `evaluate.sets` to plan as", file.display()))?,
+        None => evaluate.sets[0].name.clone(),
+        Some(set) if evaluate.sets.iter().any(|s| s.name == set) => set.to_string(),
+        Some(set) => {
+            let sets: Vec<String> = evaluate
+                .sets
+                .iter()
+                .map(|s| format!("`{}` (camera `{}`)", s.name, s.camera))
+                .collect();
+            let hint = match evaluate.sets.iter().find(|s| s.camera == set) {
+                Some(s) => format!("; `{set}` is the camera of set `{}`", s.name),
+                None => String::new(),
+            };
+            bail!(
+                "--camera {set}: expected a set of {}'s `evaluate.sets`: {}{hint}",
+                file.display(),
+                sets.join(", ")
+            );
+        }
     };
+    if !evaluate.models.iter().any(|m| m.name == model) {
+        let models: Vec<&str> = evaluate.models.iter().map(|m| m.name.as_str()).collect();
+        bail!(
+            "--model {model}: expected a model of {}'s `evaluate.models`: {}",
+            file.display(),
+            models.join(", ")
+        );
+    }
     Ok(format!(
         "{}/{}",
         crate::load::variant_prefix(&global.labels_stem(file), &first.name),
@@ -222,6 +257,13 @@ pub(super) fn grasp(global: &Global, args: &GraspArgs) -> Result<ExitCode> {
         t_world_camera: args.pose.as_deref().map(parse_pose).transpose()?,
         frame: args.frame,
     };
+    // Checked here first, so that what is wrong is said in this command's flags.
+    crate::service::request::decode_for(
+        &request,
+        settings.intrinsics.as_ref(),
+        crate::service::request::Audience::CommandLine,
+    )
+    .map_err(|p| anyhow::anyhow!("{p}"))?;
     let scratch = tempfile_dir()?;
     let out = scratch.join("answer.json");
     let job = GraspJob {

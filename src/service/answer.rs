@@ -129,6 +129,9 @@ pub struct Answer {
     pub grasp: Option<Grasp>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub no_grasp: Option<String>,
+    /// A grasp the network gives little chance (its quality below the server's threshold).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
     pub policy: Planned,
     /// Planning time on the server (s), not counting decoding.
     pub seconds: f64,
@@ -138,6 +141,17 @@ pub struct Answer {
 pub const NO_GRASP: &str = "no antipodal grasp on the image: no pair of depth edges within the \
      gripper's opening faces each other under the friction cone (inside the mask, if one was \
      sent); check that the part is in view and the depths are in metres";
+
+/// The warning for a grasp of quality `q` under threshold `min`, if it is below.
+fn low_quality(q: f64, min: f64) -> Option<String> {
+    (q < min).then(|| {
+        format!(
+            "the grasp's quality {q:.2e} is below {min}: the network gives it little chance \
+             of holding; check that the image is of the camera and part it was trained for \
+             (the depths in metres, the part in view)"
+        )
+    })
+}
 
 impl Answer {
     /// The answer for `planned` (a plan and T_camera_tcp, or none) under `settings`;
@@ -170,6 +184,9 @@ impl Answer {
         });
         Answer {
             no_grasp: grasp.is_none().then(|| NO_GRASP.to_string()),
+            warning: grasp
+                .as_ref()
+                .and_then(|g| low_quality(g.q_value, settings.min_quality)),
             grasp,
             policy: Planned {
                 source: settings.source.clone(),
@@ -187,5 +204,21 @@ impl Answer {
             },
             seconds,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_grasp_below_the_threshold_is_answered_with_a_warning() {
+        let warning = low_quality(8e-9, 0.05).unwrap();
+        assert!(
+            warning.starts_with("the grasp's quality 8.00e-9 is below 0.05"),
+            "{warning}"
+        );
+        assert_eq!(low_quality(0.05, 0.05), None);
+        assert_eq!(low_quality(0.9, 0.0), None);
     }
 }

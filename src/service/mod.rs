@@ -47,6 +47,17 @@ pub struct Settings {
     pub t_world_camera: Option<PoseRecord>,
     /// Said in every answer: `experiments/peg.yaml: peg/policy.finetuned.same-camera`.
     pub source: String,
+    /// A grasp whose quality falls below this is answered with a `warning`.
+    #[serde(default = "default_min_quality")]
+    pub min_quality: f64,
+}
+
+/// Below this quality the network gives a grasp little chance: it is still the best the
+/// search found, so it is answered, with a warning.
+pub const DEFAULT_MIN_QUALITY: f64 = 0.05;
+
+fn default_min_quality() -> f64 {
+    DEFAULT_MIN_QUALITY
 }
 
 impl Settings {

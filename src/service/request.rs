@@ -97,8 +97,53 @@ pub struct Decoded {
     pub frame: u64,
 }
 
+/// Whose words a problem is put in: an HTTP client's, by the request's fields, or the user's of
+/// `orchestrate grasp`, by its flags.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Audience {
+    Client,
+    CommandLine,
+}
+
+/// The `orchestrate grasp` flag that gives a request's field.
+fn flag_of(field: &str) -> String {
+    let top = field.split('.').next().unwrap_or(field);
+    match top {
+        "depth" => "--depth",
+        "mask" => "--mask",
+        "intrinsics" => "--intrinsics",
+        "t_world_camera" => "--pose",
+        "frame" => "--frame",
+        _ => return field.to_string(),
+    }
+    .to_string()
+}
+
 /// Decodes and checks `request`; `camera` is the server's own, for requests without one.
 pub fn decode(request: &Request, camera: Option<&Intrinsics>) -> Result<Decoded, Problem> {
+    decode_for(request, camera, Audience::Client)
+}
+
+/// [`decode`], its problems in `audience`'s words.
+pub fn decode_for(
+    request: &Request,
+    camera: Option<&Intrinsics>,
+    audience: Audience,
+) -> Result<Decoded, Problem> {
+    decode_in(request, camera, audience).map_err(|p| match audience {
+        Audience::Client => p,
+        Audience::CommandLine => Problem {
+            field: flag_of(&p.field),
+            ..p
+        },
+    })
+}
+
+fn decode_in(
+    request: &Request,
+    camera: Option<&Intrinsics>,
+    audience: Audience,
+) -> Result<Decoded, Problem> {
     let (depth, [height, width]) = decode_depth(&request.depth)?;
     check_depths(&depth)?;
     if width < MIN_SIDE || height < MIN_SIDE {
@@ -133,12 +178,27 @@ pub fn decode(request: &Request, camera: Option<&Intrinsics>) -> Result<Decoded,
         (None, None) => {
             return Err(Problem::new(
                 "intrinsics",
-                "the camera's {fx, fy, cx, cy, width, height} (pixels): this server has no \
-                 camera of its own",
+                match audience {
+                    Audience::Client => {
+                        "the camera's {fx, fy, cx, cy, width, height} (pixels): this server has \
+                         no camera of its own"
+                    }
+                    Audience::CommandLine => {
+                        "the camera's intrinsics, `--intrinsics fx,fy,cx,cy,width,height` \
+                         (pixels) or `--intrinsics primesense`: without `--experiment` there is \
+                         no camera to take them from"
+                    }
+                },
             ));
         }
     };
-    check_intrinsics(&intrinsics, width, height, request.intrinsics.is_some())?;
+    check_intrinsics(
+        &intrinsics,
+        width,
+        height,
+        request.intrinsics.is_some(),
+        audience,
+    )?;
     // Without a pose the table is fitted to the image where the policy needs it.
     let t_world_camera = request
         .t_world_camera
@@ -240,7 +300,32 @@ fn check_depths(depth: &[f32]) -> Result<(), Problem> {
             "an image with depths, found every pixel 0 or NaN (nothing seen)",
         ));
     }
+    let median = median_depth(depth);
+    if median > MAX_MEDIAN_DEPTH_M {
+        return Err(Problem::new(
+            "depth",
+            format!(
+                "depths in metres, found a median of {median} m, beyond any depth sensor's \
+                 range (a Kinect's ends near 5 m): these look like millimetres; divide them by \
+                 1000 (a 16-bit PNG is read as millimetres already)"
+            ),
+        ));
+    }
     Ok(())
+}
+
+/// A median depth beyond this (m) is no depth sensor's: most likely millimetres.
+const MAX_MEDIAN_DEPTH_M: f32 = 10.0;
+
+/// The median of the pixels with a depth (the upper middle of an even count).
+fn median_depth(depth: &[f32]) -> f32 {
+    let mut seen: Vec<f32> = depth
+        .iter()
+        .copied()
+        .filter(|&d| !crate::policy::holes::is_hole(d))
+        .collect();
+    let middle = seen.len() / 2;
+    *seen.select_nth_unstable_by(middle, f32::total_cmp).1
 }
 
 /// The mask's part pixels and [height, width].
@@ -316,6 +401,7 @@ fn check_intrinsics(
     width: usize,
     height: usize,
     from_request: bool,
+    audience: Audience,
 ) -> Result<(), Problem> {
     let field = |key: &str| {
         if from_request {
@@ -335,9 +421,16 @@ fn check_intrinsics(
                 }
             )
         } else {
+            let (whose, fix) = match audience {
+                Audience::Client => ("the server's", "send `intrinsics`".to_string()),
+                Audience::CommandLine => (
+                    "the given (`--intrinsics`, else the experiment's)",
+                    format!("give `--intrinsics fx,fy,cx,cy,{width},{height}`"),
+                ),
+            };
             format!(
-                "an image of the server's camera, {} x {} pixels, found {width} x {height}: \
-                 send `intrinsics` for another camera",
+                "an image of {whose} camera, {} x {} pixels, found {width} x {height}: {fix} \
+                 for the camera that took it",
                 k.width, k.height
             )
         };
@@ -504,6 +597,20 @@ mod tests {
         let p = problem(&request(Image::Npy(b64(&npy(&nan, &[480, 640]).unwrap()))));
         assert_eq!(p.field, "depth");
         assert!(p.expected.contains("1 infinite"), "{p}");
+        // Millimetres are no sensor's metres: refused with the fix; a few far pixels are not.
+        let mm = npy(&vec![700.0f32; 480 * 640], &[480, 640]).unwrap();
+        let p = problem(&request(Image::Npy(b64(&mm))));
+        assert!(
+            p.field == "depth"
+                && p.expected.contains("median of 700 m")
+                && p.expected.contains("divide them by 1000"),
+            "{p}"
+        );
+        let mut far = vec![0.7f32; 480 * 640];
+        far[..1000].fill(700.0);
+        let mut r = good();
+        r.depth = Image::Npy(b64(&npy(&far, &[480, 640]).unwrap()));
+        assert!(decode(&r, None).is_ok());
         let zeros = npy(&vec![0.0f32; 480 * 640], &[480, 640]).unwrap();
         assert!(
             problem(&request(Image::Npy(b64(&zeros))))

@@ -300,6 +300,7 @@ pub fn service_settings(
         intrinsics: Some(camera.intrinsics.resolve()?),
         t_world_camera: Some(PoseRecord::from(&camera.extrinsics.resolve()?)),
         source: format!("{}: {}", file.display(), task.label()),
+        min_quality: crate::service::DEFAULT_MIN_QUALITY,
     };
     Ok((settings, serde_json::from_value(field("numerics")?)?))
 }

@@ -213,15 +213,24 @@ impl Stage for ReportStage {
         });
         tables.into_iter().chain(per_evaluation).collect()
     }
+    fn partial(&self) -> bool {
+        true
+    }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let out = ctx.out_dir().to_path_buf();
         std::fs::create_dir_all(out.join(ReportOutput::SHEETS))?;
         std::fs::create_dir_all(out.join(RECORDINGS))?;
         let mut summaries = Vec::new();
+        // Only a partial report (`orchestrate report` beside a failed or unbuilt evaluation)
+        // lacks any: it tables the rest and names these.
+        let mut not_built = Vec::new();
         for s in &self.sets {
             for m in &self.models {
-                let evaluation =
-                    EvaluationOutput::at(ctx.input(&Self::role(&m.name, &s.set.name))?);
+                let Some(dir) = ctx.try_input(&Self::role(&m.name, &s.set.name)) else {
+                    not_built.push(format!("{} on {}", m.title, s.set.title));
+                    continue;
+                };
+                let evaluation = EvaluationOutput::at(dir);
                 let sheet = ReportOutput::sheet(&m.name, &s.set.name);
                 std::fs::copy(evaluation.sheet(), out.join(&sheet))
                     .with_context(|| format!("copying {}", evaluation.sheet().display()))?;
@@ -247,7 +256,14 @@ impl Stage for ReportStage {
                     .collect(),
             })
             .collect();
-        let markdown = report::markdown(&tables);
+        let mut markdown = report::markdown(&tables);
+        if !not_built.is_empty() {
+            markdown += &format!(
+                "\n**Not built yet**: {}. This report is partial; `orchestrate report` lists \
+                 what stops them.\n",
+                not_built.join("; ")
+            );
+        }
         std::fs::write(
             out.join(ReportOutput::PAGE),
             report::html_page("Task success of every model on every set", &markdown),
