@@ -122,8 +122,17 @@ pub struct TriangleMesh {
 /// Reads `path` (by its extension: .stl or .obj), scales it to metres and checks that it
 /// encloses a volume.
 pub fn load(path: &Path, unit: Unit) -> Result<TriangleMesh> {
-    let bytes =
-        std::fs::read(path).with_context(|| format!("cannot read the mesh {}", path.display()))?;
+    let bytes = std::fs::read(path).with_context(|| {
+        // Where a relative path was sought: from `--set`, the current folder.
+        match std::path::absolute(path) {
+            Ok(at) if path.is_relative() => format!(
+                "cannot read the mesh {} (looked for at {})",
+                path.display(),
+                at.display()
+            ),
+            _ => format!("cannot read the mesh {}", path.display()),
+        }
+    })?;
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
@@ -405,8 +414,17 @@ mod tests {
     fn bad_meshes_get_clear_errors() {
         let missing = load(Path::new("/nonexistent/part.stl"), Unit::M).unwrap_err();
         assert!(
-            format!("{missing:#}").contains("cannot read the mesh /nonexistent/part.stl"),
+            format!("{missing:#}").contains("cannot read the mesh /nonexistent/part.stl:"),
             "{missing:#}"
+        );
+        let relative = load(Path::new("nothere/part.stl"), Unit::M).unwrap_err();
+        let at = std::env::current_dir().unwrap().join("nothere/part.stl");
+        assert!(
+            format!("{relative:#}").contains(&format!(
+                "cannot read the mesh nothere/part.stl (looked for at {})",
+                at.display()
+            )),
+            "{relative:#}"
         );
         let open = CUBE_OBJ.replace("f 5 6 7 8\n", "");
         let err = load(&write("open.obj", open.as_bytes()), Unit::M).unwrap_err();
