@@ -9,7 +9,7 @@ use orchestrate::engine::Outcome;
 use orchestrate::engine::Output;
 use orchestrate::evaluate::Criterion;
 use orchestrate::evaluate::{Step, summarise};
-use orchestrate::stages::{EvaluationOutput, RenderOutput, training_depth_offsets};
+use orchestrate::stages::{EvaluationOutput, RenderOutput, ReportOutput, training_depth_offsets};
 use parry3d_f64::math::{Pose3, Vector};
 
 mod common;
@@ -86,7 +86,7 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
     // Published as the variant the `--set`s make, beside where the file's own would go.
     let published = reports.join(common::peg_variant(&TINY));
     assert!(!reports.join("peg").exists());
-    let tables = std::fs::read_to_string(published.join("tables.md")).unwrap();
+    let tables = std::fs::read_to_string(ReportOutput::at(&published).tables_file()).unwrap();
     assert!(tables.contains("### Two frames"), "{tables}");
     let (g, p) = (
         &record.summary.rates(Criterion::GEOMETRIC),
@@ -104,9 +104,13 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
         tables.contains("![Shipped base](sheets/base.tiny.png)"),
         "{tables}"
     );
-    assert!(published.join("sheets/base.tiny.png").is_file());
+    assert!(
+        ReportOutput::at(&published)
+            .sheet_file("base", "tiny")
+            .is_file()
+    );
     // The same as a page for a browser: the tables as HTML, the sheet shown.
-    let page = std::fs::read_to_string(published.join("index.html")).unwrap();
+    let page = std::fs::read_to_string(ReportOutput::at(&published).page_file()).unwrap();
     assert!(
         page.starts_with("<!DOCTYPE html>")
             && page.contains("<h3>Two frames</h3>")
@@ -114,7 +118,7 @@ fn a_tiny_evaluation_runs_end_to_end_and_a_robot_change_reruns_only_the_check() 
             && page.contains("<img src=\"sheets/base.tiny.png\" alt=\"Shipped base\""),
         "{page}"
     );
-    let csv = std::fs::read_to_string(published.join("tables.csv")).unwrap();
+    let csv = std::fs::read_to_string(ReportOutput::at(&published).csv_file()).unwrap();
     // A record per criterion and measure.
     assert_eq!(csv.lines().count(), 1 + 3 * 3);
     assert!(tables.contains("Task, dynamic"), "{tables}");
@@ -308,14 +312,19 @@ fn report_beside_a_failed_evaluation_writes_what_built_and_names_the_failure() {
     );
     assert!(!err.contains("builds them"), "{err}");
     // What built is tabled, and the page names what did not.
-    let tables = std::fs::read_to_string(reports.join(&stem).join("tables.md")).unwrap();
+    let tables =
+        std::fs::read_to_string(ReportOutput::at(&reports.join(&stem)).tables_file()).unwrap();
     assert!(
         tables.contains("| Shipped base |")
             && !tables.contains("| Broken |")
             && tables.contains("**Not built yet**: Broken on Two frames."),
         "{tables}"
     );
-    assert!(reports.join(&stem).join("sheets/base.tiny.png").is_file());
+    assert!(
+        ReportOutput::at(&reports.join(&stem))
+            .sheet_file("base", "tiny")
+            .is_file()
+    );
     let _ = std::fs::remove_dir_all(&cache);
     let _ = std::fs::remove_dir_all(&reports);
 }

@@ -566,7 +566,7 @@ fn a_scene_that_keeps_no_grasp_fails_its_sample_stage_with_the_counts() {
     assert!(report.ok(), "{:?}", report.outcomes);
     let shown = show();
     assert!(
-        !shown.contains("FAILED") && shown.starts_with("peg/sample.pick (sample v"),
+        !shown.contains("FAILED") && shown.contains("\npeg/sample.pick (sample v"),
         "{shown}"
     );
     let _ = std::fs::remove_dir_all(&cache);

@@ -6,6 +6,9 @@
 
 mod common;
 
+use orchestrate::engine::Output as _;
+use orchestrate::stages::EpisodesOutput;
+
 const EXPORT: &str = "experiments/parts/product-export";
 
 /// A box `outer` (x, y in mm) from `z0` up to `z1` with a square hole `hole` wide along z from
@@ -108,7 +111,8 @@ fn the_product_walk_through_reaches_its_episodes() {
         ],
         &dir,
     );
-    let episodes = std::fs::read_to_string(reports.join("product/episodes.md")).unwrap();
+    // The last run's own `--set`s make a variant, published beside the file's folder.
+    let episodes = EpisodesOutput::at(&reports).table().unwrap();
     for step in ["1: plate", "2: pin", "3: cap", "**the assembly**"] {
         assert!(episodes.contains(step), "no `{step}` in:\n{episodes}");
     }

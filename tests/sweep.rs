@@ -341,7 +341,7 @@ fn report_on_a_sweep_built_in_part_names_what_is_missing_and_writes_what_exists(
     let before = store.keys().unwrap().len();
     assert_eq!(cli(&cache, &reports, BOTH, "report"), ExitCode::from(1));
     let stem = common::peg_variant(&sets(BOTH));
-    let md = std::fs::read_to_string(reports.join(&stem).join("sweep.md")).unwrap();
+    let md = std::fs::read_to_string(reports.join(&stem).join(sweep::MARKDOWN)).unwrap();
     assert!(md.contains("2 variants, 1 built"), "{md}");
     assert!(
         md.contains(&format!("Not built yet: {stem}[iterations=2].")),

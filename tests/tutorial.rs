@@ -18,7 +18,12 @@ fn the_tutorial_runs_as_its_guide_shows_it() {
         ],
         &dir,
     );
-    assert!(reports.join("my-bracket/tables.md").exists());
+    use orchestrate::engine::Output as _;
+    assert!(
+        orchestrate::stages::ReportOutput::at(&reports)
+            .tables_file()
+            .exists()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -9,8 +9,8 @@ use super::build_key::absent_inputs;
 use crate::engine::{self, Dag, Store};
 
 /// Builds each published task that is not in the store but whose inputs are, one at a time;
-/// writes the partial form of one that takes missing inputs (a sweep's report) straight into
-/// the reports folder. Returns a line per report still missing or partial, naming what it
+/// writes the partial form of one that takes missing inputs (a sweep's report, a report beside
+/// a failed evaluation) and has some of them straight into the reports folder. Returns a line per report still missing or partial, naming what it
 /// lacks.
 pub(super) fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<String>> {
     let mut missing = Vec::new();
@@ -27,7 +27,7 @@ pub(super) fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Resul
                 bail!("{}: {error}", task.label());
             }
             eprintln!("built   {}", task.label());
-        } else if task.stage.partial() {
+        } else if task.stage.partial() && absent.len() < stage_inputs(task) {
             for variant in &task.published {
                 let dir = reports.join(variant);
                 let staging = dir.join(".partial");
@@ -51,6 +51,14 @@ pub(super) fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Resul
         }
     }
     Ok(missing)
+}
+
+/// How many of a task's inputs are other tasks' (a partial report needs one of them built).
+fn stage_inputs(task: &engine::Task) -> usize {
+    task.inputs
+        .iter()
+        .filter(|i| matches!(i.from, engine::dag::InputFrom::Task(_)))
+        .count()
 }
 
 /// What publishing last copied, by destination: the source's and the copy's size and

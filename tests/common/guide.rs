@@ -75,7 +75,8 @@ pub fn without_times(text: &str) -> String {
 }
 
 /// Runs the walk-through `name` of `guide` in the scratch folder `dir` (its `cache` and
-/// `reports`), at least `min_steps` commands; the reports folder is returned.
+/// `reports`), at least `min_steps` commands; the folder its last run published to is returned
+/// (the variant that its `--set`s make).
 pub fn run(
     guide: &str,
     name: &str,
@@ -92,6 +93,7 @@ pub fn run(
     );
     let (cache, reports) = (dir.join("cache"), dir.join("reports"));
     let last = steps.len() - 1;
+    let mut published = reports.clone();
     for (n, step) in steps.iter().enumerate() {
         let mut args = step.args.clone();
         if n == last {
@@ -102,6 +104,7 @@ pub fn run(
             for set in last_sets {
                 args.extend(["--set".to_string(), set.to_string()]);
             }
+            published = reports.join(variant_of(&args));
         }
         let out = Command::new(env!("CARGO_BIN_EXE_orchestrate"))
             .arg("--cache")
@@ -131,5 +134,20 @@ pub fn run(
             );
         }
     }
-    reports
+    published
+}
+
+/// The reports folder a `run FILE --set ...` command line publishes to: its variant's.
+fn variant_of(args: &[String]) -> String {
+    let file = args
+        .iter()
+        .find(|a| a.ends_with(".yaml"))
+        .expect("the last step runs an experiment file");
+    let sets: Vec<String> = args
+        .windows(2)
+        .filter(|w| w[0] == "--set")
+        .map(|w| w[1].clone())
+        .collect();
+    let variation = orchestrate::load::variation_name(None, &sets).unwrap();
+    orchestrate::load::labels_stem(std::path::Path::new(file), variation.as_deref())
 }
