@@ -265,7 +265,7 @@ pub fn load_variation<P: Pipeline>(
     let mut dag = Dag::build(&staged, aggregates.as_ref(), files)
         .with_context(|| format!("{}", file.display()))?;
     if variation.is_some() {
-        dag.set_baselines(|label| without_variation(label));
+        dag.set_baselines(without_variation);
     }
     Ok(Loaded {
         variants: variants.len(),

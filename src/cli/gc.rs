@@ -28,7 +28,7 @@ pub(super) fn gc<P: Pipeline>(
     let stored: HashSet<Key> = store.keys()?.into_iter().collect();
     let mut live = HashSet::new();
     let mut roots = Vec::new();
-    let mut keep = |what: String, keys: &mut dyn Iterator<Item = Key>, live: &mut HashSet<Key>| {
+    let mut keep = |what: String, keys: &mut dyn Iterator<Item = Key>| {
         let added = keys
             .filter(|k| stored.contains(k) && live.insert(*k))
             .count();
@@ -38,26 +38,24 @@ pub(super) fn gc<P: Pipeline>(
     let mut given = HashSet::new();
     for file in experiments {
         let dag = global.load(pipeline, file, &files)?.dag;
-        given.insert(run_id(
+        given.insert(RunTrace::id_of(
             &file.display().to_string(),
             &global.labels_stem(file),
         ));
         keep(
             format!("{} reaches", file.display()),
             &mut dag.graph.node_weights().map(|t| t.key),
-            &mut live,
         );
     }
     let mut forgotten = Vec::new();
     for run in store.runs()? {
-        if forget_runs && !given.contains(&run_id(&run.file, &run.stem)) {
+        if forget_runs && !given.contains(&run.id()) {
             forgotten.push(run);
             continue;
         }
         keep(
             format!("the recorded run {}", describe(&run)),
             &mut run.tasks.iter().map(|t| t.key),
-            &mut live,
         );
     }
     if roots.is_empty() {
@@ -116,12 +114,6 @@ pub(super) fn gc<P: Pipeline>(
         freed as f64 / 1e6
     );
     Ok(())
-}
-
-/// A run as one file and labels stem, wherever the file was named from.
-fn run_id(file: &str, stem: &str) -> (PathBuf, String) {
-    let path = std::path::absolute(file).unwrap_or_else(|_| PathBuf::from(file));
-    (path, stem.to_string())
 }
 
 /// `peg+render.frames=2 (experiments/peg.yaml --set render.frames=2, finished ...)`.

@@ -10,8 +10,8 @@ use crate::engine::{self, Dag, Store};
 
 /// Builds each published task that is not in the store but whose inputs are, one at a time;
 /// writes the partial form of one that takes missing inputs (a sweep's report, a report beside
-/// a failed evaluation) and has some of them straight into the reports folder. Returns a line per report still missing or partial, naming what it
-/// lacks.
+/// a failed evaluation) and has some of them straight into the reports folder. Returns a line
+/// per report still missing or partial, naming what it lacks.
 pub(super) fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Result<Vec<String>> {
     let mut missing = Vec::new();
     for i in dag.order() {

@@ -83,8 +83,8 @@ fn record_run(
     report: &engine::Outcomes,
     partial: bool,
 ) -> Result<()> {
+    let stem = global.labels_stem(file);
     let file = file.display().to_string();
-    let stem = global.labels_stem(std::path::Path::new(&file));
     let mut tasks: Vec<RunTask> = dag
         .order()
         .into_iter()
@@ -107,7 +107,6 @@ fn record_run(
     store.record_run(&RunTrace {
         file,
         stem,
-        variation: global.variation.clone(),
         sets: global.set_args.clone(),
         finished: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
         ok,

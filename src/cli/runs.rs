@@ -12,15 +12,10 @@ use crate::engine::{Pipeline, Store};
 
 pub(super) fn runs<P: Pipeline>(pipeline: &P, global: &Global, file: Option<&Path>) -> Result<()> {
     let store = Store::open(&global.cache)?;
-    let wanted = file.map(std::path::absolute).transpose()?;
     let runs: Vec<RunTrace> = store
         .runs()?
         .into_iter()
-        .filter(|r| {
-            wanted
-                .as_ref()
-                .is_none_or(|w| std::path::absolute(&r.file).is_ok_and(|f| &f == w))
-        })
+        .filter(|r| file.is_none_or(|f| r.is_of(f)))
         .collect();
     if runs.is_empty() {
         let of = file.map_or(String::new(), |f| format!(" of {}", f.display()));

@@ -44,11 +44,10 @@ pub(super) fn status<P: Pipeline>(
         for (kind, (cached, total)) in by_kind {
             println!("  {kind:<12} {cached}/{total} cached");
         }
-        let wanted = std::path::absolute(file)?;
         let runs: Vec<_> = store
             .runs()?
             .into_iter()
-            .filter(|r| std::path::absolute(&r.file).is_ok_and(|f| f == wanted))
+            .filter(|r| r.is_of(file))
             .collect();
         if !runs.is_empty() {
             println!(

@@ -264,7 +264,7 @@ impl Store {
     /// Where the run of an experiment file (wherever it was named from) under a labels stem is
     /// kept.
     fn run_path(&self, file: &str, stem: &str) -> PathBuf {
-        let file = std::path::absolute(file).unwrap_or_else(|_| PathBuf::from(file));
+        let (file, stem) = RunTrace::id_of(file, stem);
         let id = blake3::hash(format!("{}\n{stem}", file.display()).as_bytes()).to_hex();
         self.root.join(RUNS).join(format!("{}.json", &id[..32]))
     }

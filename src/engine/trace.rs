@@ -92,15 +92,32 @@ fn ask_hostname() -> String {
 pub struct RunTrace {
     /// The experiment file as given.
     pub file: String,
-    /// The stem of its labels (`peg`, `peg+render.frames=2`) and its variation's name.
+    /// The stem of its labels (`peg`, `peg+render.frames=2`).
     pub stem: String,
-    pub variation: Option<String>,
     /// Its `--set`s as written.
     pub sets: Vec<String>,
     pub finished: String,
     pub ok: bool,
     /// Every task the run's DAG held: its first label, its kind and its key.
     pub tasks: Vec<RunTask>,
+}
+
+impl RunTrace {
+    /// What one run of `file` under labels `stem` is, whichever path named the file: a later
+    /// run with the same replaces it.
+    pub fn id_of(file: &str, stem: &str) -> (std::path::PathBuf, String) {
+        let path = std::path::absolute(file).unwrap_or_else(|_| file.into());
+        (path, stem.to_string())
+    }
+
+    pub fn id(&self) -> (std::path::PathBuf, String) {
+        Self::id_of(&self.file, &self.stem)
+    }
+
+    /// Whether it is a run of `file`, whichever path named it.
+    pub fn is_of(&self, file: &std::path::Path) -> bool {
+        std::path::absolute(file).is_ok_and(|f| f == self.id().0)
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
