@@ -19,6 +19,9 @@ assembly:
     order: [block, peg, collar]
     pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
     place_sampling: {runs: 5, grasps_per_run: 40}
+    # Standing, as the hand-written file presents it (the same face down: `orchestrate poses`).
+    parts:
+      block: {pick: {resting: {stable: 4}}}
 
 # The export's parts lie on the table in their meshes' most probable stable pose, the same faces
 # down as the hand-written file's, but at another yaw (an object frame's convention): the peg

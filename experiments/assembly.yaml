@@ -22,11 +22,18 @@ assembly:
   fixture:
     - {name: platform, size: [0.20, 0.20, 0.10], pose: {position: [0, 0, 0.05]}}
   parts:
-    # 60 x 60 x 70 mm with a 12 mm square hole along z, standing on the platform.
+    # 60 x 60 x 70 mm with a 12 mm square hole along z, standing on the platform. It is
+    # presented standing as it is placed (stable pose 4, `orchestrate poses` lists them): lying
+    # on a side (poses 0 to 3, each a little more probable) a grasp from above becomes one from
+    # the side at the place, and only 8 to 10 of its 21 to 24 pick grasps keep the hand off the
+    # platform there; standing, 26 of 26 do.
     - name: block
       part: {mesh: {file: parts/block.obj, unit: mm}}
       pose: {position: [0, 0, 0.135]}
-      pick: {position: [0.5, 0.0], sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}}
+      pick:
+        position: [0.5, 0.0]
+        resting: {stable: 4}
+        sampling: {runs: 3, grasps_per_run: 10, max_approach_angle_deg: 20}
       place_sampling: {runs: 5, grasps_per_run: 40}
     # The paper's peg, thin end down in the hole, as experiments/peg.yaml places it.
     - name: peg

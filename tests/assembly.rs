@@ -284,7 +284,7 @@ fn world_box(
 /// obstacles.
 #[test]
 fn a_cad_export_gives_the_poses_of_the_assembly_written_by_hand() {
-    use orchestrate::scene::{Resting, rest_on_table};
+    use orchestrate::scene::rest_on_table;
     let steps = |file: &str| {
         orchestrate::spec::load::<orchestrate::stages::Experiment>(Path::new(file), &[]).unwrap()[0]
             .experiment
@@ -314,16 +314,18 @@ fn a_cad_export_gives_the_poses_of_the_assembly_written_by_hand() {
             &format!("{name} assembled"),
         );
         // On the table the yaw is a convention of the object frame; the face it rests on is
-        // not: the same bottom and top, and the centre of mass where the pick puts it.
-        let on_table = |s: &orchestrate::scene::Solid| {
-            let t = rest_on_table(s, &Resting::MostProbable, [0.5, 0.0]).unwrap();
+        // not: the same bottom and top, and the centre of mass where the pick puts it, each
+        // part in the pose its file asks for (the block standing in both).
+        let on_table = |s: &orchestrate::scene::Solid, e: &orchestrate::stages::Experiment| {
+            let resting = e.pick.as_ref().unwrap().resting();
+            let t = rest_on_table(s, &resting, [0.5, 0.0]).unwrap();
             let com = t * s.mass_properties().com;
             let b = world_box(s, &t);
             [[b[0][2], b[1][2], com.z], [com.x, com.y, 0.0]]
         };
         near(
-            on_table(&hand_solid),
-            on_table(&cad_solid),
+            on_table(&hand_solid, hand),
+            on_table(&cad_solid, cad),
             &format!("{name} on the table (bottom, top, centre of mass)"),
         );
         let obstacles = |e: &orchestrate::stages::Experiment| -> Vec<String> {

@@ -2,7 +2,8 @@
 //! (experiments/peg.yaml): a grasp across the thick part holds through every tug and the peg,
 //! aligned with its hole, goes in; without friction, or with too little grip, it slips; tilted
 //! 10 degrees it jams at the hole's edge. And on a light part held at its end, the standing
-//! post (experiments/post.yaml): the 70 N squeeze must not let it creep in the fingers.
+//! post (experiments/post.yaml): the 70 N squeeze must not let it creep in the fingers, and
+//! flat pads closed on it turned from a face square it up with them.
 
 use orchestrate::dynamics::{DynamicsSpec, Outcome, PartBody, Phase, Trial, simulate};
 use orchestrate::scene::{Scene, Solid};
@@ -155,27 +156,40 @@ fn tilted_ten_degrees_the_peg_jams_at_the_holes_edge() {
     );
 }
 
-#[test]
-fn a_light_post_held_near_its_top_does_not_creep_in_the_fingers_and_goes_in() {
-    let post = case(common::experiment("experiments/post.yaml"));
-    // Standing on its end, grasped from above across a face, from 6 to 26 mm under its top
-    // (the fingers clear the fixture at the place).
+/// The standing post (experiments/post.yaml) grasped from above across its faces, `under_mm`
+/// under its top (the fingers clear the fixture at the place), the closing axis turned by
+/// `turn_deg` about the approach axis from a face's normal.
+fn post_grasp(post: &Peg, under_mm: f64, turn_deg: f64) -> Pose3 {
     let t = post.pick.t_world_object;
     let top = t.translation + Vector::new(0.0, 0.0, 0.05);
     let approach = Vector::new(0.0, 0.0, -1.0);
-    let closing = t.rotation * Vector::Y;
-    assert!(closing.z.abs() < 1e-6, "the post stands: {closing:?}");
+    let face_normal = t.rotation * Vector::Y;
+    assert!(
+        face_normal.z.abs() < 1e-6,
+        "the post stands: {face_normal:?}"
+    );
+    let closing = Rot3::from_axis_angle(Vector::Z, turn_deg.to_radians()) * face_normal;
+    let t_world_tcp = Pose3::from_parts(
+        top - Vector::new(0.0, 0.0, under_mm * 1e-3),
+        Rot3::from_mat3(&Matrix::from_cols(
+            closing.cross(approach),
+            closing,
+            approach,
+        )),
+    );
+    t.inverse() * t_world_tcp
+}
+
+/// The trial of a grasp with its place planned from it, as the policy plans.
+fn planned(post: &Peg, t_object_tcp: Pose3) -> Trial<'_> {
+    post.trial_with(t_object_tcp, post.place.t_world_object * t_object_tcp)
+}
+
+#[test]
+fn a_light_post_held_near_its_top_does_not_creep_in_the_fingers_and_goes_in() {
+    let post = case(common::experiment("experiments/post.yaml"));
     for under_mm in [6.0, 10.0, 14.0, 18.0, 22.0, 26.0] {
-        let t_world_tcp = Pose3::from_parts(
-            top - Vector::new(0.0, 0.0, under_mm * 1e-3),
-            Rot3::from_mat3(&Matrix::from_cols(
-                closing.cross(approach),
-                closing,
-                approach,
-            )),
-        );
-        let t_object_tcp = t.inverse() * t_world_tcp;
-        let trial = post.trial_with(t_object_tcp, post.place.t_world_object * t_object_tcp);
+        let trial = planned(&post, post_grasp(&post, under_mm, 0.0));
         let outcome = post.run(&DynamicsSpec::default(), &trial);
         assert_eq!(
             outcome.failure, None,
@@ -187,5 +201,54 @@ fn a_light_post_held_near_its_top_does_not_creep_in_the_fingers_and_goes_in() {
             moved < 0.002 && turned < 2.0,
             "{under_mm} mm: {moved} m, {turned} deg"
         );
+    }
+}
+
+/// Flat pads square a square part up: closed on the post turned by a few degrees from a face,
+/// they meet two of its edges, and the squeeze turns it until its faces lie flush with them, so
+/// the part is carried turned by the grasp's error (the robot check and the physical criterion
+/// attach it as planned). A grasp across the diagonal stays as it is.
+#[test]
+fn a_square_post_grasped_turned_squares_up_with_the_pads_and_is_placed_turned() {
+    let post = case(common::experiment("experiments/post.yaml"));
+    let in_hand = |s: &orchestrate::dynamics::Sample| s.t_world_tcp.inverse() * s.t_world_object;
+    for (turn_deg, squares_up, placed) in
+        [(3.0, true, true), (10.0, true, false), (45.0, false, true)]
+    {
+        let outcome = post.run(
+            &DynamicsSpec::default(),
+            &planned(&post, post_grasp(&post, 14.0, turn_deg)),
+        );
+        let before = in_hand(&outcome.samples[0]);
+        let closed = outcome
+            .samples
+            .iter()
+            .find(|s| s.phase > Phase::Close)
+            .map(in_hand)
+            .unwrap();
+        let turned = (before.rotation.inverse() * closed.rotation)
+            .to_axis_angle()
+            .1
+            .to_degrees();
+        let expected = if squares_up { turn_deg } else { 0.0 };
+        assert!(
+            (turned - expected).abs() < 1.0,
+            "{turn_deg} deg: turned {turned} deg in the fingers"
+        );
+        if placed {
+            assert_eq!(
+                outcome.failure, None,
+                "{turn_deg} deg: {:?}",
+                outcome.failure
+            );
+        } else {
+            // Turned 10 degrees, 12.7 mm across its faces is 14.7 mm across the 14.7 mm hole.
+            assert_eq!(
+                failed_at(&outcome),
+                Some(Phase::Insert),
+                "{turn_deg} deg: {:?}",
+                outcome.failure
+            );
+        }
     }
 }
