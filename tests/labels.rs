@@ -1,6 +1,7 @@
 //! `build.labels: checked`: every datapoint of the dataset, the grasp's own crop and its turned
 //! copies, labelled by the evaluation's physical criterion applied to the grasp it stands for,
-//! executed as the policy executes an image grasp; never by assumption.
+//! executed as the policy executes an image grasp; never by assumption. `simulated`: the
+//! dynamic criterion's verdict on top.
 
 use std::path::Path;
 
@@ -112,5 +113,94 @@ fn checked_labels_are_the_evaluations_verdict_on_every_datapoint() {
         turned_valid > 0,
         "a turned copy in the first frame is valid"
     );
+    let _ = std::fs::remove_dir_all(&cache);
+}
+
+/// The standing post's first frames (experiments/post.yaml: a square seen end on, the table
+/// normal approach), its datapoints checked, then simulated.
+fn post_labels(labels: &str, cache: &Path) -> (orchestrate::engine::Dag, Vec<bool>) {
+    let file = Path::new("experiments/post.yaml");
+    let sets = ["render.frames=2", labels];
+    let (dag, report) = common::run_targets(file, &sets, cache, 2, &["post/build"]);
+    assert!(report.ok(), "{labels}: {:?}", report.outcomes);
+    let dir = out_dir(cache, &dag, "post/build");
+    let dataset = read_dataset(&BuildOutput::at(&dir).dataset(), None).unwrap();
+    (dag, dataset.labels)
+}
+
+#[test]
+fn simulated_labels_keep_only_the_checked_positives_that_come_to_rest_at_the_place() {
+    let cache = common::scratch("simulated-labels");
+    let (_, checked) = post_labels("build.labels=checked", &cache);
+    let (dag, simulated) = post_labels("build.labels=simulated", &cache);
+    assert_eq!(checked.len(), simulated.len());
+    // The simulation only takes positives away.
+    assert!(checked.iter().zip(&simulated).all(|(c, s)| *c || !*s));
+    let kept = simulated.iter().filter(|&&s| s).count();
+    let taken = checked
+        .iter()
+        .zip(&simulated)
+        .filter(|(c, s)| **c && !**s)
+        .count();
+    assert!(kept > 0, "some datapoints are placed in the simulation too");
+    // The post turned 15 degrees in the pads squares up with them and is carried turned.
+    assert!(taken > 0, "some checked positives are taken away");
+
+    // The first frame's rows that differ, and as many that agree, against the evaluation's
+    // dynamic judge on the grasp they stand for.
+    let post = common::experiment("experiments/post.yaml");
+    let solid = post.part.as_ref().unwrap().solid().unwrap();
+    let place = post.feasibility().unwrap().place.build(&solid).unwrap();
+    let body = orchestrate::dynamics::PartBody::of(&solid).unwrap();
+    let dynamics = post.dynamics();
+    let evaluator = Evaluator {
+        solid: &solid,
+        gripper: &post.gripper,
+        sampler: &post.sampler,
+        robot: &post.robot,
+        place: &place,
+        dynamics: Some((&dynamics, &body)),
+    };
+    let renders = RenderOutput::at(&out_dir(&cache, &dag, "post/render"));
+    let frames = renders.record().unwrap();
+    let frame = &frames.frames[0];
+    let k = frames.intrinsics;
+    let (depth, [height, width]) = renders.depth(frame.index).unwrap();
+    let mask = renders.part_mask(frame.index).unwrap();
+    let view = DepthView {
+        width,
+        height,
+        depth: &depth,
+        mask: Some(&mask),
+    };
+    let t_world_object = Pose3::from(&frame.object_pose);
+    let t_world_camera = Pose3::from(&frame.camera_pose);
+    let width_px = max_width_px(&view, &k, 0.08);
+    let angles: Vec<f64> = std::iter::once(0.0).chain(negative_offsets_deg()).collect();
+    let rows = frame.grasps.len() * angles.len();
+    let differ: Vec<usize> = (0..rows).filter(|&r| checked[r] != simulated[r]).collect();
+    let agree = (0..rows)
+        .filter(|&r| simulated[r])
+        .take(differ.len().max(1));
+    let mut judged_rows = 0;
+    for row in differ.iter().copied().chain(agree) {
+        let (g, offset) = (
+            &frame.grasps[row / angles.len()],
+            angles[row % angles.len()],
+        );
+        let at = ImageGrasp::new(g.u, g.v, g.angle + offset.to_radians(), g.depth);
+        let table = Table::under(&t_world_camera, &view, &at, width_px);
+        let t_object_tcp = t_world_object.inverse()
+            * t_world_camera
+            * at.t_camera_grasp(&k, Approach::TableNormal, &table);
+        let judged = evaluator.judge(t_world_object, &t_object_tcp).unwrap();
+        assert_eq!(
+            simulated[row],
+            judged.verdict(Criterion::DYNAMIC).place && judged.verdict(Criterion::PHYSICAL).place,
+            "row {row}, turned {offset} deg"
+        );
+        judged_rows += 1;
+    }
+    assert!(judged_rows > 0);
     let _ = std::fs::remove_dir_all(&cache);
 }

@@ -309,6 +309,19 @@ impl OnFrame<'_> {
                 .check(t_object_tcp, self.sampler.jaw_width(t_object_tcp))
                 .is_placed()
     }
+
+    /// Whether the grasp succeeds under the physical criterion and, where the evaluator
+    /// simulates, the dynamic one too: the part held, placed, and come to rest at its place.
+    /// The simulation runs only where the cheaper checks pass.
+    pub fn holds_places_and_settles(&self, t_object_tcp: &Pose3) -> Result<bool> {
+        if !self.holds_and_places(t_object_tcp) {
+            return Ok(false);
+        }
+        if self.evaluator.dynamics.is_none() {
+            return Ok(true);
+        }
+        Ok(self.judge(t_object_tcp)?.verdict(Criterion::DYNAMIC).place)
+    }
 }
 
 impl<'a> Evaluator<'a> {

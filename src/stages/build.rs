@@ -20,6 +20,7 @@ use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_
 use crate::dataset::dexnet::{
     Datapoint, DatasetStats, SplitBy, TASK_LABELS, merge_task_datasets, write_dataset,
 };
+use crate::dynamics::{DynamicsSpec, PartBody};
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::evaluate::Evaluator;
 use crate::grasp::gripper::{Gripper, TCP_DEPTH_REACH};
@@ -94,11 +95,23 @@ pub enum DatapointLabels {
     /// and the robot picks it and places it. A grasp the label stage found valid that does
     /// not hold as executed is no positive; a turned copy that holds and places is one.
     Checked,
+    /// As `checked`, and every datapoint that holds and places then simulated as the
+    /// evaluation's dynamic criterion simulates a trial (`evaluate.dynamics`: the close, the
+    /// lift, the tugs, the carry and the insertion with contacts): a positive only where the
+    /// part also comes to rest at its place. Flat pads closed on a face a few degrees off
+    /// their own turn the part flush with them, so a turned copy the checks attach as planned
+    /// is carried turned and can jam; here it is a negative.
+    Simulated,
 }
 
 impl DatapointLabels {
     fn is_paper(&self) -> bool {
         *self == DatapointLabels::Paper
+    }
+
+    /// Whether every datapoint is executed (`checked` or `simulated`).
+    pub fn executed(&self) -> bool {
+        *self != DatapointLabels::Paper
     }
 }
 
@@ -193,6 +206,9 @@ struct HoldParams<'a> {
     /// Only with checked labels, so that depth-only keys stay.
     #[serde(skip_serializing_if = "Option::is_none")]
     robot: Option<&'a RobotSpec>,
+    /// Only with simulated labels, so that checked keys stay.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    dynamics: Option<&'a DynamicsSpec>,
 }
 
 /// What the datapoints' checks need: the part, the place scene, the hand, the friction it
@@ -209,8 +225,11 @@ pub struct HoldCheck {
     pub approach: Approach,
     /// The policy's widest jaw (m), which sets the jaw line the nearest surface is taken on.
     pub gripper_width_m: f64,
-    /// The robot that picks and places: set exactly when the labels are checked.
+    /// The robot that picks and places: set exactly when the labels are executed.
     pub robot: Option<RobotSpec>,
+    /// The dynamic criterion's physics (the task's friction where it gives none): set exactly
+    /// when the labels are simulated.
+    pub dynamics: Option<DynamicsSpec>,
 }
 
 pub struct BuildStage {
@@ -246,6 +265,9 @@ pub struct CheckedCounts {
     pub labelled_invalid_checked_valid: usize,
     pub turned: usize,
     pub turned_valid: usize,
+    /// Whether each also had to come to rest at its place in the simulation (`simulated`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub simulated: bool,
 }
 
 impl CheckedCounts {
@@ -306,6 +328,7 @@ impl Stage for BuildStage {
                 approach: h.approach,
                 gripper_width_m: h.gripper_width_m,
                 robot: h.robot.as_ref(),
+                dynamics: h.dynamics.as_ref(),
             }),
         })
     }
@@ -377,7 +400,10 @@ impl Stage for BuildStage {
             grasps,
             dataset,
             depths: self.spec.depths.as_ref().map(|_| depth_counts),
-            checked: (self.spec.labels == DatapointLabels::Checked).then_some(checked_counts),
+            checked: self.spec.labels.executed().then_some(CheckedCounts {
+                simulated: self.spec.labels == DatapointLabels::Simulated,
+                ..checked_counts
+            }),
         };
         for line in built(&summary) {
             ctx.log(line);
@@ -393,17 +419,24 @@ struct Checks<'a> {
     offsets_m: &'a [f64],
     solid: Solid,
     place: Scene,
+    /// The part as the simulation holds it, with simulated labels.
+    body: Option<PartBody>,
 }
 
 impl<'a> Checks<'a> {
     fn new(hold: &'a HoldCheck, spec: &'a BuildSpec) -> Result<Checks<'a>> {
         let solid = hold.part.solid().context("part")?;
         let place = hold.place.build(&solid).context("place")?;
+        let body = match &hold.dynamics {
+            Some(_) => Some(PartBody::of(&solid).context("the part's simulation body")?),
+            None => None,
+        };
         Ok(Checks {
             hold,
             offsets_m: spec.depths.as_ref().map_or(&[], |d| &d.offsets_m),
             solid,
             place,
+            body,
         })
     }
 }
@@ -451,7 +484,7 @@ fn frame_datapoints(
             sampler: &c.hold.sampler,
             robot,
             place: &c.place,
-            dynamics: None,
+            dynamics: c.hold.dynamics.as_ref().zip(c.body.as_ref()),
         })
     });
     let judge = match &evaluator {
@@ -500,14 +533,17 @@ fn frame_datapoints(
             object: 0,
             pose: 0,
         };
-        // With checked labels: whether the image grasp at `angle` and `depth` succeeds under
-        // the evaluation's physical criterion.
-        let checked = |angle: f64, depth: f64| {
-            let (c, _, _, width_px) = hand.as_ref()?;
-            let judge = judge.as_ref()?;
+        // With executed labels: whether the image grasp at `angle` and `depth` succeeds under
+        // the evaluation's physical criterion (and, simulated, its dynamic one).
+        let checked = |angle: f64, depth: f64| -> Result<Option<bool>> {
+            let (Some((c, _, _, width_px)), Some(judge)) = (hand.as_ref(), judge.as_ref()) else {
+                return Ok(None);
+            };
             let at = ImageGrasp::new(g.u, g.v, angle, depth);
             let table = Table::under(&t_world_camera, &view, &at, *width_px);
-            Some(judge.holds_and_places(&executed(&at, &table, c.hold.approach)))
+            judge
+                .holds_places_and_settles(&executed(&at, &table, c.hold.approach))
+                .map(Some)
         };
         let crop = grasp_crop(&image, g.u, g.v, g.angle, spec.crop_size);
         if let Some((c, pick, place, width_px)) = &hand {
@@ -519,7 +555,7 @@ fn frame_datapoints(
                 let held = pick.close(&t_object_tcp).is_ok();
                 let placeable = held && place.close(&t_object_tcp).is_ok();
                 let valid = match &judge {
-                    Some(judge) => judge.holds_and_places(&t_object_tcp),
+                    Some(judge) => judge.holds_places_and_settles(&t_object_tcp)?,
                     None => placeable && g.valid,
                 };
                 out.depths.datapoints += 1;
@@ -530,7 +566,7 @@ fn frame_datapoints(
                     .push(datapoint(crop.clone(), g.angle, at.depth, valid));
             }
         }
-        let own = match checked(g.angle, g.depth) {
+        let own = match checked(g.angle, g.depth)? {
             Some(valid) => {
                 let c = &mut out.checked;
                 if g.valid {
@@ -547,7 +583,7 @@ fn frame_datapoints(
         out.points.push(datapoint(crop, g.angle, g.depth, own));
         for offset in negative_offsets_deg() {
             let angle = g.angle + offset.to_radians();
-            let valid = checked(angle, g.depth).inspect(|&valid| {
+            let valid = checked(angle, g.depth)?.inspect(|&valid| {
                 out.checked.turned += 1;
                 out.checked.turned_valid += usize::from(valid);
             });
@@ -652,10 +688,18 @@ fn built(b: &BuildRecord) -> Vec<String> {
         ));
     }
     if let Some(c) = &b.checked {
+        let (labels, settles) = match c.simulated {
+            true => (
+                "simulated",
+                ", and the part, simulated with contacts, comes to rest at its place",
+            ),
+            false => ("checked", ""),
+        };
         lines.push(format!(
-            "checked labels (each datapoint executed as the policy executes it, valid where the \
-             hand holds the part and the robot places it): {} of the {} grasps the label stage \
-             found valid, {} of the {} it found invalid, {} of their {} turned copies",
+            "{labels} labels (each datapoint executed as the policy executes it, valid where the \
+             hand holds the part and the robot places it{settles}): {} of the {} grasps the \
+             label stage found valid, {} of the {} it found invalid, {} of their {} turned \
+             copies",
             c.labelled_valid_checked_valid,
             c.labelled_valid,
             c.labelled_invalid_checked_valid,

@@ -31,6 +31,7 @@ use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::crop::check_crop;
+use crate::dynamics::DynamicsSpec;
 use crate::engine::{Input, Reservation};
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
@@ -179,7 +180,15 @@ pub struct Assembly<'a> {
 }
 
 impl Experiment {
-    /// The assembly step, or `None` for a pretraining-only experiment; half of one is an error.
+    /// The dynamic criterion's physics, with the task's friction where it gives none.
+    pub fn dynamics(&self) -> DynamicsSpec {
+        self.evaluate
+            .as_ref()
+            .map(|ev| ev.dynamics.clone())
+            .unwrap_or_default()
+            .with_task_friction(self.sampler.friction)
+    }
+
     /// The fine-tune's seed: the experiment's in replicate 0, else one of its own.
     pub fn training_seed(&self) -> u64 {
         if self.replicate == 0 {
@@ -189,6 +198,7 @@ impl Experiment {
         u64::from_le_bytes(h.as_bytes()[..8].try_into().expect("8 bytes"))
     }
 
+    /// The assembly step, or `None` for a pretraining-only experiment; half of one is an error.
     pub fn assembly(&self) -> Result<Option<Assembly<'_>>> {
         match (&self.part, &self.pick, &self.place) {
             (Some(part), Some(pick), Some(place)) => Ok(Some(Assembly { part, pick, place })),

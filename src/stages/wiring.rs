@@ -538,7 +538,7 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
             },
         );
         stages.push(instance);
-        let checked = e.build.labels == DatapointLabels::Checked;
+        let checked = e.build.labels.executed();
         let (instance, dataset) = Instance::produced(
             names::BUILD,
             BuildStage {
@@ -560,6 +560,8 @@ fn assembly_stages(e: &Experiment, assembly: Assembly) -> Result<Vec<Instance>> 
                             |p| p.sampler.gripper_width_m,
                         ),
                         robot: checked.then(|| e.robot.clone()),
+                        dynamics: (e.build.labels == DatapointLabels::Simulated)
+                            .then(|| e.dynamics()),
                     }
                 }),
             },
@@ -820,7 +822,7 @@ impl Planned<'_> {
                 sampler: e.sampler.clone(),
                 place: self.assembly.place_scene(),
                 robot: e.robot.clone(),
-                dynamics: ev.dynamics.with_task_friction(e.sampler.friction),
+                dynamics: e.dynamics(),
                 frames: self.frames,
                 plans: plans.as_input("plans"),
             },
