@@ -109,7 +109,7 @@ fn no_module_spells_another_stage_kinds_file_names() {
 fn no_stage_names_another_stage_instance() {
     let mut found = Vec::new();
     for (file, text) in sources() {
-        if !file.starts_with("src/stages/") || file == "src/stages/wiring.rs" {
+        if !file.starts_with("src/stages/") || file.starts_with("src/stages/wiring/") {
             continue;
         }
         // An input's instance is the stage's field, handed to it by the wiring.
@@ -130,7 +130,7 @@ fn no_stage_names_another_stage_instance() {
     }
     assert!(
         found.is_empty(),
-        "stage instance names outside the wiring (src/stages/wiring.rs):\n{}",
+        "stage instance names outside the wiring (src/stages/wiring/):\n{}",
         found.join("\n")
     );
 }

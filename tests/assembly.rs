@@ -315,9 +315,10 @@ fn a_cad_export_gives_the_poses_of_the_assembly_written_by_hand() {
         );
         // On the table the yaw is a convention of the object frame; the face it rests on is
         // not: the same bottom and top, and the centre of mass where the pick puts it, each
-        // part in the pose its file asks for (the block standing in both).
+        // part in the pose its file asks for (the block standing in both; an exported part's
+        // `first_valid` as first tried).
         let on_table = |s: &orchestrate::scene::Solid, e: &orchestrate::stages::Experiment| {
-            let resting = e.pick.as_ref().unwrap().resting();
+            let resting = e.pick.as_ref().unwrap().resting().first_tried();
             let t = rest_on_table(s, &resting, [0.5, 0.0]).unwrap();
             let com = t * s.mass_properties().com;
             let b = world_box(s, &t);

@@ -1,0 +1,122 @@
+//! An assembly's stages over its steps: the episodes that chain the steps' evaluations, and a
+//! network fine-tuned on every step's data together (`model: assembly`) with its plans.
+
+use anyhow::{Context as _, Result};
+
+use super::names;
+use super::part::{Planned, dataset_size, titles};
+use crate::engine::stage::SweepVariant;
+use crate::engine::{Instance, Upstream};
+use crate::stages::cost::DatasetSize;
+use crate::stages::report;
+use crate::stages::{
+    BuildOutput, EpisodesStage, EvaluateSpec, Experiment, FinetuneStage, MergeStage, ModelSource,
+    ModelVariant, OverSteps,
+};
+
+pub(super) fn combine(
+    whole: &Experiment,
+    steps: &[SweepVariant<'_, Experiment>],
+) -> Result<Vec<Instance>> {
+    let Some(ev) = whole.evaluate.as_ref() else {
+        return Ok(Vec::new());
+    };
+    let step_name = |s: &SweepVariant<'_, Experiment>| step_name(s.label).to_string();
+    let mut stages = Vec::new();
+    let over_steps: Vec<(usize, &ModelVariant)> = ev
+        .models
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m.model == ModelSource::Assembly)
+        .collect();
+    if let (false, Some(f)) = (over_steps.is_empty(), &whole.finetune) {
+        let (instance, dataset) = Instance::produced(
+            names::BUILD_OVER_STEPS,
+            MergeStage {
+                builds: steps
+                    .iter()
+                    .map(|s| {
+                        Upstream::<BuildOutput>::of_variant(&step_name(s), s.label, names::BUILD)
+                    })
+                    .collect(),
+            },
+        );
+        stages.push(instance);
+        let (instance, model) = Instance::produced(
+            names::FINETUNE_OVER_STEPS,
+            FinetuneStage {
+                seed: whole.training_seed(),
+                numerics: f.train.numerics().context("finetune.train")?,
+                spec: f.clone(),
+                dataset: dataset.as_input("dataset"),
+                size: steps
+                    .iter()
+                    .map(|s| {
+                        let assembly = s.experiment.assembly()?.expect("a step is one part");
+                        Ok(dataset_size(s.experiment, &assembly))
+                    })
+                    .sum::<Result<DatasetSize>>()?,
+            },
+        );
+        stages.push(instance);
+        for s in steps {
+            let (e, step) = (s.experiment, step_name(s));
+            let assembly = e.assembly()?.expect("a step is one part");
+            for set in &ev.sets {
+                for &(mi, m) in &over_steps {
+                    let planned = Planned {
+                        experiment: e,
+                        assembly,
+                        model: (mi, m),
+                        set,
+                        frames: Upstream::of_variant(
+                            "frames",
+                            s.label,
+                            &names::render_set(&set.name),
+                        ),
+                        trained: Some(model.as_input("model")),
+                        training: Some(Upstream::of_variant("training", s.label, names::RENDER)),
+                    };
+                    stages.extend(planned.stages(
+                        names::policy_over_steps(&m.name, &set.name, &step),
+                        names::evaluate_over_steps(&m.name, &set.name, &step),
+                    )?);
+                }
+            }
+        }
+    }
+    let (models, sets) = assembly_titles(ev)?;
+    stages.push(
+        Instance::new(
+            names::EPISODES,
+            EpisodesStage {
+                steps: steps
+                    .iter()
+                    .map(|s| (s.label.to_string(), step_name(s)))
+                    .collect(),
+                models,
+                sets,
+                evaluation_task: names::evaluate,
+                over_steps: OverSteps {
+                    models: over_steps.iter().map(|(_, m)| m.name.clone()).collect(),
+                    evaluation_task: names::evaluate_over_steps,
+                },
+                isolation_task: whole.label.compare_isolated.then_some(names::ISOLATION),
+            },
+        )
+        .published(),
+    );
+    Ok(stages)
+}
+
+/// The titles of an assembly's models and sets, which speak of all its parts.
+pub(super) fn assembly_titles(
+    ev: &EvaluateSpec,
+) -> Result<(Vec<report::Titled>, Vec<report::Titled>)> {
+    titles(ev, "every part")
+}
+
+/// A step's name, from its label `<variant>@<name>`.
+fn step_name(label: &str) -> &str {
+    label.rsplit_once('@').map_or(label, |(_, n)| n)
+}

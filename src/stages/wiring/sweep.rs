@@ -1,0 +1,95 @@
+//! A sweep's aggregates: its report over every variant, an assembly's steps and episodes
+//! counted as members of their own.
+
+use anyhow::{Result, bail};
+use serde_json::Value as Json;
+
+use super::names;
+use super::over_steps::assembly_titles;
+use crate::engine::Instance;
+use crate::engine::stage::SweepVariant;
+use crate::stages::{Experiment, SweepEpisodes, SweepMember, SweepReportStage};
+
+/// The swept value that tells an assembly's steps apart in a sweep's report, and its value for
+/// the whole assembly.
+const STEP_AXIS: &str = "step";
+const WHOLE_ASSEMBLY: &str = "the assembly";
+
+pub(super) fn aggregates(sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<Instance>> {
+    let has = |v: &SweepVariant<'_, Experiment>, name: &str| {
+        v.stages
+            .iter()
+            .any(|s| s.name == name)
+            .then(|| name.to_string())
+    };
+    // `v`'s own stages, as a member of `of`, the sweep's variant.
+    let member = |v: &SweepVariant<'_, Experiment>,
+                  of: &SweepVariant<'_, Experiment>,
+                  step: Option<&str>| SweepMember {
+        label: v.label.to_string(),
+        variant: of.label.to_string(),
+        assignments: match step {
+            None => v.assignments.to_vec(),
+            Some(step) => (v.assignments.iter().cloned())
+                .chain([(STEP_AXIS.to_string(), Json::from(step))])
+                .collect(),
+        },
+        report_task: has(v, names::REPORT),
+        finetune_task: has(v, names::FINETUNE),
+        episodes: None,
+    };
+    // Its columns are the first variant's swept values: a `step` for some would not fit.
+    if let (Some(one), Some(assembly)) = (
+        sweep.iter().find(|v| v.parts.is_empty()),
+        sweep.iter().find(|v| !v.parts.is_empty()),
+    ) {
+        bail!(
+            "sweep variant `{}` is an assembly and `{}` a single part: a sweep's variants \
+             are all assemblies or all single parts",
+            assembly.label,
+            one.label
+        );
+    }
+    let mut members = Vec::new();
+    for v in sweep {
+        if v.parts.is_empty() {
+            members.push(member(v, v, None));
+            continue;
+        }
+        for p in &v.parts {
+            let step = (p.label.strip_prefix(v.label))
+                .and_then(|s| s.strip_prefix('@'))
+                .expect("a step's label is its variant's and its name");
+            members.push(member(p, v, Some(step)));
+        }
+        if let (Some(task), Some(ev)) = (has(v, names::EPISODES), &v.experiment.evaluate) {
+            let (models, sets) = assembly_titles(ev)?;
+            members.push(SweepMember {
+                episodes: Some(SweepEpisodes { task, models, sets }),
+                ..member(v, v, Some(WHOLE_ASSEMBLY))
+            });
+        }
+    }
+    if members
+        .iter()
+        .all(|m| m.report_task.is_none() && m.episodes.is_none())
+    {
+        return Ok(Vec::new());
+    }
+    let experiment = sweep[0]
+        .label
+        .split('[')
+        .next()
+        .unwrap_or(sweep[0].label)
+        .to_string();
+    Ok(vec![
+        Instance::new(
+            names::SWEEP_REPORT,
+            SweepReportStage {
+                experiment,
+                members,
+            },
+        )
+        .published(),
+    ])
+}
