@@ -93,6 +93,34 @@ fn plan_says_which_parameter_changed() {
     );
 }
 
+/// A label's trace follows the artifact it stands for now, built or found built: after the
+/// file is changed and changed back, `show` and `plan` speak of the cached build again.
+#[test]
+fn a_label_found_built_again_points_at_that_build() {
+    let Fixture { dir, file, cache } = fixture("cached-trace", CHAIN);
+    run(&file, &cache, &[]);
+    write(&dir, "exp.yaml", &CHAIN.replace("frames: 2", "frames: 20"));
+    assert_eq!(run(&file, &cache, &[]).built(), 2);
+    write(&dir, "exp.yaml", CHAIN);
+    let back = run(&file, &cache, &[]);
+    assert_eq!((back.built(), back.cached()), (0, 4));
+    let dag = dag(&file, &cache, &[]).unwrap();
+    let store = Store::open(&cache).unwrap();
+    let render = (0..dag.len())
+        .map(|i| dag.task(petgraph::graph::NodeIndex::new(i)))
+        .find(|t| t.label() == "exp/render")
+        .unwrap();
+    assert_eq!(store.last_key("exp/render"), Some(render.key));
+    assert!(store.last_seconds("exp/render").is_some());
+    assert_eq!(
+        engine::plan(&dag, &store)
+            .iter()
+            .filter(|(_, d)| *d != Decision::Cached)
+            .count(),
+        0
+    );
+}
+
 #[test]
 fn a_sweep_shares_its_upstream_stages() {
     let Fixture { dir, file, cache } = fixture(

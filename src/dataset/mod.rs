@@ -4,4 +4,5 @@
 pub mod corpus;
 pub mod crop;
 pub mod dexnet;
+pub mod executed;
 pub mod npz;

@@ -168,6 +168,18 @@ pub fn run_on(
                 .then_some(Outcome::Cached)
         })
         .collect();
+    for (i, o) in outcomes.iter().enumerate() {
+        let task = dag.task(NodeIndex::new(i));
+        if o.is_some() {
+            if let Err(e) = store.note_cached(&task.labels, &task.key) {
+                // A trace is a pointer for `show` and the estimates; the artifact stands.
+                eprintln!(
+                    "warning: cannot point {} at its cached artifact: {e:#}",
+                    task.labels.join(", ")
+                );
+            }
+        }
+    }
     let mut pending: Vec<usize> = (0..n)
         .map(|i| {
             dag.graph

@@ -307,7 +307,26 @@ impl Store {
         }
     }
 
-    /// The key last built for a stage instance label, if any.
+    /// Points each label's trace at `key`, an artifact a run found already built (under other
+    /// labels, or before settings were changed back): `show`, `plan`'s reasons and the
+    /// estimates then speak of the artifact the label stands for now. Writes only the traces
+    /// that point elsewhere, so a no-op rerun reads and writes nothing more than it did.
+    pub fn note_cached(&self, labels: &[String], key: &Key) -> Result<()> {
+        for label in labels {
+            if self.last_key(label) == Some(*key) {
+                continue;
+            }
+            let trace = LabelTrace {
+                label: label.clone(),
+                key: *key,
+                seconds: self.manifest(key).ok().map(|m| m.seconds),
+            };
+            write_atomically(&self.trace_path(label), &serde_json::to_vec(&trace)?)?;
+        }
+        Ok(())
+    }
+
+    /// The key a stage instance label last stood for (built, or found built), if any.
     pub fn last_key(&self, label: &str) -> Option<Key> {
         self.trace(label).map(|t| t.key)
     }

@@ -1,7 +1,8 @@
 //! `build`: the Dex-Net 2.0 dataset from the rendered frames: a grasp-aligned crop per grasp
 //! plus 12 turned copies, and optionally the same grasp at other TCP depths. Labelled as the
 //! paper did (the grasp's own label, every turned copy negative) or each datapoint checked as
-//! the evaluation judges the grasp it stands for (`build.labels: checked`).
+//! the evaluation judges the grasp it stands for (`build.labels: checked` or `simulated`, the
+//! work in `dataset::executed`).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -13,23 +14,23 @@ use serde_json::Value as Json;
 
 use parry3d_f64::math::Pose3;
 
-use super::render::{FrameRecord, RenderOutput};
+use super::render::RenderOutput;
 use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::{DatasetFolder, Record};
-use crate::dataset::crop::{DepthImage, check_crop, grasp_crop, negative_offsets_deg};
+use crate::dataset::crop::check_crop;
 use crate::dataset::dexnet::{
-    Datapoint, DatasetStats, SplitBy, TASK_LABELS, merge_task_datasets, write_dataset,
+    DatasetStats, SplitBy, TASK_LABELS, merge_task_datasets, write_dataset,
+};
+use crate::dataset::executed::{
+    CheckedCounts, Checks, DepthCounts, FrameDatapoints, FrameImage, frame_datapoints,
 };
 use crate::dynamics::{DynamicsSpec, PartBody};
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
-use crate::evaluate::Evaluator;
 use crate::grasp::gripper::{Gripper, TCP_DEPTH_REACH};
-use crate::grasp::sampler::{Sampler, SamplerConfig};
-use crate::policy::sampler::{DepthView, max_width_px};
-use crate::policy::{Approach, ImageGrasp, Table};
-use crate::render::camera::Intrinsics;
+use crate::grasp::sampler::SamplerConfig;
+use crate::policy::Approach;
 use crate::robot::pick_place::RobotSpec;
-use crate::scene::{Scene, SceneSpec, Solid};
+use crate::scene::SceneSpec;
 use crate::spec::invalid::{Checked, expect};
 
 /// The build stage's output folder: `build.json` and the dataset folder.
@@ -232,6 +233,32 @@ pub struct HoldCheck {
     pub dynamics: Option<DynamicsSpec>,
 }
 
+impl HoldCheck {
+    /// What executing the datapoints needs, made once for the dataset.
+    fn checks<'a>(&'a self, spec: &'a BuildSpec) -> Result<Checks<'a>> {
+        let solid = self.part.solid().context("part")?;
+        let place = self.place.build(&solid).context("place")?;
+        let dynamics = match &self.dynamics {
+            Some(d) => Some((
+                d,
+                PartBody::of(&solid).context("the part's simulation body")?,
+            )),
+            None => None,
+        };
+        Ok(Checks {
+            place,
+            gripper: &self.gripper,
+            sampler: &self.sampler,
+            approach: self.approach,
+            gripper_width_m: self.gripper_width_m,
+            offsets_m: spec.depths.as_ref().map_or(&[], |d| &d.offsets_m),
+            robot: self.robot.as_ref(),
+            dynamics,
+            solid,
+        })
+    }
+}
+
 pub struct BuildStage {
     pub seed: u64,
     pub spec: BuildSpec,
@@ -252,52 +279,6 @@ pub struct BuildRecord {
     /// With checked labels: how many of each kind of datapoint the checks found valid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checked: Option<CheckedCounts>,
-}
-
-/// Checked labels beside the label stage's: of the grasps it labelled valid, how many hold and
-/// place as the policy executes them; of those it labelled invalid, how many do; and how many
-/// turned copies do.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct CheckedCounts {
-    pub labelled_valid: usize,
-    pub labelled_valid_checked_valid: usize,
-    pub labelled_invalid: usize,
-    pub labelled_invalid_checked_valid: usize,
-    pub turned: usize,
-    pub turned_valid: usize,
-    /// Whether each also had to come to rest at its place in the simulation (`simulated`).
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub simulated: bool,
-}
-
-impl CheckedCounts {
-    fn add(&mut self, o: &CheckedCounts) {
-        self.labelled_valid += o.labelled_valid;
-        self.labelled_valid_checked_valid += o.labelled_valid_checked_valid;
-        self.labelled_invalid += o.labelled_invalid;
-        self.labelled_invalid_checked_valid += o.labelled_invalid_checked_valid;
-        self.turned += o.turned;
-        self.turned_valid += o.turned_valid;
-    }
-}
-
-/// The depth datapoints: how many, how many the hand holds, how many of those leave the hand
-/// clear of the place scene, how many are labelled valid.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct DepthCounts {
-    pub datapoints: usize,
-    pub held: usize,
-    pub held_and_placeable: usize,
-    pub positives: usize,
-}
-
-impl DepthCounts {
-    fn add(&mut self, o: &DepthCounts) {
-        self.datapoints += o.datapoints;
-        self.held += o.held;
-        self.held_and_placeable += o.held_and_placeable;
-        self.positives += o.positives;
-    }
 }
 
 impl Produces for BuildStage {
@@ -351,7 +332,7 @@ impl Stage for BuildStage {
         check_crop(self.spec.crop_size, k.width as usize, k.height as usize)
             .context("build.crop_size")?;
         let checks = match &self.hold {
-            Some(h) => Some(Checks::new(h, &self.spec)?),
+            Some(h) => Some(h.checks(&self.spec)?),
             None => None,
         };
         let finished = AtomicU64::new(0);
@@ -362,7 +343,22 @@ impl Stage for BuildStage {
             .frames
             .par_iter()
             .map(|frame| {
-                let out = frame_datapoints(&frames, &k, frame, &self.spec, checks.as_ref());
+                let (depth, [height, width]) = frames.depth(frame.index)?;
+                let mask = match checks {
+                    Some(_) => frames.part_mask(frame.index)?,
+                    None => Vec::new(),
+                };
+                let image = FrameImage {
+                    index: frame.index,
+                    width,
+                    height,
+                    depth: &depth,
+                    mask: &mask,
+                    t_world_camera: Pose3::from(&frame.camera_pose),
+                    t_world_object: Pose3::from(&frame.object_pose),
+                    grasps: &frame.grasps,
+                };
+                let out = frame_datapoints(&image, &k, self.spec.crop_size, checks.as_ref());
                 progress.progress(finished.fetch_add(1, Ordering::Relaxed) + 1, total);
                 out
             })
@@ -410,192 +406,6 @@ impl Stage for BuildStage {
         }
         BuildOutput::RECORD.write(ctx.out_dir(), &summary)
     }
-}
-
-/// The checks a frame's datapoints need, built once per stage: the part and its place scene
-/// (with checked labels the hold check's robot makes the evaluation's judge of them).
-struct Checks<'a> {
-    hold: &'a HoldCheck,
-    offsets_m: &'a [f64],
-    solid: Solid,
-    place: Scene,
-    /// The part as the simulation holds it, with simulated labels.
-    body: Option<PartBody>,
-}
-
-impl<'a> Checks<'a> {
-    fn new(hold: &'a HoldCheck, spec: &'a BuildSpec) -> Result<Checks<'a>> {
-        let solid = hold.part.solid().context("part")?;
-        let place = hold.place.build(&solid).context("place")?;
-        let body = match &hold.dynamics {
-            Some(_) => Some(PartBody::of(&solid).context("the part's simulation body")?),
-            None => None,
-        };
-        Ok(Checks {
-            hold,
-            offsets_m: spec.depths.as_ref().map_or(&[], |d| &d.offsets_m),
-            solid,
-            place,
-            body,
-        })
-    }
-}
-
-/// One frame's datapoints and what its checks counted.
-struct FrameDatapoints {
-    points: Vec<Datapoint>,
-    grasps: usize,
-    depths: DepthCounts,
-    checked: CheckedCounts,
-}
-
-/// Every datapoint of a frame: for each grasp its depth datapoints, its own crop, then its
-/// turned copies (the order the dataset's bytes depend on).
-fn frame_datapoints(
-    frames: &RenderOutput,
-    k: &Intrinsics,
-    frame: &FrameRecord,
-    spec: &BuildSpec,
-    checks: Option<&Checks>,
-) -> Result<FrameDatapoints> {
-    let (depth, [height, width]) = frames.depth(frame.index)?;
-    let image = DepthImage {
-        width,
-        height,
-        depth: &depth,
-    };
-    let mask = match checks {
-        Some(_) => frames.part_mask(frame.index)?,
-        None => Vec::new(),
-    };
-    let view = DepthView {
-        width,
-        height,
-        depth: &depth,
-        mask: Some(&mask),
-    };
-    let t_world_camera = Pose3::from(&frame.camera_pose);
-    let t_world_object = Pose3::from(&frame.object_pose);
-    let scene = Scene::new("pick", t_world_object, &[])?;
-    let evaluator = checks.and_then(|c| {
-        c.hold.robot.as_ref().map(|robot| Evaluator {
-            solid: &c.solid,
-            gripper: &c.hold.gripper,
-            sampler: &c.hold.sampler,
-            robot,
-            place: &c.place,
-            dynamics: c.hold.dynamics.as_ref().zip(c.body.as_ref()),
-        })
-    });
-    let judge = match &evaluator {
-        Some(e) => Some(e.on_frame(&scene).with_context(|| {
-            format!("frame {}: the robot check of the part there", frame.index)
-        })?),
-        None => None,
-    };
-    let hand = checks.map(|c| {
-        let com = c.solid.mass_properties().com;
-        (
-            c,
-            Sampler::new(&c.solid, com, &scene, &c.hold.gripper, &c.hold.sampler),
-            Sampler::new(&c.solid, com, &c.place, &c.hold.gripper, &c.hold.sampler),
-            max_width_px(&view, k, c.hold.gripper_width_m),
-        )
-    });
-    // T_object_tcp of an image grasp as the policy executes it.
-    let executed = |at: &ImageGrasp, table: &Table, approach: Approach| {
-        t_world_object.inverse() * t_world_camera * at.t_camera_grasp(k, approach, table)
-    };
-    let mut out = FrameDatapoints {
-        points: Vec::new(),
-        grasps: 0,
-        depths: DepthCounts::default(),
-        checked: CheckedCounts::default(),
-    };
-    for g in &frame.grasps {
-        out.grasps += 1;
-        let pose_at = |angle: f64, depth: f64| {
-            [
-                g.v as f32,
-                g.u as f32,
-                depth as f32,
-                angle as f32,
-                (g.v - k.cy) as f32,
-                (g.u - k.cx) as f32,
-                g.width_px as f32,
-            ]
-        };
-        let datapoint = |image: Vec<f32>, angle: f64, depth: f64, valid: bool| Datapoint {
-            image,
-            hand_pose: pose_at(angle, depth),
-            label: if valid { 1.0 } else { 0.0 },
-            frame: frame.index,
-            object: 0,
-            pose: 0,
-        };
-        // With executed labels: whether the image grasp at `angle` and `depth` succeeds under
-        // the evaluation's physical criterion (and, simulated, its dynamic one).
-        let checked = |angle: f64, depth: f64| -> Result<Option<bool>> {
-            let (Some((c, _, _, width_px)), Some(judge)) = (hand.as_ref(), judge.as_ref()) else {
-                return Ok(None);
-            };
-            let at = ImageGrasp::new(g.u, g.v, angle, depth);
-            let table = Table::under(&t_world_camera, &view, &at, *width_px);
-            judge
-                .holds_places_and_settles(&executed(&at, &table, c.hold.approach))
-                .map(Some)
-        };
-        let crop = grasp_crop(&image, g.u, g.v, g.angle, spec.crop_size);
-        if let Some((c, pick, place, width_px)) = &hand {
-            let planar = ImageGrasp::new(g.u, g.v, g.angle, g.depth);
-            let table = Table::under(&t_world_camera, &view, &planar, *width_px);
-            for &offset in c.offsets_m {
-                let at = ImageGrasp::new(g.u, g.v, g.angle, table.nearest_depth + offset);
-                let t_object_tcp = executed(&at, &table, c.hold.approach);
-                let held = pick.close(&t_object_tcp).is_ok();
-                let placeable = held && place.close(&t_object_tcp).is_ok();
-                let valid = match &judge {
-                    Some(judge) => judge.holds_places_and_settles(&t_object_tcp)?,
-                    None => placeable && g.valid,
-                };
-                out.depths.datapoints += 1;
-                out.depths.held += usize::from(held);
-                out.depths.held_and_placeable += usize::from(placeable);
-                out.depths.positives += usize::from(valid);
-                out.points
-                    .push(datapoint(crop.clone(), g.angle, at.depth, valid));
-            }
-        }
-        let own = match checked(g.angle, g.depth)? {
-            Some(valid) => {
-                let c = &mut out.checked;
-                if g.valid {
-                    c.labelled_valid += 1;
-                    c.labelled_valid_checked_valid += usize::from(valid);
-                } else {
-                    c.labelled_invalid += 1;
-                    c.labelled_invalid_checked_valid += usize::from(valid);
-                }
-                valid
-            }
-            None => g.valid,
-        };
-        out.points.push(datapoint(crop, g.angle, g.depth, own));
-        for offset in negative_offsets_deg() {
-            let angle = g.angle + offset.to_radians();
-            let valid = checked(angle, g.depth)?.inspect(|&valid| {
-                out.checked.turned += 1;
-                out.checked.turned_valid += usize::from(valid);
-            });
-            out.points.push(datapoint(
-                grasp_crop(&image, g.u, g.v, angle, spec.crop_size),
-                angle,
-                g.depth,
-                valid.unwrap_or(false),
-            ));
-        }
-    }
-    Ok(out)
 }
 
 /// `merge`: several build stages' datasets as one, each keeping its split

@@ -46,8 +46,8 @@ use crate::spec::invalid::{Checked, Invalid, at_least, expect, lengths};
 
 pub use assembly::{AssemblyPart, AssemblySpec, CadExport};
 pub use build::{
-    BuildOutput, BuildRecord, BuildSpec, BuildStage, CheckedCounts, DatapointLabels, DepthCounts,
-    DepthSpec, HoldCheck, MergeStage,
+    BuildOutput, BuildRecord, BuildSpec, BuildStage, DatapointLabels, DepthSpec, HoldCheck,
+    MergeStage,
 };
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
 pub use episodes::{EpisodesEntry, EpisodesOutput, EpisodesStage, OverSteps};
