@@ -17,9 +17,23 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use orchestrate::engine::Store;
+use orchestrate::stages::kinds;
 
 mod common;
 use common::digest::{FIXTURE, Keys, digest_dir};
+
+/// The assembly fixture's sizes: two frames to train on, a fine-tune of one epoch from the
+/// tiny network, per step and over both steps, judged on one frame.
+const ASSEMBLY_FIXTURE: [&str; 8] = [
+    "render.frames=2",
+    "finetune.train.epochs=1",
+    "finetune.base_model=tests/fixtures/tiny-gqcnn",
+    "evaluate.models=[{name: tuned, model: finetuned}, {name: one, model: assembly}]",
+    "evaluate.sets=[{name: tiny, camera: train, frames: 1, first_frame: 1000}]",
+    "evaluate.policy.seed_samples=40",
+    "evaluate.policy.samples_per_iteration=10",
+    "evaluate.policy.iterations=1",
+];
 
 const RECORD_ENV: &str = "ORCHESTRATE_RECORD_DIGESTS";
 const DIGESTS: &str = "tests/digests.json";
@@ -40,6 +54,15 @@ fn every_stage_kind_writes_what_its_version_recorded() {
         common::run_file(Path::new("tests/fixtures/digests.yaml"), &swept, &cache);
     assert!(report.ok(), "{:?}", report.outcomes);
 
+    // An assembly of two steps, for the kinds only an assembly has; the others are digested
+    // from the first run.
+    let (assembly_dag, report) = common::run_file(
+        Path::new("tests/fixtures/digests-assembly.yaml"),
+        &ASSEMBLY_FIXTURE,
+        &cache,
+    );
+    assert!(report.ok(), "{:?}", report.outcomes);
+
     // Per kind: the digests of its instances, by label.
     let mut by_kind: BTreeMap<String, (u32, blake3::Hasher)> = BTreeMap::new();
     let mut tasks: Vec<_> = dag.graph.node_weights().collect();
@@ -48,6 +71,12 @@ fn every_stage_kind_writes_what_its_version_recorded() {
             .graph
             .node_weights()
             .filter(|t| t.stage.kind() == "sweep-report"),
+    );
+    tasks.extend(
+        assembly_dag
+            .graph
+            .node_weights()
+            .filter(|t| ["isolation", "merge", "episodes"].contains(&t.stage.kind())),
     );
     tasks.sort_by_key(|t| t.label().to_string());
     for t in tasks {
@@ -68,10 +97,15 @@ fn every_stage_kind_writes_what_its_version_recorded() {
             )
         })
         .collect();
-    assert!(
-        measured.len() >= 10,
-        "the fixture must run every stage kind: {:?}",
-        measured.keys()
+    let digested: Vec<&str> = measured
+        .keys()
+        .map(|k| k.split('@').next().unwrap())
+        .collect();
+    let mut registered: Vec<&str> = kinds::KINDS.iter().map(|k| k.name).collect();
+    registered.sort();
+    assert_eq!(
+        digested, registered,
+        "the fixtures must run every registered stage kind (src/stages/kinds.rs)"
     );
 
     let recorded: BTreeMap<String, String> = std::fs::read(DIGESTS)

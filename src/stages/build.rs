@@ -33,6 +33,10 @@ use crate::robot::pick_place::RobotSpec;
 use crate::scene::SceneSpec;
 use crate::spec::invalid::{Checked, expect};
 
+/// These stage kinds' names (`stages::kinds`): a dataset built, and several merged.
+pub const KIND: &str = "build";
+pub const MERGE_KIND: &str = "merge";
+
 /// The build stage's output folder: `build.json` and the dataset folder.
 pub struct BuildOutput {
     dir: PathBuf,
@@ -287,7 +291,7 @@ impl Produces for BuildStage {
 
 impl Stage for BuildStage {
     fn kind(&self) -> &'static str {
-        "build"
+        KIND
     }
     fn expected_seconds(&self) -> f64 {
         1.0
@@ -421,7 +425,7 @@ impl Produces for MergeStage {
 
 impl Stage for MergeStage {
     fn kind(&self) -> &'static str {
-        "merge"
+        MERGE_KIND
     }
     fn expected_seconds(&self) -> f64 {
         1.0

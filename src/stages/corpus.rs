@@ -15,6 +15,9 @@ use crate::dataset::dexnet::{DatasetStats, ROBUST_FERRARI_CANNY, SplitBy, write_
 use crate::engine::stage::ALL_THREADS;
 use crate::engine::{Context, Input, Output, Produces, Reservation, Stage};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "corpus";
+
 /// The corpus stage's output folder: `corpus.json` and the dataset folder.
 pub struct CorpusOutput {
     dir: PathBuf,
@@ -78,7 +81,7 @@ impl Produces for CorpusStage {
 
 impl Stage for CorpusStage {
     fn kind(&self) -> &'static str {
-        "corpus"
+        KIND
     }
     fn threads(&self) -> usize {
         ALL_THREADS

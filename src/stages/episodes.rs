@@ -19,6 +19,9 @@ use crate::evaluate::episode::{Episodes, episodes};
 use crate::evaluate::{Criterion, Rate};
 use crate::recording::chain_episodes;
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "episodes";
+
 /// `episodes.json` and the table `episodes.md`.
 pub struct EpisodesOutput {
     dir: PathBuf,
@@ -124,7 +127,7 @@ fn role(step: &str, model: &str, set: &str) -> String {
 
 impl Stage for EpisodesStage {
     fn kind(&self) -> &'static str {
-        "episodes"
+        KIND
     }
     fn version(&self) -> u32 {
         // 2: each step's isolation comparison.

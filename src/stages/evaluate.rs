@@ -35,6 +35,9 @@ use crate::scene::{Obstacle, Scene, SceneSpec};
 use crate::spec::FilePath;
 use crate::spec::invalid::{Checked, expect};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "evaluate";
+
 /// The evaluate stage's output folder: `evaluation.json`, a picture of each trial
 /// (`trials/frame_NNNNN.png`), their contact sheet (`sheet.png`) and their recording
 /// (`trials.mcap`).
@@ -256,7 +259,7 @@ impl Produces for EvaluateStage {
 
 impl Stage for EvaluateStage {
     fn kind(&self) -> &'static str {
-        "evaluate"
+        KIND
     }
     fn expected_seconds(&self) -> f64 {
         0.5

@@ -16,6 +16,9 @@ use crate::model::numerics::Numerics;
 use crate::spec::FilePath;
 use crate::spec::invalid::{Checked, Invalid};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "finetune";
+
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FinetuneSpec {
@@ -72,7 +75,7 @@ impl Produces for FinetuneStage {
 
 impl Stage for FinetuneStage {
     fn kind(&self) -> &'static str {
-        "finetune"
+        KIND
     }
     fn threads(&self) -> usize {
         self.numerics.threads

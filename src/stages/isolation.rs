@@ -12,6 +12,9 @@ use crate::artifact::Record;
 use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
 use crate::grasp::order::{OrderCost, order_cost};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "isolation";
+
 /// `isolation.json` and its one-row table `isolation.md`.
 pub struct IsolationOutput {
     dir: PathBuf,
@@ -89,7 +92,7 @@ pub fn row(step: &str, c: &OrderCost) -> String {
 
 impl Stage for IsolationStage {
     fn kind(&self) -> &'static str {
-        "isolation"
+        KIND
     }
     fn expected_seconds(&self) -> f64 {
         0.01

@@ -20,6 +20,9 @@ use crate::robot::pick_place::{
 };
 use crate::scene::{Resting, SceneSpec, stable_poses};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "label";
+
 /// The label stage's output folder: `labels.json`, and with `method: feasibility`
 /// `feasibility.json`.
 pub struct LabelOutput {
@@ -276,7 +279,7 @@ impl Produces for LabelStage {
 
 impl Stage for LabelStage {
     fn kind(&self) -> &'static str {
-        "label"
+        KIND
     }
     fn expected_seconds(&self) -> f64 {
         // The robot check is about 10 ms a grasp; proximity is instant.

@@ -15,6 +15,7 @@ mod episodes;
 mod evaluate;
 mod finetune;
 mod isolation;
+pub mod kinds;
 mod label;
 mod policy;
 mod render;

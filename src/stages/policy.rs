@@ -23,6 +23,9 @@ use crate::policy::{Approach, ImageGrasp};
 use crate::service::Settings;
 use crate::spec::FilePath;
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "policy";
+
 /// Where a policy's network comes from, as the wiring resolved it.
 #[derive(Clone, Debug, PartialEq)]
 pub enum PolicyModel {
@@ -64,7 +67,7 @@ impl Produces for PolicyStage {
 
 impl Stage for PolicyStage {
     fn kind(&self) -> &'static str {
-        "policy"
+        KIND
     }
     fn threads(&self) -> usize {
         self.numerics.threads

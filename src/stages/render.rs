@@ -25,6 +25,9 @@ use crate::render::frames::{
 use crate::render::noise::{self, NoiseSpec};
 use crate::scene::{Resting, rest_on_table};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "render";
+
 /// The render stage's output folder: `frames.json`, and per frame in view `depth_NNNNN.npz`
 /// (float32 metres along the optical axis), `mask_NNNNN.png` (one id per object),
 /// `preview_NNNNN.png` (the whole frame), `closeup_NNNNN.png` (the part enlarged, each grasp a
@@ -162,7 +165,7 @@ impl Produces for RenderStage {
 
 impl Stage for RenderStage {
     fn kind(&self) -> &'static str {
-        "render"
+        KIND
     }
     fn threads(&self) -> usize {
         ALL_THREADS

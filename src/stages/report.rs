@@ -15,6 +15,9 @@ use crate::engine::{Context, Input, Output, Stage};
 use crate::evaluate::Summary;
 use crate::report::{self, Reference, Row, Table};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "report";
+
 /// The report's output folder, which the CLI copies to `reports/<experiment>/` as it is:
 /// `tables.md`, `index.html`, `tables.csv`, `summary.json`, each set's contact sheets under `sheets/` and
 /// its recordings under `recordings/`.
@@ -162,7 +165,7 @@ impl ReportStage {
 
 impl Stage for ReportStage {
     fn kind(&self) -> &'static str {
-        "report"
+        KIND
     }
     fn expected_seconds(&self) -> f64 {
         0.1

@@ -14,6 +14,9 @@ use crate::grasp::record::SceneGrasps;
 use crate::grasp::sampler::{Sampler, SamplerConfig, nothing_kept, sample_runs};
 use crate::scene::SceneSpec;
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "sample";
+
 /// The sample stage's output folder: `grasps.json`.
 pub struct SampleOutput {
     dir: PathBuf,
@@ -78,7 +81,7 @@ impl Produces for SampleStage {
 
 impl Stage for SampleStage {
     fn kind(&self) -> &'static str {
-        "sample"
+        KIND
     }
     fn threads(&self) -> usize {
         // One sampling run per thread.

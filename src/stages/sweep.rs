@@ -14,6 +14,9 @@ use crate::evaluate::Criterion;
 use crate::model::job::TrainedOutput;
 use crate::report::sweep::{self, Built, Outcome, Row, VariantResult};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "sweep-report";
+
 /// A variant as the sweep report reads it.
 #[derive(Clone, Debug)]
 pub struct SweepMember {
@@ -111,7 +114,7 @@ fn assembly_rows(entries: &[EpisodesEntry], e: &SweepEpisodes) -> Result<Vec<Row
 
 impl Stage for SweepReportStage {
     fn kind(&self) -> &'static str {
-        "sweep-report"
+        KIND
     }
     fn expected_seconds(&self) -> f64 {
         1.0

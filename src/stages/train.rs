@@ -18,6 +18,9 @@ use crate::model::numerics::Numerics;
 use crate::model::{Architecture, TrainConfig};
 use crate::spec::invalid::{Checked, at_least};
 
+/// This stage kind's name (`stages::kinds`).
+pub const KIND: &str = "train";
+
 /// `pretrain:`: the corpus and how the base model is trained on it.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -88,7 +91,7 @@ impl Produces for TrainStage {
 
 impl Stage for TrainStage {
     fn kind(&self) -> &'static str {
-        "train"
+        KIND
     }
     fn threads(&self) -> usize {
         self.numerics.threads

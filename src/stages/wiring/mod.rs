@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 
-use super::Experiment;
+use super::{Experiment, kinds};
 use crate::engine::stage::SweepVariant;
 use crate::engine::{Instance, Pipeline};
 use crate::spec::Invalid;
@@ -139,25 +139,16 @@ impl Pipeline for AssemblyPipeline {
     }
 
     fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {
-        match kind {
-            "sample" => super::sample::findings(out),
-            "label" => super::label::findings(out),
-            "isolation" => super::isolation::findings(out),
-            "render" => super::render::findings(out),
-            "build" | "merge" => super::build::findings(out),
-            "finetune" | "train" => super::finetune::findings(out),
-            "policy" => super::policy::findings(out),
-            "evaluate" => super::evaluate::findings(out),
-            // Reports and the corpus are read where they are published.
-            _ => Ok(Vec::new()),
+        match kinds::by_name(kind).and_then(|k| k.findings) {
+            Some(findings) => findings(out),
+            None => Ok(Vec::new()),
         }
     }
 
     fn metrics(&self, kind: &str, out: &std::path::Path) -> Result<Vec<(String, String)>> {
-        match kind {
-            "report" => super::report::metrics(out),
-            "episodes" => super::episodes::metrics(out),
-            _ => Ok(Vec::new()),
+        match kinds::by_name(kind).and_then(|k| k.metrics) {
+            Some(metrics) => metrics(out),
+            None => Ok(Vec::new()),
         }
     }
 
