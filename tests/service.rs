@@ -404,3 +404,126 @@ fn on_a_structured_light_sensors_frames_the_franka_grasp_is_on_the_part_above_th
     }
     let _ = std::fs::remove_dir_all(&cache);
 }
+
+/// The shell commands of a guide's `sh` blocks, one per line: continuations joined, comments
+/// and blank lines dropped, split into words (the guide quotes nothing).
+fn guide_commands(page: &str) -> Vec<Vec<String>> {
+    let mut commands = Vec::new();
+    let mut in_sh = false;
+    let mut line = String::new();
+    for raw in page.lines() {
+        match raw.trim() {
+            "```sh" => in_sh = true,
+            "```" => in_sh = false,
+            text if in_sh && !text.starts_with('#') && !text.is_empty() => {
+                line.push_str(text.trim_end_matches('\\'));
+                line.push(' ');
+                if !text.ends_with('\\') {
+                    assert!(!line.contains(['\'', '"']), "a quoted word: {line}");
+                    commands.push(line.split_whitespace().map(String::from).collect());
+                    line.clear();
+                }
+            }
+            _ => {}
+        }
+    }
+    commands
+}
+
+/// Every command of docs/service.md as written, in order, in a folder holding the files it
+/// names (`frame.npy`, `mask.png`, `capture.npy`: a rendered peg frame), each `orchestrate`
+/// with a cache and the tiny fine-tune's `--set`s, each `serve` on a free port that the Python
+/// clients after it are pointed at.
+#[test]
+fn every_command_of_the_service_guide_runs_as_written() {
+    const TINY_FINETUNE: [&str; 8] = [
+        "render.frames=3",
+        "finetune.train.epochs=1",
+        "finetune.base_model=tests/fixtures/tiny-gqcnn",
+        "evaluate.models=[{name: base, title: Shipped base, model: {folder: models/gqcnn-2.0-base}, crop_size: 96}, {name: finetuned, model: finetuned}]",
+        "evaluate.sets=[{name: tiny, title: Two frames, camera: train, frames: 2, first_frame: 1000}]",
+        "evaluate.policy.seed_samples=60",
+        "evaluate.policy.samples_per_iteration=20",
+        "evaluate.policy.iterations=2",
+    ];
+    let cache = common::scratch("service-guide-cache");
+    let (depth, mask, _, _) = rendered_frame(&cache);
+    let dir = common::scratch("service-guide");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for shared in ["experiments", "models", "examples", "tests"] {
+        std::os::unix::fs::symlink(root.join(shared), dir.join(shared)).unwrap();
+    }
+    let (pixels, shape) = orchestrate::dataset::npz::read_npz::<f32>(&depth).unwrap();
+    for name in ["frame.npy", "capture.npy"] {
+        std::fs::write(dir.join(name), npy(&pixels, &shape).unwrap()).unwrap();
+    }
+    std::fs::copy(&mask, dir.join("mask.png")).unwrap();
+
+    let python = concat!(env!("CARGO_MANIFEST_DIR"), "/.venv/bin/python");
+    let page = std::fs::read_to_string("docs/service.md").unwrap();
+    let commands = guide_commands(&page);
+    assert!(commands.len() >= 6, "{commands:?}");
+    let mut server: Option<Server> = None;
+    for words in &commands {
+        let words: Vec<&str> = words
+            .iter()
+            .map(String::as_str)
+            .filter(|w| *w != "&")
+            .collect();
+        match words[0] {
+            "orchestrate" => {
+                let mut command = server::orchestrate(&cache, &TINY_FINETUNE);
+                command.current_dir(&dir);
+                let mut args = words[1..].iter();
+                while let Some(&arg) = args.next() {
+                    // Every `serve` gets a free port, not the guide's.
+                    if arg == "--port" {
+                        args.next();
+                        continue;
+                    }
+                    command.arg(arg);
+                }
+                if words[1] == "serve" {
+                    if let Some(old) = server.take() {
+                        assert!(old.stop().success());
+                    }
+                    server = Some(Server::start(command));
+                    continue;
+                }
+                let out = command.output().unwrap();
+                assert!(
+                    out.status.success(),
+                    "{}: {}",
+                    words.join(" "),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            "python3" => {
+                let addr = &server.as_ref().expect("a server before its client").addr;
+                let args = words[1..].iter().map(|w| w.replace("127.0.0.1:8000", addr));
+                let out = Command::new(python)
+                    .args(args)
+                    .current_dir(&dir)
+                    .output()
+                    .unwrap();
+                assert!(
+                    out.status.success(),
+                    "{}: {}",
+                    words.join(" "),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+                assert!(!out.stdout.is_empty(), "{}: no answer", words.join(" "));
+            }
+            other => panic!("docs/service.md runs `{other}`, which this test does not know"),
+        }
+    }
+    assert!(
+        dir.join("grasp.png").is_file(),
+        "`--draw grasp.png` drew it"
+    );
+    if let Some(s) = server {
+        assert!(s.stop().success());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&cache);
+}
