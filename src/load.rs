@@ -195,8 +195,16 @@ pub fn load_variation<P: Pipeline>(
     variation: Option<&str>,
     files: &FileHasher,
 ) -> Result<Loaded> {
-    let ExperimentFile { variants, executor } =
-        spec::load_file::<P::Experiment, SlurmSpec>(file, sets)?;
+    let ExperimentFile {
+        variants,
+        executor,
+        executor_tree,
+    } = spec::load_file::<P::Experiment, SlurmSpec>(file, sets)?;
+    if let (Some(executor), Some(tree)) = (&executor, &executor_tree) {
+        executor
+            .check_kinds(&pipeline.kinds())
+            .map_err(|e| spec::locate(tree, &e))?;
+    }
     let stem = labels_stem(file, variation);
     let locate = |v: &spec::Variant<P::Experiment>, e: anyhow::Error| {
         // A setting out of range: point at it in the file.

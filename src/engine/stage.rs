@@ -448,6 +448,12 @@ pub trait Pipeline: Sync {
         String::new()
     }
 
+    /// Every stage kind the pipeline can make, to check names given by kind (an executor's
+    /// resources) against; none: not checked.
+    fn kinds(&self) -> Vec<&'static str> {
+        Vec::new()
+    }
+
     /// What an artifact of stage kind `kind` found, as sentences for `show`, from its output
     /// folder.
     fn findings(&self, _kind: &str, _out: &std::path::Path) -> Result<Vec<String>> {

@@ -8,6 +8,10 @@ use serde::{Deserialize, Serialize};
 
 use super::cluster::{self, Partition};
 use crate::engine::stage::{ALL_THREADS, Reservation};
+use crate::spec::Invalid;
+
+/// The key of `executor.resources` that holds for every kind without its own.
+const DEFAULT_RESOURCES: &str = "default";
 
 /// `executor:` in an experiment: how its stages are submitted to Slurm.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, schemars::JsonSchema)]
@@ -84,6 +88,32 @@ impl SlurmSpec {
         Ok(())
     }
 
+    /// Refuses a resource set for a stage kind that `kinds` (the pipeline's) does not have: a
+    /// misspelt kind would leave its jobs at the default silently.
+    pub fn check_kinds(&self, kinds: &[&str]) -> Result<(), Invalid> {
+        if kinds.is_empty() {
+            return Ok(());
+        }
+        for name in self.resources.keys() {
+            if name == DEFAULT_RESOURCES || kinds.contains(&name.as_str()) {
+                continue;
+            }
+            let hint = match crate::spec::did_you_mean(name, kinds.iter().copied()) {
+                Some(k) => format!(" (did you mean `{k}`?)"),
+                None => String::new(),
+            };
+            return Err(Invalid::new(
+                format!("executor.resources.{name}"),
+                format!(
+                    "no stage kind is called `{name}`{hint}; the kinds: {}, or \
+                     `{DEFAULT_RESOURCES}` for every kind",
+                    kinds.join(", ")
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// The CPUs a stage kind's job asks for, given the threads the stage declares: at most
     /// `executor.cpus` and what the partition's largest node has. A stage given fewer CPUs
     /// than its numerics' threads runs them all the same (its bytes depend on its key), slower.
@@ -155,11 +185,14 @@ impl SlurmSpec {
             None => reserved,
         };
         let pick = |f: fn(&Resources) -> &Option<String>, reserved: String| {
-            [self.resources.get(kind), self.resources.get("default")]
-                .into_iter()
-                .flatten()
-                .find_map(|r| f(r).clone())
-                .unwrap_or(reserved)
+            [
+                self.resources.get(kind),
+                self.resources.get(DEFAULT_RESOURCES),
+            ]
+            .into_iter()
+            .flatten()
+            .find_map(|r| f(r).clone())
+            .unwrap_or(reserved)
         };
         (
             pick(|r| &r.mem, sbatch_memory(reserved.memory_mb)),
@@ -185,6 +218,28 @@ pub(super) fn sbatch_time(s: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_resource_for_a_kind_that_does_not_exist_is_refused_with_the_nearest() {
+        let mut spec = SlurmSpec::default();
+        let kinds = ["sample", "finetune", "policy"];
+        spec.resources
+            .insert("default".into(), Resources::default());
+        spec.resources
+            .insert("finetune".into(), Resources::default());
+        assert!(spec.check_kinds(&kinds).is_ok());
+        spec.resources
+            .insert("finetun".into(), Resources::default());
+        let err = spec.check_kinds(&kinds).unwrap_err().to_string();
+        assert!(
+            err.starts_with("executor.resources.finetun: no stage kind is called `finetun` (did you mean `finetune`?)"),
+            "{err}"
+        );
+        assert!(
+            spec.check_kinds(&[]).is_ok(),
+            "a pipeline that names no kinds"
+        );
+    }
 
     #[test]
     fn resources_come_from_the_kind_then_the_default_then_the_stage() {

@@ -55,6 +55,9 @@ pub const EXECUTOR_KEY: &str = "executor";
 pub struct ExperimentFile<T, X> {
     pub variants: Vec<Variant<T>>,
     pub executor: Option<X>,
+    /// The file's tree of the executor section alone (`executor:` its one key), to locate a
+    /// setting of it that a later check refuses.
+    pub executor_tree: Option<Node>,
 }
 
 /// Reads `file` with its includes and overrides and returns its variants, typed.
@@ -75,10 +78,15 @@ pub fn load_file<T: DeserializeOwned, X: DeserializeOwned>(
     for o in sets {
         overrides::set(&mut root, &o.path, o.value.clone())?;
     }
-    let executor = root
-        .take(EXECUTOR_KEY)
+    let executor_entry = root.take(EXECUTOR_KEY);
+    let executor = executor_entry
+        .as_ref()
         .map(|entry| de::from_node(&entry.value))
         .transpose()?;
+    let executor_tree = executor_entry.map(|entry| {
+        let origin = entry.key_origin.clone();
+        Node::new(tree::Value::Map(vec![entry]), origin)
+    });
     let variants = sweep::expand(root)?
         .into_iter()
         .map(|v| {
@@ -113,7 +121,11 @@ pub fn load_file<T: DeserializeOwned, X: DeserializeOwned>(
             })
         })
         .collect::<Result<_, SpecError>>()?;
-    Ok(ExperimentFile { variants, executor })
+    Ok(ExperimentFile {
+        variants,
+        executor,
+        executor_tree,
+    })
 }
 
 /// Parses YAML text as if read from a file called `source`, for tests and tools that hold

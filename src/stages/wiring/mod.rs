@@ -138,6 +138,10 @@ impl Pipeline for AssemblyPipeline {
         over_steps::combine(whole, steps)
     }
 
+    fn kinds(&self) -> Vec<&'static str> {
+        kinds::KINDS.iter().map(|k| k.name).collect()
+    }
+
     fn findings(&self, kind: &str, out: &std::path::Path) -> Result<Vec<String>> {
         match kinds::by_name(kind).and_then(|k| k.findings) {
             Some(findings) => findings(out),
