@@ -14,7 +14,7 @@ use orchestrate::grasp::sampler::Sampler;
 use orchestrate::policy::sampler::{DepthView, max_width_px};
 use orchestrate::policy::{Approach, ImageGrasp, Table};
 use orchestrate::scene::Scene;
-use orchestrate::stages::{BuildOutput, Experiment, RenderOutput};
+use orchestrate::stages::{BuildOutput, Experiment, FramesRecord, RenderOutput};
 use parry3d_f64::math::Pose3;
 
 mod common;
@@ -28,6 +28,44 @@ const CHECKED: [&str; 5] = [
     "build.labels=checked",
     "render.camera=side",
 ];
+
+/// A render stage's first frame as the build read it: its record, depth image and part mask.
+struct Shot {
+    frames: FramesRecord,
+    depth: Vec<f32>,
+    shape: [usize; 2],
+    mask: Vec<bool>,
+}
+
+impl Shot {
+    fn first(cache: &Path, dag: &orchestrate::engine::Dag, render: &str) -> Shot {
+        let renders = RenderOutput::at(&out_dir(cache, dag, render));
+        let frames = renders.record().unwrap();
+        let index = frames.frames[0].index;
+        let (depth, shape) = renders.depth(index).unwrap();
+        let mask = renders.part_mask(index).unwrap();
+        Shot {
+            frames,
+            depth,
+            shape,
+            mask,
+        }
+    }
+
+    fn frame(&self) -> &orchestrate::stages::FrameRecord {
+        &self.frames.frames[0]
+    }
+
+    fn view(&self) -> DepthView<'_> {
+        let [height, width] = self.shape;
+        DepthView {
+            width,
+            height,
+            depth: &self.depth,
+            mask: Some(&self.mask),
+        }
+    }
+}
 
 #[test]
 fn checked_labels_are_the_evaluations_verdict_on_every_datapoint() {
@@ -64,18 +102,8 @@ fn checked_labels_are_the_evaluations_verdict_on_every_datapoint() {
         place: &place,
         dynamics: None,
     };
-    let renders = RenderOutput::at(&out_dir(&cache, &dag, "peg/render"));
-    let frames = renders.record().unwrap();
-    let frame = &frames.frames[0];
-    let k = frames.intrinsics;
-    let (depth, [height, width]) = renders.depth(frame.index).unwrap();
-    let mask = renders.part_mask(frame.index).unwrap();
-    let view = DepthView {
-        width,
-        height,
-        depth: &depth,
-        mask: Some(&mask),
-    };
+    let shot = Shot::first(&cache, &dag, "peg/render");
+    let (frame, k, view) = (shot.frame(), shot.frames.intrinsics, shot.view());
     let t_world_object = Pose3::from(&frame.object_pose);
     let t_world_camera = Pose3::from(&frame.camera_pose);
     let pick = Scene::new("pick", t_world_object, &[]).unwrap();
@@ -161,18 +189,8 @@ fn simulated_labels_keep_only_the_checked_positives_that_come_to_rest_at_the_pla
         place: &place,
         dynamics: Some((&dynamics, &body)),
     };
-    let renders = RenderOutput::at(&out_dir(&cache, &dag, "post/render"));
-    let frames = renders.record().unwrap();
-    let frame = &frames.frames[0];
-    let k = frames.intrinsics;
-    let (depth, [height, width]) = renders.depth(frame.index).unwrap();
-    let mask = renders.part_mask(frame.index).unwrap();
-    let view = DepthView {
-        width,
-        height,
-        depth: &depth,
-        mask: Some(&mask),
-    };
+    let shot = Shot::first(&cache, &dag, "post/render");
+    let (frame, k, view) = (shot.frame(), shot.frames.intrinsics, shot.view());
     let t_world_object = Pose3::from(&frame.object_pose);
     let t_world_camera = Pose3::from(&frame.camera_pose);
     let width_px = max_width_px(&view, &k, 0.08);

@@ -60,7 +60,7 @@ pub use finetune::{FinetuneSpec, FinetuneStage};
 pub use isolation::{IsolationOutput, IsolationStage};
 pub use label::{CheckedGrasp, Feasibility, LabelOutput, LabelStage, Picks};
 pub use policy::{PolicyModel, PolicyStage, service_settings, training_depth_offsets};
-pub use render::{FramesRecord, RenderOutput, RenderStage};
+pub use render::{FrameRecord, FramesRecord, RenderOutput, RenderStage};
 pub use report::{ReportOutput, ReportSet, ReportStage, SummaryEntry, Titled};
 pub use sample::{SampleOutput, SampleStage};
 pub use sweep::{SweepEpisodes, SweepMember, SweepReportStage};
