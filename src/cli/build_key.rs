@@ -38,7 +38,7 @@ pub(super) fn build_key<P: Pipeline>(
             absent.join(", ")
         );
     }
-    match engine::scheduler::build_one(&dag, &store, i, threads, &engine::Quiet) {
+    match engine::build::build_one(&dag, &store, i, threads, &engine::Quiet) {
         engine::Outcome::Failed { error, log } => {
             eprintln!("failed  {}: {error}", task.label());
             if let Some(log) = log {

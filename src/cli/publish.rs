@@ -22,7 +22,7 @@ pub(super) fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Resul
         let absent = absent_inputs(dag, store, i);
         if absent.is_empty() {
             if let engine::Outcome::Failed { error, .. } =
-                engine::scheduler::build_one(dag, store, i, 1, &engine::Quiet)
+                engine::build::build_one(dag, store, i, 1, &engine::Quiet)
             {
                 bail!("{}: {error}", task.label());
             }
@@ -32,7 +32,7 @@ pub(super) fn rebuild_reports(dag: &Dag, store: &Store, reports: &Path) -> Resul
                 let dir = reports.join(variant);
                 let staging = dir.join(".partial");
                 let _ = std::fs::remove_dir_all(&staging);
-                engine::scheduler::run_partial(dag, store, i, &staging)
+                engine::build::run_partial(dag, store, i, &staging)
                     .with_context(|| format!("the partial {}", task.label()))?;
                 copy_tree(&staging, &dir, &mut Published::default())?;
                 std::fs::remove_dir_all(&staging)?;

@@ -15,8 +15,10 @@
 //! The engine knows nothing of grasps or cameras: stages are adapters supplied by a
 //! [`stage::Pipeline`].
 
+pub mod build;
 pub mod critical;
 pub mod dag;
+pub mod events;
 pub mod files;
 pub mod key;
 pub mod rebuild;
