@@ -31,18 +31,6 @@ impl ProgressSink for TaskProgress<'_> {
     }
 }
 
-/// Builds task `i` alone on `threads` threads when its inputs are in the store: what
-/// `orchestrate report` does for a report that is not built yet, and a Slurm job.
-pub fn build_one(
-    dag: &Dag,
-    store: &Store,
-    i: NodeIndex,
-    threads: usize,
-    observer: &dyn Observer,
-) -> Outcome {
-    execute(dag, store, i, threads, observer)
-}
-
 /// Runs task `i`'s stage with only those of its inputs that are in the store, writing into
 /// `out_dir` and never into the store (its key covers inputs it did not read): a partial
 /// report of a sweep not fully built. Only stages that take missing inputs
@@ -88,7 +76,9 @@ pub fn run_partial(dag: &Dag, store: &Store, i: NodeIndex, out_dir: &Path) -> Re
     Ok(missing)
 }
 
-pub(super) fn execute(
+/// Builds task `i` on `threads` threads, its inputs in the store: what each of a run's tasks
+/// does, what `orchestrate report` does for a report that is not built yet, and a Slurm job.
+pub fn build_one(
     dag: &Dag,
     store: &Store,
     i: NodeIndex,

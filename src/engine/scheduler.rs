@@ -102,7 +102,7 @@ impl Executor for Local {
         threads: usize,
         observer: &dyn Observer,
     ) -> Outcome {
-        super::build::execute(dag, store, i, threads, observer)
+        super::build::build_one(dag, store, i, threads, observer)
     }
 }
 
