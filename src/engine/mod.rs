@@ -30,11 +30,13 @@ pub mod trace;
 pub use dag::{Dag, Task};
 pub use files::FileHasher;
 pub use key::Key;
+/// The derive of [`stage::Declared`], under the trait's name as serde's derives are.
+pub use orchestrate_derive::Declared;
 pub use rebuild::{Decision, Reason};
 pub use scheduler::{Executor, Local, Observer, Options, Outcome, Outcomes, Quiet};
 pub use stage::{
-    Context, Input, Instance, Output, Pipeline, Produced, Produces, Reservation, Source, Stage,
-    Upstream,
+    Context, Declared, Input, Inputs, Instance, Output, Pipeline, Produced, Produces, Reservation,
+    Source, Stage, Upstream,
 };
 pub use store::Store;
 

@@ -10,12 +10,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use anyhow::{Context as _, Result, bail};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use serde_json::Value as Json;
 
 use parry3d_f64::math::Pose3;
 
+use super::PartSpec;
 use super::render::RenderOutput;
-use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::crop::check_crop;
 use crate::dataset::dexnet::{
@@ -25,7 +24,7 @@ use crate::dataset::executed::{
     CheckedCounts, Checks, DepthCounts, FrameDatapoints, FrameImage, frame_datapoints,
 };
 use crate::dynamics::{DynamicsSpec, PartBody};
-use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
+use crate::engine::{Context, Declared, Output, Produces, Stage, Upstream};
 use crate::grasp::gripper::{Gripper, TCP_DEPTH_REACH};
 use crate::grasp::sampler::SamplerConfig;
 use crate::policy::Approach;
@@ -190,50 +189,29 @@ impl Default for BuildSpec {
     }
 }
 
-/// What a build stage's key covers.
-#[derive(Serialize)]
-struct Params<'a> {
-    seed: u64,
-    spec: &'a BuildSpec,
-    /// Only with `depths` or checked labels, so that keys without them stay.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    hold: Option<HoldParams<'a>>,
-}
-
-#[derive(Serialize)]
-struct HoldParams<'a> {
-    part: PartParams<'a>,
-    place: &'a SceneSpec,
-    gripper: &'a Gripper,
-    sampler: &'a SamplerConfig,
-    approach: Approach,
-    gripper_width_m: f64,
-    /// Only with checked labels, so that depth-only keys stay.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    robot: Option<&'a RobotSpec>,
-    /// Only with simulated labels, so that checked keys stay.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    dynamics: Option<&'a DynamicsSpec>,
-}
-
 /// What the datapoints' checks need: the part, the place scene, the hand, the friction it
 /// holds with, how the policy turns an image grasp into a TCP pose, and for checked labels
 /// the robot.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Declared)]
 pub struct HoldCheck {
+    #[key(input, with = PartSpec::key_form)]
     pub part: PartSpec,
     /// Where the part goes next: a grasp that holds but puts the hand into a fixture there
     /// does not serve the task at that depth.
+    #[key(input, param)]
     pub place: SceneSpec,
     pub gripper: Gripper,
     pub sampler: SamplerConfig,
     pub approach: Approach,
     /// The policy's widest jaw (m), which sets the jaw line the nearest surface is taken on.
     pub gripper_width_m: f64,
-    /// The robot that picks and places: set exactly when the labels are executed.
+    /// The robot that picks and places: set exactly when the labels are executed (so
+    /// depth-only keys stay).
+    #[key(input, param, absent_if = Option::is_none)]
     pub robot: Option<RobotSpec>,
     /// The dynamic criterion's physics (the task's friction where it gives none): set exactly
-    /// when the labels are simulated.
+    /// when the labels are simulated (so checked keys stay).
+    #[key(absent_if = Option::is_none)]
     pub dynamics: Option<DynamicsSpec>,
 }
 
@@ -263,12 +241,16 @@ impl HoldCheck {
     }
 }
 
+#[derive(Declared)]
 pub struct BuildStage {
     pub seed: u64,
     pub spec: BuildSpec,
     /// The training frames it crops.
+    #[key(input)]
     pub frames: Upstream<RenderOutput>,
-    /// Set exactly when `spec.depths` is or the labels are checked.
+    /// Set exactly when `spec.depths` is or the labels are checked (so that keys without them
+    /// stay).
+    #[key(nested, absent_if = Option::is_none)]
     pub hold: Option<HoldCheck>,
 }
 
@@ -300,31 +282,6 @@ impl Stage for BuildStage {
         // 2: obj_labels and pose_labels written.
         // (checked labels are new keys: `labels` enters the key's text only when set.)
         2
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            seed: self.seed,
-            spec: &self.spec,
-            hold: self.hold.as_ref().map(|h| HoldParams {
-                part: h.part.params(),
-                place: &h.place,
-                gripper: &h.gripper,
-                sampler: &h.sampler,
-                approach: h.approach,
-                gripper_width_m: h.gripper_width_m,
-                robot: h.robot.as_ref(),
-                dynamics: h.dynamics.as_ref(),
-            }),
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![self.frames.input()];
-        if let Some(h) = &self.hold {
-            inputs.extend(h.part.mesh_input());
-            let robot = h.robot.iter().flat_map(|r| &r.obstacles);
-            inputs.extend(obstacle_inputs(h.place.obstacles().iter().chain(robot)));
-        }
-        inputs
     }
     fn outputs(&self) -> Vec<String> {
         vec![BuildOutput::RECORD.declared(), DatasetFolder::declared()]
@@ -414,9 +371,16 @@ impl Stage for BuildStage {
 
 /// `merge`: several build stages' datasets as one, each keeping its split
 /// (`dataset::dexnet::merge_task_datasets`): what one network for a whole assembly trains on.
+#[derive(Declared)]
 pub struct MergeStage {
-    /// The builds in order (an assembly's steps'), each the input named by its step.
+    /// The builds in order (an assembly's steps'), each the input named by its step. The
+    /// inputs enter the key by role; the order they are merged in enters as `order`.
+    #[key(input, rename = "order", with = roles)]
     pub builds: Vec<Upstream<BuildOutput>>,
+}
+
+fn roles<T>(upstreams: &[Upstream<T>]) -> Vec<&str> {
+    upstreams.iter().map(Upstream::role).collect()
 }
 
 impl Produces for MergeStage {
@@ -432,14 +396,6 @@ impl Stage for MergeStage {
     }
     fn version(&self) -> u32 {
         1
-    }
-    fn params(&self) -> Json {
-        // The inputs enter the key by role; the order they are merged in enters here.
-        let order: Vec<&str> = self.builds.iter().map(Upstream::role).collect();
-        serde_json::json!({ "order": order })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        self.builds.iter().map(Upstream::input).collect()
     }
     fn outputs(&self) -> Vec<String> {
         vec![BuildOutput::RECORD.declared(), DatasetFolder::declared()]

@@ -4,16 +4,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
-use serde_json::Value as Json;
-
-use super::to_params;
-use crate::scene::mesh::KeyForm;
 
 use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::corpus::{CorpusSpec, ObjectRecord, corpus};
 use crate::dataset::dexnet::{DatasetStats, ROBUST_FERRARI_CANNY, SplitBy, write_dataset};
 use crate::engine::stage::ALL_THREADS;
-use crate::engine::{Context, Input, Output, Produces, Reservation, Stage};
+use crate::engine::{Context, Declared, Input, Output, Produces, Reservation, Stage};
+use crate::scene::mesh::KeyForm;
 
 /// This stage kind's name (`stages::kinds`).
 pub const KIND: &str = "corpus";
@@ -45,16 +42,10 @@ impl CorpusOutput {
     }
 }
 
-/// What a corpus stage's key covers. The meshes enter by content, as inputs, so where they lie
+/// The corpus as its key covers it. The meshes enter by content, as inputs, so where they lie
 /// is not a parameter.
 #[derive(Serialize)]
-struct Params<'a> {
-    seed: u64,
-    spec: SpecParams<'a>,
-}
-
-#[derive(Serialize)]
-struct SpecParams<'a> {
+struct SpecKey<'a> {
     #[serde(flatten)]
     spec: &'a CorpusSpec,
     /// Left out when empty, so that corpora without meshes keep their keys.
@@ -62,8 +53,23 @@ struct SpecParams<'a> {
     meshes: Vec<KeyForm>,
 }
 
+fn key_form(spec: &CorpusSpec) -> SpecKey<'_> {
+    SpecKey {
+        spec,
+        meshes: spec.meshes.iter().map(KeyForm::from).collect(),
+    }
+}
+
+fn mesh_inputs(spec: &CorpusSpec) -> Vec<Input> {
+    (spec.meshes.iter().enumerate())
+        .map(|(i, m)| Input::file(&format!("mesh.{i}"), m.file.as_path()))
+        .collect()
+}
+
+#[derive(Declared)]
 pub struct CorpusStage {
     pub seed: u64,
+    #[key(inputs_with = mesh_inputs, with = key_form)]
     pub spec: CorpusSpec,
 }
 
@@ -95,23 +101,6 @@ impl Stage for CorpusStage {
     }
     fn version(&self) -> u32 {
         1
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            seed: self.seed,
-            spec: SpecParams {
-                spec: &self.spec,
-                meshes: self.spec.meshes.iter().map(KeyForm::from).collect(),
-            },
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        self.spec
-            .meshes
-            .iter()
-            .enumerate()
-            .map(|(i, m)| Input::file(&format!("mesh.{i}"), m.file.as_path()))
-            .collect()
     }
     fn outputs(&self) -> Vec<String> {
         vec![CorpusOutput::RECORD.declared(), DatasetFolder::declared()]

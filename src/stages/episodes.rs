@@ -7,14 +7,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result};
 use serde::{Deserialize, Serialize};
-use serde_json::Value as Json;
 
 use super::evaluate::EvaluationOutput;
 use super::isolation::{self, IsolationOutput};
 use super::report::{Titled, recording_name};
-use super::to_params;
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Output, Stage};
+use crate::engine::{Context, Declared, Input, Output, Stage};
 use crate::evaluate::episode::{Episodes, episodes};
 use crate::evaluate::{Criterion, Rate};
 use crate::recording::chain_episodes;
@@ -87,19 +85,30 @@ pub fn metrics(out: &Path) -> Result<Vec<(String, String)>> {
         .collect())
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Declared)]
+#[key(inputs_with = EpisodesStage::evaluations)]
 pub struct EpisodesStage {
-    /// Each step's label prefix (`assembly@block`) and its part's name, in assembly order.
+    /// Each step's label prefix (`assembly@block`) and its part's name, in assembly order; the
+    /// key covers the names.
+    #[key(with = step_names)]
     pub steps: Vec<(String, String)>,
     pub models: Vec<Titled>,
     pub sets: Vec<Titled>,
-    /// The evaluate stage instance of a model and a set, within a step.
+    /// The evaluate stage instance of a model and a set, within a step (its inputs say which).
+    #[key(skip)]
     pub evaluation_task: fn(model: &str, set: &str) -> String,
     /// The models that are one network over every step (`model: assembly`), whose evaluations
-    /// are the episodes' siblings among the assembly's own stages.
+    /// are the episodes' siblings among the assembly's own stages (its inputs say which).
+    #[key(skip)]
     pub over_steps: OverSteps,
-    /// With `label.compare_isolated`, each step's isolation comparison, tabled first.
+    /// With `label.compare_isolated`, each step's isolation comparison, tabled first; the key
+    /// says whether.
+    #[key(rename = "isolation", with = Option::is_some)]
     pub isolation_task: Option<&'static str>,
+}
+
+fn step_names(steps: &[(String, String)]) -> Vec<&str> {
+    steps.iter().map(|(_, name)| name.as_str()).collect()
 }
 
 /// Where the evaluations of the models over every step lie.
@@ -107,14 +116,6 @@ pub struct EpisodesStage {
 pub struct OverSteps {
     pub models: Vec<String>,
     pub evaluation_task: fn(model: &str, set: &str, step: &str) -> String,
-}
-
-#[derive(Serialize)]
-struct Params<'a> {
-    steps: Vec<&'a str>,
-    models: &'a [Titled],
-    sets: &'a [Titled],
-    isolation: bool,
 }
 
 fn isolation_role(step: &str) -> String {
@@ -125,27 +126,9 @@ fn role(step: &str, model: &str, set: &str) -> String {
     format!("{step}.{model}.{set}")
 }
 
-impl Stage for EpisodesStage {
-    fn kind(&self) -> &'static str {
-        KIND
-    }
-    fn version(&self) -> u32 {
-        // 2: each step's isolation comparison.
-        // 3: the episodes recorded on one time line per model and set.
-        // 4: the isolation table's legend.
-        // 5: every criterion's columns and stops (the dynamic one's too); the recorded
-        //    episodes are the robot's under the dynamic criterion.
-        5
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            steps: self.steps.iter().map(|(_, name)| name.as_str()).collect(),
-            models: &self.models,
-            sets: &self.sets,
-            isolation: self.isolation_task.is_some(),
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
+impl EpisodesStage {
+    /// Every step's evaluation of every model on every set, and its isolation comparison.
+    fn evaluations(&self) -> Vec<Input> {
         let mut inputs = Vec::new();
         for (variant, step) in &self.steps {
             for m in &self.models {
@@ -164,6 +147,20 @@ impl Stage for EpisodesStage {
             }
         }
         inputs
+    }
+}
+
+impl Stage for EpisodesStage {
+    fn kind(&self) -> &'static str {
+        KIND
+    }
+    fn version(&self) -> u32 {
+        // 2: each step's isolation comparison.
+        // 3: the episodes recorded on one time line per model and set.
+        // 4: the isolation table's legend.
+        // 5: every criterion's columns and stops (the dynamic one's too); the recorded
+        //    episodes are the robot's under the dynamic criterion.
+        5
     }
     fn outputs(&self) -> Vec<String> {
         let recordings = self

@@ -11,15 +11,14 @@ use anyhow::{Context as _, Result};
 use parry3d_f64::math::Pose3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use serde_json::Value as Json;
 
+use super::PartSpec;
 use super::render::RenderOutput;
-use super::{PartParams, PartSpec, obstacle_inputs, to_params};
 use crate::artifact::Record;
 use crate::dynamics::{DynamicsSpec, PartBody, Sample};
 use crate::engine::stage::ALL_THREADS;
-use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
-use crate::evaluate::{Evaluator, Frame, Rate, Rates, Summary, Trial, criterion, summarise};
+use crate::engine::{Context, Declared, Output, Produces, Stage, Upstream};
+use crate::evaluate::{Evaluator, Frame, Rate, Rates, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::PlansOutput;
@@ -219,38 +218,31 @@ pub struct EvaluationRecord {
 }
 
 /// `evaluate.<model>.<set>`: the robot check on every planned grasp.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Declared)]
 pub struct EvaluateStage {
     /// The model variant and the set, by name: the recording's log lines say them.
     pub model: String,
     pub set: String,
+    #[key(input, with = PartSpec::key_form)]
     pub part: PartSpec,
     pub gripper: Gripper,
     pub sampler: SamplerConfig,
+    #[key(input, param)]
     pub place: SceneSpec,
+    #[key(input, param)]
     pub robot: RobotSpec,
     /// The dynamic criterion's physics, its friction resolved to the task's.
     pub dynamics: DynamicsSpec,
+    /// Criteria registered beyond the built-in ones when it was wired
+    /// (`evaluate::criterion::register`), which the trials then hold too; absent (keys as
+    /// before) without.
+    #[key(absent_if = Vec::is_empty)]
+    pub criteria: Vec<&'static str>,
     /// The set's frames, and the policy's grasp on each.
+    #[key(input)]
     pub frames: Upstream<RenderOutput>,
+    #[key(input)]
     pub plans: Upstream<PlansOutput>,
-}
-
-/// What an evaluate stage's key covers.
-#[derive(Serialize)]
-struct EvaluateParams<'a> {
-    model: &'a str,
-    set: &'a str,
-    part: PartParams<'a>,
-    gripper: &'a Gripper,
-    sampler: &'a SamplerConfig,
-    place: &'a SceneSpec,
-    robot: &'a RobotSpec,
-    dynamics: &'a DynamicsSpec,
-    /// Criteria registered beyond the built-in ones (`evaluate::register`), which the trials
-    /// then hold too; absent (keys as before) without.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    criteria: Vec<&'static str>,
 }
 
 impl Produces for EvaluateStage {
@@ -279,27 +271,6 @@ impl Stage for EvaluateStage {
         //    own topic of the recording); parry's math through libm.
         // 8: the simulation's second stabilization pass (a light part no longer creeps).
         8
-    }
-    fn params(&self) -> Json {
-        to_params(&EvaluateParams {
-            model: &self.model,
-            set: &self.set,
-            part: self.part.params(),
-            gripper: &self.gripper,
-            sampler: &self.sampler,
-            place: &self.place,
-            robot: &self.robot,
-            dynamics: &self.dynamics,
-            criteria: criterion::registered_beyond_built_in(),
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![self.frames.input(), self.plans.input()];
-        inputs.extend(self.part.mesh_input());
-        inputs.extend(obstacle_inputs(
-            self.place.obstacles().iter().chain(&self.robot.obstacles),
-        ));
-        inputs
     }
     fn outputs(&self) -> Vec<String> {
         EvaluationOutput::declared()

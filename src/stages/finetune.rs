@@ -6,12 +6,11 @@ use serde_json::{Value as Json, json};
 
 use super::build::BuildOutput;
 use super::cost::{self, DatasetSize};
-use super::to_params;
+use super::model_folder_inputs;
 use super::worker::run_job;
-use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
+use crate::engine::{Context, Declared, Input, Inputs, Produces, Reservation, Stage, Upstream};
 use crate::model::TrainConfig;
 use crate::model::job::{FinetuneJob, Job, TrainedOutput};
-use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
 use crate::spec::FilePath;
 use crate::spec::invalid::{Checked, Invalid};
@@ -46,26 +45,37 @@ impl FinetuneSpec {
     }
 }
 
-/// What a finetune stage's key covers: the base model enters by content, as inputs, so where
-/// it lies is not a parameter.
-#[derive(Serialize)]
-struct Params<'a> {
-    seed: u64,
-    base_layer: &'a str,
-    optimize_base_layers: bool,
-    /// The recipe: the device is not part of it, the numerics class says where it ran.
-    train: TrainConfig,
-    numerics: Numerics,
+impl FinetuneSpec {
+    /// Its key form: the base model enters by content, as inputs, so where it lies is not a
+    /// parameter; the recipe without the device (the numerics class says where it ran).
+    fn key_form(&self) -> Json {
+        json!({
+            "base_layer": self.base_layer,
+            "optimize_base_layers": self.optimize_base_layers,
+            "train": self.train.recipe(),
+        })
+    }
 }
 
+/// The base model's files, by content.
+impl Inputs for FinetuneSpec {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        inputs.extend(model_folder_inputs("base", self.base_model.as_path()));
+    }
+}
+
+#[derive(Declared)]
 pub struct FinetuneStage {
     pub seed: u64,
     pub numerics: Numerics,
+    #[key(input, flatten, with = FinetuneSpec::key_form)]
     pub spec: FinetuneSpec,
     /// The dataset it trains on.
+    #[key(input)]
     pub dataset: Upstream<BuildOutput>,
     /// The most that dataset can hold, for the estimate (not a parameter: the dataset comes in
     /// as the input).
+    #[key(skip)]
     pub size: DatasetSize,
 }
 
@@ -100,23 +110,6 @@ impl Stage for FinetuneStage {
         // 5: no timings in the curves (the manifest's `measured`), the job file beside the
         //    output.
         5
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            seed: self.seed,
-            base_layer: &self.spec.base_layer,
-            optimize_base_layers: self.spec.optimize_base_layers,
-            train: self.spec.train.recipe(),
-            numerics: self.numerics,
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let base = self.spec.base_model.as_path();
-        vec![
-            self.dataset.input(),
-            Input::file("base.meta", base.join(META_FILE)),
-            Input::file("base.weights", base.join(WEIGHTS_FILE)),
-        ]
     }
     fn outputs(&self) -> Vec<String> {
         TrainedOutput::declared()

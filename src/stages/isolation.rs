@@ -5,11 +5,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result};
-use serde_json::Value as Json;
 
 use super::label::LabelOutput;
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
+use crate::engine::{Context, Declared, Output, Produces, Stage, Upstream};
 use crate::grasp::order::{OrderCost, order_cost};
 
 /// This stage kind's name (`stages::kinds`).
@@ -52,9 +51,13 @@ pub fn findings(out: &Path) -> Result<Vec<String>> {
     Ok(vec![IsolationOutput::at(out).cost()?.sentence()])
 }
 
+/// No parameters: what it compares is all in its inputs.
+#[derive(Declared)]
 pub struct IsolationStage {
     /// The labels made in the place scene, and with the part alone.
+    #[key(input)]
     pub in_scene: Upstream<LabelOutput>,
+    #[key(input)]
     pub alone: Upstream<LabelOutput>,
 }
 
@@ -99,12 +102,6 @@ impl Stage for IsolationStage {
     }
     fn version(&self) -> u32 {
         1
-    }
-    fn params(&self) -> Json {
-        Json::Null
-    }
-    fn inputs(&self) -> Vec<Input> {
-        vec![self.in_scene.input(), self.alone.input()]
     }
     fn outputs(&self) -> Vec<String> {
         vec![

@@ -9,9 +9,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 
 use super::sample::{SampleOutput, SampleStage};
-use super::{PartParams, PartSpec, WrittenKeys, obstacle_inputs, to_params};
+use super::{PartSpec, WrittenKeys};
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
+use crate::engine::{Context, Declared, Input, Inputs, Output, Produces, Stage, Upstream};
 use crate::grasp::correspond::{Tolerance, closest_apart, dedupe, label, nearest_pairs};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::{ChosenPose, GraspRecord, LabelCounts, Labels, PassedOver};
@@ -72,15 +72,21 @@ impl LabelOutput {
     }
 }
 
+#[derive(Declared)]
 pub struct LabelStage {
     pub tolerance: Tolerance,
     /// The robot task, when labelling by feasibility.
+    #[key(nested, absent_if = Option::is_none)]
     pub feasibility: Option<Feasibility>,
     /// The grasps sampled in the pick scene, and (for proximity, exactly when `feasibility` is
-    /// none) in the place scene.
+    /// none) in the place scene. In the key as `posed`, the sampling of `Picks::Posed`; absent
+    /// for sampled picks, whose key is an input.
+    #[key(input, rename = "posed", with = Picks::key_form, absent_if = Picks::is_sampled)]
     pub pick: Picks,
+    #[key(input)]
     pub place: Option<Upstream<SampleOutput>>,
     /// The keys its remedies name; not in the key, as they change no label.
+    #[key(skip)]
     pub written: WrittenKeys,
 }
 
@@ -97,33 +103,43 @@ pub enum Picks {
     },
 }
 
-/// What a label stage's key covers.
-#[derive(Serialize)]
-struct Params<'a> {
-    tolerance: &'a Tolerance,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    feasibility: Option<FeasibilityParams<'a>>,
-    /// The sampling of `Picks::Posed`; absent for sampled picks, whose key is an input.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    posed: Option<Json>,
+impl Picks {
+    fn is_sampled(&self) -> bool {
+        matches!(self, Picks::Sampled(_))
+    }
+
+    fn key_form(&self) -> Json {
+        match self {
+            Picks::Sampled(_) => Json::Null,
+            Picks::Posed { sample, .. } => sample.params(),
+        }
+    }
 }
 
-#[derive(Serialize)]
-struct FeasibilityParams<'a> {
-    part: PartParams<'a>,
-    gripper: &'a Gripper,
-    pick: &'a SceneSpec,
-    place: &'a SceneSpec,
-    robot: &'a RobotSpec,
+/// Sampled picks come in by their task; posed ones are sampled here, from the part's mesh, in
+/// the pose the label stage `chosen_by` took.
+impl Inputs for Picks {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        match self {
+            Picks::Sampled(pick) => pick.push_inputs(inputs),
+            Picks::Posed { sample, chosen_by } => {
+                chosen_by.push_inputs(inputs);
+                sample.part.push_inputs(inputs);
+            }
+        }
+    }
 }
 
 /// What the robot check needs: the part, the hand, both scenes and the robot.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Declared)]
 pub struct Feasibility {
+    #[key(input, with = PartSpec::key_form)]
     pub part: PartSpec,
     pub gripper: Gripper,
     pub pick: SceneSpec,
+    #[key(input, param)]
     pub place: SceneSpec,
+    #[key(input, param)]
     pub robot: RobotSpec,
 }
 
@@ -291,42 +307,6 @@ impl Stage for LabelStage {
     }
     fn version(&self) -> u32 {
         1
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            tolerance: &self.tolerance,
-            feasibility: self.feasibility.as_ref().map(|f| FeasibilityParams {
-                part: f.part.params(),
-                gripper: &f.gripper,
-                pick: &f.pick,
-                place: &f.place,
-                robot: &f.robot,
-            }),
-            posed: match &self.pick {
-                Picks::Sampled(_) => None,
-                Picks::Posed { sample, .. } => Some(sample.params()),
-            },
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let (picks, part) = match &self.pick {
-            Picks::Sampled(pick) => (Some(pick.input()), None),
-            Picks::Posed { sample, chosen_by } => {
-                (chosen_by.as_ref().map(Upstream::input), Some(&sample.part))
-            }
-        };
-        let part = part.or(self.feasibility.as_ref().map(|f| &f.part));
-        let mut inputs: Vec<Input> = picks
-            .into_iter()
-            .chain(self.place.as_ref().map(Upstream::input))
-            .chain(part.and_then(PartSpec::mesh_input))
-            .collect();
-        if let Some(f) = &self.feasibility {
-            inputs.extend(obstacle_inputs(
-                f.place.obstacles().iter().chain(&f.robot.obstacles),
-            ));
-        }
-        inputs
     }
     fn outputs(&self) -> Vec<String> {
         let mut out = vec![LabelOutput::LABELS.declared()];

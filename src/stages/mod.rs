@@ -27,16 +27,18 @@ mod wiring;
 mod worker;
 
 use std::collections::BTreeMap;
+use std::path::Path;
 
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::crop::check_crop;
 use crate::dynamics::DynamicsSpec;
-use crate::engine::{Input, Reservation};
+use crate::engine::{Input, Inputs, Reservation};
 use crate::grasp::correspond::Tolerance;
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
+use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::render::camera::{ExtrinsicsSpec, IntrinsicsSpec};
 use crate::render::frames::{CameraJitter, Placement};
 use crate::render::noise::NoiseSpec;
@@ -355,7 +357,8 @@ impl PartSpec {
         }
     }
 
-    fn params(&self) -> PartParams<'_> {
+    /// Its key form (`#[key(with = PartSpec::key_form)]`).
+    fn key_form(&self) -> PartParams<'_> {
         match self {
             PartSpec::Parts(parts) => PartParams::Parts(parts),
             PartSpec::Mesh(m) => PartParams::Mesh(m.into()),
@@ -371,6 +374,46 @@ impl PartSpec {
     }
 }
 
+/// A mesh part is read by content: its file is the stage's input `mesh`.
+impl Inputs for PartSpec {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        inputs.extend(self.mesh_input());
+    }
+}
+
+/// A scene's fixtures are built from their meshes, which enter by content.
+impl Inputs for SceneSpec {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        inputs.extend(obstacle_inputs(self.obstacles()));
+    }
+}
+
+/// So are the robot's obstacles.
+impl Inputs for RobotSpec {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        inputs.extend(obstacle_inputs(&self.obstacles));
+    }
+}
+
+/// A model folder's files as inputs `<role>.meta` and `<role>.weights`: by content, so that
+/// moving the folder reruns nothing.
+fn model_folder_inputs(role: &str, dir: &Path) -> [Input; 2] {
+    [
+        Input::file(&format!("{role}.meta"), dir.join(META_FILE)),
+        Input::file(&format!("{role}.weights"), dir.join(WEIGHTS_FILE)),
+    ]
+}
+
+/// `absent_if` of a count whose zero is how keys were before it existed.
+fn is_zero(n: &u64) -> bool {
+    *n == 0
+}
+
+/// `absent_if` of a flag whose `true` is how keys were before it existed.
+fn is_true(b: &bool) -> bool {
+    *b
+}
+
 /// The mesh files of obstacles (a scene's fixtures, the robot's), as inputs: a stage that builds
 /// them reads them, so they enter its key by content.
 fn obstacle_inputs<'a>(obstacles: impl IntoIterator<Item = &'a ObstacleSpec>) -> Vec<Input> {
@@ -381,11 +424,6 @@ fn obstacle_inputs<'a>(obstacles: impl IntoIterator<Item = &'a ObstacleSpec>) ->
                 .map(|file| Input::file(&format!("obstacle.{}", o.name), file))
         })
         .collect()
-}
-
-/// A stage kind's parameters struct as the JSON its key covers.
-fn to_params(params: &impl Serialize) -> serde_json::Value {
-    serde_json::to_value(params).expect("parameters are plain data")
 }
 
 /// The part as it enters a key: primitives as written, a mesh by its unit only. The mesh's

@@ -2,20 +2,17 @@
 //! libtorch worker (gqcnn's cross-entropy planner).
 
 use anyhow::{Context as _, Result, bail};
-use serde::Serialize;
-use serde_json::Value as Json;
 
-use super::CameraSpec;
 use super::render::RenderOutput;
-use super::to_params;
 use super::worker::run_job;
+use super::{CameraSpec, model_folder_inputs};
 use crate::engine::dag::InputFrom;
 use crate::engine::{
-    Context, Dag, Input, Output, Produces, Reservation, Stage, Store, Task, Upstream,
+    Context, Dag, Declared, Input, Inputs, Output, Produces, Reservation, Stage, Store, Task,
+    Upstream,
 };
 use crate::grasp::record::PoseRecord;
 use crate::model::job::{FrameFiles, Job, PlanJob, PlansOutput, TrainedOutput};
-use crate::model::net::{META_FILE, WEIGHTS_FILE};
 use crate::model::numerics::Numerics;
 use crate::policy::cem::PolicySpec;
 use crate::policy::sampler::{self, DepthView};
@@ -35,29 +32,36 @@ pub enum PolicyModel {
     Folder(FilePath),
 }
 
-/// What a policy stage's key covers; the model enters as an input.
-#[derive(Serialize)]
-struct PolicyParams<'a> {
-    seed: u64,
-    policy: &'a PolicySpec,
-    crop_size: usize,
-    numerics: Numerics,
+/// The model enters as an input: a trained one by its task, a folder by content (moving it
+/// reruns nothing).
+impl Inputs for PolicyModel {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        match self {
+            PolicyModel::Trained(model) => model.push_inputs(inputs),
+            PolicyModel::Folder(dir) => inputs.extend(model_folder_inputs("model", dir.as_path())),
+        }
+    }
 }
 
 /// `policy.<model>.<set>`: a grasp planned on every frame of the set by the model.
+#[derive(Declared)]
 pub struct PolicyStage {
     pub seed: u64,
     pub policy: PolicySpec,
     pub numerics: Numerics,
     pub crop_size: usize,
+    #[key(input)]
     pub model: PolicyModel,
     /// The set's frames it plans on.
+    #[key(input)]
     pub images: Upstream<RenderOutput>,
     /// How many frames the set has, for the scheduler's estimate (not a parameter: the
     /// frames come in as the input).
+    #[key(skip)]
     pub frames: u64,
     /// The training frames, whose valid grasps set the search's depths (`depth_range:
     /// training`).
+    #[key(input)]
     pub training: Option<Upstream<RenderOutput>>,
 }
 
@@ -85,27 +89,6 @@ impl Stage for PolicyStage {
         // 4: exact numerics (ISAs and threads pinned, oneDNN's fully connected layers).
         // 5: the job file beside the output, not in it (it names the cache's folders).
         5
-    }
-    fn params(&self) -> Json {
-        to_params(&PolicyParams {
-            seed: self.seed,
-            policy: &self.policy,
-            crop_size: self.crop_size,
-            numerics: self.numerics,
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![self.images.input()];
-        match &self.model {
-            PolicyModel::Trained(model) => inputs.push(model.input()),
-            // By content: moving the folder reruns nothing.
-            PolicyModel::Folder(dir) => inputs.extend([
-                Input::file("model.meta", dir.as_path().join(META_FILE)),
-                Input::file("model.weights", dir.as_path().join(WEIGHTS_FILE)),
-            ]),
-        }
-        inputs.extend(self.training.as_ref().map(Upstream::input));
-        inputs
     }
     fn outputs(&self) -> Vec<String> {
         PlansOutput::declared()

@@ -7,14 +7,13 @@ use anyhow::{Context as _, Result};
 use parry3d_f64::math::Pose3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use serde_json::Value as Json;
 
 use super::label::LabelOutput;
-use super::{CameraSpec, PartParams, PartSpec, to_params};
+use super::{CameraSpec, PartSpec, is_true, is_zero};
 use crate::artifact::{Record, write_json};
 use crate::dataset::npz::{read_npz, write_npz};
 use crate::engine::stage::ALL_THREADS;
-use crate::engine::{Context, Input, Output, Produces, Stage, Upstream};
+use crate::engine::{Context, Declared, Output, Produces, Stage, Upstream};
 use crate::grasp::record::{Labels, PoseRecord};
 use crate::render::camera::Intrinsics;
 use crate::render::depth::{PART_ID, TABLE_ID, render_part};
@@ -99,8 +98,9 @@ impl RenderOutput {
     }
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Declared)]
 pub struct RenderStage {
+    #[key(input, with = PartSpec::key_form)]
     pub part: PartSpec,
     pub resting: Resting,
     pub camera: CameraSpec,
@@ -111,33 +111,19 @@ pub struct RenderStage {
     pub noise: NoiseSpec,
     /// The label stage's output: its grasps are carried into the frames when
     /// `carries_grasps` (training), and under `resting: first_valid` it says the pose.
+    #[key(input)]
     pub labels: Option<Upstream<LabelOutput>>,
     /// Whether the frames carry the labelled grasps (training) or show the part alone
-    /// (evaluation).
+    /// (evaluation). In the key as `labelled: false` for unlabelled frames and absent for
+    /// labelled ones, so that training frames keep the keys they had before evaluation frames
+    /// existed.
+    #[key(rename = "labelled", absent_if = is_true)]
     pub carries_grasps: bool,
     /// The training replicate: 0 renders every frame as it always was, another number draws
-    /// each frame's streams anew (`render::frames::in_replicate`).
+    /// each frame's streams anew (`render::frames::in_replicate`). Absent in replicate 0, so
+    /// that its keys are those from before replicates.
+    #[key(absent_if = is_zero)]
     pub replicate: u64,
-}
-
-/// What a render stage's key covers.
-#[derive(Serialize)]
-struct Params<'a> {
-    part: PartParams<'a>,
-    resting: &'a Resting,
-    camera: &'a CameraSpec,
-    first_frame: u64,
-    frames: u64,
-    placement: &'a Placement,
-    camera_jitter: &'a Option<CameraJitter>,
-    noise: &'a NoiseSpec,
-    /// Absent in replicate 0, so that its keys are those from before replicates.
-    #[serde(skip_serializing_if = "is_zero")]
-    replicate: u64,
-    /// `false` for unlabelled frames and absent for labelled ones, so that training frames
-    /// keep the keys they had before evaluation frames existed.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    labelled: Option<bool>,
 }
 
 /// `frames.json`: the camera, each frame's part pose and grasp count, and what was dropped.
@@ -176,28 +162,6 @@ impl Stage for RenderStage {
     fn version(&self) -> u32 {
         // 4: closeup_NNNNN.png beside each preview.
         4
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            part: self.part.params(),
-            resting: &self.resting,
-            camera: &self.camera,
-            first_frame: self.first_frame,
-            frames: self.frames,
-            placement: &self.placement,
-            camera_jitter: &self.camera_jitter,
-            noise: &self.noise,
-            replicate: self.replicate,
-            labelled: (!self.carries_grasps).then_some(false),
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let mut inputs = Vec::new();
-        if let Some(labels) = &self.labels {
-            inputs.push(labels.input());
-        }
-        inputs.extend(self.part.mesh_input());
-        inputs
     }
     fn outputs(&self) -> Vec<String> {
         RenderOutput::declared()
@@ -335,10 +299,6 @@ fn labelled(labels: &Labels) -> Vec<LabelledGrasp> {
             valid,
         })
         .collect()
-}
-
-fn is_zero(n: &u64) -> bool {
-    *n == 0
 }
 
 /// What `show` says of a render artifact.

@@ -6,12 +6,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result};
 use serde::{Deserialize, Serialize};
-use serde_json::Value as Json;
 
 use super::evaluate::EvaluationOutput;
-use super::to_params;
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Output, Stage};
+use crate::engine::{Context, Declared, Input, Output, Stage};
 use crate::evaluate::Summary;
 use crate::report::{self, Reference, Row, Table};
 
@@ -142,24 +140,34 @@ pub struct ReportSet {
 
 /// `report`: the tables, one per evaluation set with a row per model; the CLI copies them to
 /// `reports/<experiment>/`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Declared)]
+#[key(inputs_with = ReportStage::evaluations)]
 pub struct ReportStage {
     pub models: Vec<Titled>,
     pub sets: Vec<ReportSet>,
-    /// The evaluate stage instance of a model and a set.
+    /// The evaluate stage instance of a model and a set (its inputs say which).
+    #[key(skip)]
     pub evaluation_task: fn(model: &str, set: &str) -> String,
-}
-
-/// What a report stage's key covers.
-#[derive(Serialize)]
-struct ReportParams<'a> {
-    models: &'a [Titled],
-    sets: &'a [ReportSet],
 }
 
 impl ReportStage {
     fn role(model: &str, set: &str) -> String {
         format!("{model}.{set}")
+    }
+
+    /// Every model's evaluation on every set.
+    fn evaluations(&self) -> Vec<Input> {
+        self.sets
+            .iter()
+            .flat_map(|s| {
+                self.models.iter().map(move |m| {
+                    Input::task(
+                        &Self::role(&m.name, &s.set.name),
+                        &(self.evaluation_task)(&m.name, &s.set.name),
+                    )
+                })
+            })
+            .collect()
     }
 }
 
@@ -179,25 +187,6 @@ impl Stage for ReportStage {
         // 7: index.html, the tables as a page.
         // 8: the dynamic criterion's columns and failures.
         8
-    }
-    fn params(&self) -> Json {
-        to_params(&ReportParams {
-            models: &self.models,
-            sets: &self.sets,
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        self.sets
-            .iter()
-            .flat_map(|s| {
-                self.models.iter().map(move |m| {
-                    Input::task(
-                        &Self::role(&m.name, &s.set.name),
-                        &(self.evaluation_task)(&m.name, &s.set.name),
-                    )
-                })
-            })
-            .collect()
     }
     fn outputs(&self) -> Vec<String> {
         let tables = [

@@ -3,12 +3,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, Result};
-use serde::Serialize;
-use serde_json::Value as Json;
 
-use super::{PartParams, PartSpec, Sampling, obstacle_inputs, to_params};
+use super::{PartSpec, Sampling};
 use crate::artifact::Record;
-use crate::engine::{Context, Input, Output, Produces, Stage};
+use crate::engine::{Context, Declared, Output, Produces, Stage};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::record::SceneGrasps;
 use crate::grasp::sampler::{Sampler, SamplerConfig, nothing_kept, sample_runs};
@@ -40,25 +38,16 @@ impl SampleOutput {
     }
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Declared)]
 pub struct SampleStage {
     pub seed: u64,
+    #[key(input, with = PartSpec::key_form)]
     pub part: PartSpec,
     pub gripper: Gripper,
     pub sampler: SamplerConfig,
     pub sampling: Sampling,
+    #[key(input, param)]
     pub scene: SceneSpec,
-}
-
-/// What a sample stage's key covers.
-#[derive(Serialize)]
-struct Params<'a> {
-    seed: u64,
-    part: PartParams<'a>,
-    gripper: &'a Gripper,
-    sampler: &'a SamplerConfig,
-    sampling: &'a Sampling,
-    scene: &'a SceneSpec,
 }
 
 impl SampleStage {
@@ -92,21 +81,6 @@ impl Stage for SampleStage {
     }
     fn version(&self) -> u32 {
         1
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            seed: self.seed,
-            part: self.part.params(),
-            gripper: &self.gripper,
-            sampler: &self.sampler,
-            sampling: &self.sampling,
-            scene: &self.scene,
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let mut inputs: Vec<Input> = self.part.mesh_input().into_iter().collect();
-        inputs.extend(obstacle_inputs(self.scene.obstacles()));
-        inputs
     }
     fn outputs(&self) -> Vec<String> {
         vec![SampleOutput::GRASPS.declared()]

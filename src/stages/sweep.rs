@@ -8,8 +8,7 @@ use serde_json::Value as Json;
 
 use super::episodes::{EpisodesEntry, EpisodesOutput};
 use super::report::{ReportOutput, Titled};
-use super::to_params;
-use crate::engine::{Context, Input, Output, Stage};
+use crate::engine::{Context, Declared, Input, Output, Stage};
 use crate::evaluate::Criterion;
 use crate::model::job::TrainedOutput;
 use crate::report::sweep::{self, Built, Outcome, Row, VariantResult};
@@ -40,21 +39,54 @@ pub struct SweepEpisodes {
     pub sets: Vec<Titled>,
 }
 
+#[derive(Declared)]
 pub struct SweepReportStage {
     /// The experiment's name (its file's stem): the page's title.
     pub experiment: String,
+    /// The variants: their reports enter as inputs, in order.
+    #[key(inputs_with = member_inputs, flatten, with = members_key)]
     pub members: Vec<SweepMember>,
 }
 
-/// What a sweep report's key covers; the variants' reports enter as inputs, in order.
+/// The members as the key covers them.
 #[derive(Serialize)]
-struct Params<'a> {
-    experiment: &'a str,
+struct MembersKey<'a> {
     /// Each variant's label and swept values.
     members: Vec<(&'a str, &'a [(String, Json)])>,
     /// The titles of the whole assemblies' rows, by member.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     episodes: Vec<(usize, &'a [Titled], &'a [Titled])>,
+}
+
+fn members_key(members: &[SweepMember]) -> MembersKey<'_> {
+    MembersKey {
+        members: (members.iter())
+            .map(|m| (m.label.as_str(), m.assignments.as_slice()))
+            .collect(),
+        episodes: (members.iter().enumerate())
+            .filter_map(|(i, m)| {
+                let e = m.episodes.as_ref()?;
+                Some((i, e.models.as_slice(), e.sets.as_slice()))
+            })
+            .collect(),
+    }
+}
+
+/// Each member's report, fine-tune and episodes where it has them.
+fn member_inputs(members: &[SweepMember]) -> Vec<Input> {
+    let mut inputs = Vec::new();
+    for (i, m) in members.iter().enumerate() {
+        if let Some(t) = &m.report_task {
+            inputs.push(Input::of_variant(&report_role(i), &m.label, t));
+        }
+        if let Some(t) = &m.finetune_task {
+            inputs.push(Input::of_variant(&finetune_role(i), &m.label, t));
+        }
+        if let Some(e) = &m.episodes {
+            inputs.push(Input::of_variant(&episodes_role(i), &m.label, &e.task));
+        }
+    }
+    inputs
 }
 
 fn report_role(i: usize) -> String {
@@ -125,37 +157,6 @@ impl Stage for SweepReportStage {
         // 3: the variants' contact sheets as evaluate 6 draws them.
         // 4: every criterion's columns and panels, the dynamic one's too.
         4
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            experiment: &self.experiment,
-            members: self
-                .members
-                .iter()
-                .map(|m| (m.label.as_str(), m.assignments.as_slice()))
-                .collect(),
-            episodes: (self.members.iter().enumerate())
-                .filter_map(|(i, m)| {
-                    let e = m.episodes.as_ref()?;
-                    Some((i, e.models.as_slice(), e.sets.as_slice()))
-                })
-                .collect(),
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let mut inputs = Vec::new();
-        for (i, m) in self.members.iter().enumerate() {
-            if let Some(t) = &m.report_task {
-                inputs.push(Input::of_variant(&report_role(i), &m.label, t));
-            }
-            if let Some(t) = &m.finetune_task {
-                inputs.push(Input::of_variant(&finetune_role(i), &m.label, t));
-            }
-            if let Some(e) = &m.episodes {
-                inputs.push(Input::of_variant(&episodes_role(i), &m.label, &e.task));
-            }
-        }
-        inputs
     }
     fn outputs(&self) -> Vec<String> {
         [sweep::MARKDOWN, sweep::CSV, sweep::HTML, sweep::PLOTS]

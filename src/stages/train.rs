@@ -5,14 +5,13 @@
 
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
-use serde_json::{Value as Json, json};
+use serde_json::json;
 
 use super::corpus::CorpusOutput;
 use super::cost::{self, DatasetSize};
-use super::to_params;
 use super::worker::run_job;
 use crate::dataset::corpus::CorpusSpec;
-use crate::engine::{Context, Input, Produces, Reservation, Stage, Upstream};
+use crate::engine::{Context, Declared, Produces, Reservation, Stage, Upstream};
 use crate::model::job::{Job, TrainJob, TrainedOutput};
 use crate::model::numerics::Numerics;
 use crate::model::{Architecture, TrainConfig};
@@ -57,31 +56,28 @@ impl PretrainSpec {
     }
 }
 
-/// What a pretrain stage's key covers: its chunk's recipe (`train.epochs` is the chunk's
-/// length); the corpus and the chunk it resumes enter as inputs, so a chunk's key covers the
-/// whole chain before it.
-#[derive(Serialize)]
-struct Params<'a> {
-    seed: u64,
-    architecture: &'a Architecture,
-    /// The recipe: the device is not part of it, the numerics class says where it ran.
-    train: TrainConfig,
-    numerics: Numerics,
-}
-
+/// Its key covers its chunk's recipe (`train.epochs` is the chunk's length); the corpus and
+/// the chunk it resumes enter as inputs, so a chunk's key covers the whole chain before it.
+#[derive(Declared)]
 pub struct TrainStage {
     pub seed: u64,
     pub architecture: Architecture,
     pub numerics: Numerics,
-    /// This chunk's recipe: `epochs` are its own.
+    /// This chunk's recipe: `epochs` are its own; the device is not part of it, the numerics
+    /// class says where it ran.
+    #[key(with = TrainConfig::recipe)]
     pub train: TrainConfig,
     /// The corpus it trains on.
+    #[key(input)]
     pub dataset: Upstream<CorpusOutput>,
     /// The chunk it resumes, none for the first.
+    #[key(input)]
     pub resume: Option<Upstream<TrainedOutput>>,
     /// The corpus's size as its settings bound it, and the epochs trained before this chunk,
     /// for the estimate.
+    #[key(skip)]
     pub corpus: DatasetSize,
+    #[key(skip)]
     pub first_epoch: usize,
 }
 
@@ -120,19 +116,6 @@ impl Stage for TrainStage {
         // 5: no timings in the curves (the manifest's `measured`), the job file beside the
         //    output.
         5
-    }
-    fn params(&self) -> Json {
-        to_params(&Params {
-            seed: self.seed,
-            architecture: &self.architecture,
-            train: self.train.recipe(),
-            numerics: self.numerics,
-        })
-    }
-    fn inputs(&self) -> Vec<Input> {
-        let mut inputs = vec![self.dataset.input()];
-        inputs.extend(self.resume.iter().map(Upstream::input));
-        inputs
     }
     fn outputs(&self) -> Vec<String> {
         TrainedOutput::declared_resumable()

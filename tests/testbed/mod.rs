@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Result, bail};
-use orchestrate::engine::{Context, Input, Instance, Pipeline, Stage};
+use orchestrate::engine::{Context, Declared, Input, Instance, Pipeline, Stage};
 use orchestrate::spec::FilePath;
 use serde::Deserialize;
 use serde_json::{Value as Json, json};
@@ -126,13 +126,9 @@ pub struct Step {
 
 pub const VALUE: &str = "value.txt";
 
-impl Stage for Step {
-    fn kind(&self) -> &'static str {
-        "step"
-    }
-    fn version(&self) -> u32 {
-        1
-    }
+/// Written out, as a stage of another crate may: the derive is a convenience, the trait the
+/// contract.
+impl Declared for Step {
     fn params(&self) -> Json {
         json!({"name": self.name, "params": self.spec.params, "work_ms": self.spec.work_ms, "fail": self.spec.fail})
     }
@@ -145,6 +141,15 @@ impl Stage for Step {
                 .map(|(role, path)| Input::file(role, path.0.clone())),
         );
         inputs
+    }
+}
+
+impl Stage for Step {
+    fn kind(&self) -> &'static str {
+        "step"
+    }
+    fn version(&self) -> u32 {
+        1
     }
     fn outputs(&self) -> Vec<String> {
         vec![VALUE.to_string()]

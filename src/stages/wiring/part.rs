@@ -10,6 +10,7 @@ use crate::model::numerics::Numerics;
 use super::names;
 use crate::dataset::crop::negative_offsets_deg;
 use crate::engine::{Instance, Produced, Upstream};
+use crate::evaluate::criterion;
 use crate::policy::cem::{DepthRange, PolicySpec};
 use crate::scene::{Resting, SceneSpec};
 use crate::spec::Invalid;
@@ -423,6 +424,7 @@ impl Planned<'_> {
                 place: self.assembly.place_scene(),
                 robot: e.robot.clone(),
                 dynamics: e.dynamics(),
+                criteria: criterion::registered_beyond_built_in(),
                 frames: self.frames,
                 plans: plans.as_input("plans"),
             },

@@ -1,0 +1,204 @@
+//! `#[derive(Declared)]`: what a stage declares to the engine (the parameters its key covers
+//! and the inputs it reads), read off the struct that runs, so that a stage is written once.
+//!
+//! Every named field is a parameter under its own name unless an attribute says otherwise:
+//!
+//! - `#[key(skip)]`: neither parameter nor input (an estimate's hint, a remedy's wording);
+//! - `#[key(input)]`: an input and not a parameter; its type implements `engine::Inputs`
+//!   (`Upstream<T>`, options and lists of them, or a type of the stage layer);
+//! - `#[key(inputs_with = f)]`: an input, through `f(&field) -> Vec<Input>`;
+//! - `#[key(param)]` beside `input` or `inputs_with`: a parameter as well (as `with` makes it);
+//! - `#[key(nested)]`: a struct that derives `Declared` itself: its parameters under the
+//!   field's name, its inputs the stage's;
+//! - `#[key(with = f)]`: the parameter is `f(&field)`, its key form;
+//! - `#[key(rename = "name")]`: the parameter's name;
+//! - `#[key(flatten)]`: the parameter (an object) spread into the stage's, as serde's `flatten`;
+//! - `#[key(absent_if = f)]`: left out of the key when `f(&field)`, so that the keys from before
+//!   the field existed stay: a key's stability across versions, said where the field is.
+//!
+//! An input that two fields name alike (the same role and source: the part's mesh, read by
+//! both halves of a check) is one input. On the struct, `#[key(inputs_with = f)]` adds `f(&self) -> Vec<Input>` for inputs that
+//! several fields make together. A struct with no parameter is keyed by `null`.
+
+use proc_macro::TokenStream;
+use proc_macro2::TokenStream as Tokens;
+use quote::quote;
+use syn::{Data, DeriveInput, Fields, Ident, LitStr, Path, parse_macro_input};
+
+#[proc_macro_derive(Declared, attributes(key))]
+pub fn derive_declared(input: TokenStream) -> TokenStream {
+    let input = parse_macro_input!(input as DeriveInput);
+    expand(&input)
+        .unwrap_or_else(syn::Error::into_compile_error)
+        .into()
+}
+
+#[derive(Default)]
+struct FieldKey {
+    skip: bool,
+    input: bool,
+    param: bool,
+    nested: bool,
+    flatten: bool,
+    inputs_with: Option<Path>,
+    with: Option<Path>,
+    rename: Option<LitStr>,
+    absent_if: Option<Path>,
+}
+
+impl FieldKey {
+    fn of(field: &syn::Field) -> syn::Result<FieldKey> {
+        let mut key = FieldKey::default();
+        for attr in field.attrs.iter().filter(|a| a.path().is_ident("key")) {
+            attr.parse_nested_meta(|meta| {
+                let flag = |name: &str| meta.path.is_ident(name);
+                if flag("skip") {
+                    key.skip = true;
+                } else if flag("input") {
+                    key.input = true;
+                } else if flag("param") {
+                    key.param = true;
+                } else if flag("nested") {
+                    key.nested = true;
+                } else if flag("flatten") {
+                    key.flatten = true;
+                } else if flag("inputs_with") {
+                    key.inputs_with = Some(meta.value()?.parse()?);
+                } else if flag("with") {
+                    key.with = Some(meta.value()?.parse()?);
+                } else if flag("rename") {
+                    key.rename = Some(meta.value()?.parse()?);
+                } else if flag("absent_if") {
+                    key.absent_if = Some(meta.value()?.parse()?);
+                } else {
+                    return Err(meta.error(
+                        "expected one of skip, input, param, nested, flatten, inputs_with, with, \
+                         rename, absent_if",
+                    ));
+                }
+                Ok(())
+            })?;
+        }
+        let reads = key.input || key.inputs_with.is_some();
+        if key.skip && (reads || key.param || key.nested || key.with.is_some()) {
+            return Err(syn::Error::new_spanned(
+                field,
+                "`skip` leaves a field out of the key and the inputs: nothing else goes with it",
+            ));
+        }
+        if (key.param || key.nested) && key.with.is_some() {
+            return Err(syn::Error::new_spanned(
+                field,
+                "`with` gives the parameter's key form: `param` or `nested` beside it says nothing",
+            ));
+        }
+        if key.flatten && key.rename.is_some() {
+            return Err(syn::Error::new_spanned(
+                field,
+                "a flattened parameter has no name of its own to rename",
+            ));
+        }
+        if key.param && !reads {
+            return Err(syn::Error::new_spanned(
+                field,
+                "`param` marks an input that is a parameter as well; without `input` or \
+                 `inputs_with` every field is a parameter already",
+            ));
+        }
+        if key.nested && (reads || key.with.is_some()) {
+            return Err(syn::Error::new_spanned(
+                field,
+                "`nested` takes the parameters and inputs of the field's own `Declared`",
+            ));
+        }
+        Ok(key)
+    }
+
+    fn is_param(&self) -> bool {
+        let reads = self.input || self.inputs_with.is_some();
+        !self.skip && (!reads || self.param || self.with.is_some())
+    }
+}
+
+fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
+    let name = &input.ident;
+    let Data::Struct(data) = &input.data else {
+        return Err(syn::Error::new_spanned(
+            input,
+            "`Declared` is derived for a stage's struct",
+        ));
+    };
+    let Fields::Named(fields) = &data.fields else {
+        return Err(syn::Error::new_spanned(
+            input,
+            "`Declared` needs named fields: each is a parameter under its name",
+        ));
+    };
+    let mut params = Vec::new();
+    let mut inputs = Vec::new();
+    for field in &fields.named {
+        let key = FieldKey::of(field)?;
+        let ident: &Ident = field.ident.as_ref().expect("named field");
+        if key.is_param() {
+            let name = key
+                .rename
+                .clone()
+                .unwrap_or_else(|| LitStr::new(&ident.to_string(), ident.span()));
+            let value = match (&key.with, key.nested) {
+                (Some(with), _) => quote!(&#with(&self.#ident)),
+                (None, true) => quote!(&::orchestrate::engine::Declared::params(&self.#ident)),
+                (None, false) => quote!(&self.#ident),
+            };
+            let insert = if key.flatten {
+                quote!(params.flatten(#value);)
+            } else {
+                quote!(params.insert(#name, #value);)
+            };
+            params.push(match &key.absent_if {
+                Some(absent) => quote!(if !#absent(&self.#ident) { #insert }),
+                None => insert,
+            });
+        }
+        if let Some(with) = &key.inputs_with {
+            inputs.push(quote!(inputs.extend(#with(&self.#ident));));
+        } else if key.input {
+            inputs.push(quote!(::orchestrate::engine::Inputs::push_inputs(&self.#ident, &mut inputs);));
+        } else if key.nested {
+            inputs.push(quote!(inputs.extend(::orchestrate::engine::Declared::inputs(&self.#ident));));
+        }
+    }
+    for attr in input.attrs.iter().filter(|a| a.path().is_ident("key")) {
+        attr.parse_nested_meta(|meta| {
+            if meta.path.is_ident("inputs_with") {
+                let with: Path = meta.value()?.parse()?;
+                inputs.push(quote!(inputs.extend(#with(self));));
+                Ok(())
+            } else {
+                Err(meta.error("expected `inputs_with` on the struct"))
+            }
+        })?;
+    }
+    let (impl_generics, ty_generics, where_clause) = input.generics.split_for_impl();
+    let params_body = if params.is_empty() {
+        quote!(::orchestrate::engine::stage::Json::Null)
+    } else {
+        quote! {
+            let mut params = ::orchestrate::engine::stage::Params::default();
+            #(#params)*
+            params.into_json()
+        }
+    };
+    Ok(quote! {
+        impl #impl_generics ::orchestrate::engine::Declared for #name #ty_generics #where_clause {
+            fn params(&self) -> ::orchestrate::engine::stage::Json {
+                #params_body
+            }
+            #[allow(unused_mut)]
+            fn inputs(&self) -> ::std::vec::Vec<::orchestrate::engine::Input> {
+                let mut inputs = ::std::vec::Vec::new();
+                #(#inputs)*
+                ::orchestrate::engine::stage::distinct(inputs)
+            }
+        }
+    })
+}
