@@ -36,6 +36,14 @@ label:
 build:
   labels: checked
 
+# 38% of its datapoints are positives (the turned copies that hold, where the paper's labels
+# had 4.9%): weighted by the negatives' share over theirs (62/38) the loss is balanced, which
+# lifts the validation balanced accuracy from 0.839 to 0.875 and the ROC AUC from 0.947 to
+# 0.958 (docs/results/post.md).
+finetune:
+  train:
+    positive_weight: 1.6
+
 # The policy as experiments/assembly.yaml plans.
 evaluate:
   policy:
