@@ -1,14 +1,11 @@
 //! `orchestrate`: task-specific grasp data, GQCNN fine-tuning and robot-task evaluation, from
 //! one YAML file, as a content-addressed DAG of cached stages. See ARCHITECTURE.md.
 
-// The name `#[derive(Declared)]`'s code spells the engine by, here as in the tests.
-extern crate self as orchestrate;
-
 pub mod artifact;
 mod cli;
 pub mod dataset;
 pub mod dynamics;
-pub mod engine;
+pub use orchestrate_engine as engine;
 pub mod evaluate;
 pub mod grasp;
 pub mod load;

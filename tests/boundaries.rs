@@ -1,6 +1,7 @@
 //! The layering that ARCHITECTURE.md promises and the module system alone does not keep: the
-//! engine core (stage, DAG, key, store, rebuilder, trace, scheduler) knows no executor but its
-//! own, no stage kind and no domain module. (That tests and benches import nothing from the
+//! engine (crates/orchestrate-engine: stage, DAG, key, store, rebuilder, trace, scheduler),
+//! which the compiler keeps from the domain modules, names no stage kind and depends on no
+//! crate of the application; the domain modules do not import each other. (That tests and benches import nothing from the
 //! command line the compiler keeps: `cli` is private.)
 
 use std::path::Path;
@@ -24,7 +25,7 @@ fn code_of(path: &Path) -> String {
 
 /// The code of every file of the engine core.
 fn engine_code() -> Vec<(String, String)> {
-    let mut files: Vec<_> = std::fs::read_dir("src/engine")
+    let mut files: Vec<_> = std::fs::read_dir("crates/orchestrate-engine/src")
         .unwrap()
         .map(|e| e.unwrap().path())
         .collect();
@@ -138,26 +139,22 @@ fn no_two_sibling_modules_import_each_other() {
     );
 }
 
+/// The engine is a crate of its own, so the compiler keeps it from the domain: what is left to
+/// check is that it never gains the application as a dependency.
 #[test]
-fn the_engine_core_imports_only_itself() {
-    // did_you_mean is a string utility the target and input errors share with the spec's.
-    let allowed = ["crate::engine", "crate::spec::did_you_mean"];
-    for (path, code) in engine_code() {
-        assert!(
-            !code.contains("super::super"),
-            "{path} reaches out of the engine through `super::super`"
-        );
-        for (at, _) in code.match_indices("crate::") {
-            let rest = &code[at..];
-            assert!(
-                allowed.iter().any(|a| rest.starts_with(a)),
-                "{path} names `{}`: the engine core may use only {allowed:?}",
-                rest.split(|c: char| !(c.is_alphanumeric() || c == ':' || c == '_'))
-                    .next()
-                    .unwrap()
-            );
-        }
-    }
+fn the_engine_crate_depends_on_nothing_of_the_application() {
+    let manifest = std::fs::read_to_string("crates/orchestrate-engine/Cargo.toml").unwrap();
+    let deps = &manifest[manifest.find("[dependencies]").unwrap()..];
+    let ours: Vec<&str> = deps
+        .lines()
+        .filter_map(|l| l.split_once('=').map(|(name, _)| name.trim()))
+        .filter(|name| name.starts_with("orchestrate"))
+        .collect();
+    assert_eq!(
+        ours,
+        ["orchestrate-derive"],
+        "the engine's own crates: {ours:?}"
+    );
 }
 
 #[test]

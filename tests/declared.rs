@@ -94,7 +94,10 @@ struct Probe {
 
 impl Probe {
     fn the_mesh_again(&self) -> Vec<Input> {
-        self.check.iter().map(|c| Input::file("mesh", c.mesh.0.clone())).collect()
+        self.check
+            .iter()
+            .map(|c| Input::file("mesh", c.mesh.0.clone()))
+            .collect()
     }
 }
 
@@ -158,7 +161,9 @@ fn upstream_fields_are_the_inputs_and_an_input_named_twice_is_one() {
     let inputs = probe().inputs();
     assert_eq!(
         roles_of(&inputs),
-        ["frames", "resume", "peg", "collar", "mesh", "corpus.0", "corpus.1"]
+        [
+            "frames", "resume", "peg", "collar", "mesh", "corpus.0", "corpus.1"
+        ]
     );
     assert_eq!(inputs[4].source, Source::File("part.stl".into()));
     let without = Probe {

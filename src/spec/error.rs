@@ -130,33 +130,13 @@ fn one_of(expected: &[&str]) -> String {
     }
 }
 
-/// The closest candidate by edit distance (transpositions count once), if it is close enough
-/// to be a typo: at most one edit per three characters.
-pub fn did_you_mean<'a>(
-    name: &str,
-    candidates: impl IntoIterator<Item = &'a str>,
-) -> Option<&'a str> {
-    candidates
-        .into_iter()
-        .map(|c| (strsim::damerau_levenshtein(name, c), c))
-        .filter(|(d, c)| *d <= (name.len().max(c.len()) / 3).max(1))
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, c)| c)
-}
+/// Suggestions share the engine's measure (its targets' did-you-mean), so that a misspelt
+/// key and a misspelt target are answered alike.
+pub use crate::engine::did_you_mean;
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn suggests_the_closest_key() {
-        assert_eq!(
-            did_you_mean("crop_szie", ["seed", "crop_size", "frames"]),
-            Some("crop_size")
-        );
-        assert_eq!(did_you_mean("bx", ["unit", "box"]), Some("box"));
-        assert_eq!(did_you_mean("zzz", ["seed", "crop_size"]), None);
-    }
 
     #[test]
     fn unknown_field_message_lists_the_keys_and_a_suggestion() {

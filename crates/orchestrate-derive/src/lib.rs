@@ -1,6 +1,9 @@
 //! `#[derive(Declared)]`: what a stage declares to the engine (the parameters its key covers
 //! and the inputs it reads), read off the struct that runs, so that a stage is written once.
 //!
+//! The code it writes names the engine `::orchestrate_engine`, a dependency of every crate
+//! that has stages.
+//!
 //! Every named field is a parameter under its own name unless an attribute says otherwise:
 //!
 //! - `#[key(skip)]`: neither parameter nor input (an estimate's hint, a remedy's wording);
@@ -146,7 +149,7 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
                 .unwrap_or_else(|| LitStr::new(&ident.to_string(), ident.span()));
             let value = match (&key.with, key.nested) {
                 (Some(with), _) => quote!(&#with(&self.#ident)),
-                (None, true) => quote!(&::orchestrate::engine::Declared::params(&self.#ident)),
+                (None, true) => quote!(&::orchestrate_engine::Declared::params(&self.#ident)),
                 (None, false) => quote!(&self.#ident),
             };
             let insert = if key.flatten {
@@ -162,9 +165,12 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
         if let Some(with) = &key.inputs_with {
             inputs.push(quote!(inputs.extend(#with(&self.#ident));));
         } else if key.input {
-            inputs.push(quote!(::orchestrate::engine::Inputs::push_inputs(&self.#ident, &mut inputs);));
+            inputs.push(
+                quote!(::orchestrate_engine::Inputs::push_inputs(&self.#ident, &mut inputs);),
+            );
         } else if key.nested {
-            inputs.push(quote!(inputs.extend(::orchestrate::engine::Declared::inputs(&self.#ident));));
+            inputs
+                .push(quote!(inputs.extend(::orchestrate_engine::Declared::inputs(&self.#ident));));
         }
     }
     for attr in input.attrs.iter().filter(|a| a.path().is_ident("key")) {
@@ -180,24 +186,24 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
     }
     let (impl_generics, ty_generics, where_clause) = input.generics.split_for_impl();
     let params_body = if params.is_empty() {
-        quote!(::orchestrate::engine::stage::Json::Null)
+        quote!(::orchestrate_engine::stage::Json::Null)
     } else {
         quote! {
-            let mut params = ::orchestrate::engine::stage::Params::default();
+            let mut params = ::orchestrate_engine::stage::Params::default();
             #(#params)*
             params.into_json()
         }
     };
     Ok(quote! {
-        impl #impl_generics ::orchestrate::engine::Declared for #name #ty_generics #where_clause {
-            fn params(&self) -> ::orchestrate::engine::stage::Json {
+        impl #impl_generics ::orchestrate_engine::Declared for #name #ty_generics #where_clause {
+            fn params(&self) -> ::orchestrate_engine::stage::Json {
                 #params_body
             }
             #[allow(unused_mut)]
-            fn inputs(&self) -> ::std::vec::Vec<::orchestrate::engine::Input> {
+            fn inputs(&self) -> ::std::vec::Vec<::orchestrate_engine::Input> {
                 let mut inputs = ::std::vec::Vec::new();
                 #(#inputs)*
-                ::orchestrate::engine::stage::distinct(inputs)
+                ::orchestrate_engine::stage::distinct(inputs)
             }
         }
     })

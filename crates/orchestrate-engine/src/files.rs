@@ -122,7 +122,7 @@ fn hash_file(path: &Path) -> Result<Key> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::key::content_key;
+    use crate::key::content_key;
 
     #[test]
     fn memo_skips_unchanged_files_and_catches_edits() {

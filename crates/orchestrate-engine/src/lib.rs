@@ -9,7 +9,7 @@
 //! - the *rebuilder* ([`rebuild`]) decides per task: stored under its key, or to run (and why);
 //! - the *scheduler* ([`scheduler`]) runs what is out of date, in parallel, in dependency order,
 //!   through an [`Executor`]: [`Local`], the threads of this process, or one from outside
-//!   the engine (the Slurm executor, `crate::slurm`, which the engine does not know);
+//!   the engine (the Slurm executor, `orchestrate::slurm`, which the engine does not know);
 //! - the *trace* ([`trace::Manifest`]) records how each artifact was made.
 //!
 //! The engine knows nothing of grasps or cameras: stages are adapters supplied by a
@@ -25,6 +25,7 @@ pub mod rebuild;
 pub mod scheduler;
 pub mod stage;
 pub mod store;
+pub mod text;
 pub mod trace;
 
 pub use dag::{Dag, Task};
@@ -39,6 +40,7 @@ pub use stage::{
     Source, Stage, Upstream,
 };
 pub use store::Store;
+pub use text::did_you_mean;
 
 use petgraph::graph::NodeIndex;
 

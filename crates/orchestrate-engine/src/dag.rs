@@ -152,7 +152,7 @@ impl Dag {
                 .map(|t| t.label())
                 .unwrap_or("variant/name")
         );
-        if let Some(best) = crate::spec::did_you_mean(target, names.iter().map(String::as_str)) {
+        if let Some(best) = crate::did_you_mean(target, names.iter().map(String::as_str)) {
             msg.push_str(&format!(" (did you mean `{best}`?)"));
         }
         msg
@@ -257,7 +257,7 @@ impl Dag {
                             input.role
                         );
                         let names = stages.iter().map(|s| s.name.as_str());
-                        if let Some(best) = crate::spec::did_you_mean(from, names) {
+                        if let Some(best) = crate::did_you_mean(from, names) {
                             msg.push_str(&format!(" (did you mean `{best}`?)"));
                         }
                         bail!(msg);

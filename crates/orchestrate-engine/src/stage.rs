@@ -494,7 +494,7 @@ impl Instance {
 }
 
 /// Turns a typed experiment into its stage instances. The binary's pipeline is
-/// [`crate::stages::AssemblyPipeline`]; the engine's tests bring their own.
+/// `orchestrate::stages::AssemblyPipeline`; the engine's tests bring their own.
 pub trait Pipeline: Sync {
     type Experiment: serde::de::DeserializeOwned;
     fn stages(&self, experiment: &Self::Experiment) -> Result<Vec<Instance>>;
