@@ -2,6 +2,7 @@
 //! every model on every set (`evaluate::episode`): the assembly's own row beside each step's,
 //! under every criterion, published to `reports/<experiment>/`.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -12,7 +13,7 @@ use super::evaluate::EvaluationOutput;
 use super::isolation::{self, IsolationOutput};
 use super::report::{Titled, recording_name};
 use crate::artifact::Record;
-use crate::engine::{Context, Declared, Input, Output, Stage};
+use crate::engine::{Context, Declared, Output, Stage, Upstream};
 use crate::evaluate::episode::{Episodes, episodes};
 use crate::evaluate::{Criterion, Rate};
 use crate::recording::chain_episodes;
@@ -86,68 +87,34 @@ pub fn metrics(out: &Path) -> Result<Vec<(String, String)>> {
 }
 
 #[derive(Clone, Debug, Declared)]
-#[key(inputs_with = EpisodesStage::evaluations)]
 pub struct EpisodesStage {
-    /// Each step's label prefix (`assembly@block`) and its part's name, in assembly order; the
-    /// key covers the names.
-    #[key(with = step_names)]
-    pub steps: Vec<(String, String)>,
+    /// Each step's part name, in assembly order.
+    pub steps: Vec<String>,
     pub models: Vec<Titled>,
     pub sets: Vec<Titled>,
-    /// The evaluate stage instance of a model and a set, within a step (its inputs say which).
-    #[key(skip)]
-    pub evaluation_task: fn(model: &str, set: &str) -> String,
-    /// The models that are one network over every step (`model: assembly`), whose evaluations
-    /// are the episodes' siblings among the assembly's own stages (its inputs say which).
-    #[key(skip)]
-    pub over_steps: OverSteps,
-    /// With `label.compare_isolated`, each step's isolation comparison, tabled first; the key
-    /// says whether.
-    #[key(rename = "isolation", with = Option::is_some)]
-    pub isolation_task: Option<&'static str>,
+    /// Every step's evaluation of every model on every set, by the step's, the model's and the
+    /// set's names, under the role [`evaluation_role`]: a step's own model's in the step's
+    /// variant, a model over every step's among the assembly's own stages.
+    #[key(input)]
+    pub evaluations: BTreeMap<(String, String, String), Upstream<EvaluationOutput>>,
+    /// With `label.compare_isolated`, each step's isolation comparison in step order, under the
+    /// role [`isolation_role`], tabled first; the key says whether.
+    #[key(input, rename = "isolation", with = has_any)]
+    pub isolation: Vec<Upstream<IsolationOutput>>,
 }
 
-fn step_names(steps: &[(String, String)]) -> Vec<&str> {
-    steps.iter().map(|(_, name)| name.as_str()).collect()
+fn has_any<T>(list: &[T]) -> bool {
+    !list.is_empty()
 }
 
-/// Where the evaluations of the models over every step lie.
-#[derive(Clone, Debug)]
-pub struct OverSteps {
-    pub models: Vec<String>,
-    pub evaluation_task: fn(model: &str, set: &str, step: &str) -> String,
-}
-
-fn isolation_role(step: &str) -> String {
+/// The role of a step's isolation comparison among the episodes' inputs.
+pub fn isolation_role(step: &str) -> String {
     format!("{step}.isolation")
 }
 
-fn role(step: &str, model: &str, set: &str) -> String {
+/// The role of a step's evaluation of a model on a set among the episodes' inputs.
+pub fn evaluation_role(step: &str, model: &str, set: &str) -> String {
     format!("{step}.{model}.{set}")
-}
-
-impl EpisodesStage {
-    /// Every step's evaluation of every model on every set, and its isolation comparison.
-    fn evaluations(&self) -> Vec<Input> {
-        let mut inputs = Vec::new();
-        for (variant, step) in &self.steps {
-            for m in &self.models {
-                for s in &self.sets {
-                    let role = role(step, &m.name, &s.name);
-                    inputs.push(if self.over_steps.models.contains(&m.name) {
-                        let task = (self.over_steps.evaluation_task)(&m.name, &s.name, step);
-                        Input::task(&role, &task)
-                    } else {
-                        Input::of_variant(&role, variant, &(self.evaluation_task)(&m.name, &s.name))
-                    });
-                }
-            }
-            if let Some(task) = self.isolation_task {
-                inputs.push(Input::of_variant(&isolation_role(step), variant, task));
-            }
-        }
-        inputs
-    }
 }
 
 impl Stage for EpisodesStage {
@@ -179,19 +146,23 @@ impl Stage for EpisodesStage {
         let mut entries = Vec::new();
         for s in &self.sets {
             for m in &self.models {
-                let mut trials = Vec::new();
-                for (_, step) in &self.steps {
-                    let dir = ctx.input(&role(step, &m.name, &s.name))?;
-                    trials.push((step.clone(), EvaluationOutput::at(dir).record()?.trials));
-                }
-                let recordings: Vec<PathBuf> = self
-                    .steps
-                    .iter()
-                    .map(|(_, step)| {
-                        ctx.input(&role(step, &m.name, &s.name))
-                            .map(|dir| EvaluationOutput::at(dir).recording())
+                let evaluations: Vec<EvaluationOutput> = (self.steps.iter())
+                    .map(|step| {
+                        let which = (step.clone(), m.name.clone(), s.name.clone());
+                        let evaluation = self.evaluations.get(&which).with_context(|| {
+                            format!("no evaluation of {} on {} at {step}", m.name, s.name)
+                        })?;
+                        ctx.read(evaluation)
                     })
                     .collect::<Result<_>>()?;
+                let mut trials = Vec::new();
+                for (step, evaluation) in self.steps.iter().zip(&evaluations) {
+                    trials.push((step.clone(), evaluation.record()?.trials));
+                }
+                let recordings: Vec<PathBuf> = evaluations
+                    .iter()
+                    .map(EvaluationOutput::recording)
+                    .collect();
                 for criterion in Criterion::all() {
                     let alone = trials
                         .iter()
@@ -236,16 +207,15 @@ impl Stage for EpisodesStage {
             }
         }
         let mut md = String::new();
-        if self.isolation_task.is_some() {
+        if !self.isolation.is_empty() {
             md.push_str(
                 "### What the assembly order takes away\n\nEach step's pick grasps labelled in \
                  its place scene (the fixture and the parts placed before) and with the part \
                  alone in its assembled pose (the paper's GraspIt! setup):\n\n",
             );
             md.push_str(isolation::HEAD);
-            for (i, (_, step)) in self.steps.iter().enumerate() {
-                let dir = ctx.input(&isolation_role(step))?;
-                let cost = IsolationOutput::at(dir).cost()?;
+            for (i, (step, isolation)) in self.steps.iter().zip(&self.isolation).enumerate() {
+                let cost = ctx.read(isolation)?.cost()?;
                 md.push_str(&isolation::row(&format!("{}: {step}", i + 1), &cost));
             }
             md.push('\n');

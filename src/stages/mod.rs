@@ -53,7 +53,7 @@ pub use build::{
     MergeStage,
 };
 pub use corpus::{CorpusOutput, CorpusRecord, CorpusStage};
-pub use episodes::{EpisodesEntry, EpisodesOutput, EpisodesStage, OverSteps};
+pub use episodes::{EpisodesEntry, EpisodesOutput, EpisodesStage};
 pub use evaluate::{
     EvalSet, EvaluateSpec, EvaluateStage, EvaluationOutput, EvaluationRecord, ModelSource,
     ModelVariant,

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::evaluate::EvaluationOutput;
 use crate::artifact::Record;
-use crate::engine::{Context, Declared, Input, Output, Stage};
+use crate::engine::{Context, Declared, Output, Stage, Upstream};
 use crate::evaluate::Summary;
 use crate::report::{self, Reference, Row, Table};
 
@@ -141,34 +141,18 @@ pub struct ReportSet {
 /// `report`: the tables, one per evaluation set with a row per model; the CLI copies them to
 /// `reports/<experiment>/`.
 #[derive(Clone, Debug, Declared)]
-#[key(inputs_with = ReportStage::evaluations)]
 pub struct ReportStage {
     pub models: Vec<Titled>,
     pub sets: Vec<ReportSet>,
-    /// The evaluate stage instance of a model and a set (its inputs say which).
-    #[key(skip)]
-    pub evaluation_task: fn(model: &str, set: &str) -> String,
+    /// Each model's evaluation on each set, by the model's and the set's names, under the role
+    /// [`evaluation_role`].
+    #[key(input)]
+    pub evaluations: BTreeMap<(String, String), Upstream<EvaluationOutput>>,
 }
 
-impl ReportStage {
-    fn role(model: &str, set: &str) -> String {
-        format!("{model}.{set}")
-    }
-
-    /// Every model's evaluation on every set.
-    fn evaluations(&self) -> Vec<Input> {
-        self.sets
-            .iter()
-            .flat_map(|s| {
-                self.models.iter().map(move |m| {
-                    Input::task(
-                        &Self::role(&m.name, &s.set.name),
-                        &(self.evaluation_task)(&m.name, &s.set.name),
-                    )
-                })
-            })
-            .collect()
-    }
+/// The role of a model's evaluation on a set among the report's inputs.
+pub fn evaluation_role(model: &str, set: &str) -> String {
+    format!("{model}.{set}")
 }
 
 impl Stage for ReportStage {
@@ -218,11 +202,13 @@ impl Stage for ReportStage {
         let mut not_built = Vec::new();
         for s in &self.sets {
             for m in &self.models {
-                let Some(dir) = ctx.try_input(&Self::role(&m.name, &s.set.name)) else {
+                let evaluation = (self.evaluations)
+                    .get(&(m.name.clone(), s.set.name.clone()))
+                    .and_then(|e| ctx.try_read(e));
+                let Some(evaluation) = evaluation else {
                     not_built.push(format!("{} on {}", m.title, s.set.title));
                     continue;
                 };
-                let evaluation = EvaluationOutput::at(dir);
                 let sheet = ReportOutput::sheet(&m.name, &s.set.name);
                 std::fs::copy(evaluation.sheet(), out.join(&sheet))
                     .with_context(|| format!("copying {}", evaluation.sheet().display()))?;

@@ -8,7 +8,7 @@ use serde_json::Value as Json;
 
 use super::episodes::{EpisodesEntry, EpisodesOutput};
 use super::report::{ReportOutput, Titled};
-use crate::engine::{Context, Declared, Input, Output, Stage};
+use crate::engine::{Context, Declared, Input, Inputs, Stage, Upstream};
 use crate::evaluate::Criterion;
 use crate::model::job::TrainedOutput;
 use crate::report::sweep::{self, Built, Outcome, Row, VariantResult};
@@ -25,18 +25,61 @@ pub struct SweepMember {
     /// The sweep's variant it belongs to (an assembly's, for its steps and its episodes).
     pub variant: String,
     pub assignments: Vec<(String, Json)>,
-    /// Its report and finetune instances, where it has them.
-    pub report_task: Option<String>,
-    pub finetune_task: Option<String>,
+    /// Its report and fine-tune, where it has them.
+    pub report: Option<Upstream<ReportOutput>>,
+    pub finetune: Option<Upstream<TrainedOutput>>,
     /// For a whole assembly: its episodes, whose rows take the models' and sets' titles.
     pub episodes: Option<SweepEpisodes>,
 }
 
+impl SweepMember {
+    /// The `i`th member of variant `variant`: its instances `report` and `finetune`, where it has
+    /// them, under roles of its own.
+    pub fn new(
+        i: usize,
+        label: &str,
+        variant: &str,
+        assignments: Vec<(String, Json)>,
+        report: Option<&str>,
+        finetune: Option<&str>,
+    ) -> SweepMember {
+        SweepMember {
+            label: label.to_string(),
+            variant: variant.to_string(),
+            assignments,
+            report: report.map(|t| Upstream::of_variant(&format!("report.{i}"), label, t)),
+            finetune: finetune.map(|t| Upstream::of_variant(&format!("finetune.{i}"), label, t)),
+            episodes: None,
+        }
+    }
+}
+
+impl Inputs for SweepMember {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        self.report.push_inputs(inputs);
+        self.finetune.push_inputs(inputs);
+        if let Some(e) = &self.episodes {
+            e.episodes.push_inputs(inputs);
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct SweepEpisodes {
-    pub task: String,
+    pub episodes: Upstream<EpisodesOutput>,
     pub models: Vec<Titled>,
     pub sets: Vec<Titled>,
+}
+
+impl SweepEpisodes {
+    /// The `i`th member's episodes, instance `task` of variant `label`.
+    pub fn new(i: usize, label: &str, task: &str, models: Vec<Titled>, sets: Vec<Titled>) -> Self {
+        SweepEpisodes {
+            episodes: Upstream::of_variant(&format!("episodes.{i}"), label, task),
+            models,
+            sets,
+        }
+    }
 }
 
 #[derive(Declared)]
@@ -44,7 +87,7 @@ pub struct SweepReportStage {
     /// The experiment's name (its file's stem): the page's title.
     pub experiment: String,
     /// The variants: their reports enter as inputs, in order.
-    #[key(inputs_with = member_inputs, flatten, with = members_key)]
+    #[key(input, flatten, with = members_key)]
     pub members: Vec<SweepMember>,
 }
 
@@ -70,35 +113,6 @@ fn members_key(members: &[SweepMember]) -> MembersKey<'_> {
             })
             .collect(),
     }
-}
-
-/// Each member's report, fine-tune and episodes where it has them.
-fn member_inputs(members: &[SweepMember]) -> Vec<Input> {
-    let mut inputs = Vec::new();
-    for (i, m) in members.iter().enumerate() {
-        if let Some(t) = &m.report_task {
-            inputs.push(Input::of_variant(&report_role(i), &m.label, t));
-        }
-        if let Some(t) = &m.finetune_task {
-            inputs.push(Input::of_variant(&finetune_role(i), &m.label, t));
-        }
-        if let Some(e) = &m.episodes {
-            inputs.push(Input::of_variant(&episodes_role(i), &m.label, &e.task));
-        }
-    }
-    inputs
-}
-
-fn report_role(i: usize) -> String {
-    format!("report.{i}")
-}
-
-fn finetune_role(i: usize) -> String {
-    format!("finetune.{i}")
-}
-
-fn episodes_role(i: usize) -> String {
-    format!("episodes.{i}")
 }
 
 /// A whole assembly's rows: per set and model, the episodes that built it under each criterion.
@@ -168,16 +182,17 @@ impl Stage for SweepReportStage {
     }
     fn run(&self, ctx: &mut Context) -> Result<()> {
         let mut variants = Vec::with_capacity(self.members.len());
-        for (i, m) in self.members.iter().enumerate() {
-            let episodes = m.episodes.as_ref().zip(ctx.try_input(&episodes_role(i)));
-            let built = match (ctx.try_input(&report_role(i)), episodes) {
-                (_, Some((e, dir))) => Some(Built {
-                    rows: assembly_rows(&EpisodesOutput::at(dir).entries()?, e)?,
+        for m in &self.members {
+            let episodes =
+                (m.episodes.as_ref()).and_then(|e| Some((e, ctx.try_read(&e.episodes)?)));
+            let report = m.report.as_ref().and_then(|r| ctx.try_read(r));
+            let built = match (report, episodes) {
+                (_, Some((e, episodes))) => Some(Built {
+                    rows: assembly_rows(&episodes.entries()?, e)?,
                     curve: None,
                 }),
                 (None, None) => None,
-                (Some(dir), None) => {
-                    let report = ReportOutput::at(dir);
+                (Some(report), None) => {
                     let rows = report
                         .summaries()?
                         .into_iter()
@@ -190,10 +205,10 @@ impl Stage for SweepReportStage {
                             outcome: Outcome::Trials(e.summary),
                         })
                         .collect();
-                    let curve = match ctx.try_input(&finetune_role(i)) {
+                    let curve = match m.finetune.as_ref().and_then(|f| ctx.try_read(f)) {
                         None => None,
-                        Some(dir) => Some(
-                            TrainedOutput::at(dir)
+                        Some(trained) => Some(
+                            trained
                                 .curves()?
                                 .epochs
                                 .iter()

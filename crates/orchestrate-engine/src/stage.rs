@@ -88,6 +88,14 @@ impl<T: Inputs> Inputs for Option<T> {
     }
 }
 
+impl<K, T: Inputs> Inputs for std::collections::BTreeMap<K, T> {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        for t in self.values() {
+            t.push_inputs(inputs);
+        }
+    }
+}
+
 impl<T: Inputs> Inputs for Vec<T> {
     fn push_inputs(&self, inputs: &mut Vec<Input>) {
         for t in self {
@@ -201,9 +209,9 @@ impl<T> Clone for Produced<T> {
 
 impl<T: Output> Produced<T> {
     /// The producer as the input `role` of a consumer.
-    pub fn as_input(&self, role: &'static str) -> Upstream<T> {
+    pub fn as_input(&self, role: impl Into<String>) -> Upstream<T> {
         Upstream {
-            role: role.to_string(),
+            role: role.into(),
             source: Source::Task(self.task.clone()),
             output: PhantomData,
         }
@@ -389,11 +397,11 @@ impl<'a> Context<'a> {
         self.input(&from.role).map(T::at)
     }
 
-    /// The output folder of an input stage, or none where the run goes on without it: only an
+    /// The output of an input stage, or none where the run goes on without it: only an
     /// aggregate's partial report (`orchestrate report` on a sweep not fully built) runs with
     /// inputs missing, and writes to the reports folder, never to the store.
-    pub fn try_input(&self, role: &str) -> Option<&Path> {
-        self.inputs.get(role).map(|(path, _)| path.as_path())
+    pub fn try_read<T: Output>(&self, from: &Upstream<T>) -> Option<T> {
+        self.inputs.get(&from.role).map(|(path, _)| T::at(path))
     }
 
     /// The key of an input: the stage instance's, or the file's content key.

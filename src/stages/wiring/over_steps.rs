@@ -1,6 +1,8 @@
 //! An assembly's stages over its steps: the episodes that chain the steps' evaluations, and a
 //! network fine-tuned on every step's data together (`model: assembly`) with its plans.
 
+use std::collections::BTreeMap;
+
 use anyhow::{Context as _, Result};
 
 use super::names;
@@ -8,10 +10,12 @@ use super::part::{Planned, dataset_size, titles};
 use crate::engine::stage::SweepVariant;
 use crate::engine::{Instance, Upstream};
 use crate::stages::cost::DatasetSize;
+use crate::stages::episodes;
+use crate::stages::isolation::IsolationOutput;
 use crate::stages::report;
 use crate::stages::{
     BuildOutput, EpisodesStage, EvaluateSpec, Experiment, FinetuneStage, MergeStage, ModelSource,
-    ModelVariant, OverSteps,
+    ModelVariant,
 };
 
 pub(super) fn combine(
@@ -23,6 +27,8 @@ pub(super) fn combine(
     };
     let step_name = |s: &SweepVariant<'_, Experiment>| step_name(s.label).to_string();
     let mut stages = Vec::new();
+    // Every step's evaluation of every model on every set, as the episodes read them.
+    let mut evaluations = BTreeMap::new();
     let over_steps: Vec<(usize, &ModelVariant)> = ev
         .models
         .iter()
@@ -77,31 +83,52 @@ pub(super) fn combine(
                         trained: Some(model.as_input("model")),
                         training: Some(Upstream::of_variant("training", s.label, names::RENDER)),
                     };
-                    stages.extend(planned.stages(
+                    let (instances, evaluation) = planned.stages(
                         names::policy_over_steps(&m.name, &set.name, &step),
                         names::evaluate_over_steps(&m.name, &set.name, &step),
-                    )?);
+                    )?;
+                    stages.extend(instances);
+                    let role = episodes::evaluation_role(&step, &m.name, &set.name);
+                    let which = (step.clone(), m.name.clone(), set.name.clone());
+                    evaluations.insert(which, evaluation.as_input(role));
                 }
             }
         }
     }
     let (models, sets) = assembly_titles(ev)?;
+    for s in steps {
+        let step = step_name(s);
+        for m in ev
+            .models
+            .iter()
+            .filter(|m| m.model != ModelSource::Assembly)
+        {
+            for set in &ev.sets {
+                let role = episodes::evaluation_role(&step, &m.name, &set.name);
+                let task = names::evaluate(&m.name, &set.name);
+                let which = (step.clone(), m.name.clone(), set.name.clone());
+                evaluations.insert(which, Upstream::of_variant(&role, s.label, &task));
+            }
+        }
+    }
+    let isolation = match whole.label.compare_isolated {
+        true => (steps.iter())
+            .map(|s| {
+                let role = episodes::isolation_role(&step_name(s));
+                Upstream::<IsolationOutput>::of_variant(&role, s.label, names::ISOLATION)
+            })
+            .collect(),
+        false => Vec::new(),
+    };
     stages.push(
         Instance::new(
             names::EPISODES,
             EpisodesStage {
-                steps: steps
-                    .iter()
-                    .map(|s| (s.label.to_string(), step_name(s)))
-                    .collect(),
+                steps: steps.iter().map(step_name).collect(),
                 models,
                 sets,
-                evaluation_task: names::evaluate,
-                over_steps: OverSteps {
-                    models: over_steps.iter().map(|(_, m)| m.name.clone()).collect(),
-                    evaluation_task: names::evaluate_over_steps,
-                },
-                isolation_task: whole.label.compare_isolated.then_some(names::ISOLATION),
+                evaluations,
+                isolation,
             },
         )
         .published(),

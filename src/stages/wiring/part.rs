@@ -1,6 +1,8 @@
 //! One part's stages, a single-part experiment's or an assembly step's: sample, label, render,
 //! build, fine-tune, and per model and set the policy, the evaluation and the report.
 
+use std::collections::BTreeMap;
+
 use anyhow::{Context as _, Result};
 
 use crate::model::device::DeviceSetting;
@@ -15,7 +17,7 @@ use crate::policy::cem::{DepthRange, PolicySpec};
 use crate::scene::{Resting, SceneSpec};
 use crate::spec::Invalid;
 use crate::stages::cost::DatasetSize;
-use crate::stages::evaluate;
+use crate::stages::evaluate::{self, EvaluationOutput};
 use crate::stages::policy::PolicyModel;
 use crate::stages::report;
 use crate::stages::{
@@ -244,6 +246,7 @@ fn evaluate_stages(
         }
     }
     let mut stages = Vec::new();
+    let mut evaluations = BTreeMap::new();
     for set in &ev.sets {
         let at = || format!("evaluate.sets: set `{}`", set.name);
         let camera = camera(e, &set.camera).with_context(|| format!("{}: camera", at()))?;
@@ -289,10 +292,16 @@ fn evaluate_stages(
                 trained: trained.model.map(|p| p.as_input("model")),
                 training: trained.frames.map(|p| p.as_input("training")),
             };
-            stages.extend(planned.stages(
+            let (instances, evaluation) = planned.stages(
                 names::policy(&m.name, &set.name),
                 names::evaluate(&m.name, &set.name),
-            )?);
+            )?;
+            stages.extend(instances);
+            let role = report::evaluation_role(&m.name, &set.name);
+            evaluations.insert(
+                (m.name.clone(), set.name.clone()),
+                evaluation.as_input(role),
+            );
         }
     }
     let (models, sets) = titles(ev, &assembly.part.name())?;
@@ -314,7 +323,7 @@ fn evaluate_stages(
                         paper: s.paper.clone(),
                     })
                     .collect(),
-                evaluation_task: names::evaluate,
+                evaluations,
             },
         )
         .published(),
@@ -362,8 +371,12 @@ pub(super) struct Planned<'a> {
 }
 
 impl Planned<'_> {
-    /// `policy` and `evaluate`, under these names.
-    pub(super) fn stages(self, policy: String, evaluate: String) -> Result<[Instance; 2]> {
+    /// `policy` and `evaluate`, under these names, and the evaluation's handle.
+    pub(super) fn stages(
+        self,
+        policy: String,
+        evaluate: String,
+    ) -> Result<([Instance; 2], Produced<EvaluationOutput>)> {
         let e = self.experiment;
         let ev = e.evaluate.as_ref().expect("a set to evaluate on");
         let (mi, m) = self.model;
@@ -413,7 +426,7 @@ impl Planned<'_> {
                 training,
             },
         );
-        let evaluate = Instance::new(
+        let (evaluate, evaluation) = Instance::produced(
             evaluate,
             EvaluateStage {
                 model: m.name.clone(),
@@ -429,6 +442,6 @@ impl Planned<'_> {
                 plans: plans.as_input("plans"),
             },
         );
-        Ok([policy, evaluate])
+        Ok(([policy, evaluate], evaluation))
     }
 }

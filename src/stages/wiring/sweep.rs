@@ -22,21 +22,26 @@ pub(super) fn aggregates(sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<I
             .any(|s| s.name == name)
             .then(|| name.to_string())
     };
-    // `v`'s own stages, as a member of `of`, the sweep's variant.
-    let member = |v: &SweepVariant<'_, Experiment>,
+    // `v`'s own stages, as the `i`th member, of `of`, the sweep's variant.
+    let member = |i: usize,
+                  v: &SweepVariant<'_, Experiment>,
                   of: &SweepVariant<'_, Experiment>,
-                  step: Option<&str>| SweepMember {
-        label: v.label.to_string(),
-        variant: of.label.to_string(),
-        assignments: match step {
+                  step: Option<&str>| {
+        let assignments = match step {
             None => v.assignments.to_vec(),
             Some(step) => (v.assignments.iter().cloned())
                 .chain([(STEP_AXIS.to_string(), Json::from(step))])
                 .collect(),
-        },
-        report_task: has(v, names::REPORT),
-        finetune_task: has(v, names::FINETUNE),
-        episodes: None,
+        };
+        let (report, finetune) = (has(v, names::REPORT), has(v, names::FINETUNE));
+        SweepMember::new(
+            i,
+            v.label,
+            of.label,
+            assignments,
+            report.as_deref(),
+            finetune.as_deref(),
+        )
     };
     // Its columns are the first variant's swept values: a `step` for some would not fit.
     if let (Some(one), Some(assembly)) = (
@@ -53,26 +58,27 @@ pub(super) fn aggregates(sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<I
     let mut members = Vec::new();
     for v in sweep {
         if v.parts.is_empty() {
-            members.push(member(v, v, None));
+            members.push(member(members.len(), v, v, None));
             continue;
         }
         for p in &v.parts {
             let step = (p.label.strip_prefix(v.label))
                 .and_then(|s| s.strip_prefix('@'))
                 .expect("a step's label is its variant's and its name");
-            members.push(member(p, v, Some(step)));
+            members.push(member(members.len(), p, v, Some(step)));
         }
         if let (Some(task), Some(ev)) = (has(v, names::EPISODES), &v.experiment.evaluate) {
             let (models, sets) = assembly_titles(ev)?;
+            let i = members.len();
             members.push(SweepMember {
-                episodes: Some(SweepEpisodes { task, models, sets }),
-                ..member(v, v, Some(WHOLE_ASSEMBLY))
+                episodes: Some(SweepEpisodes::new(i, v.label, &task, models, sets)),
+                ..member(i, v, v, Some(WHOLE_ASSEMBLY))
             });
         }
     }
     if members
         .iter()
-        .all(|m| m.report_task.is_none() && m.episodes.is_none())
+        .all(|m| m.report.is_none() && m.episodes.is_none())
     {
         return Ok(Vec::new());
     }
