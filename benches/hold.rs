@@ -8,8 +8,9 @@
 
 use std::collections::BTreeMap;
 
+use orchestrate::grasp::close::CloseFailure;
 use orchestrate::grasp::gripper::Gripper;
-use orchestrate::grasp::sampler::{CloseFailure, Sampler};
+use orchestrate::grasp::sampler::Sampler;
 use orchestrate::policy::Table;
 use orchestrate::policy::sampler::{DepthView, max_width_px, sample};
 use orchestrate::render::depth::{TABLE_ID, render_part};

@@ -4,8 +4,9 @@
 //! straight down, the left and the right finger must hit in equal measure: a frame, sign or
 //! offset error between the image grasp, the TCP and the finger boxes would tip the count.
 
+use orchestrate::grasp::close::CloseFailure;
 use orchestrate::grasp::gripper::Gripper;
-use orchestrate::grasp::sampler::{CloseFailure, Sampler, SamplerConfig};
+use orchestrate::grasp::sampler::{Sampler, SamplerConfig};
 use orchestrate::policy::{Approach, ImageGrasp, Table};
 use orchestrate::render::camera::{IntrinsicsSpec, look_at};
 use orchestrate::scene::{Part, PoseSpec, Primitive, Scene, Solid};

@@ -1,6 +1,7 @@
 //! Grasps on a part: analytic quality (force closure, Ferrari-Canny) for now; the antipodal
 //! sampler and the pick/place correspondence follow.
 
+pub mod close;
 pub mod correspond;
 pub mod gripper;
 pub mod hull6;
