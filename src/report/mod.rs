@@ -2,6 +2,7 @@
 //! evaluation set, as Markdown for people and CSV for plots.
 
 pub mod figure;
+pub mod grid;
 pub mod plot;
 pub mod sweep;
 

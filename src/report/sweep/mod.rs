@@ -9,6 +9,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::Value as Json;
 
+use super::grid::{Grid, GridRow};
 use super::{RATE_COLUMNS, cell, csv_text, field_strs, rate_fields, rate_record};
 use crate::evaluate::{Criterion, Rate, Summary};
 
@@ -264,8 +265,8 @@ pub fn pooled(variants: &[VariantResult]) -> Vec<Pooled> {
         .collect()
 }
 
-/// The pooled table's header and rows, as text cells.
-fn pooled_table(pooled: &[Pooled]) -> (Vec<String>, Vec<Vec<String>>) {
+/// The pooled table.
+fn pooled_table(pooled: &[Pooled]) -> Grid {
     let mut header: Vec<String> = pooled
         .first()
         .map(|p| p.setting.iter().map(|(k, _)| k.clone()).collect())
@@ -284,10 +285,32 @@ fn pooled_table(pooled: &[Pooled]) -> (Vec<String>, Vec<Vec<String>>) {
                 row.push(cell(rate));
                 row.push(format!("{lo:.2} - {hi:.2}"));
             }
-            row
+            GridRow::Cells(row)
         })
         .collect();
-    (header, rows)
+    Grid { header, rows }
+}
+
+/// Every variant's rows under its swept values (a variant not built yet: one row that says so).
+fn variants_table(variants: &[VariantResult]) -> Grid {
+    let mut header: Vec<String> = axes(variants).iter().map(|a| a.to_string()).collect();
+    header.extend(variant_header());
+    let mut rows = Vec::new();
+    for v in variants {
+        let values: Vec<String> = v.assignments.iter().map(|(_, x)| value_text(x)).collect();
+        match &v.built {
+            None => rows.push(GridRow::Note {
+                lead: values,
+                note: "not built yet",
+            }),
+            Some(b) => {
+                rows.extend(b.rows.iter().map(|r| {
+                    GridRow::Cells(values.iter().cloned().chain(variant_cells(r)).collect())
+                }))
+            }
+        }
+    }
+    Grid { header, rows }
 }
 
 const POOLED_NOTE: &str = "Pooled: the successes and trials of every replicate of a setting \
@@ -297,42 +320,15 @@ const POOLED_NOTE: &str = "Pooled: the successes and trials of every replicate o
      counts its trials once, as one replicate.";
 
 pub fn markdown(experiment: &str, variants: &[VariantResult]) -> String {
-    let axes = axes(variants);
     let (all, built) = counts(variants);
     let mut out = format!("## {experiment}: {all} variants, {built} built\n\n");
     let pooled = pooled(variants);
     if !pooled.is_empty() {
-        let (header, rows) = pooled_table(&pooled);
         let _ = writeln!(out, "### Pooled over replicates\n");
-        let _ = writeln!(out, "| {} |", header.join(" | "));
-        let _ = writeln!(out, "|{}", "---|".repeat(header.len()));
-        for row in rows {
-            let _ = writeln!(out, "| {} |", row.join(" | "));
-        }
+        out.push_str(&pooled_table(&pooled).markdown());
         let _ = writeln!(out, "\n{POOLED_NOTE}\n\n### Every variant\n");
     }
-    let header = variant_header();
-    let _ = writeln!(out, "| {} | {} |", axes.join(" | "), header.join(" | "));
-    let _ = writeln!(out, "|{}", "---|".repeat(axes.len() + header.len()));
-    for v in variants {
-        let values: Vec<String> = v.assignments.iter().map(|(_, x)| value_text(x)).collect();
-        match &v.built {
-            None => {
-                let _ = writeln!(
-                    out,
-                    "| {} | not built yet |{}",
-                    values.join(" | "),
-                    " |".repeat(header.len() - 1)
-                );
-            }
-            Some(b) => {
-                for r in &b.rows {
-                    let cells = variant_cells(r);
-                    let _ = writeln!(out, "| {} | {} |", values.join(" | "), cells.join(" | "));
-                }
-            }
-        }
-    }
+    out.push_str(&variants_table(variants).markdown());
     let missing = missing(variants);
     if !missing.is_empty() {
         let _ = writeln!(out, "\nNot built yet: {}.", missing.join(", "));

@@ -6,17 +6,8 @@ use anyhow::Result;
 use base64::Engine as _;
 
 use super::charts::short_name;
-use super::{
-    POOLED_NOTE, VariantResult, axes, counts, missing, pooled, pooled_table, value_text,
-    variant_cells, variant_header,
-};
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
+use super::{POOLED_NOTE, VariantResult, counts, missing, pooled, pooled_table, variants_table};
+use crate::report::grid::escape;
 
 /// `index.html`: the table, the plots (their SVG inlined) and every variant's contact sheets
 /// as data URIs. A small script records on the body how many images failed to decode, how
@@ -27,7 +18,6 @@ pub fn html(
     variants: &[VariantResult],
     plots: &[(String, String)],
 ) -> Result<String> {
-    let axes = axes(variants);
     let mut out = String::new();
     let _ = write!(
         out,
@@ -52,60 +42,16 @@ pub fn html(
     );
     let pooled = pooled(variants);
     if !pooled.is_empty() {
-        let (header, rows) = pooled_table(&pooled);
-        out.push_str("<h2>Pooled over replicates</h2>\n<table><tr>");
-        for h in &header {
-            let _ = write!(out, "<th>{}</th>", escape(h));
-        }
-        out.push_str("</tr>\n");
-        for row in rows {
-            let cells: String = row
-                .iter()
-                .map(|c| format!("<td>{}</td>", escape(c)))
-                .collect();
-            let _ = writeln!(out, "<tr>{cells}</tr>");
-        }
+        out.push_str("<h2>Pooled over replicates</h2>\n");
+        out.push_str(&pooled_table(&pooled).html());
         let _ = writeln!(
             out,
-            "</table>\n<p>{}</p>\n<h2>Every variant</h2>",
+            "<p>{}</p>\n<h2>Every variant</h2>",
             escape(POOLED_NOTE)
         );
     }
-    out.push_str("<table><tr>");
-    for a in &axes {
-        let _ = write!(out, "<th>{}</th>", escape(a));
-    }
-    let header = variant_header();
-    for h in &header {
-        let _ = write!(out, "<th>{}</th>", escape(h));
-    }
-    out.push_str("</tr>\n");
-    for v in variants {
-        let values: String = v
-            .assignments
-            .iter()
-            .map(|(_, x)| format!("<td>{}</td>", escape(&value_text(x))))
-            .collect();
-        match &v.built {
-            None => {
-                let _ = writeln!(
-                    out,
-                    "<tr>{values}<td colspan=\"{}\" class=\"missing\">not built yet</td></tr>",
-                    header.len()
-                );
-            }
-            Some(b) => {
-                for r in &b.rows {
-                    let cells: String = variant_cells(r)
-                        .iter()
-                        .map(|c| format!("<td>{}</td>", escape(c)))
-                        .collect();
-                    let _ = writeln!(out, "<tr>{values}{cells}</tr>");
-                }
-            }
-        }
-    }
-    out.push_str("</table>\n<p>Rates with successes/trials and 95% Wilson intervals.</p>\n");
+    out.push_str(&variants_table(variants).html());
+    out.push_str("<p>Rates with successes/trials and 95% Wilson intervals.</p>\n");
     if !plots.is_empty() {
         out.push_str("<h2>Plots</h2>\n");
         for (name, svg) in plots {
