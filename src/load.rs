@@ -50,55 +50,144 @@ fn stem(file: &Path) -> String {
         .unwrap_or_else(|| "experiment".into())
 }
 
-/// The stem of an experiment's labels and report folders: the file's (`peg`), or a named
-/// variation's of it (`peg+render.frames=2`), so that a run with `--set` builds under labels
-/// of its own and never publishes over the file's reports.
-pub fn labels_stem(file: &Path, variation: Option<&str>) -> String {
-    match variation {
-        Some(name) => format!("{}{VARIATION_MARK}{name}", stem(file)),
-        None => stem(file),
-    }
+/// A variant's label, the prefix of its stage instances' labels (`<variant label>/<name>`):
+/// `<experiment>[+<variation>][[<sweep variant>]][@<part>]`, as in
+/// `peg-crop-sweep+frames=2[crop_size=64]@pin`. Printed and parsed here only.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct VariantLabel {
+    /// The experiment file's stem.
+    pub experiment: String,
+    /// A run with `--set`: its variation's name, so that it builds under labels of its own and
+    /// never publishes over the file's reports.
+    pub variation: Option<String>,
+    /// A sweep's variant other than its base.
+    pub sweep: Option<String>,
+    /// One part of an assembly.
+    pub part: Option<String>,
 }
 
 /// What joins a variation's name to the file's stem in its labels.
 pub const VARIATION_MARK: char = '+';
 
-/// A label split after its stem: `peg+x` and `@pin/label` of `peg+x@pin/label`.
-fn split_stem(label: &str) -> (&str, &str) {
-    label.split_at(label.find(['[', '@', '/']).unwrap_or(label.len()))
+impl VariantLabel {
+    /// The label's stem (`peg`, `peg+render.frames=2`): its reports' folder.
+    pub fn stem(&self) -> String {
+        match &self.variation {
+            Some(v) => format!("{}{VARIATION_MARK}{v}", self.experiment),
+            None => self.experiment.clone(),
+        }
+    }
+
+    /// A label's variant part, and the rest (`/name`, or nothing for a variant's own label).
+    /// The stem ends at the first `[`, `@` or `/`; a sweep variant at the first `]` before an
+    /// `@`, a `/` or the end.
+    pub fn parse(label: &str) -> (VariantLabel, &str) {
+        let (stem, mut rest) = label.split_at(label.find(['[', '@', '/']).unwrap_or(label.len()));
+        let (experiment, variation) = match stem.split_once(VARIATION_MARK) {
+            Some((e, v)) => (e, Some(v.to_string())),
+            None => (stem, None),
+        };
+        let mut sweep = None;
+        if let Some(inner) = rest.strip_prefix('[') {
+            let end = (inner.match_indices(']'))
+                .map(|(at, _)| at)
+                .find(|&at| matches!(inner[at + 1..].chars().next(), None | Some('@' | '/')));
+            if let Some(end) = end {
+                sweep = Some(inner[..end].to_string());
+                rest = &inner[end + 1..];
+            }
+        }
+        let mut part = None;
+        if let Some(inner) = rest.strip_prefix('@') {
+            let end = inner.find('/').unwrap_or(inner.len());
+            part = Some(inner[..end].to_string());
+            rest = &inner[end..];
+        }
+        let label = VariantLabel {
+            experiment: experiment.to_string(),
+            variation,
+            sweep,
+            part,
+        };
+        (label, rest)
+    }
+}
+
+impl std::fmt::Display for VariantLabel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.stem())?;
+        if let Some(v) = &self.sweep {
+            write!(f, "[{v}]")?;
+        }
+        if let Some(p) = &self.part {
+            write!(f, "@{p}")?;
+        }
+        Ok(())
+    }
+}
+
+/// The label of an experiment's own variant: the file's (`peg`), or a named variation's of it
+/// (`peg+render.frames=2`).
+pub fn file_label(file: &Path, variation: Option<&str>) -> VariantLabel {
+    VariantLabel {
+        experiment: stem(file),
+        variation: variation.map(str::to_string),
+        ..VariantLabel::default()
+    }
+}
+
+/// The stem of an experiment's labels and report folders ([`file_label`]'s).
+pub fn labels_stem(file: &Path, variation: Option<&str>) -> String {
+    file_label(file, variation).stem()
 }
 
 /// A label of the file's own build as the named variation's: `peg@pin/label` becomes
 /// `peg+render.frames=2@pin/label`; a label that names a variation already stays as it is.
 pub fn label_in_variation(label: &str, variation: &str) -> String {
-    match split_stem(label) {
-        (stem, _) if stem.contains(VARIATION_MARK) => label.to_string(),
-        (stem, rest) => format!("{stem}{VARIATION_MARK}{variation}{rest}"),
+    match VariantLabel::parse(label) {
+        (v, _) if v.variation.is_some() => label.to_string(),
+        (v, rest) => {
+            let v = VariantLabel {
+                variation: Some(variation.to_string()),
+                ..v
+            };
+            format!("{v}{rest}")
+        }
     }
 }
 
 /// The file's own label of a variation's: `peg@pin/label` of `peg+render.frames=2@pin/label`.
 pub fn without_variation(label: &str) -> Option<String> {
-    let (stem, rest) = split_stem(label);
-    let (file, _) = stem.split_once(VARIATION_MARK)?;
-    Some(format!("{file}{rest}"))
+    let (v, rest) = VariantLabel::parse(label);
+    v.variation.as_ref()?;
+    let v = VariantLabel {
+        variation: None,
+        ..v
+    };
+    Some(format!("{v}{rest}"))
 }
 
 /// The variation a label names, if any: `render.frames=2` of `peg+render.frames=2/label`.
-pub fn variation_of(label: &str) -> Option<&str> {
-    split_stem(label)
-        .0
-        .split_once(VARIATION_MARK)
-        .map(|(_, v)| v)
+pub fn variation_of(label: &str) -> Option<String> {
+    VariantLabel::parse(label).0.variation
 }
 
-/// The prefix of sweep variant `variant`'s instance labels under a labels stem
-/// ([`labels_stem`]): `peg`, `peg-crop-sweep[crop_size=64]`.
-pub fn variant_prefix(stem: &str, variant: &str) -> String {
-    if variant == BASE_VARIANT {
-        stem.to_string()
-    } else {
-        format!("{stem}[{variant}]")
+impl VariantLabel {
+    /// Sweep variant `variant` of this file's label: `peg-crop-sweep[crop_size=64]`, the base
+    /// variant the file's own.
+    pub fn in_sweep(&self, variant: &str) -> VariantLabel {
+        VariantLabel {
+            sweep: (variant != BASE_VARIANT).then(|| variant.to_string()),
+            ..self.clone()
+        }
+    }
+
+    /// Part `part` of this variant: `assembly[crop_size=64]@pin`.
+    pub fn at_part(&self, part: &str) -> VariantLabel {
+        VariantLabel {
+            part: Some(part.to_string()),
+            ..self.clone()
+        }
     }
 }
 
@@ -166,12 +255,13 @@ fn members<'a, E>(
     parts
         .iter()
         .zip(staged)
-        .map(|((_, experiment), (label, stages))| SweepVariant {
+        .map(|((name, experiment), (label, stages))| SweepVariant {
             label,
             assignments,
             experiment,
             stages,
             parts: Vec::new(),
+            part: Some(name),
         })
         .collect()
 }
@@ -205,7 +295,8 @@ pub fn load_variation<P: Pipeline>(
             .check_kinds(&pipeline.kinds())
             .map_err(|e| spec::locate(tree, &e))?;
     }
-    let stem = labels_stem(file, variation);
+    let root = file_label(file, variation);
+    let stem = root.stem();
     let locate = |v: &spec::Variant<P::Experiment>, e: anyhow::Error| {
         // A setting out of range: point at it in the file.
         match e.downcast::<spec::Invalid>() {
@@ -224,14 +315,15 @@ pub fn load_variation<P: Pipeline>(
     let mut staged: Vec<(String, Vec<Instance>)> = Vec::new();
     let mut placed: Vec<Placed<P::Experiment>> = Vec::with_capacity(variants.len());
     for v in &variants {
-        let prefix = variant_prefix(&stem, &v.name);
+        let variant = root.in_sweep(&v.name);
+        let prefix = variant.to_string();
         let parts = pipeline.split(&v.experiment).map_err(|e| locate(v, e))?;
         let first = staged.len();
         for (name, part) in &parts {
             let stages = pipeline
                 .stages(part)
                 .map_err(|e| locate(v, e.context(format!("step `{name}`"))))?;
-            staged.push((format!("{prefix}@{name}"), stages));
+            staged.push((variant.at_part(name).to_string(), stages));
         }
         let steps = first..staged.len();
         let own = if parts.is_empty() {
@@ -261,6 +353,7 @@ pub fn load_variation<P: Pipeline>(
                 experiment: &v.experiment,
                 stages: p.own.map_or(&[][..], |i| &staged[i].1),
                 parts: members(&p.parts, &staged[p.steps.clone()], &v.assignments),
+                part: None,
             })
             .collect();
         let stages = pipeline
@@ -285,6 +378,44 @@ pub fn load_variation<P: Pipeline>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_variant_label_is_printed_as_it_is_parsed() {
+        let label = "peg-crop-sweep+frames=2[crop_size=64]@pin/policy.base.same-camera";
+        let (v, rest) = VariantLabel::parse(label);
+        assert_eq!(
+            v,
+            VariantLabel {
+                experiment: "peg-crop-sweep".into(),
+                variation: Some("frames=2".into()),
+                sweep: Some("crop_size=64".into()),
+                part: Some("pin".into()),
+            }
+        );
+        assert_eq!(rest, "/policy.base.same-camera");
+        assert_eq!(format!("{v}{rest}"), label);
+        // A swept value may hold `]` and `@`: the variant ends at the `]` before the part.
+        let (v, rest) = VariantLabel::parse("e[to=a]b@c]@pin/label");
+        assert_eq!(
+            (v.sweep.as_deref(), v.part.as_deref(), rest),
+            (Some("to=a]b@c"), Some("pin"), "/label")
+        );
+        let file = file_label(Path::new("experiments/assembly.yaml"), None);
+        assert_eq!(
+            file.in_sweep(BASE_VARIANT).at_part("peg").to_string(),
+            "assembly@peg"
+        );
+        assert_eq!(file.in_sweep("x=1").to_string(), "assembly[x=1]");
+        assert_eq!(
+            label_in_variation("assembly@peg/label", "y"),
+            "assembly+y@peg/label"
+        );
+        assert_eq!(
+            without_variation("assembly+y[x=1]/report").as_deref(),
+            Some("assembly[x=1]/report")
+        );
+        assert_eq!(variation_of("peg/label"), None);
+    }
 
     #[test]
     fn a_variation_is_named_by_its_settings_in_characters_a_label_allows() {
@@ -338,7 +469,7 @@ mod tests {
             assert_eq!(label_in_variation(own, "x=1"), varied);
             assert_eq!(label_in_variation(varied, "y=2"), varied);
             assert_eq!(without_variation(varied).as_deref(), Some(own));
-            assert_eq!(variation_of(varied), Some("x=1"));
+            assert_eq!(variation_of(varied).as_deref(), Some("x=1"));
             assert_eq!((without_variation(own), variation_of(own)), (None, None));
         }
     }

@@ -172,11 +172,9 @@ fn policy_label(global: &Global, file: &Path, model: &str, set: Option<&str>) ->
             models.join(", ")
         );
     }
-    Ok(format!(
-        "{}/{}",
-        crate::load::variant_prefix(&global.labels_stem(file), &first.name),
-        crate::stages::names::policy(model, &set)
-    ))
+    let variant = crate::load::file_label(file, global.variation.as_deref()).in_sweep(&first.name);
+    let policy = crate::stages::names::policy(model, &set);
+    Ok(crate::engine::Label::new(&variant.to_string(), &policy).to_string())
 }
 
 /// A model folder, or the model of a training stage in the cache by key or label.

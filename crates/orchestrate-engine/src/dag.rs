@@ -16,7 +16,7 @@ use serde_json::Value as Json;
 
 use super::files::FileHasher;
 use super::key::{Key, KeyInputs, task_key};
-use super::stage::{Instance, Source, Stage};
+use super::stage::{Instance, Label, Source, Stage};
 
 /// One node: a stage instance with its key.
 pub struct Task {
@@ -136,9 +136,10 @@ impl Dag {
             names.push(task.stage.kind().to_string());
             for label in &task.labels {
                 names.push(label.clone());
-                if let Some((variant, name)) = label.split_once('/') {
-                    names.push(variant.to_string());
-                    names.push(name.to_string());
+                let label = Label::parse(label);
+                if !label.variant.is_empty() {
+                    names.push(label.variant.to_string());
+                    names.push(label.name.to_string());
                 }
             }
         }
@@ -232,13 +233,7 @@ impl Dag {
         stages: &[Instance],
         files: &FileHasher,
     ) -> Result<()> {
-        let label = |name: &str| {
-            if variant.is_empty() {
-                name.to_string()
-            } else {
-                format!("{variant}/{name}")
-            }
-        };
+        let label = |name: &str| Label::new(variant, name).to_string();
         let mut local: DiGraph<usize, ()> = DiGraph::new();
         let mut by_name: HashMap<&str, NodeIndex> = HashMap::new();
         for (i, s) in stages.iter().enumerate() {
@@ -370,7 +365,7 @@ fn matches_target(task: &Task, target: &str) -> bool {
     }
     let pattern = wildmatch::WildMatch::new(target);
     task.labels.iter().any(|label| {
-        let (variant, name) = label.split_once('/').unwrap_or(("", label));
+        let Label { variant, name } = Label::parse(label);
         label == target || variant == target || name == target || pattern.matches(label)
     })
 }

@@ -36,8 +36,8 @@ pub use orchestrate_derive::Declared;
 pub use rebuild::{Decision, Reason};
 pub use scheduler::{Executor, Local, Observer, Options, Outcome, Outcomes, Quiet};
 pub use stage::{
-    Context, Declared, Input, Inputs, Instance, Output, Pipeline, Produced, Produces, Reservation,
-    Source, Stage, Upstream,
+    Context, Declared, Input, Inputs, Instance, Label, Output, Pipeline, Produced, Produces,
+    Reservation, Source, Stage, Upstream,
 };
 pub use store::Store;
 pub use text::did_you_mean;

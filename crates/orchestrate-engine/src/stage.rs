@@ -276,6 +276,42 @@ impl<T> Upstream<T> {
     }
 }
 
+/// A stage instance's label: its variant's label and its name, `variant/name`, or the name
+/// alone in the unnamed variant (the engine's tests). Joined and split here only; what a variant
+/// label holds is the pipeline's (`orchestrate::label`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Label<'a> {
+    pub variant: &'a str,
+    pub name: &'a str,
+}
+
+impl<'a> Label<'a> {
+    pub fn new(variant: &'a str, name: &'a str) -> Self {
+        Label { variant, name }
+    }
+
+    /// `variant/name` split at its first `/` (a variant's label has none); a label without one
+    /// is a name in the unnamed variant.
+    pub fn parse(label: &'a str) -> Self {
+        match label.split_once('/') {
+            Some((variant, name)) => Label { variant, name },
+            None => Label {
+                variant: "",
+                name: label,
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for Label<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.variant {
+            "" => f.write_str(self.name),
+            variant => write!(f, "{variant}/{}", self.name),
+        }
+    }
+}
+
 /// One input of a stage: a role name and what fills it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Input {
@@ -296,7 +332,7 @@ impl Input {
     pub fn of_variant(role: &str, variant: &str, task: &str) -> Self {
         Input {
             role: role.to_string(),
-            source: Source::Label(format!("{variant}/{task}")),
+            source: Source::Label(Label::new(variant, task).to_string()),
         }
     }
 
@@ -568,4 +604,6 @@ pub struct SweepVariant<'a, E> {
     /// The experiments it was split into ([`Pipeline::split`]), each under
     /// `<label>@<name>`; none when it is one.
     pub parts: Vec<SweepVariant<'a, E>>,
+    /// For one of those parts, its name.
+    pub part: Option<&'a str>,
 }

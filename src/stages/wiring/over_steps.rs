@@ -25,7 +25,11 @@ pub(super) fn combine(
     let Some(ev) = whole.evaluate.as_ref() else {
         return Ok(Vec::new());
     };
-    let step_name = |s: &SweepVariant<'_, Experiment>| step_name(s.label).to_string();
+    let step_name = |s: &SweepVariant<'_, Experiment>| {
+        s.part
+            .expect("an assembly's steps are its parts")
+            .to_string()
+    };
     let mut stages = Vec::new();
     // Every step's evaluation of every model on every set, as the episodes read them.
     let mut evaluations = BTreeMap::new();
@@ -141,9 +145,4 @@ pub(super) fn assembly_titles(
     ev: &EvaluateSpec,
 ) -> Result<(Vec<report::Titled>, Vec<report::Titled>)> {
     titles(ev, "every part")
-}
-
-/// A step's name, from its label `<variant>@<name>`.
-fn step_name(label: &str) -> &str {
-    label.rsplit_once('@').map_or(label, |(_, n)| n)
 }

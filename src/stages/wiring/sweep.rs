@@ -8,6 +8,7 @@ use super::names;
 use super::over_steps::assembly_titles;
 use crate::engine::Instance;
 use crate::engine::stage::SweepVariant;
+use crate::load::VariantLabel;
 use crate::stages::{Experiment, SweepEpisodes, SweepMember, SweepReportStage};
 
 /// The swept value that tells an assembly's steps apart in a sweep's report, and its value for
@@ -62,9 +63,7 @@ pub(super) fn aggregates(sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<I
             continue;
         }
         for p in &v.parts {
-            let step = (p.label.strip_prefix(v.label))
-                .and_then(|s| s.strip_prefix('@'))
-                .expect("a step's label is its variant's and its name");
+            let step = p.part.expect("a variant's parts have names");
             members.push(member(members.len(), p, v, Some(step)));
         }
         if let (Some(task), Some(ev)) = (has(v, names::EPISODES), &v.experiment.evaluate) {
@@ -82,12 +81,7 @@ pub(super) fn aggregates(sweep: &[SweepVariant<'_, Experiment>]) -> Result<Vec<I
     {
         return Ok(Vec::new());
     }
-    let experiment = sweep[0]
-        .label
-        .split('[')
-        .next()
-        .unwrap_or(sweep[0].label)
-        .to_string();
+    let experiment = VariantLabel::parse(sweep[0].label).0.stem();
     Ok(vec![
         Instance::new(
             names::SWEEP_REPORT,
