@@ -157,6 +157,49 @@ fn the_engine_crate_depends_on_nothing_of_the_application() {
     );
 }
 
+/// ARCHITECTURE's invariant "the domain modules know nothing of the engine": only the stage
+/// adapters, the loading and the command line see both.
+#[test]
+fn the_domain_modules_name_no_part_of_the_engine() {
+    let domain = [
+        "scene",
+        "grasp",
+        "render",
+        "dataset",
+        "model",
+        "robot",
+        "policy",
+        "evaluate",
+        "dynamics",
+        "recording",
+        "report",
+        "stats",
+        "numerics",
+        "random",
+    ];
+    for module in domain {
+        let dir = Path::new("src").join(module);
+        let path = if dir.is_dir() {
+            dir
+        } else {
+            dir.with_extension("rs")
+        };
+        let mut files = Vec::new();
+        rust_files(&path, &mut files);
+        assert!(!files.is_empty(), "no module {module}");
+        for file in files {
+            let code = code_of(&file);
+            for engine in ["crate::engine", "orchestrate_engine"] {
+                assert!(
+                    !code.contains(engine),
+                    "{} names `{engine}`: a domain module knows nothing of the engine",
+                    file.display()
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn the_engine_core_names_no_stage_kind() {
     let files = FileHasher::open(std::env::temp_dir().join("orchestrate-boundaries-files.json"));

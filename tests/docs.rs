@@ -330,3 +330,40 @@ fn every_experiment_a_page_names_exists_and_passes_check() {
     }
     assert!(wrong.is_empty(), "{}", wrong.join("\n"));
 }
+
+/// ARCHITECTURE.md's worked example of a stage kind: each run of lines under a `// src/...`
+/// comment of a `rust` block is in that file as written.
+#[test]
+fn the_architectures_worked_example_is_the_code() {
+    let text = std::fs::read_to_string("ARCHITECTURE.md").unwrap();
+    let mut checked = 0;
+    for block in text.split("```rust\n").skip(1) {
+        let block = &block[..block.find("```").unwrap()];
+        let mut file: Option<String> = None;
+        let mut chunk: Vec<&str> = Vec::new();
+        let mut check = |file: &Option<String>, chunk: &mut Vec<&str>| {
+            if let Some(file) = file {
+                let code = std::fs::read_to_string(file).unwrap_or_else(|e| panic!("{file}: {e}"));
+                let lines = chunk.join("\n");
+                assert!(
+                    code.contains(&lines),
+                    "ARCHITECTURE.md's example is not in {file}:\n{lines}"
+                );
+                checked += 1;
+            }
+            chunk.clear();
+        };
+        for line in block.lines() {
+            match line.strip_prefix("// ") {
+                Some(rest) if rest.starts_with("src/") => {
+                    check(&file, &mut chunk);
+                    file = Some(rest.split(':').next().unwrap().to_string());
+                }
+                Some(_) if chunk.is_empty() => {}
+                _ => chunk.push(line),
+            }
+        }
+        check(&file, &mut chunk);
+    }
+    assert!(checked >= 4, "the worked example's blocks: {checked}");
+}
