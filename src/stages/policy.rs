@@ -3,13 +3,12 @@
 
 use anyhow::{Context as _, Result, bail};
 
-use super::render::RenderOutput;
+use super::model_folder_inputs;
+use super::render::{RenderOutput, RenderStage};
 use super::worker::run_job;
-use super::{CameraSpec, model_folder_inputs};
 use crate::engine::dag::InputFrom;
 use crate::engine::{
-    Context, Dag, Declared, Input, Inputs, Output, Produces, Reservation, Stage, Store, Task,
-    Upstream,
+    Context, Dag, Declared, Input, Inputs, Output, Produces, Reservation, Stage, Store, Upstream,
 };
 use crate::grasp::record::PoseRecord;
 use crate::model::job::{FrameFiles, Job, PlanJob, PlansOutput, TrainedOutput};
@@ -204,21 +203,17 @@ pub fn service_settings(
     store: &Store,
     label: &str,
 ) -> Result<(Settings, Numerics)> {
-    let task: &Task = match dag.by_label(label).map(|i| dag.task(i)) {
-        Some(task) if task.stage.kind() == "policy" => task,
-        _ => {
-            let known: Vec<&str> = dag
-                .graph
-                .node_weights()
-                .filter(|t| t.stage.kind() == "policy")
-                .map(|t| t.label())
-                .collect();
-            anyhow::bail!(
-                "{}: no policy stage `{label}`; the experiment's are: {}",
-                file.display(),
-                known.join(", ")
-            )
-        }
+    let found = dag.by_label(label).map(|i| dag.task(i));
+    let Some((task, stage)) = found.and_then(|t| Some((t, t.stage_as::<PolicyStage>()?))) else {
+        let known: Vec<&str> = (dag.graph.node_weights())
+            .filter(|t| t.stage_as::<PolicyStage>().is_some())
+            .map(|t| t.label())
+            .collect();
+        anyhow::bail!(
+            "{}: no policy stage `{label}`; the experiment's are: {}",
+            file.display(),
+            known.join(", ")
+        )
     };
     let built = |role: &str| -> Result<std::path::PathBuf> {
         let input = task
@@ -243,14 +238,7 @@ pub fn service_settings(
             }
         }
     };
-    let params = &task.params;
-    let field = |name: &str| {
-        params
-            .get(name)
-            .cloned()
-            .with_context(|| format!("{}'s parameters have no `{name}`", task.label()))
-    };
-    let mut policy: PolicySpec = serde_json::from_value(field("policy")?)?;
+    let mut policy = stage.policy.clone();
     if task.inputs.iter().any(|i| i.role == "training") {
         let range = training_depth_offsets(
             &RenderOutput::at(&built("training")?),
@@ -273,22 +261,21 @@ pub fn service_settings(
         .find(|i| i.role == "frames")
         .context("a policy stage without frames")?;
     let camera = match &frames.from {
-        InputFrom::Task(i) => dag.task(*i).params.get("camera").cloned(),
+        InputFrom::Task(i) => dag.task(*i).stage_as::<RenderStage>().map(|r| &r.camera),
         InputFrom::File(_) => None,
     }
-    .context("the frames' render stage names no camera")?;
-    let camera: CameraSpec = serde_json::from_value(camera)?;
+    .context("the frames come from no render stage")?;
     let settings = Settings {
         model: model_dir,
-        crop_size: serde_json::from_value(field("crop_size")?)?,
+        crop_size: stage.crop_size,
         policy,
-        seed: serde_json::from_value(field("seed")?)?,
+        seed: stage.seed,
         intrinsics: Some(camera.intrinsics.resolve()?),
         t_world_camera: Some(PoseRecord::from(&camera.extrinsics.resolve()?)),
         source: format!("{}: {}", file.display(), task.label()),
         min_quality: crate::service::DEFAULT_MIN_QUALITY,
     };
-    Ok((settings, serde_json::from_value(field("numerics")?)?))
+    Ok((settings, stage.numerics))
 }
 
 /// What `show` says of a policy artifact.

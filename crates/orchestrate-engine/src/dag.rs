@@ -39,6 +39,12 @@ impl Task {
         &self.labels[0]
     }
 
+    /// Its stage as the type the pipeline made it with, if it is one.
+    pub fn stage_as<S: Stage>(&self) -> Option<&S> {
+        let stage: &dyn std::any::Any = &*self.stage;
+        stage.downcast_ref()
+    }
+
     /// Its labels, then its baselines: where to look for the last build like it.
     pub fn history_labels(&self) -> impl Iterator<Item = &String> {
         self.labels.iter().chain(&self.baselines)

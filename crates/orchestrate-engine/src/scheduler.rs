@@ -70,7 +70,7 @@ impl Outcomes {
 }
 
 /// Where a task's stage runs: in this process ([`Local`]), or elsewhere
-/// ([`super::slurm::Slurm`]).
+/// (the Slurm executor, `orchestrate::slurm::Slurm`).
 pub trait Executor: Sync {
     /// The share of the thread budget a task whose stage declares `threads` takes.
     fn grant(&self, threads: usize, budget: usize) -> usize;

@@ -15,12 +15,14 @@ use super::key::Key;
 
 /// A kind of work (sample, render, fine-tune, ...) with its parameters bound: one stage
 /// instance. Implementations are thin adapters that call into a domain module.
+/// (`Any`, so that the pipeline that made an instance can read it back as its own type:
+/// [`Task::stage_as`](crate::Task::stage_as).)
 ///
 /// The engine keys an instance by `kind`, `version`, `params` and the keys of its `inputs`, so:
 /// - `params` must hold every setting the result depends on, and only those: the parameters
 ///   this stage *declares*, not the whole experiment;
 /// - `version` must be bumped whenever the implementation changes what it writes.
-pub trait Stage: Declared + Send + Sync {
+pub trait Stage: Declared + std::any::Any + Send + Sync {
     fn kind(&self) -> &'static str;
     fn version(&self) -> u32;
     /// File names, relative to the output folder, that a successful run must have written.
