@@ -113,7 +113,7 @@ fn the_table_normal_approach_without_a_pose_goes_down_the_fitted_table() {
     use orchestrate::model::numerics::{Mode, Numerics};
     use orchestrate::model::planner::{Frame, Planner};
     use orchestrate::policy::Approach;
-    use orchestrate::policy::cem::PolicySpec;
+    use orchestrate::policy::spec::PolicySpec;
     use orchestrate::render::camera::IntrinsicsSpec;
     use parry3d_f64::math::Vector;
     let k = IntrinsicsSpec::Primesense.resolve().unwrap();

@@ -14,7 +14,7 @@ use crate::engine::Store;
 use crate::grasp::record::PoseRecord;
 use crate::model::job::TrainedOutput;
 use crate::model::numerics::Numerics;
-use crate::policy::cem::PolicySpec;
+use crate::policy::spec::PolicySpec;
 use crate::render::camera::{Intrinsics, IntrinsicsSpec};
 use crate::service::request::Image;
 use crate::service::{GraspJob, Request, ServeJob, Settings};

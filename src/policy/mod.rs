@@ -10,6 +10,7 @@ pub mod cem;
 pub mod hand;
 pub mod holes;
 pub mod sampler;
+pub mod spec;
 pub mod table;
 
 use parry3d_f64::math::{Mat3, Pose3, Rot3, Vector};

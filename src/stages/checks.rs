@@ -13,7 +13,7 @@ use super::{CameraSpec, Experiment, ModelSource, PartSpec};
 use crate::grasp::gripper::TCP_DEPTH_REACH;
 use crate::grasp::sampler::Sampler;
 use crate::grasp::top_down::TopDown;
-use crate::policy::cem::{DepthRange, PolicySpec};
+use crate::policy::spec::{DepthRange, PolicySpec};
 use crate::render::frames::Placement;
 use crate::scene::{ObstacleSpec, Scene, Solid};
 use crate::spec::invalid::{Checked, Invalid, at_least, each, expect, lengths, within};

@@ -22,7 +22,7 @@ use crate::evaluate::{Evaluator, Frame, Rate, Rates, Summary, Trial, summarise};
 use crate::grasp::gripper::Gripper;
 use crate::grasp::sampler::SamplerConfig;
 use crate::model::job::PlansOutput;
-use crate::policy::cem::PolicySpec;
+use crate::policy::spec::PolicySpec;
 use crate::recording::{Recorder, Setup, TrialView};
 use crate::render::frames::{Placement, read_gray_png};
 use crate::render::noise::NoiseSpec;

@@ -13,8 +13,8 @@ use crate::engine::{
 use crate::grasp::record::PoseRecord;
 use crate::model::job::{FrameFiles, Job, PlanJob, PlansOutput, TrainedOutput};
 use crate::model::numerics::Numerics;
-use crate::policy::cem::PolicySpec;
 use crate::policy::sampler::{self, DepthView};
+use crate::policy::spec::PolicySpec;
 use crate::policy::{Approach, ImageGrasp};
 use crate::service::Settings;
 use crate::spec::FilePath;

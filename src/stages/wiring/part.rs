@@ -13,7 +13,7 @@ use super::names;
 use crate::dataset::crop::negative_offsets_deg;
 use crate::engine::{Instance, Produced, Upstream};
 use crate::evaluate::criterion;
-use crate::policy::cem::{DepthRange, PolicySpec};
+use crate::policy::spec::{DepthRange, PolicySpec};
 use crate::scene::{Resting, SceneSpec};
 use crate::spec::Invalid;
 use crate::stages::cost::DatasetSize;
