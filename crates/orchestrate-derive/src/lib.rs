@@ -186,24 +186,24 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
     }
     let (impl_generics, ty_generics, where_clause) = input.generics.split_for_impl();
     let params_body = if params.is_empty() {
-        quote!(::orchestrate_engine::stage::Json::Null)
+        quote!(::orchestrate_engine::declared::Json::Null)
     } else {
         quote! {
-            let mut params = ::orchestrate_engine::stage::Params::default();
+            let mut params = ::orchestrate_engine::declared::Params::default();
             #(#params)*
             params.into_json()
         }
     };
     Ok(quote! {
         impl #impl_generics ::orchestrate_engine::Declared for #name #ty_generics #where_clause {
-            fn params(&self) -> ::orchestrate_engine::stage::Json {
+            fn params(&self) -> ::orchestrate_engine::declared::Json {
                 #params_body
             }
             #[allow(unused_mut)]
             fn inputs(&self) -> ::std::vec::Vec<::orchestrate_engine::Input> {
                 let mut inputs = ::std::vec::Vec::new();
                 #(#inputs)*
-                ::orchestrate_engine::stage::distinct(inputs)
+                ::orchestrate_engine::declared::distinct(inputs)
             }
         }
     })

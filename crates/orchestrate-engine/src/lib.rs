@@ -18,6 +18,7 @@
 pub mod build;
 pub mod critical;
 pub mod dag;
+pub mod declared;
 pub mod events;
 pub mod files;
 pub mod key;
@@ -29,6 +30,7 @@ pub mod text;
 pub mod trace;
 
 pub use dag::{Dag, Task};
+pub use declared::{Declared, Inputs};
 pub use files::FileHasher;
 pub use key::Key;
 /// The derive of [`stage::Declared`], under the trait's name as serde's derives are.
@@ -36,8 +38,8 @@ pub use orchestrate_derive::Declared;
 pub use rebuild::{Decision, Reason};
 pub use scheduler::{Executor, Local, Observer, Options, Outcome, Outcomes, Quiet};
 pub use stage::{
-    Context, Declared, Input, Inputs, Instance, Label, Output, Pipeline, Produced, Produces,
-    Reservation, Source, Stage, Upstream,
+    Context, Input, Instance, Label, Output, Pipeline, Produced, Produces, Reservation, Source,
+    Stage, Upstream,
 };
 pub use store::Store;
 pub use text::did_you_mean;
