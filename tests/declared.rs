@@ -60,14 +60,7 @@ fn roles(builds: &[Upstream<Folder>]) -> Vec<&str> {
     builds.iter().map(Upstream::role).collect()
 }
 
-fn corpus_inputs(meshes: &[PathBuf]) -> Vec<Input> {
-    (meshes.iter().enumerate())
-        .map(|(i, m)| Input::file(&format!("corpus.{i}"), m.clone()))
-        .collect()
-}
-
 #[derive(Declared)]
-#[key(inputs_with = Probe::the_mesh_again)]
 struct Probe {
     seed: u64,
     #[key(rename = "depth_mm", with = millimetres)]
@@ -88,17 +81,9 @@ struct Probe {
     check: Option<Check>,
     #[key(flatten, with = recipe_key)]
     recipe: Recipe,
-    #[key(inputs_with = corpus_inputs)]
-    corpus: Vec<PathBuf>,
-}
-
-impl Probe {
-    fn the_mesh_again(&self) -> Vec<Input> {
-        self.check
-            .iter()
-            .map(|c| Input::file("mesh", c.mesh.0.clone()))
-            .collect()
-    }
+    /// The mesh `check` reads too.
+    #[key(input)]
+    part: Mesh,
 }
 
 fn probe() -> Probe {
@@ -118,7 +103,7 @@ fn probe() -> Probe {
             epochs: 60,
             device: "cuda",
         },
-        corpus: vec!["a.obj".into(), "b.obj".into()],
+        part: Mesh("part.stl".into()),
     }
 }
 
@@ -161,18 +146,18 @@ fn upstream_fields_are_the_inputs_and_an_input_named_twice_is_one() {
     let inputs = probe().inputs();
     assert_eq!(
         roles_of(&inputs),
-        [
-            "frames", "resume", "peg", "collar", "mesh", "corpus.0", "corpus.1"
-        ]
+        ["frames", "resume", "peg", "collar", "mesh"]
     );
     assert_eq!(inputs[4].source, Source::File("part.stl".into()));
     let without = Probe {
         resume: None,
         check: None,
-        corpus: vec![],
         ..probe()
     };
-    assert_eq!(roles_of(&without.inputs()), ["frames", "peg", "collar"]);
+    assert_eq!(
+        roles_of(&without.inputs()),
+        ["frames", "peg", "collar", "mesh"]
+    );
 }
 
 #[test]

@@ -9,7 +9,7 @@ use crate::artifact::{DatasetFolder, Record};
 use crate::dataset::corpus::{CorpusSpec, ObjectRecord, corpus};
 use crate::dataset::dexnet::{DatasetStats, ROBUST_FERRARI_CANNY, SplitBy, write_dataset};
 use crate::engine::stage::ALL_THREADS;
-use crate::engine::{Context, Declared, Input, Output, Produces, Reservation, Stage};
+use crate::engine::{Context, Declared, Input, Inputs, Output, Produces, Reservation, Stage};
 use crate::scene::mesh::KeyForm;
 
 /// This stage kind's name (`stages::kinds`).
@@ -60,16 +60,19 @@ fn key_form(spec: &CorpusSpec) -> SpecKey<'_> {
     }
 }
 
-fn mesh_inputs(spec: &CorpusSpec) -> Vec<Input> {
-    (spec.meshes.iter().enumerate())
-        .map(|(i, m)| Input::file(&format!("mesh.{i}"), m.file.as_path()))
-        .collect()
+/// Its meshes, by content.
+impl Inputs for CorpusSpec {
+    fn push_inputs(&self, inputs: &mut Vec<Input>) {
+        for (i, m) in self.meshes.iter().enumerate() {
+            inputs.push(Input::file(&format!("mesh.{i}"), m.file.as_path()));
+        }
+    }
 }
 
 #[derive(Declared)]
 pub struct CorpusStage {
     pub seed: u64,
-    #[key(inputs_with = mesh_inputs, with = key_form)]
+    #[key(input, with = key_form)]
     pub spec: CorpusSpec,
 }
 

@@ -9,8 +9,7 @@
 //! - `#[key(skip)]`: neither parameter nor input (an estimate's hint, a remedy's wording);
 //! - `#[key(input)]`: an input and not a parameter; its type implements `engine::Inputs`
 //!   (`Upstream<T>`, options and lists of them, or a type of the stage layer);
-//! - `#[key(inputs_with = f)]`: an input, through `f(&field) -> Vec<Input>`;
-//! - `#[key(param)]` beside `input` or `inputs_with`: a parameter as well (as `with` makes it);
+//! - `#[key(param)]` beside `input`: a parameter as well (as `with` makes it);
 //! - `#[key(nested)]`: a struct that derives `Declared` itself: its parameters under the
 //!   field's name, its inputs the stage's;
 //! - `#[key(with = f)]`: the parameter is `f(&field)`, its key form;
@@ -20,8 +19,7 @@
 //!   the field existed stay: a key's stability across versions, said where the field is.
 //!
 //! An input that two fields name alike (the same role and source: the part's mesh, read by
-//! both halves of a check) is one input. On the struct, `#[key(inputs_with = f)]` adds `f(&self) -> Vec<Input>` for inputs that
-//! several fields make together. A struct with no parameter is keyed by `null`.
+//! both halves of a check) is one input. A struct with no parameter is keyed by `null`.
 
 use proc_macro::TokenStream;
 use proc_macro2::TokenStream as Tokens;
@@ -43,7 +41,6 @@ struct FieldKey {
     param: bool,
     nested: bool,
     flatten: bool,
-    inputs_with: Option<Path>,
     with: Option<Path>,
     rename: Option<LitStr>,
     absent_if: Option<Path>,
@@ -65,8 +62,6 @@ impl FieldKey {
                     key.nested = true;
                 } else if flag("flatten") {
                     key.flatten = true;
-                } else if flag("inputs_with") {
-                    key.inputs_with = Some(meta.value()?.parse()?);
                 } else if flag("with") {
                     key.with = Some(meta.value()?.parse()?);
                 } else if flag("rename") {
@@ -75,15 +70,13 @@ impl FieldKey {
                     key.absent_if = Some(meta.value()?.parse()?);
                 } else {
                     return Err(meta.error(
-                        "expected one of skip, input, param, nested, flatten, inputs_with, with, \
-                         rename, absent_if",
+                        "expected one of skip, input, param, nested, flatten, with, rename, absent_if",
                     ));
                 }
                 Ok(())
             })?;
         }
-        let reads = key.input || key.inputs_with.is_some();
-        if key.skip && (reads || key.param || key.nested || key.with.is_some()) {
+        if key.skip && (key.input || key.param || key.nested || key.with.is_some()) {
             return Err(syn::Error::new_spanned(
                 field,
                 "`skip` leaves a field out of the key and the inputs: nothing else goes with it",
@@ -101,14 +94,14 @@ impl FieldKey {
                 "a flattened parameter has no name of its own to rename",
             ));
         }
-        if key.param && !reads {
+        if key.param && !key.input {
             return Err(syn::Error::new_spanned(
                 field,
-                "`param` marks an input that is a parameter as well; without `input` or \
-                 `inputs_with` every field is a parameter already",
+                "`param` marks an input that is a parameter as well; without `input` every \
+                 field is a parameter already",
             ));
         }
-        if key.nested && (reads || key.with.is_some()) {
+        if key.nested && (key.input || key.with.is_some()) {
             return Err(syn::Error::new_spanned(
                 field,
                 "`nested` takes the parameters and inputs of the field's own `Declared`",
@@ -118,8 +111,7 @@ impl FieldKey {
     }
 
     fn is_param(&self) -> bool {
-        let reads = self.input || self.inputs_with.is_some();
-        !self.skip && (!reads || self.param || self.with.is_some())
+        !self.skip && (!self.input || self.param || self.with.is_some())
     }
 }
 
@@ -137,6 +129,12 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
             "`Declared` needs named fields: each is a parameter under its name",
         ));
     };
+    if let Some(attr) = input.attrs.iter().find(|a| a.path().is_ident("key")) {
+        return Err(syn::Error::new_spanned(
+            attr,
+            "`#[key(...)]` says what one field is: put it on the field",
+        ));
+    }
     let mut params = Vec::new();
     let mut inputs = Vec::new();
     for field in &fields.named {
@@ -162,9 +160,7 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
                 None => insert,
             });
         }
-        if let Some(with) = &key.inputs_with {
-            inputs.push(quote!(inputs.extend(#with(&self.#ident));));
-        } else if key.input {
+        if key.input {
             inputs.push(
                 quote!(::orchestrate_engine::Inputs::push_inputs(&self.#ident, &mut inputs);),
             );
@@ -172,17 +168,6 @@ fn expand(input: &DeriveInput) -> syn::Result<Tokens> {
             inputs
                 .push(quote!(inputs.extend(::orchestrate_engine::Declared::inputs(&self.#ident));));
         }
-    }
-    for attr in input.attrs.iter().filter(|a| a.path().is_ident("key")) {
-        attr.parse_nested_meta(|meta| {
-            if meta.path.is_ident("inputs_with") {
-                let with: Path = meta.value()?.parse()?;
-                inputs.push(quote!(inputs.extend(#with(self));));
-                Ok(())
-            } else {
-                Err(meta.error("expected `inputs_with` on the struct"))
-            }
-        })?;
     }
     let (impl_generics, ty_generics, where_clause) = input.generics.split_for_impl();
     let params_body = if params.is_empty() {

@@ -46,7 +46,7 @@ pub trait Stage: Declared + std::any::Any + Send + Sync {
     }
     fn run(&self, ctx: &mut Context) -> Result<()>;
 
-    /// Whether the stage can run with some of its stage inputs missing ([`Context::try_input`]
+    /// Whether the stage can run with some of its stage inputs missing ([`Context::try_read`]
     /// gives none for them): an aggregate's partial report. Such a run never enters the store.
     fn partial(&self) -> bool {
         false
@@ -92,7 +92,7 @@ pub trait Produces: Stage {
 /// A consumer of frames cannot be handed a producer of labels:
 ///
 /// ```compile_fail,E0308
-/// use orchestrate::engine::{Output, Produced, Upstream};
+/// use orchestrate_engine::{Output, Produced, Upstream};
 /// struct Frames;
 /// struct Labels;
 /// impl Output for Frames {
@@ -190,7 +190,7 @@ impl<T> Upstream<T> {
 
 /// A stage instance's label: its variant's label and its name, `variant/name`, or the name
 /// alone in the unnamed variant (the engine's tests). Joined and split here only; what a variant
-/// label holds is the pipeline's (`orchestrate::label`).
+/// label holds is the pipeline's (`orchestrate::load::VariantLabel`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Label<'a> {
     pub variant: &'a str,
